@@ -1,0 +1,44 @@
+"""The ``lrmpc`` command: one sub-command per module in this package (``add_parser``/``run``)."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from lrmpc import __version__
+
+# sub-command name -> module with ``add_parser(subparsers)`` and ``run(args) -> int``
+COMMANDS = {
+    "demo": "lrmpc.cli.demo",
+}
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit code 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="lrmpc", description="Socially aware robot navigation in crowds.")
+    parser.add_argument("--version", action="version", version=f"lrmpc {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, module in COMMANDS.items():
+        importlib.import_module(module).add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except (CliError, ValueError, FileNotFoundError, ImportError) as exc:
+        print(f"lrmpc {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"lrmpc {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,95 @@
+"""Run one episode of a planner in a scenario and keep its full trace (arrays, no rendering)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lrmpc.planning.base import Planner
+from lrmpc.sim.scenario import ScenarioConfig
+from lrmpc.sim.simulator import CrowdSim
+
+
+@dataclass
+class EpisodeTrace:
+    """Everything that happened in one episode, sampled at the ``T + 1`` instants ``0, dt, ..., T dt``.
+
+    ``robot_positions`` ``(T+1, 2)``, ``robot_velocities`` ``(T+1, 2)`` (commanded velocity of the
+    step that ends at that instant; zero at t=0), ``human_positions``/``human_velocities``
+    ``(T+1, N, 2)``, ``visible`` ``(T+1, N)`` bool, ``decision_ms`` ``(T,)`` wall time of each
+    ``act`` call, ``fallbacks`` ``(T,)`` bool, ``min_step_distance`` ``(T,)`` swept minimum centre
+    distance to any human during each step. ``explanations`` holds per-step planner explanations
+    when the episode was run with ``explain=True``.
+    """
+
+    scenario: ScenarioConfig
+    method: str
+    seed: int
+    episode: int
+    outcome: str
+    collision_kind: str | None
+    dt: float
+    robot_radius: float
+    human_radii: np.ndarray
+    robot_goal: np.ndarray
+    robot_positions: np.ndarray
+    robot_velocities: np.ndarray
+    human_positions: np.ndarray
+    human_velocities: np.ndarray
+    visible: np.ndarray
+    decision_ms: np.ndarray
+    fallbacks: np.ndarray
+    min_step_distance: np.ndarray
+    obstacle_centers: np.ndarray
+    obstacle_radii: np.ndarray
+    explanations: list = field(default_factory=list)
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.decision_ms)
+
+    @property
+    def time_s(self) -> float:
+        return self.n_steps * self.dt
+
+    @property
+    def n_humans(self) -> int:
+        return self.human_positions.shape[1]
+
+
+def run_episode(planner: Planner, scenario: ScenarioConfig, *, seed: int = 0, episode: int = 0,
+                explain: bool = False) -> EpisodeTrace:
+    """Drive ``planner`` through episode ``(seed, episode)`` of ``scenario`` until it ends."""
+    sim = CrowdSim(scenario, seed=seed, episode=episode)
+    planner.reset(seed=int(np.random.SeedSequence([seed, episode, 1]).generate_state(1)[0]))
+    rp, rv, hp, hv, vis = [sim.robot_position.copy()], [np.zeros(2)], [sim.human_positions.copy()], \
+        [sim.human_velocities.copy()], [sim.visible_mask()]
+    ms, fb, dmin, expl = [], [], [], []
+    while sim.outcome is None:
+        obs = sim.observe()
+        t0 = time.perf_counter()
+        action = planner.act(obs, explain=explain)
+        ms.append((time.perf_counter() - t0) * 1e3)
+        fb.append(bool(action.fallback))
+        if explain:
+            expl.append(action.explanation)
+        result = sim.step(action.velocity)
+        dmin.append(result.min_human_distance)
+        rp.append(sim.robot_position.copy())
+        rv.append(sim.robot_velocity.copy())
+        hp.append(sim.human_positions.copy())
+        hv.append(sim.human_velocities.copy())
+        vis.append(sim.visible_mask())
+    n = sim.n_humans
+    return EpisodeTrace(
+        scenario=scenario, method=getattr(planner, "name", type(planner).__name__), seed=seed, episode=episode,
+        outcome=sim.outcome, collision_kind=sim.collision_kind, dt=sim.dt, robot_radius=scenario.robot.radius,
+        human_radii=sim.human_radii.copy(), robot_goal=sim.robot_goal.copy(),
+        robot_positions=np.array(rp), robot_velocities=np.array(rv),
+        human_positions=np.array(hp).reshape(-1, n, 2), human_velocities=np.array(hv).reshape(-1, n, 2),
+        visible=np.array(vis).reshape(-1, n), decision_ms=np.array(ms), fallbacks=np.array(fb, bool),
+        min_step_distance=np.array(dmin), obstacle_centers=sim.obstacles.centers.copy(),
+        obstacle_radii=sim.obstacles.radii.copy(), explanations=expl,
+    )

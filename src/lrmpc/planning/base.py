@@ -1,0 +1,69 @@
+"""The Planner protocol: everything that drives the robot (ORCA, SF, AttnRNN, HR-MPC, LR-MPC).
+
+A planner maps an :class:`~lrmpc.sim.types.Observation` to an :class:`Action` (a desired
+velocity). It never touches the simulator. When asked (``explain=True``) it also returns what it
+"thought" for that decision, for animations and debugging.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from lrmpc.sim.types import Observation
+
+
+@dataclass(frozen=True)
+class Action:
+    """A planner's decision: ``velocity`` (2,) m/s in the world frame; ``fallback`` True when the
+    planner could not make its normal decision and used a safe fallback instead; ``explanation``
+    (only when asked) maps names such as ``"candidates"`` ``(K, 2)``, ``"risk"`` ``(K,)``,
+    ``"chosen"`` ``(2,)``, ``"global_path"`` ``(P, 2)``, ``"predicted_trajectory"`` ``(H, 2)`` to arrays."""
+
+    velocity: np.ndarray
+    fallback: bool = False
+    explanation: dict[str, Any] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Planner(Protocol):
+    """Anything that drives the robot."""
+
+    name: str
+
+    def reset(self, *, seed: int | None = None) -> None:
+        """Forget the previous episode (internal state, warm starts); ``seed`` any randomness."""
+
+    def act(self, obs: Observation, *, explain: bool = False) -> Action:
+        """Decide the desired velocity for this step."""
+
+
+class ConfiguredPlanner:
+    """Base for planners configured by one frozen ``Config`` dataclass (defaults live there)."""
+
+    Config: type
+    name: str
+
+    def __init__(self, config=None):
+        self.config = config if config is not None else self.Config()
+
+    @classmethod
+    def from_overrides(cls, **overrides):
+        import dataclasses
+
+        allowed = {f.name for f in dataclasses.fields(cls.Config)}
+        unknown = set(overrides) - allowed
+        if unknown:
+            raise ValueError(f"{cls.name}: unknown option {sorted(unknown)[0]!r}; allowed: {', '.join(sorted(allowed))}")
+        return cls(cls.Config(**overrides))
+
+    @classmethod
+    def config_dict(cls, **overrides) -> dict:
+        import dataclasses
+
+        return dataclasses.asdict(cls.from_overrides(**overrides).config)
+
+    def reset(self, *, seed: int | None = None) -> None:
+        """Stateless by default."""

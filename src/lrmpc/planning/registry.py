@@ -1,0 +1,42 @@
+"""Methods found by name, imported lazily (so ``lrmpc benchmark --methods orca`` never imports torch).
+
+Each entry is ``"module:factory"``; the factory takes keyword overrides of the planner's config.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from lrmpc.planning.base import Planner
+
+METHODS: dict[str, str] = {
+    "orca": "lrmpc.planning.orca:OrcaPlanner",
+    "sf": "lrmpc.planning.social_force:SocialForcePlanner",
+}
+
+DEFAULT_METHOD = "orca"
+
+
+class UnknownMethodError(ValueError):
+    """A method name that is not in the registry."""
+
+
+def method_names() -> list[str]:
+    return list(METHODS)
+
+
+def _factory(name: str):
+    if name not in METHODS:
+        raise UnknownMethodError(f"unknown method {name!r}; known: {', '.join(METHODS)}")
+    module, attr = METHODS[name].split(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def make_planner(name: str, **overrides) -> Planner:
+    """A new planner of method ``name`` with config ``overrides`` (keyword arguments of its config)."""
+    return _factory(name).from_overrides(**overrides)
+
+
+def method_config(name: str, **overrides) -> dict:
+    """The fully resolved config of method ``name`` as plain data (for ``config.json``)."""
+    return _factory(name).config_dict(**overrides)

@@ -1,0 +1,227 @@
+"""Scenario configuration: the paper's four scenarios and scenarios loaded from YAML/JSON files.
+
+Every default lives here (or in the human-model config dataclasses this module nests).
+The defaults are the paper's (Sec. IV-B) where it gives them; the arena size, which the
+paper does not give, is chosen to match its reported path lengths of 25-30 m.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lrmpc.sim.humans import OrcaCrowdConfig, SocialForceConfig
+
+
+class ScenarioError(ValueError):
+    """A scenario name or file that cannot be used; the message names the offending field."""
+
+
+@dataclass(frozen=True)
+class ObstacleConfig:
+    """A static circular obstacle: ``center`` (x, y) m and ``radius`` m."""
+
+    center: tuple[float, float] = (0.0, 0.0)
+    radius: float = 1.0
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The robot: start/goal (m), body radius (m), max speed (m/s), sensing range (m, centre to centre)."""
+
+    start: tuple[float, float] = (-8.0, -8.0)
+    goal: tuple[float, float] = (8.0, 8.0)
+    radius: float = 0.3
+    v_max: float = 1.0
+    sensing_range: float = 5.0
+    goal_tolerance: float = 0.3
+
+
+@dataclass(frozen=True)
+class CrowdConfig:
+    """The crowd: size range (inclusive), body radius, max/preferred speed, motion model, awareness.
+
+    ``aware``: humans treat the robot as one more agent and avoid it; otherwise they ignore it.
+    ``clearance``: min distance (m, centre to centre) of every human start and goal at t=0 from the
+    robot's start and goal. ``goal_tolerance``: a human within it of its goal draws a new goal.
+    """
+
+    n_humans: tuple[int, int] = (5, 30)
+    radius: float = 0.3
+    v_max: float = 1.0
+    v_pref: float = 1.0
+    model: str = "sf"
+    aware: bool = True
+    clearance: float = 1.0
+    goal_tolerance: float = 0.3
+    social_force: SocialForceConfig = field(default_factory=SocialForceConfig)
+    orca: OrcaCrowdConfig = field(default_factory=OrcaCrowdConfig)
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """A complete scenario. ``arena_size`` (width, height) m, centred at the origin; ``dt`` s; ``time_limit`` s."""
+
+    name: str = "custom"
+    arena_size: tuple[float, float] = (20.0, 20.0)
+    dt: float = 0.25
+    time_limit: float = 200.0
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    crowd: CrowdConfig = field(default_factory=CrowdConfig)
+    obstacles: tuple[ObstacleConfig, ...] = ()
+
+    def __post_init__(self):
+        validate_scenario(self)
+
+    @property
+    def max_steps(self) -> int:
+        return int(round(self.time_limit / self.dt))
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes) -> ScenarioConfig:
+        return dataclasses.replace(self, **changes)
+
+
+PAPER_OBSTACLE = ObstacleConfig(center=(0.0, 0.0), radius=1.0)
+
+SCENARIO_NAMES = ("free-aware", "obstacle-aware", "free-unaware", "obstacle-unaware")
+
+
+def builtin_scenario(name: str) -> ScenarioConfig:
+    """One of the paper's four scenarios (Tables I-IV): ``{free,obstacle}-{aware,unaware}``."""
+    if name not in SCENARIO_NAMES:
+        raise ScenarioError(f"unknown scenario {name!r}; known: {', '.join(SCENARIO_NAMES)} or a .yaml/.json file")
+    layout, awareness = name.split("-")
+    obstacles = (PAPER_OBSTACLE,) if layout == "obstacle" else ()
+    return ScenarioConfig(name=name, obstacles=obstacles, crowd=CrowdConfig(aware=awareness == "aware"))
+
+
+def load_scenario(spec: str | Path) -> ScenarioConfig:
+    """A built-in scenario by name, or a scenario from a YAML/JSON file (missing fields take defaults)."""
+    text_spec = str(spec)
+    if text_spec in SCENARIO_NAMES:
+        return builtin_scenario(text_spec)
+    path = Path(text_spec)
+    if path.suffix.lower() not in (".yaml", ".yml", ".json"):
+        return builtin_scenario(text_spec)  # raises the "unknown scenario" error
+    if not path.is_file():
+        raise ScenarioError(f"scenario file not found: {path}")
+    try:
+        if path.suffix.lower() == ".json":
+            data = json.loads(path.read_text())
+        else:
+            import yaml
+
+            data = yaml.safe_load(path.read_text())
+    except Exception as exc:  # parse errors of either format
+        raise ScenarioError(f"cannot parse scenario file {path}: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario file {path} must contain a mapping at the top level")
+    data.setdefault("name", path.stem)
+    return scenario_from_dict(data)
+
+
+def scenario_from_dict(data: dict) -> ScenarioConfig:
+    """Build a :class:`ScenarioConfig` from plain data, with errors naming the field (e.g. ``crowd.radius``)."""
+    return _build(ScenarioConfig, data, "")
+
+
+def _build(cls, data, prefix: str):
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{prefix.rstrip('.') or 'scenario'}: expected a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(data) - fields
+    if unknown:
+        raise ScenarioError(f"unknown field {prefix}{sorted(unknown)[0]}; allowed: {', '.join(sorted(fields))}")
+    kwargs = {key: _convert(hints[key], value, f"{prefix}{key}") for key, value in data.items()}
+    try:
+        return cls(**kwargs)
+    except ScenarioError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(f"{prefix.rstrip('.') or 'scenario'}: {exc}") from exc
+
+
+def _convert(hint, value, name: str):
+    origin = typing.get_origin(hint)
+    if dataclasses.is_dataclass(hint):
+        return _build(hint, value, name + ".")
+    if origin is tuple:
+        args = typing.get_args(hint)
+        if not isinstance(value, (list, tuple)):
+            raise ScenarioError(f"{name}: expected a list, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{name}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ScenarioError(f"{name}: expected {len(args)} values, got {len(value)}")
+        return tuple(_convert(a, v, f"{name}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    if origin in (typing.Union, types.UnionType):
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{name}: expected true/false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{name}: expected an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(f"{name}: expected a number, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{name}: expected a string, got {value!r}")
+        return value
+    return value
+
+
+def _require(cond: bool, message: str):
+    if not cond:
+        raise ScenarioError(message)
+
+
+def _finite(*values) -> bool:
+    return all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
+
+
+def validate_scenario(s: ScenarioConfig) -> None:
+    """Check every field of a scenario; raise :class:`ScenarioError` naming the first bad one."""
+    w, h = s.arena_size
+    _require(_finite(w, h) and w > 0 and h > 0, f"arena_size must be two positive numbers, got {s.arena_size}")
+    _require(_finite(s.dt) and s.dt > 0, f"dt must be positive, got {s.dt}")
+    _require(_finite(s.time_limit) and s.time_limit >= s.dt, f"time_limit must be >= dt, got {s.time_limit}")
+    r, c = s.robot, s.crowd
+    _require(_finite(r.radius) and r.radius > 0, f"robot.radius must be positive, got {r.radius}")
+    _require(_finite(r.v_max) and r.v_max > 0, f"robot.v_max must be positive, got {r.v_max}")
+    _require(_finite(r.sensing_range) and r.sensing_range > 0, f"robot.sensing_range must be positive, got {r.sensing_range}")
+    _require(_finite(r.goal_tolerance) and r.goal_tolerance > 0, f"robot.goal_tolerance must be positive, got {r.goal_tolerance}")
+    for label, point in (("robot.start", r.start), ("robot.goal", r.goal)):
+        _require(_finite(*point), f"{label} must be finite, got {point}")
+        _require(abs(point[0]) <= w / 2 - r.radius and abs(point[1]) <= h / 2 - r.radius,
+                 f"{label} {point} lies outside the {w} x {h} m arena")
+    _require(_finite(c.radius) and c.radius > 0, f"crowd.radius must be positive, got {c.radius}")
+    _require(_finite(c.v_max) and c.v_max > 0, f"crowd.v_max must be positive, got {c.v_max}")
+    _require(_finite(c.v_pref) and 0 < c.v_pref <= c.v_max, f"crowd.v_pref must be in (0, crowd.v_max], got {c.v_pref}")
+    _require(_finite(c.clearance) and c.clearance >= 0, f"crowd.clearance must be >= 0, got {c.clearance}")
+    _require(_finite(c.goal_tolerance) and c.goal_tolerance > 0, f"crowd.goal_tolerance must be positive, got {c.goal_tolerance}")
+    _require(c.model in ("sf", "orca"), f"crowd.model must be 'sf' or 'orca', got {c.model!r}")
+    lo, hi = c.n_humans
+    _require(0 <= lo <= hi, f"crowd.n_humans must be a range (min, max) with 0 <= min <= max, got {c.n_humans}")
+    for i, ob in enumerate(s.obstacles):
+        _require(_finite(ob.radius) and ob.radius > 0, f"obstacles[{i}].radius must be positive, got {ob.radius}")
+        _require(_finite(*ob.center), f"obstacles[{i}].center must be finite, got {ob.center}")
+    # The crowd must fit: a loose packing bound on the free area (discs at 2x their area).
+    free_area = w * h - sum(math.pi * ob.radius**2 for ob in s.obstacles) - 2 * math.pi * (c.clearance + c.radius) ** 2
+    needed = hi * 2.0 * math.pi * (2 * c.radius) ** 2
+    _require(needed <= free_area,
+             f"crowd.n_humans max {hi} does not fit in the {w} x {h} m arena with radius {c.radius} m "
+             f"(needs about {needed:.0f} m^2 of {free_area:.0f} m^2 free)")

@@ -1,0 +1,193 @@
+"""The vectorised crowd simulator: robot + humans + static circles, one ``step`` per ``dt``.
+
+An episode is a pure function of ``(scenario, seed, episode)``: every method meets exactly the
+same crowd. Randomness is split into independent streams (layout, goal redraws, model noise) so
+that what the robot does never changes which random numbers the crowd draws.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lrmpc.sim.geometry import clip_speed, integrate_single_integrator, swept_min_distance
+from lrmpc.sim.humans import OrcaCrowd, social_force_accelerations
+from lrmpc.sim.scenario import ScenarioConfig
+from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
+
+OUTCOMES = ("success", "collision", "timeout")
+
+
+class SimulationError(RuntimeError):
+    """The simulator cannot set up or continue an episode (e.g. no room for the crowd)."""
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one step produced. ``outcome`` is None while the episode runs.
+    ``collision_kind`` is ``"human"`` or ``"obstacle"`` on a collision; ``min_human_distance``
+    is the smallest centre distance to any human reached during the step (swept), inf if none."""
+
+    outcome: str | None
+    collision_kind: str | None
+    min_human_distance: float
+
+
+def episode_rngs(seed: int, episode: int) -> tuple[np.random.Generator, ...]:
+    """Independent generators (layout, goal redraws, model noise) for one episode."""
+    if seed < 0 or episode < 0:
+        raise ValueError(f"seed and episode must be >= 0, got seed={seed}, episode={episode}")
+    children = np.random.SeedSequence([int(seed), int(episode)]).spawn(3)
+    return tuple(np.random.default_rng(c) for c in children)
+
+
+def _sample_points(rng, n, scenario: ScenarioConfig, avoid_points, avoid_dist, min_sep, what: str):
+    """``n`` uniform points in the arena that keep ``min_sep`` apart, clear of obstacles and of
+    ``avoid_points`` by ``avoid_dist`` (rejection sampling; set-up only, not in ``step``)."""
+    c = scenario.crowd
+    hx, hy = scenario.arena_size[0] / 2 - c.radius, scenario.arena_size[1] / 2 - c.radius
+    obs_c = np.array([o.center for o in scenario.obstacles], float).reshape(-1, 2)
+    obs_r = np.array([o.radius for o in scenario.obstacles], float)
+    points = np.empty((n, 2))
+    k, tries = 0, 0
+    while k < n:
+        tries += 1
+        if tries > 2000 * (n + 1):
+            raise SimulationError(f"could not place {n} human {what}s in scenario {scenario.name!r}; the arena is too full")
+        p = rng.uniform((-hx, -hy), (hx, hy))
+        if len(obs_r) and np.any(np.linalg.norm(obs_c - p, axis=1) < obs_r + c.radius + 0.1):
+            continue
+        if len(avoid_points) and np.any(np.linalg.norm(avoid_points - p, axis=1) < avoid_dist):
+            continue
+        if k and np.any(np.linalg.norm(points[:k] - p, axis=1) < min_sep):
+            continue
+        points[k] = p
+        k += 1
+    return points
+
+
+class CrowdSim:
+    """One episode of a scenario. State is held in arrays (no per-human objects):
+
+    ``robot_position``/``robot_velocity`` (2,), ``human_positions``/``human_velocities``/
+    ``human_goals`` (N, 2), ``human_radii``/``human_v_pref`` (N,). Use :meth:`observe` for what the
+    robot senses and :meth:`step` to advance by ``scenario.dt`` with a commanded robot velocity.
+    """
+
+    def __init__(self, scenario: ScenarioConfig, *, seed: int = 0, episode: int = 0):
+        self.scenario = scenario
+        self.seed, self.episode = int(seed), int(episode)
+        layout_rng, self._goal_rng, self._noise_rng = episode_rngs(self.seed, self.episode)
+        r, c = scenario.robot, scenario.crowd
+        self.dt = scenario.dt
+        self.obstacles = StaticObstacles(
+            np.array([o.center for o in scenario.obstacles], float).reshape(-1, 2),
+            np.array([o.radius for o in scenario.obstacles], float),
+        )
+        self.robot_position = np.array(r.start, float)
+        self.robot_velocity = np.zeros(2)
+        self.robot_goal = np.array(r.goal, float)
+        n = int(layout_rng.integers(c.n_humans[0], c.n_humans[1] + 1))
+        anchors = np.stack([self.robot_position, self.robot_goal])
+        self.human_positions = _sample_points(layout_rng, n, scenario, anchors, c.clearance, 2 * c.radius + 0.1, "start")
+        self.human_goals = _sample_points(layout_rng, n, scenario, anchors, c.clearance, 2 * c.radius + 0.1, "goal")
+        self.human_velocities = np.zeros((n, 2))
+        self.human_radii = np.full(n, c.radius)
+        self.human_v_pref = np.full(n, c.v_pref)
+        self.time = 0.0
+        self.steps = 0
+        self.outcome: str | None = None
+        self.collision_kind: str | None = None
+        self._orca = None
+        if c.model == "orca":
+            self._orca = OrcaCrowd(c.orca, self.dt, self.human_radii, c.v_max, self.human_positions,
+                                   self.obstacles.centers, self.obstacles.radii, r.radius if c.aware else None)
+
+    # ------------------------------------------------------------------ sensing
+    @property
+    def n_humans(self) -> int:
+        return len(self.human_positions)
+
+    def visible_mask(self) -> np.ndarray:
+        """``(N,)`` bool: humans whose centre is within ``sensing_range`` of the robot's centre."""
+        d = np.linalg.norm(self.human_positions - self.robot_position, axis=1)
+        return d <= self.scenario.robot.sensing_range
+
+    def observe(self) -> Observation:
+        """What the robot senses now (humans beyond the sensing range are removed)."""
+        r = self.scenario.robot
+        vis = np.flatnonzero(self.visible_mask())
+        humans = HumanArrays(self.human_positions[vis].copy(), self.human_velocities[vis].copy(),
+                             self.human_radii[vis].copy(), vis)
+        robot = RobotState(self.robot_position.copy(), self.robot_velocity.copy(), r.radius, r.v_max,
+                           self.robot_goal.copy())
+        return Observation(self.time, robot, humans, self.obstacles, self.dt)
+
+    # ------------------------------------------------------------------ dynamics
+    def _human_step(self) -> tuple[np.ndarray, np.ndarray]:
+        s, c = self.scenario, self.scenario.crowd
+        robot_pos = self.robot_position[None] if c.aware else None
+        if self._orca is not None:
+            to_goal = self.human_goals - self.human_positions
+            dist = np.linalg.norm(to_goal, axis=1, keepdims=True)
+            pref = to_goal / np.maximum(dist, 1e-9) * np.minimum(self.human_v_pref[:, None], dist / self.dt)
+            return self._orca.step(pref, self._noise_rng, self.robot_position, self.robot_velocity)
+        acc = social_force_accelerations(
+            self.human_positions, self.human_velocities, self.human_radii, self.human_goals, self.human_v_pref,
+            c.social_force,
+            others_pos=robot_pos, others_radii=np.array([s.robot.radius]) if c.aware else None,
+            obstacle_centers=self.obstacles.centers, obstacle_radii=self.obstacles.radii,
+            half_extent=(s.arena_size[0] / 2, s.arena_size[1] / 2),
+        )
+        vel = clip_speed(self.human_velocities + self.dt * acc, c.v_max)
+        return integrate_single_integrator(self.human_positions, vel, self.dt), vel
+
+    def _redraw_reached_goals(self) -> None:
+        c = self.scenario.crowd
+        reached = np.flatnonzero(np.linalg.norm(self.human_goals - self.human_positions, axis=1) < c.goal_tolerance)
+        if len(reached):
+            self.human_goals[reached] = _sample_points(self._goal_rng, len(reached), self.scenario, np.zeros((0, 2)),
+                                                       0.0, 0.0, "goal")
+
+    def step(self, velocity) -> StepResult:
+        """Advance robot and crowd by ``dt`` with the commanded robot velocity ``(2,)`` m/s.
+
+        The command is clipped to ``||v|| <= v_max``. Collisions are checked with a swept test over
+        the whole step (robot vs each human with both moving linearly, robot vs each obstacle);
+        a collision wins over reaching the goal in the same step.
+        """
+        if self.outcome is not None:
+            raise SimulationError(f"episode already ended ({self.outcome}); create a new CrowdSim")
+        v = np.asarray(velocity, dtype=float)
+        if v.shape != (2,):
+            raise ValueError(f"robot action must be a velocity of shape (2,), got shape {v.shape}")
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"robot action must be finite, got {v.tolist()}")
+        r = self.scenario.robot
+        v = clip_speed(v, r.v_max)
+        p0, p1 = self.robot_position, integrate_single_integrator(self.robot_position, v, self.dt)
+        q0 = self.human_positions
+        q1, human_vel = self._human_step()
+
+        d_h = swept_min_distance(p0 - q0, p1 - q1) if len(q0) else np.zeros(0)
+        min_h = float(d_h.min()) if len(d_h) else float("inf")
+        hit_human = bool(np.any(d_h < r.radius + self.human_radii))
+        hit_obs = False
+        if len(self.obstacles):
+            d_o = swept_min_distance(p0 - self.obstacles.centers, p1 - self.obstacles.centers)
+            hit_obs = bool(np.any(d_o < r.radius + self.obstacles.radii))
+        reached = float(swept_min_distance(p0 - self.robot_goal, p1 - self.robot_goal)) <= r.goal_tolerance
+
+        self.robot_position, self.robot_velocity = p1, v
+        self.human_positions, self.human_velocities = q1, human_vel
+        self._redraw_reached_goals()
+        self.steps += 1
+        self.time = self.steps * self.dt
+        if hit_human or hit_obs:
+            self.outcome, self.collision_kind = "collision", "human" if hit_human else "obstacle"
+        elif reached:
+            self.outcome = "success"
+        elif self.steps >= self.scenario.max_steps:
+            self.outcome = "timeout"
+        return StepResult(self.outcome, self.collision_kind, min_h)
