@@ -11,6 +11,8 @@ from lrmpc import __version__
 # sub-command name -> module with ``add_parser(subparsers)`` and ``run(args) -> int``
 COMMANDS = {
     "demo": "lrmpc.cli.demo",
+    "benchmark": "lrmpc.cli.benchmark",
+    "figure": "lrmpc.cli.figure",
 }
 
 
@@ -22,7 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="lrmpc", description="Socially aware robot navigation in crowds.")
     parser.add_argument("--version", action="version", version=f"lrmpc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, module in COMMANDS.items():
+    for module in COMMANDS.values():
         importlib.import_module(module).add_parser(sub)
     return parser
 

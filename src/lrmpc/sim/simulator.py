@@ -7,12 +7,14 @@ that what the robot does never changes which random numbers the crowd draws.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from lrmpc.sim.geometry import clip_speed, integrate_single_integrator, swept_min_distance
-from lrmpc.sim.humans import OrcaCrowd, social_force_accelerations
+from lrmpc.sim.geometry import integrate_single_integrator
+from lrmpc.sim.humans import OrcaCrowd
+from lrmpc.sim.humans._sf_kernel import social_force_step, swept_min_distances
 from lrmpc.sim.scenario import ScenarioConfig
 from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
 
@@ -43,27 +45,33 @@ def episode_rngs(seed: int, episode: int) -> tuple[np.random.Generator, ...]:
 
 
 def _sample_points(rng, n, scenario: ScenarioConfig, avoid_points, avoid_dist, min_sep, what: str):
-    """``n`` uniform points in the arena that keep ``min_sep`` apart, clear of obstacles and of
-    ``avoid_points`` by ``avoid_dist`` (rejection sampling; set-up only, not in ``step``)."""
+    """``n`` uniform points in the arena that keep ``min_sep`` apart, clear of obstacles (by the human
+    radius + 0.1 m) and of ``avoid_points`` by ``avoid_dist``. Rejection sampling in vectorised
+    batches; candidates are accepted in the order drawn, so the result depends only on ``rng``."""
     c = scenario.crowd
     hx, hy = scenario.arena_size[0] / 2 - c.radius, scenario.arena_size[1] / 2 - c.radius
     obs_c = np.array([o.center for o in scenario.obstacles], float).reshape(-1, 2)
     obs_r = np.array([o.radius for o in scenario.obstacles], float)
     points = np.empty((n, 2))
-    k, tries = 0, 0
-    while k < n:
-        tries += 1
-        if tries > 2000 * (n + 1):
-            raise SimulationError(f"could not place {n} human {what}s in scenario {scenario.name!r}; the arena is too full")
-        p = rng.uniform((-hx, -hy), (hx, hy))
-        if len(obs_r) and np.any(np.linalg.norm(obs_c - p, axis=1) < obs_r + c.radius + 0.1):
-            continue
-        if len(avoid_points) and np.any(np.linalg.norm(avoid_points - p, axis=1) < avoid_dist):
-            continue
-        if k and np.any(np.linalg.norm(points[:k] - p, axis=1) < min_sep):
-            continue
-        points[k] = p
-        k += 1
+    k = 0
+    for _ in range(200):
+        if k == n:
+            return points
+        cand = rng.uniform((-hx, -hy), (hx, hy), size=(max(16, 4 * (n - k)), 2))
+        ok = np.ones(len(cand), bool)
+        if len(obs_r):
+            ok &= (np.linalg.norm(cand[:, None] - obs_c[None], axis=2) >= obs_r + c.radius + 0.1).all(axis=1)
+        if len(avoid_points):
+            ok &= (np.linalg.norm(cand[:, None] - avoid_points[None], axis=2) >= avoid_dist).all(axis=1)
+        for p in cand[ok]:
+            if k == n:
+                break
+            if min_sep > 0 and k and np.min(np.sum((points[:k] - p) ** 2, axis=1)) < min_sep**2:
+                continue
+            points[k] = p
+            k += 1
+    if k < n:
+        raise SimulationError(f"could not place {n} human {what}s in scenario {scenario.name!r}; the arena is too full")
     return points
 
 
@@ -88,6 +96,7 @@ class CrowdSim:
         self.robot_position = np.array(r.start, float)
         self.robot_velocity = np.zeros(2)
         self.robot_goal = np.array(r.goal, float)
+        self._goal_row = self.robot_goal[None]
         n = int(layout_rng.integers(c.n_humans[0], c.n_humans[1] + 1))
         anchors = np.stack([self.robot_position, self.robot_goal])
         self.human_positions = _sample_points(layout_rng, n, scenario, anchors, c.clearance, 2 * c.radius + 0.1, "start")
@@ -127,25 +136,28 @@ class CrowdSim:
     # ------------------------------------------------------------------ dynamics
     def _human_step(self) -> tuple[np.ndarray, np.ndarray]:
         s, c = self.scenario, self.scenario.crowd
-        robot_pos = self.robot_position[None] if c.aware else None
         if self._orca is not None:
             to_goal = self.human_goals - self.human_positions
             dist = np.linalg.norm(to_goal, axis=1, keepdims=True)
             pref = to_goal / np.maximum(dist, 1e-9) * np.minimum(self.human_v_pref[:, None], dist / self.dt)
-            return self._orca.step(pref, self._noise_rng, self.robot_position, self.robot_velocity)
-        acc = social_force_accelerations(
+            return self._orca.step(self.human_positions, self.human_velocities, pref, self._noise_rng,
+                                   self.robot_position, self.robot_velocity)
+        sf = c.social_force
+        if c.aware:
+            src_pos, src_radii = self.robot_position[None], np.array([s.robot.radius])
+        else:
+            src_pos, src_radii = np.zeros((0, 2)), np.zeros(0)
+        return social_force_step(
             self.human_positions, self.human_velocities, self.human_radii, self.human_goals, self.human_v_pref,
-            c.social_force,
-            others_pos=robot_pos, others_radii=np.array([s.robot.radius]) if c.aware else None,
-            obstacle_centers=self.obstacles.centers, obstacle_radii=self.obstacles.radii,
-            half_extent=(s.arena_size[0] / 2, s.arena_size[1] / 2),
+            c.v_max, self.dt, sf.tau, sf.A, sf.B, sf.lam, sf.A_obs, sf.B_obs, sf.A_wall, sf.B_wall, sf.cutoff,
+            src_pos, src_radii, self.obstacles.centers, self.obstacles.radii,
+            s.arena_size[0] / 2, s.arena_size[1] / 2, True,
         )
-        vel = clip_speed(self.human_velocities + self.dt * acc, c.v_max)
-        return integrate_single_integrator(self.human_positions, vel, self.dt), vel
 
     def _redraw_reached_goals(self) -> None:
         c = self.scenario.crowd
-        reached = np.flatnonzero(np.linalg.norm(self.human_goals - self.human_positions, axis=1) < c.goal_tolerance)
+        gap = self.human_goals - self.human_positions
+        reached = np.flatnonzero(np.einsum("ij,ij->i", gap, gap) < c.goal_tolerance**2)
         if len(reached):
             self.human_goals[reached] = _sample_points(self._goal_rng, len(reached), self.scenario, np.zeros((0, 2)),
                                                        0.0, 0.0, "goal")
@@ -162,22 +174,22 @@ class CrowdSim:
         v = np.asarray(velocity, dtype=float)
         if v.shape != (2,):
             raise ValueError(f"robot action must be a velocity of shape (2,), got shape {v.shape}")
-        if not np.all(np.isfinite(v)):
+        if not np.isfinite(v).all():
             raise ValueError(f"robot action must be finite, got {v.tolist()}")
         r = self.scenario.robot
-        v = clip_speed(v, r.v_max)
+        speed = math.hypot(v[0], v[1])
+        if speed > r.v_max:
+            v = v * (r.v_max / speed)
         p0, p1 = self.robot_position, integrate_single_integrator(self.robot_position, v, self.dt)
         q0 = self.human_positions
         q1, human_vel = self._human_step()
 
-        d_h = swept_min_distance(p0 - q0, p1 - q1) if len(q0) else np.zeros(0)
+        d_h = swept_min_distances(p0, p1, q0, q1)
         min_h = float(d_h.min()) if len(d_h) else float("inf")
-        hit_human = bool(np.any(d_h < r.radius + self.human_radii))
-        hit_obs = False
-        if len(self.obstacles):
-            d_o = swept_min_distance(p0 - self.obstacles.centers, p1 - self.obstacles.centers)
-            hit_obs = bool(np.any(d_o < r.radius + self.obstacles.radii))
-        reached = float(swept_min_distance(p0 - self.robot_goal, p1 - self.robot_goal)) <= r.goal_tolerance
+        hit_human = bool((d_h < r.radius + self.human_radii).any())
+        centers = self.obstacles.centers
+        hit_obs = bool((swept_min_distances(p0, p1, centers, centers) < r.radius + self.obstacles.radii).any())
+        reached = swept_min_distances(p0, p1, self._goal_row, self._goal_row)[0] <= r.goal_tolerance
 
         self.robot_position, self.robot_velocity = p1, v
         self.human_positions, self.human_velocities = q1, human_vel

@@ -36,7 +36,6 @@ def require_pyrvo():
 
 def add_circle_obstacles(sim, centers: np.ndarray, radii: np.ndarray, inflate: float = 0.0) -> None:
     """Add circles to an RVO2 simulator as counter-clockwise polygons and process them."""
-    pyrvo = require_pyrvo()
     for c, r in zip(centers, radii):
         sim.add_obstacle([(float(x), float(y)) for x, y in circle_polygon(c, float(r) + inflate)])
     if len(radii):
@@ -65,11 +64,14 @@ class OrcaCrowd:
             self.robot_index = self.sim.add_agent((0.0, 0.0))
             self.sim.set_agent_radius(self.robot_index, float(robot_radius))
 
-    def step(self, pref_velocities: np.ndarray, rng: np.random.Generator,
-             robot_position=None, robot_velocity=None) -> tuple[np.ndarray, np.ndarray]:
-        """Advance one step; returns new human positions and velocities ``(N, 2)``."""
+    def step(self, positions: np.ndarray, velocities: np.ndarray, pref_velocities: np.ndarray,
+             rng: np.random.Generator, robot_position=None, robot_velocity=None) -> tuple[np.ndarray, np.ndarray]:
+        """Advance one step from the given human state ``(N, 2)`` (the simulator's arrays are the
+        source of truth); returns new human positions and velocities ``(N, 2)``."""
         pref = pref_velocities + rng.normal(0.0, self.cfg.pref_noise, pref_velocities.shape)
         for i in range(self.n):
+            self.sim.set_agent_position(i, (float(positions[i, 0]), float(positions[i, 1])))
+            self.sim.set_agent_velocity(i, (float(velocities[i, 0]), float(velocities[i, 1])))
             self.sim.set_agent_pref_velocity(i, (float(pref[i, 0]), float(pref[i, 1])))
         if self.robot_index is not None:
             k = self.robot_index
