@@ -16,13 +16,16 @@ from lrmpc.sim.geometry import circle_polygon
 class OrcaCrowdConfig:
     """RVO2 agent parameters for ORCA humans (m, s). ``pref_noise``: std (m/s) of the tiny noise
     added to preferred velocities to break symmetric deadlocks. ``time_horizon`` 2 s (a symmetric
-    crowd jams with 5 s)."""
+    crowd jams with 5 s). ``robot_margin``: aware humans see the robot's radius enlarged by this
+    much; ORCA expects every agent to take half of the avoidance, and a robot that does not
+    reciprocate (e.g. stands still) would otherwise be grazed into by humans."""
 
     neighbor_dist: float = 5.0
     max_neighbors: int = 10
     time_horizon: float = 2.0
     time_horizon_obst: float = 1.0
     pref_noise: float = 0.01
+    robot_margin: float = 0.15
 
 
 def require_pyrvo():
@@ -46,13 +49,28 @@ class OrcaCrowd:
     """Moves ``N`` humans with ORCA. The robot, when given, is one more RVO2 agent whose state is
     overwritten every step with the real robot's (aware humans); otherwise humans ignore it."""
 
-    def __init__(self, cfg: OrcaCrowdConfig, dt: float, radii: np.ndarray, v_max: float,
-                 positions: np.ndarray, obstacle_centers: np.ndarray, obstacle_radii: np.ndarray,
-                 robot_radius: float | None):
+    def __init__(
+        self,
+        cfg: OrcaCrowdConfig,
+        dt: float,
+        radii: np.ndarray,
+        v_max: float,
+        positions: np.ndarray,
+        obstacle_centers: np.ndarray,
+        obstacle_radii: np.ndarray,
+        robot_radius: float | None,
+    ):
         pyrvo = require_pyrvo()
         self.cfg = cfg
-        self.sim = pyrvo.RVOSimulator(dt, cfg.neighbor_dist, cfg.max_neighbors, cfg.time_horizon,
-                                      cfg.time_horizon_obst, float(radii[0]) if len(radii) else 0.3, v_max)
+        self.sim = pyrvo.RVOSimulator(
+            dt,
+            cfg.neighbor_dist,
+            cfg.max_neighbors,
+            cfg.time_horizon,
+            cfg.time_horizon_obst,
+            float(radii[0]) if len(radii) else 0.3,
+            v_max,
+        )
         add_circle_obstacles(self.sim, obstacle_centers, obstacle_radii)
         for p, r in zip(positions, radii):
             i = self.sim.add_agent((float(p[0]), float(p[1])))
@@ -62,10 +80,17 @@ class OrcaCrowd:
         self.robot_index = None
         if robot_radius is not None:
             self.robot_index = self.sim.add_agent((0.0, 0.0))
-            self.sim.set_agent_radius(self.robot_index, float(robot_radius))
+            self.sim.set_agent_radius(self.robot_index, float(robot_radius) + cfg.robot_margin)
 
-    def step(self, positions: np.ndarray, velocities: np.ndarray, pref_velocities: np.ndarray,
-             rng: np.random.Generator, robot_position=None, robot_velocity=None) -> tuple[np.ndarray, np.ndarray]:
+    def step(
+        self,
+        positions: np.ndarray,
+        velocities: np.ndarray,
+        pref_velocities: np.ndarray,
+        rng: np.random.Generator,
+        robot_position=None,
+        robot_velocity=None,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Advance one step from the given human state ``(N, 2)`` (the simulator's arrays are the
         source of truth); returns new human positions and velocities ``(N, 2)``."""
         pref = pref_velocities + rng.normal(0.0, self.cfg.pref_noise, pref_velocities.shape)
