@@ -12,6 +12,7 @@ from lrmpc.planning.base import Planner
 METHODS: dict[str, str] = {
     "orca": "lrmpc.planning.orca:OrcaPlanner",
     "sf": "lrmpc.planning.social_force:SocialForcePlanner",
+    "hr-mpc": "lrmpc.planning.hr_mpc:HRMPCPlanner",
 }
 
 DEFAULT_METHOD = "orca"

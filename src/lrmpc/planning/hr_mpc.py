@@ -1,0 +1,162 @@
+"""``hr-mpc``: Heuristic-Risk MPC (paper Sec. III.A + III.E).
+
+Each decision: (1) the *guide* gives a waypoint ``p_g`` (the final goal, or a point on the way to
+it inside the sensing range); (2) candidate local waypoints are sampled in the sensing field;
+(3) each gets the heuristic risk of Sec. III.A (:mod:`lrmpc.planning.risk.heuristic`); (4) the
+minimum-risk candidate is the target of the DCBF-MPC (:mod:`lrmpc.planning.mpc`), whose first
+control is the command. Candidate scheme: ``len(ring_radii)`` rings x ``n_angles`` angles around
+the robot (odd rings staggered by half a step, one ray aligned with the robot -> ``p_g``
+direction), all within the sensing range, plus ``p_g`` itself.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from lrmpc.planning.base import Action, ConfiguredPlanner
+from lrmpc.planning.global_.base import lookahead_point
+from lrmpc.planning.mpc.config import MPCConfig
+from lrmpc.planning.risk.candidates import ring_candidates
+from lrmpc.planning.risk.heuristic import HeuristicRiskConfig, heuristic_risk
+from lrmpc.sim.types import Observation
+
+
+# ---------------------------------------------------------------------- guides
+@runtime_checkable
+class Guide(Protocol):
+    """Where the local planner is heading: ``waypoint(obs) -> (p_g (2,), global path (P, 2) or None)``."""
+
+    def reset(self) -> None: ...
+
+    def waypoint(self, obs: Observation) -> tuple[np.ndarray, np.ndarray | None]: ...
+
+
+class GoalGuide:
+    """The final goal, or the point ``lookahead`` m along the straight line to it (inside the sensing range)."""
+
+    def __init__(self, lookahead: float = 5.0):
+        self.lookahead = lookahead
+
+    def reset(self) -> None:
+        pass
+
+    def waypoint(self, obs: Observation) -> tuple[np.ndarray, np.ndarray | None]:
+        path = np.array([obs.robot.position, obs.robot.goal], float)
+        return lookahead_point(path, obs.robot.position, self.lookahead), path
+
+
+GUIDES = ("goal", "multi-rrt")
+
+
+def make_guide(name: str, lookahead: float) -> Guide:
+    """A guide by name. ``"multi-rrt"`` is wired once the Multi-RRT module has landed."""
+    if name == "goal":
+        return GoalGuide(lookahead)
+    if name == "multi-rrt":
+        raise NotImplementedError("guide 'multi-rrt' is not wired yet (lrmpc.planning.global_.multi_rrt pending)")
+    raise ValueError(f"unknown guide {name!r}; known: {', '.join(GUIDES)}")
+
+
+# ---------------------------------------------------------------------- config
+def _as(cls, value):
+    return cls(**value) if isinstance(value, dict) else value
+
+
+@dataclass(frozen=True)
+class HRMPCConfig:
+    """HR-MPC: guide, candidate sampling, heuristic risk weights (``risk``) and the MPC (``mpc``).
+
+    ``guide``: ``"goal"`` (default) or ``"multi-rrt"``; ``guide_lookahead`` m: how far along the
+    guide path ``p_g`` lies (5 m = the sensing range; the goal itself once closer).
+    ``ring_radii`` m and ``n_angles``: the candidate rings (1-5 m: the sensing field) and angles per
+    ring. ``risk`` / ``mpc``: nested configs (plain dicts are accepted, e.g. from the CLI).
+
+    Tuning (training seeds only, evaluation seeds 0..99 untouched): see the note in the commit /
+    benchmark output; the defaults here are the chosen values.
+    """
+
+    guide: str = "goal"
+    guide_lookahead: float = 5.0
+    ring_radii: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0)
+    n_angles: int = 16
+    risk: HeuristicRiskConfig = field(default_factory=HeuristicRiskConfig)
+    mpc: MPCConfig = field(default_factory=MPCConfig)
+
+    def __post_init__(self):
+        object.__setattr__(self, "risk", _as(HeuristicRiskConfig, self.risk))
+        object.__setattr__(self, "mpc", _as(MPCConfig, self.mpc))
+        object.__setattr__(self, "ring_radii", tuple(float(r) for r in self.ring_radii))
+        if self.guide not in GUIDES:
+            raise ValueError(f"guide must be one of {GUIDES}, got {self.guide!r}")
+        if self.n_angles < 1 or not self.ring_radii:
+            raise ValueError("need at least one ring and one angle")
+
+
+# ---------------------------------------------------------------------- planner
+class HRMPCPlanner(ConfiguredPlanner):
+    """Heuristic-Risk MPC (``hr-mpc``)."""
+
+    Config = HRMPCConfig
+    name = "hr-mpc"
+
+    def __init__(self, config: HRMPCConfig | None = None):
+        super().__init__(config)
+        self.guide = make_guide(self.config.guide, self.config.guide_lookahead)
+        self._controller = None
+
+    def _controller_for(self, dt: float):
+        from lrmpc.planning.mpc.controller import DCBFController
+
+        if self._controller is None or abs(self._controller.config.dt - dt) > 1e-12:
+            self._controller = DCBFController(dataclasses.replace(self.config.mpc, dt=dt))
+        return self._controller
+
+    def reset(self, *, seed: int | None = None) -> None:
+        self.guide.reset()
+        if self._controller is not None:
+            self._controller.reset()
+
+    def candidates(self, obs: Observation, guide_point: np.ndarray) -> np.ndarray:
+        """``(C, 2)``: the rings (one ray towards ``guide_point``) and ``guide_point`` itself."""
+        pos = obs.robot.position
+        d = guide_point - pos
+        phase = float(np.arctan2(d[1], d[0])) if np.linalg.norm(d) > 1e-9 else 0.0
+        rings = ring_candidates(pos, self.config.ring_radii, self.config.n_angles, phase)
+        return np.vstack([rings, guide_point[None]])
+
+    def act(self, obs: Observation, *, explain: bool = False) -> Action:
+        r = obs.robot
+        controller = self._controller_for(obs.dt)
+        guide_point, guide_path = self.guide.waypoint(obs)
+        cands = self.candidates(obs, np.asarray(guide_point, float))
+        terms = heuristic_risk(self.config.risk, r.position, r.radius, cands, guide_point, obs.humans, obs.obstacles)
+        i = int(np.argmin(terms.total))
+        target = cands[i]
+        res = controller.solve(r.position, target, r.v_max, r.radius, obs.humans, obs.obstacles)
+        expl = {}
+        if explain:
+            expl = {
+                "candidates": cands,
+                "risk": terms.total,
+                "chosen": target.copy(),
+                "predicted_trajectory": res.trajectory,
+                "guide_waypoint": np.asarray(guide_point, float),
+                "risk_terms": {
+                    "path": terms.path,
+                    "orientation": terms.orientation,
+                    "goal": terms.goal,
+                    "direction": terms.direction,
+                    "collision": terms.collision,
+                },
+                "mpc_status": res.status,
+                "mpc_fallback": res.fallback,
+                "mpc_solve_ms": res.solve_ms,
+                "mpc_slack": res.slack,
+            }
+            if guide_path is not None:
+                expl["global_path"] = guide_path
+        return Action(np.asarray(res.velocity, float), fallback=res.fallback is not None, explanation=expl)

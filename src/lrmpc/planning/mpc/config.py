@@ -1,0 +1,64 @@
+"""The one place the DCBF-MPC defaults live."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """DCBF-MPC (paper Sec. III.E, eqs. (a)-(e)); units m, s, m/s.
+
+    Problem (*what* is solved):
+    ``horizon`` N steps of ``dt`` s (the simulator's 0.25 s). Cost
+    ``q_terminal ||x_N - target||^2 + sum_t r_control ||u_t||^2 + q_stage sum_t ||x_t - target||^2``
+    (the paper's eq. (a) is ``q_stage = 0``; its ``1/2`` in the weighted norm is absorbed in the weights)
+    plus ``slack_linear * s_t + slack_quadratic * s_t^2`` for the one DCBF slack per stage.
+    DCBF ``psi(x_{t+1}) - (1 - xi) psi(x_t) + s_t >= 0`` with ``psi = ||p - o_t||^2 - eta^2`` for every
+    human slot (constant-velocity prediction) and obstacle slot; ``eta = r_robot + r_other + margin``.
+    Speed: ``||u_t|| <= v_max`` (the robot's). ``n_human_slots`` / ``n_obstacle_slots``: fixed slot
+    counts (the NLP is built once); unused slots hold far-away dummies; with more humans than slots
+    the nearest are constrained. 30 slots cover every crowd of the paper's scenarios (5-30 humans).
+
+    Chosen values (tuned on training seeds 1.., see the HR-MPC config for the study):
+    N = 10 (2.5 s look-ahead; the DESIGN measurements favour N <= 12 for latency), ``xi = 0.3``
+    (a moderate decay rate: 0.1 made the robot freeze early near crowds, 1.0 is a plain distance
+    constraint), ``margin = 0.05`` m (the simulator checks collisions with a swept test, so a small
+    margin absorbs constant-velocity prediction error within one step).
+
+    Solver (*how*): ``solver`` ``"fatrop"`` (default, stage-structured interior point through a raw
+    ``nlpsol``) or ``"ipopt"`` (the paper's, the reference). ``max_iter`` caps iterations (fatrop's
+    tail without a cap reached 0.1-1 s); ``mu_init`` is the warm-start barrier parameter.
+    ``violation_tol``: a returned plan is accepted only if its own constraint violation (checked
+    here, not trusted from the solver status) is below it.
+    """
+
+    horizon: int = 10
+    dt: float = 0.25
+    q_terminal: float = 10.0
+    q_stage: float = 0.0
+    r_control: float = 1.0
+    xi: float = 0.3
+    margin: float = 0.05
+    slack_linear: float = 100.0
+    slack_quadratic: float = 1000.0
+    n_human_slots: int = 30
+    n_obstacle_slots: int = 2
+    solver: str = "fatrop"
+    max_iter: int = 50
+    mu_init: float = 1e-3
+    tol: float = 1e-6
+    violation_tol: float = 1e-4
+    dummy_distance: float = 100.0
+
+    def __post_init__(self):
+        if self.horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {self.horizon}")
+        if not 0.0 < self.xi <= 1.0:
+            raise ValueError(f"xi must be in (0, 1], got {self.xi}")
+        if self.dt <= 0:
+            raise ValueError(f"dt must be positive, got {self.dt}")
+        if self.solver not in ("fatrop", "ipopt"):
+            raise ValueError(f"solver must be 'fatrop' or 'ipopt', got {self.solver!r}")
+        if self.n_human_slots < 0 or self.n_obstacle_slots < 0:
+            raise ValueError("slot counts must be >= 0")

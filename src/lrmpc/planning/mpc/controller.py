@@ -1,0 +1,235 @@
+"""The DCBF-MPC in the control loop: slots, parameters, warm start, acceptance check, fallbacks.
+
+Never raises during :meth:`DCBFController.solve`: a solve that throws, returns non-finite values
+or a point whose own constraint violation exceeds ``violation_tol`` is rejected, and the fallback
+chain runs: (1) the previous accepted plan shifted by the steps since it was made, if its next
+control still keeps the next position outside every (predicted) safety disc; (2) braking (zero
+velocity: the single integrator stops at once).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lrmpc.planning.mpc.config import MPCConfig
+from lrmpc.planning.mpc.problem import build_problem, variable_bounds
+from lrmpc.sim.geometry import integrate_single_integrator
+
+
+@dataclass
+class MPCResult:
+    """One control decision: ``velocity`` (2,), ``fallback`` (None, ``"shifted"`` or ``"brake"``),
+    the planned ``trajectory`` ``(N+1, 2)`` and ``controls`` ``(N, 2)`` (the fallback's when it fell
+    back), ``slack`` ``(N,)``, solver ``status``, ``violation``, ``solve_ms`` and ``iterations``."""
+
+    velocity: np.ndarray
+    fallback: str | None
+    trajectory: np.ndarray
+    controls: np.ndarray
+    slack: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    status: str = ""
+    violation: float = float("inf")
+    solve_ms: float = 0.0
+    iterations: int = -1
+    cost: float = float("nan")
+
+
+class DCBFController:
+    """DCBF-MPC of ``config``, built once. Call :meth:`reset` between episodes."""
+
+    def __init__(self, config: MPCConfig | None = None):
+        from lrmpc.planning.mpc.solver import NlpSolver
+
+        self.config = config if config is not None else MPCConfig()
+        self.problem = build_problem(self.config)
+        self.solver = NlpSolver(self.problem)
+        self._stage_w = self._stage_blocks_w()
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # w, lam_g, lam_x of the last accepted
+        self._prev_age = 0  # solves since the last accepted plan
+        self._slot_ids = np.full(self.config.n_human_slots, -1, dtype=np.int64)
+
+    def _stage_blocks_w(self) -> list[np.ndarray]:
+        pr = self.problem
+        return [np.r_[pr.x_idx[t], pr.u_idx[t], pr.s_idx[t]] for t in range(self.config.horizon)]
+
+    # ------------------------------------------------------------------ parameters
+    def assign_slots(self, ids: np.ndarray, distances: np.ndarray) -> np.ndarray:
+        """Slot of each sensed human ``(M,)`` (-1: not constrained). The nearest ``n_human_slots``
+        are kept; a human keeps its slot while it stays selected, so warm-start duals stay its own."""
+        k = self.config.n_human_slots
+        slots = np.full(len(ids), -1, dtype=np.int64)
+        if k == 0 or len(ids) == 0:
+            self._slot_ids[:] = -1
+            return slots
+        chosen = np.argsort(distances, kind="stable")[:k]
+        chosen_ids = set(int(i) for i in ids[chosen])
+        keep = np.array([int(i) in chosen_ids for i in self._slot_ids])
+        self._slot_ids[~keep] = -1
+        free = list(np.flatnonzero(self._slot_ids < 0))
+        where = {int(i): s for s, i in enumerate(self._slot_ids) if i >= 0}
+        for j in chosen:
+            hid = int(ids[j])
+            if hid in where:
+                slots[j] = where[hid]
+            else:
+                s = free.pop(0)
+                self._slot_ids[s] = hid
+                slots[j] = s
+        return slots
+
+    def parameters(self, position, target, v_max, robot_radius, humans, obstacles, slots=None) -> np.ndarray:
+        """The parameter vector (layout in :mod:`lrmpc.planning.mpc.problem`); far dummies fill free slots."""
+        c = self.config
+        position = np.asarray(position, float)
+        p = np.zeros(self.problem.n_p)
+        p[0:2], p[2:4], p[4] = position, target, v_max
+        hp = np.zeros((c.n_human_slots, 5))
+        angles = np.linspace(0, 2 * np.pi, max(c.n_human_slots, 1), endpoint=False)
+        hp[:, 0] = position[0] + c.dummy_distance * np.cos(angles[: c.n_human_slots])
+        hp[:, 1] = position[1] + c.dummy_distance * np.sin(angles[: c.n_human_slots])
+        if slots is not None and len(slots):
+            used = slots >= 0
+            s = slots[used]
+            hp[s, 0:2] = humans.positions[used]
+            hp[s, 2:4] = humans.velocities[used]
+            hp[s, 4] = robot_radius + humans.radii[used] + c.margin
+        p[5 : 5 + 5 * c.n_human_slots] = hp.ravel()
+        op = np.zeros((c.n_obstacle_slots, 3))
+        op[:, 0] = position[0] - c.dummy_distance
+        op[:, 1] = position[1] - c.dummy_distance * (1 + np.arange(c.n_obstacle_slots))
+        if obstacles is not None and len(obstacles) and c.n_obstacle_slots:
+            d = np.linalg.norm(obstacles.centers - position, axis=1) - obstacles.radii
+            near = np.argsort(d)[: c.n_obstacle_slots]
+            op[: len(near), 0:2] = obstacles.centers[near]
+            op[: len(near), 2] = robot_radius + obstacles.radii[near] + c.margin
+        p[5 + 5 * c.n_human_slots :] = op.ravel()
+        return p
+
+    # ------------------------------------------------------------------ warm start
+    def _initial_guess(self, position, target, v_max):
+        pr, c = self.problem, self.config
+        if self._prev is not None and self._prev_age < c.horizon:
+            w_prev, lam_g_prev, lam_x_prev = self._prev
+            shift = self._prev_age + 1
+            w, lam_x = np.empty_like(w_prev), np.empty_like(lam_x_prev)
+            lam_g = np.empty_like(lam_g_prev)
+            for t in range(c.horizon):
+                src = min(t + shift, c.horizon - 1)
+                w[self._stage_w[t]] = w_prev[self._stage_w[src]]
+                lam_x[self._stage_w[t]] = lam_x_prev[self._stage_w[src]]
+                lam_g[pr.g_stage[t]] = lam_g_prev[pr.g_stage[src]]
+            lam_g[pr.g_init] = lam_g_prev[pr.g_init]
+            # states re-rolled from the shifted controls through the dynamics, from the measured start
+            x = np.asarray(position, float)
+            for t in range(c.horizon):
+                w[pr.x_idx[t]] = x
+                x = integrate_single_integrator(x, w[pr.u_idx[t]], c.dt)
+            w[pr.x_idx[c.horizon]] = x
+            lam_x[pr.x_idx[c.horizon]] = 0.0
+            return w, lam_g, lam_x
+        # cold: straight line towards the target at up to v_max
+        w = np.zeros(pr.n_w)
+        d = np.asarray(target, float) - position
+        dist = float(np.linalg.norm(d))
+        u = d / max(dist, 1e-9) * min(v_max * 0.99, dist / (c.horizon * c.dt))
+        x = np.asarray(position, float)
+        for t in range(c.horizon):
+            w[pr.x_idx[t]], w[pr.u_idx[t]] = x, u
+            x = integrate_single_integrator(x, u, c.dt)
+        w[pr.x_idx[c.horizon]] = x
+        return w, np.zeros(pr.n_g), np.zeros(pr.n_w)
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, position, target, v_max, robot_radius, humans, obstacles) -> MPCResult:
+        """One decision. ``humans``: :class:`~lrmpc.sim.types.HumanArrays` (sensed); ``obstacles``:
+        :class:`~lrmpc.sim.types.StaticObstacles`. Never raises on solver trouble."""
+        c, pr = self.config, self.problem
+        position = np.asarray(position, float)
+        n_h = len(humans) if humans is not None else 0
+        if n_h:
+            slots = self.assign_slots(np.asarray(humans.ids), np.linalg.norm(humans.positions - position, axis=1))
+        else:
+            slots = self.assign_slots(np.zeros(0, np.int64), np.zeros(0))
+        p = self.parameters(position, target, v_max, robot_radius, humans, obstacles, slots)
+        lbx, ubx = variable_bounds(pr, v_max)
+        w0, lam_g0, lam_x0 = self._initial_guess(position, target, v_max)
+        from lrmpc.planning.mpc.solver import max_violation
+
+        try:
+            sol = self.solver.solve(p, lbx, ubx, w0, lam_g0, lam_x0)
+            viol = max_violation(pr, sol.w, sol.g, lbx, ubx)
+        except Exception as exc:  # noqa: BLE001 - the control loop must never raise
+            sol, viol = None, float("inf")
+            status = f"exception: {exc}"[:200]
+        if sol is not None and viol <= c.violation_tol:
+            self._prev, self._prev_age = (sol.w.copy(), sol.lam_g.copy(), sol.lam_x.copy()), 0
+            u = sol.w[pr.u_idx]
+            return MPCResult(
+                velocity=u[0].copy(),
+                fallback=None,
+                trajectory=sol.w[pr.x_idx],
+                controls=u,
+                slack=sol.w[pr.s_idx],
+                status=sol.status,
+                violation=viol,
+                solve_ms=sol.solve_ms,
+                iterations=sol.iterations,
+                cost=sol.f,
+            )
+        if sol is not None:
+            status = sol.status
+        return self._fallback(position, p, robot_radius, status, viol, sol)
+
+    def _fallback(self, position, p, robot_radius, status, viol, sol) -> MPCResult:
+        c, pr = self.config, self.problem
+        ms = sol.solve_ms if sol is not None else 0.0
+        it = sol.iterations if sol is not None else -1
+        if self._prev is not None and self._prev_age + 1 < c.horizon:
+            w_prev = self._prev[0]
+            u_plan = w_prev[pr.u_idx][self._prev_age + 1 :]
+            u = u_plan[0]
+            if self.next_step_safe(position, u, p):
+                self._prev_age += 1
+                traj = [position]
+                for uu in u_plan:
+                    traj.append(integrate_single_integrator(traj[-1], uu, c.dt))
+                return MPCResult(
+                    velocity=u.copy(),
+                    fallback="shifted",
+                    trajectory=np.array(traj),
+                    controls=u_plan,
+                    status=status,
+                    violation=viol,
+                    solve_ms=ms,
+                    iterations=it,
+                )
+        self._prev_age += 1
+        if self._prev_age >= c.horizon:
+            self._prev = None
+        return MPCResult(
+            velocity=np.zeros(2),
+            fallback="brake",
+            trajectory=np.array([position, position]),
+            controls=np.zeros((1, 2)),
+            status=status,
+            violation=viol,
+            solve_ms=ms,
+            iterations=it,
+        )
+
+    def next_step_safe(self, position, u, p) -> bool:
+        """True if ``position + dt u`` lies outside every slot's safety disc at the next instant."""
+        c = self.config
+        nxt = integrate_single_integrator(np.asarray(position, float), np.asarray(u, float), c.dt)
+        hp = p[5 : 5 + 5 * c.n_human_slots].reshape(-1, 5)
+        op = p[5 + 5 * c.n_human_slots :].reshape(-1, 3)
+        oh = hp[:, 0:2] + c.dt * hp[:, 2:4]
+        ok_h = np.all(np.linalg.norm(nxt - oh, axis=1) >= hp[:, 4]) if len(hp) else True
+        ok_o = np.all(np.linalg.norm(nxt - op[:, 0:2], axis=1) >= op[:, 2]) if len(op) else True
+        return bool(ok_h and ok_o)

@@ -1,0 +1,159 @@
+"""*What* the DCBF-MPC solves: the stage-ordered NLP, built once as CasADi expressions.
+
+Decision vector ``w`` (stage order, as fatrop's structure detection needs it)::
+
+    w = [x_0, u_0, s_0,  x_1, u_1, s_1,  ...,  x_{N-1}, u_{N-1}, s_{N-1},  x_N]
+
+with states ``x_t`` (2,) (robot position), controls ``u_t`` (2,) (velocity) and one DCBF slack
+``s_t >= 0`` per stage declared among that stage's controls. Constraints ``g``, per stage ``t``:
+the dynamics gap ``x_{t+1} - f(x_t, u_t) = 0`` (2 rows), at ``t = 0`` the initial-state equality
+``x_0 - x_init = 0`` (2 rows), then the stage's DCBF rows written through the dynamics so that they
+use only ``(x_t, u_t, s_t)``::
+
+    psi(f(x_t, u_t); o_{t+1}) - (1 - xi) psi(x_t; o_t) + s_t >= 0     (one row per slot)
+
+then the speed row ``||u_t||^2 - v_max^2 <= 0``. ``f`` is the simulator's
+:func:`~lrmpc.sim.geometry.integrate_single_integrator` (one definition of the kinematics).
+
+Parameter vector ``p``: ``x_init`` (2), ``target`` (2), ``v_max`` (1), then per human slot
+``position (2), velocity (2), eta (1)`` and per obstacle slot ``center (2), eta (1)``. Humans move at
+constant velocity: ``o_t = position + t dt velocity``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lrmpc.planning.mpc.barriers import CircleBarrier, dcbf_residual
+from lrmpc.planning.mpc.config import MPCConfig
+from lrmpc.sim.geometry import integrate_single_integrator
+
+NX, NU = 2, 3  # state (position), control (velocity + slack)
+
+
+@dataclass
+class DCBFProblem:
+    """The symbolic NLP and its index layout (numpy index arrays into ``w`` and ``g``)."""
+
+    config: MPCConfig
+    w: object  # casadi SX (n_w,)
+    p: object  # casadi SX (n_p,)
+    f: object  # casadi SX scalar cost
+    g: object  # casadi SX (n_g,)
+    lbg: np.ndarray
+    ubg: np.ndarray
+    equality: list
+    x_idx: np.ndarray  # (N+1, 2) indices of x_t in w
+    u_idx: np.ndarray  # (N, 2)
+    s_idx: np.ndarray  # (N,)
+    g_stage: list  # per stage t: indices of its rows in g (init rows excluded)
+    g_init: np.ndarray  # (2,) indices of the initial-state rows
+    g_dcbf: np.ndarray  # (N, K+M) indices of the DCBF rows
+    n_p: int
+
+    @property
+    def n_w(self) -> int:
+        return int(self.w.shape[0])
+
+    @property
+    def n_g(self) -> int:
+        return int(self.g.shape[0])
+
+
+def parameter_size(config: MPCConfig) -> int:
+    return 5 + 5 * config.n_human_slots + 3 * config.n_obstacle_slots
+
+
+def build_problem(config: MPCConfig) -> DCBFProblem:
+    """Build the NLP of ``config`` (once; everything scene-dependent is a parameter)."""
+    import casadi as ca
+
+    c = config
+    n, k_h, k_o = c.horizon, c.n_human_slots, c.n_obstacle_slots
+    n_p = parameter_size(c)
+    p = ca.SX.sym("p", n_p)
+    x_init, target, v_max = p[0:2], p[2:4], p[4]
+    hp = [p[5 + 5 * j : 7 + 5 * j] for j in range(k_h)]
+    hv = [p[7 + 5 * j : 9 + 5 * j] for j in range(k_h)]
+    he = [p[9 + 5 * j] for j in range(k_h)]
+    base = 5 + 5 * k_h
+    oc = [p[base + 3 * j : base + 3 * j + 2] for j in range(k_o)]
+    oe = [p[base + 3 * j + 2] for j in range(k_o)]
+
+    barrier = CircleBarrier()
+    xs = [ca.SX.sym(f"x{t}", NX) for t in range(n + 1)]
+    us = [ca.SX.sym(f"u{t}", 2) for t in range(n)]
+    ss = [ca.SX.sym(f"s{t}") for t in range(n)]
+    w_parts, g_parts, lbg, ubg, eq = [], [], [], [], []
+    x_idx, u_idx, s_idx = np.zeros((n + 1, 2), int), np.zeros((n, 2), int), np.zeros(n, int)
+    g_stage, g_dcbf = [], np.zeros((n, k_h + k_o), int)
+    g_init = np.zeros(2, int)
+    iw = ig = 0
+
+    def add_rows(expr, lo, hi, is_eq):
+        nonlocal ig
+        rows = int(expr.shape[0])
+        g_parts.append(expr)
+        lbg.extend([lo] * rows)
+        ubg.extend([hi] * rows)
+        eq.extend([is_eq] * rows)
+        idx = np.arange(ig, ig + rows)
+        ig += rows
+        return idx
+
+    cost = 0
+    for t in range(n):
+        x, u, s = xs[t], us[t], ss[t]
+        w_parts += [x, u, s]
+        x_idx[t], u_idx[t], s_idx[t] = [iw, iw + 1], [iw + 2, iw + 3], iw + 4
+        iw += 5
+        x_next = integrate_single_integrator(x, u, c.dt)
+        rows = [add_rows(xs[t + 1] - x_next, 0.0, 0.0, True)]
+        if t == 0:
+            g_init[:] = add_rows(x - x_init, 0.0, 0.0, True)
+        dcbf = []
+        for j in range(k_h):
+            o_now = hp[j] + (t * c.dt) * hv[j]
+            o_next = hp[j] + ((t + 1) * c.dt) * hv[j]
+            dcbf.append(dcbf_residual(barrier.h(x, o_now, he[j]), barrier.h(x_next, o_next, he[j]), c.xi, s))
+        for j in range(k_o):
+            dcbf.append(dcbf_residual(barrier.h(x, oc[j], oe[j]), barrier.h(x_next, oc[j], oe[j]), c.xi, s))
+        if dcbf:
+            idx = add_rows(ca.vertcat(*dcbf), 0.0, np.inf, False)
+            g_dcbf[t] = idx
+            rows.append(idx)
+        rows.append(add_rows(ca.sumsqr(u) - v_max**2, -np.inf, 0.0, False))
+        g_stage.append(np.concatenate(rows))
+        cost = cost + c.r_control * ca.sumsqr(u) + c.slack_linear * s + c.slack_quadratic * s**2
+        if c.q_stage:
+            cost = cost + c.q_stage * ca.sumsqr(x - target)
+    w_parts.append(xs[n])
+    x_idx[n] = [iw, iw + 1]
+    cost = cost + c.q_terminal * ca.sumsqr(xs[n] - target)
+    return DCBFProblem(
+        config=c,
+        w=ca.vertcat(*w_parts),
+        p=p,
+        f=cost,
+        g=ca.vertcat(*g_parts),
+        lbg=np.array(lbg),
+        ubg=np.array(ubg),
+        equality=eq,
+        x_idx=x_idx,
+        u_idx=u_idx,
+        s_idx=s_idx,
+        g_stage=g_stage,
+        g_init=g_init,
+        g_dcbf=g_dcbf,
+        n_p=n_p,
+    )
+
+
+def variable_bounds(problem: DCBFProblem, v_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Box bounds on ``w``: ``|u| <= v_max`` per axis, ``s >= 0``, states free."""
+    lbx, ubx = np.full(problem.n_w, -np.inf), np.full(problem.n_w, np.inf)
+    lbx[problem.u_idx.ravel()], ubx[problem.u_idx.ravel()] = -v_max, v_max
+    lbx[problem.s_idx], ubx[problem.s_idx] = 0.0, np.inf
+    return lbx, ubx

@@ -1,0 +1,99 @@
+"""*How* the DCBF-MPC is solved: a raw CasADi ``nlpsol`` (IPOPT or fatrop) over a built problem.
+
+Both back-ends take the same inputs (parameters, bounds, a primal-dual warm start) and return a
+:class:`RawSolution`; the solver's own status is kept but never trusted alone: the caller checks
+the constraint violation of the returned point (:func:`max_violation`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from lrmpc.planning.mpc.problem import DCBFProblem
+
+
+@dataclass
+class RawSolution:
+    """One solve: primal ``w``, duals ``lam_g``/``lam_x``, constraint values ``g``, cost ``f``,
+    the solver's ``status`` string and ``success`` flag, ``iterations`` and wall time ``solve_ms``."""
+
+    w: np.ndarray
+    lam_g: np.ndarray
+    lam_x: np.ndarray
+    g: np.ndarray
+    f: float
+    status: str
+    success: bool
+    iterations: int
+    solve_ms: float
+
+
+def solver_options(problem: DCBFProblem) -> dict:
+    """The measured settings (DESIGN "Numerics"): warm start, ``mu_init=1e-3``, iteration cap."""
+    c = problem.config
+    common = {"expand": True, "print_time": False, "error_on_fail": False}
+    if c.solver == "ipopt":
+        return {
+            **common,
+            "ipopt": {
+                "print_level": 0,
+                "sb": "yes",
+                "max_iter": max(c.max_iter, 100),
+                "tol": c.tol,
+                "acceptable_tol": 1e-4,
+                "mu_init": c.mu_init,
+                "warm_start_init_point": "yes",
+                "warm_start_bound_push": 1e-6,
+                "warm_start_mult_bound_push": 1e-6,
+                "warm_start_slack_bound_push": 1e-6,
+                "mu_strategy": "monotone",
+            },
+        }
+    return {
+        **common,
+        "structure_detection": "auto",
+        "equality": list(problem.equality),
+        "fatrop": {"print_level": 0, "max_iter": c.max_iter, "mu_init": c.mu_init, "tol": c.tol},
+    }
+
+
+class NlpSolver:
+    """A raw ``nlpsol`` of ``problem`` with the back-end ``problem.config.solver``."""
+
+    def __init__(self, problem: DCBFProblem):
+        import casadi as ca
+
+        self.problem = problem
+        nlp = {"x": problem.w, "p": problem.p, "f": problem.f, "g": problem.g}
+        self._fn = ca.nlpsol("dcbf_mpc", problem.config.solver, nlp, solver_options(problem))
+
+    def solve(self, p, lbx, ubx, x0, lam_g0, lam_x0) -> RawSolution:
+        t0 = time.perf_counter()
+        out = self._fn(
+            x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.problem.lbg, ubg=self.problem.ubg, lam_g0=lam_g0, lam_x0=lam_x0
+        )
+        ms = (time.perf_counter() - t0) * 1e3
+        stats = self._fn.stats()
+        return RawSolution(
+            w=np.asarray(out["x"]).ravel(),
+            lam_g=np.asarray(out["lam_g"]).ravel(),
+            lam_x=np.asarray(out["lam_x"]).ravel(),
+            g=np.asarray(out["g"]).ravel(),
+            f=float(out["f"]),
+            status=str(stats.get("return_status", "")),
+            success=bool(stats.get("success", False)),
+            iterations=int(stats.get("iter_count", -1)),
+            solve_ms=ms,
+        )
+
+
+def max_violation(problem: DCBFProblem, sol_w: np.ndarray, sol_g: np.ndarray, lbx, ubx) -> float:
+    """Largest violation of ``lbg <= g <= ubg`` and ``lbx <= w <= ubx`` (inf if anything is non-finite)."""
+    if not (np.all(np.isfinite(sol_w)) and np.all(np.isfinite(sol_g))):
+        return float("inf")
+    vg = np.maximum(problem.lbg - sol_g, sol_g - problem.ubg)
+    vx = np.maximum(lbx - sol_w, sol_w - ubx)
+    return float(max(vg.max(initial=0.0), vx.max(initial=0.0), 0.0))

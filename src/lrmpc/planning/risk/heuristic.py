@@ -1,0 +1,127 @@
+"""Heuristic waypoint risk of HR-MPC (paper Sec. III.A), vectorised over candidates.
+
+For candidate waypoints ``p_i`` ``(C, 2)`` and ``S`` points sampled uniformly on each segment
+robot -> ``p_i`` (the robot's position excluded, ``p_i`` included)::
+
+    gamma_i     = gamma_p + gamma_ori + gamma_g + gamma_dir
+    gamma_p     = max_s lambda_dist / (d_min(q_s) + eps)              path risk
+    gamma_ori   = lambda_ori * sum_s exp(-cos theta_rth(q_s))          orientation risk
+    gamma_g     = lambda_goal * ||p_g - p_i||                           goal distance
+    gamma_dir   = lambda_dir * (1 - cos theta_dir)                      goal direction
+
+``d_min(q)``: clearance of the robot disc at ``q`` to the nearest human or obstacle disc (centre
+distance minus both radii). ``theta_rth(q)``: angle between the robot's motion direction
+(robot -> ``p_i``) and the velocity direction of the human nearest to ``q`` (``cos = 0`` for a
+standing human, no term without humans). ``theta_dir``: angle between robot -> ``p_i`` and robot ->
+``p_g``. A candidate with any sampled point in collision (``d_min <= 0``) gets ``collision_risk``
+as its total risk. The paper has no weights on ``gamma_ori`` and ``gamma_g``: ``lambda_ori`` and
+``lambda_goal`` default to 1 (the paper's form) and exist for tuning.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class HeuristicRiskConfig:
+    """Weights of the heuristic risk (see module docstring); distances in m.
+
+    Chosen values: ``lambda_dist = 1.0``, ``eps = 0.05`` m, ``lambda_dir = 2.0``, ``n_samples = 8``;
+    ``lambda_ori = lambda_goal = 1`` (the paper's unweighted terms). See :class:`HRMPCConfig` for
+    the tuning study on training seeds.
+    """
+
+    lambda_dist: float = 1.0
+    eps: float = 0.05
+    lambda_ori: float = 1.0
+    lambda_goal: float = 1.0
+    lambda_dir: float = 2.0
+    n_samples: int = 8
+    collision_risk: float = 1e3
+
+
+@dataclass
+class RiskTerms:
+    """Per-candidate terms ``(C,)`` and the total; ``collision`` ``(C,)`` bool."""
+
+    path: np.ndarray
+    orientation: np.ndarray
+    goal: np.ndarray
+    direction: np.ndarray
+    collision: np.ndarray
+    total: np.ndarray
+
+
+def segment_samples(start, candidates: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points ``(C, n, 2)`` evenly spaced on each segment ``start -> candidate`` (end included)."""
+    s = np.arange(1, n + 1) / n
+    start = np.asarray(start, float)
+    return start + s[None, :, None] * (np.asarray(candidates, float)[:, None, :] - start)
+
+
+def _clearance(points, centers, radii, robot_radius):
+    """Clearance ``(C, S, K)`` of the robot disc at ``points`` (C, S, 2) to discs (K, 2)/(K,)."""
+    diff = points[:, :, None, :] - centers[None, None, :, :]
+    return np.sqrt(np.einsum("...i,...i->...", diff, diff)) - radii - robot_radius
+
+
+def path_risk(samples, robot_radius, h_pos, h_rad, o_cen, o_rad, lambda_dist, eps):
+    """``gamma_p`` ``(C,)`` and ``collision`` ``(C,)`` from sampled points ``(C, S, 2)``."""
+    c, s = samples.shape[:2]
+    d = np.full((c, s), np.inf)
+    if len(h_pos):
+        d = np.minimum(d, _clearance(samples, h_pos, h_rad, robot_radius).min(axis=2))
+    if len(o_cen):
+        d = np.minimum(d, _clearance(samples, o_cen, o_rad, robot_radius).min(axis=2))
+    collision = np.any(d <= 0.0, axis=1)
+    risk = np.where(np.isfinite(d), lambda_dist / (np.maximum(d, 0.0) + eps), 0.0).max(axis=1)
+    return risk, collision
+
+
+def orientation_risk(samples, motion_dir, h_pos, h_vel):
+    """``sum_s exp(-cos theta_rth)`` ``(C,)``; ``motion_dir`` ``(C, 2)`` unit vectors."""
+    c, s = samples.shape[:2]
+    if len(h_pos) == 0:
+        return np.zeros(c)
+    diff = samples[:, :, None, :] - h_pos[None, None]
+    nearest = np.argmin(np.einsum("...i,...i->...", diff, diff), axis=2)  # (C, S)
+    v = h_vel[nearest]  # (C, S, 2)
+    speed = np.linalg.norm(v, axis=-1)
+    vdir = v / np.maximum(speed, 1e-9)[..., None]
+    cos = np.where(speed > 1e-6, np.einsum("csi,ci->cs", vdir, motion_dir), 0.0)
+    return np.exp(-cos).sum(axis=1)
+
+
+def _unit(v):
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.where(n > 1e-9, v / np.maximum(n, 1e-9), 0.0)
+
+
+def heuristic_risk(
+    config: HeuristicRiskConfig, robot_position, robot_radius, candidates, guide_point, humans=None, obstacles=None
+) -> RiskTerms:
+    """Risk of each candidate ``(C, 2)`` given the guide/goal point ``p_g`` (2,), sensed ``humans``
+    (:class:`~lrmpc.sim.types.HumanArrays`) and static ``obstacles``."""
+    cfg = config
+    p0 = np.asarray(robot_position, float)
+    cand = np.asarray(candidates, float).reshape(-1, 2)
+    pg = np.asarray(guide_point, float)
+    empty2, empty1 = np.zeros((0, 2)), np.zeros(0)
+    h_pos = humans.positions if humans is not None and len(humans) else empty2
+    h_vel = humans.velocities if humans is not None and len(humans) else empty2
+    h_rad = humans.radii if humans is not None and len(humans) else empty1
+    o_cen = obstacles.centers if obstacles is not None and len(obstacles) else empty2
+    o_rad = obstacles.radii if obstacles is not None and len(obstacles) else empty1
+    samples = segment_samples(p0, cand, cfg.n_samples)
+    motion = _unit(cand - p0)
+    g_p, collision = path_risk(samples, robot_radius, h_pos, h_rad, o_cen, o_rad, cfg.lambda_dist, cfg.eps)
+    g_ori = cfg.lambda_ori * orientation_risk(samples, motion, h_pos, h_vel)
+    g_g = cfg.lambda_goal * np.linalg.norm(pg - cand, axis=1)
+    to_goal = _unit(pg - p0)
+    cos_dir = np.where(np.linalg.norm(motion, axis=1) > 0, motion @ to_goal, 1.0)
+    g_dir = cfg.lambda_dir * (1.0 - cos_dir)
+    total = np.where(collision, cfg.collision_risk, g_p + g_ori + g_g + g_dir)
+    return RiskTerms(g_p, g_ori, g_g, g_dir, collision, total)
