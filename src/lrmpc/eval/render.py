@@ -1,0 +1,417 @@
+"""Pictures and animations of episodes: a trajectory plot, an animated GIF and the paper's Fig. 9.
+
+Drawing uses matplotlib's object-oriented API on an Agg canvas (no ``pyplot``, no global backend
+switch), so importing this module never changes the backend of an interactive session. Import it
+lazily: ``lrmpc`` and the simulator do not need matplotlib.
+
+Explanations are drawn the way the paper's Figs. 2 and 10 do: candidate waypoints as orange dots,
+candidates the filters rejected as grey crosses, the chosen waypoint green, the global path as a
+blue line and the MPC's predicted trajectory as a green dashed line.
+
+Every file is written atomically (to a temporary file in the same directory, then ``os.replace``),
+so a reader never sees a half-written picture.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import uuid
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import EllipseCollection, LineCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Rectangle
+
+from lrmpc.eval.episode import EpisodeTrace
+
+ROBOT_COLOR = "#f2c14e"  # yellow, as in the paper's Fig. 9
+GOAL_COLOR = "#d62728"
+VISIBLE_COLOR = "#2ca02c"  # humans inside the sensing range (green in Fig. 9)
+HIDDEN_COLOR = "#d62728"  # humans outside it (red in Fig. 9)
+OBSTACLE_COLOR = "#9e9e9e"
+CANDIDATE_COLOR = "#ff7f0e"
+REJECTED_COLOR = "#8c8c8c"
+CHOSEN_COLOR = "#00a651"
+GLOBAL_PATH_COLOR = "#1f77b4"
+PREDICTED_COLOR = "#00a651"
+
+# explanation entries the animation draws (others, such as ORCA's "preferred_velocity", are ignored)
+EXPLANATION_KEYS = ("candidates", "rejected", "chosen", "global_path", "predicted_trajectory")
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path next to ``path`` (same suffix); on success move it onto ``path``.
+
+    On an exception the temporary file is removed and ``path`` is left as it was.
+    """
+    path = Path(path)
+    # a fresh unique name (not mkstemp, whose 0600 mode would survive the rename); the writer creates it
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex[:12]}.tmp{path.suffix}")
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def _new_figure(figsize: tuple[float, float], dpi: float, layout: str | None = None) -> Figure:
+    fig = Figure(figsize=figsize, dpi=dpi, layout=layout)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: str | os.PathLike, **kwargs) -> Path:
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", **kwargs)
+    return path
+
+
+def _draw_world(ax, trace: EpisodeTrace, *, goal_size: float = 14.0) -> None:
+    """Arena bounds, static obstacles and the goal; equal aspect, limits at the arena."""
+    w, h = trace.scenario.arena_size
+    ax.add_patch(Rectangle((-w / 2, -h / 2), w, h, fill=False, lw=0.8, ec="0.3"))
+    for c, r in zip(trace.obstacle_centers, trace.obstacle_radii):
+        ax.add_patch(Circle(tuple(c), float(r), fc=OBSTACLE_COLOR, ec="0.35", lw=0.6, zorder=2))
+    ax.plot(*trace.robot_goal, marker="*", ms=goal_size, color=GOAL_COLOR, mec="k", mew=0.4, ls="none", zorder=6)
+    margin = 0.5
+    ax.set_xlim(-w / 2 - margin, w / 2 + margin)
+    ax.set_ylim(-h / 2 - margin, h / 2 + margin)
+    ax.set_aspect("equal")
+
+
+def _bare(ax) -> None:
+    """No ticks and no axes frame (the arena rectangle is the frame)."""
+    ax.set_xticks([])
+    ax.set_yticks([])
+    for spine in ax.spines.values():
+        spine.set_visible(False)
+
+
+def _outcome_text(trace: EpisodeTrace) -> str:
+    text = f"{trace.outcome} after {trace.time_s:.1f} s"
+    if trace.outcome == "collision" and trace.collision_kind:
+        text = f"{trace.outcome} ({trace.collision_kind}) after {trace.time_s:.1f} s"
+    return text
+
+
+def path_length(trace: EpisodeTrace) -> float:
+    """Length (m) of the robot's path."""
+    return float(np.linalg.norm(np.diff(trace.robot_positions, axis=0), axis=1).sum())
+
+
+def draw_trajectory(trace: EpisodeTrace, path: str | os.PathLike, *, figsize=(6.0, 5.2), dpi: float = 120) -> Path:
+    """Draw the whole episode on one picture and save it to ``path`` (format from the suffix).
+
+    Arena, static obstacles, the robot's path coloured by time, start and goal, every human's path
+    (faint) and final position, and the outcome in the title.
+    """
+    fig = _new_figure(figsize, dpi)
+    ax = fig.add_subplot()
+    _draw_world(ax, trace)
+    t = np.arange(len(trace.robot_positions)) * trace.dt
+    # human paths, faint, and their final positions
+    for j in range(trace.n_humans):
+        ax.plot(
+            trace.human_positions[:, j, 0], trace.human_positions[:, j, 1], lw=0.6, color="0.55", alpha=0.35, zorder=1
+        )
+    final_h = trace.human_positions[-1]
+    final_vis = trace.visible[-1]
+    if trace.n_humans:
+        ax.add_collection(
+            _discs(
+                final_h, trace.human_radii, ax, np.where(final_vis, VISIBLE_COLOR, HIDDEN_COLOR), alpha=0.7, zorder=3
+            )
+        )
+    # robot path coloured by time
+    pts = trace.robot_positions
+    if len(pts) > 1:
+        segs = np.stack([pts[:-1], pts[1:]], axis=1)
+        lc = LineCollection(segs, cmap="viridis", lw=2.2, zorder=4)
+        lc.set_array(t[1:])
+        ax.add_collection(lc)
+        cbar = fig.colorbar(lc, ax=ax, fraction=0.046, pad=0.03)
+        cbar.set_label("time [s]")
+    ax.plot(*pts[0], marker="s", ms=8, color="k", ls="none", zorder=6, label="start")
+    ax.add_patch(Circle(tuple(pts[-1]), trace.robot_radius, fc=ROBOT_COLOR, ec="k", lw=0.8, zorder=5))
+    if trace.outcome == "collision":
+        ax.plot(*pts[-1], marker="x", ms=12, mew=2.0, color=GOAL_COLOR, ls="none", zorder=7)
+    handles = [
+        Line2D([], [], marker="s", color="k", ls="none", label="start"),
+        Line2D([], [], marker="*", ms=10, color=GOAL_COLOR, mec="k", mew=0.4, ls="none", label="goal"),
+        Line2D([], [], marker="o", ms=8, color=ROBOT_COLOR, mec="k", ls="none", label="robot (final)"),
+        Line2D([], [], color="0.55", alpha=0.6, label="human paths"),
+        Line2D([], [], marker="o", color=VISIBLE_COLOR, ls="none", label="human at end, sensed"),
+        Line2D([], [], marker="o", color=HIDDEN_COLOR, ls="none", label="human at end, not sensed"),
+    ]
+    ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.85)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(
+        f"{trace.method} in {trace.scenario.name} (seed {trace.seed}, ep {trace.episode}): "
+        f"{_outcome_text(trace)}, path {path_length(trace):.1f} m",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _discs(centers, radii, ax, colors, **kwargs) -> EllipseCollection:
+    """Circles with radii in data units (one collection: cheap to move every frame)."""
+    d = 2.0 * np.broadcast_to(np.asarray(radii, float), (len(centers),))
+    return EllipseCollection(
+        d,
+        d,
+        np.zeros(len(d)),
+        units="xy",
+        offsets=np.asarray(centers, float).reshape(-1, 2),
+        offset_transform=ax.transData,
+        facecolors=colors,
+        edgecolors="k",
+        linewidths=0.4,
+        **kwargs,
+    )
+
+
+def frame_indices(n_states: int, max_frames: int) -> np.ndarray:
+    """At most ``max_frames`` state indices spread evenly over ``0 .. n_states - 1``, both ends included."""
+    if n_states <= 0:
+        return np.zeros(0, dtype=int)
+    n = int(max(2, min(n_states, max_frames)))
+    return np.unique(np.linspace(0, n_states - 1, n).round().astype(int))
+
+
+def _points(expl: Mapping, key: str) -> np.ndarray:
+    value = expl.get(key)
+    if value is None:
+        return np.empty((0, 2))
+    arr = np.asarray(value, dtype=float)
+    return arr.reshape(-1, 2) if arr.size else np.empty((0, 2))
+
+
+def _split_candidates(expl: Mapping) -> tuple[np.ndarray, np.ndarray]:
+    """(kept, rejected) candidate waypoints of one explanation."""
+    cand = _points(expl, "candidates")
+    rejected = expl.get("rejected")
+    if rejected is None or len(cand) == 0:
+        return cand, np.empty((0, 2))
+    mask = np.asarray(rejected, dtype=bool).reshape(-1)
+    if mask.shape[0] != cand.shape[0]:
+        return cand, np.empty((0, 2))
+    return cand[~mask], cand[mask]
+
+
+def animate_episode(
+    trace: EpisodeTrace,
+    path: str | os.PathLike,
+    *,
+    fps: float = 10.0,
+    max_frames: int = 200,
+    trail_s: float = 3.0,
+    figsize=(4.2, 4.2),
+    dpi: float = 72,
+) -> Path:
+    """Write an animated GIF of the episode to ``path`` and return the path.
+
+    At most ``max_frames`` frames, spread evenly over the episode (the last state always shown).
+    Each frame: robot disc with its sensing circle, goal, static obstacles, humans coloured by
+    whether the robot senses them (``trace.visible``), trails of the last ``trail_s`` seconds, the
+    time, and (when the trace holds explanations) the planner's candidates, rejected candidates,
+    chosen waypoint, global path and MPC predicted trajectory.
+    """
+    fig = _new_figure(figsize, dpi)
+    ax = fig.add_axes((0.01, 0.01, 0.98, 0.89))
+    _bare(ax)
+    _draw_world(ax, trace, goal_size=12.0)
+    rp, hp, vis = trace.robot_positions, trace.human_positions, trace.visible
+    n_states = len(rp)
+    frames = frame_indices(n_states, max_frames)
+    trail = max(1, int(round(trail_s / trace.dt)))
+    sensing = trace.scenario.robot.sensing_range
+    explanations = trace.explanations or []
+    has_expl = any(isinstance(e, Mapping) and any(k in e for k in EXPLANATION_KEYS) for e in explanations)
+
+    robot_trail = ax.plot([], [], color=ROBOT_COLOR, lw=1.4, zorder=3)[0]
+    human_trails = LineCollection([], colors="0.5", lw=0.7, alpha=0.6, zorder=2)
+    ax.add_collection(human_trails)
+    humans = _discs(hp[0], trace.human_radii, ax, HIDDEN_COLOR, zorder=4)
+    ax.add_collection(humans)
+    sensing_circle = Circle(tuple(rp[0]), sensing, fill=False, ls="--", lw=0.8, ec="0.3", zorder=3)
+    robot = Circle(tuple(rp[0]), trace.robot_radius, fc=ROBOT_COLOR, ec="k", lw=0.8, zorder=6)
+    ax.add_patch(sensing_circle)
+    ax.add_patch(robot)
+    global_path = ax.plot([], [], color=GLOBAL_PATH_COLOR, lw=1.2, zorder=3)[0]
+    predicted = ax.plot([], [], color=PREDICTED_COLOR, lw=1.2, ls="--", zorder=5)[0]
+    candidates = ax.scatter([], [], s=9, c=CANDIDATE_COLOR, zorder=5)
+    rejected = ax.scatter([], [], s=12, c=REJECTED_COLOR, marker="x", linewidths=0.8, zorder=5)
+    chosen = ax.scatter([], [], s=42, c=CHOSEN_COLOR, marker="D", edgecolors="k", linewidths=0.6, zorder=7)
+    clock = ax.text(
+        0.02,
+        0.98,
+        "",
+        transform=ax.transAxes,
+        va="top",
+        ha="left",
+        fontsize=8,
+        bbox={"fc": "white", "ec": "none", "alpha": 0.7, "pad": 1.5},
+        zorder=8,
+    )
+    fig.suptitle(
+        f"{trace.method} in {trace.scenario.name} (seed {trace.seed}, ep {trace.episode})", fontsize=8, y=0.985
+    )
+    status = fig.text(0.5, 0.915, "", ha="center", va="bottom", fontsize=7.5)
+    if has_expl:
+        legend = [
+            Line2D([], [], marker="o", ms=4, color=CANDIDATE_COLOR, ls="none", label="candidates"),
+            Line2D([], [], marker="x", ms=4, color=REJECTED_COLOR, ls="none", label="rejected"),
+            Line2D([], [], marker="D", ms=4, color=CHOSEN_COLOR, mec="k", ls="none", label="chosen"),
+            Line2D([], [], color=GLOBAL_PATH_COLOR, label="global path"),
+            Line2D([], [], color=PREDICTED_COLOR, ls="--", label="MPC plan"),
+        ]
+        ax.legend(
+            handles=legend,
+            loc="lower right",
+            fontsize=5.5,
+            framealpha=0.8,
+            handlelength=1.2,
+            borderpad=0.3,
+            labelspacing=0.2,
+        )
+
+    def update(i: int):
+        lo = max(0, i - trail)
+        robot.center = tuple(rp[i])
+        sensing_circle.center = tuple(rp[i])
+        robot_trail.set_data(rp[: i + 1, 0], rp[: i + 1, 1])
+        if trace.n_humans:
+            humans.set_offsets(hp[i])
+            humans.set_facecolor(np.where(vis[i], VISIBLE_COLOR, HIDDEN_COLOR))
+            human_trails.set_segments(list(hp[lo : i + 1].transpose(1, 0, 2)))
+        expl = explanations[i] if i < len(explanations) and isinstance(explanations[i], Mapping) else {}
+        kept, rej = _split_candidates(expl)
+        candidates.set_offsets(kept)
+        rejected.set_offsets(rej)
+        chosen.set_offsets(_points(expl, "chosen"))
+        gp = _points(expl, "global_path")
+        global_path.set_data(gp[:, 0], gp[:, 1])
+        pt = _points(expl, "predicted_trajectory")
+        if len(pt):
+            pt = np.vstack([rp[i], pt])
+        predicted.set_data(pt[:, 0], pt[:, 1])
+        clock.set_text(f"t = {i * trace.dt:5.1f} s")
+        status.set_text(_outcome_text(trace) if i == n_states - 1 else "")
+        return ()
+
+    # hold the last frame for about a second so the outcome can be read
+    hold = int(round(fps))
+    sequence = list(frames) + [int(frames[-1])] * hold if len(frames) else []
+    anim = FuncAnimation(fig, update, frames=sequence, blit=False, repeat=False, cache_frame_data=False)
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
+    return path
+
+
+def _snapshot(ax, trace: EpisodeTrace, i: int, *, trail_s: float = 3.0, numbers: bool = True) -> None:
+    """One Fig. 9 panel: the state at index ``i`` with the robot's path so far."""
+    _draw_world(ax, trace, goal_size=10.0)
+    rp, hp = trace.robot_positions, trace.human_positions
+    ax.plot(rp[: i + 1, 0], rp[: i + 1, 1], color="#b8860b", lw=1.2, zorder=3)
+    ax.add_patch(
+        Circle(tuple(rp[i]), trace.scenario.robot.sensing_range, fill=False, ls="--", lw=0.7, ec="0.3", zorder=3)
+    )
+    ax.add_patch(Circle(tuple(rp[i]), trace.robot_radius, fc=ROBOT_COLOR, ec="k", lw=0.7, zorder=6))
+    if trace.n_humans:
+        lo = max(0, i - max(1, int(round(trail_s / trace.dt))))
+        ax.add_collection(
+            LineCollection(list(hp[lo : i + 1].transpose(1, 0, 2)), colors="0.5", lw=0.6, alpha=0.6, zorder=2)
+        )
+        ax.add_collection(
+            _discs(hp[i], trace.human_radii, ax, np.where(trace.visible[i], VISIBLE_COLOR, HIDDEN_COLOR), zorder=4)
+        )
+        if numbers:
+            for j, p in enumerate(hp[i]):
+                ax.text(p[0], p[1] + 0.45, str(j + 1), fontsize=4.5, ha="center", va="bottom", color="0.15", zorder=5)
+    if i == len(rp) - 1 and trace.outcome == "collision":
+        ax.plot(*rp[i], marker="x", ms=9, mew=1.8, color=GOAL_COLOR, ls="none", zorder=7)
+    _bare(ax)
+
+
+def default_times(traces: Mapping[str, EpisodeTrace], n: int = 3) -> list[float]:
+    """``n`` time points spread evenly over the shortest episode, the last at its end (on the ``dt`` grid)."""
+    shortest = min(traces.values(), key=lambda tr: tr.time_s)
+    steps = np.linspace(0, shortest.n_steps, n + 1)[1:].round()
+    return [float(k * shortest.dt) for k in steps]
+
+
+def compare_figure(
+    traces: Mapping[str, EpisodeTrace],
+    path: str | os.PathLike,
+    times: Sequence[float] | None = None,
+    *,
+    panel_in: float = 2.3,
+    dpi: float = 150,
+) -> Path:
+    """The paper's Fig. 9: several methods on the same episode at a few time points.
+
+    One row per method (in the order of ``traces``), one column per time point (T1, T2, ...).
+    ``times`` (s) default to :func:`default_times` (three points over the shortest episode). A
+    method whose episode ended before a time point shows its final state, labelled "ended".
+    Raises ``ValueError`` when ``traces`` is empty or the traces are not of the same episode.
+    """
+    if not traces:
+        raise ValueError("compare_figure needs at least one trace")
+    keys = {(tr.scenario.name, tr.seed, tr.episode) for tr in traces.values()}
+    if len(keys) > 1:
+        raise ValueError(f"traces are not of the same episode (scenario, seed, episode): {sorted(keys)}")
+    times = default_times(traces) if times is None else [float(t) for t in times]
+    if not times:
+        raise ValueError("compare_figure needs at least one time point")
+    if any(not np.isfinite(t) or t < 0 for t in times):
+        raise ValueError(f"time points must be finite and >= 0, got {times}")
+    rows, cols = len(traces), len(times)
+    fig = _new_figure((panel_in * cols + 0.4, panel_in * rows + 0.8), dpi, layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False)
+    for r, (name, tr) in enumerate(traces.items()):
+        last = len(tr.robot_positions) - 1
+        for c, t in enumerate(times):
+            ax = axes[r][c]
+            i = min(int(round(t / tr.dt)), last)
+            _snapshot(ax, tr, i)
+            if r == 0:
+                ax.set_title(f"T{c + 1} = {t:.1f} s", fontsize=8, pad=3)
+            if t > last * tr.dt + 1e-9:
+                ax.text(
+                    0.5,
+                    0.02,
+                    f"episode ended at {last * tr.dt:.1f} s",
+                    transform=ax.transAxes,
+                    ha="center",
+                    va="bottom",
+                    fontsize=6,
+                    color=GOAL_COLOR,
+                    zorder=8,
+                )
+            if c == 0:
+                ax.set_ylabel(f"({chr(ord('a') + r)}) {name}\n{_outcome_text(tr)}", fontsize=7)
+    first = next(iter(traces.values()))
+    handles = [
+        Line2D([], [], marker="o", ms=7, color=ROBOT_COLOR, mec="k", ls="none", label="robot"),
+        Line2D([], [], marker="*", ms=9, color=GOAL_COLOR, mec="k", mew=0.4, ls="none", label="goal"),
+        Line2D([], [], color="0.3", ls="--", label="sensor range"),
+        Line2D([], [], marker="o", ms=7, color=OBSTACLE_COLOR, ls="none", label="static obstacle"),
+        Line2D([], [], marker="o", ms=5, color=VISIBLE_COLOR, mec="k", ls="none", label="human, sensed"),
+        Line2D([], [], marker="o", ms=5, color=HIDDEN_COLOR, mec="k", ls="none", label="human, not sensed"),
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=6.5, frameon=False)
+    fig.suptitle(f"{first.scenario.name}, seed {first.seed}, episode {first.episode}", fontsize=9)
+    return _save(fig, path)
