@@ -1,0 +1,184 @@
+"""Aggregate per-episode records (:func:`lrmpc.eval.metrics.episode_record`) into one row per (method, scenario).
+
+Definitions (paper Sec. IV-D, Table V; ``e`` runs over the ``N_total`` valid episodes of a cell):
+
+* ``sr = N_succ / N_total``; ``collision_rate = N_collision / N_total``; ``timeout_rate = N_timeout / N_total``;
+  each with a 95% Wilson score interval (``*_ci_low``, ``*_ci_high``), see :func:`wilson_interval`.
+* ``time_mean = (1/N_total) sum_e T_e`` and ``path_mean = (1/N_total) sum_e L_e`` over *all* episodes;
+  ``time_succ_mean`` / ``path_succ_mean`` the same over the ``N_succ`` successful episodes only
+  (``None`` when there are none); each with a 95% percentile-bootstrap interval of the mean
+  (:data:`BOOTSTRAP_RESAMPLES` resamples, seeded with :data:`BOOTSTRAP_SEED`), see :func:`bootstrap_ci`.
+* ``zone_<z>_entry_ratio = sum_e zone_<z>_entered_e / sum_e H_e`` (Zone Entry Ratio) and
+  ``zone_<z>_time_ratio = sum_e zone_<z>_time_e / sum_e H_e`` (Zone Time Ratio), with ``H_e`` the
+  number of humans of episode ``e``: the denominator sums the humans of *all* episodes of the cell,
+  the numerator sums over all humans of all episodes (``None`` when the cell has no humans at all).
+* ``<m>_mean`` for each extra metric ``m`` of :data:`EXTRA_METRICS`: the mean over the episodes where
+  the metric is defined (not ``None``); for the metrics of :data:`OPTIONAL_METRICS`, ``<m>_n`` says how
+  many those were (e.g. ``path_efficiency`` is defined on successful episodes only). ``collision_human`` / ``collision_obstacle`` / ``failure_to_progress`` means are rates.
+* ``decision_ms_median`` = median over episodes of the per-episode median; ``decision_ms_p95`` = median
+  over episodes of the per-episode 95th percentile; ``decision_ms_max`` = the largest per-episode
+  maximum. (Records keep per-episode summaries, not every step, so these are not percentiles of the
+  pooled steps.)
+
+Records with ``outcome == "error"`` (crashed episodes) are not episodes of the metrics: they are left
+out of everything above and counted in ``n_errors``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+import numpy as np
+
+from lrmpc.eval.metrics import ZONE_NAMES
+
+#: Two-sided confidence level of every interval.
+CONFIDENCE = 0.95
+#: Number of bootstrap resamples of each mean.
+BOOTSTRAP_RESAMPLES = 2000
+#: Seed of the bootstrap generator (each interval draws from a fresh generator with this seed).
+BOOTSTRAP_SEED = 0
+#: Outcome of a record written for an episode that crashed.
+ERROR_OUTCOME = "error"
+#: Per-episode metrics averaged into ``<name>_mean`` (the paper's T and L have their own columns).
+EXTRA_METRICS: tuple[str, ...] = (
+    "min_distance_m",
+    "min_ttc_s",
+    "path_efficiency",
+    "spl",
+    "collision_human",
+    "collision_obstacle",
+    "accel_mean_mps2",
+    "accel_max_mps2",
+    "jerk_mean_mps3",
+    "jerk_max_mps3",
+    "stalled_time_s",
+    "failure_to_progress",
+    "n_fallbacks",
+)
+#: Extra metrics that can be undefined (``None``) in a record: their rows also carry ``<name>_n``.
+OPTIONAL_METRICS: tuple[str, ...] = (
+    "min_distance_m",
+    "min_ttc_s",
+    "path_efficiency",
+    "jerk_mean_mps3",
+    "jerk_max_mps3",
+)
+#: Scenario and method orders of the report (others follow in alphabetical order).
+SCENARIO_ORDER: tuple[str, ...] = ("free-aware", "obstacle-aware", "free-unaware", "obstacle-unaware")
+METHOD_ORDER: tuple[str, ...] = ("orca", "sf", "attnrnn", "hr-mpc", "lr-mpc")
+
+
+def _z_value(confidence: float = CONFIDENCE) -> float:
+    from statistics import NormalDist
+
+    return NormalDist().inv_cdf(0.5 + confidence / 2.0)
+
+
+def wilson_interval(successes: int, n: int, confidence: float = CONFIDENCE) -> tuple[float | None, float | None]:
+    """Wilson score interval of a binomial proportion ``successes / n`` (``(None, None)`` when ``n == 0``).
+
+    ``(p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)`` with ``z`` the normal quantile.
+    """
+    if n <= 0:
+        return None, None
+    z = _z_value(confidence)
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def bootstrap_ci(
+    values: Iterable[float],
+    confidence: float = CONFIDENCE,
+    n_resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> tuple[float | None, float | None]:
+    """Percentile-bootstrap interval of the mean of ``values`` (``(None, None)`` if empty; the value itself if one)."""
+    x = np.asarray(list(values), float)
+    if len(x) == 0:
+        return None, None
+    if len(x) == 1 or np.all(x == x[0]):
+        return float(x[0]), float(x[0])
+    rng = np.random.default_rng(seed)
+    means = x[rng.integers(0, len(x), size=(n_resamples, len(x)))].mean(axis=1)
+    alpha = (1.0 - confidence) / 2.0
+    low, high = np.quantile(means, [alpha, 1.0 - alpha])
+    return float(low), float(high)
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+def _order(value: str, known: tuple[str, ...]) -> tuple[int, str]:
+    return (known.index(value) if value in known else len(known), value)
+
+
+def group_records(records: Iterable[dict]) -> dict[tuple[str, str], list[dict]]:
+    """Records grouped by (method, scenario), in report order (scenario order, then method order)."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for rec in records:
+        groups.setdefault((str(rec.get("method")), str(rec.get("scenario"))), []).append(rec)
+    keys = sorted(groups, key=lambda k: (_order(k[1], SCENARIO_ORDER), _order(k[0], METHOD_ORDER)))
+    return {k: groups[k] for k in keys}
+
+
+def _rate(row: dict, name: str, count: int, n: int) -> None:
+    row[name] = count / n if n else None
+    row[f"{name}_ci_low"], row[f"{name}_ci_high"] = wilson_interval(count, n)
+
+
+def _mean_with_ci(row: dict, name: str, values: list[float]) -> None:
+    row[name] = _mean(values)
+    row[f"{name}_ci_low"], row[f"{name}_ci_high"] = bootstrap_ci(values)
+
+
+def summarize_cell(method: str, scenario: str, records: list[dict]) -> dict:
+    """The summary row of one (method, scenario) cell (every field is defined in the module docstring)."""
+    errors = [r for r in records if r.get("outcome") == ERROR_OUTCOME]
+    eps = [r for r in records if r.get("outcome") != ERROR_OUTCOME]
+    n = len(eps)
+    succ = [r for r in eps if r["outcome"] == "success"]
+    row: dict = {
+        "method": method,
+        "scenario": scenario,
+        "n_episodes": n,
+        "n_errors": len(errors),
+        "n_success": len(succ),
+        "n_collision": sum(r["outcome"] == "collision" for r in eps),
+        "n_timeout": sum(r["outcome"] == "timeout" for r in eps),
+    }
+    _rate(row, "sr", row["n_success"], n)
+    _rate(row, "collision_rate", row["n_collision"], n)
+    _rate(row, "timeout_rate", row["n_timeout"], n)
+    _mean_with_ci(row, "time_mean", [float(r["time_s"]) for r in eps])
+    _mean_with_ci(row, "path_mean", [float(r["path_length_m"]) for r in eps])
+    _mean_with_ci(row, "time_succ_mean", [float(r["time_s"]) for r in succ])
+    _mean_with_ci(row, "path_succ_mean", [float(r["path_length_m"]) for r in succ])
+    humans = sum(int(r["n_humans"]) for r in eps)
+    row["n_humans_total"] = humans
+    for z in ZONE_NAMES:
+        row[f"zone_{z}_entry_ratio"] = sum(int(r[f"zone_{z}_entered"]) for r in eps) / humans if humans else None
+        row[f"zone_{z}_time_ratio"] = sum(float(r[f"zone_{z}_time"]) for r in eps) / humans if humans else None
+    for m in EXTRA_METRICS:
+        values = [float(r[m]) for r in eps if r.get(m) is not None]
+        row[f"{m}_mean"] = _mean(values)
+        if m in OPTIONAL_METRICS:
+            row[f"{m}_n"] = len(values)
+    for field, reduce in (
+        ("decision_ms_median", np.median),
+        ("decision_ms_p95", np.median),
+        ("decision_ms_max", np.max),
+    ):
+        values = [float(r[field]) for r in eps if r.get(field) is not None]
+        row[field] = float(reduce(values)) if values else None
+    return row
+
+
+def summarize(records: list[dict]) -> list[dict]:
+    """One summary row per (method, scenario), in report order; error records are counted, not averaged."""
+    return [summarize_cell(method, scenario, recs) for (method, scenario), recs in group_records(records).items()]

@@ -1,0 +1,365 @@
+"""Reports of a benchmark run directory: ``summary.csv``, ``report.md`` and one zone figure per scenario.
+
+Input: ``DIR/episodes.jsonl`` (one :func:`~lrmpc.eval.metrics.episode_record` per line; rows with
+``"outcome": "error"`` are crashed episodes) and, if present, ``DIR/config.json``.
+
+* A last line that is not valid JSON (a run killed while writing it) is skipped with a warning;
+  an invalid line anywhere else is an error (``ValueError`` naming the line).
+* A key (:data:`~lrmpc.eval.metrics.RECORD_KEY`) that occurs more than once is kept once (with a
+  warning): its last non-error record, or its last record if all are errors.
+* Error records are counted and listed separately and left out of every metric.
+
+Every file is written atomically (a temporary file in ``DIR``, then ``os.replace``). matplotlib
+is imported only to draw the figures, through its Agg canvas (no pyplot, no global backend change).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+from lrmpc.eval.aggregate import BOOTSTRAP_RESAMPLES, CONFIDENCE, ERROR_OUTCOME, summarize
+from lrmpc.eval.metrics import RECORD_KEY, ZONE_NAMES
+from lrmpc.eval.paper_values import (
+    PAPER_COLUMNS,
+    PAPER_METHODS,
+    PAPER_TABLE,
+    PAPER_TABLE_NUMBER,
+    paper_method_name,
+    paper_row,
+)
+
+EPISODES_FILE = "episodes.jsonl"
+CONFIG_FILE = "config.json"
+SUMMARY_FILE = "summary.csv"
+REPORT_FILE = "report.md"
+FIGURE_DPI = 120
+MISSING = "—"
+
+
+class ReportWarning(UserWarning):
+    """Something in the run directory was skipped or repaired while reading it."""
+
+
+def _warn(message: str, notes: list[str]) -> None:
+    notes.append(message)
+    warnings.warn(message, ReportWarning, stacklevel=3)
+
+
+def read_episodes(path: Path, notes: list[str] | None = None) -> list[dict]:
+    """The records of ``episodes.jsonl``, one per key (see the module docstring for the rules)."""
+    notes = [] if notes is None else notes
+    lines = Path(path).read_text(encoding="utf-8").split("\n")
+    numbered = [(i + 1, line) for i, line in enumerate(lines) if line.strip()]
+    records: list[dict] = []
+    for pos, (lineno, line) in enumerate(numbered):
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError as exc:
+            if pos == len(numbered) - 1:
+                _warn(f"{path}: skipped truncated last line {lineno}", notes)
+                break
+            raise ValueError(f"{path}:{lineno}: invalid JSON ({exc.msg})") from exc
+        if not isinstance(rec, dict) or any(k not in rec for k in RECORD_KEY):
+            raise ValueError(f"{path}:{lineno}: not an episode record (needs {', '.join(RECORD_KEY)})")
+        records.append(rec)
+    kept: dict[tuple, dict] = {}
+    duplicates = 0
+    for rec in records:
+        key = tuple(rec[k] for k in RECORD_KEY)
+        if key in kept:
+            duplicates += 1
+            if rec.get("outcome") == ERROR_OUTCOME and kept[key].get("outcome") != ERROR_OUTCOME:
+                continue
+        kept[key] = rec
+    if duplicates:
+        _warn(f"{path}: {duplicates} duplicate record(s) of the same (method, scenario, episode) ignored", notes)
+    return list(kept.values())
+
+
+def _safe_name(text: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in text)
+
+
+def _atomic_write(path: Path, data: bytes) -> Path:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def summary_csv(rows: list[dict]) -> str:
+    """The summary rows as CSV text (columns in first-seen order; empty cells for undefined values)."""
+    columns: dict[str, None] = {}
+    for row in rows:
+        columns.update(dict.fromkeys(row))
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(columns), lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: "" if row.get(k) is None else row[k] for k in columns})
+    return buf.getvalue()
+
+
+def _fmt(value, digits: int = 2, scale: float = 1.0) -> str:
+    return MISSING if value is None else f"{value * scale:.{digits}f}"
+
+
+def _with_ci(row: dict, name: str, digits: int = 2, scale: float = 1.0) -> str:
+    value, low, high = row.get(name), row.get(f"{name}_ci_low"), row.get(f"{name}_ci_high")
+    if value is None:
+        return MISSING
+    text = _fmt(value, digits, scale)
+    if low is not None and high is not None:
+        text += f" [{_fmt(low, digits, scale)}, {_fmt(high, digits, scale)}]"
+    return text
+
+
+def _md_table(header: list[str], body: list[list[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    return lines + ["| " + " | ".join(cells) + " |" for cells in body]
+
+
+_MAIN = (
+    ("SR (%)", "sr", 1, 100.0),
+    ("T (s)", "time_mean", 2, 1.0),
+    ("L (m)", "path_mean", 2, 1.0),
+    ("T_succ (s)", "time_succ_mean", 2, 1.0),
+    ("L_succ (m)", "path_succ_mean", 2, 1.0),
+)
+_EXTRA = (
+    ("Coll. (%)", "collision_rate", 1, 100.0, True),
+    ("Timeout (%)", "timeout_rate", 1, 100.0, True),
+    ("Human coll. (%)", "collision_human_mean", 1, 100.0, False),
+    ("Obst. coll. (%)", "collision_obstacle_mean", 1, 100.0, False),
+    ("Min dist (m)", "min_distance_m_mean", 2, 1.0, False),
+    ("Min TTC (s)", "min_ttc_s_mean", 2, 1.0, False),
+    ("Path eff.", "path_efficiency_mean", 3, 1.0, False),
+    ("SPL", "spl_mean", 3, 1.0, False),
+    ("Acc. mean/max (m/s²)", ("accel_mean_mps2_mean", "accel_max_mps2_mean"), 2, 1.0, False),
+    ("Jerk mean/max (m/s³)", ("jerk_mean_mps3_mean", "jerk_max_mps3_mean"), 2, 1.0, False),
+    ("Stalled (s)", "stalled_time_s_mean", 2, 1.0, False),
+    ("No progress (%)", "failure_to_progress_mean", 1, 100.0, False),
+    ("Fallbacks", "n_fallbacks_mean", 2, 1.0, False),
+    ("Decision ms med/p95", ("decision_ms_median", "decision_ms_p95"), 2, 1.0, False),
+)
+
+
+def _extra_cells(row: dict | None) -> list[str]:
+    cells = []
+    for _, key, digits, scale, ci in _EXTRA:
+        if row is None:
+            cells.append(MISSING)
+        elif isinstance(key, tuple):
+            cells.append(" / ".join(_fmt(row.get(k), digits, scale) for k in key))
+        else:
+            cells.append(_with_ci(row, key, digits, scale) if ci else _fmt(row.get(key), digits, scale))
+    return cells
+
+
+def scenario_table(scenario: str, rows: list[dict], *, paper: bool = False) -> list[str]:
+    """Markdown lines of one scenario's table in the layout of the paper's Tables I-IV, then the extra columns."""
+    header = ["Method", "N"]
+    for title, name, *_ in _MAIN:
+        header.append(title)
+        if paper and name in PAPER_COLUMNS:
+            header.append("paper")
+    header += [title for title, *_ in _EXTRA] + ["Errors"]
+    body = []
+    for row in rows:
+        ref = paper_row(scenario, row["method"]) if paper else None
+        cells = [row["method"], str(row["n_episodes"])]
+        for _, name, digits, scale in _MAIN:
+            cells.append(_with_ci(row, name, digits, scale))
+            if paper:
+                cells.append(_fmt(ref[name], digits, scale) if ref else MISSING)
+        body.append(cells + _extra_cells(row) + [str(row["n_errors"])])
+    if paper:
+        ran = {paper_method_name(r["method"]) for r in rows}
+        for method in PAPER_METHODS:
+            ref = paper_row(scenario, method)
+            if ref is None or method in ran:
+                continue
+            cells = [f"{method} (paper only)", MISSING]
+            for _, name, digits, scale in _MAIN:
+                cells += [MISSING, _fmt(ref[name], digits, scale)]
+            body.append(cells + _extra_cells(None) + [MISSING])
+    return _md_table(header, body)
+
+
+def zone_table(rows: list[dict]) -> list[str]:
+    """Markdown lines of the zone entry / time ratios (the numbers behind the zone figure)."""
+    header = ["Method", "Humans"] + [f"{z} entry / time" for z in ZONE_NAMES]
+    body = [
+        [r["method"], str(r["n_humans_total"])]
+        + [f"{_fmt(r[f'zone_{z}_entry_ratio'], 3)} / {_fmt(r[f'zone_{z}_time_ratio'], 3)}" for z in ZONE_NAMES]
+        for r in rows
+    ]
+    return _md_table(header, body)
+
+
+def zone_figure_png(scenario: str, rows: list[dict]) -> bytes:
+    """PNG of the zone entry ratio (bars, black left axis) and zone time ratio (red markers, right axis) per zone."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8.0, 4.5))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    ax2 = ax.twinx()
+    n = max(len(rows), 1)
+    width = 0.8 / n
+    hatches = ("", "//", "..", "xx", "\\\\", "oo", "--", "++")
+    markers = ("o", "s", "^", "D", "v", "P", "X", "*")
+    for i, row in enumerate(rows):
+        xs = [k - 0.4 + width * (i + 0.5) for k in range(len(ZONE_NAMES))]
+        entry = [row[f"zone_{z}_entry_ratio"] or 0.0 for z in ZONE_NAMES]
+        time = [row[f"zone_{z}_time_ratio"] or 0.0 for z in ZONE_NAMES]
+        shade = str(0.25 + 0.6 * i / max(n - 1, 1))
+        ax.bar(
+            xs,
+            entry,
+            width,
+            color=shade,
+            edgecolor="black",
+            hatch=hatches[i % len(hatches)],
+            label=f"{row['method']} entry",
+        )
+        ax2.plot(
+            xs,
+            time,
+            color="red",
+            marker=markers[i % len(markers)],
+            linestyle=":",
+            markersize=7,
+            label=f"{row['method']} time",
+        )
+    ax.set_xticks(range(len(ZONE_NAMES)), [z.capitalize() for z in ZONE_NAMES])
+    ax.set_ylabel("Zone entry ratio", color="black")
+    ax.tick_params(axis="y", colors="black")
+    ax2.set_ylabel("Zone time ratio", color="red")
+    ax2.tick_params(axis="y", colors="red")
+    ax2.spines["right"].set_color("red")
+    ax.set_ylim(0.0, max(1.0, ax.get_ylim()[1]))
+    ax2.set_ylim(0.0, None)
+    ax.set_title(f"Zone entry and time ratios: {scenario}")
+    handles = ax.get_legend_handles_labels()
+    handles2 = ax2.get_legend_handles_labels()
+    ax.legend(handles[0] + handles2[0], handles[1] + handles2[1], fontsize=8, loc="upper left", ncol=2)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=FIGURE_DPI)
+    return buf.getvalue()
+
+
+def _config_lines(config: dict | None) -> list[str]:
+    if not config:
+        return []
+    scalars = {k: v for k, v in config.items() if isinstance(v, (str, int, float, bool)) or v is None}
+    lists = {k: v for k, v in config.items() if isinstance(v, list) and all(isinstance(x, (str, int)) for x in v)}
+    lines = [f"- {k}: `{v}`" for k, v in scalars.items()]
+    lines += [f"- {k}: {', '.join(f'`{x}`' for x in v)}" for k, v in lists.items()]
+    return ["## Configuration", "", *lines, ""] if lines else []
+
+
+def render_report(
+    rows: list[dict],
+    errors: list[dict],
+    notes: list[str],
+    config: dict | None,
+    *,
+    paper: bool = False,
+    figures: dict[str, str] | None = None,
+) -> str:
+    """The text of ``report.md``."""
+    n_valid = sum(r["n_episodes"] for r in rows)
+    out = [
+        "# Benchmark report",
+        "",
+        f"{n_valid} episodes in {len(rows)} (method, scenario) cells; "
+        f"{len(errors)} crashed episode(s) excluded from the metrics.",
+        "",
+    ]
+    out += _config_lines(config)
+    if notes:
+        out += ["## Warnings", "", *[f"- {n}" for n in notes], ""]
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    for scenario in scenarios:
+        cell_rows = [r for r in rows if r["scenario"] == scenario]
+        number = PAPER_TABLE_NUMBER.get(scenario)
+        out += [f"## {scenario}" + (f" (paper Table {number})" if number else ""), ""]
+        out += scenario_table(scenario, cell_rows, paper=paper and scenario in PAPER_TABLE)
+        out += ["", "Zone entry / time ratios:", ""] + zone_table(cell_rows) + [""]
+        if figures and scenario in figures:
+            out += [f"![zone ratios, {scenario}]({figures[scenario]})", ""]
+    if errors:
+        out += ["## Crashed episodes", ""]
+        out += _md_table(
+            ["Method", "Scenario", "Episode", "Error"],
+            [
+                [
+                    str(e.get("method")),
+                    str(e.get("scenario")),
+                    str(e.get("episode")),
+                    str(e.get("error", "")).replace("|", "\\|").replace("\n", " ")[:200],
+                ]
+                for e in errors
+            ],
+        )
+        out.append("")
+    level = int(round(CONFIDENCE * 100))
+    out += [
+        "## Definitions",
+        "",
+        f"SR, collision and timeout rates with {level}% Wilson intervals; means with {level}% percentile-"
+        f"bootstrap intervals ({BOOTSTRAP_RESAMPLES} seeded resamples). T and L are averaged over all episodes, "
+        "T_succ and L_succ over successful ones; zone ratios divide by the humans of all episodes "
+        "(paper Sec. IV-D). Every per-episode metric is defined in `lrmpc.eval.metrics`, every aggregate in "
+        "`lrmpc.eval.aggregate`." + (" Paper values: the paper's Tables I-IV." if paper else ""),
+        "",
+    ]
+    return "\n".join(out)
+
+
+def write_report(run_dir: Path, *, paper: bool = False) -> list[Path]:
+    """Write ``summary.csv``, ``report.md`` and ``zones_<scenario>.png`` into ``run_dir``; the paths written."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"run directory not found: {run_dir}")
+    episodes = run_dir / EPISODES_FILE
+    if not episodes.is_file():
+        raise FileNotFoundError(f"no {EPISODES_FILE} in {run_dir}")
+    notes: list[str] = []
+    records = read_episodes(episodes, notes)
+    errors = [r for r in records if r.get("outcome") == ERROR_OUTCOME]
+    config = None
+    if (run_dir / CONFIG_FILE).is_file():
+        try:
+            config = json.loads((run_dir / CONFIG_FILE).read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            _warn(f"{run_dir / CONFIG_FILE}: not valid JSON ({exc.msg}); ignored", notes)
+    rows = [r for r in summarize(records) if r["n_episodes"] > 0]
+    written = [_atomic_write(run_dir / SUMMARY_FILE, summary_csv(rows).encode("utf-8"))]
+    figures: dict[str, str] = {}
+    for scenario in dict.fromkeys(r["scenario"] for r in rows):
+        name = f"zones_{_safe_name(scenario)}.png"
+        png = zone_figure_png(scenario, [r for r in rows if r["scenario"] == scenario])
+        written.append(_atomic_write(run_dir / name, png))
+        figures[scenario] = name
+    text = render_report(
+        rows, errors, notes, config if isinstance(config, dict) else None, paper=paper, figures=figures
+    )
+    written.insert(1, _atomic_write(run_dir / REPORT_FILE, text.encode("utf-8")))
+    return written
