@@ -59,13 +59,19 @@ class EpisodeTrace:
         return self.human_positions.shape[1]
 
 
-def run_episode(planner: Planner, scenario: ScenarioConfig, *, seed: int = 0, episode: int = 0,
-                explain: bool = False) -> EpisodeTrace:
+def run_episode(
+    planner: Planner, scenario: ScenarioConfig, *, seed: int = 0, episode: int = 0, explain: bool = False
+) -> EpisodeTrace:
     """Drive ``planner`` through episode ``(seed, episode)`` of ``scenario`` until it ends."""
     sim = CrowdSim(scenario, seed=seed, episode=episode)
     planner.reset(seed=int(np.random.SeedSequence([seed, episode, 1]).generate_state(1)[0]))
-    rp, rv, hp, hv, vis = [sim.robot_position.copy()], [np.zeros(2)], [sim.human_positions.copy()], \
-        [sim.human_velocities.copy()], [sim.visible_mask()]
+    rp, rv, hp, hv, vis = (
+        [sim.robot_position.copy()],
+        [np.zeros(2)],
+        [sim.human_positions.copy()],
+        [sim.human_velocities.copy()],
+        [sim.visible_mask()],
+    )
     ms, fb, dmin, expl = [], [], [], []
     while sim.outcome is None:
         obs = sim.observe()
@@ -82,14 +88,26 @@ def run_episode(planner: Planner, scenario: ScenarioConfig, *, seed: int = 0, ep
         hp.append(sim.human_positions.copy())
         hv.append(sim.human_velocities.copy())
         vis.append(sim.visible_mask())
-    n = sim.n_humans
     return EpisodeTrace(
-        scenario=scenario, method=getattr(planner, "name", type(planner).__name__), seed=seed, episode=episode,
-        outcome=sim.outcome, collision_kind=sim.collision_kind, dt=sim.dt, robot_radius=scenario.robot.radius,
-        human_radii=sim.human_radii.copy(), robot_goal=sim.robot_goal.copy(),
-        robot_positions=np.array(rp), robot_velocities=np.array(rv),
-        human_positions=np.array(hp).reshape(-1, n, 2), human_velocities=np.array(hv).reshape(-1, n, 2),
-        visible=np.array(vis).reshape(-1, n), decision_ms=np.array(ms), fallbacks=np.array(fb, bool),
-        min_step_distance=np.array(dmin), obstacle_centers=sim.obstacles.centers.copy(),
-        obstacle_radii=sim.obstacles.radii.copy(), explanations=expl,
+        scenario=scenario,
+        method=getattr(planner, "name", type(planner).__name__),
+        seed=seed,
+        episode=episode,
+        outcome=sim.outcome,
+        collision_kind=sim.collision_kind,
+        dt=sim.dt,
+        robot_radius=scenario.robot.radius,
+        human_radii=sim.human_radii.copy(),
+        robot_goal=sim.robot_goal.copy(),
+        robot_positions=np.array(rp),
+        robot_velocities=np.array(rv),
+        human_positions=np.stack(hp),
+        human_velocities=np.stack(hv),
+        visible=np.stack(vis),
+        decision_ms=np.array(ms),
+        fallbacks=np.array(fb, bool),
+        min_step_distance=np.array(dmin),
+        obstacle_centers=sim.obstacles.centers.copy(),
+        obstacle_radii=sim.obstacles.radii.copy(),
+        explanations=expl,
     )

@@ -49,8 +49,15 @@ class OrcaPlanner(ConfiguredPlanner):
         # A fresh RVO2 simulator per decision: RVO2's clearAgents() leaves dangling agent
         # pointers in its k-d tree (undefined behaviour, seen as NaN velocities), so it is never reused.
         c = self.config
-        sim = self._pyrvo.RVOSimulator(obs.dt, c.neighbor_dist, c.max_neighbors, c.time_horizon,
-                                       c.time_horizon_obst, obs.robot.radius, obs.robot.v_max)
+        sim = self._pyrvo.RVOSimulator(
+            obs.dt,
+            c.neighbor_dist,
+            c.max_neighbors,
+            c.time_horizon,
+            c.time_horizon_obst,
+            obs.robot.radius,
+            obs.robot.v_max,
+        )
         add_circle_obstacles(sim, obs.obstacles.centers, obs.obstacles.radii)
         return sim
 

@@ -19,9 +19,16 @@ from lrmpc.sim.types import Observation
 
 @dataclass(frozen=True)
 class SocialForcePlannerConfig:
-    """The robot's social force: the humans' default parameters unless overridden."""
+    """The robot's social force: the humans' default parameters unless overridden.
+    ``noise``: std (m/s) of a small seeded velocity perturbation per decision that breaks the
+    symmetric deadlocks of a pure force field (e.g. stuck on the line through an obstacle's centre).
+    ``velocity_horizon`` (s): humans repel with the velocity-dependent elliptical specification II
+    (Johansson et al. 2007) over this horizon, so the robot side-steps a human on a collision course
+    (with the circular form, 0, it only backs away from an oncoming human and is run over)."""
 
     forces: SocialForceConfig = field(default_factory=SocialForceConfig)
+    noise: float = 0.02
+    velocity_horizon: float = 2.0
 
 
 class SocialForcePlanner(ConfiguredPlanner):
@@ -30,13 +37,30 @@ class SocialForcePlanner(ConfiguredPlanner):
     Config = SocialForcePlannerConfig
     name = "sf"
 
+    def __init__(self, config=None):
+        super().__init__(config)
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, *, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(seed)
+
     def act(self, obs: Observation, *, explain: bool = False) -> Action:
         r, h = obs.robot, obs.humans
         acc = social_force_accelerations(
-            r.position[None], r.velocity[None], np.array([r.radius]), r.goal[None], np.array([r.v_max]),
-            self.config.forces, mutual=False,
-            others_pos=h.positions, others_vel=h.velocities, others_radii=h.radii,
-            obstacle_centers=obs.obstacles.centers, obstacle_radii=obs.obstacles.radii,
+            r.position[None],
+            r.velocity[None],
+            np.array([r.radius]),
+            r.goal[None],
+            np.array([r.v_max]),
+            self.config.forces,
+            mutual=False,
+            others_horizon=self.config.velocity_horizon,
+            others_pos=h.positions,
+            others_vel=h.velocities,
+            others_radii=h.radii,
+            obstacle_centers=obs.obstacles.centers,
+            obstacle_radii=obs.obstacles.radii,
         )[0]
-        v = clip_speed(r.velocity + obs.dt * acc, r.v_max)
+        noise = self._rng.normal(0.0, self.config.noise, 2)
+        v = clip_speed(r.velocity + obs.dt * acc + noise, r.v_max)
         return Action(v, explanation={"force": acc} if explain else {})

@@ -15,7 +15,7 @@ or, without importing anything first, with gymnasium's ``module:id`` syntax::
     env = gymnasium.make("lrmpc.sim.env:lrmpc/CrowdNav-v0")
 
 ``import lrmpc`` and ``import lrmpc.sim`` do not import this module (nor gymnasium).
-:func:`register_envs` is what the pyproject entry point names; it is safe to call repeatedly.
+:func:`register_envs` (called on import) registers the id; it is safe to call repeatedly.
 
 Seeds (gymnasium seed -> CrowdSim ``(seed, episode)``)
 ------------------------------------------------------

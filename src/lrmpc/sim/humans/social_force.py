@@ -12,6 +12,13 @@ with ``d`` centre distances, ``n`` unit vectors pointing away from the source an
 direction to ``j``), so that agents react less to what is behind them. The velocity is then
 integrated explicitly over ``dt`` and clipped to ``v_max``.
 
+Optionally (``others_horizon`` = Delta t > 0) the extra agents ``others`` repel with the
+velocity-dependent elliptical specification II of Johansson, Helbing & Shukla (2007): with the
+offset ``d = x_i - x_j`` and the relative displacement ``y = (v_j - v_i) Delta t``, the semi-minor
+axis ``b = 0.5 sqrt((|d| + |d - y|)^2 - |y|^2)`` replaces ``d`` in the exponential and the force acts
+along ``grad_d b = (|d| + |d - y|) / (4 b) (d/|d| + (d - y)/|d - y|)``, so an agent on a collision
+course is avoided sideways rather than only pushed back. (At ``y = 0`` this is the circular form.)
+
 The same function drives the simulated humans and the ``sf`` robot baseline.
 """
 
@@ -58,6 +65,7 @@ def social_force_accelerations(
     obstacle_radii: np.ndarray | None = None,
     half_extent: tuple[float, float] | None = None,
     mutual: bool = True,
+    others_horizon: float = 0.0,
 ) -> np.ndarray:
     """Social-force accelerations ``(N, 2)`` of ``N`` agents.
 
@@ -65,6 +73,7 @@ def social_force_accelerations(
     ``mutual``: agents repel each other. ``others_*`` ``(M, ...)``: extra agents that repel these
     ones but are not moved (e.g. the robot, for aware humans). Obstacles ``(K, 2)``/``(K,)``.
     ``half_extent``: arena half width/height for the wall term (None: no walls).
+    ``others_horizon``: Delta t (s) of the elliptical specification for ``others`` (needs ``others_vel``).
     """
     to_goal = goals - positions
     dist_goal = np.linalg.norm(to_goal, axis=1, keepdims=True)
@@ -78,9 +87,22 @@ def social_force_accelerations(
     if mutual:
         src_pos.append(positions)
         src_rad.append(radii)
-    if others_pos is not None and len(others_pos):
+    elliptic = others_horizon > 0 and others_pos is not None and len(others_pos)
+    if others_pos is not None and len(others_pos) and not elliptic:
         src_pos.append(np.asarray(others_pos, float))
         src_rad.append(np.asarray(others_radii, float))
+    if elliptic:
+        d = positions[:, None, :] - np.asarray(others_pos, float)[None]  # (N, M, 2)
+        y = (np.asarray(others_vel, float)[None] - velocities[:, None, :]) * others_horizon
+        dy = d - y
+        nd, ndy, ny = (np.maximum(np.linalg.norm(a, axis=-1), 1e-9) for a in (d, dy, y))
+        b = 0.5 * np.sqrt(np.maximum((nd + ndy) ** 2 - ny**2, 1e-18))
+        grad = ((nd + ndy) / (4.0 * np.maximum(b, 1e-9)))[..., None] * (d / nd[..., None] + dy / ndy[..., None])
+        surface = b - radii[:, None] - np.asarray(others_radii, float)[None]
+        cos_phi = -np.einsum("ik,ijk->ij", heading, d / nd[..., None])
+        weight = cfg.lam + (1.0 - cfg.lam) * 0.5 * (1.0 + cos_phi)
+        mag = np.where(surface < cfg.cutoff, cfg.A * np.exp(-surface / cfg.B) * weight, 0.0)
+        acc += np.einsum("ij,ijk->ik", mag, grad)
     if src_pos:
         sp = np.concatenate(src_pos)
         sr = np.concatenate(src_rad)
