@@ -31,6 +31,10 @@ class MPCConfig:
     tail without a cap reached 0.1-1 s); ``mu_init`` is the warm-start barrier parameter.
     ``violation_tol``: a returned plan is accepted only if its own constraint violation (checked
     here, not trusted from the solver status) is below it.
+
+    ``fallback_chain``: what runs, in order, when the plan is not accepted (see
+    :mod:`lrmpc.planning.mpc.controller`): ``"shifted"`` previous plan, ``"relaxed"`` (this solve's
+    plan of the penalised relaxation), ``"brake"`` (always last, implied).
     """
 
     horizon: int = 10
@@ -50,6 +54,7 @@ class MPCConfig:
     tol: float = 1e-6
     violation_tol: float = 1e-4
     dummy_distance: float = 100.0
+    fallback_chain: tuple[str, ...] = ("shifted", "relaxed", "brake")
 
     def __post_init__(self):
         if self.horizon < 1:
@@ -60,5 +65,9 @@ class MPCConfig:
             raise ValueError(f"dt must be positive, got {self.dt}")
         if self.solver not in ("fatrop", "ipopt"):
             raise ValueError(f"solver must be 'fatrop' or 'ipopt', got {self.solver!r}")
+        bad = set(self.fallback_chain) - {"shifted", "relaxed", "brake"}
+        if bad:
+            raise ValueError(f"unknown fallback {sorted(bad)[0]!r}; known: shifted, relaxed, brake")
+        object.__setattr__(self, "fallback_chain", tuple(self.fallback_chain))
         if self.n_human_slots < 0 or self.n_obstacle_slots < 0:
             raise ValueError("slot counts must be >= 0")

@@ -1,10 +1,16 @@
 """The DCBF-MPC in the control loop: slots, parameters, warm start, acceptance check, fallbacks.
 
-Never raises during :meth:`DCBFController.solve`: a solve that throws, returns non-finite values
-or a point whose own constraint violation exceeds ``violation_tol`` is rejected, and the fallback
-chain runs: (1) the previous accepted plan shifted by the steps since it was made, if its next
-control still keeps the next position outside every (predicted) safety disc; (2) braking (zero
-velocity: the single integrator stops at once).
+Never raises during :meth:`DCBFController.solve`. A plan is *accepted* (no fallback) when its own
+constraint violation (checked here from the returned point, not trusted from the solver status)
+is below ``violation_tol`` and its first step satisfies the *hard* DCBF (the relaxation slack of
+stage 0 is not needed: ``psi(x_1) - (1 - xi) psi(x_0) >= -violation_tol`` for every slot, computed
+here). Otherwise the fallback chain of ``MPCConfig.fallback_chain`` runs, in order:
+
+- ``"shifted"``: the previous accepted plan shifted by the steps since it was made, if its next
+  control satisfies the hard DCBF step condition in the current scene;
+- ``"relaxed"``: this solve's plan, if it satisfies the *relaxed* constraints (a solution of the
+  penalised relaxation: the least-violating step the MPC found);
+- ``"brake"``: zero velocity (the single integrator stops at once). Always available.
 """
 
 from __future__ import annotations
@@ -167,48 +173,31 @@ class DCBFController:
         except Exception as exc:  # noqa: BLE001 - the control loop must never raise
             sol, viol = None, float("inf")
             status = f"exception: {exc}"[:200]
-        if sol is not None and viol <= c.violation_tol:
-            self._prev, self._prev_age = (sol.w.copy(), sol.lam_g.copy(), sol.lam_x.copy()), 0
-            u = sol.w[pr.u_idx]
-            return MPCResult(
-                velocity=u[0].copy(),
-                fallback=None,
-                trajectory=sol.w[pr.x_idx],
-                controls=u,
-                slack=sol.w[pr.s_idx],
-                status=sol.status,
-                violation=viol,
-                solve_ms=sol.solve_ms,
-                iterations=sol.iterations,
-                cost=sol.f,
-            )
+        feasible = sol is not None and viol <= c.violation_tol
+        if feasible and self.first_step_hard_ok(sol.w, sol.g):
+            return self._accept(sol, viol, None)
         if sol is not None:
             status = sol.status
-        return self._fallback(position, p, robot_radius, status, viol, sol)
-
-    def _fallback(self, position, p, robot_radius, status, viol, sol) -> MPCResult:
-        c, pr = self.config, self.problem
-        ms = sol.solve_ms if sol is not None else 0.0
-        it = sol.iterations if sol is not None else -1
-        if self._prev is not None and self._prev_age + 1 < c.horizon:
-            w_prev = self._prev[0]
-            u_plan = w_prev[pr.u_idx][self._prev_age + 1 :]
-            u = u_plan[0]
-            if self.next_step_safe(position, u, p):
-                self._prev_age += 1
-                traj = [position]
-                for uu in u_plan:
-                    traj.append(integrate_single_integrator(traj[-1], uu, c.dt))
-                return MPCResult(
-                    velocity=u.copy(),
-                    fallback="shifted",
-                    trajectory=np.array(traj),
-                    controls=u_plan,
-                    status=status,
-                    violation=viol,
-                    solve_ms=ms,
-                    iterations=it,
-                )
+        for kind in c.fallback_chain:
+            if kind == "shifted" and self._prev is not None and self._prev_age + 1 < c.horizon:
+                u_plan = self._prev[0][pr.u_idx][self._prev_age + 1 :]
+                if self.dcbf_step_ok(position, u_plan[0], p):
+                    self._prev_age += 1
+                    traj = [position]
+                    for uu in u_plan:
+                        traj.append(integrate_single_integrator(traj[-1], uu, c.dt))
+                    return MPCResult(
+                        velocity=u_plan[0].copy(),
+                        fallback="shifted",
+                        trajectory=np.array(traj),
+                        controls=u_plan,
+                        status=status,
+                        violation=viol,
+                        solve_ms=sol.solve_ms if sol is not None else 0.0,
+                        iterations=sol.iterations if sol is not None else -1,
+                    )
+            elif kind == "relaxed" and feasible:
+                return self._accept(sol, viol, "relaxed")
         self._prev_age += 1
         if self._prev_age >= c.horizon:
             self._prev = None
@@ -219,17 +208,44 @@ class DCBFController:
             controls=np.zeros((1, 2)),
             status=status,
             violation=viol,
-            solve_ms=ms,
-            iterations=it,
+            solve_ms=sol.solve_ms if sol is not None else 0.0,
+            iterations=sol.iterations if sol is not None else -1,
         )
 
-    def next_step_safe(self, position, u, p) -> bool:
-        """True if ``position + dt u`` lies outside every slot's safety disc at the next instant."""
+    def _accept(self, sol, viol, fallback) -> MPCResult:
+        pr = self.problem
+        self._prev, self._prev_age = (sol.w.copy(), sol.lam_g.copy(), sol.lam_x.copy()), 0
+        u = sol.w[pr.u_idx]
+        return MPCResult(
+            velocity=u[0].copy(),
+            fallback=fallback,
+            trajectory=sol.w[pr.x_idx],
+            controls=u,
+            slack=sol.w[pr.s_idx],
+            status=sol.status,
+            violation=viol,
+            solve_ms=sol.solve_ms,
+            iterations=sol.iterations,
+            cost=sol.f,
+        )
+
+    def first_step_hard_ok(self, w, g) -> bool:
+        """The stage-0 DCBF rows hold without their slack (the executed step obeys the hard DCBF)."""
+        rows = self.problem.g_dcbf[0]
+        if len(rows) == 0:
+            return True
+        return bool(np.all(g[rows] - w[self.problem.s_idx[0]] >= -self.config.violation_tol))
+
+    def dcbf_step_ok(self, position, u, p) -> bool:
+        """The hard DCBF step condition ``psi(x + dt u; o_1) >= (1 - xi) psi(x; o_0)`` for every slot."""
         c = self.config
-        nxt = integrate_single_integrator(np.asarray(position, float), np.asarray(u, float), c.dt)
+        x = np.asarray(position, float)
+        nxt = integrate_single_integrator(x, np.asarray(u, float), c.dt)
         hp = p[5 : 5 + 5 * c.n_human_slots].reshape(-1, 5)
         op = p[5 + 5 * c.n_human_slots :].reshape(-1, 3)
-        oh = hp[:, 0:2] + c.dt * hp[:, 2:4]
-        ok_h = np.all(np.linalg.norm(nxt - oh, axis=1) >= hp[:, 4]) if len(hp) else True
-        ok_o = np.all(np.linalg.norm(nxt - op[:, 0:2], axis=1) >= op[:, 2]) if len(op) else True
-        return bool(ok_h and ok_o)
+        o0 = np.vstack([hp[:, 0:2], op[:, 0:2]])
+        o1 = np.vstack([hp[:, 0:2] + c.dt * hp[:, 2:4], op[:, 0:2]])
+        eta = np.r_[hp[:, 4], op[:, 2]]
+        h0 = np.sum((x - o0) ** 2, axis=1) - eta**2
+        h1 = np.sum((nxt - o1) ** 2, axis=1) - eta**2
+        return bool(np.all(h1 - (1 - c.xi) * h0 >= -c.violation_tol))

@@ -1,0 +1,52 @@
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+
+from lrmpc.eval.episode import run_episode  # noqa: E402
+from lrmpc.planning.hr_mpc import HRMPCPlanner  # noqa: E402
+from lrmpc.planning.registry import make_planner, method_config  # noqa: E402
+from lrmpc.sim.scenario import builtin_scenario  # noqa: E402
+from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles  # noqa: E402
+
+SMALL = {"horizon": 8, "n_human_slots": 8, "n_obstacle_slots": 1}
+
+
+def test_registry_and_config_overrides():
+    planner = make_planner("hr-mpc", mpc={"solver": "ipopt", **SMALL}, n_angles=8)
+    assert isinstance(planner, HRMPCPlanner) and planner.config.mpc.solver == "ipopt"
+    cfg = method_config("hr-mpc")
+    assert cfg["mpc"]["solver"] == "fatrop" and cfg["guide"] == "goal"
+    with pytest.raises(ValueError):
+        make_planner("hr-mpc", guide="nope")
+
+
+def test_explanation_and_straight_run_in_empty_scene():
+    planner = HRMPCPlanner.from_overrides(mpc=SMALL)
+    robot = RobotState(np.zeros(2), np.zeros(2), 0.3, 1.0, np.array([10.0, 0.0]))
+    obs = Observation(0.0, robot, HumanArrays.empty(), StaticObstacles(), 0.25)
+    a = planner.act(obs, explain=True)
+    assert not a.fallback
+    e = a.explanation
+    assert e["candidates"].shape[0] == e["risk"].shape[0] == 5 * 16 + 1
+    np.testing.assert_allclose(e["chosen"], [5.0, 0.0], atol=1e-9)  # the guide point, 5 m towards the goal
+    np.testing.assert_allclose(e["guide_waypoint"], [5.0, 0.0])
+    assert e["predicted_trajectory"].shape == (SMALL["horizon"] + 1, 2)
+    np.testing.assert_allclose(a.velocity, [1.0, 0.0], atol=1e-3)
+    assert planner.act(obs).explanation == {}
+
+
+def test_avoids_static_obstacle_on_the_way():
+    planner = HRMPCPlanner.from_overrides(mpc=SMALL)
+    obstacles = StaticObstacles(np.array([[2.5, 0.0]]), np.array([1.0]))
+    robot = RobotState(np.zeros(2), np.zeros(2), 0.3, 1.0, np.array([5.0, 0.0]))
+    e = planner.act(Observation(0.0, robot, HumanArrays.empty(), obstacles, 0.25), explain=True).explanation
+    assert e["risk_terms"]["collision"][-1]  # the guide point itself lies behind the obstacle
+    assert abs(e["chosen"][1]) > 0.5
+
+
+@pytest.mark.slow
+def test_episode_runs_to_success():
+    planner = HRMPCPlanner.from_overrides(mpc=SMALL)
+    trace = run_episode(planner, builtin_scenario("obstacle-aware"), seed=7, episode=0)
+    assert trace.outcome == "success"
