@@ -56,7 +56,9 @@ class ConfiguredPlanner:
         allowed = {f.name for f in dataclasses.fields(cls.Config)}
         unknown = set(overrides) - allowed
         if unknown:
-            raise ValueError(f"{cls.name}: unknown option {sorted(unknown)[0]!r}; allowed: {', '.join(sorted(allowed))}")
+            raise ValueError(
+                f"{cls.name}: unknown option {sorted(unknown)[0]!r}; allowed: {', '.join(sorted(allowed))}"
+            )
         return cls(cls.Config(**overrides))
 
     @classmethod

@@ -5,6 +5,17 @@ from lrmpc.sim.simulator import OUTCOMES, CrowdSim, SimulationError, StepResult
 from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
 
 __all__ = [
-    "OUTCOMES", "SCENARIO_NAMES", "CrowdSim", "HumanArrays", "Observation", "RobotState", "ScenarioConfig",
-    "ScenarioError", "SimulationError", "StaticObstacles", "StepResult", "builtin_scenario", "load_scenario",
+    "OUTCOMES",
+    "SCENARIO_NAMES",
+    "CrowdSim",
+    "HumanArrays",
+    "Observation",
+    "RobotState",
+    "ScenarioConfig",
+    "ScenarioError",
+    "SimulationError",
+    "StaticObstacles",
+    "StepResult",
+    "builtin_scenario",
+    "load_scenario",
 ]

@@ -202,17 +202,27 @@ def validate_scenario(s: ScenarioConfig) -> None:
     r, c = s.robot, s.crowd
     _require(_finite(r.radius) and r.radius > 0, f"robot.radius must be positive, got {r.radius}")
     _require(_finite(r.v_max) and r.v_max > 0, f"robot.v_max must be positive, got {r.v_max}")
-    _require(_finite(r.sensing_range) and r.sensing_range > 0, f"robot.sensing_range must be positive, got {r.sensing_range}")
-    _require(_finite(r.goal_tolerance) and r.goal_tolerance > 0, f"robot.goal_tolerance must be positive, got {r.goal_tolerance}")
+    _require(
+        _finite(r.sensing_range) and r.sensing_range > 0, f"robot.sensing_range must be positive, got {r.sensing_range}"
+    )
+    _require(
+        _finite(r.goal_tolerance) and r.goal_tolerance > 0,
+        f"robot.goal_tolerance must be positive, got {r.goal_tolerance}",
+    )
     for label, point in (("robot.start", r.start), ("robot.goal", r.goal)):
         _require(_finite(*point), f"{label} must be finite, got {point}")
-        _require(abs(point[0]) <= w / 2 - r.radius and abs(point[1]) <= h / 2 - r.radius,
-                 f"{label} {point} lies outside the {w} x {h} m arena")
+        _require(
+            abs(point[0]) <= w / 2 - r.radius and abs(point[1]) <= h / 2 - r.radius,
+            f"{label} {point} lies outside the {w} x {h} m arena",
+        )
     _require(_finite(c.radius) and c.radius > 0, f"crowd.radius must be positive, got {c.radius}")
     _require(_finite(c.v_max) and c.v_max > 0, f"crowd.v_max must be positive, got {c.v_max}")
     _require(_finite(c.v_pref) and 0 < c.v_pref <= c.v_max, f"crowd.v_pref must be in (0, crowd.v_max], got {c.v_pref}")
     _require(_finite(c.clearance) and c.clearance >= 0, f"crowd.clearance must be >= 0, got {c.clearance}")
-    _require(_finite(c.goal_tolerance) and c.goal_tolerance > 0, f"crowd.goal_tolerance must be positive, got {c.goal_tolerance}")
+    _require(
+        _finite(c.goal_tolerance) and c.goal_tolerance > 0,
+        f"crowd.goal_tolerance must be positive, got {c.goal_tolerance}",
+    )
     _require(c.model in ("sf", "orca"), f"crowd.model must be 'sf' or 'orca', got {c.model!r}")
     lo, hi = c.n_humans
     _require(0 <= lo <= hi, f"crowd.n_humans must be a range (min, max) with 0 <= min <= max, got {c.n_humans}")
@@ -222,6 +232,8 @@ def validate_scenario(s: ScenarioConfig) -> None:
     # The crowd must fit: a loose packing bound on the free area (discs at 2x their area).
     free_area = w * h - sum(math.pi * ob.radius**2 for ob in s.obstacles) - 2 * math.pi * (c.clearance + c.radius) ** 2
     needed = hi * 2.0 * math.pi * (2 * c.radius) ** 2
-    _require(needed <= free_area,
-             f"crowd.n_humans max {hi} does not fit in the {w} x {h} m arena with radius {c.radius} m "
-             f"(needs about {needed:.0f} m^2 of {free_area:.0f} m^2 free)")
+    _require(
+        needed <= free_area,
+        f"crowd.n_humans max {hi} does not fit in the {w} x {h} m arena with radius {c.radius} m "
+        f"(needs about {needed:.0f} m^2 of {free_area:.0f} m^2 free)",
+    )

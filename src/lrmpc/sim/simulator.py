@@ -99,7 +99,9 @@ class CrowdSim:
         self._goal_row = self.robot_goal[None]
         n = int(layout_rng.integers(c.n_humans[0], c.n_humans[1] + 1))
         anchors = np.stack([self.robot_position, self.robot_goal])
-        self.human_positions = _sample_points(layout_rng, n, scenario, anchors, c.clearance, 2 * c.radius + 0.1, "start")
+        self.human_positions = _sample_points(
+            layout_rng, n, scenario, anchors, c.clearance, 2 * c.radius + 0.1, "start"
+        )
         self.human_goals = _sample_points(layout_rng, n, scenario, anchors, c.clearance, 2 * c.radius + 0.1, "goal")
         self.human_velocities = np.zeros((n, 2))
         self.human_radii = np.full(n, c.radius)
@@ -110,8 +112,16 @@ class CrowdSim:
         self.collision_kind: str | None = None
         self._orca = None
         if c.model == "orca":
-            self._orca = OrcaCrowd(c.orca, self.dt, self.human_radii, c.v_max, self.human_positions,
-                                   self.obstacles.centers, self.obstacles.radii, r.radius if c.aware else None)
+            self._orca = OrcaCrowd(
+                c.orca,
+                self.dt,
+                self.human_radii,
+                c.v_max,
+                self.human_positions,
+                self.obstacles.centers,
+                self.obstacles.radii,
+                r.radius if c.aware else None,
+            )
 
     # ------------------------------------------------------------------ sensing
     @property
@@ -127,10 +137,12 @@ class CrowdSim:
         """What the robot senses now (humans beyond the sensing range are removed)."""
         r = self.scenario.robot
         vis = np.flatnonzero(self.visible_mask())
-        humans = HumanArrays(self.human_positions[vis].copy(), self.human_velocities[vis].copy(),
-                             self.human_radii[vis].copy(), vis)
-        robot = RobotState(self.robot_position.copy(), self.robot_velocity.copy(), r.radius, r.v_max,
-                           self.robot_goal.copy())
+        humans = HumanArrays(
+            self.human_positions[vis].copy(), self.human_velocities[vis].copy(), self.human_radii[vis].copy(), vis
+        )
+        robot = RobotState(
+            self.robot_position.copy(), self.robot_velocity.copy(), r.radius, r.v_max, self.robot_goal.copy()
+        )
         return Observation(self.time, robot, humans, self.obstacles, self.dt)
 
     # ------------------------------------------------------------------ dynamics
@@ -140,18 +152,43 @@ class CrowdSim:
             to_goal = self.human_goals - self.human_positions
             dist = np.linalg.norm(to_goal, axis=1, keepdims=True)
             pref = to_goal / np.maximum(dist, 1e-9) * np.minimum(self.human_v_pref[:, None], dist / self.dt)
-            return self._orca.step(self.human_positions, self.human_velocities, pref, self._noise_rng,
-                                   self.robot_position, self.robot_velocity)
+            return self._orca.step(
+                self.human_positions,
+                self.human_velocities,
+                pref,
+                self._noise_rng,
+                self.robot_position,
+                self.robot_velocity,
+            )
         sf = c.social_force
         if c.aware:
             src_pos, src_radii = self.robot_position[None], np.array([s.robot.radius])
         else:
             src_pos, src_radii = np.zeros((0, 2)), np.zeros(0)
         return social_force_step(
-            self.human_positions, self.human_velocities, self.human_radii, self.human_goals, self.human_v_pref,
-            c.v_max, self.dt, sf.tau, sf.A, sf.B, sf.lam, sf.A_obs, sf.B_obs, sf.A_wall, sf.B_wall, sf.cutoff,
-            src_pos, src_radii, self.obstacles.centers, self.obstacles.radii,
-            s.arena_size[0] / 2, s.arena_size[1] / 2, True,
+            self.human_positions,
+            self.human_velocities,
+            self.human_radii,
+            self.human_goals,
+            self.human_v_pref,
+            c.v_max,
+            self.dt,
+            sf.tau,
+            sf.A,
+            sf.B,
+            sf.lam,
+            sf.A_obs,
+            sf.B_obs,
+            sf.A_wall,
+            sf.B_wall,
+            sf.cutoff,
+            src_pos,
+            src_radii,
+            self.obstacles.centers,
+            self.obstacles.radii,
+            s.arena_size[0] / 2,
+            s.arena_size[1] / 2,
+            True,
         )
 
     def _redraw_reached_goals(self) -> None:
@@ -159,8 +196,9 @@ class CrowdSim:
         gap = self.human_goals - self.human_positions
         reached = np.flatnonzero(np.einsum("ij,ij->i", gap, gap) < c.goal_tolerance**2)
         if len(reached):
-            self.human_goals[reached] = _sample_points(self._goal_rng, len(reached), self.scenario, np.zeros((0, 2)),
-                                                       0.0, 0.0, "goal")
+            self.human_goals[reached] = _sample_points(
+                self._goal_rng, len(reached), self.scenario, np.zeros((0, 2)), 0.0, 0.0, "goal"
+            )
 
     def step(self, velocity) -> StepResult:
         """Advance robot and crowd by ``dt`` with the commanded robot velocity ``(2,)`` m/s.

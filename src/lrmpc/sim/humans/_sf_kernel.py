@@ -15,9 +15,31 @@ import numpy as np
 
 
 @numba.njit(cache=True, fastmath=False)
-def social_force_step(pos, vel, radii, goals, v_pref, v_max, dt,
-                      tau, A, B, lam, A_obs, B_obs, A_wall, B_wall, cutoff,
-                      src_pos, src_radii, obs_c, obs_r, hx, hy, walls):
+def social_force_step(
+    pos,
+    vel,
+    radii,
+    goals,
+    v_pref,
+    v_max,
+    dt,
+    tau,
+    A,
+    B,
+    lam,
+    A_obs,
+    B_obs,
+    A_wall,
+    B_wall,
+    cutoff,
+    src_pos,
+    src_radii,
+    obs_c,
+    obs_r,
+    hx,
+    hy,
+    walls,
+):
     """One explicit step of ``N`` agents; ``src_*`` ``(M, ...)`` are extra agents that repel them
     (e.g. the robot for aware humans). Returns new positions and velocities ``(N, 2)``."""
     n = pos.shape[0]
