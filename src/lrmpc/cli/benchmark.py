@@ -1,0 +1,179 @@
+"""``lrmpc benchmark``: run methods x scenarios x episodes in parallel, resumably, then write the report.
+
+Everything is validated before anything is written. Records go to ``OUT/episodes.jsonl`` as each
+episode finishes; ``OUT/config.json`` holds the resolved configuration; ``--resume`` continues a
+killed run. See :mod:`lrmpc.eval.runner`.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "benchmark",
+        help="run methods on scenarios (parallel, resumable) and write a report",
+        description="Run every (method, scenario, episode) once, in parallel worker processes; "
+        "each finished episode is saved at once, so a killed run can be --resume'd.",
+    )
+    p.add_argument("--methods", default="orca,sf", help="comma-separated method names (default: orca,sf)")
+    p.add_argument(
+        "--scenarios",
+        default="all",
+        help="comma-separated scenario names or .yaml/.json files, or 'all' for the paper's four (default: all)",
+    )
+    p.add_argument("--episodes", type=int, default=100, help="episodes per method and scenario (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="base seed; episode i uses (seed, i) (default 0)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes; 1 runs in-process (default 2)")
+    p.add_argument("--out", type=Path, default=Path("runs/bench"), help="run directory (default runs/bench)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out: run only missing episodes")
+    p.add_argument("--paper", action="store_true", help="show the paper's numbers next to ours in the report")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from lrmpc.eval.runner import BenchmarkAborted, plan_benchmark, prepare_run, read_records, run_benchmark
+
+    plan = plan_benchmark(args.methods, args.scenarios, seed=args.seed, episodes=args.episodes, workers=args.workers)
+    prepare_run(plan, args.out, resume=args.resume)  # every check before the first write
+
+    progress = _Progress(plan)
+    try:
+        with progress:
+            result = run_benchmark(
+                plan, args.out, resume=args.resume, on_start=progress.start, on_record=progress.advance
+            )
+    except BenchmarkAborted as exc:
+        print(f"lrmpc benchmark: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(
+            f"lrmpc benchmark: interrupted; finished episodes are in {args.out / 'episodes.jsonl'}, "
+            f"continue with --resume",
+            file=sys.stderr,
+        )
+        return 130
+
+    note = f" (kept {result.n_existing} from before)" if result.n_existing else ""
+    dropped = "; dropped a truncated last line" if result.truncated_line_dropped else ""
+    errors = f", {result.n_errors} error(s)" if result.n_errors else ""
+    print(
+        f"ran {result.n_run} episode(s) in {result.wall_s:.1f} s with {plan.workers} worker(s){errors}{note}{dropped}"
+    )
+
+    from lrmpc.eval.report import write_report
+
+    written = write_report(Path(args.out), paper=args.paper)
+    report = next((p for p in written if Path(p).name == "report.md"), Path(args.out) / "report.md")
+    print(f"report: {report} ({len(written)} file(s) in {args.out})")
+    records, _ = read_records(Path(args.out) / "episodes.jsonl")
+    print(sr_table(records, plan.methods, plan.scenario_names))
+    return 0
+
+
+def sr_table(records: list[dict], methods, scenarios) -> str:
+    """Success rate (%) per method (rows) and scenario (columns); ``n`` episodes and errors noted."""
+    counts: dict[tuple[str, str], list[int]] = {}
+    for r in records:
+        c = counts.setdefault((r["method"], r["scenario"]), [0, 0, 0])  # n, successes, errors
+        c[0] += 1
+        c[1] += r.get("outcome") == "success"
+        c[2] += r.get("outcome") == "error"
+
+    def cell(m, s):
+        n, succ, err = counts.get((m, s), (0, 0, 0))
+        if n == 0:
+            return "-"
+        text = f"{100.0 * succ / n:.0f}"
+        return text + (f" ({err} err)" if err else "")
+
+    header = ["SR %"] + list(scenarios)
+    rows = [[m] + [cell(m, s) for s in scenarios] for m in methods]
+    widths = [max(len(row[i]) for row in [header] + rows) for i in range(len(header))]
+    lines = [
+        "  ".join(v.ljust(w) if i == 0 else v.rjust(w) for i, (v, w) in enumerate(zip(row, widths)))
+        for row in [header] + rows
+    ]
+    n_per = {n for n, _, _ in counts.values()}
+    if len(n_per) == 1:
+        lines.append(f"({n_per.pop()} episodes per cell)")
+    return "\n".join(lines)
+
+
+class _Progress:
+    """A rich progress display: one task per (method, scenario) and the total, with ETA (on stderr)."""
+
+    def __init__(self, plan):
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self.plan = plan
+        self.console = Console(stderr=True)
+        self.progress = Progress(
+            TextColumn("{task.description:<32}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TextColumn("eta"),
+            TimeRemainingColumn(),
+            console=self.console,
+            transient=False,
+            disable=not self.console.is_terminal,
+        )
+        self.tasks: dict[tuple[str, str], int] = {}
+        self.total = None
+
+    def __enter__(self):
+        self.progress.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self.progress.__exit__(*exc)
+
+    def start(self, todo, existing) -> None:
+        done: dict[tuple[str, str], int] = {}
+        for r in existing:
+            done[(r["method"], r["scenario"])] = done.get((r["method"], r["scenario"]), 0) + 1
+        n = self.plan.episodes
+        self.total = self.progress.add_task(
+            "total", total=n * len(self.plan.methods) * len(self.plan.scenarios), completed=len(existing)
+        )
+        for s in self.plan.scenario_names:
+            for m in self.plan.methods:
+                self.tasks[(m, s)] = self.progress.add_task(f"{m} / {s}", total=n, completed=done.get((m, s), 0))
+        if not self.console.is_terminal:
+            print(
+                f"benchmark: {len(todo)} episode(s) to run, {len(existing)} already done "
+                f"({len(self.plan.methods)} method(s) x {len(self.plan.scenarios)} scenario(s) x {n})",
+                file=sys.stderr,
+            )
+        self._logged = 0
+        self._n_todo = len(todo)
+
+    def advance(self, record) -> None:
+        self.progress.advance(self.tasks[(record["method"], record["scenario"])])
+        self.progress.advance(self.total)
+        if record.get("outcome") == "error":
+            self.progress.console.print(
+                f"[red]error[/red] {record['method']} / {record['scenario']} / "
+                f"episode {record['episode']}: {record.get('error')}",
+                markup=True,
+                highlight=False,
+            )
+        if not self.console.is_terminal:  # a log line every 10% instead of a live bar
+            self._logged += 1
+            step = max(1, -(-self._n_todo // 10))
+            if self._logged % step == 0 or self._logged == self._n_todo:
+                task = self.progress.tasks[self.total]
+                eta = task.time_remaining
+                eta_text = f", eta {eta:.0f} s" if eta is not None else ""
+                print(f"benchmark: {task.completed:.0f}/{task.total:.0f} episodes{eta_text}", file=sys.stderr)

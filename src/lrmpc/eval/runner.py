@@ -1,0 +1,537 @@
+"""Parallel, resumable benchmark runs: every (method, scenario, episode) once, one JSON line each.
+
+A run directory holds
+
+- ``config.json``: the fully resolved configuration (method configs, full scenario definitions,
+  seed, number of episodes, versions, git commit, start time), written atomically;
+- ``episodes.jsonl``: one record per finished episode (:func:`lrmpc.eval.metrics.episode_record`,
+  or an ``outcome: "error"`` record when the episode raised), appended by the parent process only,
+  flushed and fsynced as soon as the episode finishes, in completion order.
+
+A run killed at any moment therefore keeps every finished episode (at worst the last line is
+truncated); :func:`run_benchmark` with ``resume=True`` drops such a line, checks that the stored
+configuration is the same, and runs only the missing keys.
+
+Episode ``i`` of a scenario is ``run_episode(make_planner(method), scenario, seed=seed, episode=i)``;
+workers build the planner themselves from the method name, so planners are never pickled and
+``workers=1`` (in-process, no pool) gives the same records as any number of worker processes.
+
+Worker processes use the ``spawn`` start method: no state (threads, locks, open files) is inherited
+from the parent, and each worker watches its parent and exits if the parent dies (SIGKILL), so
+killed runs leave no orphans behind.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import datetime as _dt
+import json
+import math
+import multiprocessing
+import os
+import platform
+import signal
+import subprocess
+import tempfile
+import threading
+import time
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+EPISODES_FILE = "episodes.jsonl"
+CONFIG_FILE = "config.json"
+KEY_FIELDS = ("method", "scenario", "episode")  # same as lrmpc.eval.metrics.RECORD_KEY
+START_METHOD = "spawn"
+
+Key = tuple[str, str, int]
+
+
+class BenchmarkError(ValueError):
+    """A benchmark that cannot be started or resumed as asked; the message says why and what to do."""
+
+
+class BenchmarkAborted(RuntimeError):
+    """A run that stopped early (a worker process died); finished episodes are saved."""
+
+
+@dataclass(frozen=True)
+class BenchmarkPlan:
+    """A validated benchmark: methods (registry names), scenarios (``ScenarioConfig``), seed, episodes, workers."""
+
+    methods: tuple[str, ...]
+    scenarios: tuple  # tuple[ScenarioConfig, ...]
+    seed: int = 0
+    episodes: int = 100
+    workers: int = 1
+    method_configs: dict = field(default_factory=dict)
+
+    @property
+    def scenario_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.scenarios)
+
+    def keys(self) -> list[Key]:
+        """Every key of the run, interleaved (episode-major, then scenario, then method) so that a
+        partial run covers all methods and scenarios about equally."""
+        return [(m, s, i) for i in range(self.episodes) for s in self.scenario_names for m in self.methods]
+
+    def identity(self) -> dict:
+        """The part of the configuration that determines the records (compared on resume)."""
+        return {
+            "methods": {m: self.method_configs[m] for m in self.methods},
+            "scenarios": {s.name: s.to_dict() for s in self.scenarios},
+            "seed": self.seed,
+        }
+
+
+def _split(text: str | Sequence[str]) -> list[str]:
+    items = text.split(",") if isinstance(text, str) else list(text)
+    return [item.strip() for item in items if item.strip()]
+
+
+def plan_benchmark(
+    methods: str | Sequence[str], scenarios: str | Sequence, *, seed: int = 0, episodes: int = 100, workers: int = 1
+) -> BenchmarkPlan:
+    """Validate everything (before anything is written) and resolve method configs and scenarios.
+
+    ``methods``: registry names (comma-separated string or list). ``scenarios``: ``"all"`` (the four
+    paper scenarios), names, ``.yaml``/``.json`` paths or ``ScenarioConfig`` objects.
+    Raises :class:`BenchmarkError` (or the registry's / scenario loader's ``ValueError``).
+    """
+    from lrmpc.planning.registry import method_config
+    from lrmpc.sim.scenario import SCENARIO_NAMES, ScenarioConfig, load_scenario
+
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise BenchmarkError(f"--episodes must be an integer >= 1, got {episodes!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise BenchmarkError(f"--workers must be an integer >= 1, got {workers!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise BenchmarkError(f"--seed must be an integer >= 0, got {seed!r}")
+    names = _split(methods)
+    if not names:
+        raise BenchmarkError("--methods is empty")
+    dup = sorted({m for m in names if names.count(m) > 1})
+    if dup:
+        raise BenchmarkError(f"method {dup[0]!r} is listed twice in --methods")
+    configs = {m: method_config(m) for m in names}  # raises UnknownMethodError
+
+    if isinstance(scenarios, str):
+        specs = list(SCENARIO_NAMES) if scenarios.strip() == "all" else _split(scenarios)
+    else:
+        specs = list(scenarios)
+    if not specs:
+        raise BenchmarkError("--scenarios is empty")
+    loaded = []
+    for spec in specs:
+        if spec == "all":
+            loaded.extend(load_scenario(n) for n in SCENARIO_NAMES)
+        else:
+            loaded.append(spec if isinstance(spec, ScenarioConfig) else load_scenario(spec))
+    scenario_names = [s.name for s in loaded]
+    dup = sorted({s for s in scenario_names if scenario_names.count(s) > 1})
+    if dup:
+        raise BenchmarkError(f"scenario name {dup[0]!r} appears twice in --scenarios (scenario names must be unique)")
+    return BenchmarkPlan(
+        methods=tuple(names),
+        scenarios=tuple(loaded),
+        seed=seed,
+        episodes=episodes,
+        workers=workers,
+        method_configs=configs,
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# One episode (runs in a worker process or in-process)
+
+
+def run_one(method: str, scenario, seed: int, episode: int) -> dict:
+    """The record of episode ``episode`` of ``method`` in ``scenario``; an ``outcome: "error"`` record
+    (with ``error`` and ``traceback``) if anything raises. Never raises an ``Exception``."""
+    try:
+        from lrmpc.eval.episode import run_episode
+        from lrmpc.eval.metrics import episode_record
+        from lrmpc.planning.registry import make_planner
+
+        trace = run_episode(make_planner(method), scenario, seed=seed, episode=episode)
+        record = dict(episode_record(trace))
+    except Exception as exc:
+        return error_record(method, scenario.name, episode, seed, exc)
+    # the run's key is the registry name and the scenario name asked for
+    record.update(method=method, scenario=scenario.name, episode=episode, seed=seed)
+    return record
+
+
+def error_record(method: str, scenario: str, episode: int, seed: int, exc: BaseException) -> dict:
+    """The record of an episode that raised ``exc``."""
+    tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    return {
+        "method": method,
+        "scenario": scenario,
+        "episode": episode,
+        "seed": seed,
+        "outcome": "error",
+        "error": f"{type(exc).__name__}: {exc}",
+        "traceback": tb[-4000:],
+    }
+
+
+def _worker_init(parent_pid: int) -> None:
+    """Ignore Ctrl-C (the parent handles it) and exit as soon as the parent process is gone."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch():
+        while True:
+            if os.getppid() != parent_pid:
+                os._exit(1)
+            time.sleep(0.5)
+
+    threading.Thread(target=watch, name="lrmpc-parent-watch", daemon=True).start()
+
+
+# --------------------------------------------------------------------------------------------------
+# Files
+
+
+def _json_default(obj):
+    import numpy as np
+
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def _fsync_dir(path: Path) -> None:
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file in the same directory and ``os.replace``."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    _fsync_dir(path.parent)
+
+
+def record_key(record: dict) -> Key:
+    return (str(record["method"]), str(record["scenario"]), int(record["episode"]))
+
+
+def read_records(path: Path) -> tuple[list[dict], bool]:
+    """The records of an ``episodes.jsonl`` and whether its last line was truncated (and dropped).
+
+    Only the last line may be incomplete (a run killed while appending); a bad line elsewhere is an
+    error. Duplicate keys keep the first record.
+    """
+    path = Path(path)
+    if not path.exists():
+        return [], False
+    data = path.read_bytes()
+    lines = data.split(b"\n")
+    complete_end = data.endswith(b"\n")
+    if complete_end:
+        lines = lines[:-1]
+    records, seen, truncated = [], set(), False
+    for n, raw in enumerate(lines, start=1):
+        last = n == len(lines)
+        if not raw.strip():
+            if last and not complete_end:
+                truncated = True
+            continue
+        try:
+            record = json.loads(raw)
+            key = record_key(record)
+        except (ValueError, KeyError, TypeError) as exc:
+            if last:
+                truncated = True
+                break
+            raise BenchmarkError(f"{path}: line {n} is not a valid episode record ({exc}); fix or remove it") from exc
+        if last and not complete_end:
+            truncated = True  # a complete JSON object without its newline: keep it, rewrite the line
+        if key not in seen:
+            seen.add(key)
+            records.append(record)
+    return records, truncated
+
+
+def _dump_record(record: dict) -> str:
+    return json.dumps(record, default=_json_default)
+
+
+class EpisodeWriter:
+    """Appends records to ``episodes.jsonl``, one line each, flushed and fsynced at once."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self._f = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 (closed in close())
+
+    def append(self, record: dict) -> None:
+        self._f.write(_dump_record(record) + "\n")
+        self._f.flush()
+        os.fsync(self._f.fileno())
+
+    def close(self) -> None:
+        self._f.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+# --------------------------------------------------------------------------------------------------
+# Configuration
+
+
+def git_commit(cwd: Path | None = None) -> str | None:
+    """``git rev-parse HEAD`` of the source tree of this package, or None when not available."""
+    here = Path(cwd) if cwd is not None else Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    commit = out.stdout.strip()
+    return commit if out.returncode == 0 and commit else None
+
+
+def resolved_config(plan: BenchmarkPlan) -> dict:
+    """What ``config.json`` holds: the run's identity plus episodes, workers, versions and start time."""
+    import numpy as np
+
+    import lrmpc
+
+    return {
+        **plan.identity(),
+        "episodes": plan.episodes,
+        "workers": plan.workers,
+        "lrmpc_version": lrmpc.__version__,
+        "git_commit": git_commit(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "platform": platform.platform(),
+        "start_method": START_METHOD,
+        "start_time": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def _differences(stored: dict, current: dict, prefix: str = "") -> list[str]:
+    """Dotted paths where two JSON-like values differ."""
+    if isinstance(stored, dict) and isinstance(current, dict):
+        diffs = []
+        for key in list(stored) + [k for k in current if k not in stored]:
+            if key not in stored:
+                diffs.append(f"{prefix}{key} (not in the stored run)")
+            elif key not in current:
+                diffs.append(f"{prefix}{key} (only in the stored run)")
+            else:
+                diffs.extend(_differences(stored[key], current[key], f"{prefix}{key}."))
+        return diffs
+    if isinstance(stored, (list, tuple)) and isinstance(current, (list, tuple)) and len(stored) == len(current):
+        return [d for i, (a, b) in enumerate(zip(stored, current)) for d in _differences(a, b, f"{prefix}{i}.")]
+    if _json_equal(stored, current):
+        return []
+    return [f"{prefix.rstrip('.')} (stored {stored!r}, now {current!r})"]
+
+
+def _json_equal(a, b) -> bool:
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return a == b
+
+
+def check_resume_config(stored: dict, plan: BenchmarkPlan) -> list[str]:
+    """Why ``plan`` cannot continue the run stored as ``stored`` (empty list: it can)."""
+    current = json.loads(json.dumps(plan.identity(), default=_json_default))
+    problems = []
+    if list(stored.get("methods", {})) != list(current["methods"]):
+        problems.append(f"methods: stored {','.join(stored.get('methods', {}))}, now {','.join(current['methods'])}")
+    else:
+        problems += [f"method setting {d}" for d in _differences(stored["methods"], current["methods"])]
+    if list(stored.get("scenarios", {})) != list(current["scenarios"]):
+        problems.append(
+            f"scenarios: stored {','.join(stored.get('scenarios', {}))}, now {','.join(current['scenarios'])}"
+        )
+    else:
+        problems += [f"scenario definition {d}" for d in _differences(stored["scenarios"], current["scenarios"])]
+    if stored.get("seed") != current["seed"]:
+        problems.append(f"seed: stored {stored.get('seed')}, now {current['seed']}")
+    if isinstance(stored.get("episodes"), int) and plan.episodes < stored["episodes"]:
+        problems.append(f"episodes: stored {stored['episodes']}, now {plan.episodes} (can only grow)")
+    return problems
+
+
+# --------------------------------------------------------------------------------------------------
+# The run
+
+
+@dataclass
+class BenchmarkResult:
+    """What one call of :func:`run_benchmark` did."""
+
+    out: Path
+    plan: BenchmarkPlan
+    n_total: int
+    n_existing: int
+    n_run: int = 0
+    n_errors: int = 0
+    wall_s: float = 0.0
+    truncated_line_dropped: bool = False
+
+
+def prepare_run(plan: BenchmarkPlan, out: Path, *, resume: bool = False) -> tuple[list[dict], bool, dict]:
+    """Check ``out`` against ``plan`` without writing anything: (existing records, truncated?, config to write).
+
+    Raises :class:`BenchmarkError` for an existing run without ``resume``, a missing or different
+    stored configuration with ``resume``, or stored records that do not belong to ``plan``.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise BenchmarkError(f"--out {out} exists and is not a directory")
+    episodes_path, config_path = out / EPISODES_FILE, out / CONFIG_FILE
+    has_records = episodes_path.exists() and episodes_path.stat().st_size > 0
+    config = resolved_config(plan)
+    if not resume:
+        if has_records:
+            raise BenchmarkError(
+                f"{episodes_path} already holds episodes; use --resume to continue that run or another --out"
+            )
+        return [], False, config
+    if not has_records:
+        if config_path.exists():
+            stored = _read_config(config_path)
+            problems = check_resume_config(stored, plan)
+            if problems:
+                raise BenchmarkError(f"--resume: the configuration differs from {config_path}: {'; '.join(problems)}")
+        return [], False, config
+    if not config_path.exists():
+        raise BenchmarkError(
+            f"--resume: {episodes_path} exists but {config_path} is missing; "
+            f"cannot check that the configuration is the same"
+        )
+    stored = _read_config(config_path)
+    problems = check_resume_config(stored, plan)
+    if problems:
+        raise BenchmarkError(f"--resume: the configuration differs from {config_path}: {'; '.join(problems)}")
+    records, truncated = read_records(episodes_path)
+    valid = set(plan.keys())
+    foreign = [record_key(r) for r in records if record_key(r) not in valid]
+    if foreign:
+        raise BenchmarkError(
+            f"--resume: {episodes_path} holds {len(foreign)} record(s) outside this run, e.g. {foreign[0]}"
+        )
+    # keep what was stored about the original run; note this resumption
+    config["start_time"], resumed = stored.get("start_time", config["start_time"]), config["start_time"]
+    config["resumed_at"] = [*stored.get("resumed_at", []), resumed]
+    return records, truncated, config
+
+
+def _read_config(path: Path) -> dict:
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise BenchmarkError(f"cannot read {path}: {exc}") from exc
+    if not isinstance(data, dict):
+        raise BenchmarkError(f"{path} does not hold a configuration mapping")
+    return data
+
+
+def run_benchmark(
+    plan: BenchmarkPlan,
+    out: Path,
+    *,
+    resume: bool = False,
+    on_start: Callable[[list[Key], list[dict]], None] | None = None,
+    on_record: Callable[[dict], None] | None = None,
+) -> BenchmarkResult:
+    """Run every missing key of ``plan`` into ``out`` (see the module docstring).
+
+    ``on_start(todo_keys, existing_records)`` is called once before the first episode, and
+    ``on_record(record)`` after each finished episode has been written (progress display).
+    """
+    out = Path(out)
+    existing, truncated, config = prepare_run(plan, out, resume=resume)
+    done = {record_key(r) for r in existing}
+    todo = [k for k in plan.keys() if k not in done]
+
+    out.mkdir(parents=True, exist_ok=True)
+    episodes_path = out / EPISODES_FILE
+    if truncated or (resume and existing):
+        # rewrite without the truncated last line (and without duplicates), atomically
+        write_atomic(episodes_path, "".join(_dump_record(r) + "\n" for r in existing))
+    elif episodes_path.exists() and not resume:
+        episodes_path.unlink()  # empty file of an earlier attempt
+    write_atomic(out / CONFIG_FILE, json.dumps(config, indent=2, default=_json_default) + "\n")
+
+    result = BenchmarkResult(
+        out=out, plan=plan, n_total=len(plan.keys()), n_existing=len(existing), truncated_line_dropped=truncated
+    )
+    if on_start is not None:
+        on_start(todo, existing)
+    t0 = time.perf_counter()
+    scenarios = {s.name: s for s in plan.scenarios}
+    with EpisodeWriter(episodes_path) as writer:
+
+        def finish(record: dict) -> None:
+            writer.append(record)
+            result.n_run += 1
+            result.n_errors += record.get("outcome") == "error"
+            if on_record is not None:
+                on_record(record)
+
+        for record in _execute(todo, scenarios, plan.seed, plan.workers):
+            finish(record)
+    result.wall_s = time.perf_counter() - t0
+    return result
+
+
+def _execute(todo: list[Key], scenarios: dict, seed: int, workers: int) -> Iterable[dict]:
+    """Records of ``todo`` in completion order: in-process for one worker, else a spawn process pool."""
+    if not todo:
+        return
+    if workers == 1 or len(todo) == 1:
+        for method, scenario, episode in todo:
+            yield run_one(method, scenarios[scenario], seed, episode)
+        return
+    ctx = multiprocessing.get_context(START_METHOD)
+    pool = cf.ProcessPoolExecutor(
+        max_workers=min(workers, len(todo)), mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+    )
+    try:
+        futures = {pool.submit(run_one, m, scenarios[s], seed, i): (m, s, i) for m, s, i in todo}
+        for future in cf.as_completed(futures):
+            method, scenario, episode = futures[future]
+            try:
+                yield future.result()
+            except cf.process.BrokenProcessPool as exc:
+                raise BenchmarkAborted(
+                    f"a worker process died (while running {method}/{scenario}/{episode} "
+                    f"or another episode): {exc}; finished episodes are saved, "
+                    f"continue with --resume"
+                ) from exc
+            except Exception as exc:  # e.g. a record that could not be pickled back
+                yield error_record(method, scenario, episode, seed, exc)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)

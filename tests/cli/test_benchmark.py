@@ -1,0 +1,173 @@
+"""``lrmpc benchmark``: option checks, refusing to overwrite, SIGKILL + --resume, the end-of-run summary."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import types
+from pathlib import Path
+
+import pytest
+
+from lrmpc.cli.main import main
+from lrmpc.eval.metrics import TIMING_FIELDS
+from lrmpc.eval.runner import CONFIG_FILE, EPISODES_FILE, read_records, record_key
+
+
+@pytest.fixture(autouse=True)
+def report_module(monkeypatch):
+    """``lrmpc.eval.report`` is written in parallel: until it lands, a minimal stand-in."""
+    if importlib.util.find_spec("lrmpc.eval.report") is not None:
+        yield
+        return
+
+    def write_report(run_dir: Path, *, paper: bool = False) -> list[Path]:
+        path = Path(run_dir) / "report.md"
+        path.write_text("stand-in report\n")
+        return [path]
+
+    monkeypatch.setitem(sys.modules, "lrmpc.eval.report", types.SimpleNamespace(write_report=write_report))
+    yield
+
+
+@pytest.fixture
+def short(tmp_path):
+    path = tmp_path / "short.yaml"
+    path.write_text("time_limit: 20\n")
+    return path
+
+
+def comparable(records):
+    rows = [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in records]
+    return sorted(json.dumps(r, sort_keys=True) for r in rows)
+
+
+def bench(*args):
+    return main(["benchmark", *map(str, args)])
+
+
+def test_benchmark_writes_records_config_report_and_sr_table(tmp_path, short, capsys):
+    out = tmp_path / "run"
+    assert bench("--methods", "orca,sf", "--scenarios", short, "--episodes", 2, "--workers", 1, "--out", out) == 0
+    records, _ = read_records(out / EPISODES_FILE)
+    assert sorted(record_key(r) for r in records) == sorted((m, "short", i) for m in ("orca", "sf") for i in (0, 1))
+    assert json.loads((out / CONFIG_FILE).read_text())["scenarios"]["short"]["time_limit"] == 20.0
+    assert (out / "report.md").exists()
+    text = capsys.readouterr().out
+    assert "report.md" in text and "ran 4 episode(s)" in text
+    sr_lines = [line.split() for line in text.splitlines() if line.startswith(("orca", "sf"))]
+    assert [row[0] for row in sr_lines] == ["orca", "sf"] and all(row[1].isdigit() for row in sr_lines)
+
+    # resume with nothing missing runs nothing
+    assert bench("--methods", "orca,sf", "--scenarios", short, "--episodes", 2, "--out", out, "--resume") == 0
+    assert "ran 0 episode(s)" in capsys.readouterr().out
+    assert len((out / EPISODES_FILE).read_text().splitlines()) == 4
+
+
+def test_existing_episodes_without_resume_are_refused(tmp_path, short, capsys):
+    out = tmp_path / "run"
+    assert bench("--methods", "orca", "--scenarios", short, "--episodes", 2, "--workers", 1, "--out", out) == 0
+    before = (out / EPISODES_FILE).read_bytes()
+    capsys.readouterr()
+    assert bench("--methods", "orca", "--scenarios", short, "--episodes", 2, "--workers", 1, "--out", out) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--resume" in err[0] and "--out" in err[0]
+    assert (out / EPISODES_FILE).read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "match"),
+    [
+        ("--methods", "orca,nope", "nope"),
+        ("--scenarios", "free-aware,moon", "moon"),
+        ("--scenarios", "nowhere.yaml", "not found"),
+        ("--episodes", "0", "episodes"),
+        ("--workers", "0", "workers"),
+    ],
+)
+def test_bad_options_exit_2_and_write_nothing(tmp_path, option, value, match, capsys):
+    out = tmp_path / "run"
+    args = {"--methods": "orca", "--scenarios": "free-aware", "--episodes": "2", "--workers": "1", option: value}
+    assert bench(*[x for kv in args.items() for x in kv], "--out", out) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("lrmpc benchmark: error:") and match in err[0]
+    assert not out.exists()
+
+
+def test_resume_with_a_different_seed_exits_2(tmp_path, short, capsys):
+    out = tmp_path / "run"
+    assert bench("--methods", "orca", "--scenarios", short, "--episodes", 2, "--workers", 1, "--out", out) == 0
+    capsys.readouterr()
+    assert bench("--methods", "orca", "--scenarios", short, "--episodes", 2, "--seed", 3, "--out", out, "--resume") == 2
+    assert "seed: stored 0, now 3" in capsys.readouterr().err
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        tasks = Path(f"/proc/{pid}/task").iterdir()
+        return [int(c) for t in tasks for c in (t / "children").read_text().split()]
+    except OSError:
+        return []
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc and SIGKILL")
+def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path, capsys, monkeypatch):
+    import lrmpc.eval.report
+    from lrmpc.eval.runner import plan_benchmark, run_benchmark
+
+    # the report is tested elsewhere: keep this test to the records
+    monkeypatch.setattr(lrmpc.eval.report, "write_report", lambda run_dir, *, paper=False: [])
+    # episodes of about 50 ms (200 steps, 30 humans) so that the run is still going when it is killed
+    scenario = tmp_path / "slow.yaml"
+    scenario.write_text("time_limit: 20\ndt: 0.1\ncrowd:\n  n_humans: [30, 30]\n")
+    common = ["--methods", "orca,sf", "--scenarios", str(scenario), "--episodes", "8"]
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lrmpc.cli.main", "benchmark", *common, "--workers", "2", "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    path = out / EPISODES_FILE
+    deadline = time.monotonic() + 60
+    workers: set[int] = set()
+    while time.monotonic() < deadline and proc.poll() is None:
+        workers.update(_children(proc.pid))
+        if path.exists() and path.read_bytes().count(b"\n") >= 3:
+            break
+        time.sleep(0.005)
+    workers.update(_children(proc.pid))
+    assert proc.poll() is None, f"the run ended before it could be killed: {proc.stderr.read().decode()[-2000:]}"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    proc.stderr.close()
+    n_before = len(read_records(path)[0])
+    assert 3 <= n_before < 16
+
+    # the spawned workers notice that their parent is gone and exit
+    assert workers
+    deadline = time.monotonic() + 5
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(w) for w in workers)
+
+    assert bench(*common, "--workers", "1", "--out", out, "--resume") == 0
+    assert f"kept {n_before} from before" in capsys.readouterr().out
+    run_benchmark(plan_benchmark("orca,sf", str(scenario), episodes=8, workers=1), tmp_path / "whole")
+
+    resumed, _ = read_records(path)
+    keys = [record_key(r) for r in resumed]
+    assert len(path.read_text().splitlines()) == len(keys) == len(set(keys)) == 16
+    assert comparable(resumed) == comparable(read_records(tmp_path / "whole" / EPISODES_FILE)[0])

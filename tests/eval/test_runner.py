@@ -1,0 +1,188 @@
+"""The benchmark runner: planning and validation, resumable records, worker-count independence, errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from lrmpc.eval import runner
+from lrmpc.eval.metrics import TIMING_FIELDS
+from lrmpc.planning.base import Action, ConfiguredPlanner
+from lrmpc.planning.registry import METHODS, UnknownMethodError
+from lrmpc.sim.scenario import SCENARIO_NAMES, ScenarioError
+
+
+@pytest.fixture
+def short(tmp_path):
+    path = tmp_path / "short.yaml"
+    path.write_text("time_limit: 20\n")
+    return path
+
+
+def comparable(records):
+    """Records without wall-time fields, sorted by key, as canonical JSON (NaN-safe)."""
+    rows = [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in records]
+    return sorted(json.dumps(r, sort_keys=True) for r in rows)
+
+
+def test_plan_resolves_and_interleaves(short):
+    plan = runner.plan_benchmark("orca, sf", f"free-aware,{short}", episodes=3, seed=7, workers=2)
+    assert plan.methods == ("orca", "sf")
+    assert plan.scenario_names == ("free-aware", "short")
+    keys = plan.keys()
+    assert len(keys) == len(set(keys)) == 2 * 2 * 3
+    # the first four keys cover every (method, scenario) pair once
+    assert {(m, s) for m, s, _ in keys[:4]} == {(m, s) for m in plan.methods for s in plan.scenario_names}
+    assert runner.plan_benchmark("orca", "all", episodes=1).scenario_names == SCENARIO_NAMES
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"methods": "orca,nope"}, UnknownMethodError, "nope"),
+        ({"methods": "orca,orca"}, runner.BenchmarkError, "twice"),
+        ({"methods": ""}, runner.BenchmarkError, "empty"),
+        ({"scenarios": "free-aware,moon"}, ScenarioError, "moon"),
+        ({"scenarios": "missing.yaml"}, ScenarioError, "not found"),
+        ({"scenarios": "free-aware,all"}, runner.BenchmarkError, "twice"),
+        ({"episodes": 0}, runner.BenchmarkError, "episodes"),
+        ({"workers": 0}, runner.BenchmarkError, "workers"),
+        ({"seed": -1}, runner.BenchmarkError, "seed"),
+    ],
+)
+def test_plan_rejects_bad_options(kwargs, error, match):
+    args = {"methods": "orca", "scenarios": "free-aware", "episodes": 2, "workers": 1, **kwargs}
+    with pytest.raises(error, match=match):
+        runner.plan_benchmark(args.pop("methods"), args.pop("scenarios"), **args)
+
+
+def test_workers_1_and_2_give_the_same_records(tmp_path, short):
+    plans = [runner.plan_benchmark("orca,sf", str(short), episodes=3, workers=w) for w in (1, 2)]
+    results = [runner.run_benchmark(plan, tmp_path / f"w{plan.workers}") for plan in plans]
+    assert [r.n_run for r in results] == [6, 6]
+    records = [runner.read_records(tmp_path / f"w{w}" / runner.EPISODES_FILE)[0] for w in (1, 2)]
+    assert comparable(records[0]) == comparable(records[1])
+    assert {r["outcome"] for r in records[0]} <= {"success", "collision", "timeout"}
+    config = json.loads((tmp_path / "w2" / runner.CONFIG_FILE).read_text())
+    assert config["workers"] == 2 and config["seed"] == 0 and config["episodes"] == 3
+    assert set(config["methods"]) == {"orca", "sf"} and config["scenarios"]["short"]["time_limit"] == 20.0
+    assert config["lrmpc_version"] and config["python"] and config["numpy"] == np.__version__
+    assert "git_commit" in config and "start_time" in config
+
+
+def test_resume_runs_only_missing_keys_and_drops_a_truncated_line(tmp_path, short):
+    plan = runner.plan_benchmark("orca,sf", str(short), episodes=3, workers=1)
+    out = tmp_path / "run"
+    runner.run_benchmark(plan, out)
+    path = out / runner.EPISODES_FILE
+    full = path.read_text().splitlines(keepends=True)
+    # as if killed after 2 complete lines, in the middle of writing the third
+    path.write_text("".join(full[:2]) + full[2][: len(full[2]) // 2])
+    records, truncated = runner.read_records(path)
+    assert truncated and len(records) == 2
+
+    result = runner.run_benchmark(plan, out, resume=True)
+    assert result.truncated_line_dropped and result.n_existing == 2 and result.n_run == 4
+    records, truncated = runner.read_records(path)
+    assert not truncated and path.read_text().endswith("\n")
+    assert len(records) == len(path.read_text().splitlines()) == 6
+    assert sorted(runner.record_key(r) for r in records) == sorted(plan.keys())
+
+    again = runner.run_benchmark(plan, out, resume=True)
+    assert again.n_run == 0 and again.n_existing == 6
+    assert len(path.read_text().splitlines()) == 6
+
+
+def test_resume_may_add_episodes(tmp_path, short):
+    out = tmp_path / "run"
+    runner.run_benchmark(runner.plan_benchmark("orca", str(short), episodes=2), out)
+    result = runner.run_benchmark(runner.plan_benchmark("orca", str(short), episodes=3), out, resume=True)
+    assert (result.n_existing, result.n_run) == (2, 1)
+    assert json.loads((out / runner.CONFIG_FILE).read_text())["episodes"] == 3
+
+
+def test_existing_run_is_never_overwritten(tmp_path, short):
+    plan = runner.plan_benchmark("orca", str(short), episodes=2)
+    out = tmp_path / "run"
+    runner.run_benchmark(plan, out)
+    before = (out / runner.EPISODES_FILE).read_bytes()
+    with pytest.raises(runner.BenchmarkError, match="--resume"):
+        runner.run_benchmark(plan, out)
+    assert (out / runner.EPISODES_FILE).read_bytes() == before
+
+
+def test_resume_with_a_different_configuration_names_the_difference(tmp_path, short):
+    out = tmp_path / "run"
+    runner.run_benchmark(runner.plan_benchmark("orca", str(short), episodes=2), out)
+    before = (out / runner.EPISODES_FILE).read_bytes(), (out / runner.CONFIG_FILE).read_bytes()
+    with pytest.raises(runner.BenchmarkError, match="seed"):
+        runner.run_benchmark(runner.plan_benchmark("orca", str(short), episodes=2, seed=1), out, resume=True)
+    with pytest.raises(runner.BenchmarkError, match="methods"):
+        runner.run_benchmark(runner.plan_benchmark("orca,sf", str(short), episodes=2), out, resume=True)
+    with pytest.raises(runner.BenchmarkError, match="episodes"):
+        runner.run_benchmark(runner.plan_benchmark("orca", str(short), episodes=1), out, resume=True)
+    short.write_text("time_limit: 25\n")
+    with pytest.raises(runner.BenchmarkError, match=r"scenario definition short\.time_limit"):
+        runner.run_benchmark(runner.plan_benchmark("orca", str(short), episodes=2), out, resume=True)
+    assert ((out / runner.EPISODES_FILE).read_bytes(), (out / runner.CONFIG_FILE).read_bytes()) == before
+
+
+def test_method_setting_difference_is_named(tmp_path, short):
+    plan = runner.plan_benchmark("orca", str(short), episodes=2)
+    stored = json.loads(json.dumps(plan.identity()))
+    stored["methods"]["orca"]["time_horizon"] = 99.0
+    problems = runner.check_resume_config(stored, plan)
+    assert len(problems) == 1 and "orca.time_horizon" in problems[0]
+
+
+def test_a_bad_line_in_the_middle_is_an_error(tmp_path):
+    path = tmp_path / runner.EPISODES_FILE
+    good = json.dumps({"method": "orca", "scenario": "s", "episode": 0, "outcome": "success"})
+    path.write_text(f"{good}\nnot json\n{good}\n")
+    with pytest.raises(runner.BenchmarkError, match="line 2"):
+        runner.read_records(path)
+
+
+@dataclasses.dataclass(frozen=True)
+class _BoomConfig:
+    when: int = 3
+
+
+class BoomPlanner(ConfiguredPlanner):
+    """A test-only planner that raises at its ``when``-th decision."""
+
+    Config = _BoomConfig
+    name = "boom"
+
+    def reset(self, *, seed=None):
+        self.calls = 0
+
+    def act(self, obs, *, explain=False):
+        self.calls += 1
+        if self.calls >= self.config.when:
+            raise RuntimeError("boom at step 3")
+        return Action(velocity=np.zeros(2))
+
+
+def test_an_episode_that_raises_becomes_an_error_record(tmp_path, short, monkeypatch):
+    monkeypatch.setitem(METHODS, "boom", f"{__name__}:BoomPlanner")  # in-process only: --workers 1
+    plan = runner.plan_benchmark("boom,orca", str(short), episodes=2, workers=1)
+    result = runner.run_benchmark(plan, tmp_path / "run")
+    assert result.n_run == 4 and result.n_errors == 2
+    records, _ = runner.read_records(tmp_path / "run" / runner.EPISODES_FILE)
+    errors = [r for r in records if r["outcome"] == "error"]
+    assert sorted((r["method"], r["episode"]) for r in errors) == [("boom", 0), ("boom", 1)]
+    assert all(r["error"] == "RuntimeError: boom at step 3" and "in act" in r["traceback"] for r in errors)
+    assert all(r["seed"] == 0 and r["scenario"] == "short" for r in errors)
+    assert json.loads((tmp_path / "run" / runner.CONFIG_FILE).read_text())["methods"]["boom"] == {"when": 3}
+
+
+def test_run_one_never_raises(short, monkeypatch):
+    from lrmpc.sim.scenario import load_scenario
+
+    record = runner.run_one("not-a-method", load_scenario(short), 0, 0)
+    assert record["outcome"] == "error" and "not-a-method" in record["error"]
+    assert runner.record_key(record) == ("not-a-method", "short", 0)
