@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.run(args) or 0)
-    except (CliError, ValueError, FileNotFoundError, ImportError) as exc:
+    except (CliError, ValueError, OSError, ImportError) as exc:
         print(f"lrmpc {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
