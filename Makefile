@@ -3,13 +3,16 @@ VENV   ?= .venv
 PYTHON ?= python3
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
+# CPU build, found on local disk here; a plain `torch` requirement would pull a multi-GB CUDA build.
+TORCH_VERSION ?= 2.13.0
 
 .PHONY: install demo test lint format bench
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[dev]'
+	$(BIN)/python -m pip install -q torch==$(TORCH_VERSION)
+	$(BIN)/python -m pip install -q -e '.[learn,dev]'
 	touch $(STAMP)
 
 install: $(STAMP)
