@@ -302,3 +302,14 @@ def test_paper_scenarios_match_the_paper():
         assert s.robot.sensing_range == 5.0 and s.crowd.radius == 0.3 and s.crowd.v_max == 1.0
         assert s.crowd.model == "sf" and s.crowd.aware == name.endswith("-aware")
         assert len(s.obstacles) == (1 if name.startswith("obstacle") else 0)
+
+
+def test_shipped_example_scenario_file_runs():
+    from pathlib import Path
+
+    s = load_scenario(Path(__file__).parents[2] / "docs" / "scenarios" / "narrow-passage-orca.yaml")
+    assert s.crowd.model == "orca" and len(s.obstacles) == 2
+    sim = CrowdSim(s, seed=0, episode=0)
+    for _ in range(20):
+        sim.step(np.array([1.0, 0.0]))
+    assert np.all(np.isfinite(sim.human_positions))

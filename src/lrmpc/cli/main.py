@@ -11,6 +11,8 @@ from lrmpc import __version__
 # sub-command name -> module with ``add_parser(subparsers)`` and ``run(args) -> int``
 COMMANDS = {
     "demo": "lrmpc.cli.demo",
+    "scenario": "lrmpc.cli.scenario",
+    "plan": "lrmpc.cli.plan",
     "report": "lrmpc.cli.report",
     "benchmark": "lrmpc.cli.benchmark",
     "figure": "lrmpc.cli.figure",
