@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -94,6 +95,21 @@ def test_resume_runs_only_missing_keys_and_drops_a_truncated_line(tmp_path, shor
     again = runner.run_benchmark(plan, out, resume=True)
     assert again.n_run == 0 and again.n_existing == 6
     assert len(path.read_text().splitlines()) == 6
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="flock")
+def test_two_runs_never_share_a_directory(tmp_path, short):
+    import fcntl
+
+    plan = runner.plan_benchmark("orca", str(short), episodes=1)
+    out = tmp_path / "run"
+    out.mkdir()
+    with open(out / runner.LOCK_FILE, "a") as held:
+        fcntl.flock(held.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)  # as if another run were going on
+        with pytest.raises(runner.BenchmarkError, match="another lrmpc benchmark is running"):
+            runner.run_benchmark(plan, out, resume=True)
+    assert not (out / runner.EPISODES_FILE).exists()
+    assert runner.run_benchmark(plan, out, resume=True).n_run == 1  # released
 
 
 def test_resume_may_add_episodes(tmp_path, short):

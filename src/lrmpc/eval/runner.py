@@ -10,7 +10,9 @@ A run directory holds
 
 A run killed at any moment therefore keeps every finished episode (at worst the last line is
 truncated); :func:`run_benchmark` with ``resume=True`` drops such a line, checks that the stored
-configuration is the same, and runs only the missing keys.
+configuration is the same, and runs only the missing keys. A run holds an exclusive lock on
+``DIR/.lock`` (``flock``, released by the OS when the process dies), so two runs never write into
+the same directory at once.
 
 Episode ``i`` of a scenario is ``run_episode(make_planner(method), scenario, seed=seed, episode=i)``;
 workers build the planner themselves from the method name, so planners are never pickled and
@@ -42,6 +44,7 @@ from pathlib import Path
 
 EPISODES_FILE = "episodes.jsonl"
 CONFIG_FILE = "config.json"
+LOCK_FILE = ".lock"
 KEY_FIELDS = ("method", "scenario", "episode")  # same as lrmpc.eval.metrics.RECORD_KEY
 START_METHOD = "spawn"
 
@@ -472,11 +475,17 @@ def run_benchmark(
     ``on_record(record)`` after each finished episode has been written (progress display).
     """
     out = Path(out)
-    existing, truncated, config = prepare_run(plan, out, resume=resume)
+    prepare_run(plan, out, resume=resume)  # every check before the first write
+    out.mkdir(parents=True, exist_ok=True)
+    with _RunLock(out):
+        # checked again under the lock: another run may have written in between
+        existing, truncated, config = prepare_run(plan, out, resume=resume)
+        return _run_locked(plan, out, resume, existing, truncated, config, on_start, on_record)
+
+
+def _run_locked(plan, out, resume, existing, truncated, config, on_start, on_record) -> BenchmarkResult:
     done = {record_key(r) for r in existing}
     todo = [k for k in plan.keys() if k not in done]
-
-    out.mkdir(parents=True, exist_ok=True)
     episodes_path = out / EPISODES_FILE
     if truncated or (resume and existing):
         # rewrite without the truncated last line (and without duplicates), atomically
@@ -493,18 +502,43 @@ def run_benchmark(
     t0 = time.perf_counter()
     scenarios = {s.name: s for s in plan.scenarios}
     with EpisodeWriter(episodes_path) as writer:
-
-        def finish(record: dict) -> None:
+        for record in _execute(todo, scenarios, plan.seed, plan.workers):
             writer.append(record)
             result.n_run += 1
             result.n_errors += record.get("outcome") == "error"
             if on_record is not None:
                 on_record(record)
-
-        for record in _execute(todo, scenarios, plan.seed, plan.workers):
-            finish(record)
     result.wall_s = time.perf_counter() - t0
     return result
+
+
+class _RunLock:
+    """An exclusive ``flock`` on ``DIR/.lock`` for the whole run (released by the OS if the process dies),
+    so that two runs never write into the same directory."""
+
+    def __init__(self, out: Path):
+        self.path = Path(out) / LOCK_FILE
+        self._f = None
+
+    def __enter__(self):
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: no locking
+            return self
+        self._f = open(self.path, "a")  # noqa: SIM115 (closed in __exit__)
+        try:
+            fcntl.flock(self._f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            self._f.close()
+            self._f = None
+            raise BenchmarkError(
+                f"another lrmpc benchmark is running in {self.path.parent} (locked {self.path})"
+            ) from exc
+        return self
+
+    def __exit__(self, *exc):
+        if self._f is not None:
+            self._f.close()  # releases the lock
 
 
 def _execute(todo: list[Key], scenarios: dict, seed: int, workers: int) -> Iterable[dict]:
