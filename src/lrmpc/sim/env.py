@@ -54,6 +54,7 @@ from gymnasium import spaces
 
 from lrmpc.sim.scenario import ScenarioConfig, load_scenario
 from lrmpc.sim.simulator import CrowdSim
+from lrmpc.sim.types import Observation
 
 ENV_ID = "lrmpc/CrowdNav-v0"
 TRAIN_SEED_OFFSET = 1_000_000
@@ -134,6 +135,42 @@ def _resolve_scenario(spec: str | Path | ScenarioConfig) -> ScenarioConfig:
 def _box(bound, shape) -> spaces.Box:
     high = np.broadcast_to(np.asarray(bound, dtype=np.float32), shape)
     return spaces.Box(low=-high, high=high, shape=shape, dtype=np.float32)
+
+
+def observation_arrays(obs: Observation, max_humans: int, max_obstacles: int) -> dict[str, np.ndarray]:
+    """The env's ``Dict`` observation (see :class:`CrowdNavEnv`) built from a planner's :class:`Observation`.
+
+    The env itself uses this function, so a learned planner that calls it on ``sim.observe()`` gets
+    exactly the arrays the policy was trained on: the nearest ``max_humans`` sensed humans and the
+    nearest-surface ``max_obstacles`` obstacles, zero padded, with 0/1 masks; all float32.
+    """
+    r, h, o = obs.robot, obs.humans, obs.obstacles
+    robot = np.concatenate([r.goal - r.position, r.velocity, r.position, [r.radius, r.v_max]])
+
+    humans = np.zeros((max_humans, 4), np.float32)
+    humans_mask = np.zeros(max_humans, np.float32)
+    if len(h):
+        rel = h.positions - r.position
+        keep = np.argsort(np.linalg.norm(rel, axis=1), kind="stable")[:max_humans]
+        humans[: len(keep), :2] = rel[keep]
+        humans[: len(keep), 2:] = h.velocities[keep] - r.velocity
+        humans_mask[: len(keep)] = 1.0
+
+    obstacles = np.zeros((max_obstacles, 3), np.float32)
+    obstacles_mask = np.zeros(max_obstacles, np.float32)
+    if len(o):
+        rel = o.centers - r.position
+        keep = np.argsort(np.linalg.norm(rel, axis=1) - o.radii, kind="stable")[:max_obstacles]
+        obstacles[: len(keep), :2] = rel[keep]
+        obstacles[: len(keep), 2] = o.radii[keep]
+        obstacles_mask[: len(keep)] = 1.0
+    return {
+        "robot": robot.astype(np.float32),
+        "humans": humans,
+        "humans_mask": humans_mask,
+        "obstacles": obstacles,
+        "obstacles_mask": obstacles_mask,
+    }
 
 
 class CrowdNavEnv(gymnasium.Env):
@@ -321,34 +358,7 @@ class CrowdNavEnv(gymnasium.Env):
         return float(np.linalg.norm(self.sim.robot_goal - self.sim.robot_position))
 
     def _observation(self) -> dict[str, np.ndarray]:
-        obs = self.sim.observe()
-        r, h, o = obs.robot, obs.humans, obs.obstacles
-        robot = np.concatenate([r.goal - r.position, r.velocity, r.position, [r.radius, r.v_max]])
-
-        humans = np.zeros((self.max_humans, 4), np.float32)
-        humans_mask = np.zeros(self.max_humans, np.float32)
-        if len(h):
-            rel = h.positions - r.position
-            keep = np.argsort(np.linalg.norm(rel, axis=1), kind="stable")[: self.max_humans]
-            humans[: len(keep), :2] = rel[keep]
-            humans[: len(keep), 2:] = h.velocities[keep] - r.velocity
-            humans_mask[: len(keep)] = 1.0
-
-        obstacles = np.zeros((self.max_obstacles, 3), np.float32)
-        obstacles_mask = np.zeros(self.max_obstacles, np.float32)
-        if len(o):
-            rel = o.centers - r.position
-            keep = np.argsort(np.linalg.norm(rel, axis=1) - o.radii, kind="stable")[: self.max_obstacles]
-            obstacles[: len(keep), :2] = rel[keep]
-            obstacles[: len(keep), 2] = o.radii[keep]
-            obstacles_mask[: len(keep)] = 1.0
-        return {
-            "robot": robot.astype(np.float32),
-            "humans": humans,
-            "humans_mask": humans_mask,
-            "obstacles": obstacles,
-            "obstacles_mask": obstacles_mask,
-        }
+        return observation_arrays(self.sim.observe(), self.max_humans, self.max_obstacles)
 
     def _info(self, collision_kind: str | None, surface: float, terms: dict[str, float] | None) -> dict[str, Any]:
         sim = self.sim
