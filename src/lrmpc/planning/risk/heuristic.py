@@ -62,36 +62,26 @@ def segment_samples(start, candidates: np.ndarray, n: int) -> np.ndarray:
     return start + s[None, :, None] * (np.asarray(candidates, float)[:, None, :] - start)
 
 
-def _clearance(points, centers, radii, robot_radius):
-    """Clearance ``(C, S, K)`` of the robot disc at ``points`` (C, S, 2) to discs (K, 2)/(K,)."""
-    diff = points[:, :, None, :] - centers[None, None, :, :]
-    return np.sqrt(np.einsum("...i,...i->...", diff, diff)) - radii - robot_radius
+def _center_distances(points, centers):
+    """Centre distances ``(C, S, K)`` from ``points`` ``(C, S, 2)`` to ``centers`` ``(K, 2)``."""
+    pts = points.reshape(-1, 2)
+    sq = (pts**2).sum(axis=1)[:, None] + (centers**2).sum(axis=1)[None, :] - 2.0 * (pts @ centers.T)
+    return np.sqrt(np.maximum(sq, 0.0)).reshape(*points.shape[:2], len(centers))
 
 
-def path_risk(samples, robot_radius, h_pos, h_rad, o_cen, o_rad, lambda_dist, eps):
-    """``gamma_p`` ``(C,)`` and ``collision`` ``(C,)`` from sampled points ``(C, S, 2)``."""
-    c, s = samples.shape[:2]
-    d = np.full((c, s), np.inf)
-    if len(h_pos):
-        d = np.minimum(d, _clearance(samples, h_pos, h_rad, robot_radius).min(axis=2))
-    if len(o_cen):
-        d = np.minimum(d, _clearance(samples, o_cen, o_rad, robot_radius).min(axis=2))
-    collision = np.any(d <= 0.0, axis=1)
-    risk = np.where(np.isfinite(d), lambda_dist / (np.maximum(d, 0.0) + eps), 0.0).max(axis=1)
+def path_risk(clearance, lambda_dist, eps):
+    """``gamma_p`` ``(C,)`` and ``collision`` ``(C,)`` from the clearance ``(C, S)`` of each sampled point."""
+    collision = np.any(clearance <= 0.0, axis=1)
+    risk = np.where(np.isfinite(clearance), lambda_dist / (np.maximum(clearance, 0.0) + eps), 0.0).max(axis=1)
     return risk, collision
 
 
-def orientation_risk(samples, motion_dir, h_pos, h_vel):
-    """``sum_s exp(-cos theta_rth)`` ``(C,)``; ``motion_dir`` ``(C, 2)`` unit vectors."""
-    c, s = samples.shape[:2]
-    if len(h_pos) == 0:
-        return np.zeros(c)
-    diff = samples[:, :, None, :] - h_pos[None, None]
-    nearest = np.argmin(np.einsum("...i,...i->...", diff, diff), axis=2)  # (C, S)
-    v = h_vel[nearest]  # (C, S, 2)
-    speed = np.linalg.norm(v, axis=-1)
-    vdir = v / np.maximum(speed, 1e-9)[..., None]
-    cos = np.where(speed > 1e-6, np.einsum("csi,ci->cs", vdir, motion_dir), 0.0)
+def orientation_risk(nearest_velocity, motion_dir):
+    """``sum_s exp(-cos theta_rth)`` ``(C,)`` from the velocity ``(C, S, 2)`` of the human nearest to each
+    sampled point and the robot's motion direction ``(C, 2)`` (unit vectors)."""
+    speed = np.linalg.norm(nearest_velocity, axis=-1)
+    cos = np.einsum("csi,ci->cs", nearest_velocity, motion_dir) / np.maximum(speed, 1e-9)
+    cos = np.where(speed > 1e-6, cos, 0.0)
     return np.exp(-cos).sum(axis=1)
 
 
@@ -117,8 +107,15 @@ def heuristic_risk(
     o_rad = obstacles.radii if obstacles is not None and len(obstacles) else empty1
     samples = segment_samples(p0, cand, cfg.n_samples)
     motion = _unit(cand - p0)
-    g_p, collision = path_risk(samples, robot_radius, h_pos, h_rad, o_cen, o_rad, cfg.lambda_dist, cfg.eps)
-    g_ori = cfg.lambda_ori * orientation_risk(samples, motion, h_pos, h_vel)
+    clearance = np.full(samples.shape[:2], np.inf)
+    g_ori = np.zeros(len(cand))
+    if len(h_pos):
+        d_h = _center_distances(samples, h_pos)  # (C, S, K)
+        clearance = np.minimum(clearance, (d_h - h_rad - robot_radius).min(axis=2))
+        g_ori = cfg.lambda_ori * orientation_risk(h_vel[np.argmin(d_h, axis=2)], motion)
+    if len(o_cen):
+        clearance = np.minimum(clearance, (_center_distances(samples, o_cen) - o_rad - robot_radius).min(axis=2))
+    g_p, collision = path_risk(clearance, cfg.lambda_dist, cfg.eps)
     g_g = cfg.lambda_goal * np.linalg.norm(pg - cand, axis=1)
     to_goal = _unit(pg - p0)
     cos_dir = np.where(np.linalg.norm(motion, axis=1) > 0, motion @ to_goal, 1.0)
