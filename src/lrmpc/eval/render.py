@@ -14,10 +14,8 @@ so a reader never sees a half-written picture.
 
 from __future__ import annotations
 
-import contextlib
 import os
-import uuid
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +27,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Rectangle
 
 from lrmpc.eval.episode import EpisodeTrace
+from lrmpc.io import atomic_path
 
 ROBOT_COLOR = "#f2c14e"  # yellow, as in the paper's Fig. 9
 GOAL_COLOR = "#d62728"
@@ -43,24 +42,6 @@ PREDICTED_COLOR = "#00a651"
 
 # explanation entries the animation draws (others, such as ORCA's "preferred_velocity", are ignored)
 EXPLANATION_KEYS = ("candidates", "rejected", "chosen", "global_path", "predicted_trajectory")
-
-
-@contextlib.contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path next to ``path`` (same suffix); on success move it onto ``path``.
-
-    On an exception the temporary file is removed and ``path`` is left as it was.
-    """
-    path = Path(path)
-    # a fresh unique name (not mkstemp, whose 0600 mode would survive the rename); the writer creates it
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex[:12]}.tmp{path.suffix}")
-    try:
-        yield Path(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
 
 
 def _new_figure(figsize: tuple[float, float], dpi: float, layout: str | None = None) -> Figure:

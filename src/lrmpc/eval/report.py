@@ -18,8 +18,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -33,6 +31,7 @@ from lrmpc.eval.paper_values import (
     paper_method_name,
     paper_row,
 )
+from lrmpc.io import write_atomic
 
 EPISODES_FILE = "episodes.jsonl"
 CONFIG_FILE = "config.json"
@@ -84,20 +83,6 @@ def read_episodes(path: Path, notes: list[str] | None = None) -> list[dict]:
 
 def _safe_name(text: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in text)
-
-
-def _atomic_write(path: Path, data: bytes) -> Path:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def summary_csv(rows: list[dict]) -> str:
@@ -351,15 +336,15 @@ def write_report(run_dir: Path, *, paper: bool = False) -> list[Path]:
         except json.JSONDecodeError as exc:
             _warn(f"{run_dir / CONFIG_FILE}: not valid JSON ({exc.msg}); ignored", notes)
     rows = [r for r in summarize(records) if r["n_episodes"] > 0]
-    written = [_atomic_write(run_dir / SUMMARY_FILE, summary_csv(rows).encode("utf-8"))]
+    written = [write_atomic(run_dir / SUMMARY_FILE, summary_csv(rows).encode("utf-8"))]
     figures: dict[str, str] = {}
     for scenario in dict.fromkeys(r["scenario"] for r in rows):
         name = f"zones_{_safe_name(scenario)}.png"
         png = zone_figure_png(scenario, [r for r in rows if r["scenario"] == scenario])
-        written.append(_atomic_write(run_dir / name, png))
+        written.append(write_atomic(run_dir / name, png))
         figures[scenario] = name
     text = render_report(
         rows, errors, notes, config if isinstance(config, dict) else None, paper=paper, figures=figures
     )
-    written.insert(1, _atomic_write(run_dir / REPORT_FILE, text.encode("utf-8")))
+    written.insert(1, write_atomic(run_dir / REPORT_FILE, text.encode("utf-8")))
     return written

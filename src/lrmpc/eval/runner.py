@@ -34,7 +34,6 @@ import os
 import platform
 import signal
 import subprocess
-import tempfile
 import threading
 import time
 import traceback
@@ -42,10 +41,11 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lrmpc.io import write_atomic
+
 EPISODES_FILE = "episodes.jsonl"
 CONFIG_FILE = "config.json"
 LOCK_FILE = ".lock"
-KEY_FIELDS = ("method", "scenario", "episode")  # same as lrmpc.eval.metrics.RECORD_KEY
 START_METHOD = "spawn"
 
 Key = tuple[str, str, int]
@@ -207,35 +207,6 @@ def _json_default(obj):
     if isinstance(obj, Path):
         return str(obj)
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same directory and ``os.replace``."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
 
 
 def record_key(record: dict) -> Key:
