@@ -1,0 +1,232 @@
+"""The risk dataset: one ``.npz`` with ``features (S, D)``, ``labels (S,)`` and JSON metadata.
+
+File layout (``numpy.savez_compressed``, nothing pickled):
+
+- ``features``: ``(S, D)`` float32, columns as the feature schema in the metadata;
+- ``labels``: ``(S,)`` float32, the risk label of each sample;
+- ``groups`` (optional): ``(S,)`` int64, an id shared by correlated samples (e.g. the episode);
+  training splits train/validation by group when it is present, so that one episode never feeds
+  both sides;
+- ``meta``: a 0-d unicode array holding one JSON object::
+
+      {"format": "lrmpc-risk-dataset", "format_version": 1,
+       "feature_schema": {...}, "label_kind": "heuristic" | "rollout",
+       "scenarios": [...], "seeds": [...], "package_version": "0.1.0",
+       "counts": {"samples": S, "features": D, "groups": G}, ...any extra keys}
+
+Saving is atomic (a temporary file in the target directory, fsync, ``os.replace``): a reader never
+sees half a file. Loading uses ``np.load(allow_pickle=False)`` and turns every problem (not a
+zip, truncated, missing array, wrong shape or dtype, non-finite values, different feature schema)
+into one :class:`DatasetError` naming the file and the problem.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lrmpc.learning.features import FEATURE_SCHEMA, schema_mismatch
+
+DATASET_FORMAT = "lrmpc-risk-dataset"
+DATASET_FORMAT_VERSION = 1
+LABEL_KINDS = ("heuristic", "rollout")
+
+
+class DatasetError(ValueError):
+    """A dataset file that cannot be used; the message names the file and the problem."""
+
+
+@dataclass
+class Dataset:
+    """A loaded dataset: ``features (S, D)`` float32, ``labels (S,)`` float32, ``groups (S,)`` or None."""
+
+    features: np.ndarray
+    labels: np.ndarray
+    meta: dict
+    groups: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+
+def atomic_write(path, write) -> Path:
+    """Call ``write(fileobj)`` on a temporary file next to ``path``, fsync it, then ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _check_arrays(features, labels, groups, schema) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    f = np.asarray(features, dtype=np.float32)
+    y = np.asarray(labels, dtype=np.float32)
+    if f.ndim != 2:
+        raise DatasetError(f"features must be 2-D (S, D), got shape {f.shape}")
+    if y.ndim != 1 or len(y) != len(f):
+        raise DatasetError(f"labels must have shape ({len(f)},), got {y.shape}")
+    if f.shape[1] != schema["dim"]:
+        raise DatasetError(f"features have {f.shape[1]} columns but the feature schema has {schema['dim']}")
+    if not np.all(np.isfinite(f)):
+        raise DatasetError("features contain NaN or inf")
+    if not np.all(np.isfinite(y)):
+        raise DatasetError("labels contain NaN or inf")
+    g = None
+    if groups is not None:
+        g = np.asarray(groups)
+        if g.shape != y.shape or not np.issubdtype(g.dtype, np.integer):
+            raise DatasetError(f"groups must be integers of shape {y.shape}, got {g.dtype} {g.shape}")
+        g = g.astype(np.int64)
+    return f, y, g
+
+
+def save_dataset(path, features, labels, meta: dict | None = None, *, groups=None, schema: dict | None = None) -> Path:
+    """Write a dataset atomically; returns the path. ``meta`` needs ``label_kind``; ``feature_schema``,
+    ``package_version``, ``format`` and ``counts`` are filled in (``schema`` defaults to
+    :data:`~lrmpc.learning.features.FEATURE_SCHEMA`)."""
+    from lrmpc import __version__
+
+    schema = dict(schema if schema is not None else (meta or {}).get("feature_schema", FEATURE_SCHEMA))
+    f, y, g = _check_arrays(features, labels, groups, schema)
+    meta = dict(meta or {})
+    kind = meta.get("label_kind")
+    if kind not in LABEL_KINDS:
+        raise DatasetError(f"meta['label_kind'] must be one of {LABEL_KINDS}, got {kind!r}")
+    meta.update(
+        format=DATASET_FORMAT,
+        format_version=DATASET_FORMAT_VERSION,
+        feature_schema=schema,
+        package_version=meta.get("package_version", __version__),
+        counts={
+            "samples": int(len(y)),
+            "features": int(f.shape[1]),
+            "groups": int(len(np.unique(g))) if g is not None else None,
+        },
+    )
+    meta.setdefault("scenarios", [])
+    meta.setdefault("seeds", [])
+    try:
+        text = json.dumps(meta)
+    except TypeError as exc:
+        raise DatasetError(f"metadata is not JSON-serialisable: {exc}") from exc
+    arrays = {"features": f, "labels": y, "meta": np.array(text)}
+    if g is not None:
+        arrays["groups"] = g
+    return atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays))
+
+
+class DatasetWriter:
+    """Accumulates chunks of samples, then writes one dataset with :func:`save_dataset`.
+
+    >>> w = DatasetWriter(label_kind="heuristic", scenarios=["circle-crossing"])
+    >>> w.add(features, labels, group=episode_id)     # doctest: +SKIP
+    >>> w.save("data/risk.npz", seeds=[1000, 1001])   # doctest: +SKIP
+    """
+
+    def __init__(self, *, label_kind: str, schema: dict | None = None, **meta):
+        if label_kind not in LABEL_KINDS:
+            raise DatasetError(f"label_kind must be one of {LABEL_KINDS}, got {label_kind!r}")
+        self.schema = dict(schema if schema is not None else FEATURE_SCHEMA)
+        self.meta = {"label_kind": label_kind, **meta}
+        self._f: list[np.ndarray] = []
+        self._y: list[np.ndarray] = []
+        self._g: list[np.ndarray] = []
+        self._any_group = False
+
+    def __len__(self) -> int:
+        return sum(len(y) for y in self._y)
+
+    def add(self, features, labels, *, group: int | None = None) -> None:
+        """Append ``features (M, D)`` and ``labels (M,)``; ``group`` tags them (e.g. the episode)."""
+        f, y, _ = _check_arrays(features, labels, None, self.schema)
+        self._f.append(f)
+        self._y.append(y)
+        self._g.append(np.full(len(y), -1 if group is None else int(group), dtype=np.int64))
+        self._any_group |= group is not None
+
+    def save(self, path, **meta) -> Path:
+        d = self.schema["dim"]
+        f = np.concatenate(self._f) if self._f else np.zeros((0, d), np.float32)
+        y = np.concatenate(self._y) if self._y else np.zeros(0, np.float32)
+        g = np.concatenate(self._g) if self._any_group else None
+        return save_dataset(path, f, y, {**self.meta, **meta}, groups=g, schema=self.schema)
+
+
+def load_dataset(path, expect_schema: dict | None = FEATURE_SCHEMA) -> Dataset:
+    """Read and validate a dataset; ``expect_schema=None`` accepts any feature schema.
+
+    Raises :class:`DatasetError` (a ``ValueError``) with one clear message for every problem.
+    """
+    path = Path(path)
+
+    def fail(why: str):
+        raise DatasetError(f"{path}: {why}")
+
+    if not path.is_file():
+        fail("no such file")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = set(z.files)
+            missing = [k for k in ("features", "labels", "meta") if k not in names]
+            if missing:
+                fail(f"missing array(s) {', '.join(missing)} (has {', '.join(sorted(names)) or 'none'})")
+            features, labels, meta_arr = z["features"], z["labels"], z["meta"]
+            groups = z["groups"] if "groups" in names else None
+    except DatasetError:
+        raise
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, zlib.error) as exc:
+        fail(f"corrupt or truncated dataset file ({type(exc).__name__}: {exc})")
+    if meta_arr.shape != () or meta_arr.dtype.kind != "U":
+        fail("'meta' is not a JSON string")
+    try:
+        meta = json.loads(str(meta_arr))
+    except json.JSONDecodeError as exc:
+        fail(f"'meta' is not valid JSON ({exc})")
+    if not isinstance(meta, dict) or meta.get("format") != DATASET_FORMAT:
+        fail(f"not an lrmpc risk dataset (format {meta.get('format') if isinstance(meta, dict) else None!r})")
+    if meta.get("format_version") != DATASET_FORMAT_VERSION:
+        fail(f"dataset format version {meta.get('format_version')!r}, this lrmpc reads {DATASET_FORMAT_VERSION}")
+    schema = meta.get("feature_schema")
+    if not isinstance(schema, dict) or not isinstance(schema.get("dim"), int):
+        fail("metadata has no valid feature_schema")
+    if expect_schema is not None:
+        why = schema_mismatch(schema, expect_schema)
+        if why is not None:
+            fail(f"{why} (the dataset was written with another feature schema; re-collect it)")
+    if features.dtype != np.float32 or labels.dtype != np.float32:
+        fail(f"features/labels must be float32, got {features.dtype}/{labels.dtype}")
+    try:
+        features, labels, groups = _check_arrays(features, labels, groups, schema)
+    except DatasetError as exc:
+        fail(str(exc))
+    if meta.get("label_kind") not in LABEL_KINDS:
+        fail(f"label_kind {meta.get('label_kind')!r} is not one of {LABEL_KINDS}")
+    return Dataset(features=features, labels=labels, meta=meta, groups=groups)
+
+
+__all__ = [
+    "DATASET_FORMAT",
+    "DATASET_FORMAT_VERSION",
+    "LABEL_KINDS",
+    "Dataset",
+    "DatasetError",
+    "DatasetWriter",
+    "atomic_write",
+    "load_dataset",
+    "save_dataset",
+]

@@ -1,0 +1,338 @@
+"""Training the PENN exactly as the paper's Sec. IV-A, with every member trained independently.
+
+Recipe (defaults of :class:`TrainConfig`): Gaussian NLL; Adam, learning rate 1e-4;
+ReduceLROnPlateau on the validation loss (factor 0.5, patience 5); early stopping after 10 epochs
+without a validation-loss improvement; batch size 256; at most 1000 epochs; 5% i.i.d. Gaussian
+noise on the inputs, drawn fresh for every batch. The inputs are standardised with scalers fitted
+on the training split only, so "5%" is a noise std of 0.05 training standard deviations per
+feature. Losses and the learning curve are in normalised target units (NLL per sample, the
+constant ``0.5 log 2 pi`` dropped).
+
+How the members stay independent although they share one batched layer
+-----------------------------------------------------------------------
+- *Initialisation*: every member's slice of every ``E x in x out`` weight is its own random draw.
+- *Data order*: each epoch every member gets its own permutation of the training split (or, with
+  ``bootstrap=True``, its own resample with replacement); batch ``b`` of member ``e`` is rows
+  ``perm_e[256 b : 256 (b + 1)]``, gathered into one ``E x B x D`` tensor; the input noise is drawn
+  independently for each member's copy.
+- *Loss and gradients*: the model returns one NLL per member ``(E,)``; we back-propagate their sum.
+  Member ``e``'s parameters are the slices ``[e]`` of the stacked tensors and only member ``e``'s
+  loss depends on them, so the gradient of slice ``e`` is exactly that of member ``e``'s own loss.
+- *Optimiser and scheduler*: :class:`EnsembleAdam` is Adam (the same update as ``torch.optim.Adam``,
+  tested against it) over tensors whose leading dimension is the member, with a *per-member*
+  learning rate, step count and moment estimates. Each member has its own
+  ``torch.optim.lr_scheduler.ReduceLROnPlateau`` (driving a one-parameter placeholder optimiser
+  whose learning rate we read back), stepped on that member's validation loss.
+- *Early stopping*: each member keeps a snapshot of its own slices at its best validation epoch.
+  When a member has gone ``patience`` epochs without improving it is *frozen*: it still rides
+  along in the batched forward pass but its updates and Adam state are masked, so it stays at its
+  snapshot. Training ends when every member is frozen or at ``max_epochs``; each member is then
+  restored to its own best snapshot.
+
+Deterministic given ``seed`` (all randomness comes from ``torch.Generator``s seeded from it and a
+numpy ``default_rng`` for the split) for a fixed torch build and thread count.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from lrmpc.learning.penn import PENN, PENNConfig
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training recipe (module docstring); ``val_fraction`` of the samples (or groups) validate."""
+
+    lr: float = 1e-4
+    batch_size: int = 256
+    max_epochs: int = 1000
+    patience: int = 10
+    lr_factor: float = 0.5
+    lr_patience: int = 5
+    input_noise: float = 0.05
+    val_fraction: float = 0.1
+    bootstrap: bool = False
+    seed: int = 0
+
+    def __post_init__(self):
+        if not 0 < self.val_fraction < 1:
+            raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction}")
+        if self.batch_size < 1 or self.max_epochs < 1 or self.patience < 1:
+            raise ValueError("batch_size, max_epochs and patience must be >= 1")
+        if self.lr <= 0 or self.input_noise < 0:
+            raise ValueError("lr must be > 0 and input_noise >= 0")
+
+
+class EnsembleAdam:
+    """Adam for stacked ensemble parameters (leading dimension = member), one learning rate per member.
+
+    ``step(active)`` updates only the members where ``active`` ``(E,)`` is True; a frozen member's
+    parameters, moments and step count do not change. With one member and all steps active this is
+    ``torch.optim.Adam`` (no weight decay, no amsgrad).
+    """
+
+    def __init__(self, params, ensemble_size: int, lr: float, betas=(0.9, 0.999), eps: float = 1e-8):
+        self.params = [p for p in params if p.requires_grad]
+        for p in self.params:
+            if p.ndim < 1 or p.shape[0] != ensemble_size:
+                raise ValueError(f"parameter of shape {tuple(p.shape)} has no leading ensemble dimension")
+        self.ensemble_size = ensemble_size
+        self.lr = [float(lr)] * ensemble_size
+        self.betas = betas
+        self.eps = eps
+        self.steps = torch.zeros(ensemble_size, dtype=torch.float64)
+        self.exp_avg = [torch.zeros_like(p) for p in self.params]
+        self.exp_avg_sq = [torch.zeros_like(p) for p in self.params]
+
+    def zero_grad(self) -> None:
+        for p in self.params:
+            p.grad = None
+
+    @torch.no_grad()
+    def step(self, active: torch.Tensor | None = None) -> None:
+        e = self.ensemble_size
+        active = torch.ones(e, dtype=torch.bool) if active is None else active.to(torch.bool)
+        self.steps += active.to(torch.float64)
+        b1, b2 = self.betas
+        t = torch.clamp(self.steps, min=1.0)
+        bc1 = 1.0 - b1**t
+        bc2_sqrt = torch.sqrt(1.0 - b2**t)
+        step_size = torch.tensor(self.lr, dtype=torch.float64) / bc1
+        for p, m, v in zip(self.params, self.exp_avg, self.exp_avg_sq):
+            if p.grad is None:
+                continue
+            shape = (e,) + (1,) * (p.ndim - 1)
+            a = active.view(shape)
+            g = p.grad
+            m.copy_(torch.where(a, m * b1 + g * (1 - b1), m))
+            v.copy_(torch.where(a, v * b2 + g * g * (1 - b2), v))
+            denom = v.sqrt() / bc2_sqrt.to(p.dtype).view(shape) + self.eps
+            update = step_size.to(p.dtype).view(shape) * m / denom
+            p.sub_(torch.where(a, update, torch.zeros_like(update)))
+
+
+@dataclass
+class TrainResult:
+    """The trained model (each member at its best epoch), the learning curve and a summary (plain data)."""
+
+    model: PENN
+    curve: dict
+    summary: dict
+
+
+def split_indices(n: int, val_fraction: float, seed: int, groups=None) -> tuple[np.ndarray, np.ndarray]:
+    """Train and validation row indices; by group (no group on both sides) when ``groups`` is given."""
+    rng = np.random.default_rng(seed)
+    if groups is None:
+        perm = rng.permutation(n)
+        n_val = min(n - 1, max(1, round(val_fraction * n)))
+        return np.sort(perm[n_val:]), np.sort(perm[:n_val])
+    groups = np.asarray(groups)
+    uniq = rng.permutation(np.unique(groups))
+    if len(uniq) < 2:
+        raise ValueError("need at least 2 groups to split train/validation by group")
+    n_val = min(len(uniq) - 1, max(1, round(val_fraction * len(uniq))))
+    is_val = np.isin(groups, uniq[:n_val])
+    return np.flatnonzero(~is_val), np.flatnonzero(is_val)
+
+
+def _chunked_nll(model: PENN, x: torch.Tensor, y: torch.Tensor, chunk: int = 8192) -> torch.Tensor:
+    total = torch.zeros(model.ensemble_size, dtype=torch.float64)
+    for s in range(0, len(x), chunk):
+        part = model.nll(x[s : s + chunk], y[s : s + chunk])
+        total += part.double() * len(x[s : s + chunk])
+    return total / len(x)
+
+
+def train_penn(
+    features,
+    labels,
+    *,
+    groups=None,
+    config: TrainConfig | None = None,
+    arch: dict | None = None,
+    on_epoch: Callable[[dict], None] | None = None,
+) -> TrainResult:
+    """Train a PENN on ``features (S, D)`` and ``labels (S,)`` (module docstring for the recipe).
+
+    ``arch`` overrides :class:`~lrmpc.learning.penn.PENNConfig` fields (``in_dim`` comes from the
+    data). ``on_epoch(info)`` is called after every epoch with ``epoch``, per-member ``train``,
+    ``val``, ``lr``, ``active`` lists and ``best`` validation losses.
+    """
+    cfg = config if config is not None else TrainConfig()
+    x = np.asarray(features, np.float32)
+    y = np.asarray(labels, np.float32).reshape(-1)
+    if x.ndim != 2 or len(x) != len(y):
+        raise ValueError(f"features (S, D) and labels (S,) required, got {x.shape} and {y.shape}")
+    if len(x) < 4:
+        raise ValueError(f"need at least 4 samples to train, got {len(x)}")
+    t0 = time.perf_counter()
+    tr, va = split_indices(len(x), cfg.val_fraction, cfg.seed, groups)
+    pcfg = PENNConfig(in_dim=x.shape[1], **(arch or {}))
+    model = PENN(pcfg, seed=cfg.seed)
+    model.fit_scalers(x[tr], y[tr])  # training split only
+    E = pcfg.ensemble_size
+
+    with torch.no_grad():
+        xt = model.normalize_inputs(torch.from_numpy(x[tr]))
+        yt = model.normalize_targets(torch.from_numpy(y[tr]))
+        xv = model.normalize_inputs(torch.from_numpy(x[va]))
+        yv = model.normalize_targets(torch.from_numpy(y[va]))
+
+    gen = torch.Generator().manual_seed(cfg.seed + 1)
+    opt = EnsembleAdam(model.parameters(), E, cfg.lr)
+    placeholders = [torch.optim.SGD([torch.zeros(1, requires_grad=True)], lr=cfg.lr) for _ in range(E)]
+    schedulers = [
+        torch.optim.lr_scheduler.ReduceLROnPlateau(o, mode="min", factor=cfg.lr_factor, patience=cfg.lr_patience)
+        for o in placeholders
+    ]
+    member_params = {n: p for n, p in model.named_parameters()}
+    best_state = {n: p.detach().clone() for n, p in member_params.items()}
+    best = [math.inf] * E
+    best_epoch = [-1] * E
+    stopped_epoch: list[int | None] = [None] * E
+    bad = [0] * E
+    active = torch.ones(E, dtype=torch.bool)
+    curve = {"epoch": [], "train": [[] for _ in range(E)], "val": [[] for _ in range(E)], "lr": [[] for _ in range(E)]}
+
+    n = len(tr)
+    B = cfg.batch_size
+    for epoch in range(cfg.max_epochs):
+        model.train()
+        if cfg.bootstrap:
+            order = torch.randint(0, n, (E, n), generator=gen)
+        else:
+            order = torch.stack([torch.randperm(n, generator=gen) for _ in range(E)])
+        sums = torch.zeros(E, dtype=torch.float64)
+        for s in range(0, n, B):
+            idx = order[:, s : s + B]  # E x B
+            xb = xt[idx]  # E x B x D
+            if cfg.input_noise > 0:
+                xb = xb + cfg.input_noise * torch.randn(xb.shape, generator=gen)
+            losses = model.nll(xb, yt[idx]) + model.bound_penalty()  # (E,)
+            opt.zero_grad()
+            losses.sum().backward()
+            opt.step(active)
+            sums += losses.detach().double() * idx.shape[1]
+        train_loss = (sums / n).tolist()
+        model.eval()
+        with torch.no_grad():
+            val_loss = _chunked_nll(model, xv, yv).tolist()
+
+        curve["epoch"].append(epoch)
+        was_active = active.clone()
+        for e in range(E):
+            if not was_active[e]:
+                for key in ("train", "val", "lr"):
+                    curve[key][e].append(None)
+                continue
+            curve["train"][e].append(train_loss[e])
+            curve["val"][e].append(val_loss[e])
+            curve["lr"][e].append(opt.lr[e])
+            if val_loss[e] < best[e]:
+                best[e], best_epoch[e], bad[e] = val_loss[e], epoch, 0
+                with torch.no_grad():
+                    for name, p in member_params.items():
+                        best_state[name][e].copy_(p[e])
+            else:
+                bad[e] += 1
+            schedulers[e].step(val_loss[e])
+            opt.lr[e] = float(placeholders[e].param_groups[0]["lr"])
+            if bad[e] >= cfg.patience:
+                active[e] = False
+                stopped_epoch[e] = epoch
+        if on_epoch is not None:
+            on_epoch(
+                {
+                    "epoch": epoch,
+                    "max_epochs": cfg.max_epochs,
+                    "train": [train_loss[e] if was_active[e] else None for e in range(E)],
+                    "val": [val_loss[e] if was_active[e] else None for e in range(E)],
+                    "lr": list(opt.lr),
+                    "active": active.tolist(),
+                    "best": list(best),
+                }
+            )
+        if not active.any():
+            break
+
+    with torch.no_grad():
+        for name, p in member_params.items():
+            p.copy_(best_state[name])
+    model.eval()
+    model.requires_grad_(False)
+    summary = {
+        "n_train": int(len(tr)),
+        "n_val": int(len(va)),
+        "split": "group" if groups is not None else "iid",
+        "epochs_run": len(curve["epoch"]),
+        "best_epoch": best_epoch,
+        "best_val_nll": best,
+        "stopped_epoch": stopped_epoch,
+        "final_lr": list(opt.lr),
+        "wall_s": time.perf_counter() - t0,
+        "torch_threads": torch.get_num_threads(),
+    }
+    curve.update(
+        units="Gaussian NLL per sample in normalised target units (0.5 log 2pi dropped)",
+        best_epoch=best_epoch,
+        stopped_epoch=stopped_epoch,
+    )
+    return TrainResult(model=model, curve=curve, summary=summary)
+
+
+def train_header(result: TrainResult, config: TrainConfig, data_meta: dict | None = None) -> dict:
+    """The checkpoint header entries describing the training run (plain data)."""
+    meta = dict(data_meta or {})
+    return {
+        "training": {"config": dataclasses.asdict(config), "summary": result.summary},
+        "data": {k: meta.get(k) for k in ("label_kind", "scenarios", "seeds", "counts", "package_version")},
+    }
+
+
+def write_curve(result_or_curve, json_path, png_path=None) -> list[Path]:
+    """Write the learning curve as JSON and (when ``png_path``) a PNG figure, both atomically."""
+    from lrmpc.learning.dataset import atomic_write
+
+    curve = result_or_curve.curve if isinstance(result_or_curve, TrainResult) else result_or_curve
+    written = [atomic_write(json_path, lambda f: f.write((json.dumps(curve, indent=1) + "\n").encode()))]
+    if png_path is not None:
+        written.append(atomic_write(png_path, lambda f: _plot_curve(curve, f)))
+    return written
+
+
+def _plot_curve(curve: dict, fileobj) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7, 4), dpi=100)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    epochs = np.asarray(curve["epoch"])
+    colors = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]
+    for e, (tr, va) in enumerate(zip(curve["train"], curve["val"])):
+        c = colors[e % len(colors)]
+        tr_a = np.array([np.nan if v is None else v for v in tr], float)
+        va_a = np.array([np.nan if v is None else v for v in va], float)
+        ax.plot(epochs, tr_a, color=c, alpha=0.5, lw=1, label=f"member {e} train")
+        ax.plot(epochs, va_a, color=c, lw=2, label=f"member {e} val")
+        be = curve.get("best_epoch", [None] * len(curve["val"]))[e]
+        if be is not None and 0 <= be < len(va_a):
+            ax.plot([epochs[be]], [va_a[be]], "o", color=c)
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("Gaussian NLL (normalised)")
+    ax.set_title("PENN learning curve (dot: each member's early-stopping snapshot)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(fileobj, format="png")
