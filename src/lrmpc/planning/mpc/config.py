@@ -13,7 +13,8 @@ class MPCConfig:
     ``horizon`` N steps of ``dt`` s (the simulator's 0.25 s). Cost
     ``q_terminal ||x_N - target||^2 + sum_t r_control ||u_t||^2 + q_stage sum_t ||x_t - target||^2``
     (the paper's eq. (a) is ``q_stage = 0``; its ``1/2`` in the weighted norm is absorbed in the weights)
-    plus ``slack_linear * s_t + slack_quadratic * s_t^2`` for the one DCBF slack per stage.
+    plus ``slack_linear * s_t + slack_quadratic * s_t^2`` for the DCBF slack of the human rows of each
+    stage, and ``obstacle_slack_scale`` times that for the separate slack ``z_t`` of the obstacle rows.
     DCBF ``psi(x_{t+1}) - (1 - xi) psi(x_t) + s_t >= 0`` with ``psi = ||p - o_t||^2 - eta^2`` for every
     human slot (constant-velocity prediction) and obstacle slot; ``eta = r_robot + r_other + margin``.
     Speed: ``||u_t|| <= v_max`` (the robot's). ``n_human_slots`` / ``n_obstacle_slots``: fixed slot
@@ -46,6 +47,7 @@ class MPCConfig:
     margin: float = 0.05
     slack_linear: float = 100.0
     slack_quadratic: float = 1000.0
+    obstacle_slack_scale: float = 100.0
     n_human_slots: int = 30
     n_obstacle_slots: int = 2
     solver: str = "fatrop"

@@ -62,7 +62,7 @@ class DCBFController:
 
     def _stage_blocks_w(self) -> list[np.ndarray]:
         pr = self.problem
-        return [np.r_[pr.x_idx[t], pr.u_idx[t], pr.s_idx[t]] for t in range(self.config.horizon)]
+        return [np.r_[pr.x_idx[t], pr.u_idx[t], pr.s_idx[t], pr.z_idx[t]] for t in range(self.config.horizon)]
 
     # ------------------------------------------------------------------ parameters
     def assign_slots(self, ids: np.ndarray, distances: np.ndarray) -> np.ndarray:
@@ -230,11 +230,13 @@ class DCBFController:
         )
 
     def first_step_hard_ok(self, w, g) -> bool:
-        """The stage-0 DCBF rows hold without their slack (the executed step obeys the hard DCBF)."""
-        rows = self.problem.g_dcbf[0]
+        """The stage-0 DCBF rows hold without their slacks (the executed step obeys the hard DCBF)."""
+        pr, k_h = self.problem, self.config.n_human_slots
+        rows = pr.g_dcbf[0]
         if len(rows) == 0:
             return True
-        return bool(np.all(g[rows] - w[self.problem.s_idx[0]] >= -self.config.violation_tol))
+        slack = np.r_[np.full(k_h, w[pr.s_idx[0]]), np.full(len(rows) - k_h, w[pr.z_idx[0]])]
+        return bool(np.all(g[rows] - slack >= -self.config.violation_tol))
 
     def dcbf_step_ok(self, position, u, p) -> bool:
         """The hard DCBF step condition ``psi(x + dt u; o_1) >= (1 - xi) psi(x; o_0)`` for every slot."""

@@ -2,15 +2,17 @@
 
 Decision vector ``w`` (stage order, as fatrop's structure detection needs it)::
 
-    w = [x_0, u_0, s_0,  x_1, u_1, s_1,  ...,  x_{N-1}, u_{N-1}, s_{N-1},  x_N]
+    w = [x_0, u_0, s_0, z_0,  x_1, u_1, s_1, z_1,  ...,  x_{N-1}, u_{N-1}, s_{N-1}, z_{N-1},  x_N]
 
-with states ``x_t`` (2,) (robot position), controls ``u_t`` (2,) (velocity) and one DCBF slack
-``s_t >= 0`` per stage declared among that stage's controls. Constraints ``g``, per stage ``t``:
+with states ``x_t`` (2,) (robot position), controls ``u_t`` (2,) (velocity), and two DCBF slacks
+declared among that stage's controls: ``s_t >= 0`` shared by the human rows and ``z_t >= 0`` by the
+static-obstacle rows (penalised ``obstacle_slack_scale`` times harder, so that crowd pressure can
+never buy a step into a wall: a shared slack did exactly that in tuning). Constraints ``g``, per stage ``t``:
 the dynamics gap ``x_{t+1} - f(x_t, u_t) = 0`` (2 rows), at ``t = 0`` the initial-state equality
 ``x_0 - x_init = 0`` (2 rows), then the stage's DCBF rows written through the dynamics so that they
 use only ``(x_t, u_t, s_t)``::
 
-    psi(f(x_t, u_t); o_{t+1}) - (1 - xi) psi(x_t; o_t) + s_t >= 0     (one row per slot)
+    psi(f(x_t, u_t); o_{t+1}) - (1 - xi) psi(x_t; o_t) + s_t >= 0     (one row per slot; z_t for obstacles)
 
 then the speed row ``||u_t||^2 - v_max^2 <= 0``. ``f`` is the simulator's
 :func:`~lrmpc.sim.geometry.integrate_single_integrator` (one definition of the kinematics).
@@ -30,7 +32,7 @@ from lrmpc.planning.mpc.barriers import CircleBarrier, dcbf_residual
 from lrmpc.planning.mpc.config import MPCConfig
 from lrmpc.sim.geometry import integrate_single_integrator
 
-NX, NU = 2, 3  # state (position), control (velocity + slack)
+NX, NU = 2, 4  # state (position), control (velocity + two slacks)
 
 
 @dataclass
@@ -47,7 +49,8 @@ class DCBFProblem:
     equality: list
     x_idx: np.ndarray  # (N+1, 2) indices of x_t in w
     u_idx: np.ndarray  # (N, 2)
-    s_idx: np.ndarray  # (N,)
+    s_idx: np.ndarray  # (N,) human-row slack
+    z_idx: np.ndarray  # (N,) obstacle-row slack
     g_stage: list  # per stage t: indices of its rows in g (init rows excluded)
     g_init: np.ndarray  # (2,) indices of the initial-state rows
     g_dcbf: np.ndarray  # (N, K+M) indices of the DCBF rows
@@ -86,8 +89,10 @@ def build_problem(config: MPCConfig) -> DCBFProblem:
     xs = [ca.SX.sym(f"x{t}", NX) for t in range(n + 1)]
     us = [ca.SX.sym(f"u{t}", 2) for t in range(n)]
     ss = [ca.SX.sym(f"s{t}") for t in range(n)]
+    zs = [ca.SX.sym(f"z{t}") for t in range(n)]
     w_parts, g_parts, lbg, ubg, eq = [], [], [], [], []
-    x_idx, u_idx, s_idx = np.zeros((n + 1, 2), int), np.zeros((n, 2), int), np.zeros(n, int)
+    x_idx, u_idx = np.zeros((n + 1, 2), int), np.zeros((n, 2), int)
+    s_idx, z_idx = np.zeros(n, int), np.zeros(n, int)
     g_stage, g_dcbf = [], np.zeros((n, k_h + k_o), int)
     g_init = np.zeros(2, int)
     iw = ig = 0
@@ -105,10 +110,10 @@ def build_problem(config: MPCConfig) -> DCBFProblem:
 
     cost = 0
     for t in range(n):
-        x, u, s = xs[t], us[t], ss[t]
-        w_parts += [x, u, s]
-        x_idx[t], u_idx[t], s_idx[t] = [iw, iw + 1], [iw + 2, iw + 3], iw + 4
-        iw += 5
+        x, u, s, z = xs[t], us[t], ss[t], zs[t]
+        w_parts += [x, u, s, z]
+        x_idx[t], u_idx[t], s_idx[t], z_idx[t] = [iw, iw + 1], [iw + 2, iw + 3], iw + 4, iw + 5
+        iw += 6
         x_next = integrate_single_integrator(x, u, c.dt)
         rows = [add_rows(xs[t + 1] - x_next, 0.0, 0.0, True)]
         if t == 0:
@@ -119,14 +124,16 @@ def build_problem(config: MPCConfig) -> DCBFProblem:
             o_next = hp[j] + ((t + 1) * c.dt) * hv[j]
             dcbf.append(dcbf_residual(barrier.h(x, o_now, he[j]), barrier.h(x_next, o_next, he[j]), c.xi, s))
         for j in range(k_o):
-            dcbf.append(dcbf_residual(barrier.h(x, oc[j], oe[j]), barrier.h(x_next, oc[j], oe[j]), c.xi, s))
+            dcbf.append(dcbf_residual(barrier.h(x, oc[j], oe[j]), barrier.h(x_next, oc[j], oe[j]), c.xi, z))
         if dcbf:
             idx = add_rows(ca.vertcat(*dcbf), 0.0, np.inf, False)
             g_dcbf[t] = idx
             rows.append(idx)
         rows.append(add_rows(ca.sumsqr(u) - v_max**2, -np.inf, 0.0, False))
         g_stage.append(np.concatenate(rows))
-        cost = cost + c.r_control * ca.sumsqr(u) + c.slack_linear * s + c.slack_quadratic * s**2
+        k = c.obstacle_slack_scale
+        cost = cost + c.r_control * ca.sumsqr(u)
+        cost = cost + c.slack_linear * (s + k * z) + c.slack_quadratic * (s**2 + k * z**2)
         if c.q_stage:
             cost = cost + c.q_stage * ca.sumsqr(x - target)
     w_parts.append(xs[n])
@@ -144,6 +151,7 @@ def build_problem(config: MPCConfig) -> DCBFProblem:
         x_idx=x_idx,
         u_idx=u_idx,
         s_idx=s_idx,
+        z_idx=z_idx,
         g_stage=g_stage,
         g_init=g_init,
         g_dcbf=g_dcbf,
@@ -152,8 +160,9 @@ def build_problem(config: MPCConfig) -> DCBFProblem:
 
 
 def variable_bounds(problem: DCBFProblem, v_max: float) -> tuple[np.ndarray, np.ndarray]:
-    """Box bounds on ``w``: ``|u| <= v_max`` per axis, ``s >= 0``, states free."""
+    """Box bounds on ``w``: ``|u| <= v_max`` per axis, ``s, z >= 0``, states free."""
     lbx, ubx = np.full(problem.n_w, -np.inf), np.full(problem.n_w, np.inf)
     lbx[problem.u_idx.ravel()], ubx[problem.u_idx.ravel()] = -v_max, v_max
     lbx[problem.s_idx], ubx[problem.s_idx] = 0.0, np.inf
+    lbx[problem.z_idx], ubx[problem.z_idx] = 0.0, np.inf
     return lbx, ubx
