@@ -179,6 +179,9 @@ def load_dataset(path, expect_schema: dict | None = FEATURE_SCHEMA) -> Dataset:
 
     if not path.is_file():
         fail("no such file")
+    with open(path, "rb") as fh:
+        if fh.read(4) != b"PK\x03\x04":
+            fail("corrupt or truncated dataset file (not an .npz zip archive)")
     try:
         with np.load(path, allow_pickle=False) as z:
             names = set(z.files)
@@ -189,7 +192,11 @@ def load_dataset(path, expect_schema: dict | None = FEATURE_SCHEMA) -> Dataset:
             groups = z["groups"] if "groups" in names else None
     except DatasetError:
         raise
-    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, zlib.error) as exc:
+    except ValueError as exc:
+        if "allow_pickle" in str(exc):
+            fail("refused: the file holds pickled object arrays (a dataset holds only numeric arrays and JSON)")
+        fail(f"corrupt or truncated dataset file ({type(exc).__name__}: {exc})")
+    except (zipfile.BadZipFile, EOFError, OSError, KeyError, zlib.error) as exc:
         fail(f"corrupt or truncated dataset file ({type(exc).__name__}: {exc})")
     if meta_arr.shape != () or meta_arr.dtype.kind != "U":
         fail("'meta' is not a JSON string")

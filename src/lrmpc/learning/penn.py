@@ -13,7 +13,8 @@ Log-variance bounds (mbrl-lib's soft clamp), in normalised target units::
     logvar = max_lv - softplus(max_lv - logvar)
     logvar = min_lv + softplus(logvar - min_lv)
 
-``min_lv``/``max_lv`` are per-member ``E x 1`` tensors. They are *fixed* buffers by default
+(the lower clamp comes last, so ``max_lv`` can be exceeded by at most ``softplus(min_lv - max_lv)``,
+3e-4 with the defaults). ``min_lv``/``max_lv`` are per-member ``E x 1`` tensors. They are *fixed* buffers by default
 (``learn_logvar_bounds=False``): ``min_lv = -6`` (sigma >= 0.05 target std) is the variance floor
 that keeps the Jensen-Renyi divergence meaningful (it compares mean spread with sigma, so sigma
 must not collapse on near-deterministic labels), ``max_lv = 2``. With

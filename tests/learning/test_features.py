@@ -1,0 +1,152 @@
+"""Risk feature schema: shapes, frame, known values, invariances, padding."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from lrmpc.learning.features import (
+    FEATURE_SCHEMA,
+    candidate_features,
+    feature_schema,
+    schema_mismatch,
+)
+from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
+
+COL = {n: i for i, n in enumerate(FEATURE_SCHEMA["names"])}
+
+
+def make_obs(pos=(0.0, 0.0), vel=(0.0, 0.0), goal=(0.0, 10.0), humans=(), hvel=None, obstacles=(), oradii=None):
+    humans = np.asarray(humans, float).reshape(-1, 2)
+    hvel = np.zeros_like(humans) if hvel is None else np.asarray(hvel, float).reshape(-1, 2)
+    obstacles = np.asarray(obstacles, float).reshape(-1, 2)
+    oradii = np.ones(len(obstacles)) if oradii is None else np.asarray(oradii, float)
+    return Observation(
+        time=0.0,
+        robot=RobotState(np.asarray(pos, float), np.asarray(vel, float), 0.3, 1.0, np.asarray(goal, float)),
+        humans=HumanArrays(humans, hvel, np.full(len(humans), 0.3), np.arange(len(humans))),
+        obstacles=StaticObstacles(obstacles, oradii),
+        dt=0.25,
+    )
+
+
+def test_schema_is_plain_versioned_data():
+    s = FEATURE_SCHEMA
+    assert json.loads(json.dumps(s)) == s
+    assert s["version"] == 1 and s["dim"] == len(s["names"]) == 16 + 6 * s["k_humans"]
+    assert len(set(s["names"])) == s["dim"]
+    assert schema_mismatch(s, feature_schema()) is None
+    assert "k_humans" in schema_mismatch(feature_schema(4), s)
+    assert "version" in schema_mismatch({**s, "version": 2}, s)
+    assert "names differ" in schema_mismatch({**s, "names": list(reversed(s["names"]))}, s)
+
+
+def test_shapes_and_dtype():
+    obs = make_obs(humans=[[1, 1], [2, 0]], obstacles=[[0, 3]])
+    f = candidate_features(obs, np.random.default_rng(0).normal(size=(64, 2)), (0.0, 5.0))
+    assert f.shape == (64, FEATURE_SCHEMA["dim"]) and f.dtype == np.float32
+    assert candidate_features(obs, np.zeros((0, 2)), (0.0, 5.0)).shape == (0, FEATURE_SCHEMA["dim"])
+
+
+def test_known_values_in_the_guide_frame():
+    # guide straight "up" from the robot: the frame's x-axis is world +y, its y-axis world -x
+    obs = make_obs(
+        pos=(1, 1), vel=(0.0, 0.5), goal=(4, 1), humans=[[1, 3]], hvel=[[1.0, 0.0]], obstacles=[[3, 1]], oradii=[0.5]
+    )
+    f = candidate_features(obs, [[0, 1], [1, 2]], (1, 4))
+    a = f[0]
+    assert a[COL["robot_vx"]] == pytest.approx(0.5) and a[COL["robot_vy"]] == pytest.approx(0.0)
+    assert a[COL["guide_dist"]] == pytest.approx(3.0)
+    assert a[COL["goal_dist"]] == pytest.approx(3.0)
+    assert (a[COL["goal_cos"]], a[COL["goal_sin"]]) == pytest.approx((0.0, -1.0))  # goal is to the right
+    assert (a[COL["cand_dx"]], a[COL["cand_dy"]], a[COL["cand_dist"]]) == pytest.approx((0.0, 1.0, 1.0))
+    assert (a[COL["cand_cos"]], a[COL["cand_sin"]]) == pytest.approx((0.0, 1.0))  # to the left
+    assert (f[1, COL["cand_cos"]], f[1, COL["cand_sin"]]) == pytest.approx((1.0, 0.0))  # towards the guide
+    assert (a[COL["human0_px"]], a[COL["human0_py"]]) == pytest.approx((2.0, 0.0))
+    assert (a[COL["human0_vx"]], a[COL["human0_vy"]]) == pytest.approx((0.0, -1.0))
+    assert a[COL["human0_gap"]] == pytest.approx(2.0 - 0.6)
+    assert a[COL["human0_mask"]] == 1 and a[COL["human1_mask"]] == 0
+    assert (a[COL["obst_px"]], a[COL["obst_py"]]) == pytest.approx((0.0, -2.0))
+    assert a[COL["obst_radius"]] == pytest.approx(0.5) and a[COL["obst_gap"]] == pytest.approx(2.0 - 0.8)
+    assert a[COL["obst_mask"]] == 1
+    # only the candidate columns differ between candidates
+    other = [i for n, i in COL.items() if not n.startswith("cand_")]
+    np.testing.assert_array_equal(f[0, other], f[1, other])
+
+
+def _rotate(p, th, shift):
+    c, s = np.cos(th), np.sin(th)
+    return np.asarray(p, float) @ np.array([[c, s], [-s, c]]) + shift
+
+
+def test_invariant_to_rotating_and_translating_the_scene():
+    rng = np.random.default_rng(3)
+    humans, hvel = rng.uniform(-4, 4, (12, 2)), rng.normal(size=(12, 2))
+    obst = rng.uniform(-4, 4, (3, 2))
+    cands = rng.uniform(-3, 3, (20, 2))
+    args = dict(pos=(0.2, -0.4), vel=(0.3, 0.6), goal=(5, 7))
+    base = candidate_features(
+        make_obs(**args, humans=humans, hvel=hvel, obstacles=obst, oradii=[0.5, 1, 0.7]), cands, (2, 3)
+    )
+    th, shift = 1.234, np.array([10.0, -3.0])
+
+    def rot(p):
+        return _rotate(p, th, shift)
+
+    def rotv(v):
+        return _rotate(v, th, 0.0)
+
+    obs = make_obs(
+        pos=rot(args["pos"]),
+        vel=rotv(args["vel"]),
+        goal=rot(args["goal"]),
+        humans=rot(humans),
+        hvel=rotv(hvel),
+        obstacles=rot(obst),
+        oradii=[0.5, 1, 0.7],
+    )
+    np.testing.assert_allclose(candidate_features(obs, rot(cands), rot((2, 3))), base, atol=1e-5)
+
+
+def test_k_nearest_humans_sorted_and_padded():
+    k = FEATURE_SCHEMA["k_humans"]
+    dists = np.arange(k + 4, 0, -1.0)  # given far to near, more than K
+    humans = np.column_stack([dists, np.zeros_like(dists)])
+    f = candidate_features(make_obs(humans=humans, goal=(10, 0)), [[1, 0]], (5, 0))[0]
+    px = [f[COL[f"human{i}_px"]] for i in range(k)]
+    assert px == pytest.approx(list(range(1, k + 1)))
+    assert all(f[COL[f"human{i}_mask"]] == 1 for i in range(k))
+    few = candidate_features(make_obs(humans=[[0, 2]]), [[1, 0]], (0, 5))[0]
+    pad = [COL[f"human{i}_{x}"] for i in range(1, k) for x in ("px", "py", "vx", "vy", "gap", "mask")]
+    assert np.all(few[pad] == 0) and few[COL["human0_mask"]] == 1
+    none = candidate_features(make_obs(), [[1, 0]], (0, 5))[0]
+    assert np.all(none[[COL[f"human{i}_mask"] for i in range(k)]] == 0)
+    assert np.all(none[[COL[n] for n in COL if n.startswith("obst_")]] == 0)
+
+
+def test_nearest_obstacle_is_by_surface_gap():
+    # a big obstacle whose centre is further but whose surface is closer wins
+    obs = make_obs(obstacles=[[0, 3], [0, -5]], oradii=[0.5, 4.0])
+    f = candidate_features(obs, [[1, 0]], (0, 5))[0]
+    assert f[COL["obst_radius"]] == pytest.approx(4.0)
+    assert f[COL["obst_gap"]] == pytest.approx(5 - 4 - 0.3)
+
+
+def test_vectorised_equals_one_candidate_at_a_time():
+    rng = np.random.default_rng(5)
+    obs = make_obs(humans=rng.uniform(-3, 3, (5, 2)), obstacles=[[1, 1]], vel=(0.2, 0.1))
+    cands = rng.uniform(-2, 2, (16, 2))
+    full = candidate_features(obs, cands, (3, 3))
+    loop = np.vstack([candidate_features(obs, c[None], (3, 3)) for c in cands])
+    np.testing.assert_array_equal(full, loop)
+
+
+def test_degenerate_directions_are_finite():
+    # guide on the robot: frame from the goal; goal on the robot too: world frame; candidate on the robot
+    f = candidate_features(make_obs(goal=(0, 0)), [[0, 0], [1, 0]], (0, 0))
+    assert np.all(np.isfinite(f))
+    assert (f[1, COL["cand_cos"]], f[1, COL["cand_sin"]]) == pytest.approx((1.0, 0.0))
+    g = candidate_features(make_obs(goal=(0, 3)), [[0, 1]], (0, 0))
+    assert (g[0, COL["cand_cos"]], g[0, COL["cand_sin"]]) == pytest.approx((1.0, 0.0))
