@@ -16,6 +16,7 @@ COMMANDS = {
     "report": "lrmpc.cli.report",
     "benchmark": "lrmpc.cli.benchmark",
     "figure": "lrmpc.cli.figure",
+    "train-rl": "lrmpc.cli.train_rl",
 }
 
 
