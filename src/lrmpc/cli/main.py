@@ -17,6 +17,7 @@ COMMANDS = {
     "benchmark": "lrmpc.cli.benchmark",
     "figure": "lrmpc.cli.figure",
     "train-rl": "lrmpc.cli.train_rl",
+    "train": "lrmpc.cli.train",
 }
 
 

@@ -1,0 +1,126 @@
+"""``lrmpc train --data data/risk.npz --out models/penn.pt``: train the PENN risk ensemble (Sec. IV-A).
+
+Writes, next to ``--out``: the checkpoint (``penn.pt``: weights, scalers and a JSON header with the
+feature schema, architecture, training config and summary), the learning curve as
+``penn.curve.json`` and ``penn.curve.png``. All writes are atomic. Progress (epochs, each member's
+validation NLL, members still training) goes to stderr.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "train",
+        help="train the PENN risk ensemble on a collected dataset",
+        description="Train the PENN risk ensemble as the paper's Sec. IV-A (Gaussian NLL, Adam 1e-4, "
+        "ReduceLROnPlateau 0.5/5, early stopping 10, batch 256, 5%% input noise), every member independently.",
+    )
+    p.add_argument("--data", type=Path, required=True, help="dataset .npz written by 'lrmpc collect'")
+    p.add_argument("--out", type=Path, required=True, help="checkpoint path, e.g. models/penn.pt")
+    p.add_argument("--seed", type=int, default=0, help="seed for split, initialisation, shuffling, noise (default 0)")
+    p.add_argument("--max-epochs", type=int, default=1000, help="at most this many epochs (default 1000)")
+    p.add_argument("--lr", type=float, default=1e-4, help="Adam learning rate (default 1e-4, the paper's)")
+    p.add_argument("--val-fraction", type=float, default=0.1, help="validation share of samples/groups (0.1)")
+    p.add_argument("--hidden", type=int, default=128, help="hidden layer width (default 128)")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    p.set_defaults(run=run)
+
+
+def output_paths(out: Path) -> dict[str, Path]:
+    """The files written for checkpoint ``out``: ``checkpoint``, ``curve_json``, ``curve_png``."""
+    out = Path(out)
+    stem = out.with_suffix("") if out.suffix else out
+    return {
+        "checkpoint": out,
+        "curve_json": stem.with_name(stem.name + ".curve.json"),
+        "curve_png": stem.with_name(stem.name + ".curve.png"),
+    }
+
+
+def run(args) -> int:
+    from lrmpc.cli.main import CliError
+    from lrmpc.learning.dataset import load_dataset
+
+    if args.max_epochs < 1:
+        raise CliError(f"--max-epochs must be >= 1, got {args.max_epochs}")
+    if args.threads < 1:
+        raise CliError(f"--threads must be >= 1, got {args.threads}")
+    paths = output_paths(args.out)
+    if args.out.exists() and args.out.is_dir():
+        raise CliError(f"--out {args.out} is a directory; give a file path such as {args.out / 'penn.pt'}")
+    data = load_dataset(args.data)  # every check before any training or writing
+
+    import torch
+
+    from lrmpc.learning.penn import save_checkpoint
+    from lrmpc.learning.train import TrainConfig, train_header, train_penn, write_curve
+
+    torch.set_num_threads(args.threads)
+    config = TrainConfig(lr=args.lr, max_epochs=args.max_epochs, val_fraction=args.val_fraction, seed=args.seed)
+    print(
+        f"train: {len(data)} samples x {data.features.shape[1]} features from {args.data} "
+        f"(labels: {data.meta.get('label_kind')}), {args.threads} thread(s)",
+        file=sys.stderr,
+    )
+    progress = _Progress(config.max_epochs)
+    with progress:
+        result = train_penn(
+            data.features,
+            data.labels,
+            groups=data.groups,
+            config=config,
+            arch={"hidden": args.hidden},
+            on_epoch=progress.update,
+        )
+    header = train_header(result, config, data.meta)
+    header["data"]["path"] = str(args.data)
+    save_checkpoint(paths["checkpoint"], result.model, header, schema=data.meta["feature_schema"])
+    write_curve(result, paths["curve_json"], paths["curve_png"])
+    s = result.summary
+    members = ", ".join(
+        f"#{e}: best {s['best_val_nll'][e]:.4f} @ epoch {s['best_epoch'][e]}" for e in range(len(s["best_epoch"]))
+    )
+    print(f"trained {s['epochs_run']} epoch(s) in {s['wall_s']:.1f} s; validation NLL {members}")
+    for key in ("checkpoint", "curve_json", "curve_png"):
+        print(paths[key])
+    return 0
+
+
+class _Progress:
+    """A rich bar over epochs with each member's validation NLL (on stderr); log lines when not a terminal."""
+
+    def __init__(self, max_epochs: int):
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.console = Console(stderr=True)
+        self.progress = Progress(
+            TextColumn("epoch"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TextColumn("{task.fields[status]}"),
+            console=self.console,
+            transient=False,
+            disable=not self.console.is_terminal,
+        )
+        self.task = self.progress.add_task("train", total=max_epochs, status="")
+
+    def __enter__(self):
+        self.progress.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self.progress.__exit__(*exc)
+
+    def update(self, info: dict) -> None:
+        vals = " ".join("  -   " if v is None else f"{v:+.3f}" for v in info["val"])
+        n_active = sum(info["active"])
+        status = f"val NLL {vals}  training {n_active}/{len(info['active'])}"
+        self.progress.update(self.task, completed=info["epoch"] + 1, status=status)
+        if not self.console.is_terminal and ((info["epoch"] + 1) % 10 == 0 or n_active == 0):
+            print(f"train: epoch {info['epoch'] + 1}: {status}", file=sys.stderr)

@@ -1,0 +1,52 @@
+"""``lrmpc train`` on a tiny synthetic dataset."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+
+from lrmpc.cli.main import main  # noqa: E402
+from lrmpc.learning.dataset import save_dataset  # noqa: E402
+from lrmpc.learning.features import FEATURE_SCHEMA, feature_schema  # noqa: E402
+from lrmpc.learning.penn import load_checkpoint  # noqa: E402
+
+
+def tiny_dataset(path, n=300, schema=FEATURE_SCHEMA):
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(n, schema["dim"])).astype(np.float32)
+    y = (x[:, 0] ** 2 + 0.1 * rng.standard_normal(n)).astype(np.float32)
+    meta = {"label_kind": "heuristic", "scenarios": ["synthetic"], "seeds": [1000]}
+    return save_dataset(path, x, y, meta, groups=np.arange(n) // 10, schema=schema)
+
+
+def test_train_cli_writes_checkpoint_and_curves(tmp_path, capsys):
+    data = tiny_dataset(tmp_path / "risk.npz")
+    out = tmp_path / "models" / "penn.pt"
+    argv = ["train", "--data", str(data), "--out", str(out), "--seed", "3", "--max-epochs", "4", "--hidden", "16"]
+    assert main(argv) == 0
+    model, header = load_checkpoint(out)
+    assert model.config.hidden == 16 and model.ensemble_size == 3
+    assert header["training"]["config"]["seed"] == 3 and header["training"]["config"]["lr"] == 1e-4
+    assert header["training"]["summary"]["epochs_run"] == 4 and header["training"]["summary"]["split"] == "group"
+    assert header["data"]["label_kind"] == "heuristic" and header["data"]["scenarios"] == ["synthetic"]
+    curve = json.loads((tmp_path / "models" / "penn.curve.json").read_text())
+    assert len(curve["epoch"]) == 4 and len(curve["val"]) == 3
+    assert (tmp_path / "models" / "penn.curve.png").read_bytes()[:4] == b"\x89PNG"
+    printed = capsys.readouterr()
+    assert "penn.pt" in printed.out and "validation NLL" in printed.out
+    assert sorted(p.name for p in out.parent.iterdir()) == ["penn.curve.json", "penn.curve.png", "penn.pt"]
+
+
+def test_train_cli_errors_are_one_line(tmp_path, capsys):
+    assert main(["train", "--data", str(tmp_path / "missing.npz"), "--out", str(tmp_path / "m.pt")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    s4 = feature_schema(4)
+    data = tiny_dataset(tmp_path / "k4.npz", schema=s4)
+    assert main(["train", "--data", str(data), "--out", str(tmp_path / "m.pt")]) == 2
+    err = capsys.readouterr().err
+    assert "k_humans" in err and err.count("\n") == 1
+    assert not (tmp_path / "m.pt").exists()
