@@ -2,7 +2,9 @@
 
 Everything is validated before anything is written. Records go to ``OUT/episodes.jsonl`` as each
 episode finishes; ``OUT/config.json`` holds the resolved configuration; ``--resume`` continues a
-killed run. See :mod:`lrmpc.eval.runner`.
+killed run. ``--backend ray`` runs each episode as a Ray task on a cluster (``--address``, see
+``docs/ray.md``) and writes exactly the same files. See :mod:`lrmpc.eval.runner` and
+:mod:`lrmpc.eval.backends`.
 """
 
 from __future__ import annotations
@@ -26,7 +28,33 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--episodes", type=int, default=100, help="episodes per method and scenario (default 100)")
     p.add_argument("--seed", type=int, default=0, help="base seed; episode i uses (seed, i) (default 0)")
-    p.add_argument("--workers", type=int, default=2, help="worker processes; 1 runs in-process (default 2)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="episodes at once: local worker processes, 1 runs in-process (default 2); "
+        "ray: at most this many tasks in flight and the CPUs of a locally started instance "
+        "(default: all of the cluster's CPUs)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="where episodes run: local processes (default) or a Ray cluster (needs pip install lrmpc[ray])",
+    )
+    p.add_argument(
+        "--address",
+        default="auto",
+        help="Ray only: 'auto' (default: the cluster in RAY_ADDRESS or the last one 'ray start' started "
+        "on this machine if it answers, else a new local instance), 'local' (always a new local "
+        "instance), HOST:PORT of a head node, or ray://HOST:10001",
+    )
+    p.add_argument(
+        "--max-retries",
+        type=int,
+        default=None,
+        help="Ray only: re-runs of an episode whose worker died before it is recorded as an error (default 2)",
+    )
     p.add_argument("--out", type=Path, default=Path("runs/bench"), help="run directory (default runs/bench)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out: run only missing episodes")
     p.add_argument("--paper", action="store_true", help="show the paper's numbers next to ours in the report")
@@ -34,9 +62,20 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
+    from lrmpc.eval.backends import DEFAULT_MAX_RETRIES
     from lrmpc.eval.runner import BenchmarkAborted, plan_benchmark, prepare_run, read_records, run_benchmark
 
-    plan = plan_benchmark(args.methods, args.scenarios, seed=args.seed, episodes=args.episodes, workers=args.workers)
+    workers = args.workers if args.workers is not None or args.backend == "ray" else 2
+    plan = plan_benchmark(
+        args.methods,
+        args.scenarios,
+        seed=args.seed,
+        episodes=args.episodes,
+        workers=workers,
+        backend=args.backend,
+        address=args.address,
+        max_retries=DEFAULT_MAX_RETRIES if args.max_retries is None else args.max_retries,
+    )
     prepare_run(plan, args.out, resume=args.resume)  # every check before the first write
 
     progress = _Progress(plan)
@@ -59,9 +98,7 @@ def run(args) -> int:
     note = f" (kept {result.n_existing} from before)" if result.n_existing else ""
     dropped = "; dropped a truncated last line" if result.truncated_line_dropped else ""
     errors = f", {result.n_errors} error(s)" if result.n_errors else ""
-    print(
-        f"ran {result.n_run} episode(s) in {result.wall_s:.1f} s with {plan.workers} worker(s){errors}{note}{dropped}"
-    )
+    print(f"ran {result.n_run} episode(s) in {result.wall_s:.1f} s {_where(plan, result)}{errors}{note}{dropped}")
 
     from lrmpc.eval.report import write_report
 
@@ -71,6 +108,17 @@ def run(args) -> int:
     records, _ = read_records(Path(args.out) / "episodes.jsonl")
     print(sr_table(records, plan.methods, plan.scenario_names))
     return 0
+
+
+def _where(plan, result) -> str:
+    if plan.backend != "ray":
+        return f"with {plan.workers} worker(s)"
+    info = result.backend or {}
+    cpus = info.get("cluster_cpus")
+    where = "a local Ray instance" if info.get("started_local_instance") else "the Ray cluster"
+    at = f" at {info['connected_to']}" if info.get("connected_to") else ""
+    cap = f", at most {plan.workers} at once" if plan.workers else ""
+    return f"on {where}{at}" + (f" ({cpus:g} CPUs{cap})" if cpus else "")
 
 
 def sr_table(records: list[dict], methods, scenarios) -> str:

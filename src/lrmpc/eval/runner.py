@@ -18,35 +18,36 @@ Episode ``i`` of a scenario is ``run_episode(make_planner(method), scenario, see
 workers build the planner themselves from the method name, so planners are never pickled and
 ``workers=1`` (in-process, no pool) gives the same records as any number of worker processes.
 
-Worker processes use the ``spawn`` start method: no state (threads, locks, open files) is inherited
-from the parent, and each worker watches its parent and exits if the parent dies (SIGKILL), so
-killed runs leave no orphans behind.
+Where episodes run is the plan's ``backend`` (:mod:`lrmpc.eval.backends`): ``local`` worker processes
+use the ``spawn`` start method (no state, threads, locks or open files, is inherited from the parent,
+and each worker exits if the parent dies, so killed runs leave no orphans behind); ``ray`` runs each
+episode as one Ray task on a cluster (``address``). Either way the records come back to this process,
+which alone writes them, in completion order: the files, resume and progress are the same, and so
+are the records (ignoring :data:`lrmpc.eval.metrics.TIMING_FIELDS`). A Ray task whose worker died is
+re-run up to ``max_retries`` times and then written as an error record (``"worker_lost": true``);
+``--resume`` keeps error records, like every other record.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import datetime as _dt
 import json
 import math
-import multiprocessing
 import os
 import platform
-import signal
 import subprocess
-import threading
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lrmpc.eval.backends import BACKENDS, DEFAULT_MAX_RETRIES, START_METHOD, PoolBroken, check_backend, make_executor
 from lrmpc.io import write_atomic
 
 EPISODES_FILE = "episodes.jsonl"
 CONFIG_FILE = "config.json"
 LOCK_FILE = ".lock"
-START_METHOD = "spawn"
 
 Key = tuple[str, str, int]
 
@@ -61,14 +62,19 @@ class BenchmarkAborted(RuntimeError):
 
 @dataclass(frozen=True)
 class BenchmarkPlan:
-    """A validated benchmark: methods (registry names), scenarios (``ScenarioConfig``), seed, episodes, workers."""
+    """A validated benchmark: methods (registry names), scenarios (``ScenarioConfig``), seed, episodes, and
+    where it runs: ``backend`` (``local``/``ray``), ``workers`` (episodes at once; None only for ``ray``:
+    all of the cluster's CPUs), ``address`` and ``max_retries`` (Ray only, see :mod:`lrmpc.eval.backends`)."""
 
     methods: tuple[str, ...]
     scenarios: tuple  # tuple[ScenarioConfig, ...]
     seed: int = 0
     episodes: int = 100
-    workers: int = 1
+    workers: int | None = 1
     method_configs: dict = field(default_factory=dict)
+    backend: str = "local"
+    address: str = "auto"
+    max_retries: int = DEFAULT_MAX_RETRIES
 
     @property
     def scenario_names(self) -> tuple[str, ...]:
@@ -94,21 +100,38 @@ def _split(text: str | Sequence[str]) -> list[str]:
 
 
 def plan_benchmark(
-    methods: str | Sequence[str], scenarios: str | Sequence, *, seed: int = 0, episodes: int = 100, workers: int = 1
+    methods: str | Sequence[str],
+    scenarios: str | Sequence,
+    *,
+    seed: int = 0,
+    episodes: int = 100,
+    workers: int | None = 1,
+    backend: str = "local",
+    address: str = "auto",
+    max_retries: int = DEFAULT_MAX_RETRIES,
 ) -> BenchmarkPlan:
     """Validate everything (before anything is written) and resolve method configs and scenarios.
 
     ``methods``: registry names (comma-separated string or list). ``scenarios``: ``"all"`` (the four
     paper scenarios), names, ``.yaml``/``.json`` paths or ``ScenarioConfig`` objects.
-    Raises :class:`BenchmarkError` (or the registry's / scenario loader's ``ValueError``).
+    Raises :class:`BenchmarkError` (or the registry's / scenario loader's ``ValueError``), and
+    :class:`lrmpc.eval.backends.RayNotInstalled` (an ``ImportError``) for ``backend="ray"`` without Ray.
     """
     from lrmpc.planning.registry import method_config
     from lrmpc.sim.scenario import SCENARIO_NAMES, ScenarioConfig, load_scenario
 
+    if backend not in BACKENDS:
+        raise BenchmarkError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise BenchmarkError(f"--episodes must be an integer >= 1, got {episodes!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+    if workers is None and backend == "local":
+        workers = 1
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise BenchmarkError(f"--workers must be an integer >= 1, got {workers!r}")
+    if isinstance(max_retries, bool) or not isinstance(max_retries, int) or max_retries < 0:
+        raise BenchmarkError(f"max_retries must be an integer >= 0, got {max_retries!r}")
+    if not isinstance(address, str) or not address.strip():
+        raise BenchmarkError(f"--address must be 'auto', 'local', HOST:PORT or ray://HOST:PORT, got {address!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise BenchmarkError(f"--seed must be an integer >= 0, got {seed!r}")
     names = _split(methods)
@@ -135,6 +158,7 @@ def plan_benchmark(
     dup = sorted({s for s in scenario_names if scenario_names.count(s) > 1})
     if dup:
         raise BenchmarkError(f"scenario name {dup[0]!r} appears twice in --scenarios (scenario names must be unique)")
+    check_backend(backend)  # Ray installed? (after the cheap checks, before anything is written)
     return BenchmarkPlan(
         methods=tuple(names),
         scenarios=tuple(loaded),
@@ -142,6 +166,9 @@ def plan_benchmark(
         episodes=episodes,
         workers=workers,
         method_configs=configs,
+        backend=backend,
+        address=address.strip(),
+        max_retries=max_retries,
     )
 
 
@@ -178,19 +205,6 @@ def error_record(method: str, scenario: str, episode: int, seed: int, exc: BaseE
         "error": f"{type(exc).__name__}: {exc}",
         "traceback": tb[-4000:],
     }
-
-
-def _worker_init(parent_pid: int) -> None:
-    """Ignore Ctrl-C (the parent handles it) and exit as soon as the parent process is gone."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-    def watch():
-        while True:
-            if os.getppid() != parent_pid:
-                os._exit(1)
-            time.sleep(0.5)
-
-    threading.Thread(target=watch, name="lrmpc-parent-watch", daemon=True).start()
 
 
 # --------------------------------------------------------------------------------------------------
@@ -307,6 +321,7 @@ def resolved_config(plan: BenchmarkPlan) -> dict:
         "numpy": np.__version__,
         "platform": platform.platform(),
         "start_method": START_METHOD,
+        "backend": {"name": plan.backend, **({"address": plan.address} if plan.backend == "ray" else {})},
         "start_time": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
 
@@ -373,6 +388,7 @@ class BenchmarkResult:
     n_errors: int = 0
     wall_s: float = 0.0
     truncated_line_dropped: bool = False
+    backend: dict = field(default_factory=dict)
 
 
 def prepare_run(plan: BenchmarkPlan, out: Path, *, resume: bool = False) -> tuple[list[dict], bool, dict]:
@@ -463,23 +479,29 @@ def _run_locked(plan, out, resume, existing, truncated, config, on_start, on_rec
         write_atomic(episodes_path, "".join(_dump_record(r) + "\n" for r in existing))
     elif episodes_path.exists() and not resume:
         episodes_path.unlink()  # empty file of an earlier attempt
-    write_atomic(out / CONFIG_FILE, json.dumps(config, indent=2, default=_json_default) + "\n")
-
     result = BenchmarkResult(
         out=out, plan=plan, n_total=len(plan.keys()), n_existing=len(existing), truncated_line_dropped=truncated
     )
-    if on_start is not None:
-        on_start(todo, existing)
-    t0 = time.perf_counter()
-    scenarios = {s.name: s for s in plan.scenarios}
-    with EpisodeWriter(episodes_path) as writer:
-        for record in _execute(todo, scenarios, plan.seed, plan.workers):
-            writer.append(record)
-            result.n_run += 1
-            result.n_errors += record.get("outcome") == "error"
-            if on_record is not None:
-                on_record(record)
-    result.wall_s = time.perf_counter() - t0
+    executor = make_executor(
+        plan.backend if todo else "local", workers=plan.workers, address=plan.address, max_retries=plan.max_retries
+    )
+    with executor:  # Ray: connects (or starts a local instance) here, so config.json can say where it ran
+        if todo:
+            config["backend"] = executor.describe()
+        write_atomic(out / CONFIG_FILE, json.dumps(config, indent=2, default=_json_default) + "\n")
+        result.backend = config["backend"]
+        if on_start is not None:
+            on_start(todo, existing)
+        t0 = time.perf_counter()
+        scenarios = {s.name: s for s in plan.scenarios}
+        with EpisodeWriter(episodes_path) as writer:
+            for record in _execute(executor, todo, scenarios, plan.seed):
+                writer.append(record)
+                result.n_run += 1
+                result.n_errors += record.get("outcome") == "error"
+                if on_record is not None:
+                    on_record(record)
+        result.wall_s = time.perf_counter() - t0
     return result
 
 
@@ -512,31 +534,29 @@ class _RunLock:
             self._f.close()  # releases the lock
 
 
-def _execute(todo: list[Key], scenarios: dict, seed: int, workers: int) -> Iterable[dict]:
-    """Records of ``todo`` in completion order: in-process for one worker, else a spawn process pool."""
-    if not todo:
-        return
-    if workers == 1 or len(todo) == 1:
-        for method, scenario, episode in todo:
-            yield run_one(method, scenarios[scenario], seed, episode)
-        return
-    ctx = multiprocessing.get_context(START_METHOD)
-    pool = cf.ProcessPoolExecutor(
-        max_workers=min(workers, len(todo)), mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
-    )
+def episode_tasks(todo: Sequence[Key], scenarios: dict, seed: int) -> list[tuple]:
+    """The :func:`run_one` argument tuples of ``todo`` (``scenarios``: name -> ``ScenarioConfig``)."""
+    return [(method, scenarios[scenario], seed, episode) for method, scenario, episode in todo]
+
+
+def lost_record(task: tuple, exc: BaseException) -> dict:
+    """The error record of a :func:`run_one` task whose worker died more often than allowed."""
+    method, scenario, seed, episode = task
+    record = error_record(method, scenario.name, episode, seed, exc)
+    record["worker_lost"] = True
+    return record
+
+
+def _execute(executor, todo: list[Key], scenarios: dict, seed: int) -> Iterable[dict]:
+    """Records of ``todo`` in completion order, from ``executor`` (:mod:`lrmpc.eval.backends`)."""
+    tasks = episode_tasks(todo, scenarios, seed)
     try:
-        futures = {pool.submit(run_one, m, scenarios[s], seed, i): (m, s, i) for m, s, i in todo}
-        for future in cf.as_completed(futures):
-            method, scenario, episode = futures[future]
-            try:
-                yield future.result()
-            except cf.process.BrokenProcessPool as exc:
-                raise BenchmarkAborted(
-                    f"a worker process died (while running {method}/{scenario}/{episode} "
-                    f"or another episode): {exc}; finished episodes are saved, "
-                    f"continue with --resume"
-                ) from exc
-            except Exception as exc:  # e.g. a record that could not be pickled back
-                yield error_record(method, scenario, episode, seed, exc)
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        for _, record in executor.imap_unordered(run_one, tasks, on_lost=lost_record):
+            yield record
+    except PoolBroken as exc:
+        method, scenario, _, episode = exc.task
+        raise BenchmarkAborted(
+            f"a worker process died (while running {method}/{scenario.name}/{episode} "
+            f"or another episode): {exc.__cause__ or exc}; finished episodes are saved, "
+            f"continue with --resume"
+        ) from exc
