@@ -154,3 +154,15 @@ def test_learning_curve_written(tmp_path, trained):
     curve = json.loads(paths[0].read_text())
     assert len(curve["train"]) == len(curve["val"]) == 3 and len(curve["epoch"]) == res.summary["epochs_run"]
     assert paths[1].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bootstrap_and_learnable_bounds_variants_train():
+    x, y = hetero_data(300, seed=2)
+    res = train_penn(
+        x, y, config=TrainConfig(lr=1e-3, max_epochs=3, bootstrap=True), arch={**ARCH, "learn_logvar_bounds": True}
+    )
+    assert res.summary["epochs_run"] == 3
+    lo, hi = res.model.min_logvar, res.model.max_logvar
+    assert not torch.equal(lo, torch.full_like(lo, -6.0)) and torch.all(hi > lo)  # the bounds were trained
+    with pytest.raises(ValueError, match="val_fraction"):
+        TrainConfig(val_fraction=1.0)

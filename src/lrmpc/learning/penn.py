@@ -241,7 +241,8 @@ class NumpyPENN:
         h = (np.asarray(features, np.float32) - self.in_mean) * self.inv_std
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            h = np.matmul(h, w) + b  # (M, in) @ (E, in, out) -> (E, M, out)
+            h = np.matmul(h, w)  # (M, in) @ (E, in, out) -> (E, M, out), then E x M x out
+            h += b
             if i < last:
                 np.maximum(h, 0, out=h)
         mean, logvar = h[..., 0], h[..., 1]

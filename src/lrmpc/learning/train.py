@@ -105,20 +105,26 @@ class EnsembleAdam:
         self.steps += active.to(torch.float64)
         b1, b2 = self.betas
         t = torch.clamp(self.steps, min=1.0)
-        bc1 = 1.0 - b1**t
+        on = active.to(torch.float64)
+        # per member: step size lr / (1 - b1^t) (0 when frozen), sqrt(1 - b2^t), moment weights
+        step_size = torch.tensor(self.lr, dtype=torch.float64) / (1.0 - b1**t) * on
         bc2_sqrt = torch.sqrt(1.0 - b2**t)
-        step_size = torch.tensor(self.lr, dtype=torch.float64) / bc1
+        w1 = (1.0 - b1) * on  # exp_avg.lerp_(grad, 1 - b1), as torch.optim.Adam
+        keep2 = torch.where(active, torch.tensor(b2, dtype=torch.float64), torch.tensor(1.0, dtype=torch.float64))
+        w2 = (1.0 - b2) * on
         for p, m, v in zip(self.params, self.exp_avg, self.exp_avg_sq):
             if p.grad is None:
                 continue
             shape = (e,) + (1,) * (p.ndim - 1)
-            a = active.view(shape)
+
+            def per(x, p=p, shape=shape):
+                return x.to(p.dtype).view(shape)
+
             g = p.grad
-            m.copy_(torch.where(a, m * b1 + g * (1 - b1), m))
-            v.copy_(torch.where(a, v * b2 + g * g * (1 - b2), v))
-            denom = v.sqrt() / bc2_sqrt.to(p.dtype).view(shape) + self.eps
-            update = step_size.to(p.dtype).view(shape) * m / denom
-            p.sub_(torch.where(a, update, torch.zeros_like(update)))
+            m.lerp_(g, per(w1))
+            v.mul_(per(keep2)).add_(g * g * per(w2))
+            denom = (v.sqrt() / per(bc2_sqrt)).add_(self.eps)
+            p.sub_(per(step_size) * m / denom)
 
 
 @dataclass
