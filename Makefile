@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q torch==$(TORCH_VERSION)
-	$(BIN)/python -m pip install -q -e '.[learn,dev]'
+	$(BIN)/python -m pip install -q -e '.[learn,ray,dev]'
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -171,3 +171,20 @@ def test_sigkill_then_resume_equals_an_uninterrupted_run(tmp_path, capsys, monke
     keys = [record_key(r) for r in resumed]
     assert len(path.read_text().splitlines()) == len(keys) == len(set(keys)) == 16
     assert comparable(resumed) == comparable(read_records(tmp_path / "whole" / EPISODES_FILE)[0])
+
+
+def test_backend_ray_without_ray_says_how_to_install_it(tmp_path, short, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed: `import ray` fails
+    out = tmp_path / "run"
+    assert bench("--methods", "orca", "--scenarios", short, "--episodes", 1, "--backend", "ray", "--out", out) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pip install lrmpc[ray]" in err[0] and err[0].startswith("lrmpc benchmark: error:")
+    assert not out.exists()
+
+
+def test_local_backend_records_where_it_ran(tmp_path, short, capsys):
+    out = tmp_path / "run"
+    assert bench("--methods", "orca", "--scenarios", short, "--episodes", 2, "--out", out) == 0
+    config = json.loads((out / CONFIG_FILE).read_text())
+    assert config["workers"] == 2 and config["backend"] == {"name": "local", "workers": 2, "start_method": "spawn"}
+    assert "with 2 worker(s)" in capsys.readouterr().out

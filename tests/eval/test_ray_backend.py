@@ -1,0 +1,290 @@
+"""``--backend ray``: same records as the local pool, killed workers retried, lost tasks become error rows.
+
+One Ray head per module, started here with ``ray start --head --block`` on 127.0.0.1 (2 CPUs, no
+dashboard, no usage statistics, its own temp dir so that it never becomes the machine's "current
+cluster"), stopped at the end; every process it started is checked to be gone.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+ray = pytest.importorskip("ray")
+
+from lrmpc.cli.main import main  # noqa: E402
+from lrmpc.eval import backends, runner  # noqa: E402
+from lrmpc.eval.metrics import TIMING_FIELDS  # noqa: E402
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc and ray start")
+
+
+def comparable(records):
+    rows = [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in records]
+    return sorted(json.dumps(r, sort_keys=True) for r in rows)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _parents() -> dict[int, int]:
+    out = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                out[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                pass
+    return out
+
+
+def descendants(pid: int) -> set[int]:
+    parents = _parents()
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {p for p, pp in parents.items() if pp in frontier} - found
+        found |= frontier
+    return found
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.fixture(scope="module")
+def ray_head():
+    """``HOST:PORT`` of a 2-CPU Ray head on 127.0.0.1 that lives for this module."""
+    temp_dir = tempfile.mkdtemp(prefix="lrmpc-ray-", dir="/tmp")  # short: Ray's socket paths must fit
+    port = _free_port()
+    ray_bin = Path(sys.executable).with_name("ray")
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    env.pop("RAY_ADDRESS", None)
+    head = subprocess.Popen(
+        [str(ray_bin), "start", "--head", "--block", "--node-ip-address=127.0.0.1", f"--port={port}",
+         "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats", f"--temp-dir={temp_dir}"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=env,
+        start_new_session=True,
+    )  # fmt: skip
+    address = f"127.0.0.1:{port}"
+    deadline = time.monotonic() + 60
+    while not backends._answers(address, timeout=0.5):
+        if head.poll() is not None or time.monotonic() > deadline:
+            head.kill()
+            pytest.fail(f"ray start --head did not come up: {head.stderr.read().decode()[-2000:]}")
+        time.sleep(0.2)
+    started = set()
+    try:
+        yield address, head.pid, started
+    finally:
+        started |= descendants(head.pid)
+        head.send_signal(signal.SIGTERM)  # ray start --block stops everything it started
+        try:
+            head.wait(timeout=40)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+            head.wait(timeout=10)
+        head.stderr.close()
+        deadline = time.monotonic() + 20
+        while any(_alive(p) for p in started) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        left = [f"{p} {_cmdline(p)[:80]}" for p in started if _alive(p)]
+        shutil.rmtree(temp_dir, ignore_errors=True)
+        assert not left, f"Ray processes left behind: {left}"
+
+
+@pytest.fixture
+def short(tmp_path):
+    path = tmp_path / "short.yaml"
+    path.write_text("time_limit: 20\n")
+    return path
+
+
+@pytest.fixture
+def no_report(monkeypatch):
+    import lrmpc.eval.report
+
+    monkeypatch.setattr(lrmpc.eval.report, "write_report", lambda run_dir, *, paper=False: [])
+
+
+def bench(*args):
+    return main(["benchmark", *map(str, args)])
+
+
+@pytest.mark.slow
+def test_ray_cluster_gives_the_local_records_and_resumes(tmp_path, short, ray_head, no_report, capsys):
+    address, head_pid, _ = ray_head
+    common = ["--methods", "orca,sf", "--scenarios", short, "--episodes", 3]
+    assert bench(*common, "--backend", "ray", "--address", address, "--out", tmp_path / "ray") == 0
+    text = capsys.readouterr().out
+    assert "ran 6 episode(s)" in text and "on the Ray cluster at" in text and "2 CPUs" in text
+    assert bench(*common, "--workers", 2, "--out", tmp_path / "local") == 0
+
+    on_ray, _ = runner.read_records(tmp_path / "ray" / runner.EPISODES_FILE)
+    local, _ = runner.read_records(tmp_path / "local" / runner.EPISODES_FILE)
+    assert len(on_ray) == len((tmp_path / "ray" / runner.EPISODES_FILE).read_text().splitlines()) == 6
+    assert comparable(on_ray) == comparable(local)
+    backend = json.loads((tmp_path / "ray" / runner.CONFIG_FILE).read_text())["backend"]
+    assert backend["name"] == "ray" and backend["started_local_instance"] is False
+    assert backend["cluster_cpus"] == 2 and backend["ray_version"] == ray.__version__
+    assert not ray.is_initialized()  # the driver disconnected
+
+    # resume through Ray: after dropping two records only those two run again, and nothing is duplicated
+    path = tmp_path / "ray" / runner.EPISODES_FILE
+    path.write_text("".join(path.read_text().splitlines(keepends=True)[:4]))
+    capsys.readouterr()
+    assert bench(*common, "--backend", "ray", "--address", address, "--out", tmp_path / "ray", "--resume") == 0
+    assert "ran 2 episode(s)" in capsys.readouterr().out
+    assert comparable(runner.read_records(path)[0]) == comparable(local)
+
+
+@pytest.mark.slow
+def test_a_killed_worker_is_retried_and_every_episode_is_there_once(tmp_path, ray_head, no_report):
+    address, head_pid, started = ray_head
+    # a robot too slow to arrive: every episode runs its full 4000 steps among 30 humans (about 1-2 s)
+    scenario = tmp_path / "slow.yaml"
+    scenario.write_text("time_limit: 200\ndt: 0.05\nrobot:\n  v_max: 0.05\ncrowd:\n  n_humans: [30, 30]\n")
+    out = tmp_path / "ray"
+    killed: list[str] = []
+
+    def kill_one_busy_worker():
+        deadline = time.monotonic() + 50
+        while time.monotonic() < deadline and not killed:
+            busy = [p for p in descendants(head_pid) if _cmdline(p).startswith("ray::run_one")]
+            if busy and (out / runner.EPISODES_FILE).exists():  # the run is going and a task is executing
+                started.add(busy[0])
+                os.kill(busy[0], signal.SIGKILL)
+                killed.append(f"{busy[0]} {_cmdline(busy[0])}")
+                return
+            time.sleep(0.01)
+
+    killer = threading.Thread(target=kill_one_busy_worker, daemon=True)
+    killer.start()
+    common = ["--methods", "orca,sf", "--scenarios", scenario, "--episodes", 3]
+    assert bench(*common, "--backend", "ray", "--address", address, "--out", out) == 0
+    killer.join(timeout=5)
+    assert killed, "no busy Ray worker was seen to kill"
+
+    records, _ = runner.read_records(out / runner.EPISODES_FILE)
+    keys = [runner.record_key(r) for r in records]
+    assert len((out / runner.EPISODES_FILE).read_text().splitlines()) == len(keys) == len(set(keys)) == 6
+    assert sorted(keys) == sorted((m, "slow", i) for m in ("orca", "sf") for i in range(3))
+    assert all(r["outcome"] == "timeout" for r in records)  # the killed episode was re-run, not an error row
+    assert bench(*common, "--workers", 2, "--out", tmp_path / "local") == 0
+    assert comparable(records) == comparable(runner.read_records(tmp_path / "local" / runner.EPISODES_FILE)[0])
+
+
+def test_a_task_whose_worker_always_dies_becomes_an_error_row_after_the_retries(tmp_path, ray_head):
+    address, _, _ = ray_head
+    marks = str(tmp_path)
+
+    def dies_on_one(i):  # nested: Ray pickles it by value; it kills its own worker on task 1
+        import os
+
+        if i == 1:
+            with open(os.path.join(marks, "attempts"), "a") as fh:
+                fh.write("x")
+            os._exit(1)
+        return {"i": i}
+
+    results = {}
+    n = backends.run_tasks(
+        dies_on_one,
+        [(0,), (1,), (2,)],
+        backend="ray",
+        address=address,
+        max_retries=1,
+        on_result=results.__setitem__,
+        on_lost=lambda task, exc: {"i": task[0], "lost": type(exc).__name__},
+    )
+    assert n == 3 and results[0] == {"i": 0} and results[2] == {"i": 2}
+    assert results[1]["i"] == 1 and results[1]["lost"] == "WorkerCrashedError"
+    assert (tmp_path / "attempts").read_text() == "xx"  # the first run and max_retries=1 re-run
+
+    with pytest.raises(backends.TaskLost, match="WorkerCrashedError"):  # without on_lost: raised, not dropped
+        backends.run_tasks(dies_on_one, [(1,)], backend="ray", address=address, max_retries=0)
+
+
+def test_lost_episode_record_names_the_episode(short):
+    from lrmpc.sim.scenario import load_scenario
+
+    record = runner.lost_record(("orca", load_scenario(short), 5, 2), RuntimeError("worker died"))
+    assert runner.record_key(record) == ("orca", "short", 2) and record["seed"] == 5
+    assert record["outcome"] == "error" and record["worker_lost"] is True and "worker died" in record["error"]
+
+
+def test_auto_finds_a_running_cluster_only_if_it_answers(tmp_path, ray_head, monkeypatch):
+    address, _, _ = ray_head
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    current = tmp_path / "ray_current_cluster"
+    monkeypatch.setattr(backends, "ray_address_file", lambda: str(current))
+    assert backends.find_running_cluster() is None  # no file: start a local instance
+    current.write_text(f"127.0.0.1:{_free_port()}\n")
+    assert backends.find_running_cluster() is None  # a stale file of a stopped cluster
+    current.write_text(address)
+    assert backends.find_running_cluster() == address
+    monkeypatch.setenv("RAY_ADDRESS", "10.1.2.3:6379")
+    assert backends.find_running_cluster() == "10.1.2.3:6379"  # RAY_ADDRESS wins, as in ray.init
+
+
+def test_a_wrong_address_fails_fast_with_one_line(tmp_path, short, capsys):
+    t0 = time.monotonic()
+    args = ["--methods", "orca", "--scenarios", short, "--episodes", 1, "--backend", "ray"]
+    assert bench(*args, "--address", f"127.0.0.1:{_free_port()}", "--out", tmp_path / "run") == 2
+    assert time.monotonic() - t0 < 15
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no Ray cluster answers" in err[0]
+    assert not (tmp_path / "run" / runner.EPISODES_FILE).exists()
+
+
+@pytest.mark.slow
+def test_auto_without_a_cluster_starts_and_stops_a_local_instance(tmp_path, monkeypatch):
+    temp_dir = tempfile.mkdtemp(prefix="lrmpc-ray-", dir="/tmp")
+    monkeypatch.setenv("RAY_TMPDIR", temp_dir)  # Ray's session files go there, not /tmp/ray
+    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    monkeypatch.setattr(backends, "find_running_cluster", lambda: None)
+    before = descendants(os.getpid())
+
+    def power(a, b):  # nested, so that Ray pickles it by value (this test module is not importable there)
+        return a**b
+
+    try:
+        with backends.make_executor("ray", workers=2, address="auto") as ex:
+            assert ex.started_local and ray.cluster_resources()["CPU"] == 2
+            started = descendants(os.getpid()) - before
+            got = sorted(r for _, r in ex.imap_unordered(power, [(2, 3), (3, 2), (5, 1)]))
+        assert got == [5, 8, 9] and not ray.is_initialized()
+        deadline = time.monotonic() + 20
+        while any(_alive(p) for p in started) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert started and not [p for p in started if _alive(p)]
+    finally:
+        if ray.is_initialized():
+            ray.shutdown()
+        shutil.rmtree(temp_dir, ignore_errors=True)
