@@ -135,7 +135,6 @@ class PENN(nn.Module):
         self.register_buffer("in_std", torch.ones(c.in_dim))
         self.register_buffer("target_mean", torch.zeros(()))
         self.register_buffer("target_std", torch.ones(()))
-        self._np: NumpyPENN | None = None
 
     @property
     def ensemble_size(self) -> int:
@@ -154,7 +153,6 @@ class PENN(nn.Module):
         ys = y.std(unbiased=False)
         self.target_mean.copy_(y.mean().float())
         self.target_std.copy_((ys if ys >= 1e-8 else torch.ones_like(ys)).float())
-        self._np = None
 
     def normalize_inputs(self, x: torch.Tensor) -> torch.Tensor:
         return (x - self.in_mean) / self.in_std
@@ -203,10 +201,9 @@ class PENN(nn.Module):
         return mu.numpy(), var.numpy()
 
     def numpy_predictor(self) -> NumpyPENN:
-        """A torch-free copy of the current weights with the same ``predict``; cached until weights change
-        through :meth:`fit_scalers` or :func:`load_checkpoint` (call again after training steps)."""
-        self._np = NumpyPENN.from_model(self)
-        return self._np
+        """A torch-free *copy* of the current weights and scalers with the same ``predict`` (make a new
+        one after changing the model)."""
+        return NumpyPENN.from_model(self)
 
 
 class NumpyPENN:
