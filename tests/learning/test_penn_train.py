@@ -166,3 +166,21 @@ def test_bootstrap_and_learnable_bounds_variants_train():
     assert not torch.equal(lo, torch.full_like(lo, -6.0)) and torch.all(hi > lo)  # the bounds were trained
     with pytest.raises(ValueError, match="val_fraction"):
         TrainConfig(val_fraction=1.0)
+
+
+def test_input_noise_is_drawn_fresh_for_every_batch(monkeypatch):
+    draws = []
+    original = torch.randn
+
+    def recording_randn(*args, **kwargs):
+        out = original(*args, **kwargs)
+        draws.append(out.clone())
+        return out
+
+    monkeypatch.setattr(torch, "randn", recording_randn)
+    x, y = hetero_data(600, seed=4)  # 540 training rows -> 3 batches of <= 256 per epoch
+    train_penn(x, y, config=TrainConfig(lr=1e-3, max_epochs=2, seed=0), arch=ARCH)
+    assert len(draws) == 2 * 3
+    assert [tuple(d.shape) for d in draws[:3]] == [(3, 256, 1), (3, 256, 1), (3, 28, 1)]
+    flat = [d.flatten()[:28] for d in draws]
+    assert all(not torch.equal(a, b) for i, a in enumerate(flat) for b in flat[i + 1 :])
