@@ -171,6 +171,7 @@ class AttnGraphExtractor(BaseFeaturesExtractor):
         self.rh_value = nn.Linear(embed_dim, embed_dim)
         self.obstacle_mlp = _mlp([OBSTACLE_FEATURES, obstacle_dim, obstacle_dim])
         self.register_buffer("_steps", torch.arange(1, self.pred_steps + 1, dtype=torch.float32) * self.pred_dt)
+        self.last_attention: np.ndarray | None = None  # B x N robot-human weights of the last eval-mode call
 
     def robot_features(self, robot: torch.Tensor) -> torch.Tensor:
         goal = robot[:, 0:2]
@@ -205,6 +206,8 @@ class AttnGraphExtractor(BaseFeaturesExtractor):
         scores = (self.rh_key(edges) @ q[..., None]).squeeze(-1) / math.sqrt(q.shape[-1])  # B x N
         w = _masked_softmax(scores, h_mask)
         humans_emb = (w[..., None] * self.rh_value(edges)).sum(dim=1)  # B x D
+        if not self.training:
+            self.last_attention = w.detach().cpu().numpy()
 
         o, o_mask = obs["obstacles"], (obs["obstacles_mask"] > 0.5).float()
         centre_dist = o[..., 0:2].norm(dim=-1, keepdim=True)

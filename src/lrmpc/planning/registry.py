@@ -13,6 +13,7 @@ METHODS: dict[str, str] = {
     "orca": "lrmpc.planning.orca:OrcaPlanner",
     "sf": "lrmpc.planning.social_force:SocialForcePlanner",
     "hr-mpc": "lrmpc.planning.hr_mpc:HRMPCPlanner",
+    "attn-rnn": "lrmpc.planning.attn_rnn:AttnRNNPlanner",
 }
 
 DEFAULT_METHOD = "orca"
