@@ -218,7 +218,8 @@ def _plot_curve(history: dict[str, list], path: Path) -> None:
     ax2.set_ylabel("rate")
     ax2.set_ylim(-0.02, 1.02)
     ax2.set_title("success / collision")
-    ax2.legend(fontsize=6, loc="best")
+    if tr or ev:
+        ax2.legend(fontsize=6, loc="best")
     fig.tight_layout()
     tmp = path.with_suffix(".tmp.png")
     fig.savefig(tmp)
