@@ -21,6 +21,22 @@ from lrmpc.sim.types import Observation
 SHIPPED_WEIGHTS = "attn_rnn.pt"
 
 
+_CACHE: dict[tuple, tuple] = {}
+
+
+def _load(path: Path):
+    """``load_weights(path)``, cached per file version: the benchmark makes a planner per episode, and the
+    policy itself is stateless (the LSTM state lives in each planner), so planners can share it."""
+    from lrmpc.learning.attn_rnn import load_weights
+
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _CACHE:
+        _CACHE.clear()
+        _CACHE[key] = load_weights(path)
+    return _CACHE[key]
+
+
 def shipped_weights_path() -> Path:
     """Path of the weights shipped in the package (``lrmpc/models/attn_rnn.pt``)."""
     from importlib.resources import files
@@ -49,7 +65,7 @@ class AttnRNNPlanner(ConfiguredPlanner):
         try:
             import torch
 
-            from lrmpc.learning.attn_rnn import initial_state, load_weights
+            from lrmpc.learning.attn_rnn import initial_state
         except ImportError as exc:
             raise ImportError(f"attn-rnn needs the learn extra (torch, sb3-contrib): {exc}") from exc
         if self.config.torch_threads > 0:
@@ -61,7 +77,7 @@ class AttnRNNPlanner(ConfiguredPlanner):
                 "`lrmpc train-rl --steps N --out src/lrmpc/models/attn_rnn.pt` or pass weights=PATH"
             )
         self.weights_path = path
-        self.policy, self.arch, self.meta = load_weights(path)
+        self.policy, self.arch, self.meta = _load(path)
         self._initial_state = initial_state
         self.reset()
 
