@@ -7,6 +7,7 @@ cluster"), stopped at the end; every process it started is checked to be gone.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -287,4 +288,50 @@ def test_auto_without_a_cluster_starts_and_stops_a_local_instance(tmp_path, monk
     finally:
         if ray.is_initialized():
             ray.shutdown()
+        shutil.rmtree(temp_dir, ignore_errors=True)
+
+
+@pytest.mark.slow
+def test_a_killed_driver_leaves_no_ray_processes_behind(tmp_path):
+    temp_dir = tempfile.mkdtemp(prefix="lrmpc-ray-", dir="/tmp")
+    env = {**os.environ, "RAY_TMPDIR": temp_dir, "RAY_USAGE_STATS_ENABLED": "0"}
+    env.pop("RAY_ADDRESS", None)
+    scenario = tmp_path / "slow.yaml"
+    scenario.write_text("time_limit: 200\ndt: 0.05\nrobot:\n  v_max: 0.05\ncrowd:\n  n_humans: [30, 30]\n")
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lrmpc.cli.main", "benchmark", "--backend", "ray", "--address", "local",
+         "--workers", "2", "--methods", "orca,sf", "--scenarios", str(scenario), "--episodes", "4", "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env=env,
+    )  # fmt: skip
+    started: set[int] = set()
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            started |= descendants(proc.pid)
+            path = out / runner.EPISODES_FILE
+            if path.exists() and path.read_bytes().count(b"\n") >= 1:
+                break
+            time.sleep(0.05)
+        started |= descendants(proc.pid)
+        assert proc.poll() is None, f"the run ended before it could be killed: {proc.stderr.read().decode()[-2000:]}"
+        assert any("raylet" in _cmdline(p) for p in started)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+        deadline = time.monotonic() + 20
+        while any(_alive(p) for p in started) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not [f"{p} {_cmdline(p)[:80]}" for p in started if _alive(p)]
+        assert 1 <= len(runner.read_records(out / runner.EPISODES_FILE)[0]) < 8  # kept what was finished
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stderr.close()
+        for p in started:  # never leave anything of ours behind, even when the test fails
+            if _alive(p) and "ray" in _cmdline(p):
+                with contextlib.suppress(OSError):
+                    os.kill(p, signal.SIGKILL)
         shutil.rmtree(temp_dir, ignore_errors=True)
