@@ -97,3 +97,21 @@ def test_resume_continues_the_timestep_count_and_checks_the_architecture(tmp_pat
         train(256, tmp_path / "w.pt", run_dir=run, arch=AttnRNNArch(), resume=True, log=lambda _: None)
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
         train(64, tmp_path / "w2.pt", run_dir=tmp_path / "nothing", resume=True, log=lambda _: None)
+
+
+@pytest.mark.slow
+def test_cli_trains_resumes_and_writes_a_model_card(tmp_path, capsys):
+    from lrmpc.cli.main import main
+
+    scenario = empty_arena(tmp_path)
+    out, run = tmp_path / "w.pt", tmp_path / "run"
+    common = ["--out", str(out), "--run-dir", str(run), "--scenarios", scenario]
+    assert (
+        main(["train-rl", "--steps", "64", "--n-envs", "2", "--eval-every", "64", "--eval-episodes", "1", *common]) == 0
+    )
+    assert main(["train-rl", "--steps", "128", "--resume", *common]) == 0
+    card = json.loads(out.with_suffix(".json").read_text())
+    assert card["timesteps"] == 128 and "--resume" in card["command"]
+    assert [s["start_timesteps"] for s in card["segments"]] == [0, 64]
+    assert "done: 128 timesteps" in capsys.readouterr().out
+    assert main(["train-rl", "--steps", "0", *common]) == 2

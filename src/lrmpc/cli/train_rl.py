@@ -65,7 +65,34 @@ def run(args) -> int:
         max_minutes=args.max_minutes,
         log=_log,
     )
+    from lrmpc.learning.rl import write_model_card
+
+    card = write_model_card(args.out, args.run_dir, _command(args))
+    _log(f"model card {card}")
     return 0
+
+
+def _command(args) -> str:
+    """The command line equivalent to ``args`` (for the model card)."""
+    import shlex
+
+    words = ["lrmpc", "train-rl", "--steps", str(args.steps), "--out", str(args.out), "--run-dir", str(args.run_dir)]
+    for flag in (
+        "scenarios",
+        "n_envs",
+        "vec_env",
+        "seed",
+        "eval_every",
+        "eval_episodes",
+        "max_minutes",
+        "torch_threads",
+    ):
+        value = getattr(args, flag)
+        if value is not None and not (flag == "scenarios" and value == "all"):
+            words += ["--" + flag.replace("_", "-"), str(value)]
+    if args.resume:
+        words.append("--resume")
+    return shlex.join(words)
 
 
 def _log(line: str) -> None:

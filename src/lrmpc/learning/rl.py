@@ -430,3 +430,43 @@ def train(
     save_weights(out, model.policy, arch, meta(n))
     log(f"done: {n} timesteps in {(time.perf_counter() - t0) / 60:.1f} min; weights {out}; run dir {run_dir}")
     return history
+
+
+def _git_commit() -> str | None:
+    import subprocess
+
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True, cwd=Path(__file__).parent
+        )
+        return out.stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def write_model_card(weights: str | Path, run_dir: str | Path, command: str, commit: str | None = None) -> Path:
+    """``<weights>.json`` next to the weights: the command, timesteps, wall time, commit, configs, evaluations."""
+    from lrmpc.learning.attn_rnn import read_weights_file
+
+    weights, run_dir = Path(weights), Path(run_dir)
+    data = read_weights_file(weights)
+    history = json.loads((run_dir / "history.json").read_text()) if (run_dir / "history.json").is_file() else {}
+    meta = dict(data.get("meta") or {})
+    card = {
+        "weights": weights.name,
+        "command": command,
+        "commit": commit if commit is not None else _git_commit(),
+        "timesteps": meta.get("timesteps"),
+        "wall_s": meta.get("wall_s"),
+        "library": meta.get("library"),
+        "architecture": data["architecture"],
+        "train_config": meta.get("train_config"),
+        "segments": history.get("segments"),
+        "evaluations_on_training_seeds": [
+            {"timesteps": e["timesteps"], "mean_success": e["mean_success"]} for e in history.get("eval", [])
+        ],
+        "last_training_window": (history.get("train") or [None])[-1],
+    }
+    path = weights.with_suffix(".json")
+    _write_json(card, path)
+    return path
