@@ -28,54 +28,70 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--episodes", type=int, default=100, help="episodes per method and scenario (default 100)")
     p.add_argument("--seed", type=int, default=0, help="base seed; episode i uses (seed, i) (default 0)")
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        help="episodes at once: local worker processes, 1 runs in-process (default 2); "
-        "ray: at most this many tasks in flight and the CPUs of a locally started instance "
-        "(default: all of the cluster's CPUs)",
-    )
-    p.add_argument(
-        "--backend",
-        choices=["local", "ray"],
-        default="local",
-        help="where episodes run: local processes (default) or a Ray cluster (needs pip install lrmpc[ray])",
-    )
-    p.add_argument(
-        "--address",
-        default="auto",
-        help="Ray only: 'auto' (default: the cluster in RAY_ADDRESS or the last one 'ray start' started "
-        "on this machine if it answers, else a new local instance), 'local' (always a new local "
-        "instance), HOST:PORT of a head node, or ray://HOST:10001",
-    )
-    p.add_argument(
-        "--max-retries",
-        type=int,
-        default=None,
-        help="Ray only: re-runs of an episode whose worker died before it is recorded as an error (default 2)",
-    )
+    add_backend_arguments(p)
     p.add_argument("--out", type=Path, default=Path("runs/bench"), help="run directory (default runs/bench)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out: run only missing episodes")
     p.add_argument("--paper", action="store_true", help="show the paper's numbers next to ours in the report")
     p.set_defaults(run=run)
 
 
-def run(args) -> int:
+def add_backend_arguments(parser, *, default_workers: int = 2) -> None:
+    """``--workers``, ``--backend``, ``--address``, ``--max-retries``: shared by every command that runs
+    episodes in parallel (``benchmark``; ``collect`` and ``reproduce`` should use it too), read back
+    with :func:`backend_options`."""
+    from lrmpc.eval.backends import DEFAULT_MAX_RETRIES  # stdlib only: cheap
+
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help=f"episodes at once: local worker processes, 1 runs in-process (default {default_workers}); "
+        "ray: at most this many tasks in flight and the CPUs of a locally started instance "
+        "(default: all of the cluster's CPUs)",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="where episodes run: local processes (default) or a Ray cluster (needs pip install lrmpc[ray])",
+    )
+    parser.add_argument(
+        "--address",
+        default="auto",
+        help="Ray only: 'auto' (default: the cluster in RAY_ADDRESS or the last one 'ray start' started "
+        "on this machine if it answers, else a new local instance), 'local' (always a new local "
+        "instance), HOST:PORT of a head node, or ray://HOST:10001",
+    )
+    parser.add_argument(
+        "--max-retries",
+        type=int,
+        default=None,
+        help="Ray only: re-runs of an episode whose worker died before it is recorded as an error "
+        f"(default {DEFAULT_MAX_RETRIES})",
+    )
+    parser.set_defaults(default_workers=default_workers)
+
+
+def backend_options(args) -> dict:
+    """Keyword arguments for :func:`lrmpc.eval.runner.plan_benchmark` (and
+    :func:`lrmpc.eval.backends.make_executor`) from :func:`add_backend_arguments`' options."""
     from lrmpc.eval.backends import DEFAULT_MAX_RETRIES
+
+    workers = args.workers
+    if workers is None and args.backend == "local":
+        workers = args.default_workers
+    return {
+        "workers": workers,
+        "backend": args.backend,
+        "address": args.address,
+        "max_retries": DEFAULT_MAX_RETRIES if args.max_retries is None else args.max_retries,
+    }
+
+
+def run(args) -> int:
     from lrmpc.eval.runner import BenchmarkAborted, plan_benchmark, prepare_run, read_records, run_benchmark
 
-    workers = args.workers if args.workers is not None or args.backend == "ray" else 2
-    plan = plan_benchmark(
-        args.methods,
-        args.scenarios,
-        seed=args.seed,
-        episodes=args.episodes,
-        workers=workers,
-        backend=args.backend,
-        address=args.address,
-        max_retries=DEFAULT_MAX_RETRIES if args.max_retries is None else args.max_retries,
-    )
+    plan = plan_benchmark(args.methods, args.scenarios, seed=args.seed, episodes=args.episodes, **backend_options(args))
     prepare_run(plan, args.out, resume=args.resume)  # every check before the first write
 
     progress = _Progress(plan)
