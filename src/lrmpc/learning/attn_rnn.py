@@ -13,7 +13,9 @@ The policy is an sb3-contrib ``RecurrentActorCriticPolicy`` whose features extra
    -> ``B x D``;
 5. static obstacles (not in CrowdNav++; our scenarios have them): MLP per obstacle, masked mean -> ``B x O``;
 6. features = concat(1, 4, 5) -> the policy's LSTM (the recurrent part; CrowdNav++ uses a GRU, see
-   :mod:`lrmpc.learning.rl`) -> actor (Gaussian over (vx, vy), state-independent log-std) and critic MLPs.
+   :mod:`lrmpc.learning.rl`) -> actor MLP -> Gaussian over (vx, vy) with a state-independent log-std.
+   The critic reads the same features through a linear layer and an MLP (its own LSTM only with
+   ``critic_lstm=True``: it doubles the cost of a PPO update, the critic is not used at run time).
 
 Every step is permutation-equivariant (2, 3) or -invariant (4, 5) over the humans, so the action does not
 depend on their order, and any number 0..N of sensed humans is handled by the mask.
