@@ -234,9 +234,12 @@ def test_a_task_whose_worker_always_dies_becomes_an_error_row_after_the_retries(
 def test_lost_episode_record_names_the_episode(short):
     from lrmpc.sim.scenario import load_scenario
 
-    record = runner.lost_record(("orca", load_scenario(short), 5, 2), RuntimeError("worker died"))
+    crash = ray.exceptions.WorkerCrashedError()
+    record = runner.lost_record(("orca", load_scenario(short), 5, 2), crash)
     assert runner.record_key(record) == ("orca", "short", 2) and record["seed"] == 5
-    assert record["outcome"] == "error" and record["worker_lost"] is True and "worker died" in record["error"]
+    assert record["outcome"] == "error" and record["worker_lost"] is True and "WorkerCrashedError" in record["error"]
+    other = runner.lost_record(("sf", load_scenario(short), 5, 3), TypeError("cannot pickle"))
+    assert other["worker_lost"] is False and other["error"] == "TypeError: cannot pickle"
 
 
 def test_auto_finds_a_running_cluster_only_if_it_answers(tmp_path, ray_head, monkeypatch):

@@ -138,6 +138,17 @@ def run_tasks(
     return n
 
 
+#: Ray errors that mean the task's process or node went away (not that the task itself raised).
+WORKER_DEATH_ERRORS = frozenset(
+    {"WorkerCrashedError", "NodeDiedError", "OutOfMemoryError", "LocalRayletDiedError", "ObjectLostError"}
+)
+
+
+def is_worker_death(exc: BaseException) -> bool:
+    """Whether ``exc`` (from a task) says its worker process or node died."""
+    return any(cls.__name__ in WORKER_DEATH_ERRORS for cls in type(exc).__mro__)
+
+
 def _lost(on_lost: OnLost | None, task: Task, exc: BaseException):
     if on_lost is None:
         raise TaskLost(task, exc) from exc

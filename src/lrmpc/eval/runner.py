@@ -42,7 +42,15 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lrmpc.eval.backends import BACKENDS, DEFAULT_MAX_RETRIES, START_METHOD, PoolBroken, check_backend, make_executor
+from lrmpc.eval.backends import (
+    BACKENDS,
+    DEFAULT_MAX_RETRIES,
+    START_METHOD,
+    PoolBroken,
+    check_backend,
+    is_worker_death,
+    make_executor,
+)
 from lrmpc.io import write_atomic
 
 EPISODES_FILE = "episodes.jsonl"
@@ -540,10 +548,11 @@ def episode_tasks(todo: Sequence[Key], scenarios: dict, seed: int) -> list[tuple
 
 
 def lost_record(task: tuple, exc: BaseException) -> dict:
-    """The error record of a :func:`run_one` task whose worker died more often than allowed."""
+    """The error record of a :func:`run_one` task that gave no record: its worker died more often than
+    allowed (``worker_lost: true``), or its record could not be sent back."""
     method, scenario, seed, episode = task
     record = error_record(method, scenario.name, episode, seed, exc)
-    record["worker_lost"] = True
+    record["worker_lost"] = is_worker_death(exc)
     return record
 
 
