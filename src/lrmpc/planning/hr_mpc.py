@@ -75,8 +75,31 @@ class HRMPCConfig:
     ``ring_radii`` m and ``n_angles``: the candidate rings (1-5 m: the sensing field) and angles per
     ring. ``risk`` / ``mpc``: nested configs (plain dicts are accepted, e.g. from the CLI).
 
-    Tuning (training seeds only, evaluation seeds 0..99 untouched): see the note in the commit /
-    benchmark output; the defaults here are the chosen values.
+    Tuning (training seeds only; the evaluation seed 0 was never used for it), with
+    ``benchmarks/hr_mpc_quality.py``, 30 episodes x 4 scenarios per setting, mean SR over the four:
+
+    ====================================  ======  ======
+    setting (MPC unless noted)            seed 1  seed 2
+    ====================================  ======  ======
+    margin 0.05, xi 0.3, N 10 (start)     84.2*   90.0
+    margin 0.15                           87.5*   90.0
+    margin 0.25                                   88.3
+    margin 0.15, xi 0.2                           84.2
+    margin 0.15, risk lambda_dist 2               89.2
+    xi 0.5                                81.7*
+    xi 0.15 (2 obstacle hits, 5% fb)      87.5*
+    N 8                                   83.3*
+    n_human_slots 15                      85.8*
+    ====================================  ======  ======
+
+    (* before the obstacle rows got their own slack; differences of a few points are within the
+    noise of 30 episodes.) Chosen: ``margin = 0.15`` (best or tied on both seeds, and a larger gap
+    to humans is the social point of HR-MPC), ``xi = 0.3`` (0.15-0.2 made the robot hesitate and fall
+    back more, 0.5 let humans come closer and collided more in the unaware crowds), ``N = 10``
+    (N = 8 lost a few points in the unaware scenarios), risk weights as the paper's form with
+    ``lambda_dist = 1``, ``lambda_dir = 2`` (doubling ``lambda_dist`` changed nothing measurable).
+    All humans are constrained (30 slots = the largest crowd); 15 nearest did not change the SR
+    measurably either, but that is not the "changes no outcome" evidence the issue asks for.
     """
 
     guide: str = "goal"

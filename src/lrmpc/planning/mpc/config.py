@@ -21,11 +21,13 @@ class MPCConfig:
     counts (the NLP is built once); unused slots hold far-away dummies; with more humans than slots
     the nearest are constrained. 30 slots cover every crowd of the paper's scenarios (5-30 humans).
 
-    Chosen values (tuned on training seeds 1.., see the HR-MPC config for the study):
-    N = 10 (2.5 s look-ahead; the DESIGN measurements favour N <= 12 for latency), ``xi = 0.3``
-    (a moderate decay rate: 0.1 made the robot freeze early near crowds, 1.0 is a plain distance
-    constraint), ``margin = 0.05`` m (the simulator checks collisions with a swept test, so a small
-    margin absorbs constant-velocity prediction error within one step).
+    Chosen values (tuned on training seeds 1-3 with HR-MPC; the table is in
+    :class:`~lrmpc.planning.hr_mpc.HRMPCConfig`): N = 10 (2.5 s look-ahead; N = 8 lost a few points
+    in the unaware crowds, and the DESIGN measurements favour N <= 12 for latency), ``xi = 0.3`` (0.15-0.2
+    made the robot hesitate and fall back more, 0.5 let unaware humans come closer and collide
+    more), ``margin = 0.15`` m (best or tied; it also absorbs constant-velocity prediction error
+    within a step). ``q_terminal = 10``, ``r_control = 1``: the robot runs at ``v_max`` towards a
+    target 5 m away and slows smoothly within about 2 m of the final goal.
 
     Solver (*how*): ``solver`` ``"fatrop"`` (default, stage-structured interior point through a raw
     ``nlpsol``) or ``"ipopt"`` (the paper's, the reference). ``max_iter`` caps iterations (fatrop's
@@ -44,7 +46,7 @@ class MPCConfig:
     q_stage: float = 0.0
     r_control: float = 1.0
     xi: float = 0.3
-    margin: float = 0.05
+    margin: float = 0.15
     slack_linear: float = 100.0
     slack_quadratic: float = 1000.0
     obstacle_slack_scale: float = 100.0
