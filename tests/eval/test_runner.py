@@ -202,3 +202,86 @@ def test_run_one_never_raises(short, monkeypatch):
     record = runner.run_one("not-a-method", load_scenario(short), 0, 0)
     assert record["outcome"] == "error" and "not-a-method" in record["error"]
     assert runner.record_key(record) == ("not-a-method", "short", 0)
+
+
+def _dies_on_one(i, marks):
+    """A task that kills its own worker process when ``i == 1`` (counting its attempts in ``marks``)."""
+    import os
+
+    if i == 1:
+        with open(marks, "a") as fh:
+            fh.write("x")
+        os._exit(1)
+    return i * 10
+
+
+def test_a_task_that_kills_its_local_worker_becomes_an_error_row_and_the_rest_run(tmp_path):
+    from lrmpc.eval import backends
+
+    marks = str(tmp_path / "attempts")
+    results = {}
+    n = backends.run_tasks(
+        _dies_on_one,
+        [(i, marks) for i in range(5)],
+        backend="local",
+        workers=2,
+        max_retries=1,
+        on_result=results.__setitem__,
+        on_lost=lambda task, exc: ("lost", task[0], backends.is_worker_death(exc)),
+    )
+    assert n == 5 and results == {0: 0, 1: ("lost", 1, True), 2: 20, 3: 30, 4: 40}
+    assert (tmp_path / "attempts").read_text() == "xx"  # in the pool, then alone once (max_retries=1)
+
+
+def _spawn_workers(pid: int) -> list[int]:
+    from pathlib import Path
+
+    found = []
+    for d in Path("/proc").iterdir():
+        try:
+            if d.name.isdigit() and int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                if b"spawn_main" in (d / "cmdline").read_bytes():
+                    found.append(int(d.name))
+        except (OSError, IndexError, ValueError):
+            pass
+    return found
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc")
+def test_a_killed_local_worker_is_rerun_and_every_episode_is_there_once(tmp_path):
+    import os
+    import signal
+    import threading
+    import time
+
+    # a robot too slow to arrive: every episode runs its full 2000 steps among 30 humans
+    scenario = tmp_path / "slow.yaml"
+    scenario.write_text("time_limit: 100\ndt: 0.05\nrobot:\n  v_max: 0.05\ncrowd:\n  n_humans: [30, 30]\n")
+    out = tmp_path / "run"
+    killed = []
+
+    def kill_one_worker():
+        deadline = time.monotonic() + 50
+        while time.monotonic() < deadline:
+            path = out / runner.EPISODES_FILE
+            workers = _spawn_workers(os.getpid())
+            if workers and path.exists() and path.read_bytes().count(b"\n") >= 1:
+                os.kill(workers[0], signal.SIGKILL)
+                killed.append(workers[0])
+                return
+            time.sleep(0.01)
+
+    killer = threading.Thread(target=kill_one_worker, daemon=True)
+    killer.start()
+    plan = runner.plan_benchmark("orca,sf", str(scenario), episodes=3, workers=2)
+    result = runner.run_benchmark(plan, out)
+    killer.join(timeout=5)
+    assert killed and result.n_run == 6 and result.n_errors == 0
+    records, _ = runner.read_records(out / runner.EPISODES_FILE)
+    keys = [runner.record_key(r) for r in records]
+    assert len((out / runner.EPISODES_FILE).read_text().splitlines()) == len(set(keys)) == 6
+    assert sorted(keys) == sorted(plan.keys())
+    whole = runner.run_benchmark(runner.plan_benchmark("orca,sf", str(scenario), episodes=3, workers=1), tmp_path / "w")
+    assert whole.n_run == 6
+    assert comparable(records) == comparable(runner.read_records(tmp_path / "w" / runner.EPISODES_FILE)[0])

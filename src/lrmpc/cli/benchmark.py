@@ -66,7 +66,7 @@ def add_backend_arguments(parser, *, default_workers: int = 2) -> None:
         "--max-retries",
         type=int,
         default=None,
-        help="Ray only: re-runs of an episode whose worker died before it is recorded as an error "
+        help="re-runs of an episode whose worker process died before it is recorded as an error "
         f"(default {DEFAULT_MAX_RETRIES})",
     )
     parser.set_defaults(default_workers=default_workers)

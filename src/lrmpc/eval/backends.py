@@ -16,9 +16,10 @@ died) is what ``on_lost(task, exc)`` is for:
 - ``ray``: Ray re-runs it up to ``max_retries`` times (Ray's ``max_retries``, system failures only;
   application exceptions are not retried, and ``task_fn`` does not raise them anyway), then
   ``on_lost`` turns it into a result (an error row): it is never dropped and the run continues.
-- ``local``: a killed worker breaks the whole process pool (``concurrent.futures`` cannot tell
-  which task killed it); :class:`PoolBroken` is raised and the caller stops, keeping what it wrote
-  (the benchmark then says ``--resume``).
+- ``local``: a killed worker breaks the whole process pool; the tasks that were running are re-run
+  one at a time in fresh processes, up to ``max_retries`` more times each, then ``on_lost``; the
+  rest continue in a new pool (:class:`LocalExecutor`). Only a pool whose workers keep dying with
+  no task running raises :class:`PoolBroken`.
 
 Ray is imported only when the ``ray`` backend is used; without it, :class:`RayNotInstalled` (an
 ``ImportError``) says ``pip install lrmpc[ray]``.
@@ -113,7 +114,7 @@ def make_executor(
     check_backend(backend)
     if backend == "ray":
         return RayExecutor(workers=workers, address=address, max_retries=max_retries)
-    return LocalExecutor(workers=1 if workers is None else workers)
+    return LocalExecutor(workers=1 if workers is None else workers, max_retries=max_retries)
 
 
 def run_tasks(
@@ -141,6 +142,7 @@ def run_tasks(
 #: Ray errors that mean the task's process or node went away (not that the task itself raised).
 WORKER_DEATH_ERRORS = frozenset(
     {"WorkerCrashedError", "NodeDiedError", "OutOfMemoryError", "LocalRayletDiedError", "ObjectLostError"}
+    | {"BrokenProcessPool"}
 )
 
 
@@ -159,8 +161,13 @@ def _lost(on_lost: OnLost | None, task: Task, exc: BaseException):
 # Local: in-process for one worker, else a spawn process pool
 
 
-def _worker_init(parent_pid: int) -> None:
+_STATES = None  # in a local worker: the shared per-task state array (0 queued, 1 started, 2 finished)
+
+
+def _worker_init(parent_pid: int, states=None) -> None:
     """Ignore Ctrl-C (the parent handles it) and exit as soon as the parent process is gone."""
+    global _STATES
+    _STATES = states
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch():
@@ -172,14 +179,32 @@ def _worker_init(parent_pid: int) -> None:
     threading.Thread(target=watch, name="lrmpc-parent-watch", daemon=True).start()
 
 
+def _tracked(task_fn: Callable, i: int, *task):
+    """``task_fn(*task)``, marking task ``i`` started and finished in the shared state array, so that
+    the parent knows which tasks were running when a worker died."""
+    if _STATES is not None:
+        _STATES[i] = 1
+    result = task_fn(*task)
+    if _STATES is not None:
+        _STATES[i] = 2
+    return result
+
+
 class LocalExecutor:
     """``workers == 1`` (or one task): in this process, in order. Otherwise a ``spawn`` process pool whose
-    workers exit when this process dies, so a killed run leaves no orphans."""
+    workers exit when this process dies, so a killed run leaves no orphans.
+
+    A worker that dies breaks the whole pool (``concurrent.futures`` cannot continue it). The tasks
+    that had started and not finished are then the suspects: each is re-run alone in a fresh
+    one-process pool, up to ``max_retries`` more times, and becomes ``on_lost(task, exc)`` if it
+    kills that one too; the others go on in a new pool. So, as with Ray, a killed worker costs a
+    re-run and a task that always kills its worker becomes an error row; nothing is dropped."""
 
     name = "local"
 
-    def __init__(self, workers: int = 1):
+    def __init__(self, workers: int = 1, max_retries: int = DEFAULT_MAX_RETRIES):
         self.workers = int(workers)
+        self.max_retries = int(max_retries)
 
     def __enter__(self):
         return self
@@ -190,6 +215,14 @@ class LocalExecutor:
     def describe(self) -> dict:
         return {"name": self.name, "workers": self.workers, "start_method": START_METHOD}
 
+    def _pool(self, n: int, states) -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(
+            max_workers=n,
+            mp_context=multiprocessing.get_context(START_METHOD),
+            initializer=_worker_init,
+            initargs=(os.getpid(), states),
+        )
+
     def imap_unordered(self, task_fn: Callable, tasks: Sequence[Task], *, on_lost: OnLost | None = None) -> Iterator:
         tasks = list(tasks)
         if not tasks:
@@ -198,26 +231,51 @@ class LocalExecutor:
             for i, task in enumerate(tasks):
                 yield i, task_fn(*task)
             return
-        ctx = multiprocessing.get_context(START_METHOD)
-        pool = cf.ProcessPoolExecutor(
-            max_workers=min(self.workers, len(tasks)),
-            mp_context=ctx,
-            initializer=_worker_init,
-            initargs=(os.getpid(),),
-        )
-        try:
-            futures = {pool.submit(task_fn, *task): i for i, task in enumerate(tasks)}
-            for future in cf.as_completed(futures):
-                i = futures[future]
+        states = multiprocessing.get_context(START_METHOD).Array("b", len(tasks), lock=False)
+        remaining = list(range(len(tasks)))
+        blind_breaks = 0  # pool breaks in a row with no task running (e.g. a worker that dies on start)
+        while remaining:
+            done: set[int] = set()
+            broken: BaseException | None = None
+            pool = self._pool(min(self.workers, len(remaining)), states)
+            try:
+                futures = {pool.submit(_tracked, task_fn, i, *tasks[i]): i for i in remaining}
+                for future in cf.as_completed(futures):
+                    i = futures[future]
+                    try:
+                        result = future.result()
+                    except cf.process.BrokenProcessPool as exc:
+                        broken = exc
+                        break
+                    except Exception as exc:  # e.g. a result that could not be pickled back
+                        result = _lost(on_lost, tasks[i], exc)
+                    done.add(i)
+                    yield i, result
+            finally:
+                pool.shutdown(wait=True, cancel_futures=True)
+            if broken is None:
+                return
+            suspects = [i for i in remaining if i not in done and states[i] == 1]
+            blind_breaks = 0 if suspects else blind_breaks + 1
+            if blind_breaks > self.max_retries:
+                raise PoolBroken(f"worker processes keep dying: {broken}", tasks[remaining[0]]) from broken
+            for i in suspects:  # alone, so that a task that kills its worker is told from its neighbours
+                done.add(i)
+                yield i, self._run_alone(task_fn, i, tasks[i], states, on_lost)
+            remaining = [i for i in remaining if i not in done]
+
+    def _run_alone(self, task_fn: Callable, i: int, task: Task, states, on_lost: OnLost | None):
+        exc: BaseException | None = None
+        for _ in range(self.max_retries):
+            states[i] = 0
+            with self._pool(1, states) as pool:
                 try:
-                    result = future.result()
-                except cf.process.BrokenProcessPool as exc:
-                    raise PoolBroken(f"a worker process died: {exc}", tasks[i]) from exc
-                except Exception as exc:  # e.g. a result that could not be pickled back
-                    result = _lost(on_lost, tasks[i], exc)
-                yield i, result
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+                    return pool.submit(_tracked, task_fn, i, *task).result()
+                except cf.process.BrokenProcessPool as err:
+                    exc = err
+                except Exception as err:
+                    return _lost(on_lost, task, err)
+        return _lost(on_lost, task, exc or cf.process.BrokenProcessPool("the worker process died"))
 
 
 # --------------------------------------------------------------------------------------------------

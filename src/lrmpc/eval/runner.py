@@ -23,8 +23,9 @@ use the ``spawn`` start method (no state, threads, locks or open files, is inher
 and each worker exits if the parent dies, so killed runs leave no orphans behind); ``ray`` runs each
 episode as one Ray task on a cluster (``address``). Either way the records come back to this process,
 which alone writes them, in completion order: the files, resume and progress are the same, and so
-are the records (ignoring :data:`lrmpc.eval.metrics.TIMING_FIELDS`). A Ray task whose worker died is
-re-run up to ``max_retries`` times and then written as an error record (``"worker_lost": true``);
+are the records (ignoring :data:`lrmpc.eval.metrics.TIMING_FIELDS`). An episode whose worker process
+died (either backend) is re-run up to ``max_retries`` times and then written as an error record
+(``"worker_lost": true``), and the run goes on;
 ``--resume`` keeps error records, like every other record.
 """
 
@@ -72,7 +73,7 @@ class BenchmarkAborted(RuntimeError):
 class BenchmarkPlan:
     """A validated benchmark: methods (registry names), scenarios (``ScenarioConfig``), seed, episodes, and
     where it runs: ``backend`` (``local``/``ray``), ``workers`` (episodes at once; None only for ``ray``:
-    all of the cluster's CPUs), ``address`` and ``max_retries`` (Ray only, see :mod:`lrmpc.eval.backends`)."""
+    all of the cluster's CPUs), ``address`` (Ray only) and ``max_retries`` (see :mod:`lrmpc.eval.backends`)."""
 
     methods: tuple[str, ...]
     scenarios: tuple  # tuple[ScenarioConfig, ...]
