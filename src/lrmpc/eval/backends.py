@@ -350,7 +350,11 @@ class RayExecutor:
         if target == "local":
             os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no reporting home on the user's behalf
             self._reaper = _start_reaper()
-            ray.init(address="local", num_cpus=self.workers, include_dashboard=False, **common)
+            try:
+                ray.init(address="local", num_cpus=self.workers, include_dashboard=False, **common)
+            except BaseException:
+                self.__exit__()
+                raise
             self.started_local = True
         else:
             ray.init(address=target, **common)
@@ -401,6 +405,8 @@ class RayExecutor:
                     pending[remote.remote(*tasks[next_i])] = next_i
                     next_i += 1
                 ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)  # timeout: Ctrl-C stays responsive
+                if ready and len(pending) > 1:  # and every other one that is ready now, in one call
+                    ready, _ = ray.wait(list(pending), num_returns=len(pending), timeout=0)
                 for ref in ready:
                     i = pending.pop(ref)
                     try:
