@@ -50,3 +50,16 @@ def test_episode_runs_to_success():
     planner = HRMPCPlanner.from_overrides(mpc=SMALL)
     trace = run_episode(planner, builtin_scenario("obstacle-aware"), seed=7, episode=0)
     assert trace.outcome == "success"
+
+
+def test_multi_rrt_guide_routes_around_the_obstacle():
+    planner = HRMPCPlanner.from_overrides(guide="multi-rrt", mpc=SMALL)
+    planner.reset(seed=3)
+    obstacles = StaticObstacles(np.array([[0.0, 0.0]]), np.array([1.0]))
+    robot = RobotState(np.array([-4.0, 0.0]), np.zeros(2), 0.3, 1.0, np.array([4.0, 0.0]))
+    a = planner.act(Observation(0.0, robot, HumanArrays.empty(), obstacles, 0.25), explain=True)
+    path = a.explanation["global_path"]
+    assert len(path) >= 3  # not the straight line through the obstacle
+    seg = np.linspace(path[:-1], path[1:], 20).reshape(-1, 2)
+    assert np.linalg.norm(seg, axis=1).min() > 1.0 + 0.3
+    assert not a.fallback

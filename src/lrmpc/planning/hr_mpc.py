@@ -30,7 +30,7 @@ from lrmpc.sim.types import Observation
 class Guide(Protocol):
     """Where the local planner is heading: ``waypoint(obs) -> (p_g (2,), global path (P, 2) or None)``."""
 
-    def reset(self) -> None: ...
+    def reset(self, seed: int | None = None) -> None: ...
 
     def waypoint(self, obs: Observation) -> tuple[np.ndarray, np.ndarray | None]: ...
 
@@ -41,7 +41,7 @@ class GoalGuide:
     def __init__(self, lookahead: float = 5.0):
         self.lookahead = lookahead
 
-    def reset(self) -> None:
+    def reset(self, seed: int | None = None) -> None:
         pass
 
     def waypoint(self, obs: Observation) -> tuple[np.ndarray, np.ndarray | None]:
@@ -52,12 +52,44 @@ class GoalGuide:
 GUIDES = ("goal", "multi-rrt")
 
 
-def make_guide(name: str, lookahead: float) -> Guide:
-    """A guide by name. ``"multi-rrt"`` is wired once the Multi-RRT module has landed."""
+class MultiRRTGuide:
+    """The global waypoint ``lookahead`` m along a re-planned Multi-RRT path (paper Sec. III.C),
+    through :class:`~lrmpc.planning.global_.replanning.Replanner` in its seeded synchronous mode.
+
+    The first call of an episode plans from the robot's position in a :class:`World` made of the
+    sensed static obstacles, the arena ``bounds`` (the planner cannot sense them: a config value,
+    the paper's 20 x 20 m arena by default) and the clearance robot radius + ``clearance_margin``.
+    """
+
+    def __init__(self, lookahead: float, bounds=(-10.0, -10.0, 10.0, 10.0), clearance_margin: float = 0.1):
+        from lrmpc.planning.global_.replanning import Replanner
+
+        self.lookahead, self.bounds, self.clearance_margin = lookahead, tuple(bounds), clearance_margin
+        self._replanner = Replanner()
+        self._seed, self._ready = None, False
+
+    def reset(self, seed: int | None = None) -> None:
+        self._seed, self._ready = seed, False
+
+    def waypoint(self, obs: Observation) -> tuple[np.ndarray, np.ndarray | None]:
+        from lrmpc.planning.global_.base import World
+
+        pos = obs.robot.position
+        if not self._ready:
+            world = World(self.bounds, obs.obstacles, obs.robot.radius + self.clearance_margin)
+            self._replanner.reset(pos, obs.robot.goal, world, seed=self._seed)
+            self._ready = True
+        else:
+            self._replanner.update(pos)
+        return self._replanner.waypoint(pos, self.lookahead), self._replanner.path().waypoints
+
+
+def make_guide(name: str, lookahead: float, bounds=(-10.0, -10.0, 10.0, 10.0)) -> Guide:
+    """A guide by name: ``"goal"`` (:class:`GoalGuide`) or ``"multi-rrt"`` (:class:`MultiRRTGuide`)."""
     if name == "goal":
         return GoalGuide(lookahead)
     if name == "multi-rrt":
-        raise NotImplementedError("guide 'multi-rrt' is not wired yet (lrmpc.planning.global_.multi_rrt pending)")
+        return MultiRRTGuide(lookahead, bounds)
     raise ValueError(f"unknown guide {name!r}; known: {', '.join(GUIDES)}")
 
 
@@ -71,7 +103,8 @@ class HRMPCConfig:
     """HR-MPC: guide, candidate sampling, heuristic risk weights (``risk``) and the MPC (``mpc``).
 
     ``guide``: ``"goal"`` (default) or ``"multi-rrt"``; ``guide_lookahead`` m: how far along the
-    guide path ``p_g`` lies (5 m = the sensing range; the goal itself once closer).
+    guide path ``p_g`` lies (5 m = the sensing range; the goal itself once closer); ``arena_bounds``
+    (xmin, ymin, xmax, ymax) m: the world the Multi-RRT guide plans in (unused by ``"goal"``).
     ``ring_radii`` m and ``n_angles``: the candidate rings (1-5 m: the sensing field) and angles per
     ring. ``risk`` / ``mpc``: nested configs (plain dicts are accepted, e.g. from the CLI).
 
@@ -90,6 +123,7 @@ class HRMPCConfig:
     xi 0.15 (2 obstacle hits, 5% fb)      87.5*
     N 8                                   83.3*
     n_human_slots 15                      85.8*
+    slack weights 1e4 / 1e4 (seed 3)      84.2 vs 88.3 with the defaults 100 / 1000
     ====================================  ======  ======
 
     (* before the obstacle rows got their own slack; differences of a few points are within the
@@ -104,6 +138,7 @@ class HRMPCConfig:
 
     guide: str = "goal"
     guide_lookahead: float = 5.0
+    arena_bounds: tuple[float, float, float, float] = (-10.0, -10.0, 10.0, 10.0)
     ring_radii: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0)
     n_angles: int = 16
     risk: HeuristicRiskConfig = field(default_factory=HeuristicRiskConfig)
@@ -113,6 +148,7 @@ class HRMPCConfig:
         object.__setattr__(self, "risk", _as(HeuristicRiskConfig, self.risk))
         object.__setattr__(self, "mpc", _as(MPCConfig, self.mpc))
         object.__setattr__(self, "ring_radii", tuple(float(r) for r in self.ring_radii))
+        object.__setattr__(self, "arena_bounds", tuple(float(b) for b in self.arena_bounds))
         if self.guide not in GUIDES:
             raise ValueError(f"guide must be one of {GUIDES}, got {self.guide!r}")
         if self.n_angles < 1 or not self.ring_radii:
@@ -128,7 +164,7 @@ class HRMPCPlanner(ConfiguredPlanner):
 
     def __init__(self, config: HRMPCConfig | None = None):
         super().__init__(config)
-        self.guide = make_guide(self.config.guide, self.config.guide_lookahead)
+        self.guide = make_guide(self.config.guide, self.config.guide_lookahead, self.config.arena_bounds)
         self._controller = None
 
     def _controller_for(self, dt: float):
@@ -139,7 +175,7 @@ class HRMPCPlanner(ConfiguredPlanner):
         return self._controller
 
     def reset(self, *, seed: int | None = None) -> None:
-        self.guide.reset()
+        self.guide.reset(seed)
         if self._controller is not None:
             self._controller.reset()
 
