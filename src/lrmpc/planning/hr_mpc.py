@@ -123,11 +123,11 @@ class HRMPCConfig:
     xi 0.15 (2 obstacle hits, 5% fb)      87.5*
     N 8                                   83.3*
     n_human_slots 15                      85.8*
-    slack weights 1e4 / 1e4 (seed 3)      84.2 vs 88.3 with the defaults 100 / 1000
     ====================================  ======  ======
 
     (* before the obstacle rows got their own slack; differences of a few points are within the
-    noise of 30 episodes.) Chosen: ``margin = 0.15`` (best or tied on both seeds, and a larger gap
+    noise of 30 episodes.) On seed 3, margin 0.15 gave 88.3 with the default slack weights
+    (100 linear / 1000 quadratic) and 84.2 with 1e4 / 1e4, so the defaults stay. Chosen: ``margin = 0.15`` (best or tied on both seeds, and a larger gap
     to humans is the social point of HR-MPC), ``xi = 0.3`` (0.15-0.2 made the robot hesitate and fall
     back more, 0.5 let humans come closer and collided more in the unaware crowds), ``N = 10``
     (N = 8 lost a few points in the unaware scenarios), risk weights as the paper's form with
