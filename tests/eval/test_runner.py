@@ -165,15 +165,18 @@ def test_a_bad_line_in_the_middle_is_an_error(tmp_path):
 @dataclasses.dataclass(frozen=True)
 class _BoomConfig:
     when: int = 3
+    where: str = "act"
 
 
 class BoomPlanner(ConfiguredPlanner):
-    """A test-only planner that raises at its ``when``-th decision."""
+    """A test-only planner that raises at its ``when``-th decision (``where="act"``) or in ``reset``."""
 
     Config = _BoomConfig
     name = "boom"
 
     def reset(self, *, seed=None):
+        if self.config.where == "reset":
+            raise RuntimeError("boom in reset")
         self.calls = 0
 
     def act(self, obs, *, explain=False):
@@ -183,17 +186,35 @@ class BoomPlanner(ConfiguredPlanner):
         return Action(velocity=np.zeros(2))
 
 
-def test_an_episode_that_raises_becomes_an_error_record(tmp_path, short, monkeypatch):
+class ResetBoomPlanner(BoomPlanner):
+    Config = dataclasses.make_dataclass("_ResetBoomConfig", [("where", str, "reset")], frozen=True)
+    name = "reset-boom"
+
+
+def test_a_planner_exception_is_a_guarded_fallback_and_an_episode_that_raises_an_error_record(
+    tmp_path, short, monkeypatch
+):
     monkeypatch.setitem(METHODS, "boom", f"{__name__}:BoomPlanner")  # in-process only: --workers 1
-    plan = runner.plan_benchmark("boom,orca", str(short), episodes=2, workers=1)
+    monkeypatch.setitem(METHODS, "reset-boom", f"{__name__}:ResetBoomPlanner")
+    plan = runner.plan_benchmark("boom,reset-boom,orca", str(short), episodes=2, workers=1)
     result = runner.run_benchmark(plan, tmp_path / "run")
-    assert result.n_run == 4 and result.n_errors == 2
+    assert result.n_run == 6 and result.n_errors == 2
     records, _ = runner.read_records(tmp_path / "run" / runner.EPISODES_FILE)
     errors = [r for r in records if r["outcome"] == "error"]
-    assert sorted((r["method"], r["episode"]) for r in errors) == [("boom", 0), ("boom", 1)]
-    assert all(r["error"] == "RuntimeError: boom at step 3" and "in act" in r["traceback"] for r in errors)
+    assert sorted((r["method"], r["episode"]) for r in errors) == [("reset-boom", 0), ("reset-boom", 1)]
+    assert all(r["error"] == "RuntimeError: boom in reset" and "in reset" in r["traceback"] for r in errors)
     assert all(r["seed"] == 0 and r["scenario"] == "short" for r in errors)
-    assert json.loads((tmp_path / "run" / runner.CONFIG_FILE).read_text())["methods"]["boom"] == {"when": 3}
+    booms = [r for r in records if r["method"] == "boom"]
+    assert len(booms) == 2
+    for r in booms:  # the guard braked from step 3 on and the episode went on to its end
+        assert r["outcome"] in ("timeout", "collision", "success")
+        assert r["n_planner_errors"] == r["n_steps"] - 2 == r["n_fallbacks"]
+        assert r["planner_error"] == "RuntimeError: boom at step 3"
+    assert all(r["n_planner_errors"] == 0 and r["planner_error"] is None for r in records if r["method"] == "orca")
+    assert json.loads((tmp_path / "run" / runner.CONFIG_FILE).read_text())["methods"]["boom"] == {
+        "when": 3,
+        "where": "act",
+    }
 
 
 def test_run_one_never_raises(short, monkeypatch):

@@ -5,6 +5,12 @@ episode finishes; ``OUT/config.json`` holds the resolved configuration; ``--resu
 killed run. ``--backend ray`` runs each episode as a Ray task on a cluster (``--address``, see
 ``docs/ray.md``) and writes exactly the same files. See :mod:`lrmpc.eval.runner` and
 :mod:`lrmpc.eval.backends`.
+
+Reliability options (:mod:`lrmpc.sim.faults`, :mod:`lrmpc.planning.guard`): ``--obs-noise SIGMA``
+(``0.05`` or ``5%``: a fraction of each human's range and speed; ``0.1m``: absolute metres and m/s),
+``--dropout P`` (missed detections), ``--latency-steps K`` (stale observations), ``--glitch P``
+(NaN sensor glitches) and ``--decision-budget-ms B`` (flag slower decisions). They go into
+``config.json`` and every record, and ``--resume`` checks them.
 """
 
 from __future__ import annotations
@@ -28,11 +34,58 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--episodes", type=int, default=100, help="episodes per method and scenario (default 100)")
     p.add_argument("--seed", type=int, default=0, help="base seed; episode i uses (seed, i) (default 0)")
+    add_fault_arguments(p)
     add_backend_arguments(p)
     p.add_argument("--out", type=Path, default=Path("runs/bench"), help="run directory (default runs/bench)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out: run only missing episodes")
     p.add_argument("--paper", action="store_true", help="show the paper's numbers next to ours in the report")
     p.set_defaults(run=run)
+
+
+def add_fault_arguments(parser) -> None:
+    """``--obs-noise``, ``--dropout``, ``--latency-steps``, ``--glitch``, ``--decision-budget-ms``; read back
+    with :func:`fault_options` (validated there, so a bad value is one clear error line)."""
+    g = parser.add_argument_group("observation faults and decision budget")
+    g.add_argument(
+        "--obs-noise",
+        default="0",
+        metavar="SIGMA",
+        help="Gaussian noise on observed human positions and velocities: 0.05 or 5%% = a fraction of each "
+        "human's range (positions) and speed (velocities), the paper's 5%%; 0.1m = absolute 0.1 m and 0.1 m/s "
+        "(default 0: none)",
+    )
+    g.add_argument(
+        "--dropout", type=float, default=0.0, metavar="P", help="probability that a sensed human is missed (0)"
+    )
+    g.add_argument(
+        "--latency-steps",
+        type=int,
+        default=0,
+        metavar="K",
+        help="planners see the humans sensed K steps earlier (stale observations; default 0)",
+    )
+    g.add_argument(
+        "--glitch", type=float, default=0.0, metavar="P", help="probability per step of a NaN in the observation (0)"
+    )
+    g.add_argument(
+        "--decision-budget-ms",
+        type=float,
+        default=None,
+        metavar="B",
+        help="per-decision time budget: slower decisions are counted (n_over_budget); planners with an "
+        "early-termination hook get it (default: none)",
+    )
+
+
+def fault_options(args) -> dict:
+    """Keyword arguments ``faults`` and ``decision_budget_ms`` for :func:`lrmpc.eval.runner.plan_benchmark`."""
+    from lrmpc.sim.faults import ObservationFaults, parse_noise
+
+    sigma, mode = parse_noise(args.obs_noise)
+    faults = ObservationFaults(
+        noise_sigma=sigma, noise_mode=mode, dropout=args.dropout, latency_steps=args.latency_steps, glitch=args.glitch
+    )
+    return {"faults": faults, "decision_budget_ms": args.decision_budget_ms}
 
 
 def add_backend_arguments(parser, *, default_workers: int = 2) -> None:
@@ -91,7 +144,14 @@ def backend_options(args) -> dict:
 def run(args) -> int:
     from lrmpc.eval.runner import BenchmarkAborted, plan_benchmark, prepare_run, read_records, run_benchmark
 
-    plan = plan_benchmark(args.methods, args.scenarios, seed=args.seed, episodes=args.episodes, **backend_options(args))
+    plan = plan_benchmark(
+        args.methods,
+        args.scenarios,
+        seed=args.seed,
+        episodes=args.episodes,
+        **backend_options(args),
+        **fault_options(args),
+    )
     prepare_run(plan, args.out, resume=args.resume)  # every check before the first write
 
     progress = _Progress(plan)
@@ -115,6 +175,9 @@ def run(args) -> int:
     dropped = "; dropped a truncated last line" if result.truncated_line_dropped else ""
     errors = f", {result.n_errors} error(s)" if result.n_errors else ""
     print(f"ran {result.n_run} episode(s) in {result.wall_s:.1f} s {_where(plan, result)}{errors}{note}{dropped}")
+    if plan.faults.active or plan.decision_budget_ms is not None:
+        budget = f", decision budget {plan.decision_budget_ms:g} ms" if plan.decision_budget_ms is not None else ""
+        print(f"observation faults: {plan.faults.label()}{budget}")
 
     from lrmpc.eval.report import write_report
 

@@ -1,4 +1,10 @@
-"""Run one episode of a planner in a scenario and keep its full trace (arrays, no rendering)."""
+"""Run one episode of a planner in a scenario and keep its full trace (arrays, no rendering).
+
+Each step: ``obs = sim.observe()``; the observation faults of the run (``faults``,
+:mod:`lrmpc.sim.faults`, seeded from ``(seed, episode)``) corrupt it; the planner, behind the guard
+(:mod:`lrmpc.planning.guard`, on by default: this is the one place the benchmark applies it) decides;
+the simulator steps with the true state.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lrmpc.planning.base import Planner
+from lrmpc.planning.guard import GuardedPlanner
+from lrmpc.sim.faults import FaultInjector, ObservationFaults
 from lrmpc.sim.scenario import ScenarioConfig
 from lrmpc.sim.simulator import CrowdSim
 
@@ -22,6 +30,12 @@ class EpisodeTrace:
     ``act`` call, ``fallbacks`` ``(T,)`` bool, ``min_step_distance`` ``(T,)`` swept minimum centre
     distance to any human during each step. ``explanations`` holds per-step planner explanations
     when the episode was run with ``explain=True``.
+
+    Reliability (defaults for traces built without them): ``faults`` the observation fault settings
+    (:meth:`~lrmpc.sim.faults.ObservationFaults.to_dict`), ``fault_counts`` what the injector did
+    (``dropped`` detections, ``stale_steps``, ``glitches``), ``guard_counts`` the guard's counters
+    (:class:`~lrmpc.planning.guard.GuardedPlanner`; empty when run unguarded), ``fallback_reasons``
+    ``(T,)`` the reason of each fallback step (None elsewhere), ``decision_budget_ms`` the budget, ``planner_error`` the first exception text the guard caught.
     """
 
     scenario: ScenarioConfig
@@ -45,6 +59,12 @@ class EpisodeTrace:
     obstacle_centers: np.ndarray
     obstacle_radii: np.ndarray
     explanations: list = field(default_factory=list)
+    faults: dict = field(default_factory=lambda: ObservationFaults().to_dict())
+    fault_counts: dict = field(default_factory=dict)
+    guard_counts: dict = field(default_factory=dict)
+    fallback_reasons: list = field(default_factory=list)
+    decision_budget_ms: float | None = None
+    planner_error: str | None = None
 
     @property
     def n_steps(self) -> int:
@@ -60,10 +80,30 @@ class EpisodeTrace:
 
 
 def run_episode(
-    planner: Planner, scenario: ScenarioConfig, *, seed: int = 0, episode: int = 0, explain: bool = False
+    planner: Planner,
+    scenario: ScenarioConfig,
+    *,
+    seed: int = 0,
+    episode: int = 0,
+    explain: bool = False,
+    faults: ObservationFaults | None = None,
+    guard: bool = True,
+    decision_budget_ms: float | None = None,
+    on_overrun: str = "flag",
 ) -> EpisodeTrace:
-    """Drive ``planner`` through episode ``(seed, episode)`` of ``scenario`` until it ends."""
+    """Drive ``planner`` through episode ``(seed, episode)`` of ``scenario`` until it ends.
+
+    ``faults``: observation faults (None: none). ``guard``: wrap the planner in a
+    :class:`~lrmpc.planning.guard.GuardedPlanner` (with ``decision_budget_ms`` and ``on_overrun``) unless it
+    already is one; ``guard=False`` runs it bare (a planner exception then propagates).
+    """
+    faults = faults if faults is not None else ObservationFaults()
+    if guard and (not isinstance(planner, GuardedPlanner) or decision_budget_ms is not None):
+        planner = GuardedPlanner(planner, decision_budget_ms=decision_budget_ms, on_overrun=on_overrun)
+    elif not guard and decision_budget_ms is not None:
+        raise ValueError("decision_budget_ms needs the guard (guard=True)")
     sim = CrowdSim(scenario, seed=seed, episode=episode)
+    injector = FaultInjector(faults, seed=seed, episode=episode)
     planner.reset(seed=int(np.random.SeedSequence([seed, episode, 1]).generate_state(1)[0]))
     rp, rv, hp, hv, vis = (
         [sim.robot_position.copy()],
@@ -72,13 +112,14 @@ def run_episode(
         [sim.human_velocities.copy()],
         [sim.visible_mask()],
     )
-    ms, fb, dmin, expl = [], [], [], []
+    ms, fb, reasons, dmin, expl = [], [], [], [], []
     while sim.outcome is None:
-        obs = sim.observe()
+        obs = injector(sim.observe())
         t0 = time.perf_counter()
         action = planner.act(obs, explain=explain)
         ms.append((time.perf_counter() - t0) * 1e3)
         fb.append(bool(action.fallback))
+        reasons.append(action.explanation.get("fallback_reason", "planner") if action.fallback else None)
         if explain:
             expl.append(action.explanation)
         result = sim.step(action.velocity)
@@ -110,4 +151,10 @@ def run_episode(
         obstacle_centers=sim.obstacles.centers.copy(),
         obstacle_radii=sim.obstacles.radii.copy(),
         explanations=expl,
+        faults=faults.to_dict(),
+        fault_counts=dict(injector.counts),
+        guard_counts=dict(planner.counts) if isinstance(planner, GuardedPlanner) else {},
+        fallback_reasons=reasons,
+        decision_budget_ms=planner.decision_budget_ms if isinstance(planner, GuardedPlanner) else None,
+        planner_error=planner.first_error if isinstance(planner, GuardedPlanner) else None,
     )

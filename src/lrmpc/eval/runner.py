@@ -14,9 +14,20 @@ configuration is the same, and runs only the missing keys. A run holds an exclus
 ``DIR/.lock`` (``flock``, released by the OS when the process dies), so two runs never write into
 the same directory at once.
 
-Episode ``i`` of a scenario is ``run_episode(make_planner(method), scenario, seed=seed, episode=i)``;
-workers build the planner themselves from the method name, so planners are never pickled and
-``workers=1`` (in-process, no pool) gives the same records as any number of worker processes.
+Episode ``i`` of a scenario is ``run_episode(make_planner(method), scenario, seed=seed, episode=i,
+faults=plan.faults, decision_budget_ms=plan.decision_budget_ms)``; workers build the planner themselves
+from the method name, so planners are never pickled and ``workers=1`` (in-process, no pool) gives the
+same records as any number of worker processes.
+
+Reliability settings (``--obs-noise``, ``--dropout``, ``--latency-steps``, ``--decision-budget-ms``):
+the observation faults (:class:`lrmpc.sim.faults.ObservationFaults`, seeded from ``(seed, episode)``,
+so identical in every worker and backend) and the per-decision budget of the planner guard
+(:mod:`lrmpc.planning.guard`; every episode runs guarded) are part of the run's identity: they are
+written to ``config.json`` (``faults``, ``decision_budget_ms``), checked on ``--resume`` (a run stored
+without them had none), and copied into every record (:data:`RELIABILITY_FIELDS`). A planner
+exception no longer makes an error record: it is a guarded fallback, counted in ``n_planner_errors``
+with the first message in ``planner_error``. ``n_over_budget`` depends on wall time, like
+:data:`lrmpc.eval.metrics.TIMING_FIELDS` (it is always 0 without a budget).
 
 Where episodes run is the plan's ``backend`` (:mod:`lrmpc.eval.backends`): ``local`` worker processes
 use the ``spawn`` start method (no state, threads, locks or open files, is inherited from the parent,
@@ -53,12 +64,29 @@ from lrmpc.eval.backends import (
     make_executor,
 )
 from lrmpc.io import write_atomic
+from lrmpc.sim.faults import NO_FAULTS, ObservationFaults
 
 EPISODES_FILE = "episodes.jsonl"
 CONFIG_FILE = "config.json"
 LOCK_FILE = ".lock"
 
 Key = tuple[str, str, int]
+
+#: Fields every record gets from the run's reliability settings and the episode's guard and injector.
+RELIABILITY_FIELDS: tuple[str, ...] = (
+    "obs_noise",
+    "obs_noise_mode",
+    "dropout",
+    "latency_steps",
+    "glitch",
+    "decision_budget_ms",
+    "n_nonfinite_observations",
+    "n_planner_errors",
+    "n_invalid_actions",
+    "n_over_budget",
+    "n_dropped_detections",
+    "planner_error",
+)
 
 
 class BenchmarkError(ValueError):
@@ -84,6 +112,8 @@ class BenchmarkPlan:
     backend: str = "local"
     address: str = "auto"
     max_retries: int = DEFAULT_MAX_RETRIES
+    faults: ObservationFaults = NO_FAULTS
+    decision_budget_ms: float | None = None
 
     @property
     def scenario_names(self) -> tuple[str, ...]:
@@ -100,6 +130,8 @@ class BenchmarkPlan:
             "methods": {m: self.method_configs[m] for m in self.methods},
             "scenarios": {s.name: s.to_dict() for s in self.scenarios},
             "seed": self.seed,
+            "faults": self.faults.to_dict(),
+            "decision_budget_ms": self.decision_budget_ms,
         }
 
 
@@ -118,12 +150,16 @@ def plan_benchmark(
     backend: str = "local",
     address: str = "auto",
     max_retries: int = DEFAULT_MAX_RETRIES,
+    faults: ObservationFaults | dict | None = None,
+    decision_budget_ms: float | None = None,
 ) -> BenchmarkPlan:
     """Validate everything (before anything is written) and resolve method configs and scenarios.
 
     ``methods``: registry names (comma-separated string or list). ``scenarios``: ``"all"`` (the four
     paper scenarios), names, ``.yaml``/``.json`` paths or ``ScenarioConfig`` objects.
-    Raises :class:`BenchmarkError` (or the registry's / scenario loader's ``ValueError``), and
+    ``faults``: observation faults (an ``ObservationFaults`` or its dict; None: none);
+    ``decision_budget_ms``: the guard's per-decision budget (None: none).
+    Raises :class:`BenchmarkError` (or the registry's / scenario loader's / fault config's ``ValueError``), and
     :class:`lrmpc.eval.backends.RayNotInstalled` (an ``ImportError``) for ``backend="ray"`` without Ray.
     """
     from lrmpc.planning.registry import method_config
@@ -143,6 +179,17 @@ def plan_benchmark(
         raise BenchmarkError(f"--address must be 'auto', 'local', HOST:PORT or ray://HOST:PORT, got {address!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise BenchmarkError(f"--seed must be an integer >= 0, got {seed!r}")
+    if not isinstance(faults, ObservationFaults):
+        faults = ObservationFaults.from_dict(faults)  # raises FaultConfigError (a ValueError) naming the option
+    if decision_budget_ms is not None:
+        if (
+            isinstance(decision_budget_ms, bool)
+            or not isinstance(decision_budget_ms, (int, float))
+            or not math.isfinite(decision_budget_ms)
+            or decision_budget_ms <= 0
+        ):
+            raise BenchmarkError(f"--decision-budget-ms must be a positive number, got {decision_budget_ms!r}")
+        decision_budget_ms = float(decision_budget_ms)
     names = _split(methods)
     if not names:
         raise BenchmarkError("--methods is empty")
@@ -178,6 +225,8 @@ def plan_benchmark(
         backend=backend,
         address=address.strip(),
         max_retries=max_retries,
+        faults=faults,
+        decision_budget_ms=decision_budget_ms,
     )
 
 
@@ -185,21 +234,58 @@ def plan_benchmark(
 # One episode (runs in a worker process or in-process)
 
 
-def run_one(method: str, scenario, seed: int, episode: int) -> dict:
-    """The record of episode ``episode`` of ``method`` in ``scenario``; an ``outcome: "error"`` record
-    (with ``error`` and ``traceback``) if anything raises. Never raises an ``Exception``."""
+def run_one(
+    method: str,
+    scenario,
+    seed: int,
+    episode: int,
+    faults: dict | None = None,
+    decision_budget_ms: float | None = None,
+) -> dict:
+    """The record of episode ``episode`` of ``method`` in ``scenario`` (with observation ``faults``, a dict
+    of :class:`~lrmpc.sim.faults.ObservationFaults`, and the guard's ``decision_budget_ms``); an
+    ``outcome: "error"`` record (with ``error`` and ``traceback``) if anything raises outside the
+    planner's decisions (which the guard turns into fallbacks). Never raises an ``Exception``."""
     try:
         from lrmpc.eval.episode import run_episode
         from lrmpc.eval.metrics import episode_record
         from lrmpc.planning.registry import make_planner
 
-        trace = run_episode(make_planner(method), scenario, seed=seed, episode=episode)
+        obs_faults = ObservationFaults.from_dict(faults)
+        trace = run_episode(
+            make_planner(method),
+            scenario,
+            seed=seed,
+            episode=episode,
+            faults=obs_faults,
+            decision_budget_ms=decision_budget_ms,
+        )
         record = dict(episode_record(trace))
+        record.update(reliability_fields(trace))
     except Exception as exc:
         return error_record(method, scenario.name, episode, seed, exc)
     # the run's key is the registry name and the scenario name asked for
     record.update(method=method, scenario=scenario.name, episode=episode, seed=seed)
     return record
+
+
+def reliability_fields(trace) -> dict:
+    """The :data:`RELIABILITY_FIELDS` of one episode trace."""
+    f, g, c = trace.faults, trace.guard_counts, trace.fault_counts
+    return {
+        "obs_noise": float(f.get("noise_sigma", 0.0)),
+        "obs_noise_mode": str(f.get("noise_mode", "relative")),
+        "dropout": float(f.get("dropout", 0.0)),
+        "latency_steps": int(f.get("latency_steps", 0)),
+        "glitch": float(f.get("glitch", 0.0)),
+        "decision_budget_ms": trace.decision_budget_ms,
+        "n_nonfinite_observations": int(g.get("nonfinite_observation", 0)),
+        "n_planner_errors": int(g.get("planner_error", 0)),
+        "n_invalid_actions": int(g.get("invalid_action", 0)),
+        "n_over_budget": int(g.get("over_budget", 0)),
+        "n_dropped_detections": int(c.get("dropped", 0)),
+        "planner_error": trace.planner_error,
+    }
 
 
 def error_record(method: str, scenario: str, episode: int, seed: int, exc: BaseException) -> dict:
@@ -376,6 +462,12 @@ def check_resume_config(stored: dict, plan: BenchmarkPlan) -> list[str]:
         problems += [f"scenario definition {d}" for d in _differences(stored["scenarios"], current["scenarios"])]
     if stored.get("seed") != current["seed"]:
         problems.append(f"seed: stored {stored.get('seed')}, now {current['seed']}")
+    stored_faults = stored.get("faults", NO_FAULTS.to_dict())  # a run stored before faults existed had none
+    problems += [f"fault setting {d}" for d in _differences(stored_faults, current["faults"])]
+    if not _json_equal(stored.get("decision_budget_ms"), current["decision_budget_ms"]):
+        problems.append(
+            f"decision_budget_ms: stored {stored.get('decision_budget_ms')}, now {current['decision_budget_ms']}"
+        )
     if isinstance(stored.get("episodes"), int) and plan.episodes < stored["episodes"]:
         problems.append(f"episodes: stored {stored['episodes']}, now {plan.episodes} (can only grow)")
     return problems
@@ -504,7 +596,7 @@ def _run_locked(plan, out, resume, existing, truncated, config, on_start, on_rec
         t0 = time.perf_counter()
         scenarios = {s.name: s for s in plan.scenarios}
         with EpisodeWriter(episodes_path) as writer:
-            for record in _execute(executor, todo, scenarios, plan.seed):
+            for record in _execute(executor, todo, scenarios, plan.seed, plan.faults, plan.decision_budget_ms):
                 writer.append(record)
                 result.n_run += 1
                 result.n_errors += record.get("outcome") == "error"
@@ -543,28 +635,31 @@ class _RunLock:
             self._f.close()  # releases the lock
 
 
-def episode_tasks(todo: Sequence[Key], scenarios: dict, seed: int) -> list[tuple]:
+def episode_tasks(
+    todo: Sequence[Key], scenarios: dict, seed: int, faults: ObservationFaults = NO_FAULTS, budget_ms=None
+) -> list[tuple]:
     """The :func:`run_one` argument tuples of ``todo`` (``scenarios``: name -> ``ScenarioConfig``)."""
-    return [(method, scenarios[scenario], seed, episode) for method, scenario, episode in todo]
+    f = faults.to_dict()
+    return [(method, scenarios[scenario], seed, episode, f, budget_ms) for method, scenario, episode in todo]
 
 
 def lost_record(task: tuple, exc: BaseException) -> dict:
     """The error record of a :func:`run_one` task that gave no record: its worker died more often than
     allowed (``worker_lost: true``), or its record could not be sent back."""
-    method, scenario, seed, episode = task
+    method, scenario, seed, episode = task[:4]
     record = error_record(method, scenario.name, episode, seed, exc)
     record["worker_lost"] = is_worker_death(exc)
     return record
 
 
-def _execute(executor, todo: list[Key], scenarios: dict, seed: int) -> Iterable[dict]:
+def _execute(executor, todo: list[Key], scenarios: dict, seed: int, faults=NO_FAULTS, budget_ms=None) -> Iterable[dict]:
     """Records of ``todo`` in completion order, from ``executor`` (:mod:`lrmpc.eval.backends`)."""
-    tasks = episode_tasks(todo, scenarios, seed)
+    tasks = episode_tasks(todo, scenarios, seed, faults, budget_ms)
     try:
         for _, record in executor.imap_unordered(run_one, tasks, on_lost=lost_record):
             yield record
     except PoolBroken as exc:
-        method, scenario, _, episode = exc.task
+        method, scenario, _, episode = exc.task[:4]
         raise BenchmarkAborted(
             f"a worker process died (while running {method}/{scenario.name}/{episode} "
             f"or another episode): {exc.__cause__ or exc}; finished episodes are saved, "
