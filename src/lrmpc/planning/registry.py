@@ -1,6 +1,12 @@
 """Methods found by name, imported lazily (so ``lrmpc benchmark --methods orca`` never imports torch).
 
 Each entry is ``"module:factory"``; the factory takes keyword overrides of the planner's config.
+
+:func:`make_planner` returns the plain planner, not guarded: the planner guard
+(:mod:`lrmpc.planning.guard`: non-finite observations, exceptions, invalid velocities, time budget)
+is applied in exactly one place, :func:`lrmpc.eval.episode.run_episode` (``guard=True`` by default),
+so every demo, figure and benchmark episode runs guarded while tests and library code can still
+reach the planner itself. On a robot, wrap it once: ``guard(make_planner("orca"))``.
 """
 
 from __future__ import annotations

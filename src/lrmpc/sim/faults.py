@@ -26,9 +26,9 @@ Faults (:class:`ObservationFaults`, all off by default), applied in this order e
    (:mod:`lrmpc.planning.guard`). No glitch is possible on a step without sensed humans.
 
 Randomness: one :class:`numpy.random.SeedSequence` per episode, built from ``(seed, episode)`` and a
-constant of this module, spawned into one independent stream per fault kind, so the same
+constant of this module, spawned into one independent stream per fault kind (dropout, noise, glitch), so the same
 ``(seed, episode)`` corrupts the observations identically in every process, worker and backend,
-turning one fault on does not change the draws of another, and the crowd's own random streams
+the glitch draws never depend on the other settings, and the crowd's own random streams
 (:func:`lrmpc.sim.simulator.episode_rngs`) are untouched. With every fault off the injector hands
 back the very same observation object (records are identical to a run without faults).
 """
