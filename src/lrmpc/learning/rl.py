@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import pickle
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -233,7 +234,22 @@ def _write_json(obj, path: Path) -> None:
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
-    data = torch.load(Path(path), map_location="cpu", weights_only=True)
+    """A training checkpoint (``weights_only=True``: a file holding anything but tensors and plain data is
+    refused); a corrupt, truncated or foreign file raises :class:`ArchitectureMismatchError` (a ``ValueError``)."""
+    try:
+        data = torch.load(Path(path), map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise
+    except pickle.UnpicklingError as exc:  # refused objects (weights_only), or garbage that is no pickle at all
+        raise ArchitectureMismatchError(
+            f"{path}: refused: not an AttnRNN training checkpoint (it holds objects other than tensors and "
+            f"plain data, or is corrupt)"
+        ) from exc
+    except Exception as exc:  # corrupt zip archives, truncated files
+        first = (str(exc).strip().splitlines() or [""])[0][:200]
+        raise ArchitectureMismatchError(
+            f"{path}: corrupt or truncated AttnRNN training checkpoint ({type(exc).__name__}: {first})"
+        ) from exc
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise ArchitectureMismatchError(f"{path}: not an AttnRNN training checkpoint")
     return data
