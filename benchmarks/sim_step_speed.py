@@ -2,8 +2,9 @@
 
 Usage: python benchmarks/sim_step_speed.py [--steps 2000] [--repeats 5]
 
-Social-force humans, the paper's static obstacle (obstacle-unaware scenario), the robot
-standing still at the arena centre-left so collisions never end the run early. For each crowd
+Social-force humans and the paper's static obstacle; the robot is moved just outside the arena
+after set-up so that no collision ends the run early (every step still does the full robot-human
+and robot-obstacle swept checks; aware humans still compute the robot's force). For each crowd
 size N the median over repeats of the wall time per step is reported, and the growth exponent
 of the cost between successive N (cost ~ N^k).
 """
@@ -22,22 +23,21 @@ SIZES = (5, 15, 30, 100, 200)
 
 
 def time_steps(n: int, steps: int, aware: bool) -> float:
-    """Median-free single measurement: seconds per step for ``steps`` steps with ``n`` humans."""
+    """One measurement: seconds per step over ``steps`` steps with ``n`` humans."""
     base = builtin_scenario("obstacle-aware" if aware else "obstacle-unaware")
     scenario = base.replace(
         arena_size=(40.0, 40.0) if n > 30 else base.arena_size,
-        time_limit=1e6,
+        time_limit=1e9,
         crowd=CrowdConfig(n_humans=(n, n), aware=aware),
         robot=RobotConfig(start=(-8.0, -8.0), goal=(8.0, 8.0)),
     )
     sim = CrowdSim(scenario, seed=1, episode=0)
+    sim.robot_position = np.array([scenario.arena_size[0] / 2 + 3.0, 0.0])
     still = np.zeros(2)
-    done = 0
     t0 = time.perf_counter()
-    while done < steps:
-        if sim.step(still).outcome is not None:  # a human walked into the robot: start over
-            sim = CrowdSim(scenario, seed=1, episode=done + 1)
-        done += 1
+    for _ in range(steps):
+        if sim.step(still).outcome is not None:
+            raise RuntimeError("the episode ended; the benchmark would measure set-up time")
     return (time.perf_counter() - t0) / steps
 
 
