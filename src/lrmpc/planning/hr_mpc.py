@@ -132,6 +132,8 @@ class HRMPCConfig:
     back more, 0.5 let humans come closer and collided more in the unaware crowds), ``N = 10``
     (N = 8 lost a few points in the unaware scenarios), risk weights as the paper's form with
     ``lambda_dist = 1``, ``lambda_dir = 2`` (doubling ``lambda_dist`` changed nothing measurable).
+    The orientation-risk weight ``risk.lambda_ori = 0.3`` (the last change, on seed 1) cut the time
+    to goal by a third at no SR cost (see :class:`~lrmpc.planning.risk.HeuristicRiskConfig`).
     All humans are constrained (30 slots = the largest crowd); 15 nearest did not change the SR
     measurably either, but that is not the "changes no outcome" evidence the issue asks for.
     """

@@ -18,8 +18,8 @@ def test_head_on_human_scores_higher_orientation_risk_than_same_way():
     same_way = heuristic_risk(CFG, np.zeros(2), R, cand, [5.0, 0.0], one_human([4.0, 1.5], [1.0, 0.0]))
     assert head_on.orientation[0] > same_way.orientation[0]
     n = CFG.n_samples
-    np.testing.assert_allclose(head_on.orientation[0], n * np.e)  # cos = -1 at every sample
-    np.testing.assert_allclose(same_way.orientation[0], n / np.e)
+    np.testing.assert_allclose(head_on.orientation[0], CFG.lambda_ori * n * np.e)  # cos = -1 at every sample
+    np.testing.assert_allclose(same_way.orientation[0], CFG.lambda_ori * n / np.e)
     np.testing.assert_allclose(head_on.path, same_way.path)  # same geometry, same path risk
 
 

@@ -15,7 +15,7 @@ distance minus both radii). ``theta_rth(q)``: angle between the robot's motion d
 standing human, no term without humans). ``theta_dir``: angle between robot -> ``p_i`` and robot ->
 ``p_g``. A candidate with any sampled point in collision (``d_min <= 0``) gets ``collision_risk``
 as its total risk. The paper has no weights on ``gamma_ori`` and ``gamma_g``: ``lambda_ori`` and
-``lambda_goal`` default to 1 (the paper's form) and exist for tuning.
+``lambda_goal`` exist for tuning (1 is the paper's form; ``lambda_ori`` is tuned to 0.3).
 """
 
 from __future__ import annotations
@@ -29,14 +29,18 @@ import numpy as np
 class HeuristicRiskConfig:
     """Weights of the heuristic risk (see module docstring); distances in m.
 
-    Chosen values: ``lambda_dist = 1.0``, ``eps = 0.05`` m, ``lambda_dir = 2.0``, ``n_samples = 8``;
-    ``lambda_ori = lambda_goal = 1`` (the paper's unweighted terms). See :class:`HRMPCConfig` for
-    the tuning study on training seeds.
+    Chosen values: ``lambda_dist = 1.0``, ``eps = 0.05`` m, ``lambda_dir = 2.0``, ``n_samples = 8``,
+    ``lambda_goal = 1`` (the paper's unweighted term) and ``lambda_ori = 0.3``: unweighted, the
+    orientation sum (8 samples x ``exp(-cos)`` in [0.37, 2.72], i.e. 3-22) outweighs the goal terms
+    (at most about 10 + 4), so the robot picked waypoints aligned with whichever human was nearest
+    and wandered: on training seed 1 (20 episodes each of free-aware / free-unaware) 0.3 cut the
+    mean time from 51.6 / 48.6 s to 34.2 / 32.5 s at equal or better SR (100 / 75 vs 100 / 70 %).
+    The study of the other parameters is in :class:`~lrmpc.planning.hr_mpc.HRMPCConfig`.
     """
 
     lambda_dist: float = 1.0
     eps: float = 0.05
-    lambda_ori: float = 1.0
+    lambda_ori: float = 0.3
     lambda_goal: float = 1.0
     lambda_dir: float = 2.0
     n_samples: int = 8
