@@ -40,7 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.run(args) or 0)
     except (CliError, ValueError, OSError, ImportError) as exc:
-        print(f"lrmpc {args.command}: error: {exc}", file=sys.stderr)
+        message = " ".join(str(exc).split())  # always one line, whatever the message
+        print(f"lrmpc {args.command}: error: {message}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"lrmpc {args.command}: interrupted", file=sys.stderr)

@@ -86,9 +86,9 @@ class ObservationFaults:
         k = self.latency_steps
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0:
             raise FaultConfigError(f"--latency-steps must be an integer >= 0, got {k!r}")
-        g = number("glitch", self.glitch)
+        g = number("--glitch", self.glitch)
         if not 0.0 <= g <= 1.0:
-            raise FaultConfigError(f"glitch must be a probability in [0, 1], got {self.glitch!r}")
+            raise FaultConfigError(f"--glitch must be a probability in [0, 1], got {self.glitch!r}")
         object.__setattr__(self, "noise_sigma", sigma)
         object.__setattr__(self, "dropout", p)
         object.__setattr__(self, "latency_steps", int(k))

@@ -121,7 +121,12 @@ def load_scenario(spec: str | Path) -> ScenarioConfig:
 
             data = yaml.safe_load(path.read_text())
     except Exception as exc:  # parse errors of either format
-        raise ScenarioError(f"cannot parse scenario file {path}: {exc}") from exc
+        mark, problem = getattr(exc, "problem_mark", None), getattr(exc, "problem", None)
+        if mark is not None and problem:  # YAML: one line with the position instead of a multi-line excerpt
+            why = f"{problem} at line {mark.line + 1}, column {mark.column + 1}"
+        else:
+            why = " ".join(str(exc).split())
+        raise ScenarioError(f"cannot parse scenario file {path}: {why}") from exc
     if not isinstance(data, dict):
         raise ScenarioError(f"scenario file {path} must contain a mapping at the top level")
     data.setdefault("name", path.stem)
