@@ -127,7 +127,7 @@ class _Evil:
 
 
 def _train(tmp_path, data) -> int:
-    return main(["train", "--data", str(data), "--out", str(tmp_path / "models" / "penn.pt"), "--max-epochs", "1"])
+    return main(["train-risk", "--data", str(data), "--out", str(tmp_path / "models" / "penn.pt"), "--max-epochs", "1"])
 
 
 def _nothing_trained(tmp_path) -> bool:

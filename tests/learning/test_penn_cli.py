@@ -26,7 +26,7 @@ def tiny_dataset(path, n=300, schema=FEATURE_SCHEMA):
 def test_train_cli_writes_checkpoint_and_curves(tmp_path, capsys):
     data = tiny_dataset(tmp_path / "risk.npz")
     out = tmp_path / "models" / "penn.pt"
-    argv = ["train", "--data", str(data), "--out", str(out), "--seed", "3", "--max-epochs", "4", "--hidden", "16"]
+    argv = ["train-risk", "--data", str(data), "--out", str(out), "--seed", "3", "--max-epochs", "4", "--hidden", "16"]
     assert main(argv) == 0
     model, header = load_checkpoint(out)
     assert model.config.hidden == 16 and model.ensemble_size == 3
@@ -42,11 +42,11 @@ def test_train_cli_writes_checkpoint_and_curves(tmp_path, capsys):
 
 
 def test_train_cli_errors_are_one_line(tmp_path, capsys):
-    assert main(["train", "--data", str(tmp_path / "missing.npz"), "--out", str(tmp_path / "m.pt")]) == 2
+    assert main(["train-risk", "--data", str(tmp_path / "missing.npz"), "--out", str(tmp_path / "m.pt")]) == 2
     assert "no such file" in capsys.readouterr().err
     s4 = feature_schema(4)
     data = tiny_dataset(tmp_path / "k4.npz", schema=s4)
-    assert main(["train", "--data", str(data), "--out", str(tmp_path / "m.pt")]) == 2
+    assert main(["train-risk", "--data", str(data), "--out", str(tmp_path / "m.pt")]) == 2
     err = capsys.readouterr().err
     assert "k_humans" in err and err.count("\n") == 1
     assert not (tmp_path / "m.pt").exists()

@@ -17,7 +17,8 @@ COMMANDS = {
     "benchmark": "lrmpc.cli.benchmark",
     "figure": "lrmpc.cli.figure",
     "train-rl": "lrmpc.cli.train_rl",
-    "train": "lrmpc.cli.train",
+    "train-risk": "lrmpc.cli.train_risk",
+    "collect": "lrmpc.cli.collect",
 }
 
 

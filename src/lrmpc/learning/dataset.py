@@ -7,6 +7,9 @@ File layout (``numpy.savez_compressed``, nothing pickled):
 - ``groups`` (optional): ``(S,)`` int64, an id shared by correlated samples (e.g. the episode);
   training splits train/validation by group when it is present, so that one episode never feeds
   both sides;
+- extra per-sample arrays (optional, ``save_dataset(extra=...)``, read back in ``Dataset.extra``):
+  numeric ``(S, ...)`` arrays such as ``collision`` (bool) and ``raw_labels`` written by
+  ``lrmpc collect``; training ignores them;
 - ``meta``: a 0-d unicode array holding one JSON object::
 
       {"format": "lrmpc-risk-dataset", "format_version": 1,
@@ -27,7 +30,7 @@ import os
 import tempfile
 import zipfile
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +54,7 @@ class Dataset:
     labels: np.ndarray
     meta: dict
     groups: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -95,10 +99,16 @@ def _check_arrays(features, labels, groups, schema) -> tuple[np.ndarray, np.ndar
     return f, y, g
 
 
-def save_dataset(path, features, labels, meta: dict | None = None, *, groups=None, schema: dict | None = None) -> Path:
+_RESERVED = ("features", "labels", "meta", "groups")
+
+
+def save_dataset(
+    path, features, labels, meta: dict | None = None, *, groups=None, schema: dict | None = None, extra=None
+) -> Path:
     """Write a dataset atomically; returns the path. ``meta`` needs ``label_kind``; ``feature_schema``,
     ``package_version``, ``format`` and ``counts`` are filled in (``schema`` defaults to
-    :data:`~lrmpc.learning.features.FEATURE_SCHEMA`)."""
+    :data:`~lrmpc.learning.features.FEATURE_SCHEMA`). ``extra``: more per-sample numeric arrays
+    ``{name: (S, ...)}`` (e.g. ``collision``), stored under their names."""
     from lrmpc import __version__
 
     schema = dict(schema if schema is not None else (meta or {}).get("feature_schema", FEATURE_SCHEMA))
@@ -127,6 +137,13 @@ def save_dataset(path, features, labels, meta: dict | None = None, *, groups=Non
     arrays = {"features": f, "labels": y, "meta": np.array(text)}
     if g is not None:
         arrays["groups"] = g
+    for name, value in (extra or {}).items():
+        a = np.asarray(value)
+        if name in _RESERVED or not name.isidentifier():
+            raise DatasetError(f"extra array name {name!r} is reserved or not an identifier")
+        if a.dtype.kind not in "biuf" or a.shape[:1] != y.shape:
+            raise DatasetError(f"extra array {name!r} must be numeric with {len(y)} rows, got {a.dtype} {a.shape}")
+        arrays[name] = a
     return atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays))
 
 
@@ -190,6 +207,7 @@ def load_dataset(path, expect_schema: dict | None = FEATURE_SCHEMA) -> Dataset:
                 fail(f"missing array(s) {', '.join(missing)} (has {', '.join(sorted(names)) or 'none'})")
             features, labels, meta_arr = z["features"], z["labels"], z["meta"]
             groups = z["groups"] if "groups" in names else None
+            extra = {k: z[k] for k in sorted(names - set(_RESERVED))}
     except DatasetError:
         raise
     except ValueError as exc:
@@ -223,7 +241,10 @@ def load_dataset(path, expect_schema: dict | None = FEATURE_SCHEMA) -> Dataset:
         fail(str(exc))
     if meta.get("label_kind") not in LABEL_KINDS:
         fail(f"label_kind {meta.get('label_kind')!r} is not one of {LABEL_KINDS}")
-    return Dataset(features=features, labels=labels, meta=meta, groups=groups)
+    bad = [k for k, a in extra.items() if a.dtype.kind not in "biuf" or a.shape[:1] != labels.shape]
+    if bad:
+        fail(f"extra array {bad[0]!r} is not numeric with one row per sample")
+    return Dataset(features=features, labels=labels, meta=meta, groups=groups, extra=extra)
 
 
 __all__ = [

@@ -20,6 +20,7 @@ METHODS: dict[str, str] = {
     "sf": "lrmpc.planning.social_force:SocialForcePlanner",
     "hr-mpc": "lrmpc.planning.hr_mpc:HRMPCPlanner",
     "attn-rnn": "lrmpc.planning.attn_rnn:AttnRNNPlanner",
+    "lr-mpc": "lrmpc.planning.lr_mpc:LRMPCPlanner",
 }
 
 DEFAULT_METHOD = "orca"

@@ -7,6 +7,7 @@ that what the robot does never changes which random numbers the crowd draws.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -144,6 +145,15 @@ class CrowdSim:
             self.robot_position.copy(), self.robot_velocity.copy(), r.radius, r.v_max, self.robot_goal.copy()
         )
         return Observation(self.time, robot, humans, self.obstacles, self.dt)
+
+    def clone(self) -> CrowdSim:
+        """An independent copy of the whole state (arrays and random streams): stepping it never
+        changes this simulator, and both draw the same random numbers from here on. Social-force
+        crowds only (the ORCA crowd lives in an RVO2 object that cannot be copied): a
+        :class:`SimulationError` otherwise. Used for rollout risk labels (``lrmpc collect``)."""
+        if self._orca is not None:
+            raise SimulationError("clone() needs a social-force crowd; the ORCA (RVO2) crowd state cannot be copied")
+        return copy.deepcopy(self)
 
     # ------------------------------------------------------------------ dynamics
     def _human_step(self) -> tuple[np.ndarray, np.ndarray]:

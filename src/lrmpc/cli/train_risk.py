@@ -1,7 +1,9 @@
-"""``lrmpc train --data data/risk.npz --out models/penn.pt``: train the PENN risk ensemble (Sec. IV-A).
+"""``lrmpc train-risk --data data/risk.npz --out models/penn.pt``: train the PENN risk ensemble (Sec. IV-A).
 
 Writes, next to ``--out``: the checkpoint (``penn.pt``: weights, scalers and a JSON header with the
-feature schema, architecture, training config and summary), the learning curve as
+feature schema, architecture, training config, summary and the uncertainty filters' thresholds
+``"thresholds"``: E_delta, eps, mu_bar, from the options or chosen on the validation split by
+:func:`lrmpc.learning.thresholds.default_thresholds`), the learning curve as
 ``penn.curve.json`` and ``penn.curve.png``. All writes are atomic. Progress (epochs, each member's
 validation NLL, members still training) goes to stderr.
 """
@@ -14,7 +16,7 @@ from pathlib import Path
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
-        "train",
+        "train-risk",
         help="train the PENN risk ensemble on a collected dataset",
         description="Train the PENN risk ensemble as the paper's Sec. IV-A (Gaussian NLL, Adam 1e-4, "
         "ReduceLROnPlateau 0.5/5, early stopping 10, batch 256, 5%% input noise), every member independently.",
@@ -27,6 +29,20 @@ def add_parser(sub) -> None:
     p.add_argument("--val-fraction", type=float, default=0.1, help="validation share of samples/groups (0.1)")
     p.add_argument("--hidden", type=int, default=128, help="hidden layer width (default 128)")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    p.add_argument(
+        "--jrd-threshold",
+        type=float,
+        default=None,
+        help="epistemic threshold E_delta stored in the checkpoint (default: p99.5 of the validation JRD)",
+    )
+    p.add_argument("--cvar-eps", type=float, default=0.1, help="CVaR tail level eps stored (default 0.1)")
+    p.add_argument(
+        "--cvar-threshold",
+        type=float,
+        default=None,
+        help="aleatoric threshold mu_bar stored (default: p95 of the validation worst-case CVaR of "
+        "non-colliding candidates)",
+    )
     p.set_defaults(run=run)
 
 
@@ -49,6 +65,8 @@ def run(args) -> int:
         raise CliError(f"--max-epochs must be >= 1, got {args.max_epochs}")
     if args.threads < 1:
         raise CliError(f"--threads must be >= 1, got {args.threads}")
+    if not 0 < args.cvar_eps < 1:
+        raise CliError(f"--cvar-eps must be in (0, 1), got {args.cvar_eps}")
     paths = output_paths(args.out)
     if args.out.exists() and args.out.is_dir():
         raise CliError(f"--out {args.out} is a directory; give a file path such as {args.out / 'penn.pt'}")
@@ -78,6 +96,7 @@ def run(args) -> int:
         )
     header = train_header(result, config, data.meta)
     header["data"]["path"] = str(args.data)
+    header["thresholds"] = _thresholds(args, data, result.model, config)
     save_checkpoint(paths["checkpoint"], result.model, header, schema=data.meta["feature_schema"])
     write_curve(result, paths["curve_json"], paths["curve_png"])
     s = result.summary
@@ -88,6 +107,39 @@ def run(args) -> int:
     for key in ("checkpoint", "curve_json", "curve_png"):
         print(paths[key])
     return 0
+
+
+def _thresholds(args, data, model, config) -> dict:
+    """The filters' thresholds for the header: the options, or defaults from the validation split
+    (:func:`lrmpc.learning.thresholds.default_thresholds`)."""
+    import numpy as np
+
+    from lrmpc.learning.thresholds import default_thresholds
+    from lrmpc.learning.train import split_indices
+
+    cap = (data.meta.get("collect_config") or {}).get("collision_label")
+    collision = data.extra.get("collision")
+    if collision is None:
+        collision = data.labels >= cap if cap is not None else np.zeros(len(data), bool)
+    _, va = split_indices(len(data), config.val_fraction, config.seed, data.groups)
+    th = default_thresholds(
+        model.numpy_predictor(),
+        data.features[va],
+        data.labels[va],
+        np.asarray(collision, bool)[va],
+        collision_label=cap,
+        cvar_eps=args.cvar_eps,
+    )
+    if args.jrd_threshold is not None:
+        th["jrd"], th["rule"] = float(args.jrd_threshold), th["rule"] + "; jrd given by --jrd-threshold"
+    if args.cvar_threshold is not None:
+        th["cvar"], th["rule"] = float(args.cvar_threshold), th["rule"] + "; cvar given by --cvar-threshold"
+    print(
+        f"thresholds: E_delta {th['jrd']:.4g}, eps {th['cvar_eps']:g}, mu_bar {th['cvar']:.4g} "
+        f"(validation pass rate of non-colliding candidates {th['stats']['pass_rate_safe']})",
+        file=sys.stderr,
+    )
+    return th
 
 
 class _Progress:

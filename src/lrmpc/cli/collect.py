@@ -1,0 +1,128 @@
+"""``lrmpc collect --episodes E --seed S --out data/risk.npz [--labels heuristic|rollout]``: the PENN's
+training data, from HR-MPC episodes on a training seed (:mod:`lrmpc.eval.collect`)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from lrmpc.cli.benchmark import add_backend_arguments, backend_options
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "collect",
+        help="collect the PENN risk dataset from HR-MPC episodes on a training seed",
+        description="Run HR-MPC in the scenarios on a training seed (never 0, the evaluation seed) and record, "
+        "at every decision, features and risk labels of the candidate waypoints. The dataset is written "
+        "atomically at the end; finished episodes are kept as shards, so rerunning an interrupted command "
+        "continues it.",
+    )
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=22,
+        help="episodes per scenario (default 22: about 40k samples with 4 candidates per step)",
+    )
+    p.add_argument("--seed", type=int, default=1, help="training seed (default 1; 0 is refused)")
+    p.add_argument("--out", type=Path, default=Path("data/risk.npz"), help="dataset path (default data/risk.npz)")
+    p.add_argument("--labels", choices=["heuristic", "rollout"], default="heuristic", help="label kind")
+    p.add_argument("--scenarios", default="all", help="'all' (the four paper scenarios) or comma-separated names")
+    p.add_argument(
+        "--candidates-per-step",
+        type=int,
+        default=4,
+        help="candidates sampled per decision (0 = all 81; default 4; use <= 4 for rollout labels, "
+        "each rollout costs about 8 MPC solves)",
+    )
+    p.add_argument(
+        "--collision-label",
+        type=float,
+        default=50.0,
+        help="label of a colliding candidate and cap of all labels (default 50, above every non-colliding risk)",
+    )
+    p.add_argument("--rollout-horizon", type=float, default=2.0, help="rollout length in s (default 2)")
+    p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="HR-MPC guide")
+    p.add_argument(
+        "--max-samples", type=int, default=40000, help="keep a random subset of at most this many (default 40000)"
+    )
+    add_backend_arguments(p, default_workers=2)
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from lrmpc.eval.collect import CollectConfig, check_training_seed, collect
+
+    check_training_seed(args.seed)  # before anything else
+    config = CollectConfig(
+        labels=args.labels,
+        candidates_per_step=args.candidates_per_step,
+        collision_label=args.collision_label,
+        guide=args.guide,
+        rollout_horizon_s=args.rollout_horizon,
+    )
+    progress = _Progress()
+    with progress:
+        result = collect(
+            args.out,
+            scenarios=args.scenarios,
+            episodes=args.episodes,
+            seed=args.seed,
+            config=config,
+            max_samples=args.max_samples,
+            on_start=progress.start,
+            on_episode=progress.advance,
+            **backend_options(args),
+        )
+    stats = result.meta["label_stats"]
+    print(
+        f"collected {result.samples} samples ({args.labels} labels; {result.meta['collected_samples']} before the "
+        f"--max-samples cap) from {result.episodes} episode(s) in {result.wall_s:.1f} s"
+        + (f" ({result.reused} reused)" if result.reused else "")
+        + f"; collisions {100 * stats['collision_fraction']:.1f}%, max non-colliding raw risk "
+        f"{stats['max_non_collision_raw']}"
+    )
+    for err in result.errors:
+        print(f"lrmpc collect: episode {err['scenario']}/{err['episode']} failed: {err['error']}", file=sys.stderr)
+    print(result.path)
+    return 1 if result.errors else 0
+
+
+class _Progress:
+    """A rich bar over episodes (stderr); log lines every 10% when stderr is not a terminal."""
+
+    def __init__(self):
+        from rich.console import Console
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        self.console = Console(stderr=True)
+        self.progress = Progress(
+            TextColumn("collect"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeRemainingColumn(),
+            TextColumn("{task.fields[status]}"),
+            console=self.console,
+            disable=not self.console.is_terminal,
+        )
+        self.task = None
+        self.total = self.done = self.samples = 0
+
+    def __enter__(self):
+        self.progress.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self.progress.__exit__(*exc)
+
+    def start(self, todo: int, reused: int) -> None:
+        self.total = todo
+        self.task = self.progress.add_task("collect", total=max(todo, 1), status="")
+        print(f"collect: {todo} episode(s) to run, {reused} reused from an earlier run", file=sys.stderr)
+
+    def advance(self, result: dict) -> None:
+        self.done += 1
+        self.samples += len(result.get("labels", ()))
+        self.progress.update(self.task, advance=1, status=f"{self.samples} samples")
+        if not self.console.is_terminal and (self.done % max(1, self.total // 10) == 0 or self.done == self.total):
+            print(f"collect: {self.done}/{self.total} episodes, {self.samples} samples", file=sys.stderr)

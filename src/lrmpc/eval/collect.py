@@ -1,0 +1,440 @@
+"""Risk data collection for the PENN (``lrmpc collect``; paper Sec. IV-A: "a dataset of 39653 samples
+... collected using the HR-MPC algorithm").
+
+HR-MPC (``hr-mpc`` with the Multi-RRT guide by default, the guide LR-MPC runs with, so that the
+features see the same guide waypoints) drives the robot through episodes of the four scenarios on
+a *training* seed (never seed 0: that is the evaluation seed of the benchmark). At every decision
+step, ``candidates_per_step`` of HR-MPC's candidate waypoints are drawn at random (without
+replacement; 0 = all 81) and each gets one sample: the feature vector
+(:func:`lrmpc.learning.features.candidate_features`, guide frame) and a risk label. Every sample is
+tagged with its episode (``groups``: ``scenario_index * 1_000_000 + episode``) so that training can
+split by episode. Both label kinds go through the same code path (:func:`collect_episode`); only
+the labelling function differs, and the kind is stored in the metadata.
+
+Labels (lower = better; ``raw_labels`` and a ``collision`` flag are stored too)
+------------------------------------------------------------------------------
+``heuristic`` (the paper): HR-MPC's risk of the candidate
+(:func:`lrmpc.planning.risk.heuristic.heuristic_risk`). The heuristic gives a colliding candidate
+the constant ``collision_risk`` = 1e3, while non-colliding candidates score about 3-40 (path risk
+at most ``lambda_dist / eps`` = 20, orientation at most 0.3 x 22, goal distance at most 10,
+direction at most 4). Regressing 1e3 next to that would make the target standard deviation (and
+the NLL) be about the collision flag only, and the PENN would not rank safe candidates. So the
+label is ``min(raw, collision_label)`` with colliding candidates set to ``collision_label`` (50 by
+default: above the largest non-colliding risk, measured 41.2 on the shipped dataset, see
+``src/lrmpc/models/penn.md``). A candidate is then "as bad as a collision" at 50, and the CVaR
+filter's ``mu_bar`` can sit between the two populations.
+
+``rollout`` (beyond the paper): from a copy of the simulator (:meth:`CrowdSim.clone`), an MPC of
+the same configuration (its own instance, cold start) drives towards the candidate for
+``rollout_horizon_s`` (2 s = 8 steps), the crowd reacting as in the episode; then (one formula,
+:class:`RolloutScore`, all distances surface to surface)::
+
+    label = lambda_dist / (max(c_min, 0) + eps)          # closest approach to a human or obstacle
+          + w_intimate * f_intimate + w_personal * f_personal   # fraction of steps with the nearest
+                                                               # human in the intimate / personal zone
+          + w_progress * (1 - clip(progress / (v_max * T), -1, 1))  # progress towards the guide waypoint
+
+with ``lambda_dist = 1``, ``eps = 0.05``, ``w_intimate = 5``, ``w_personal = 2``, ``w_progress = 5``
+(at most 20 + 5 + 2 + 10 = 37), and ``collision_label`` (50) when the rollout collided. A rollout
+that reaches the goal stops there. Rollouts cost an MPC solve per step: about 8 x 10 ms per
+candidate, so ``candidates_per_step`` of 4 or fewer keeps them affordable (see the CLI help).
+
+Partial results are safe: each finished episode is written (atomically) as one shard
+``<out-dir>/.<out-name>.parts-<config hash>/<scenario>-<episode>.npz``; a rerun of the same command
+reuses the shards it finds, and the final dataset is written atomically at the end, after which
+the shards are removed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import shutil
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+#: The benchmark's evaluation seed: never collect training data on it.
+EVALUATION_SEED = 0
+DEFAULT_TRAINING_SEED = 1
+GROUP_STRIDE = 1_000_000
+
+
+class CollectError(ValueError):
+    """Bad collection options (one line)."""
+
+
+@dataclass(frozen=True)
+class RolloutScore:
+    """Weights of the rollout label (module docstring)."""
+
+    lambda_dist: float = 1.0
+    eps: float = 0.05
+    w_intimate: float = 5.0
+    w_personal: float = 2.0
+    w_progress: float = 5.0
+    intimate: float = 0.45
+    personal: float = 1.2
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """What one episode records. ``labels``: ``"heuristic"`` or ``"rollout"``; ``candidates_per_step``
+    (0 = all); ``collision_label``: the label of a colliding candidate (and the cap of all labels);
+    ``guide``: HR-MPC's guide while collecting; ``rollout_horizon_s`` / ``rollout``: rollout labels;
+    ``max_steps``: stop an episode after this many decisions (None: run it to its end)."""
+
+    labels: str = "heuristic"
+    candidates_per_step: int = 4
+    collision_label: float = 50.0
+    guide: str = "multi-rrt"
+    rollout_horizon_s: float = 2.0
+    rollout: RolloutScore = field(default_factory=RolloutScore)
+    max_steps: int | None = None
+
+    def __post_init__(self):
+        if isinstance(self.rollout, dict):
+            object.__setattr__(self, "rollout", RolloutScore(**self.rollout))
+        from lrmpc.learning.dataset import LABEL_KINDS
+
+        if self.labels not in LABEL_KINDS:
+            raise CollectError(f"--labels must be one of {', '.join(LABEL_KINDS)}, got {self.labels!r}")
+        if self.candidates_per_step < 0:
+            raise CollectError(f"--candidates-per-step must be >= 0, got {self.candidates_per_step}")
+        if not self.collision_label > 0:
+            raise CollectError(f"--collision-label must be positive, got {self.collision_label}")
+        if not self.rollout_horizon_s > 0:
+            raise CollectError(f"--rollout-horizon must be positive, got {self.rollout_horizon_s}")
+        if self.max_steps is not None and self.max_steps < 1:
+            raise CollectError(f"max_steps must be >= 1, got {self.max_steps}")
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def check_training_seed(seed: int) -> None:
+    """Refuse the evaluation seed (and negative seeds) with one clear message."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise CollectError(f"--seed must be an integer >= 1, got {seed!r}")
+    if seed == EVALUATION_SEED:
+        raise CollectError(
+            f"seed {EVALUATION_SEED} is the evaluation seed (lrmpc benchmark --seed 0); collect training data "
+            f"on another seed (default {DEFAULT_TRAINING_SEED})"
+        )
+
+
+# --------------------------------------------------------------------------------------------------
+# labels
+
+
+def heuristic_labels(explanation: dict, keep: np.ndarray, collision_label: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(raw (M,), collision (M,))`` of the kept candidates from HR-MPC's explanation."""
+    raw = np.asarray(explanation["risk"], float)[keep]
+    col = np.asarray(explanation["risk_terms"]["collision"], bool)[keep]
+    return raw, col
+
+
+def _clearance(sim) -> tuple[float, float]:
+    """Surface clearance of the robot to the nearest human (inf without humans) and to anything."""
+    r = sim.scenario.robot.radius
+    p = sim.robot_position
+    h = np.linalg.norm(sim.human_positions - p, axis=1) - sim.human_radii - r if sim.n_humans else np.zeros(0)
+    o = np.linalg.norm(sim.obstacles.centers - p, axis=1) - sim.obstacles.radii - r
+    ch = float(h.min()) if len(h) else float("inf")
+    co = float(o.min()) if len(o) else float("inf")
+    return ch, min(ch, co)
+
+
+def rollout_label(sim, candidate, guide_point, controller, steps: int, score: RolloutScore) -> tuple[float, bool]:
+    """Drive a clone of ``sim`` towards ``candidate`` with ``controller`` for ``steps`` steps; returns
+    ``(label without the collision cap, collided)`` (module docstring). ``sim`` is not changed."""
+    s = sim.clone()
+    controller.reset()
+    r = s.scenario.robot
+    g = np.asarray(guide_point, float)
+    d0 = float(np.linalg.norm(g - s.robot_position))
+    c_min, n_int, n_pers, n = float("inf"), 0, 0, 0
+    for _ in range(steps):
+        obs = s.observe()
+        res = controller.solve(obs.robot.position, candidate, r.v_max, r.radius, obs.humans, obs.obstacles)
+        s.step(np.asarray(res.velocity, float))
+        n += 1
+        ch, c = _clearance(s)
+        c_min = min(c_min, c)
+        n_int += ch < score.intimate
+        n_pers += score.intimate <= ch < score.personal
+        if s.outcome is not None:
+            break
+    if s.outcome == "collision":
+        return float("inf"), True
+    progress = (d0 - float(np.linalg.norm(g - s.robot_position))) / (r.v_max * steps * s.dt)
+    value = (
+        score.lambda_dist / (max(c_min, 0.0) + score.eps)
+        + score.w_intimate * n_int / n
+        + score.w_personal * n_pers / n
+        + score.w_progress * (1.0 - float(np.clip(progress, -1.0, 1.0)))
+    )
+    return value, False
+
+
+def rollout_labels(sim, candidates, guide_point, controller, steps: int, score: RolloutScore):
+    """:func:`rollout_label` of every candidate ``(M, 2)``: ``(raw (M,), collision (M,))``."""
+    out = [rollout_label(sim, c, guide_point, controller, steps, score) for c in np.asarray(candidates, float)]
+    return np.array([o[0] for o in out], float), np.array([o[1] for o in out], bool)
+
+
+def final_labels(raw: np.ndarray, collision: np.ndarray, collision_label: float) -> np.ndarray:
+    """The stored label: ``raw`` capped at ``collision_label``, colliding candidates at ``collision_label``."""
+    return np.where(collision, collision_label, np.minimum(raw, collision_label)).astype(np.float32)
+
+
+# --------------------------------------------------------------------------------------------------
+# one episode (a worker task)
+
+
+def collect_episode(scenario, scenario_index: int, seed: int, episode: int, config: dict) -> dict:
+    """Samples of one HR-MPC episode: ``features``, ``labels``, ``raw_labels``, ``collision``, ``group``
+    and stats (``steps``, ``outcome``, ``wall_s``); ``{"error": ...}`` instead of raising."""
+    import traceback
+
+    try:
+        return _collect_episode(scenario, scenario_index, seed, episode, CollectConfig(**config))
+    except Exception as exc:  # a task turns its errors into a result (lrmpc.eval.backends)
+        return {
+            "scenario": scenario.name,
+            "episode": episode,
+            "error": f"{type(exc).__name__}: {exc}",
+            "traceback": traceback.format_exc(),
+        }
+
+
+def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg: CollectConfig) -> dict:
+    from lrmpc.learning.features import candidate_features
+    from lrmpc.planning.hr_mpc import HRMPCPlanner
+    from lrmpc.planning.mpc.controller import DCBFController
+    from lrmpc.sim.simulator import CrowdSim
+
+    t0 = time.perf_counter()
+    sim = CrowdSim(scenario, seed=seed, episode=episode)
+    planner = HRMPCPlanner.from_overrides(guide=cfg.guide)
+    planner.reset(seed=int(np.random.SeedSequence([seed, episode, 1]).generate_state(1)[0]))  # as run_episode
+    rng = np.random.default_rng([seed, scenario_index, episode, 7])
+    rollout_ctrl = None
+    if cfg.labels == "rollout":
+        rollout_ctrl = DCBFController(dataclasses.replace(planner.config.mpc, dt=sim.dt))
+    horizon = max(1, int(round(cfg.rollout_horizon_s / sim.dt)))
+    feats, raws, cols = [], [], []
+    steps = 0
+    while sim.outcome is None and (cfg.max_steps is None or steps < cfg.max_steps):
+        obs = sim.observe()
+        action = planner.act(obs, explain=True)
+        ex = action.explanation
+        cands = np.asarray(ex["candidates"], float)
+        c = len(cands)
+        k = c if cfg.candidates_per_step == 0 else min(cfg.candidates_per_step, c)
+        keep = np.sort(rng.choice(c, size=k, replace=False))
+        guide_point = np.asarray(ex["guide_waypoint"], float)
+        feats.append(candidate_features(obs, cands[keep], guide_point))
+        if cfg.labels == "heuristic":
+            raw, col = heuristic_labels(ex, keep, cfg.collision_label)
+        else:
+            raw, col = rollout_labels(sim, cands[keep], guide_point, rollout_ctrl, horizon, cfg.rollout)
+        raws.append(raw)
+        cols.append(col)
+        sim.step(np.asarray(action.velocity, float))
+        steps += 1
+    raw = np.concatenate(raws) if raws else np.zeros(0)
+    col = np.concatenate(cols) if cols else np.zeros(0, bool)
+    from lrmpc.learning.features import FEATURE_SCHEMA
+
+    return {
+        "scenario": scenario.name,
+        "episode": episode,
+        "features": np.concatenate(feats) if feats else np.zeros((0, FEATURE_SCHEMA["dim"]), np.float32),
+        "labels": final_labels(raw, col, cfg.collision_label),
+        "raw_labels": np.where(col, np.nan, raw).astype(np.float32),
+        "collision": col,
+        "group": scenario_index * GROUP_STRIDE + episode,
+        "steps": steps,
+        "outcome": sim.outcome or "stopped",
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
+# --------------------------------------------------------------------------------------------------
+# the driver
+
+
+@dataclass
+class CollectResult:
+    path: Path
+    samples: int
+    episodes: int
+    errors: list
+    wall_s: float
+    reused: int
+    meta: dict
+
+
+def _shard_dir(out: Path, identity: dict) -> Path:
+    digest = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:12]
+    return out.parent / f".{out.name}.parts-{digest}"
+
+
+def _save_shard(path: Path, result: dict) -> None:
+    from lrmpc.io import atomic_path
+
+    with atomic_path(path) as tmp:
+        np.savez(
+            tmp,
+            **{k: np.asarray(result[k]) for k in ("features", "labels", "raw_labels", "collision")},
+            group=np.int64(result["group"]),
+            stats=np.array(json.dumps({k: result[k] for k in ("steps", "outcome", "wall_s")})),
+        )
+
+
+def _load_shard(path: Path) -> dict | None:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            out = {k: z[k] for k in ("features", "labels", "raw_labels", "collision")}
+            out["group"] = int(z["group"])
+            out.update(json.loads(str(z["stats"])))
+        return out
+    except Exception:  # a damaged shard is simply collected again
+        return None
+
+
+def collect(
+    out,
+    *,
+    scenarios: str | Sequence = "all",
+    episodes: int = 22,
+    seed: int = DEFAULT_TRAINING_SEED,
+    config: CollectConfig | None = None,
+    max_samples: int | None = 40_000,
+    backend: str = "local",
+    workers: int | None = 1,
+    address: str = "auto",
+    max_retries: int | None = None,
+    on_start: Callable[[int, int], None] | None = None,
+    on_episode: Callable[[dict], None] | None = None,
+) -> CollectResult:
+    """Collect ``episodes`` episodes per scenario on training ``seed`` and write the dataset ``out``
+    atomically (module docstring). ``max_samples``: when more were collected, keep a seeded uniform
+    random subset of that size (None: keep all). Episodes run through
+    :func:`lrmpc.eval.backends.make_executor`; failed episodes are reported in ``errors`` and left out."""
+    from lrmpc import __version__
+    from lrmpc.eval.backends import DEFAULT_MAX_RETRIES, make_executor
+    from lrmpc.learning.dataset import save_dataset
+    from lrmpc.learning.features import FEATURE_SCHEMA
+    from lrmpc.sim.scenario import SCENARIO_NAMES, load_scenario
+
+    check_training_seed(seed)
+    config = config or CollectConfig()
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise CollectError(f"--episodes must be an integer >= 1, got {episodes!r}")
+    if max_samples is not None and max_samples < 1:
+        raise CollectError(f"--max-samples must be >= 1, got {max_samples}")
+    names = (
+        list(SCENARIO_NAMES)
+        if scenarios == "all"
+        else ([s.strip() for s in scenarios.split(",") if s.strip()] if isinstance(scenarios, str) else list(scenarios))
+    )
+    if not names:
+        raise CollectError("--scenarios is empty")
+    loaded = [load_scenario(n) for n in names]
+    out = Path(out)
+    if out.is_dir():
+        raise CollectError(f"--out {out} is a directory; give a file path such as {out / 'risk.npz'}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    identity = {"config": config.to_dict(), "seed": seed, "package_version": __version__}
+    shards = _shard_dir(out, identity)
+    shards.mkdir(exist_ok=True)
+
+    results: dict[tuple[int, int], dict] = {}
+    tasks = []
+    for si, sc in enumerate(loaded):
+        for e in range(episodes):
+            shard = shards / f"{si}-{sc.name}-{e}.npz"
+            old = _load_shard(shard) if shard.is_file() else None
+            if old is not None:
+                results[(si, e)] = old
+            else:
+                tasks.append((sc, si, seed, e, config.to_dict()))
+    reused = len(results)
+    if on_start is not None:
+        on_start(len(tasks), reused)
+    errors = []
+    t0 = time.perf_counter()
+
+    def lost(task, exc):
+        return {"scenario": task[0].name, "episode": task[3], "error": f"worker lost: {exc}"}
+
+    retries = DEFAULT_MAX_RETRIES if max_retries is None else max_retries
+    with make_executor(backend, workers=workers, address=address, max_retries=retries) as ex:
+        for i, res in ex.imap_unordered(collect_episode, tasks, on_lost=lost):
+            sc, si, _, e, _ = tasks[i]
+            if "error" in res:
+                errors.append(res)
+            else:
+                _save_shard(shards / f"{si}-{sc.name}-{e}.npz", res)
+                results[(si, e)] = res
+            if on_episode is not None:
+                on_episode(res)
+    wall = time.perf_counter() - t0
+
+    order = sorted(results)
+    d = FEATURE_SCHEMA["dim"]
+    cat = {
+        k: (np.concatenate([results[o][k] for o in order]) if order else np.zeros((0, d) if k == "features" else 0))
+        for k in ("features", "labels", "raw_labels", "collision")
+    }
+    groups = (
+        np.concatenate([np.full(len(results[o]["labels"]), results[o]["group"], np.int64) for o in order])
+        if order
+        else np.zeros(0, np.int64)
+    )
+    n_collected = len(groups)
+    if max_samples is not None and n_collected > max_samples:
+        pick = np.sort(np.random.default_rng([seed, 11]).choice(n_collected, size=max_samples, replace=False))
+        cat = {k: v[pick] for k, v in cat.items()}
+        groups = groups[pick]
+    col = cat["collision"].astype(bool)
+    raw_safe = cat["raw_labels"][~col]
+    meta = {
+        "label_kind": config.labels,
+        "scenarios": [s.name for s in loaded],
+        "seeds": [seed],
+        "episodes_per_scenario": episodes,
+        "episodes": [[s.name, list(range(episodes))] for s in loaded],
+        "collect_config": config.to_dict(),
+        "collected_samples": int(n_collected),
+        "max_samples": max_samples,
+        "label_stats": {
+            "collision_fraction": float(col.mean()) if len(col) else 0.0,
+            "max_non_collision_raw": float(raw_safe.max()) if len(raw_safe) else None,
+            "non_collision_raw_p50_p99": (
+                [float(np.percentile(raw_safe, 50)), float(np.percentile(raw_safe, 99))] if len(raw_safe) else None
+            ),
+        },
+        "failed_episodes": [[r["scenario"], r["episode"], r["error"]] for r in errors],
+        "episode_outcomes": {f"{loaded[o[0]].name}/{o[1]}": results[o]["outcome"] for o in order},
+        "generator": "lrmpc collect (HR-MPC)",
+    }
+    if len(groups) == 0:
+        raise CollectError("no samples collected (every episode failed?): " + "; ".join(r["error"] for r in errors))
+    path = save_dataset(
+        out,
+        cat["features"],
+        cat["labels"],
+        meta,
+        groups=groups,
+        extra={"collision": col, "raw_labels": np.nan_to_num(cat["raw_labels"], nan=-1.0)},
+    )
+    if not errors:
+        shutil.rmtree(shards, ignore_errors=True)
+    return CollectResult(path, len(groups), len(order), errors, wall, reused, meta)
