@@ -143,6 +143,13 @@ def main(argv=None) -> int:
             lines.append(f"| {label} | {m['after_episodes']} | {m['rss_mb']:.1f} | {m['peak_rss_mb']:.1f} |")
     if slope is not None:
         lines += ["", f"RSS growth after the warm-up: {slope:+.2f} MiB per 1,000 episodes (least squares)."]
+    half = [r for n, r in samples if n >= args.episodes // 2]
+    if len(half) >= 2:
+        lines.append(
+            f"RSS over the second half ({args.episodes // 2} -> {args.episodes} episodes): {half[0]:.1f} -> "
+            f"{half[-1]:.1f} MiB ({half[-1] - half[0]:+.1f} MiB) (steps between flat stretches fit an allocator high-water "
+            f"mark; a steady slope would point to a leak)."
+        )
     lines += ["", "| method | episodes | success | collision | timeout | fallbacks | planner errors |"]
     lines.append("|---|---:|---:|---:|---:|---:|---:|")
     for m, s in per_method.items():
