@@ -9,7 +9,8 @@ fraction of each human's range and speed, ``m`` noise is absolute) is one ordina
 ``lrmpc benchmark --obs-noise ... --dropout ... --latency-steps ... --glitch ...``. Every level meets
 the same crowds (episode ``i`` of a scenario is the same for all levels and methods).
 
-Output: ``OUT/fault_sweep.md`` (and ``.json``), written atomically: per method and level, pooled over
+``--methods`` defaults to every registry method whose planner can be built here (others are skipped
+with a note on stderr). Output: ``OUT/fault_sweep.md`` (and ``.json``), written atomically: per method and level, pooled over
 the scenarios, the success rate with its 95% Wilson interval, the collision rate, the Zone Entry
 Ratios (intimate, personal, social) and Zone Time Ratios (intimate, personal) as
 :mod:`lrmpc.eval.aggregate` defines them, and the guard's fallbacks per episode.
@@ -26,7 +27,7 @@ from pathlib import Path
 from lrmpc.eval.aggregate import summarize_cell
 from lrmpc.eval.runner import plan_benchmark, read_records, run_benchmark
 from lrmpc.io import write_atomic
-from lrmpc.planning.registry import method_names
+from lrmpc.planning.registry import make_planner, method_names
 from lrmpc.sim.faults import ObservationFaults
 
 LEVELS: dict[str, ObservationFaults] = {
@@ -69,9 +70,22 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def working_methods() -> list[str]:
+    """Registry methods whose planner can be built and reset here (e.g. not one whose model file is missing)."""
+    ok = []
+    for name in method_names():
+        try:
+            make_planner(name).reset(seed=0)
+        except Exception as exc:  # noqa: BLE001
+            print(f"skipping method {name}: {type(exc).__name__}: {exc}", file=sys.stderr)
+        else:
+            ok.append(name)
+    return ok
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--methods", default=",".join(method_names()))
+    parser.add_argument("--methods", default=None, help="default: every registry method that can be built")
     parser.add_argument("--scenarios", default="all")
     parser.add_argument("--episodes", type=int, default=6, help="episodes per method, scenario and level")
     parser.add_argument("--workers", type=int, default=2)
@@ -80,13 +94,14 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("runs/fault_sweep"))
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args(argv)
+    methods = ",".join(working_methods()) if args.methods is None else args.methods
     levels = [x.strip() for x in args.levels.split(",") if x.strip()]
     unknown = [x for x in levels if x not in LEVELS]
     if unknown:
         parser.error(f"unknown level {unknown[0]!r}; known: {', '.join(LEVELS)}")
     plans = {
         name: plan_benchmark(
-            args.methods,
+            methods,
             args.scenarios,
             seed=args.seed,
             episodes=args.episodes,

@@ -2,6 +2,9 @@
 
 Usage: python benchmarks/soak.py [--episodes 2000] [--methods orca,sf,hr-mpc,attn-rnn] [--out runs/soak]
 
+``--methods`` defaults to every registry method whose planner can be built here (the others are
+named on stderr and skipped).
+
 Episode ``i`` runs method ``methods[i % M]`` on scenario ``scenarios[(i // M) % 4]`` under fault level
 ``LEVELS[(i // 4M) % L]`` (none, the paper's 5% noise, dropout + latency, NaN glitches: the guard is
 soaked too), with episode index ``i`` (seed 0), in this one process, sequentially, so that a leak
@@ -55,15 +58,28 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+def working_methods() -> list[str]:
+    """Registry methods whose planner can be built and reset here (e.g. not one whose model file is missing)."""
+    ok = []
+    for name in method_names():
+        try:
+            make_planner(name).reset(seed=0)
+        except Exception as exc:  # noqa: BLE001
+            print(f"skipping method {name}: {type(exc).__name__}: {exc}", file=sys.stderr)
+        else:
+            ok.append(name)
+    return ok
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=2000)
-    parser.add_argument("--methods", default=",".join(method_names()))
+    parser.add_argument("--methods", default=None, help="default: every registry method that can be built")
     parser.add_argument("--warmup", type=int, default=100, help="episodes before the 'start' memory figure")
     parser.add_argument("--sample-every", type=int, default=50)
     parser.add_argument("--out", type=Path, default=Path("runs/soak"))
     args = parser.parse_args(argv)
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    methods = working_methods() if args.methods is None else [m.strip() for m in args.methods.split(",") if m.strip()]
     for m in methods:
         make_planner(m)  # unknown method: fail before the first episode
     scenarios = [load_scenario(s) for s in SCENARIO_NAMES]
