@@ -158,6 +158,10 @@ class HRMPCConfig:
 
 
 # ---------------------------------------------------------------------- planner
+#: share of a per-decision time budget given to the MPC solve (the rest: candidates and risk)
+SOLVE_SHARE = 0.8
+
+
 class HRMPCPlanner(ConfiguredPlanner):
     """Heuristic-Risk MPC (``hr-mpc``)."""
 
@@ -168,13 +172,35 @@ class HRMPCPlanner(ConfiguredPlanner):
         super().__init__(config)
         self.guide = make_guide(self.config.guide, self.config.guide_lookahead, self.config.arena_bounds)
         self._controller = None
+        self._solve_limit_s: float | None = None
 
     def _controller_for(self, dt: float):
         from lrmpc.planning.mpc.controller import DCBFController
 
         if self._controller is None or abs(self._controller.config.dt - dt) > 1e-12:
-            self._controller = DCBFController(dataclasses.replace(self.config.mpc, dt=dt))
+            mpc = dataclasses.replace(self.config.mpc, dt=dt, time_limit_s=self._solve_limit_s)
+            self._controller = DCBFController(mpc)
         return self._controller
+
+    def set_decision_budget(self, budget_s: float | None) -> None:
+        """Honour a per-decision time budget (called by :mod:`lrmpc.planning.guard`): the MPC solve
+        gets ``SOLVE_SHARE`` of it as its time limit (IPOPT stops there; fatrop is bounded by its
+        iteration cap), the rest is left for sampling and risk. The controller is rebuilt once."""
+        limit = None if budget_s is None else SOLVE_SHARE * float(budget_s)
+        if limit != self._solve_limit_s:
+            self._solve_limit_s, self._controller = limit, None
+
+    def safe_action(self, obs: Observation) -> Action:
+        """The safe command when this decision cannot be made normally (e.g. a non-finite
+        observation, see :mod:`lrmpc.planning.guard`): the next control of the previous MPC plan
+        (shifted by one step; it was DCBF-safe for the humans predicted when it was planned), or
+        braking when there is none left."""
+        u = None if self._controller is None else self._controller.next_shifted_control()
+        return Action(
+            np.zeros(2) if u is None else u,
+            fallback=True,
+            explanation={"safe_action": "shifted" if u is not None else "brake"},
+        )
 
     def reset(self, *, seed: int | None = None) -> None:
         self.guide.reset(seed)

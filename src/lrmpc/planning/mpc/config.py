@@ -33,7 +33,9 @@ class MPCConfig:
     ``nlpsol``) or ``"ipopt"`` (the paper's, the reference). ``max_iter`` caps iterations (fatrop's
     tail without a cap reached 0.1-1 s); ``mu_init`` is the warm-start barrier parameter.
     ``violation_tol``: a returned plan is accepted only if its own constraint violation (checked
-    here, not trusted from the solver status) is below it.
+    here, not trusted from the solver status) is below it. ``time_limit_s``: a wall-time limit per
+    solve (IPOPT's ``max_wall_time``; fatrop has no time option, its time is bounded by ``max_iter``);
+    a solve stopped by either returns its current point, which the acceptance check then judges.
 
     ``fallback_chain``: what runs, in order, when the plan is not accepted (see
     :mod:`lrmpc.planning.mpc.controller`): ``"shifted"`` previous plan, ``"relaxed"`` (this solve's
@@ -57,6 +59,7 @@ class MPCConfig:
     mu_init: float = 1e-3
     tol: float = 1e-6
     violation_tol: float = 1e-4
+    time_limit_s: float | None = None
     dummy_distance: float = 100.0
     fallback_chain: tuple[str, ...] = ("shifted", "relaxed", "brake")
 
@@ -73,5 +76,7 @@ class MPCConfig:
         if bad:
             raise ValueError(f"unknown fallback {sorted(bad)[0]!r}; known: shifted, relaxed, brake")
         object.__setattr__(self, "fallback_chain", tuple(self.fallback_chain))
+        if self.time_limit_s is not None and not self.time_limit_s > 0:
+            raise ValueError(f"time_limit_s must be positive or None, got {self.time_limit_s}")
         if self.n_human_slots < 0 or self.n_obstacle_slots < 0:
             raise ValueError("slot counts must be >= 0")

@@ -229,6 +229,16 @@ class DCBFController:
             cost=sol.f,
         )
 
+    def next_shifted_control(self) -> np.ndarray | None:
+        """The next control ``(2,)`` of the previous plan, consuming it (the plan ages by one step),
+        or None when no plan is left. Used when a decision cannot be solved at all."""
+        c, pr = self.config, self.problem
+        if self._prev is None or self._prev_age + 1 >= c.horizon:
+            self._prev = None
+            return None
+        self._prev_age += 1
+        return self._prev[0][pr.u_idx][self._prev_age].copy()
+
     def first_step_hard_ok(self, w, g) -> bool:
         """The stage-0 DCBF rows hold without their slacks (the executed step obeys the hard DCBF)."""
         pr, k_h = self.problem, self.config.n_human_slots

@@ -36,9 +36,11 @@ def solver_options(problem: DCBFProblem) -> dict:
     c = problem.config
     common = {"expand": True, "print_time": False, "error_on_fail": False}
     if c.solver == "ipopt":
+        time_limit = {} if c.time_limit_s is None else {"max_wall_time": float(c.time_limit_s)}
         return {
             **common,
             "ipopt": {
+                **time_limit,
                 "print_level": 0,
                 "sb": "yes",
                 "max_iter": max(c.max_iter, 100),
