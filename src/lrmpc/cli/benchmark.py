@@ -39,6 +39,12 @@ def add_parser(sub) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/bench"), help="run directory (default runs/bench)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out: run only missing episodes")
     p.add_argument("--paper", action="store_true", help="show the paper's numbers next to ours in the report")
+    p.add_argument(
+        "--checkpoint",
+        type=Path,
+        default=None,
+        help="PENN checkpoint for lr-mpc (default: the shipped one); recorded in config.json",
+    )
     p.set_defaults(run=run)
 
 
@@ -141,6 +147,17 @@ def backend_options(args) -> dict:
     }
 
 
+def method_overrides(args) -> dict:
+    """Per-method config overrides from the options: ``--checkpoint`` goes to ``lr-mpc``."""
+    from lrmpc.cli.main import CliError
+
+    if getattr(args, "checkpoint", None) is None:
+        return {}
+    if "lr-mpc" not in [m.strip() for m in args.methods.split(",")]:
+        raise CliError("--checkpoint is an lr-mpc option, but lr-mpc is not in --methods")
+    return {"lr-mpc": {"checkpoint": str(args.checkpoint)}}
+
+
 def run(args) -> int:
     from lrmpc.eval.runner import BenchmarkAborted, plan_benchmark, prepare_run, read_records, run_benchmark
 
@@ -149,6 +166,7 @@ def run(args) -> int:
         args.scenarios,
         seed=args.seed,
         episodes=args.episodes,
+        method_overrides=method_overrides(args),
         **backend_options(args),
         **fault_options(args),
     )

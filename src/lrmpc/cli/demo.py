@@ -22,6 +22,12 @@ def add_parser(sub) -> None:
         default=200,
         help="at most this many GIF frames, spread over the episode (default 200)",
     )
+    p.add_argument(
+        "--checkpoint",
+        type=Path,
+        default=None,
+        help="PENN checkpoint for lr-mpc (default: the one shipped in the package)",
+    )
     p.set_defaults(run=run)
 
 
@@ -44,7 +50,8 @@ def run(args) -> int:
     if args.max_frames < 2:
         raise ValueError(f"--max-frames must be at least 2, got {args.max_frames}")
     scenario = load_scenario(args.scenario)
-    planner = make_planner(args.method)
+    overrides = {} if args.checkpoint is None else {"checkpoint": str(args.checkpoint)}
+    planner = make_planner(args.method, **overrides)
     out = make_out_dir(args.out)
     trace = run_episode(planner, scenario, seed=args.seed, episode=args.episode, explain=True)
 

@@ -7,7 +7,8 @@ a *training* seed (never seed 0: that is the evaluation seed of the benchmark). 
 step, ``candidates_per_step`` of HR-MPC's candidate waypoints are drawn at random (without
 replacement; 0 = all 81) and each gets one sample: the feature vector
 (:func:`lrmpc.learning.features.candidate_features`, guide frame) and a risk label. Every sample is
-tagged with its episode (``groups``: ``scenario_index * 1_000_000 + episode``) so that training can
+tagged with its episode (``groups``: ``scenario_index * 1_000_000 + episode``, the index in the
+scenario list) so that training can
 split by episode. Both label kinds go through the same code path (:func:`collect_episode`); only
 the labelling function differs, and the kind is stored in the metadata.
 

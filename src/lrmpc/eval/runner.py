@@ -114,6 +114,7 @@ class BenchmarkPlan:
     max_retries: int = DEFAULT_MAX_RETRIES
     faults: ObservationFaults = NO_FAULTS
     decision_budget_ms: float | None = None
+    method_overrides: dict = field(default_factory=dict)
 
     @property
     def scenario_names(self) -> tuple[str, ...]:
@@ -152,6 +153,7 @@ def plan_benchmark(
     max_retries: int = DEFAULT_MAX_RETRIES,
     faults: ObservationFaults | dict | None = None,
     decision_budget_ms: float | None = None,
+    method_overrides: dict | None = None,
 ) -> BenchmarkPlan:
     """Validate everything (before anything is written) and resolve method configs and scenarios.
 
@@ -159,6 +161,8 @@ def plan_benchmark(
     paper scenarios), names, ``.yaml``/``.json`` paths or ``ScenarioConfig`` objects.
     ``faults``: observation faults (an ``ObservationFaults`` or its dict; None: none);
     ``decision_budget_ms``: the guard's per-decision budget (None: none).
+    ``method_overrides``: ``{method: {option: value}}`` config overrides (e.g. an ``lr-mpc``
+    ``checkpoint``); they are part of the resolved configs in ``config.json`` and reach the workers.
     Raises :class:`BenchmarkError` (or the registry's / scenario loader's / fault config's ``ValueError``), and
     :class:`lrmpc.eval.backends.RayNotInstalled` (an ``ImportError``) for ``backend="ray"`` without Ray.
     """
@@ -196,7 +200,11 @@ def plan_benchmark(
     dup = sorted({m for m in names if names.count(m) > 1})
     if dup:
         raise BenchmarkError(f"method {dup[0]!r} is listed twice in --methods")
-    configs = {m: method_config(m) for m in names}  # raises UnknownMethodError
+    overrides = dict(method_overrides or {})
+    extra = sorted(set(overrides) - set(names))
+    if extra:
+        raise BenchmarkError(f"method options given for {extra[0]!r}, which is not in --methods")
+    configs = {m: method_config(m, **overrides.get(m, {})) for m in names}  # raises UnknownMethodError
 
     if isinstance(scenarios, str):
         specs = list(SCENARIO_NAMES) if scenarios.strip() == "all" else _split(scenarios)
@@ -227,6 +235,7 @@ def plan_benchmark(
         max_retries=max_retries,
         faults=faults,
         decision_budget_ms=decision_budget_ms,
+        method_overrides={m: dict(o) for m, o in overrides.items() if o},
     )
 
 
@@ -241,6 +250,7 @@ def run_one(
     episode: int,
     faults: dict | None = None,
     decision_budget_ms: float | None = None,
+    overrides: dict | None = None,
 ) -> dict:
     """The record of episode ``episode`` of ``method`` in ``scenario`` (with observation ``faults``, a dict
     of :class:`~lrmpc.sim.faults.ObservationFaults`, and the guard's ``decision_budget_ms``); an
@@ -253,7 +263,7 @@ def run_one(
 
         obs_faults = ObservationFaults.from_dict(faults)
         trace = run_episode(
-            make_planner(method),
+            make_planner(method, **(overrides or {})),
             scenario,
             seed=seed,
             episode=episode,
@@ -596,7 +606,9 @@ def _run_locked(plan, out, resume, existing, truncated, config, on_start, on_rec
         t0 = time.perf_counter()
         scenarios = {s.name: s for s in plan.scenarios}
         with EpisodeWriter(episodes_path) as writer:
-            for record in _execute(executor, todo, scenarios, plan.seed, plan.faults, plan.decision_budget_ms):
+            for record in _execute(
+                executor, todo, scenarios, plan.seed, plan.faults, plan.decision_budget_ms, plan.method_overrides
+            ):
                 writer.append(record)
                 result.n_run += 1
                 result.n_errors += record.get("outcome") == "error"
@@ -636,11 +648,22 @@ class _RunLock:
 
 
 def episode_tasks(
-    todo: Sequence[Key], scenarios: dict, seed: int, faults: ObservationFaults = NO_FAULTS, budget_ms=None
+    todo: Sequence[Key],
+    scenarios: dict,
+    seed: int,
+    faults: ObservationFaults = NO_FAULTS,
+    budget_ms=None,
+    overrides: dict | None = None,
 ) -> list[tuple]:
-    """The :func:`run_one` argument tuples of ``todo`` (``scenarios``: name -> ``ScenarioConfig``)."""
+    """The :func:`run_one` argument tuples of ``todo`` (``scenarios``: name -> ``ScenarioConfig``;
+    ``overrides``: ``{method: config overrides}``, a seventh element only for methods that have some)."""
     f = faults.to_dict()
-    return [(method, scenarios[scenario], seed, episode, f, budget_ms) for method, scenario, episode in todo]
+    overrides = overrides or {}
+    return [
+        (method, scenarios[scenario], seed, episode, f, budget_ms)
+        + ((overrides[method],) if overrides.get(method) else ())
+        for method, scenario, episode in todo
+    ]
 
 
 def lost_record(task: tuple, exc: BaseException) -> dict:
@@ -652,9 +675,11 @@ def lost_record(task: tuple, exc: BaseException) -> dict:
     return record
 
 
-def _execute(executor, todo: list[Key], scenarios: dict, seed: int, faults=NO_FAULTS, budget_ms=None) -> Iterable[dict]:
+def _execute(
+    executor, todo: list[Key], scenarios: dict, seed: int, faults=NO_FAULTS, budget_ms=None, overrides=None
+) -> Iterable[dict]:
     """Records of ``todo`` in completion order, from ``executor`` (:mod:`lrmpc.eval.backends`)."""
-    tasks = episode_tasks(todo, scenarios, seed, faults, budget_ms)
+    tasks = episode_tasks(todo, scenarios, seed, faults, budget_ms, overrides)
     try:
         for _, record in executor.imap_unordered(run_one, tasks, on_lost=lost_record):
             yield record

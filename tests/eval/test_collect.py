@@ -1,0 +1,126 @@
+"""``lrmpc collect``: tiny episodes of both label kinds, the evaluation seed refused, rollout labels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lrmpc.cli.main import main
+from lrmpc.eval.collect import (
+    GROUP_STRIDE,
+    CollectConfig,
+    CollectError,
+    RolloutScore,
+    collect,
+    final_labels,
+    rollout_labels,
+)
+from lrmpc.learning.dataset import load_dataset
+from lrmpc.learning.features import FEATURE_SCHEMA
+from lrmpc.sim.scenario import builtin_scenario
+from lrmpc.sim.simulator import CrowdSim, SimulationError
+
+
+@pytest.mark.parametrize("labels", ["heuristic", "rollout"])
+def test_collect_tiny_dataset_of_each_label_kind(tmp_path, labels):
+    cfg = CollectConfig(labels=labels, candidates_per_step=2, max_steps=3, rollout_horizon_s=0.5)
+    out = tmp_path / "data" / "risk.npz"
+    res = collect(out, scenarios="free-aware,obstacle-unaware", episodes=1, seed=3, config=cfg, workers=1)
+    assert res.errors == [] and res.samples == 2 * 3 * 2
+    d = load_dataset(out)
+    assert d.features.shape == (12, FEATURE_SCHEMA["dim"]) and d.labels.dtype == np.float32
+    assert d.meta["label_kind"] == labels
+    assert d.meta["scenarios"] == ["free-aware", "obstacle-unaware"] and d.meta["seeds"] == [3]
+    assert d.meta["feature_schema"]["version"] == FEATURE_SCHEMA["version"]
+    assert d.meta["package_version"] and d.meta["collect_config"]["labels"] == labels
+    assert sorted(set(d.groups.tolist())) == [0, GROUP_STRIDE]  # one group per episode
+    assert d.extra["collision"].dtype == bool and d.extra["collision"].shape == (12,)
+    assert np.all(d.labels <= cfg.collision_label) and np.all(d.labels[d.extra["collision"]] == cfg.collision_label)
+    assert not any(p.name.startswith(".risk.npz.parts") for p in out.parent.iterdir())  # shards removed
+
+
+def test_collect_reuses_finished_episode_shards(tmp_path, monkeypatch):
+    import lrmpc.eval.collect as mod
+
+    cfg = CollectConfig(candidates_per_step=1, max_steps=2)
+    out = tmp_path / "risk.npz"
+    calls = []
+    real = mod.collect_episode
+
+    def flaky(scenario, si, seed, episode, config):
+        calls.append((scenario.name, episode))
+        if episode == 1 and len(calls) <= 2:
+            return {"scenario": scenario.name, "episode": episode, "error": "boom"}
+        return real(scenario, si, seed, episode, config)
+
+    monkeypatch.setattr(mod, "collect_episode", flaky)
+    first = collect(out, scenarios="free-aware", episodes=2, seed=1, config=cfg)
+    assert len(first.errors) == 1 and first.samples == 2
+    second = collect(out, scenarios="free-aware", episodes=2, seed=1, config=cfg)
+    assert second.errors == [] and second.reused == 1 and second.samples == 4
+    assert calls == [("free-aware", 0), ("free-aware", 1), ("free-aware", 1)]
+
+
+def test_evaluation_seed_is_refused(tmp_path, capsys):
+    with pytest.raises(CollectError, match="evaluation seed"):
+        collect(tmp_path / "r.npz", seed=0)
+    assert main(["collect", "--seed", "0", "--episodes", "1", "--out", str(tmp_path / "r.npz")]) == 2
+    err = capsys.readouterr().err
+    assert "seed 0 is the evaluation seed" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "r.npz").exists()
+
+
+def test_collision_labels_are_capped():
+    raw = np.array([3.0, 1e3, 60.0, 12.0])
+    col = np.array([False, True, False, False])
+    np.testing.assert_array_equal(final_labels(raw, col, 50.0), [3.0, 50.0, 50.0, 12.0])
+
+
+def _one_human_scene():
+    sc = builtin_scenario("free-aware")
+    sim = CrowdSim(sc, seed=1, episode=0)
+    p = sim.robot_position.copy()
+    sim.human_positions = (p + [1.2, 0.0])[None]
+    sim.human_goals = sim.human_positions.copy()  # stands still
+    sim.human_velocities = np.zeros((1, 2))
+    sim.human_radii = np.array([sc.crowd.radius])
+    sim.human_v_pref = np.array([0.0])
+    return sim, p
+
+
+def test_rollout_label_ranks_a_candidate_through_a_human_worse(tmp_path):
+    from lrmpc.planning.hr_mpc import HRMPCPlanner
+    from lrmpc.planning.mpc.controller import DCBFController
+
+    sim, p = _one_human_scene()
+    ctrl = DCBFController(HRMPCPlanner().config.mpc)
+    guide = p + [0.0, 3.0]  # both candidates make the same progress towards it
+    cands = np.array([p + [1.2, 0.0], p + [-1.2, 0.0]])  # on the human / away from it
+    before = sim.robot_position.copy(), sim.human_positions.copy(), sim.steps
+    raw, col = rollout_labels(sim, cands, guide, ctrl, steps=8, score=RolloutScore())
+    assert raw[0] > raw[1] + 2.0, raw
+    assert not col[1]
+    np.testing.assert_array_equal(sim.robot_position, before[0])  # the real simulator is untouched
+    np.testing.assert_array_equal(sim.human_positions, before[1])
+    assert sim.steps == before[2]
+
+
+def test_clone_is_independent_and_identical():
+    a = CrowdSim(builtin_scenario("free-unaware"), seed=2, episode=1)
+    for _ in range(3):
+        a.step(np.array([0.4, 0.1]))
+    b = a.clone()
+    for _ in range(5):
+        a.step(np.array([0.4, 0.1]))
+        b.step(np.array([0.4, 0.1]))
+    np.testing.assert_array_equal(a.human_positions, b.human_positions)
+    b.step(np.zeros(2))
+    assert a.steps == 8 and b.steps == 9
+
+
+def test_clone_refuses_an_orca_crowd():
+    pytest.importorskip("pyrvo")
+    sc = builtin_scenario("free-aware")
+    sc = sc.replace(crowd=type(sc.crowd)(**{**sc.crowd.__dict__, "model": "orca"}))
+    with pytest.raises(SimulationError, match="ORCA"):
+        CrowdSim(sc, seed=0).clone()
