@@ -19,6 +19,7 @@ COMMANDS = {
     "train-rl": "lrmpc.cli.train_rl",
     "train-risk": "lrmpc.cli.train_risk",
     "collect": "lrmpc.cli.collect",
+    "reproduce": "lrmpc.cli.reproduce",
 }
 
 
