@@ -28,6 +28,12 @@ def add_parser(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue the reproduction in --out (skip valid stages)")
     p.add_argument("--fresh", action="store_true", help="remove every stage's outputs in --out and redo all")
     p.add_argument(
+        "--redo",
+        choices=["collect", "train", "rl", "benchmark", "report"],
+        default=None,
+        help="with --resume: redo this stage and every later one (e.g. after changing a planner's code)",
+    )
+    p.add_argument(
         "--train-rl", action="store_true", help="train AttnRNN with PPO here instead of using the shipped weights"
     )
     add_backend_arguments(p, default_workers=2)
@@ -97,6 +103,7 @@ def run(args) -> int:
                 config,
                 resume=args.resume,
                 fresh=args.fresh,
+                redo=args.redo,
                 backend=backend_options(args),
                 progress=progress,
                 command=command_line(),

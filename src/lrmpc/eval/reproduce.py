@@ -26,7 +26,9 @@ that stage and every stage after it. An interrupted stage (manifest ``running`` 
 ``episodes.jsonl`` (``run_benchmark(resume=True)``; asking for more episodes than a finished run has
 also continues it), RL training resumes its checkpoint. A ``running`` manifest of another
 configuration, or a damaged output, makes the stage start over (its old outputs are removed first).
-``fresh=True`` removes every stage directory and redoes everything. Where episodes run (workers,
+``fresh=True`` removes every stage directory and redoes everything; ``redo=STAGE`` redoes that stage
+and every later one. Code changes are not part of any hash (only the package version is): after
+changing a planner, redo from the stage that uses it. Where episodes run (workers,
 backend) is not part of any configuration: it does not change the records.
 """
 
@@ -591,6 +593,7 @@ def reproduce(
     *,
     resume: bool = False,
     fresh: bool = False,
+    redo: str | None = None,
     backend: dict | None = None,
     progress: Progress | None = None,
     command: str | None = None,
@@ -598,7 +601,8 @@ def reproduce(
     """Run every stage that is not already valid (module docstring) into ``out``; return what was done.
 
     ``resume``: continue/skip stages of an earlier run in ``out`` (without it, an ``out`` that holds a
-    reproduction is refused); ``fresh``: remove every stage's outputs first. ``backend``: keyword
+    reproduction is refused); ``fresh``: remove every stage's outputs first; ``redo``: a stage name, redo
+    that stage and every later one (for code changes, which no config hash sees). ``backend``: keyword
     arguments ``workers``, ``backend``, ``address``, ``max_retries`` for collection and the benchmark.
     """
     out = Path(out)
@@ -613,6 +617,9 @@ def reproduce(
             f"or --fresh to redo everything"
         )
     ctx = Context(out=out, config=config, backend=dict(backend or {"workers": 1}), progress=progress or Progress())
+    names = [s.name for s in active_stages(config)]
+    if redo is not None and redo not in names:
+        raise ReproduceError(f"--redo must be one of {', '.join(names)}, got {redo!r}")
     _validate(ctx)
     out.mkdir(parents=True, exist_ok=True)
     if fresh:
@@ -629,6 +636,8 @@ def reproduce(
         cfg = stage.config(ctx)
         chash = config_hash(cfg)
         st = stage_state(out, stage.name, chash)
+        if redo is not None and names.index(stage.name) >= names.index(redo) and st != "new":
+            st = "stale"
         old = read_manifest(out / stage.name) or {}
         if stage.name == "benchmark" and st == "done" and old.get("episodes") != config.episodes:
             # more episodes continue the finished run; fewer need a new one
