@@ -58,6 +58,10 @@ FIGURE_SCENARIO = "obstacle-unaware"
 DATASET = "risk.npz"
 CHECKPOINT = "penn.pt"
 RL_WEIGHTS = "attn_rnn.pt"
+#: Set to 1 (unless already set) for the worker processes: a multi-threaded BLAS in each of N workers
+#: on N cores oversubscribes them; measured here, the PENN's numpy forward pass (81 candidates) took
+#: 0.9 ms with one OpenBLAS thread and 10-170 ms with the default two on the loaded 2-core machine.
+SINGLE_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 class ReproduceError(ValueError):
@@ -496,22 +500,39 @@ def figure_episode(records: list[dict], scenario: str, method: str = "lr-mpc") -
     return ok[0] if ok else 0
 
 
+def figure_trace(method: str, scenario, seed: int, episode: int, overrides: dict, explain: bool):
+    """One episode's full trace (a worker task of the report stage); ``{"error": ...}`` instead of raising."""
+    try:
+        from lrmpc.eval.episode import run_episode
+        from lrmpc.planning.registry import make_planner
+
+        return run_episode(make_planner(method, **overrides), scenario, seed=seed, episode=episode, explain=explain)
+    except Exception as exc:  # a task turns its errors into a result (lrmpc.eval.backends)
+        return {"error": f"{method}: {type(exc).__name__}: {exc}"}
+
+
 def _figures(ctx: Context) -> list[Path]:
     """Fig. 9 (every method on one episode of the figure scenario at three time points) and the GIF of
-    LR-MPC (or the last method) in that episode, with its explanations."""
-    from lrmpc.eval.episode import run_episode
+    LR-MPC (or the last method) in that episode, with its explanations. The episodes run in worker
+    processes like the benchmark's (same thread settings)."""
+    from lrmpc.eval.backends import make_executor
     from lrmpc.eval.render import animate_episode, compare_figure
-    from lrmpc.planning.registry import make_planner
 
     c = ctx.config
     plan = _benchmark_plan(ctx)
     scenario = next(s for s in plan.scenarios if s.name == c.figure_scenario)
     gif_method = "lr-mpc" if "lr-mpc" in c.methods else c.methods[-1]
     episode = figure_episode(_records(ctx), scenario.name, gif_method)
-    traces = {}
-    for m in c.methods:
-        planner = make_planner(m, **plan.method_overrides.get(m, {}))
-        traces[m] = run_episode(planner, scenario, seed=c.seed, episode=episode, explain=m == gif_method)
+    tasks = [(m, scenario, c.seed, episode, plan.method_overrides.get(m, {}), m == gif_method) for m in c.methods]
+    results = {}
+    opts = {k: v for k, v in ctx.backend.items() if k in ("workers", "address", "max_retries")}
+    with make_executor(ctx.backend.get("backend", "local"), **opts) as ex:
+        for i, res in ex.imap_unordered(figure_trace, tasks, on_lost=lambda t, e: {"error": f"worker lost: {e}"}):
+            if isinstance(res, dict):
+                raise ReproduceError(f"report: the Fig. 9 episode failed: {res['error']}")
+            results[tasks[i][0]] = res
+            ctx.progress.stage_advance("report", 0, f"Fig. 9: {tasks[i][0]} {res.outcome}")
+    traces = {m: results[m] for m in c.methods}
     ref = traces[gif_method]
     n = ref.n_steps
     times = [round(k * n / 3) * ref.dt for k in (1, 2, 3)]
@@ -627,6 +648,20 @@ def reproduce(
             _clear_stage(out, s)
         for name in (REPORT_FILE, STATE_FILE):
             (out / name).unlink(missing_ok=True)
+    saved_env = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
+    for k in SINGLE_THREAD_ENV:  # inherited by every spawned worker process
+        os.environ.setdefault(k, "1")
+    try:
+        return _reproduce(out, config, ctx, resume=resume, fresh=fresh, redo=redo, names=names, command=command)
+    finally:
+        for k, v in saved_env.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _reproduce(out, config, ctx, *, resume, fresh, redo, names, command) -> ReproduceResult:
     t_start = time.perf_counter()
     started = _now()
     state = _read_state(out)
@@ -642,6 +677,8 @@ def reproduce(
         if stage.name == "benchmark" and st == "done" and old.get("episodes") != config.episodes:
             # more episodes continue the finished run; fewer need a new one
             st = "partial" if int(old.get("episodes") or 0) < config.episodes else "stale"
+        elif stage.name == "benchmark" and st == "partial" and int(old.get("episodes") or 0) > config.episodes:
+            st = "stale"  # an interrupted run of more episodes cannot shrink
         if st == "done":
             ctx.manifests[stage.name] = old
             ctx.progress.stage_start(stage.name, 1, "")
@@ -858,6 +895,8 @@ def write_report_md(
         f"{c.candidates_per_step} candidates per step, at most {c.max_samples} samples; PENN at most "
         f"{c.max_epochs} epochs; lr-mpc uses the checkpoint trained in this run (`train/penn.pt`); attn-rnn "
         + ("weights trained in this run (`rl/attn_rnn.pt`)" if c.train_rl else "the shipped weights"),
+        f"- worker processes: {ctx.backend.get('workers')} ({ctx.backend.get('backend', 'local')}), with "
+        + ", ".join(f"{k}={os.environ.get(k)}" for k in SINGLE_THREAD_ENV),
         "",
         "## Stages: wall time and share",
         "",
