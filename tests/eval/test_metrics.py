@@ -10,7 +10,7 @@ import pytest
 
 from lrmpc.eval import metrics
 from lrmpc.eval.episode import EpisodeTrace
-from lrmpc.eval.metrics import RECORD_KEY, TIMING_FIELDS, episode_record, time_to_collision
+from lrmpc.eval.metrics import DECISION_TIME_FIELDS, RECORD_KEY, episode_record, time_to_collision
 from lrmpc.sim.geometry import swept_min_distance
 from lrmpc.sim.scenario import builtin_scenario
 
@@ -261,7 +261,7 @@ def test_record_is_flat_json_without_nan():
         rec = episode_record(trace)
         json.dumps(rec, allow_nan=False)
         assert all(v is None or type(v) in (int, float, str) for v in rec.values())
-        assert set(RECORD_KEY) | set(TIMING_FIELDS) <= set(rec)
+        assert set(RECORD_KEY) | set(DECISION_TIME_FIELDS) <= set(rec)
         required = {
             "method",
             "scenario",

@@ -110,7 +110,9 @@ PROGRESS_MIN_M = 0.5
 DECISION_PERCENTILE = 95.0
 
 #: Record keys that depend on wall time: ignore them when comparing two runs of the same episodes.
-TIMING_FIELDS: tuple[str, ...] = ("decision_ms_median", "decision_ms_p95", "decision_ms_max", "n_over_budget")
+DECISION_TIME_FIELDS: tuple[str, ...] = ("decision_ms_median", "decision_ms_p95", "decision_ms_max")
+#: (``n_over_budget`` is added to each benchmark record by :mod:`lrmpc.eval.runner`.)
+TIMING_FIELDS: tuple[str, ...] = (*DECISION_TIME_FIELDS, "n_over_budget")
 #: The keys that identify one episode of a benchmark run.
 RECORD_KEY: tuple[str, ...] = ("method", "scenario", "episode")
 
