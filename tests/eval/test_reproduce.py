@@ -152,6 +152,10 @@ def test_bad_options_are_one_line_errors(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
+def test_figure_times_follow_the_median_episode():
+    assert rp.figure_times([96, 48, 400, 10, 200], 0.25) == [8.0, 16.0, 24.0]
+
+
 def test_figure_episode_rule():
     recs = [
         {"method": "lr-mpc", "scenario": "obstacle-unaware", "episode": 3, "outcome": "success"},

@@ -500,6 +500,15 @@ def figure_episode(records: list[dict], scenario: str, method: str = "lr-mpc") -
     return ok[0] if ok else 0
 
 
+def figure_times(n_steps: list[int], dt: float) -> list[float]:
+    """Fig. 9's three time points: a third, two thirds and all of the *median* episode length of the
+    methods (on the ``dt`` grid), so that most methods are still under way in the first panels."""
+    import numpy as np
+
+    n = float(np.median(n_steps))
+    return [round(k * n / 3) * dt for k in (1, 2, 3)]
+
+
 def figure_trace(method: str, scenario, seed: int, episode: int, overrides: dict, explain: bool):
     """One episode's full trace (a worker task of the report stage); ``{"error": ...}`` instead of raising."""
     try:
@@ -534,8 +543,7 @@ def _figures(ctx: Context) -> list[Path]:
             ctx.progress.stage_advance("report", 0, f"Fig. 9: {tasks[i][0]} {res.outcome}")
     traces = {m: results[m] for m in c.methods}
     ref = traces[gif_method]
-    n = ref.n_steps
-    times = [round(k * n / 3) * ref.dt for k in (1, 2, 3)]
+    times = figure_times([t.n_steps for t in traces.values()], ref.dt)
     fig_dir = ctx.out / "report"
     fig_dir.mkdir(parents=True, exist_ok=True)
     fig9 = compare_figure(
@@ -961,8 +969,7 @@ def write_report_md(
         "",
         f"Seed {fig['seed']}, episode {fig['episode']} ({fig['rule']}); time points "
         + ", ".join(f"{t:.1f} s" for t in fig["times_s"])
-        + " (a third, two thirds and the end of the "
-        + f"{fig['gif_method']} episode). Outcomes: "
+        + " (a third, two thirds and all of the median episode length of the methods). Outcomes: "
         + "; ".join(f"{m} {o['outcome']} at {o['time_s']:.1f} s" for m, o in fig["outcomes"].items())
         + ".",
         "",
