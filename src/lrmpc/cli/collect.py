@@ -44,7 +44,10 @@ def add_parser(sub) -> None:
     p.add_argument("--rollout-horizon", type=float, default=2.0, help="rollout length in s (default 2)")
     p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="HR-MPC guide")
     p.add_argument(
-        "--max-samples", type=int, default=40000, help="keep a random subset of at most this many (default 40000)"
+        "--max-samples",
+        type=int,
+        default=40000,
+        help="keep a random subset of at most this many (default 40000; 0 = keep all)",
     )
     add_backend_arguments(p, default_workers=2)
     p.set_defaults(run=run)
@@ -69,7 +72,7 @@ def run(args) -> int:
             episodes=args.episodes,
             seed=args.seed,
             config=config,
-            max_samples=args.max_samples,
+            max_samples=args.max_samples or None,
             on_start=progress.start,
             on_episode=progress.advance,
             **backend_options(args),

@@ -23,7 +23,7 @@ METHODS: dict[str, str] = {
     "lr-mpc": "lrmpc.planning.lr_mpc:LRMPCPlanner",
 }
 
-DEFAULT_METHOD = "orca"
+DEFAULT_METHOD = "lr-mpc"
 
 
 class UnknownMethodError(ValueError):

@@ -1,0 +1,107 @@
+"""Decision latency of LR-MPC (candidates + features + PENN + filters + MPC) with 5, 15, 30 visible humans.
+
+    .venv/bin/python benchmarks/lr_mpc_latency.py --steps 200 --runs 3 [--checkpoint PATH]
+
+The observation sequences are those of ``benchmarks/hr_mpc_latency.py`` (every human inside the
+5 m sensing range, constant-velocity walkers re-entering on the 4.5 m circle; recorded once with
+HR-MPC driving, then replayed identically). The scene is unbounded with a far goal, so the guide is
+``"goal"`` here (the Multi-RRT guide re-plans in the background of the episode and is not part of a
+decision's critical path in the same way; its cost is measured by ``benchmarks/multi_rrt_bench.py``).
+Single process, one thread. Prints, in ms: full decision median / p95 / p99 / max, the PENN part
+(feature vectors + NumpyPENN batch) median and its share of the median decision, the filters'
+median, the MPC solve median, and the fallback rate (filter fallbacks and MPC fallbacks).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def _hr_latency_module():
+    path = Path(__file__).with_name("hr_mpc_latency.py")
+    spec = importlib.util.spec_from_file_location("hr_mpc_latency", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def main(argv=None):
+    from lrmpc.learning.features import candidate_features
+    from lrmpc.planning.hr_mpc import HRMPCPlanner
+    from lrmpc.planning.lr_mpc import LRMPCPlanner
+    from lrmpc.planning.risk import filters
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--humans", default="5,15,30")
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--checkpoint", default=None)
+    args = ap.parse_args(argv)
+    hr = _hr_latency_module()
+    driver = HRMPCPlanner()
+    planner = LRMPCPlanner.from_overrides(checkpoint=args.checkpoint, guide="goal")
+    timers = {"penn": [], "filters": []}
+    predict, filt = planner.penn.predict, filters.filter_candidates
+
+    class TimedPENN:
+        def predict(self, x):
+            t = time.perf_counter()
+            out = predict(x)
+            timers["penn"][-1] += time.perf_counter() - t
+            return out
+
+    def timed_filter(*a, **k):
+        t = time.perf_counter()
+        out = filt(*a, **k)
+        timers["filters"].append(time.perf_counter() - t)
+        return out
+
+    planner.penn = TimedPENN()
+    filters.filter_candidates = timed_filter
+    import lrmpc.learning.features as feats
+
+    def timed_features(*a, **k):
+        t = time.perf_counter()
+        out = candidate_features(*a, **k)
+        timers["penn"].append(time.perf_counter() - t)
+        return out
+
+    feats.candidate_features = timed_features
+    print(f"{args.runs} runs x {args.steps} decisions per N; ms; guide 'goal'")
+    print(
+        f"{'N':>3} {'median':>7} {'p95':>7} {'p99':>7} {'max':>7} {'PENN med':>8} {'share':>6} "
+        f"{'filters':>7} {'mpc med':>7} {'filter-fb%':>10} {'mpc-fb%':>8}"
+    )
+    for n in (int(x) for x in args.humans.split(",")):
+        seqs = [hr.record(n, args.steps, 100 * n + i, driver) for i in range(args.runs)]
+        timers["penn"].clear()
+        timers["filters"].clear()
+        ms, mpc_ms, ffb, mfb = [], [], [], []
+        for seq in seqs:
+            planner.reset(seed=0)
+            for obs in seq:
+                t0 = time.perf_counter()
+                a = planner.act(obs, explain=True)
+                ms.append((time.perf_counter() - t0) * 1e3)
+                mpc_ms.append(a.explanation["mpc_solve_ms"])
+                ffb.append(a.explanation["filter_fallback"] is not None)
+                mfb.append(a.explanation["mpc_fallback"] is not None)
+        ms = np.array(ms)
+        penn = 1e3 * np.median(timers["penn"])
+        print(
+            f"{n:3d} {np.median(ms):7.2f} {np.percentile(ms, 95):7.2f} {np.percentile(ms, 99):7.2f} {ms.max():7.2f} "
+            f"{penn:8.3f} {100 * penn / np.median(ms):5.1f}% {1e3 * np.median(timers['filters']):7.3f} "
+            f"{np.median(mpc_ms):7.2f} {100 * np.mean(ffb):10.2f} {100 * np.mean(mfb):8.2f}"
+        )
+
+
+if __name__ == "__main__":
+    main()
