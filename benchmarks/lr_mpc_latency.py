@@ -14,15 +14,17 @@ median, the MPC solve median, and the fallback rate (filter fallbacks and MPC fa
 
 from __future__ import annotations
 
-import argparse
-import importlib.util
 import os
-import time
-from pathlib import Path
 
-import numpy as np
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # before numpy: see lrmpc.cli.main
+    os.environ.setdefault(_var, "1")
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
+import argparse  # noqa: E402
+import importlib.util  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 
 def _hr_latency_module():

@@ -4,9 +4,17 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
-from lrmpc import __version__
+# One BLAS thread per process, set before numpy is first imported (and inherited by every worker
+# process): parallelism comes from worker processes, and OpenBLAS's own threads on small matrices
+# (the PENN's 81 x 128 layers) oversubscribe the cores: measured 182 ms instead of 0.6 ms per PENN
+# batch on 2 loaded cores. An explicit setting in the environment wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from lrmpc import __version__  # noqa: E402 (cheap: no numpy)
 
 # sub-command name -> module with ``add_parser(subparsers)`` and ``run(args) -> int``
 COMMANDS = {
