@@ -306,3 +306,21 @@ def test_a_killed_local_worker_is_rerun_and_every_episode_is_there_once(tmp_path
     whole = runner.run_benchmark(runner.plan_benchmark("orca,sf", str(scenario), episodes=3, workers=1), tmp_path / "w")
     assert whole.n_run == 6
     assert comparable(records) == comparable(runner.read_records(tmp_path / "w" / runner.EPISODES_FILE)[0])
+
+
+def _blas_env(*_):
+    import os
+
+    return os.environ.get("OPENBLAS_NUM_THREADS")
+
+
+def test_local_workers_run_with_one_blas_thread(monkeypatch):
+    from lrmpc.eval.backends import make_executor
+
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    with make_executor("local", workers=2) as ex:
+        seen = {r for _, r in ex.imap_unordered(_blas_env, [(i,) for i in range(4)])}
+    assert seen == {"1"}
+    import os
+
+    assert "OPENBLAS_NUM_THREADS" not in os.environ  # restored in the parent

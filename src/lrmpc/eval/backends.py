@@ -190,9 +190,33 @@ def _tracked(task_fn: Callable, i: int, *task):
     return result
 
 
+#: BLAS thread-count variables set to 1 (unless already set) for local worker processes: N workers
+#: with a multi-threaded BLAS each oversubscribe N cores (measured here: the PENN's numpy forward
+#: pass took 0.9 ms with one OpenBLAS thread and 10-170 ms with two on the loaded 2-core machine).
+#: (Ray already gives each 1-CPU task one OpenMP thread.)
+SINGLE_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def single_thread_blas() -> Iterator[None]:
+    """Set :data:`SINGLE_THREAD_ENV` to 1 where unset (inherited by processes spawned meanwhile); restore after."""
+    saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
+    for k in SINGLE_THREAD_ENV:
+        os.environ.setdefault(k, "1")
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 class LocalExecutor:
     """``workers == 1`` (or one task): in this process, in order. Otherwise a ``spawn`` process pool whose
-    workers exit when this process dies, so a killed run leaves no orphans.
+    workers exit when this process dies, so a killed run leaves no orphans, and run with one BLAS
+    thread each (:func:`single_thread_blas`).
 
     A worker that dies breaks the whole pool (``concurrent.futures`` cannot continue it). The tasks
     that had started and not finished are then the suspects: each is re-run alone in a fresh
@@ -231,6 +255,10 @@ class LocalExecutor:
             for i, task in enumerate(tasks):
                 yield i, task_fn(*task)
             return
+        with single_thread_blas():
+            yield from self._imap_pool(task_fn, tasks, on_lost)
+
+    def _imap_pool(self, task_fn: Callable, tasks: list[Task], on_lost: OnLost | None) -> Iterator:
         states = multiprocessing.get_context(START_METHOD).Array("b", len(tasks), lock=False)
         remaining = list(range(len(tasks)))
         blind_breaks = 0  # pool breaks in a row with no task running (e.g. a worker that dies on start)
