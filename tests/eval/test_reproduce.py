@@ -165,3 +165,20 @@ def test_figure_episode_rule():
     ]
     assert rp.figure_episode(recs, "obstacle-unaware") == 2
     assert rp.figure_episode([], "obstacle-unaware") == 0
+
+
+def test_train_rl_gives_attn_rnn_this_runs_weights(tmp_path):
+    import shutil
+
+    from lrmpc.planning.attn_rnn import shipped_weights_path
+
+    cfg = rp.ReproduceConfig(episodes=1, methods=("orca", "attn-rnn"), train_rl=True)
+    ctx = rp.Context(out=tmp_path, config=cfg)
+    assert [s.name for s in rp.active_stages(cfg)] == ["collect", "train", "rl", "benchmark", "report"]
+    assert "rl" not in [s.name for s in rp.active_stages(rp.ReproduceConfig())]
+    (tmp_path / "rl").mkdir()
+    shutil.copy(shipped_weights_path(), tmp_path / "rl" / rp.RL_WEIGHTS)
+    plan = rp._benchmark_plan(ctx)
+    assert plan.method_overrides == {"attn-rnn": {"weights": str((tmp_path / "rl" / rp.RL_WEIGHTS).resolve())}}
+    shipped = rp._benchmark_config(rp.Context(out=tmp_path, config=rp.ReproduceConfig(methods=("orca", "attn-rnn"))))
+    assert shipped["weights"]["attn-rnn"] == rp.file_digest(shipped_weights_path())
