@@ -67,7 +67,7 @@ OPTIONAL_METRICS: tuple[str, ...] = (
 )
 #: Scenario and method orders of the report (others follow in alphabetical order).
 SCENARIO_ORDER: tuple[str, ...] = ("free-aware", "obstacle-aware", "free-unaware", "obstacle-unaware")
-METHOD_ORDER: tuple[str, ...] = ("orca", "sf", "attnrnn", "hr-mpc", "lr-mpc")
+METHOD_ORDER: tuple[str, ...] = ("orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc")
 
 
 def _z_value(confidence: float = CONFIDENCE) -> float:
