@@ -13,11 +13,16 @@ rate and the mean SR. ``--write K`` stores grid entry ``K``'s thresholds in the 
 
 from __future__ import annotations
 
-import argparse
-import json
-import time
+import os
 
-import numpy as np
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # before numpy: see lrmpc.cli.main
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 
 def main(argv=None) -> int:
