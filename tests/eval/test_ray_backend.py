@@ -2,7 +2,9 @@
 
 One Ray head per module, started here with ``ray start --head --block`` on 127.0.0.1 (2 CPUs, no
 dashboard, no usage statistics, its own temp dir so that it never becomes the machine's "current
-cluster"), stopped at the end; every process it started is checked to be gone.
+cluster"), stopped at the end; every process it started is checked to be gone. The head and this
+process share a fresh token (``RAY_AUTH_MODE=token``, ``RAY_AUTH_TOKEN``): Ray >= 2.61 refuses to
+start a cluster without one, and a token of its own keeps the test independent of ``~/.ray``.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -76,12 +79,23 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _restore(saved: dict[str, str | None]) -> None:
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
 @pytest.fixture(scope="module")
 def ray_head():
     """``HOST:PORT`` of a 2-CPU Ray head on 127.0.0.1 that lives for this module."""
     temp_dir = tempfile.mkdtemp(prefix="lrmpc-ray-", dir="/tmp")  # short: Ray's socket paths must fit
     port = _free_port()
     ray_bin = Path(sys.executable).with_name("ray")
+    auth = {"RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32)}
+    saved = {k: os.environ.get(k) for k in auth}
+    os.environ.update(auth)  # the driver (ray.init in this process) presents the same token
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     env.pop("RAY_ADDRESS", None)
     head = subprocess.Popen(
@@ -97,6 +111,7 @@ def ray_head():
     while not backends._answers(address, timeout=0.5):
         if head.poll() is not None or time.monotonic() > deadline:
             head.kill()
+            _restore(saved)
             pytest.fail(f"ray start --head did not come up: {head.stderr.read().decode()[-2000:]}")
         time.sleep(0.2)
     started = set()
@@ -116,6 +131,7 @@ def ray_head():
             time.sleep(0.2)
         left = [f"{p} {_cmdline(p)[:80]}" for p in started if _alive(p)]
         shutil.rmtree(temp_dir, ignore_errors=True)
+        _restore(saved)
         assert not left, f"Ray processes left behind: {left}"
 
 
