@@ -35,11 +35,11 @@ def make_obs(pos=(0.0, 0.0), vel=(0.0, 0.0), goal=(0.0, 10.0), humans=(), hvel=N
 def test_schema_is_plain_versioned_data():
     s = FEATURE_SCHEMA
     assert json.loads(json.dumps(s)) == s
-    assert s["version"] == 1 and s["dim"] == len(s["names"]) == 16 + 6 * s["k_humans"]
+    assert s["version"] == 2 and s["dim"] == len(s["names"]) == 19 + 8 * s["k_humans"]
     assert len(set(s["names"])) == s["dim"]
     assert schema_mismatch(s, feature_schema()) is None
     assert "k_humans" in schema_mismatch(feature_schema(4), s)
-    assert "version" in schema_mismatch({**s, "version": 2}, s)
+    assert "version" in schema_mismatch({**s, "version": 1}, s)
     assert "names differ" in schema_mismatch({**s, "names": list(reversed(s["names"]))}, s)
 
 
@@ -71,8 +71,21 @@ def test_known_values_in_the_guide_frame():
     assert (a[COL["obst_px"]], a[COL["obst_py"]]) == pytest.approx((0.0, -2.0))
     assert a[COL["obst_radius"]] == pytest.approx(0.5) and a[COL["obst_gap"]] == pytest.approx(2.0 - 0.8)
     assert a[COL["obst_mask"]] == 1
-    # only the candidate columns differ between candidates
-    other = [i for n, i in COL.items() if not n.startswith("cand_")]
+    # candidate 0 moves 1 m sideways (frame y), so the origin stays its closest point to the human ahead
+    # at (2, 0); candidate 1 moves 1 m straight at that human
+    assert a[COL["cand_guide_dist"]] == pytest.approx(np.hypot(3.0, 1.0))
+    assert f[1, COL["cand_guide_dist"]] == pytest.approx(2.0)
+    assert a[COL["human0_seg_gap"]] == pytest.approx(2.0 - 0.6)
+    assert f[1, COL["human0_seg_gap"]] == pytest.approx(1.0 - 0.6)
+    assert a[COL["human1_seg_gap"]] == pytest.approx(5.0)  # padding: "nothing near"
+    # the human walks along frame -y: against candidate 0's move (0, 1), across candidate 1's
+    assert a[COL["human0_seg_cos"]] == pytest.approx(-1.0) and f[1, COL["human0_seg_cos"]] == pytest.approx(0.0)
+    # the obstacle at (0, -2) r 0.5: candidate 0 moves away from it, candidate 1 passes it sideways
+    assert a[COL["obst_seg_gap"]] == pytest.approx(2.0 - 0.8)
+    assert f[1, COL["obst_seg_gap"]] == pytest.approx(2.0 - 0.8)
+    assert a[COL["cand_min_gap"]] == pytest.approx(1.2) and f[1, COL["cand_min_gap"]] == pytest.approx(0.4)
+    # only the candidate and segment columns differ between candidates
+    other = [i for n, i in COL.items() if not n.startswith("cand_") and "_seg_" not in n]
     np.testing.assert_array_equal(f[0, other], f[1, other])
 
 
@@ -119,11 +132,13 @@ def test_k_nearest_humans_sorted_and_padded():
     assert px == pytest.approx(list(range(1, k + 1)))
     assert all(f[COL[f"human{i}_mask"]] == 1 for i in range(k))
     few = candidate_features(make_obs(humans=[[0, 2]]), [[1, 0]], (0, 5))[0]
-    pad = [COL[f"human{i}_{x}"] for i in range(1, k) for x in ("px", "py", "vx", "vy", "gap", "mask")]
+    pad = [COL[f"human{i}_{x}"] for i in range(1, k) for x in ("px", "py", "vx", "vy", "gap", "mask", "seg_cos")]
     assert np.all(few[pad] == 0) and few[COL["human0_mask"]] == 1
+    assert all(few[COL[f"human{i}_seg_gap"]] == 5.0 for i in range(1, k))
     none = candidate_features(make_obs(), [[1, 0]], (0, 5))[0]
     assert np.all(none[[COL[f"human{i}_mask"] for i in range(k)]] == 0)
-    assert np.all(none[[COL[n] for n in COL if n.startswith("obst_")]] == 0)
+    assert np.all(none[[COL[n] for n in COL if n.startswith("obst_") and n != "obst_seg_gap"]] == 0)
+    assert none[COL["obst_seg_gap"]] == 5.0 and none[COL["cand_min_gap"]] == 5.0
 
 
 def test_nearest_obstacle_is_by_surface_gap():
@@ -150,3 +165,23 @@ def test_degenerate_directions_are_finite():
     assert (f[1, COL["cand_cos"]], f[1, COL["cand_sin"]]) == pytest.approx((1.0, 0.0))
     g = candidate_features(make_obs(goal=(0, 3)), [[0, 1]], (0, 0))
     assert (g[0, COL["cand_cos"]], g[0, COL["cand_sin"]]) == pytest.approx((1.0, 0.0))
+
+
+def test_min_gap_is_the_heuristics_collision_test_and_the_minimum_of_all_segment_gaps():
+    """``cand_min_gap <= 0`` exactly when a finely sampled straight move collides (the heuristic's
+    test, 400 samples), over every sensed human (also beyond K) and obstacle."""
+    from lrmpc.planning.risk.heuristic import HeuristicRiskConfig, heuristic_risk
+
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        n = int(rng.integers(0, 14))
+        humans, obst = rng.uniform(-5, 5, (n, 2)), rng.uniform(-5, 5, (1, 2))
+        humans = humans[np.hypot(*humans.T) > 0.7]  # the robot starts clear (the heuristic skips the start)
+        obst = obst[np.hypot(*obst.T) > 1.4]
+        obs = make_obs(humans=humans, hvel=rng.normal(size=humans.shape), obstacles=obst, oradii=np.ones(len(obst)))
+        cands = rng.uniform(-5, 5, (20, 2))
+        f = candidate_features(obs, cands, (3, 3))
+        h = heuristic_risk(HeuristicRiskConfig(n_samples=400), (0, 0), 0.3, cands, (3, 3), obs.humans, obs.obstacles)
+        np.testing.assert_array_equal(f[:, COL["cand_min_gap"]] <= 0, h.collision)
+        seg = [COL[f"human{i}_seg_gap"] for i in range(FEATURE_SCHEMA["k_humans"])] + [COL["obst_seg_gap"]]
+        assert np.all(f[:, COL["cand_min_gap"]] <= f[:, seg].min(axis=1) + 1e-6)

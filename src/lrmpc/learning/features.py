@@ -6,7 +6,7 @@ world x-axis when that coincides too). Risk does not depend on the world's orien
 makes the features rotation invariant and the data go further; no world heading is stored.
 Angles appear as ``(cos, sin)`` pairs, never raw (no wrap-around at +-pi).
 
-Schema version 1 (``K = k_humans``, 8 by default, ``D = 16 + 6 K`` = 64):
+Schema version 2 (``K = k_humans``, 8 by default, ``D = 19 + 8 K`` = 83):
 
 ==========================  ====  ==========================================================
 name                        dims  meaning (metres, m/s, guide frame)
@@ -16,18 +16,39 @@ guide_dist                     1  distance robot -> guide waypoint (the guide li
 goal_dist, goal_cos, goal_sin  3  goal: distance and bearing
 cand_dx, cand_dy               2  candidate relative to the robot
 cand_dist, cand_cos, cand_sin  3  candidate: distance and bearing (cos = alignment with guide)
+cand_guide_dist                1  distance candidate -> guide waypoint
+cand_min_gap                   1  clearance of the straight move robot -> candidate: the smallest
+                                  surface gap between the robot disc anywhere on that segment and
+                                  any sensed human (current position) or obstacle, capped at
+                                  ``GAP_CAP``
 human{k}_px, _py               2  k-th nearest sensed human (by centre distance), relative position
 human{k}_vx, _vy               2  its velocity (absolute, in the guide frame)
 human{k}_gap                   1  surface gap ``|p_h - p_r| - r_h - r_robot`` (negative = overlap)
-human{k}_mask                  1  1 for a real human, 0 for padding (padding rows are all 0)
+human{k}_mask                  1  1 for a real human, 0 for padding
+human{k}_seg_gap               1  surface gap between the robot disc on the segment robot ->
+                                  candidate and this human, capped at ``GAP_CAP``
+human{k}_seg_cos               1  cosine between this human's velocity and the move's direction
+                                  (0 for a standing human or a zero move)
 obst_px, obst_py               2  centre of the nearest static obstacle (by surface gap)
 obst_radius                    1  its radius
 obst_gap                       1  surface gap ``|c - p_r| - r_c - r_robot``
-obst_mask                      1  1 when there is an obstacle, 0 otherwise (then all 0)
+obst_mask                      1  1 when there is an obstacle, 0 otherwise
+obst_seg_gap                   1  segment gap to that obstacle, capped at ``GAP_CAP``
 ==========================  ====  ==========================================================
 
-Only the ``cand_*`` columns differ between the candidates of one decision; the rest is computed
-once per observation and broadcast. Every planner sees only sensed humans (the simulator filters
+Padding: a missing human's or obstacle's columns are all 0 except its ``seg_gap``, which is
+``GAP_CAP`` ("nothing near the move"), as is ``cand_min_gap`` with nothing sensed.
+
+Why version 2 added the candidate-dependent geometry (``cand_guide_dist``, the segment gaps and
+cosines): with version 1 the PENN had to learn "does the segment to this candidate pass a human"
+and ``||p_g - p_i||`` from raw coordinates. On 40k samples it did not: its mean risk ranked the
+1 m ring lowest in nearly every decision (chosen distance 1.0 m vs 3.4-3.7 m for the heuristic),
+so LR-MPC crept to the goal in short hops (mean 88 s per episode against HR-MPC's 32 s). The added
+columns are plain geometry of the observation and the candidate, the same quantities any risk of a
+move depends on (the heuristic's path and goal terms, and the rollout labels' closest approach).
+
+The ``cand_*`` columns and the humans' and obstacle's ``seg_*`` columns differ between the
+candidates of one decision; the rest is computed once per observation and broadcast. Every planner sees only sensed humans (the simulator filters
 by range), so "visible" here means "present in ``obs.humans``".
 
 Changing any of this (order, meaning, frame) means a new ``FEATURE_VERSION``: datasets and
@@ -36,18 +57,24 @@ checkpoints carry their schema and are refused when it differs.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from lrmpc.sim.types import Observation
 
 FEATURE_NAME = "lrmpc-risk-features"
-FEATURE_VERSION = 1
+FEATURE_VERSION = 2
 DEFAULT_K_HUMANS = 8
+#: Cap (m) of the segment-gap columns, and their value for padding: the sensing range.
+GAP_CAP = 5.0
 
-_HUMAN_FIELDS = ("px", "py", "vx", "vy", "gap", "mask")
+_HUMAN_FIELDS = ("px", "py", "vx", "vy", "gap", "mask", "seg_gap", "seg_cos")
 _HEAD = ("robot_vx", "robot_vy", "guide_dist", "goal_dist", "goal_cos", "goal_sin")
-_CAND = ("cand_dx", "cand_dy", "cand_dist", "cand_cos", "cand_sin")
-_OBST = ("obst_px", "obst_py", "obst_radius", "obst_gap", "obst_mask")
+_CAND = ("cand_dx", "cand_dy", "cand_dist", "cand_cos", "cand_sin", "cand_guide_dist", "cand_min_gap")
+_OBST = ("obst_px", "obst_py", "obst_radius", "obst_gap", "obst_mask", "obst_seg_gap")
+_N_STATIC_HUMAN = 6  # px .. mask: candidate-independent
+_N_STATIC_OBST = 5
 
 
 def feature_names(k_humans: int = DEFAULT_K_HUMANS) -> list[str]:
@@ -106,14 +133,24 @@ def guide_frame(obs: Observation, guide) -> np.ndarray:
     return np.array([[x[0], x[1]], [-x[1], x[0]]])
 
 
-def observation_features(
-    obs: Observation, guide, k_humans: int = DEFAULT_K_HUMANS
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The candidate-independent part: ``head`` (6,), ``tail`` (6 K + 5,) float64 and the frame ``R``.
+@dataclass
+class _Scene:
+    """The candidate-independent part of one observation, in the guide frame."""
 
-    ``head`` are the columns before the ``cand_*`` ones, ``tail`` those after; used by
-    :func:`candidate_features`.
-    """
+    R: np.ndarray  # (2, 2) world -> guide frame
+    head: np.ndarray  # (6,)
+    guide: np.ndarray  # (2,) guide waypoint
+    humans: np.ndarray  # (K, 6) px .. mask of the K nearest
+    near_pos: np.ndarray  # (n, 2) positions of those n <= K humans
+    near_vel: np.ndarray  # (n, 2)
+    near_reach: np.ndarray  # (n,) r_h + r_robot
+    all_pos: np.ndarray  # (N, 2) every sensed human and obstacle centre
+    all_reach: np.ndarray  # (N,) its radius + r_robot
+    obst: np.ndarray  # (5,) px .. mask of the nearest obstacle
+    obst_reach: float | None  # its radius + r_robot (None: no obstacle)
+
+
+def _scene(obs: Observation, guide, k_humans: int) -> _Scene:
     r = obs.robot
     pos = np.asarray(r.position, float)
     R = guide_frame(obs, guide)
@@ -124,45 +161,101 @@ def observation_features(
     goal_dir = goal_rel / goal_dist if goal_dist > 1e-9 else np.array([1.0, 0.0])
     head = np.array([vel[0], vel[1], float(np.hypot(*guide_rel)), goal_dist, goal_dir[0], goal_dir[1]])
 
-    humans = np.zeros((k_humans, len(_HUMAN_FIELDS)))
+    humans = np.zeros((k_humans, _N_STATIC_HUMAN))
     h = obs.humans
-    if len(h) and k_humans:
+    empty = np.zeros((0, 2))
+    near_pos, near_vel, near_reach = empty, empty, np.zeros(0)
+    all_pos, all_reach = [empty], [np.zeros(0)]
+    if len(h):
         rel = (np.asarray(h.positions, float) - pos) @ R.T
-        dist = np.hypot(rel[:, 0], rel[:, 1])
-        order = np.argsort(dist, kind="stable")[:k_humans]
-        n = len(order)
-        humans[:n, 0:2] = rel[order]
-        humans[:n, 2:4] = np.asarray(h.velocities, float)[order] @ R.T
-        humans[:n, 4] = dist[order] - np.asarray(h.radii, float)[order] - r.radius
-        humans[:n, 5] = 1.0
+        reach = np.asarray(h.radii, float) + r.radius
+        all_pos.append(rel)
+        all_reach.append(reach)
+        if k_humans:
+            dist = np.hypot(rel[:, 0], rel[:, 1])
+            order = np.argsort(dist, kind="stable")[:k_humans]
+            n = len(order)
+            near_pos, near_reach = rel[order], reach[order]
+            near_vel = np.asarray(h.velocities, float)[order] @ R.T
+            humans[:n, 0:2] = near_pos
+            humans[:n, 2:4] = near_vel
+            humans[:n, 4] = dist[order] - near_reach
+            humans[:n, 5] = 1.0
 
-    obst = np.zeros(len(_OBST))
+    obst, obst_reach = np.zeros(_N_STATIC_OBST), None
     o = obs.obstacles
     if len(o):
         rel = (np.asarray(o.centers, float) - pos) @ R.T
-        gap = np.hypot(rel[:, 0], rel[:, 1]) - np.asarray(o.radii, float) - r.radius
+        reach = np.asarray(o.radii, float) + r.radius
+        all_pos.append(rel)
+        all_reach.append(reach)
+        gap = np.hypot(rel[:, 0], rel[:, 1]) - reach
         i = int(np.argmin(gap))
         obst[:] = [rel[i, 0], rel[i, 1], float(o.radii[i]), gap[i], 1.0]
-    return head, np.concatenate([humans.reshape(-1), obst]), R
+        obst_reach = float(reach[i])
+    return _Scene(
+        R, head, guide_rel, humans, near_pos, near_vel, near_reach,
+        np.concatenate(all_pos), np.concatenate(all_reach), obst, obst_reach,
+    )  # fmt: skip
+
+
+def segment_gaps(moves: np.ndarray, centers: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """Surface gaps ``(M, N)``: for each move ``0 -> moves[m]`` ``(M, 2)`` the closest centre distance
+    to ``centers`` ``(N, 2)`` along the segment, minus ``reach`` ``(N,)`` (the two radii), capped at
+    :data:`GAP_CAP`."""
+    from lrmpc.sim.geometry import swept_min_distance
+
+    start = -centers[None, :, :]
+    end = moves[:, None, :] - centers[None, :, :]
+    d = swept_min_distance(np.broadcast_to(start, end.shape), end)
+    return np.minimum(d - reach[None, :], GAP_CAP)
 
 
 def candidate_features(obs: Observation, candidates, guide, k_humans: int = DEFAULT_K_HUMANS) -> np.ndarray:
     """Features ``(M, D)`` float32 of ``candidates`` ``(M, 2)`` (world frame) for one observation.
 
     ``guide`` ``(2,)`` is the guide waypoint (world frame). Columns as :data:`FEATURE_SCHEMA`
-    (see the module docstring); ``D = 16 + 6 * k_humans``.
+    (see the module docstring); ``D = 19 + 8 * k_humans``.
     """
     cands = np.asarray(candidates, float).reshape(-1, 2)
-    head, tail, R = observation_features(obs, guide, k_humans)
-    rel = (cands - np.asarray(obs.robot.position, float)) @ R.T
-    dist = np.hypot(rel[:, 0], rel[:, 1])
-    safe = np.where(dist > 1e-9, dist, 1.0)
-    cos = np.where(dist > 1e-9, rel[:, 0] / safe, 1.0)
-    sin = np.where(dist > 1e-9, rel[:, 1] / safe, 0.0)
+    sc = _scene(obs, guide, k_humans)
+    rel = (cands - np.asarray(obs.robot.position, float)) @ sc.R.T  # (M, 2)
     m = len(cands)
-    out = np.empty((m, len(head) + 5 + len(tail)), dtype=np.float32)
-    out[:, : len(head)] = head
-    c = len(head)
-    out[:, c : c + 5] = np.column_stack([rel[:, 0], rel[:, 1], dist, cos, sin])
-    out[:, c + 5 :] = tail
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    moving = dist > 1e-9
+    safe = np.where(moving, dist, 1.0)
+    unit = np.where(moving[:, None], rel / safe[:, None], 0.0)
+    cos = np.where(moving, unit[:, 0], 1.0)
+    sin = np.where(moving, unit[:, 1], 0.0)
+    guide_dist = np.hypot(*(sc.guide[None, :] - rel).T)
+    min_gap = np.full(m, GAP_CAP)
+    if len(sc.all_pos):
+        min_gap = segment_gaps(rel, sc.all_pos, sc.all_reach).min(axis=1)
+    cand = np.column_stack([rel[:, 0], rel[:, 1], dist, cos, sin, guide_dist, min_gap])
+
+    humans = np.zeros((m, k_humans, len(_HUMAN_FIELDS)))
+    humans[:, :, :_N_STATIC_HUMAN] = sc.humans
+    humans[:, :, _N_STATIC_HUMAN] = GAP_CAP
+    n = len(sc.near_pos)
+    if n:
+        humans[:, :n, _N_STATIC_HUMAN] = segment_gaps(rel, sc.near_pos, sc.near_reach)
+        speed = np.hypot(sc.near_vel[:, 0], sc.near_vel[:, 1])
+        vdir = np.where(speed[:, None] > 1e-6, sc.near_vel / np.maximum(speed, 1e-6)[:, None], 0.0)
+        humans[:, :n, _N_STATIC_HUMAN + 1] = unit @ vdir.T
+
+    obst = np.zeros((m, len(_OBST)))
+    obst[:, :_N_STATIC_OBST] = sc.obst
+    obst[:, _N_STATIC_OBST] = GAP_CAP
+    if sc.obst_reach is not None:
+        center = sc.obst[None, 0:2]
+        obst[:, _N_STATIC_OBST] = segment_gaps(rel, center, np.array([sc.obst_reach]))[:, 0]
+
+    out = np.empty((m, len(sc.head) + len(_CAND) + k_humans * len(_HUMAN_FIELDS) + len(_OBST)), dtype=np.float32)
+    out[:, : len(sc.head)] = sc.head
+    c = len(sc.head)
+    out[:, c : c + len(_CAND)] = cand
+    c += len(_CAND)
+    width = k_humans * len(_HUMAN_FIELDS)
+    out[:, c : c + width] = humans.reshape(m, width)
+    out[:, c + width :] = obst
     return out
