@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
+
+from lrmpc.io import atomic_path, write_atomic
 
 
 def add_parser(sub) -> None:
@@ -45,8 +45,9 @@ def run(args) -> int:
         "budget_ms": args.budget_ms,
         "mode": "single plan (synchronous, seeded)",
     }
-    _write_atomic(args.out / "path.json", lambda f: f.write((json.dumps(record, indent=2) + "\n").encode()))
-    _write_atomic(args.out / "path.png", lambda f: _draw(f, result, world, start, goal, scenario.name))
+    write_atomic(args.out / "path.json", json.dumps(record, indent=2) + "\n")
+    with atomic_path(args.out / "path.png") as tmp, open(tmp, "wb") as f:
+        _draw(f, result, world, start, goal, scenario.name)
     if not path.found:
         print(f"multi-rrt in {scenario.name}: no path within {args.budget_ms:g} ms "
               f"(searched {path.plan_ms:.1f} ms); wrote {args.out}/path.png, path.json")  # fmt: skip
@@ -55,19 +56,6 @@ def run(args) -> int:
           f"planned in {path.plan_ms:.1f} ms (first solution {result.first_solution_ms:.1f} ms); "
           f"wrote {args.out}/path.png, path.json")  # fmt: skip
     return 0
-
-
-def _write_atomic(target: Path, write) -> None:
-    """Write ``target`` through a temporary file in the same directory, then ``os.replace`` it."""
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _draw(f, result, world, start, goal, title: str) -> None:

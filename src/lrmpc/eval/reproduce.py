@@ -47,6 +47,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lrmpc.eval.backends import SINGLE_THREAD_ENV, single_thread_blas
 from lrmpc.io import write_atomic
 
 MANIFEST = "manifest.json"
@@ -58,10 +59,6 @@ FIGURE_SCENARIO = "obstacle-unaware"
 DATASET = "risk.npz"
 CHECKPOINT = "penn.pt"
 RL_WEIGHTS = "attn_rnn.pt"
-#: Set to 1 (unless already set) for the worker processes: a multi-threaded BLAS in each of N workers
-#: on N cores oversubscribes them; measured here, the PENN's numpy forward pass (81 candidates) took
-#: 0.9 ms with one OpenBLAS thread and 10-170 ms with the default two on the loaded 2-core machine.
-SINGLE_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 class ReproduceError(ValueError):
@@ -656,17 +653,8 @@ def reproduce(
             _clear_stage(out, s)
         for name in (REPORT_FILE, STATE_FILE):
             (out / name).unlink(missing_ok=True)
-    saved_env = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
-    for k in SINGLE_THREAD_ENV:  # inherited by every spawned worker process
-        os.environ.setdefault(k, "1")
-    try:
+    with single_thread_blas():  # inherited by every spawned worker process (see lrmpc.eval.backends)
         return _reproduce(out, config, ctx, resume=resume, fresh=fresh, redo=redo, names=names, command=command)
-    finally:
-        for k, v in saved_env.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 def _reproduce(out, config, ctx, *, resume, fresh, redo, names, command) -> ReproduceResult:
