@@ -6,13 +6,16 @@ Worst case: every human stays inside the 5 m sensing range. Humans walk at const
 (0.5-1 m/s, unaware of the robot) through the robot's neighbourhood and re-enter on the 4.5 m
 circle when they leave it. The observation sequences are recorded once (robot driven by the
 default planner), then *replayed* identically for each solver, so both solve the same problems
-(each with its own warm start). Single process: run it on an otherwise quiet core if possible.
-Prints median / p95 / p99 / max ms, MPC-only median, fallback rate (any fallback / brakes only).
+(each with its own warm start). Each planner's NLP is built before the timing starts (the build
+is not a decision). Single process: run it on an otherwise quiet core if possible.
+Prints median / p95 / p99 / max ms, MPC-only median, fallback rate (any fallback / brakes only),
+and the ratios of the medians and p99s. ``--set`` gives MPC overrides for every solver (JSON).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 
 import numpy as np
@@ -79,29 +82,39 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--solvers", default="fatrop,ipopt")
     ap.add_argument("--horizon", type=int, default=None)
+    ap.add_argument("--set", default="{}", help="JSON MPC overrides, e.g. '{\"n_human_slots\": 30}'")
     args = ap.parse_args(argv)
     solvers = args.solvers.split(",")
-    mpc = {} if args.horizon is None else {"horizon": args.horizon}
+    mpc = json.loads(args.set)
+    if args.horizon is not None:
+        mpc["horizon"] = args.horizon
     planners = {s: HRMPCPlanner.from_overrides(mpc={**mpc, "solver": s}) for s in solvers}
+    for p in planners.values():
+        p._controller_for(0.25)  # build the NLP now, not in the first timed decision
     driver = planners[solvers[0]]
-    print(f"horizon {driver.config.mpc.horizon}, {args.runs} runs x {args.steps} decisions per N; times in ms")
+    c = driver.config.mpc
+    print(
+        f"horizon {c.horizon}, {c.n_human_slots} human slots ({c.slot_priority}), overrides {json.dumps(mpc)}, "
+        f"{args.runs} runs x {args.steps} decisions per N; times in ms"
+    )
     print(
         f"{'N':>3} {'solver':7} {'median':>7} {'p95':>7} {'p99':>7} {'max':>7} {'mpc med':>8} "
         f"{'fallback%':>9} {'brake%':>7}"
     )
     for n in (int(x) for x in args.humans.split(",")):
         seqs = [record(n, args.steps, 100 * n + i, driver) for i in range(args.runs)]
-        medians = {}
+        medians, p99s = {}, {}
         for s in solvers:
             parts = [replay(planners[s], seq) for seq in seqs]
             ms, mpc_ms, fb, br = (np.concatenate(x) for x in zip(*parts))
-            medians[s] = np.median(ms)
+            medians[s], p99s[s] = np.median(ms), np.percentile(ms, 99)
             print(
                 f"{n:3d} {s:7} {np.median(ms):7.2f} {np.percentile(ms, 95):7.2f} {np.percentile(ms, 99):7.2f} "
                 f"{ms.max():7.2f} {np.median(mpc_ms):8.2f} {100 * fb.mean():9.2f} {100 * br.mean():7.2f}"
             )
         if len(solvers) > 1:
-            print(f"    median ratio {solvers[1]}/{solvers[0]}: {medians[solvers[1]] / medians[solvers[0]]:.2f}x")
+            a, b = solvers[1], solvers[0]
+            print(f"    ratio {a}/{b}: median {medians[a] / medians[b]:.2f}x, p99 {p99s[a] / p99s[b]:.2f}x")
 
 
 if __name__ == "__main__":

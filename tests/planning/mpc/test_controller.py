@@ -129,3 +129,83 @@ def test_slots_are_stable_and_nearest_are_kept():
     many = np.arange(20)
     s3 = ctl.assign_slots(many, many.astype(float))
     assert (s3[:6] >= 0).all() and (s3[6:] == -1).all() and len(set(s3[:6])) == 6
+
+
+def test_slot_priority_prefers_the_closest_predicted_approach():
+    # robot at the origin heading +x at 1 m/s; human 0 is 1.5 m away walking away from the path,
+    # human 1 is 3 m away but walks straight into the robot's predicted path
+    ctl = DCBFController(MPCConfig(horizon=8, n_human_slots=1, n_obstacle_slots=1))
+    traj = np.stack([np.arange(9) * 0.25, np.zeros(9)], 1)
+    h = HumanArrays(
+        np.array([[-1.5, 0.0], [3.0, 0.0]]), np.array([[-1.0, 0.0], [-1.0, 0.0]]), np.full(2, 0.3), np.array([7, 8])
+    )
+    pri = ctl.slot_priority(np.zeros(2), h, traj)
+    assert pri[1] < pri[0]
+    assert ctl.assign_slots(h.ids, pri).tolist() == [-1, 0]
+    # the same humans by current distance alone: the near one wins
+    near = DCBFController(MPCConfig(horizon=8, n_human_slots=1, n_obstacle_slots=1, slot_priority="distance"))
+    assert near.assign_slots(h.ids, near.slot_priority(np.zeros(2), h, traj)).tolist() == [0, -1]
+    with pytest.raises(ValueError):
+        MPCConfig(slot_priority="nearest")
+
+
+def test_solve_picks_the_approaching_human_and_avoids_it():
+    # K = 1: of a near human walking away and a farther one standing on the way, the constrained
+    # slot holds the one on the way, so the plan keeps the safety distance from it
+    ctl = DCBFController(MPCConfig(horizon=8, n_human_slots=1, n_obstacle_slots=1))
+    h = HumanArrays(
+        np.array([[-1.5, 0.2], [2.5, 0.1]]), np.array([[-1.0, 0.0], [0.0, 0.0]]), np.full(2, 0.3), np.array([0, 1])
+    )
+    res = ctl.solve(np.zeros(2), np.array([5.0, 0.0]), 1.0, R, h, StaticObstacles())
+    assert ctl._slot_ids.tolist() == [1] and res.fallback is None
+    eta = R + 0.3 + ctl.config.margin
+    t = np.arange(len(res.trajectory)) * ctl.config.dt
+    pred = h.positions[1] + t[:, None] * h.velocities[1]
+    assert np.all(np.linalg.norm(res.trajectory - pred, axis=1) >= eta - 1e-2)
+
+
+def test_humans_beyond_the_slots_do_not_break_the_solve():
+    rng = np.random.default_rng(11)
+    ctl = DCBFController(MPCConfig(**SMALL))
+    k = ctl.config.n_human_slots
+    p = np.zeros(2)
+    for _ in range(12):
+        pos = rng.uniform(-4.5, 4.5, (25, 2))
+        pos = pos[np.linalg.norm(pos - p, axis=1) > 1.0]
+        h = HumanArrays(pos, rng.uniform(-1, 1, pos.shape), np.full(len(pos), 0.3), np.arange(len(pos)))
+        target = p + np.array([5.0, 0.0])
+        w0, _, _ = ctl._initial_guess(p, target, 1.0)
+        expected = set(h.ids[np.argsort(ctl.slot_priority(p, h, w0[ctl.problem.x_idx]))[:k]].tolist())
+        res = ctl.solve(p, target, 1.0, R, h, StaticObstacles())
+        assert np.all(np.isfinite(res.velocity)) and np.linalg.norm(res.velocity) <= 1.0 + 1e-6
+        # exactly K humans hold slots, and they are the K of smallest priority
+        held = ctl._slot_ids[ctl._slot_ids >= 0]
+        assert len(held) == k and set(held.tolist()) == expected
+        p = integrate_single_integrator(p, res.velocity, ctl.config.dt)
+
+
+def test_reassigned_slot_starts_without_the_previous_humans_duals():
+    ctl = DCBFController(MPCConfig(**SMALL, solver="ipopt"))
+    seen = []
+    real = ctl.solver.solve
+
+    def spy(p, lbx, ubx, x0, lam_g0, lam_x0):
+        seen.append(lam_g0.copy())
+        return real(p, lbx, ubx, x0, lam_g0, lam_x0)
+
+    ctl.solver.solve = spy
+    goal = np.array([5.0, 0.0])
+    # one human right ahead: its DCBF rows are active, their multipliers non-zero
+    h1 = HumanArrays(np.array([[1.2, 0.05]]), np.zeros((1, 2)), np.array([0.3]), np.array([1]))
+    res = ctl.solve(np.zeros(2), goal, 1.0, R, h1, StaticObstacles())
+    assert res.fallback is None
+    slot = int(np.flatnonzero(ctl._slot_ids == 1)[0])
+    rows = ctl.problem.g_dcbf[:, slot]
+    # the same human again: its shifted duals are the warm start
+    ctl.solve(np.zeros(2), goal, 1.0, R, h1, StaticObstacles())
+    assert np.abs(seen[-1][rows]).max() > 0
+    # another human takes the slot: its rows start from zero multipliers
+    h2 = HumanArrays(np.array([[0.0, 3.0]]), np.zeros((1, 2)), np.array([0.3]), np.array([2]))
+    ctl.solve(np.zeros(2), goal, 1.0, R, h2, StaticObstacles())
+    assert ctl._slot_ids[slot] == 2
+    np.testing.assert_array_equal(seen[-1][rows], 0.0)

@@ -29,9 +29,25 @@ class MPCConfig:
     within a step). ``q_terminal = 10``, ``r_control = 1``: the robot runs at ``v_max`` towards a
     target 5 m away and slows smoothly within about 2 m of the final goal.
 
+    ``slot_priority``: which humans get the slots when there are more than ``n_human_slots``:
+    ``"approach"`` (default) ranks them by the smallest predicted distance over the horizon between
+    the human at constant velocity and the robot's warm-start trajectory (the shifted previous
+    plan), ``"distance"`` by the current distance alone. A human keeps its slot while it stays
+    selected; a slot that changes human starts from zero DCBF multipliers (IPOPT uses them).
+    Measured (``benchmarks/hr_mpc_latency.py`` sequences, 30 humans, 12 slots): "approach" 28% of
+    decisions fell back (6 brakes in 600), "distance" 40% (53 brakes); with all 30 humans in slots 27%.
+
     Solver (*how*): ``solver`` ``"fatrop"`` (default, stage-structured interior point through a raw
     ``nlpsol``) or ``"ipopt"`` (the paper's, the reference). ``max_iter`` caps iterations (fatrop's
     tail without a cap reached 0.1-1 s); ``mu_init`` is the warm-start barrier parameter.
+    ``tol`` is IPOPT's tolerance (1e-6: the reference stays tight), ``fatrop_tol`` fatrop's:
+    1e-4 (measured at 30 humans: median iterations 13 -> 11 and solves at the iteration cap 12% ->
+    3%, fallbacks unchanged; 1e-3 saved one more iteration but fell back a little more).
+    Tried and not kept (same measurement): ``max_iter`` 40 (brakes 6 -> 24) or 70 (p99 up, few
+    brakes less), ``mu_init`` 1e-2 / 1e-4 (no fewer iterations, more fallbacks), fatrop
+    ``bound_push = bound_frac = 1e-6`` (a shorter tail but 1.5-7x the brakes), ``acceptable_tol``
+    (some solves then ran to 1000 iterations). fatrop (through CasADi 3.7) ignores the dual warm
+    start ``lam_g0`` / ``lam_x0``: only the primal one matters to it.
     ``violation_tol``: a returned plan is accepted only if its own constraint violation (checked
     here, not trusted from the solver status) is below it. ``time_limit_s``: a wall-time limit per
     solve (IPOPT's ``max_wall_time``; fatrop has no time option, its time is bounded by ``max_iter``);
@@ -54,10 +70,12 @@ class MPCConfig:
     obstacle_slack_scale: float = 100.0
     n_human_slots: int = 30
     n_obstacle_slots: int = 2
+    slot_priority: str = "approach"
     solver: str = "fatrop"
     max_iter: int = 50
     mu_init: float = 1e-3
     tol: float = 1e-6
+    fatrop_tol: float = 1e-4
     violation_tol: float = 1e-4
     time_limit_s: float | None = None
     dummy_distance: float = 100.0
@@ -78,5 +96,7 @@ class MPCConfig:
         object.__setattr__(self, "fallback_chain", tuple(self.fallback_chain))
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise ValueError(f"time_limit_s must be positive or None, got {self.time_limit_s}")
+        if self.slot_priority not in ("approach", "distance"):
+            raise ValueError(f"slot_priority must be 'approach' or 'distance', got {self.slot_priority!r}")
         if self.n_human_slots < 0 or self.n_obstacle_slots < 0:
             raise ValueError("slot counts must be >= 0")

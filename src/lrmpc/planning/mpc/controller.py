@@ -59,21 +59,47 @@ class DCBFController:
         self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # w, lam_g, lam_x of the last accepted
         self._prev_age = 0  # solves since the last accepted plan
         self._slot_ids = np.full(self.config.n_human_slots, -1, dtype=np.int64)
+        self._changed_slots = np.zeros(0, dtype=np.int64)
 
     def _stage_blocks_w(self) -> list[np.ndarray]:
         pr = self.problem
         return [np.r_[pr.x_idx[t], pr.u_idx[t], pr.s_idx[t], pr.z_idx[t]] for t in range(self.config.horizon)]
 
     # ------------------------------------------------------------------ parameters
-    def assign_slots(self, ids: np.ndarray, distances: np.ndarray) -> np.ndarray:
-        """Slot of each sensed human ``(M,)`` (-1: not constrained). The nearest ``n_human_slots``
-        are kept; a human keeps its slot while it stays selected, so warm-start duals stay its own."""
+    def slot_priority(self, position, humans, trajectory=None) -> np.ndarray:
+        """Priority ``(M,)`` of each sensed human for a slot (smaller first), by ``slot_priority``:
+
+        - ``"approach"``: the smallest predicted surface-less distance over the horizon,
+          ``min_t ||o_t - x_t|| - r_h`` for ``t = 0..N``, with the human at constant velocity
+          (``o_t = position + t dt velocity``, as in the constraints) and ``x_t`` the robot's
+          predicted trajectory ``(N+1, 2)`` (the warm start: the shifted previous plan, or the
+          straight line to the target); without a trajectory the robot is taken as standing still;
+        - ``"distance"``: the current distance ``||o_0 - x_0|| - r_h``.
+        """
+        c = self.config
+        x0 = np.asarray(position, float)
+        pos, vel = np.asarray(humans.positions, float), np.asarray(humans.velocities, float)
+        radii = np.asarray(humans.radii, float)
+        if c.slot_priority == "distance":
+            return np.linalg.norm(pos - x0, axis=1) - radii
+        traj = np.repeat(x0[None], c.horizon + 1, 0) if trajectory is None else np.asarray(trajectory, float)
+        t = np.arange(len(traj)) * c.dt
+        pred = pos[:, None, :] + t[None, :, None] * vel[:, None, :]  # (M, N+1, 2)
+        return np.linalg.norm(pred - traj[None], axis=2).min(axis=1) - radii
+
+    def assign_slots(self, ids: np.ndarray, priority: np.ndarray) -> np.ndarray:
+        """Slot of each sensed human ``(M,)`` (-1: not constrained). The ``n_human_slots`` of
+        smallest ``priority`` (:meth:`slot_priority`) are kept; a human keeps its slot while it
+        stays selected. Slots whose human changed are remembered in ``self._changed_slots`` (their
+        warm-start duals belonged to another human and are reset)."""
         k = self.config.n_human_slots
         slots = np.full(len(ids), -1, dtype=np.int64)
+        before = self._slot_ids.copy()
         if k == 0 or len(ids) == 0:
             self._slot_ids[:] = -1
+            self._changed_slots = np.flatnonzero(before != self._slot_ids)
             return slots
-        chosen = np.argsort(distances, kind="stable")[:k]
+        chosen = np.argsort(priority, kind="stable")[:k]
         chosen_ids = set(int(i) for i in ids[chosen])
         keep = np.array([int(i) in chosen_ids for i in self._slot_ids])
         self._slot_ids[~keep] = -1
@@ -87,6 +113,7 @@ class DCBFController:
                 s = free.pop(0)
                 self._slot_ids[s] = hid
                 slots[j] = s
+        self._changed_slots = np.flatnonzero(before != self._slot_ids)
         return slots
 
     def parameters(self, position, target, v_max, robot_radius, humans, obstacles, slots=None) -> np.ndarray:
@@ -158,13 +185,16 @@ class DCBFController:
         c, pr = self.config, self.problem
         position = np.asarray(position, float)
         n_h = len(humans) if humans is not None else 0
+        w0, lam_g0, lam_x0 = self._initial_guess(position, target, v_max)
         if n_h:
-            slots = self.assign_slots(np.asarray(humans.ids), np.linalg.norm(humans.positions - position, axis=1))
+            priority = self.slot_priority(position, humans, w0[pr.x_idx])
+            slots = self.assign_slots(np.asarray(humans.ids), priority)
         else:
             slots = self.assign_slots(np.zeros(0, np.int64), np.zeros(0))
+        if len(self._changed_slots):  # another human's multipliers are no warm start for these rows
+            lam_g0[pr.g_dcbf[:, self._changed_slots].ravel()] = 0.0
         p = self.parameters(position, target, v_max, robot_radius, humans, obstacles, slots)
         lbx, ubx = variable_bounds(pr, v_max)
-        w0, lam_g0, lam_x0 = self._initial_guess(position, target, v_max)
         from lrmpc.planning.mpc.solver import max_violation
 
         try:

@@ -32,7 +32,8 @@ class RawSolution:
 
 
 def solver_options(problem: DCBFProblem) -> dict:
-    """The measured settings (DESIGN "Numerics"): warm start, ``mu_init=1e-3``, iteration cap."""
+    """The measured settings (DESIGN "Numerics"; values and reasons in :class:`MPCConfig`). fatrop
+    (through CasADi 3.7) takes the primal warm start only: it ignores ``lam_g0`` / ``lam_x0``."""
     c = problem.config
     common = {"expand": True, "print_time": False, "error_on_fail": False}
     if c.solver == "ipopt":
@@ -58,7 +59,7 @@ def solver_options(problem: DCBFProblem) -> dict:
         **common,
         "structure_detection": "auto",
         "equality": list(problem.equality),
-        "fatrop": {"print_level": 0, "max_iter": c.max_iter, "mu_init": c.mu_init, "tol": c.tol},
+        "fatrop": {"print_level": 0, "max_iter": c.max_iter, "mu_init": c.mu_init, "tol": c.fatrop_tol},
     }
 
 
