@@ -108,7 +108,7 @@ def load_risk_model(path=None):
         return _load(str(p.resolve()), p.stat().st_mtime_ns)
     except CheckpointError as exc:
         hint = ""
-        if "feature schema" in str(exc):
+        if "feature schema" in str(exc) and "retrain" not in str(exc):
             hint = "; it was trained on another feature schema: re-collect the data (lrmpc collect) and retrain it"
         raise CheckpointError(f"lr-mpc: cannot use PENN checkpoint: {exc}{hint}") from exc
 
