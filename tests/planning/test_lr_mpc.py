@@ -125,7 +125,7 @@ def test_checkpoint_with_another_feature_schema_is_refused(tmp_path):
     other = feature_schema(4)
     model = PENN(PENNConfig(in_dim=other["dim"], hidden=8))
     path = save_checkpoint(tmp_path / "other.pt", model, {"thresholds": THRESHOLDS}, schema=other)
-    with pytest.raises(CheckpointError, match="feature schema.*re-collect"):
+    with pytest.raises(CheckpointError, match="feature schema.*retrain"):
         make_planner("lr-mpc", checkpoint=str(path))
     assert other["dim"] != FEATURE_SCHEMA["dim"]
 
