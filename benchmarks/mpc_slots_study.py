@@ -10,7 +10,10 @@ successes, mean minimum surface distance, intimate / personal zone entries per h
 95% intervals), the fallback share of decisions; then the *paired* comparison with the largest K
 on the same episodes: SR and collision differences with paired-bootstrap 95% intervals and the
 exact McNemar p-value of the success discordance. Finally the decision latency at 30 visible
-humans per K (``benchmarks/hr_mpc_latency.py``'s recorded sequences, replayed for every K).
+humans per K (``benchmarks/hr_mpc_latency.py``'s recorded sequences, replayed for every K) with the
+fallback share of those decisions (a worst case: every human inside the sensing range) and its
+difference from the largest K, with a bootstrap interval over the recorded sequences (the fallbacks
+do not depend on timing; the latencies do). ``--episodes 0`` runs only this part.
 ``--set`` adds MPC overrides to every K (e.g. ``'{"slot_priority": "distance"}'``).
 """
 
@@ -18,7 +21,11 @@ from __future__ import annotations
 
 import os
 
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # before numpy: see lrmpc.cli.main
+for _var in (
+    "OPENBLAS_NUM_THREADS",
+    "OMP_NUM_THREADS",
+    "MKL_NUM_THREADS",
+):  # before numpy: see lrmpc.cli.main
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
@@ -84,8 +91,14 @@ def paired(recs, ref, rng):
     """Paired differences ``recs - ref`` (same keys) of success and collision, and McNemar's p."""
     key = {(r["scenario"], r["episode"]): r for r in ref}
     pairs = [(r, key[(r["scenario"], r["episode"])]) for r in recs if (r["scenario"], r["episode"]) in key]
-    s = np.array([[a["outcome"] == "success", b["outcome"] == "success"] for a, b in pairs], float)
-    c = np.array([[a["outcome"] == "collision", b["outcome"] == "collision"] for a, b in pairs], float)
+    s = np.array(
+        [[a["outcome"] == "success", b["outcome"] == "success"] for a, b in pairs],
+        float,
+    )
+    c = np.array(
+        [[a["outcome"] == "collision", b["outcome"] == "collision"] for a, b in pairs],
+        float,
+    )
     d_s, d_c = s[:, 0] - s[:, 1], c[:, 0] - c[:, 1]
     same = sum(a["outcome"] == b["outcome"] for a, b in pairs)
     return {
@@ -108,13 +121,15 @@ def latency(k, mpc_set, steps, runs, seqs):
     planner = HRMPCPlanner.from_overrides(mpc={**mpc_set, "n_human_slots": k})
     planner._controller_for(seqs[0][0].dt)  # built before timing
     parts = [replay(planner, seq) for seq in seqs]
-    ms, _, fb, _ = (np.concatenate(x) for x in zip(*parts))
+    ms, _, fb, br = (np.concatenate(x) for x in zip(*parts))
     return {
         "median": float(np.median(ms)),
         "p95": float(np.percentile(ms, 95)),
         "p99": float(np.percentile(ms, 99)),
         "max": float(ms.max()),
         "fallback": float(fb.mean()),
+        "brake": float(br.mean()),
+        "fallback_per_run": [float(x[2].mean()) for x in parts],
     }
 
 
@@ -124,14 +139,38 @@ def _ci(ci, scale=100.0, fmt="{:.0f}"):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--slots", default="8,12,16,30", help="comma-separated K; the largest is the reference")
+    ap.add_argument(
+        "--slots",
+        default="8,12,16,30",
+        help="comma-separated K; the largest is the reference",
+    )
     ap.add_argument("--seed", type=int, default=5, help="a TRAINING seed (0 is the evaluation seed)")
-    ap.add_argument("--episodes", type=int, default=40, help="episodes per scenario")
+    ap.add_argument(
+        "--episodes",
+        type=int,
+        default=40,
+        help="episodes per scenario (0: latency part only)",
+    )
     ap.add_argument("--scenarios", default="all")
     ap.add_argument("--set", default="{}", help="JSON MPC overrides added for every K")
-    ap.add_argument("--latency-steps", type=int, default=200, help="decisions per latency run (0: skip)")
+    ap.add_argument(
+        "--latency-steps",
+        type=int,
+        default=200,
+        help="decisions per latency run (0: skip)",
+    )
     ap.add_argument("--latency-runs", type=int, default=3)
-    ap.add_argument("--out", default=None, help="write all episode records and summaries (JSON) here")
+    ap.add_argument(
+        "--latency-humans",
+        type=int,
+        default=30,
+        help="visible humans of the latency sequences",
+    )
+    ap.add_argument(
+        "--out",
+        default=None,
+        help="write all episode records and summaries (JSON) here",
+    )
     args = ap.parse_args(argv)
     if args.seed == 0:
         ap.error("seed 0 is the evaluation seed: study on a training seed")
@@ -155,10 +194,37 @@ def main(argv=None):
                     raise RuntimeError(f"K={k} {sc.name} episode {e}: {r['error']}")
                 recs.append(r)
         records[k] = recs
-        print(f"# K={k}: {len(recs)} episodes, {time.time() - t0:.0f} s so far", file=sys.stderr, flush=True)
+        print(
+            f"# K={k}: {len(recs)} episodes, {time.time() - t0:.0f} s so far",
+            file=sys.stderr,
+            flush=True,
+        )
     wall = time.time() - t0
 
     rng = np.random.default_rng(0)
+    summaries, comparisons = {}, {}
+    if args.episodes > 0:
+        summaries, comparisons = report(ks, names, records, args, mpc_set, wall, rng)
+    lat = {}
+    if args.latency_steps > 0:
+        lat = latency_report(ks, mpc_set, args, rng)
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(
+                {
+                    "args": vars(args),
+                    "records": {str(k): v for k, v in records.items()},
+                    "summaries": summaries,
+                    "paired": {str(k): v for k, v in comparisons.items()},
+                    "latency": {str(k): v for k, v in lat.items()},
+                    "wall_s": wall,
+                },
+                f,
+                default=float,
+            )
+
+
+def report(ks, names, records, args, mpc_set, wall, rng):
     ref = records[ks[-1]]
     print(
         f"hr-mpc, mpc overrides {json.dumps(mpc_set)}, seed {args.seed}, {args.episodes} episodes x "
@@ -191,39 +257,33 @@ def main(argv=None):
             f"{k:3d} {d['same_outcome']:5d}/{d['n']:<6d} {100 * d['d_sr']:7.1f} {_ci(d['d_sr_ci'], 100, '{:+.1f}'):11} "
             f"{100 * d['d_coll']:9.1f} {_ci(d['d_coll_ci'], 100, '{:+.1f}'):11} {d['mcnemar_p']:9.3f}"
         )
-    lat = {}
-    if args.latency_steps > 0:
-        sys.path.insert(0, str(Path(__file__).resolve().parent))
-        from hr_mpc_latency import record
+    return summaries, comparisons
 
-        from lrmpc.planning.hr_mpc import HRMPCPlanner
 
-        driver = HRMPCPlanner.from_overrides(mpc=dict(mpc_set))
-        seqs = [record(30, args.latency_steps, 3000 + i, driver) for i in range(args.latency_runs)]
+def latency_report(ks, mpc_set, args, rng):
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from hr_mpc_latency import record
+
+    from lrmpc.planning.hr_mpc import HRMPCPlanner
+
+    n, steps, runs = args.latency_humans, args.latency_steps, args.latency_runs
+    driver = HRMPCPlanner.from_overrides(mpc={**mpc_set, "n_human_slots": ks[-1]})
+    seqs = [record(n, steps, 100 * n + i, driver) for i in range(runs)]
+    print(f"\nHR-MPC decision latency at {n} visible humans ({runs} x {steps} decisions, robot driven by K={ks[-1]}):")
+    print(
+        f"{'K':>3} {'median':>7} {'p95':>7} {'p99':>7} {'max ms':>7} {'fallback %':>10} {'brake %':>7} {'d fb pts vs K=' + str(ks[-1]):>16}"
+    )
+    lat = {k: latency(k, mpc_set, steps, runs, seqs) for k in ks}
+    ref = np.array(lat[ks[-1]]["fallback_per_run"])
+    for k in ks:
+        m = lat[k]
+        d = np.array(m["fallback_per_run"]) - ref
+        m["d_fallback"], m["d_fallback_ci"] = float(d.mean()), _boot_mean(d, rng)
         print(
-            f"\nHR-MPC decision latency at 30 visible humans ({args.latency_runs} x {args.latency_steps} decisions), ms:"
+            f"{k:3d} {m['median']:7.2f} {m['p95']:7.2f} {m['p99']:7.2f} {m['max']:7.2f} {100 * m['fallback']:10.1f} "
+            f"{100 * m['brake']:7.1f} {100 * d.mean():+6.1f} {_ci(m['d_fallback_ci'], 100, '{:+.1f}'):>9}"
         )
-        print(f"{'K':>3} {'median':>7} {'p95':>7} {'p99':>7} {'max':>7} {'fallback %':>10}")
-        for k in ks:
-            lat[k] = latency(k, mpc_set, args.latency_steps, args.latency_runs, seqs)
-            m = lat[k]
-            print(
-                f"{k:3d} {m['median']:7.2f} {m['p95']:7.2f} {m['p99']:7.2f} {m['max']:7.2f} {100 * m['fallback']:10.1f}"
-            )
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(
-                {
-                    "args": vars(args),
-                    "records": {str(k): v for k, v in records.items()},
-                    "summaries": summaries,
-                    "paired": {str(k): v for k, v in comparisons.items()},
-                    "latency": {str(k): v for k, v in lat.items()},
-                    "wall_s": wall,
-                },
-                f,
-                default=float,
-            )
+    return lat
 
 
 if __name__ == "__main__":
