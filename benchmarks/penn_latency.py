@@ -4,18 +4,24 @@
 
 An untrained PENN of the default architecture (3 members x 5 layers, width 128; the latency does not
 depend on the weights) on 64 candidates for an observation with 30 sensed humans and one obstacle.
-torch runs with one thread (``torch.set_num_threads(1)``), the numpy path with whatever BLAS
-threads numpy has (set ``OPENBLAS_NUM_THREADS=1`` for one core). Prints median / p95 / p99 ms
+torch runs with one thread (``torch.set_num_threads(1)``), the numpy path with one BLAS thread
+(``OPENBLAS/OMP/MKL_NUM_THREADS=1`` unless set, as the CLI does: with two OpenBLAS threads on the
+loaded 2 cores the numpy p99 was 124 ms instead of 0.5 ms). Prints median / p95 / p99 ms
 per call for: features, torch ``PENN.predict``, ``NumpyPENN.predict``, the filters, and the sum.
 Single process; on a shared machine the tails are noisy, compare medians.
 """
 
 from __future__ import annotations
 
-import argparse
-import time
+import os
 
-import numpy as np
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # before numpy: see lrmpc.cli.main
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 
 def timeit(fn, repeats: int, warmup: int = 100) -> np.ndarray:
