@@ -7,6 +7,10 @@ The observation sequences are those of ``benchmarks/hr_mpc_latency.py`` (every h
 HR-MPC driving, then replayed identically). The scene is unbounded with a far goal, so the guide is
 ``"goal"`` here (the Multi-RRT guide re-plans in the background of the episode and is not part of a
 decision's critical path in the same way; its cost is measured by ``benchmarks/multi_rrt_bench.py``).
+The recorded goal is 1000 m away, far outside the PENN's training data (goal distances 0.3-22 m),
+where the epistemic filter rightly rejects every candidate and each decision falls back to the
+heuristic; so the replay moves the goal to ``--goal-distance`` (15 m) ahead of the robot in the same
+direction, keeping the decisions in distribution.
 Single process, one thread. Prints, in ms: full decision median / p95 / p99 / max, the PENN part
 (feature vectors + NumpyPENN batch) median and its share of the median decision, the filters'
 median, the MPC solve median, and the fallback rate (filter fallbacks and MPC fallbacks).
@@ -35,6 +39,16 @@ def _hr_latency_module():
     return mod
 
 
+def _near_goal(obs, distance: float):
+    """``obs`` with the goal moved to ``distance`` m from the robot along the robot -> goal direction."""
+    import dataclasses
+
+    r = obs.robot
+    d = np.asarray(r.goal, float) - r.position
+    goal = r.position + distance * d / max(float(np.hypot(*d)), 1e-9)
+    return dataclasses.replace(obs, robot=dataclasses.replace(r, goal=goal))
+
+
 def main(argv=None):
     from lrmpc.learning.features import candidate_features
     from lrmpc.planning.hr_mpc import HRMPCPlanner
@@ -46,6 +60,7 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--checkpoint", default=None)
+    ap.add_argument("--goal-distance", type=float, default=15.0, help="m ahead of the robot (see above)")
     args = ap.parse_args(argv)
     hr = _hr_latency_module()
     driver = HRMPCPlanner()
@@ -83,7 +98,10 @@ def main(argv=None):
         f"{'filters':>7} {'mpc med':>7} {'filter-fb%':>10} {'mpc-fb%':>8}"
     )
     for n in (int(x) for x in args.humans.split(",")):
-        seqs = [hr.record(n, args.steps, 100 * n + i, driver) for i in range(args.runs)]
+        seqs = [
+            [_near_goal(o, args.goal_distance) for o in hr.record(n, args.steps, 100 * n + i, driver)]
+            for i in range(args.runs)
+        ]
         timers["penn"].clear()
         timers["filters"].clear()
         ms, mpc_ms, ffb, mfb = [], [], [], []
