@@ -134,8 +134,10 @@ class HRMPCConfig:
     ``lambda_dist = 1``, ``lambda_dir = 2`` (doubling ``lambda_dist`` changed nothing measurable).
     The orientation-risk weight ``risk.lambda_ori = 0.3`` (the last change, on seed 1) cut the time
     to goal by a third at no SR cost (see :class:`~lrmpc.planning.risk.HeuristicRiskConfig`).
-    All humans are constrained (30 slots = the largest crowd); 15 nearest did not change the SR
-    measurably either, but that is not the "changes no outcome" evidence the issue asks for.
+    (That tuning constrained all humans, 30 slots.) Since then the MPC constrains the 12 humans of
+    closest predicted approach and caps fatrop at 100 iterations (the K study of
+    ``benchmarks/mpc_slots_study.py``, training seeds 5 and 6: no outcome changed against 30 slots;
+    the numbers are in :class:`~lrmpc.planning.mpc.MPCConfig`).
     """
 
     guide: str = "goal"
