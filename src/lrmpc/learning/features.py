@@ -141,13 +141,12 @@ class _Scene:
     head: np.ndarray  # (6,)
     guide: np.ndarray  # (2,) guide waypoint
     humans: np.ndarray  # (K, 6) px .. mask of the K nearest
-    near_pos: np.ndarray  # (n, 2) positions of those n <= K humans
+    near: np.ndarray  # (n,) indices in all_pos of those n <= K humans, nearest first
     near_vel: np.ndarray  # (n, 2)
-    near_reach: np.ndarray  # (n,) r_h + r_robot
-    all_pos: np.ndarray  # (N, 2) every sensed human and obstacle centre
+    all_pos: np.ndarray  # (N, 2) every sensed human (first) and obstacle centre
     all_reach: np.ndarray  # (N,) its radius + r_robot
     obst: np.ndarray  # (5,) px .. mask of the nearest obstacle
-    obst_reach: float | None  # its radius + r_robot (None: no obstacle)
+    obst_index: int | None  # its index in all_pos (None: no obstacle)
 
 
 def _scene(obs: Observation, guide, k_humans: int) -> _Scene:
@@ -164,7 +163,7 @@ def _scene(obs: Observation, guide, k_humans: int) -> _Scene:
     humans = np.zeros((k_humans, _N_STATIC_HUMAN))
     h = obs.humans
     empty = np.zeros((0, 2))
-    near_pos, near_vel, near_reach = empty, empty, np.zeros(0)
+    near, near_vel = np.zeros(0, int), empty
     all_pos, all_reach = [empty], [np.zeros(0)]
     if len(h):
         rel = (np.asarray(h.positions, float) - pos) @ R.T
@@ -175,14 +174,14 @@ def _scene(obs: Observation, guide, k_humans: int) -> _Scene:
             dist = np.hypot(rel[:, 0], rel[:, 1])
             order = np.argsort(dist, kind="stable")[:k_humans]
             n = len(order)
-            near_pos, near_reach = rel[order], reach[order]
+            near = order
             near_vel = np.asarray(h.velocities, float)[order] @ R.T
-            humans[:n, 0:2] = near_pos
+            humans[:n, 0:2] = rel[order]
             humans[:n, 2:4] = near_vel
-            humans[:n, 4] = dist[order] - near_reach
+            humans[:n, 4] = dist[order] - reach[order]
             humans[:n, 5] = 1.0
 
-    obst, obst_reach = np.zeros(_N_STATIC_OBST), None
+    obst, obst_index = np.zeros(_N_STATIC_OBST), None
     o = obs.obstacles
     if len(o):
         rel = (np.asarray(o.centers, float) - pos) @ R.T
@@ -192,10 +191,10 @@ def _scene(obs: Observation, guide, k_humans: int) -> _Scene:
         gap = np.hypot(rel[:, 0], rel[:, 1]) - reach
         i = int(np.argmin(gap))
         obst[:] = [rel[i, 0], rel[i, 1], float(o.radii[i]), gap[i], 1.0]
-        obst_reach = float(reach[i])
+        obst_index = len(h) + i
     return _Scene(
-        R, head, guide_rel, humans, near_pos, near_vel, near_reach,
-        np.concatenate(all_pos), np.concatenate(all_reach), obst, obst_reach,
+        R, head, guide_rel, humans, near, near_vel,
+        np.concatenate(all_pos), np.concatenate(all_reach), obst, obst_index,
     )  # fmt: skip
 
 
@@ -228,17 +227,16 @@ def candidate_features(obs: Observation, candidates, guide, k_humans: int = DEFA
     cos = np.where(moving, unit[:, 0], 1.0)
     sin = np.where(moving, unit[:, 1], 0.0)
     guide_dist = np.hypot(*(sc.guide[None, :] - rel).T)
-    min_gap = np.full(m, GAP_CAP)
-    if len(sc.all_pos):
-        min_gap = segment_gaps(rel, sc.all_pos, sc.all_reach).min(axis=1)
+    gaps = segment_gaps(rel, sc.all_pos, sc.all_reach)  # (M, N): every sensed human and obstacle, once
+    min_gap = gaps.min(axis=1) if gaps.shape[1] else np.full(m, GAP_CAP)
     cand = np.column_stack([rel[:, 0], rel[:, 1], dist, cos, sin, guide_dist, min_gap])
 
     humans = np.zeros((m, k_humans, len(_HUMAN_FIELDS)))
     humans[:, :, :_N_STATIC_HUMAN] = sc.humans
     humans[:, :, _N_STATIC_HUMAN] = GAP_CAP
-    n = len(sc.near_pos)
+    n = len(sc.near)
     if n:
-        humans[:, :n, _N_STATIC_HUMAN] = segment_gaps(rel, sc.near_pos, sc.near_reach)
+        humans[:, :n, _N_STATIC_HUMAN] = gaps[:, sc.near]
         speed = np.hypot(sc.near_vel[:, 0], sc.near_vel[:, 1])
         vdir = np.where(speed[:, None] > 1e-6, sc.near_vel / np.maximum(speed, 1e-6)[:, None], 0.0)
         humans[:, :n, _N_STATIC_HUMAN + 1] = unit @ vdir.T
@@ -246,9 +244,8 @@ def candidate_features(obs: Observation, candidates, guide, k_humans: int = DEFA
     obst = np.zeros((m, len(_OBST)))
     obst[:, :_N_STATIC_OBST] = sc.obst
     obst[:, _N_STATIC_OBST] = GAP_CAP
-    if sc.obst_reach is not None:
-        center = sc.obst[None, 0:2]
-        obst[:, _N_STATIC_OBST] = segment_gaps(rel, center, np.array([sc.obst_reach]))[:, 0]
+    if sc.obst_index is not None:
+        obst[:, _N_STATIC_OBST] = gaps[:, sc.obst_index]
 
     out = np.empty((m, len(sc.head) + len(_CAND) + k_humans * len(_HUMAN_FIELDS) + len(_OBST)), dtype=np.float32)
     out[:, : len(sc.head)] = sc.head
