@@ -48,8 +48,9 @@ columns are plain geometry of the observation and the candidate, the same quanti
 move depends on (the heuristic's path and goal terms, and the rollout labels' closest approach).
 
 The ``cand_*`` columns and the humans' and obstacle's ``seg_*`` columns differ between the
-candidates of one decision; the rest is computed once per observation and broadcast. Every planner sees only sensed humans (the simulator filters
-by range), so "visible" here means "present in ``obs.humans``".
+candidates of one decision; the rest is computed once per observation and broadcast. Every planner
+sees only sensed humans (the simulator filters by range), so "visible" here means "present in
+``obs.humans``".
 
 Changing any of this (order, meaning, frame) means a new ``FEATURE_VERSION``: datasets and
 checkpoints carry their schema and are refused when it differs.

@@ -314,7 +314,10 @@ def load_checkpoint(path, expect_schema: dict | None = FEATURE_SCHEMA) -> tuple[
     if expect_schema is not None:
         why = schema_mismatch(header.get("feature_schema"), expect_schema)
         if why is not None:
-            fail(f"{why} (the model was trained on other features; retrain it on a matching dataset)")
+            fail(
+                f"{why} (the model was trained on other features: re-collect the data with lrmpc collect "
+                "and retrain it with lrmpc train-risk)"
+            )
     try:
         config = PENNConfig(**header["architecture"])
     except (KeyError, TypeError, ValueError) as exc:

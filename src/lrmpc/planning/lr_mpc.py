@@ -106,11 +106,8 @@ def load_risk_model(path=None):
         raise CheckpointError(f"lr-mpc: {where} {p} does not exist")
     try:
         return _load(str(p.resolve()), p.stat().st_mtime_ns)
-    except CheckpointError as exc:
-        hint = ""
-        if "feature schema" in str(exc) and "retrain" not in str(exc):
-            hint = "; it was trained on another feature schema: re-collect the data (lrmpc collect) and retrain it"
-        raise CheckpointError(f"lr-mpc: cannot use PENN checkpoint: {exc}{hint}") from exc
+    except CheckpointError as exc:  # its message already says what to do (e.g. re-collect and retrain)
+        raise CheckpointError(f"lr-mpc: cannot use PENN checkpoint: {exc}") from exc
 
 
 class LRMPCPlanner(HRMPCPlanner):
