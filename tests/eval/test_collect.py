@@ -1,4 +1,5 @@
-"""``lrmpc collect``: tiny episodes of both label kinds, the evaluation seed refused, rollout labels."""
+"""``lrmpc collect``: tiny episodes of every label kind, the evaluation seed refused, rollout and
+hindsight labels."""
 
 from __future__ import annotations
 
@@ -10,9 +11,11 @@ from lrmpc.eval.collect import (
     GROUP_STRIDE,
     CollectConfig,
     CollectError,
+    HumanTrack,
     RolloutScore,
     collect,
     final_labels,
+    hindsight_labels,
     rollout_labels,
 )
 from lrmpc.learning.dataset import load_dataset
@@ -21,7 +24,7 @@ from lrmpc.sim.scenario import builtin_scenario
 from lrmpc.sim.simulator import CrowdSim, SimulationError
 
 
-@pytest.mark.parametrize("labels", ["heuristic", "rollout"])
+@pytest.mark.parametrize("labels", ["heuristic", "rollout", "hindsight"])
 def test_collect_tiny_dataset_of_each_label_kind(tmp_path, labels):
     cfg = CollectConfig(labels=labels, candidates_per_step=2, max_steps=3, rollout_horizon_s=0.5)
     out = tmp_path / "data" / "risk.npz"
@@ -124,3 +127,36 @@ def test_clone_refuses_an_orca_crowd():
     sc = sc.replace(crowd=type(sc.crowd)(**{**sc.crowd.__dict__, "model": "orca"}))
     with pytest.raises(SimulationError, match="ORCA"):
         CrowdSim(sc, seed=0).clone()
+
+
+def test_hindsight_labels_are_the_heuristic_for_still_humans_and_see_a_crossing():
+    from lrmpc.planning.risk import HeuristicRiskConfig, heuristic_risk
+
+    cfg = HeuristicRiskConfig()
+    sim, p = _one_human_scene()
+    sim.human_positions = (p + [1.0, -1.5])[None]  # 1.5 m beside the midpoint of the first segment
+    cands = np.array([p + [2.0, 0.0], p + [-2.0, 0.0]])  # across the human's way / away from it
+    guide = p + [0.0, 4.0]
+    obs = sim.observe()
+    ref = heuristic_risk(cfg, p, obs.robot.radius, cands, guide, obs.humans, obs.obstacles)
+    still = HumanTrack(sim)
+    for _ in range(12):
+        still.record(sim)
+    raw, col = hindsight_labels(cfg, sim, still, 0, p, cands, guide, obs.humans.ids, horizon=8)
+    np.testing.assert_allclose(raw, ref.total, rtol=1e-12)
+    np.testing.assert_array_equal(col, ref.collision)
+
+    walking = HumanTrack(sim)  # the human walks at 1 m/s (0.25 m a step) onto the first segment
+    start = sim.human_positions.copy()
+    for k in range(1, 13):
+        sim.human_positions = start + [0.0, 0.25 * k]
+        sim.human_velocities = np.array([[0.0, 1.0]])
+        walking.record(sim)
+    raw, col = hindsight_labels(cfg, sim, walking, 0, p, cands, guide, obs.humans.ids, horizon=8)
+    assert not col.any()  # not a collision now: the heuristic's collision flag is kept
+    assert raw[0] >= ref.total[0] - ref.path[0] - ref.orientation[0] + cfg.lambda_dist / cfg.eps - 1e-9
+    assert raw[0] > ref.total[0] + 5.0  # the crossing costs the path risk's maximum
+    assert abs(raw[1] - ref.total[1]) < 1.0  # the candidate away from the human barely changes
+    # beyond the horizon the future is not looked at
+    raw2, _ = hindsight_labels(cfg, sim, walking, 0, p, cands, guide, obs.humans.ids, horizon=2)
+    assert raw2[0] < raw[0]

@@ -1,4 +1,4 @@
-"""``lrmpc collect --episodes E --seed S --out data/risk.npz [--labels heuristic|rollout]``: the PENN's
+"""``lrmpc collect --episodes E --seed S --out data/risk.npz [--labels heuristic|rollout|hindsight]``: the PENN's
 training data, from HR-MPC episodes on a training seed (:mod:`lrmpc.eval.collect`)."""
 
 from __future__ import annotations
@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from lrmpc.cli.benchmark import add_backend_arguments, backend_options
+from lrmpc.learning.dataset import LABEL_KINDS
 
 
 def add_parser(sub) -> None:
@@ -26,7 +27,13 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--seed", type=int, default=1, help="training seed (default 1; 0 is refused)")
     p.add_argument("--out", type=Path, default=Path("data/risk.npz"), help="dataset path (default data/risk.npz)")
-    p.add_argument("--labels", choices=["heuristic", "rollout"], default="heuristic", help="label kind")
+    p.add_argument(
+        "--labels",
+        choices=list(LABEL_KINDS),
+        default="heuristic",
+        help="label kind: heuristic (HR-MPC's risk, the paper), rollout (drive the MPC towards the candidate "
+        "on a copy of the simulator) or hindsight (the heuristic risk against where the humans actually went)",
+    )
     p.add_argument("--scenarios", default="all", help="'all' (the four paper scenarios) or comma-separated names")
     p.add_argument(
         "--candidates-per-step",
@@ -41,7 +48,12 @@ def add_parser(sub) -> None:
         default=50.0,
         help="label of a colliding candidate and cap of all labels (default 50, above every non-colliding risk)",
     )
-    p.add_argument("--rollout-horizon", type=float, default=2.0, help="rollout length in s (default 2)")
+    p.add_argument(
+        "--rollout-horizon",
+        type=float,
+        default=2.0,
+        help="look-ahead in s of rollout and hindsight labels (default 2)",
+    )
     p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="HR-MPC guide")
     p.add_argument(
         "--max-samples",

@@ -40,6 +40,23 @@ with ``lambda_dist = 1``, ``eps = 0.05``, ``w_intimate = 5``, ``w_personal = 2``
 that reaches the goal stops there. Rollouts cost an MPC solve per step: about 8 x 10 ms per
 candidate, so ``candidates_per_step`` of 4 or fewer keeps them affordable (see the CLI help).
 
+``hindsight`` (beyond the paper): the heuristic risk again, checked also against where the humans
+sensed at the decision *actually went*. Each of the ``S`` points sampled on the segment robot ->
+candidate that a robot driving straight at ``v_max`` reaches within ``rollout_horizon_s`` (2 s, i.e.
+the first 2 m) is checked against every such human both now and at the step the robot would get
+there; later points only against now (:func:`hindsight_labels`,
+:func:`lrmpc.planning.risk.heuristic.space_time_risk`; the crowd's future is the recorded episode,
+extrapolated at constant velocity past its end). The path and orientation terms take the worse of
+the two, so the label is the heuristic's or higher; the collision flag (and the label 50) stays the
+heuristic's (an overlap now): a human who only later walks onto the segment costs the path risk's
+maximum ``lambda_dist / eps`` = 20, which the robot can still avoid by re-planning. The heuristic
+sees a human walking into the segment only through the orientation term; this label sees the
+crossing. The future is one sample of what the crowd does, so the label carries the aleatoric
+uncertainty the PENN's variance and the CVaR filter are for, on the heuristic's scale and with no
+extra simulation (in robot-aware scenarios the crowd reacts to HR-MPC's chosen motion, not to the
+candidate's). Why these choices (the horizon, "now" kept, no collision flag from the future) is
+measured in ``src/lrmpc/models/penn.md``.
+
 Partial results are safe: each finished episode is written (atomically) as one shard
 ``<out-dir>/.<out-name>.parts-<config hash>/<scenario>-<episode>.npz``; a rerun of the same command
 reuses the shards it finds, and the final dataset is written atomically at the end, after which
@@ -84,9 +101,10 @@ class RolloutScore:
 
 @dataclass(frozen=True)
 class CollectConfig:
-    """What one episode records. ``labels``: ``"heuristic"`` or ``"rollout"``; ``candidates_per_step``
-    (0 = all); ``collision_label``: the label of a colliding candidate (and the cap of all labels);
-    ``guide``: HR-MPC's guide while collecting; ``rollout_horizon_s`` / ``rollout``: rollout labels;
+    """What one episode records. ``labels``: ``"heuristic"``, ``"rollout"`` or ``"hindsight"``;
+    ``candidates_per_step`` (0 = all); ``collision_label``: the label of a colliding candidate (and the cap of all labels);
+    ``guide``: HR-MPC's guide while collecting; ``rollout_horizon_s``: the look-ahead of rollout and
+    hindsight labels; ``rollout``: the rollout label's weights;
     ``max_steps``: stop an episode after this many decisions (None: run it to its end)."""
 
     labels: str = "heuristic"
@@ -148,6 +166,63 @@ def _clearance(sim) -> tuple[float, float]:
     ch = float(h.min()) if len(h) else float("inf")
     co = float(o.min()) if len(o) else float("inf")
     return ch, min(ch, co)
+
+
+class HumanTrack:
+    """The crowd's recorded positions and velocities ``(T, N, 2)``, one row per step from the start."""
+
+    def __init__(self, sim):
+        self.positions = [sim.human_positions.copy()]
+        self.velocities = [sim.human_velocities.copy()]
+
+    def record(self, sim) -> None:
+        self.positions.append(sim.human_positions.copy())
+        self.velocities.append(sim.human_velocities.copy())
+
+    def at(self, steps: np.ndarray, ids: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and velocities ``steps.shape + (len(ids), 2)`` of humans ``ids`` at step indices
+        ``steps``; past the recorded end, the last state moves on at constant velocity."""
+        pos = np.asarray(self.positions)[:, ids]
+        vel = np.asarray(self.velocities)[:, ids]
+        last = len(pos) - 1
+        k = np.minimum(steps, last)
+        extra = (np.maximum(steps - last, 0) * dt)[..., None, None]
+        return pos[k] + extra * vel[last], vel[k]
+
+
+def hindsight_labels(risk_config, sim, track: HumanTrack, step: int, p0, candidates, guide_point, ids, horizon: int):
+    """``(raw (M,), collision (M,))``: the heuristic risk of the candidates (decided at ``step`` from
+    ``p0``) against the humans sensed then (``ids``) where they actually were when a robot driving
+    straight at ``v_max`` would have reached each sampled point, at most ``horizon`` steps ahead
+    (module docstring)."""
+    from lrmpc.planning.risk.heuristic import arrival_steps, segment_samples, space_time_risk
+
+    r = sim.scenario.robot
+    samples = segment_samples(p0, candidates, risk_config.n_samples)
+    arrival = arrival_steps(p0, samples, r.v_max, sim.dt)
+    when = step + np.where(arrival <= horizon, arrival, 0)  # beyond the horizon: the heuristic's "now"
+    pos, vel = track.at(when, ids, sim.dt)
+    now_pos, now_vel = track.at(np.full_like(when, step), ids, sim.dt)  # each human also where it is now
+    terms = space_time_risk(
+        risk_config,
+        p0,
+        r.radius,
+        candidates,
+        guide_point,
+        np.concatenate([now_pos, pos], axis=2),
+        np.concatenate([now_vel, vel], axis=2),
+        np.concatenate([sim.human_radii[ids]] * 2),
+        sim.obstacles,
+    )
+    # a collision is what the heuristic calls one (an overlap now, or with an obstacle); a human who
+    # only later walks onto the straight segment costs the path risk's maximum, lambda_dist / eps
+    now = space_time_risk(
+        risk_config, p0, r.radius, candidates, guide_point, now_pos, now_vel, sim.human_radii[ids], sim.obstacles
+    )
+    total = np.where(
+        now.collision, risk_config.collision_risk, terms.path + terms.orientation + terms.goal + terms.direction
+    )
+    return total, now.collision
 
 
 def rollout_label(sim, candidate, guide_point, controller, steps: int, score: RolloutScore) -> tuple[float, bool]:
@@ -229,6 +304,8 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
         rollout_ctrl = DCBFController(dataclasses.replace(planner.config.mpc, dt=sim.dt))
     horizon = max(1, int(round(cfg.rollout_horizon_s / sim.dt)))
     feats, raws, cols = [], [], []
+    track = HumanTrack(sim) if cfg.labels == "hindsight" else None
+    pending = []  # hindsight: (step, robot position, kept candidates, guide point, sensed ids)
     steps = 0
     while sim.outcome is None and (cfg.max_steps is None or steps < cfg.max_steps):
         obs = sim.observe()
@@ -242,12 +319,22 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
         feats.append(candidate_features(obs, cands[keep], guide_point))
         if cfg.labels == "heuristic":
             raw, col = heuristic_labels(ex, keep, cfg.collision_label)
-        else:
+        elif cfg.labels == "rollout":
             raw, col = rollout_labels(sim, cands[keep], guide_point, rollout_ctrl, horizon, cfg.rollout)
+        else:  # hindsight: labelled once the episode's future is known
+            pending.append((steps, obs.robot.position.copy(), cands[keep], guide_point, obs.humans.ids.copy()))
+            raw, col = None, None
         raws.append(raw)
         cols.append(col)
         sim.step(np.asarray(action.velocity, float))
         steps += 1
+        if track is not None:
+            track.record(sim)
+    if track is not None:
+        for i, (step, p0, cands, guide_point, ids) in enumerate(pending):
+            raws[i], cols[i] = hindsight_labels(
+                planner.config.risk, sim, track, step, p0, cands, guide_point, ids, horizon
+            )
     raw = np.concatenate(raws) if raws else np.zeros(0)
     col = np.concatenate(cols) if cols else np.zeros(0, bool)
     from lrmpc.learning.features import FEATURE_SCHEMA

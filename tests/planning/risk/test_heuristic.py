@@ -62,3 +62,47 @@ def test_vectorised_matches_per_candidate():
     one_by_one = [heuristic_risk(CFG, np.zeros(2), R, c[None], [5, 5], h, obs).total[0] for c in cand]
     np.testing.assert_allclose(all_at_once, one_by_one)
     assert segment_samples(np.zeros(2), cand, 5).shape == (20, 5, 2)
+
+
+def test_space_time_risk_with_humans_held_still_is_the_heuristic_risk():
+    from lrmpc.planning.risk.heuristic import space_time_risk
+
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        m = int(rng.integers(1, 7))
+        humans = HumanArrays(rng.uniform(-4, 4, (m, 2)), rng.normal(0, 1, (m, 2)), np.full(m, 0.3), np.arange(m))
+        obstacles = StaticObstacles(rng.uniform(-4, 4, (2, 2)), np.array([0.5, 0.8]))
+        cand = ring_candidates(np.zeros(2), [1.0, 2.5, 4.0], 9, phase=float(rng.uniform(0, 6)))
+        ref = heuristic_risk(CFG, np.zeros(2), R, cand, [5.0, 1.0], humans, obstacles)
+        shape = (len(cand), CFG.n_samples, m, 2)
+        got = space_time_risk(
+            CFG,
+            np.zeros(2),
+            R,
+            cand,
+            [5.0, 1.0],
+            np.broadcast_to(humans.positions, shape),
+            np.broadcast_to(humans.velocities, shape),
+            humans.radii,
+            obstacles,
+        )
+        for name in ("path", "orientation", "goal", "direction", "collision", "total"):
+            np.testing.assert_allclose(getattr(got, name), getattr(ref, name), rtol=1e-12, err_msg=name)
+
+
+def test_space_time_risk_sees_a_human_walking_onto_the_segment():
+    from lrmpc.planning.risk.heuristic import arrival_steps, space_time_risk
+
+    # robot at the origin, candidate 2 m ahead; a human 1 m to the side of the segment's midpoint walks
+    # towards it at 1 m/s and is on it after 1 s, when a robot at 1 m/s gets there
+    cand = np.array([[2.0, 0.0]])
+    samples = segment_samples(np.zeros(2), cand, CFG.n_samples)
+    steps = arrival_steps(np.zeros(2), samples, speed=1.0, dt=0.25)
+    np.testing.assert_array_equal(steps[0], [1, 2, 3, 4, 5, 6, 7, 8])  # 0.25 m per step
+    now = heuristic_risk(CFG, np.zeros(2), R, cand, [5.0, 0.0], one_human([1.0, -1.0], [0.0, 1.0]))
+    assert not now.collision[0]  # 1 m away now: clearance 0.4 m
+    t = steps * 0.25  # (1, S) s
+    pos = np.stack([np.full_like(t, 1.0), -1.0 + t], axis=-1)[:, :, None, :]  # (1, S, 1, 2)
+    vel = np.broadcast_to([0.0, 1.0], pos.shape)
+    moving = space_time_risk(CFG, np.zeros(2), R, cand, [5.0, 0.0], pos, vel, np.array([0.3]))
+    assert moving.collision[0]

@@ -94,6 +94,17 @@ def _unit(v):
     return np.where(n > 1e-9, v / np.maximum(n, 1e-9), 0.0)
 
 
+def _combine(cfg, clearance, g_ori, p0, cand, pg, motion) -> RiskTerms:
+    """The terms and total from the clearance ``(C, S)``, the orientation risk ``(C,)`` and the geometry."""
+    g_p, collision = path_risk(clearance, cfg.lambda_dist, cfg.eps)
+    g_g = cfg.lambda_goal * np.linalg.norm(pg - cand, axis=1)
+    to_goal = _unit(pg - p0)
+    cos_dir = np.where(np.linalg.norm(motion, axis=1) > 0, motion @ to_goal, 1.0)
+    g_dir = cfg.lambda_dir * (1.0 - cos_dir)
+    total = np.where(collision, cfg.collision_risk, g_p + g_ori + g_g + g_dir)
+    return RiskTerms(g_p, g_ori, g_g, g_dir, collision, total)
+
+
 def heuristic_risk(
     config: HeuristicRiskConfig, robot_position, robot_radius, candidates, guide_point, humans=None, obstacles=None
 ) -> RiskTerms:
@@ -119,10 +130,50 @@ def heuristic_risk(
         g_ori = cfg.lambda_ori * orientation_risk(h_vel[np.argmin(d_h, axis=2)], motion)
     if len(o_cen):
         clearance = np.minimum(clearance, (_center_distances(samples, o_cen) - o_rad - robot_radius).min(axis=2))
-    g_p, collision = path_risk(clearance, cfg.lambda_dist, cfg.eps)
-    g_g = cfg.lambda_goal * np.linalg.norm(pg - cand, axis=1)
-    to_goal = _unit(pg - p0)
-    cos_dir = np.where(np.linalg.norm(motion, axis=1) > 0, motion @ to_goal, 1.0)
-    g_dir = cfg.lambda_dir * (1.0 - cos_dir)
-    total = np.where(collision, cfg.collision_risk, g_p + g_ori + g_g + g_dir)
-    return RiskTerms(g_p, g_ori, g_g, g_dir, collision, total)
+    return _combine(cfg, clearance, g_ori, p0, cand, pg, motion)
+
+
+def arrival_steps(robot_position, samples: np.ndarray, speed: float, dt: float) -> np.ndarray:
+    """Step index ``(C, S)`` int at which a robot leaving ``robot_position`` at ``speed`` m/s in a straight
+    line reaches each sampled point ``samples`` ``(C, S, 2)``: ``round(||q_s - p_0|| / (speed * dt))``."""
+    dist = np.linalg.norm(np.asarray(samples, float) - np.asarray(robot_position, float), axis=-1)
+    return np.rint(dist / (speed * dt)).astype(np.int64)
+
+
+def space_time_risk(
+    config: HeuristicRiskConfig,
+    robot_position,
+    robot_radius,
+    candidates,
+    guide_point,
+    human_positions,
+    human_velocities,
+    human_radii,
+    obstacles=None,
+) -> RiskTerms:
+    """The heuristic risk of each candidate ``(C, 2)`` against humans that *move*: ``human_positions`` /
+    ``human_velocities`` ``(C, S, M, 2)`` are where the ``M`` humans are (and how they move) when the robot
+    reaches sampled point ``s`` of candidate ``c`` (``S = config.n_samples``, the points of
+    :func:`segment_samples`), ``human_radii`` ``(M,)``. The terms are those of :func:`heuristic_risk`
+    with ``d_min(q_s)`` and ``theta_rth(q_s)`` taken at that time; with every human held where it is
+    now, the two functions agree. Used for the ``hindsight`` risk labels (:mod:`lrmpc.eval.collect`),
+    where the times are the recorded future of the episode."""
+    cfg = config
+    p0 = np.asarray(robot_position, float)
+    cand = np.asarray(candidates, float).reshape(-1, 2)
+    pg = np.asarray(guide_point, float)
+    samples = segment_samples(p0, cand, cfg.n_samples)
+    motion = _unit(cand - p0)
+    clearance = np.full(samples.shape[:2], np.inf)
+    g_ori = np.zeros(len(cand))
+    hp = np.asarray(human_positions, float)
+    if hp.size:
+        hv = np.asarray(human_velocities, float)
+        d_h = np.linalg.norm(samples[:, :, None, :] - hp, axis=-1)  # (C, S, M)
+        clearance = np.minimum(clearance, (d_h - np.asarray(human_radii, float) - robot_radius).min(axis=2))
+        nearest = np.take_along_axis(hv, np.argmin(d_h, axis=2)[:, :, None, None], axis=2)[:, :, 0]
+        g_ori = cfg.lambda_ori * orientation_risk(nearest, motion)
+    if obstacles is not None and len(obstacles):
+        d_o = _center_distances(samples, obstacles.centers) - obstacles.radii - robot_radius
+        clearance = np.minimum(clearance, d_o.min(axis=2))
+    return _combine(cfg, clearance, g_ori, p0, cand, pg, motion)
