@@ -30,7 +30,6 @@ for _var in (
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import math  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -46,15 +45,6 @@ def _boot_mean(x, rng):
         return float("nan"), float("nan")
     m = x[rng.integers(0, len(x), (BOOT, len(x)))].mean(1)
     return tuple(float(v) for v in np.quantile(m, [0.025, 0.975]))
-
-
-def _mcnemar(b: int, c: int) -> float:
-    """Exact two-sided McNemar p-value for ``b`` / ``c`` discordant pairs."""
-    n = b + c
-    if n == 0:
-        return 1.0
-    k = min(b, c)
-    return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n)
 
 
 def summary(recs, rng):
@@ -89,6 +79,8 @@ def summary(recs, rng):
 
 def paired(recs, ref, rng):
     """Paired differences ``recs - ref`` (same keys) of success and collision, and McNemar's p."""
+    from lrmpc.eval.paired import mcnemar_exact
+
     key = {(r["scenario"], r["episode"]): r for r in ref}
     pairs = [(r, key[(r["scenario"], r["episode"])]) for r in recs if (r["scenario"], r["episode"]) in key]
     s = np.array(
@@ -108,7 +100,7 @@ def paired(recs, ref, rng):
         "d_sr_ci": _boot_mean(d_s, rng),
         "d_coll": float(d_c.mean()),
         "d_coll_ci": _boot_mean(d_c, rng),
-        "mcnemar_p": _mcnemar(int((d_s > 0).sum()), int((d_s < 0).sum())),
+        "mcnemar_p": mcnemar_exact(int((d_s > 0).sum()), int((d_s < 0).sum())),
     }
 
 

@@ -28,6 +28,7 @@ COMMANDS = {
     "train-risk": "lrmpc.cli.train_risk",
     "collect": "lrmpc.cli.collect",
     "reproduce": "lrmpc.cli.reproduce",
+    "compare": "lrmpc.cli.compare",
 }
 
 

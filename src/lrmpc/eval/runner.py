@@ -333,7 +333,8 @@ def record_key(record: dict) -> Key:
 
 
 def read_records(path: Path) -> tuple[list[dict], bool]:
-    """The records of an ``episodes.jsonl`` and whether its last line was truncated (and dropped).
+    """The records of an ``episodes.jsonl`` (or a gzipped ``episodes.jsonl.gz``, as exported by
+    ``lrmpc reproduce``) and whether its last line was truncated (and dropped).
 
     Only the last line may be incomplete (a run killed while appending); a bad line elsewhere is an
     error. Duplicate keys keep the first record.
@@ -342,6 +343,10 @@ def read_records(path: Path) -> tuple[list[dict], bool]:
     if not path.exists():
         return [], False
     data = path.read_bytes()
+    if path.suffix == ".gz":
+        import gzip
+
+        data = gzip.decompress(data)
     lines = data.split(b"\n")
     complete_end = data.endswith(b"\n")
     if complete_end:

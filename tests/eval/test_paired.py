@@ -1,0 +1,80 @@
+"""``lrmpc compare``: the exact McNemar test against scipy's binomial test, pairing by episode."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from scipy.stats import binomtest
+
+from lrmpc.cli.main import main
+from lrmpc.eval.paired import CompareError, mcnemar_exact, paired_rows
+
+
+@pytest.mark.parametrize("b,c", [(0, 0), (1, 0), (3, 9), (8, 16), (11, 6), (20, 20), (0, 12), (40, 61)])
+def test_mcnemar_exact_is_the_two_sided_binomial_test(b, c):
+    ref = 1.0 if b + c == 0 else binomtest(b, b + c, 0.5).pvalue
+    assert mcnemar_exact(b, c) == pytest.approx(ref, rel=1e-12)
+    assert mcnemar_exact(b, c) == mcnemar_exact(c, b)
+
+
+def _rec(method, scenario, episode, outcome, intimate, personal, humans=10, time_s=30.0, seed=0):
+    return {
+        "method": method,
+        "scenario": scenario,
+        "seed": seed,
+        "episode": episode,
+        "outcome": outcome,
+        "n_humans": humans,
+        "zone_intimate_entered": intimate,
+        "zone_personal_entered": personal,
+        "time_s": time_s,
+    }
+
+
+def test_paired_rows_by_hand():
+    a = [
+        _rec("a", "s", 0, "success", 1, 4, time_s=30.0),
+        _rec("a", "s", 1, "success", 2, 5, time_s=40.0),
+        _rec("a", "s", 2, "collision", 0, 1),
+        _rec("a", "s", 3, "success", 0, 2),  # B has no episode 3: not paired
+        _rec("a", "s", 4, "error", 0, 0),  # crashed: left out
+    ]
+    b = [
+        _rec("b", "s", 0, "success", 3, 6, time_s=36.0),
+        _rec("b", "s", 1, "timeout", 1, 3),
+        _rec("b", "s", 2, "success", 2, 2),
+        _rec("b", "s", 4, "success", 0, 0),
+        _rec("a", "s", 0, "collision", 9, 9),  # another method in B's run: ignored
+    ]
+    (row,) = paired_rows(a, "a", b, "b")
+    assert row["n"] == 3 and row["n_both"] == 1
+    assert (row["only_a"], row["only_b"]) == (1, 1) and row["mcnemar_p"] == 1.0
+    assert row["sr_a"] == pytest.approx(2 / 3) and row["sr_b"] == pytest.approx(2 / 3)
+    assert row["intimate_a"] == pytest.approx(3 / 30) and row["personal_b"] == pytest.approx(11 / 30)
+    assert row["intimate_both_a"] == pytest.approx(0.1) and row["intimate_both_b"] == pytest.approx(0.3)
+    assert row["time_both_a"] == 30.0 and row["time_both_b"] == 36.0
+
+
+def test_unpaired_runs_are_refused():
+    with pytest.raises(CompareError, match="same --seed"):
+        paired_rows([_rec("a", "s", 0, "success", 0, 0)], "a", [_rec("b", "s", 0, "success", 0, 0, seed=3)], "b")
+    with pytest.raises(CompareError, match="method 'x'"):
+        paired_rows([_rec("a", "s", 0, "success", 0, 0)], "x", [], "b")
+
+
+def test_compare_cli(tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    recs = [_rec(m, "s", e, "success" if (m == "a" or e % 2) else "collision", 1, 2) for m in "ab" for e in range(6)]
+    (run / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    assert main(["compare", f"{run}:a", f"{run}:b"]) == 0
+    out = capsys.readouterr().out
+    assert "| s | 6 | 100 / 50 | 3 / 0 | 0.250 |" in out
+    assert main(["compare", str(run), f"{run}:b"]) == 2  # two methods in the run: which one?
+    err = capsys.readouterr().err
+    assert "name one as" in err and len(err.strip().splitlines()) == 1
+    assert main(["compare", f"{run}:zz", f"{run}:b"]) == 2
+    assert "no episodes of method 'zz'" in capsys.readouterr().err
+    assert main(["compare", str(tmp_path / "nope"), f"{run}:b"]) == 2
+    assert "has no episodes.jsonl" in capsys.readouterr().err
