@@ -188,3 +188,46 @@ def test_local_backend_records_where_it_ran(tmp_path, short, capsys):
     config = json.loads((out / CONFIG_FILE).read_text())
     assert config["workers"] == 2 and config["backend"] == {"name": "local", "workers": 2, "start_method": "spawn"}
     assert "with 2 worker(s)" in capsys.readouterr().out
+
+
+def test_set_overrides_a_method_option_and_is_recorded(tmp_path, short, capsys):
+    out = tmp_path / "run"
+    args = ["--methods", "orca", "--scenarios", short, "--episodes", 1, "--workers", 1, "--out", out]
+    assert bench(*args, "--set", "orca.time_horizon=3", "--set", "orca.max_neighbors=4") == 0
+    cfg = json.loads((out / CONFIG_FILE).read_text())["methods"]["orca"]
+    assert cfg["time_horizon"] == 3.0 and isinstance(cfg["time_horizon"], float) and cfg["max_neighbors"] == 4
+    assert cfg["neighbor_dist"] == 5.0  # the others keep their defaults
+    capsys.readouterr()
+    assert bench(*args, "--resume", "--set", "orca.time_horizon=4") == 2  # another config: refused
+    assert "time_horizon" in capsys.readouterr().err
+
+
+def test_set_nested_option_keeps_the_methods_other_sub_defaults():
+    from lrmpc.cli.benchmark import parse_set_options
+    from lrmpc.planning.registry import method_config
+
+    got = parse_set_options(
+        ["hr-mpc.mpc.horizon=12", "hr-mpc.mpc.solver=ipopt", "lr-mpc.filters=none"], ["hr-mpc", "lr-mpc"]
+    )
+    expected = dict(method_config("hr-mpc")["mpc"], horizon=12, solver="ipopt")
+    assert got == {"hr-mpc": {"mpc": expected}, "lr-mpc": {"filters": "none"}}
+    resolved = method_config("hr-mpc", **got["hr-mpc"])["mpc"]
+    assert resolved["horizon"] == 12 and resolved["n_human_slots"] == method_config("hr-mpc")["mpc"]["n_human_slots"]
+
+
+@pytest.mark.parametrize(
+    ("item", "match"),
+    [
+        ("orca.time_horizon=fast", "expected a number"),
+        ("orca.max_neighbors=2.5", "expected an integer"),
+        ("orca.nope=1", "has no option 'nope'"),
+        ("sf.v_max=1", "not in --methods"),
+        ("orca=1", "METHOD.OPTION=VALUE"),
+    ],
+)
+def test_bad_set_exits_2_with_one_line_and_writes_nothing(tmp_path, item, match, capsys):
+    out = tmp_path / "run"
+    assert bench("--methods", "orca", "--scenarios", "free-aware", "--episodes", 1, "--out", out, "--set", item) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and match in err[0]
+    assert not out.exists()

@@ -45,7 +45,58 @@ def add_parser(sub) -> None:
         default=None,
         help="PENN checkpoint for lr-mpc (default: the shipped one); recorded in config.json",
     )
+    add_set_argument(p)
     p.set_defaults(run=run)
+
+
+def add_set_argument(parser) -> None:
+    """``--set METHOD.OPTION=VALUE`` (repeatable); read back with :func:`parse_set_options`."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="METHOD.OPTION=VALUE",
+        help="override one config option of a method (repeatable), e.g. --set lr-mpc.filters=none, "
+        "--set hr-mpc.mpc.horizon=12, --set orca.time_horizon=3; VALUE is JSON (numbers, true/false, "
+        "null, lists) or else a plain string; recorded in config.json and checked by --resume",
+    )
+
+
+def parse_set_options(items, methods) -> dict:
+    """``{method: overrides}`` from ``--set`` items. A nested option (``hr-mpc.mpc.horizon``) starts
+    from the method's own default of that sub-config, so its other fields keep their defaults.
+    Unknown methods or options are one clear error."""
+    import json
+
+    from lrmpc.cli.main import CliError
+    from lrmpc.planning.registry import method_config
+
+    out: dict = {}
+    for item in items:
+        key, eq, raw = item.partition("=")
+        method, dot, path = key.strip().partition(".")
+        if not eq or not dot or not path:
+            raise CliError(f"--set {item!r}: expected METHOD.OPTION=VALUE, e.g. lr-mpc.filters=none")
+        if method not in methods:
+            raise CliError(f"--set {item!r}: method {method!r} is not in --methods ({', '.join(methods)})")
+        try:
+            value = json.loads(raw)
+        except ValueError:
+            value = raw
+        defaults = method_config(method)
+        names = path.split(".")
+        target, node = out.setdefault(method, {}), defaults
+        for depth, name in enumerate(names):
+            if not isinstance(node, dict) or name not in node:
+                where = ".".join([method, *names[:depth]])
+                allowed = ", ".join(sorted(node)) if isinstance(node, dict) else "none (not a sub-config)"
+                raise CliError(f"--set {item!r}: {where} has no option {name!r}; options: {allowed}")
+            if depth == len(names) - 1:
+                target[name] = _typed(item, node[name], value, raw)
+            else:
+                target = target.setdefault(name, dict(node[name]) if isinstance(node[name], dict) else {})
+                node = node[name]
+    return out
 
 
 def add_fault_arguments(parser) -> None:
@@ -147,15 +198,46 @@ def backend_options(args) -> dict:
     }
 
 
-def method_overrides(args) -> dict:
-    """Per-method config overrides from the options: ``--checkpoint`` goes to ``lr-mpc``."""
+def _typed(item: str, default, value, raw: str):
+    """``value`` checked against the type of the option's ``default`` (one clear error)."""
     from lrmpc.cli.main import CliError
 
+    def bad(kind):
+        return CliError(f"--set {item!r}: expected {kind} (the default is {default!r}), got {raw!r}")
+
+    if default is None:
+        return value
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise bad("true or false")
+    elif isinstance(default, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad("a number")
+        if isinstance(default, int) and not float(value).is_integer():
+            raise bad("an integer")
+        return type(default)(value)
+    elif isinstance(default, str):
+        return raw
+    elif isinstance(default, (list, tuple)):
+        if not isinstance(value, list):
+            raise bad("a JSON list such as [1, 2]")
+    elif isinstance(default, dict):
+        raise CliError(f"--set {item!r}: a sub-config; set one of its options: {', '.join(sorted(default))}")
+    return value
+
+
+def method_overrides(args) -> dict:
+    """Per-method config overrides from the options: ``--set`` items, and ``--checkpoint`` for ``lr-mpc``."""
+    from lrmpc.cli.main import CliError
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    out = parse_set_options(getattr(args, "set", None) or [], methods)
     if getattr(args, "checkpoint", None) is None:
-        return {}
-    if "lr-mpc" not in [m.strip() for m in args.methods.split(",")]:
+        return out
+    if "lr-mpc" not in methods:
         raise CliError("--checkpoint is an lr-mpc option, but lr-mpc is not in --methods")
-    return {"lr-mpc": {"checkpoint": str(args.checkpoint)}}
+    out.setdefault("lr-mpc", {})["checkpoint"] = str(args.checkpoint)
+    return out
 
 
 def run(args) -> int:
