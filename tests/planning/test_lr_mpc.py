@@ -94,6 +94,26 @@ def test_filters_reject_what_they_should_on_a_hand_built_prediction(tiny_checkpo
     assert ex["filter_fallback"] is None
 
 
+def test_select_cvar_takes_the_lowest_worst_case_cvar_among_survivors(tiny_checkpoint):
+    obs = _obs()
+    chosen = {}
+    for select in ("mean", "cvar"):
+        planner = LRMPCPlanner.from_overrides(checkpoint=str(tiny_checkpoint), guide="goal", select=select)
+        gp, _ = planner.guide.waypoint(obs)
+        c = len(planner.candidates(obs, gp))
+        mu, var = np.full((3, c), 20.0), np.full((3, c), 1.0)
+        mu[:, 3], var[:, 3] = 4.0, 36.0  # lowest mean, wide: CVaR 4 + 6 x 1.755 = 14.5
+        mu[:, 4], var[:, 4] = 6.0, 1.0  # a little higher mean, narrow: CVaR 7.8
+        mu[:, 5], var[:, 5] = 1.0, 900.0  # lower still, but rejected by the aleatoric filter
+        planner.penn = _Stub(mu, var)
+        ex = planner.act(obs, explain=True).explanation
+        assert ex["aleatoric_rejected"][5]
+        chosen[select] = ex["chosen_index"]
+    assert chosen == {"mean": 3, "cvar": 4}
+    with pytest.raises(ValueError, match="select"):
+        LRMPCPlanner.from_overrides(checkpoint=str(tiny_checkpoint), select="median")
+
+
 def test_nothing_survives_falls_back_and_counts(tiny_checkpoint):
     obs = _obs()
     mu_all = None

@@ -46,6 +46,7 @@ from lrmpc.sim.types import Observation
 
 FALLBACKS = ("heuristic", "filter", "brake")
 FILTER_MODES = ("both", "epistemic", "aleatoric", "none")
+SELECTIONS = ("mean", "cvar")
 SHIPPED_CHECKPOINT = "penn.pt"
 
 
@@ -56,7 +57,9 @@ class LRMPCConfig(HRMPCConfig):
     ``checkpoint``: a PENN checkpoint path (None: the one shipped in ``lrmpc/models/penn.pt``).
     ``jrd_threshold`` (``E_delta``), ``cvar_eps`` (``eps``), ``cvar_threshold`` (``mu_bar``): None
     takes the checkpoint's. ``filters``: ``"both"``, ``"epistemic"``, ``"aleatoric"`` or ``"none"``.
-    ``fallback``: what to do when nothing survives (module docstring). ``guide`` defaults to
+    ``fallback``: what to do when nothing survives (module docstring). ``select``: which survivor is
+    taken, ``"mean"`` (the paper: the lowest mixture-mean risk) or ``"cvar"`` (the lowest worst-case
+    CVaR at ``eps``: risk-averse, it prefers candidates whose risk the ensemble is sure is low). ``guide`` defaults to
     ``"multi-rrt"`` (the paper's LR-MPC); the risk weights (``risk``) are used by the heuristic fallback.
     """
 
@@ -67,6 +70,7 @@ class LRMPCConfig(HRMPCConfig):
     cvar_threshold: float | None = None
     filters: str = "both"
     fallback: str = "heuristic"
+    select: str = "mean"
 
     def __post_init__(self):
         super().__post_init__()
@@ -74,6 +78,8 @@ class LRMPCConfig(HRMPCConfig):
             object.__setattr__(self, "checkpoint", os.fspath(self.checkpoint))
         if self.filters not in FILTER_MODES:
             raise ValueError(f"filters must be one of {FILTER_MODES}, got {self.filters!r}")
+        if self.select not in SELECTIONS:
+            raise ValueError(f"select must be one of {SELECTIONS}, got {self.select!r}")
         if self.fallback not in FALLBACKS:
             raise ValueError(f"fallback must be one of {FALLBACKS}, got {self.fallback!r}")
         if self.cvar_eps is not None and not 0 < self.cvar_eps < 1:
@@ -157,6 +163,8 @@ class LRMPCPlanner(HRMPCPlanner):
         f, mu, var = self.assess(obs, cands, guide_point)
         reason = f"filter-{f.fallback_reason}" if f.fallback else None
         choice, brake = f.choice, False
+        if not f.fallback and self.config.select == "cvar":
+            choice = int(np.argmin(np.where(f.accepted, f.cvar, np.inf)))
         if f.fallback and self.config.fallback == "heuristic":
             from lrmpc.planning.risk.heuristic import heuristic_risk
 
