@@ -63,3 +63,22 @@ def test_multi_rrt_guide_routes_around_the_obstacle():
     seg = np.linspace(path[:-1], path[1:], 20).reshape(-1, 2)
     assert np.linalg.norm(seg, axis=1).min() > 1.0 + 0.3
     assert not a.fallback
+
+
+@pytest.mark.parametrize("clearance", [0.1, 0.5, 1.0])
+def test_multi_rrt_guide_keeps_its_clearance_from_obstacles(clearance):
+    planner = HRMPCPlanner.from_overrides(guide="multi-rrt", guide_clearance=clearance, mpc=SMALL)
+    planner.reset(seed=3)
+    obstacles = StaticObstacles(np.array([[0.0, 0.0]]), np.array([1.0]))
+    robot = RobotState(np.array([-4.0, 0.0]), np.zeros(2), 0.3, 1.0, np.array([4.0, 0.0]))
+    path = planner.act(Observation(0.0, robot, HumanArrays.empty(), obstacles, 0.25), explain=True).explanation[
+        "global_path"
+    ]
+    seg = np.linspace(path[:-1], path[1:], 50).reshape(-1, 2)
+    gap = np.linalg.norm(seg, axis=1).min() - 1.0 - 0.3
+    assert clearance - 1e-6 <= gap < clearance + 0.35  # keeps the clearance, and does not wander off
+
+
+def test_negative_guide_clearance_is_refused():
+    with pytest.raises(ValueError, match="guide_clearance"):
+        HRMPCPlanner.from_overrides(guide_clearance=-0.1)

@@ -58,10 +58,11 @@ class MultiRRTGuide:
 
     The first call of an episode plans from the robot's position in a :class:`World` made of the
     sensed static obstacles, the arena ``bounds`` (the planner cannot sense them: a config value,
-    the paper's 20 x 20 m arena by default) and the clearance robot radius + ``clearance_margin``.
+    the paper's 20 x 20 m arena by default) and the clearance robot radius + ``clearance_margin``
+    (``HRMPCConfig.guide_clearance``).
     """
 
-    def __init__(self, lookahead: float, bounds=(-10.0, -10.0, 10.0, 10.0), clearance_margin: float = 0.1):
+    def __init__(self, lookahead: float, bounds, clearance_margin: float):
         from lrmpc.planning.global_.replanning import Replanner
 
         self.lookahead, self.bounds, self.clearance_margin = lookahead, tuple(bounds), clearance_margin
@@ -84,12 +85,13 @@ class MultiRRTGuide:
         return self._replanner.waypoint(pos, self.lookahead), self._replanner.path().waypoints
 
 
-def make_guide(name: str, lookahead: float, bounds=(-10.0, -10.0, 10.0, 10.0)) -> Guide:
-    """A guide by name: ``"goal"`` (:class:`GoalGuide`) or ``"multi-rrt"`` (:class:`MultiRRTGuide`)."""
+def make_guide(name: str, lookahead: float, bounds, clearance_margin: float) -> Guide:
+    """A guide by name: ``"goal"`` (:class:`GoalGuide`) or ``"multi-rrt"`` (:class:`MultiRRTGuide`);
+    the arguments are :class:`HRMPCConfig`'s ``guide_*`` and ``arena_bounds`` fields."""
     if name == "goal":
         return GoalGuide(lookahead)
     if name == "multi-rrt":
-        return MultiRRTGuide(lookahead, bounds)
+        return MultiRRTGuide(lookahead, bounds, clearance_margin)
     raise ValueError(f"unknown guide {name!r}; known: {', '.join(GUIDES)}")
 
 
@@ -104,8 +106,13 @@ class HRMPCConfig:
 
     ``guide``: ``"goal"`` (default) or ``"multi-rrt"``; ``guide_lookahead`` m: how far along the
     guide path ``p_g`` lies (5 m = the sensing range; the goal itself once closer); ``arena_bounds``
-    (xmin, ymin, xmax, ymax) m: the world the Multi-RRT guide plans in (unused by ``"goal"``).
-    ``ring_radii`` m and ``n_angles``: the candidate rings (1-5 m: the sensing field) and angles per
+    (xmin, ymin, xmax, ymax) m: the world the Multi-RRT guide plans in (unused by ``"goal"``);
+    ``guide_clearance`` m: what the Multi-RRT guide keeps between the robot's disc and the static
+    obstacles (added to the robot radius when it inflates them). 0.5 m, chosen on training seed 3
+    (100 episodes of each obstacle scenario, ``hr-mpc`` with ``guide=multi-rrt``, ``lrmpc compare``):
+    ``obstacle-unaware`` SR 75 % at 0.1 m (the path hugs the obstacle, where the unaware crowd
+    squeezes past it too), 84 % at 0.5 m (McNemar p = 0.08 against 0.1 m), 82 % at 1.0 m;
+    ``obstacle-aware`` 100 % for all three. ``ring_radii`` m and ``n_angles``: the candidate rings (1-5 m: the sensing field) and angles per
     ring. ``risk`` / ``mpc``: nested configs (plain dicts are accepted, e.g. from the CLI).
 
     Tuning (training seeds only; the evaluation seed 0 was never used for it), with
@@ -142,6 +149,7 @@ class HRMPCConfig:
 
     guide: str = "goal"
     guide_lookahead: float = 5.0
+    guide_clearance: float = 0.5
     arena_bounds: tuple[float, float, float, float] = (-10.0, -10.0, 10.0, 10.0)
     ring_radii: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0)
     n_angles: int = 16
@@ -155,6 +163,8 @@ class HRMPCConfig:
         object.__setattr__(self, "arena_bounds", tuple(float(b) for b in self.arena_bounds))
         if self.guide not in GUIDES:
             raise ValueError(f"guide must be one of {GUIDES}, got {self.guide!r}")
+        if not self.guide_clearance >= 0:
+            raise ValueError(f"guide_clearance must be >= 0 m, got {self.guide_clearance!r}")
         if self.n_angles < 1 or not self.ring_radii:
             raise ValueError("need at least one ring and one angle")
 
@@ -172,7 +182,8 @@ class HRMPCPlanner(ConfiguredPlanner):
 
     def __init__(self, config: HRMPCConfig | None = None):
         super().__init__(config)
-        self.guide = make_guide(self.config.guide, self.config.guide_lookahead, self.config.arena_bounds)
+        c = self.config
+        self.guide = make_guide(c.guide, c.guide_lookahead, c.arena_bounds, c.guide_clearance)
         self._controller = None
         self._solve_limit_s: float | None = None
 
