@@ -35,7 +35,7 @@ def make_obs(pos=(0.0, 0.0), vel=(0.0, 0.0), goal=(0.0, 10.0), humans=(), hvel=N
 def test_schema_is_plain_versioned_data():
     s = FEATURE_SCHEMA
     assert json.loads(json.dumps(s)) == s
-    assert s["version"] == 2 and s["dim"] == len(s["names"]) == 19 + 8 * s["k_humans"]
+    assert s["version"] == 3 and s["dim"] == len(s["names"]) == 20 + 8 * s["k_humans"]
     assert len(set(s["names"])) == s["dim"]
     assert schema_mismatch(s, feature_schema()) is None
     assert "k_humans" in schema_mismatch(feature_schema(4), s)
@@ -185,3 +185,21 @@ def test_min_gap_is_the_heuristics_collision_test_and_the_minimum_of_all_segment
         np.testing.assert_array_equal(f[:, COL["cand_min_gap"]] <= 0, h.collision)
         seg = [COL[f"human{i}_seg_gap"] for i in range(FEATURE_SCHEMA["k_humans"])] + [COL["obst_seg_gap"]]
         assert np.all(f[:, COL["cand_min_gap"]] <= f[:, seg].min(axis=1) + 1e-6)
+
+
+def test_cand_flow_is_the_heuristic_orientation_term_per_sample():
+    from lrmpc.planning.risk import HeuristicRiskConfig, heuristic_risk, ring_candidates
+
+    cfg = HeuristicRiskConfig()
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        n = int(rng.integers(1, 9))
+        pos = rng.uniform(-3, 3, 2)
+        obs = make_obs(pos=pos, humans=pos + rng.uniform(-4, 4, (n, 2)), hvel=rng.normal(0, 1, (n, 2)))
+        cands = ring_candidates(pos, [1.0, 3.0, 5.0], 8, phase=float(rng.uniform(0, 6)))
+        guide = pos + rng.uniform(-5, 5, 2)
+        flow = candidate_features(obs, cands, guide)[:, COL["cand_flow"]]
+        ref = heuristic_risk(cfg, pos, 0.3, cands, guide, obs.humans).orientation
+        np.testing.assert_allclose(cfg.lambda_ori * cfg.n_samples * flow, ref, rtol=1e-5)
+    none = candidate_features(make_obs(), ring_candidates(np.zeros(2), [2.0], 4), [0.0, 5.0])
+    np.testing.assert_array_equal(none[:, COL["cand_flow"]], 1.0)  # no humans: exp(0)

@@ -6,7 +6,7 @@ world x-axis when that coincides too). Risk does not depend on the world's orien
 makes the features rotation invariant and the data go further; no world heading is stored.
 Angles appear as ``(cos, sin)`` pairs, never raw (no wrap-around at +-pi).
 
-Schema version 2 (``K = k_humans``, 8 by default, ``D = 19 + 8 K`` = 83):
+Schema version 3 (``K = k_humans``, 8 by default, ``D = 20 + 8 K`` = 84):
 
 ==========================  ====  ==========================================================
 name                        dims  meaning (metres, m/s, guide frame)
@@ -21,6 +21,11 @@ cand_min_gap                   1  clearance of the straight move robot -> candid
                                   surface gap between the robot disc anywhere on that segment and
                                   any sensed human (current position) or obstacle, capped at
                                   ``GAP_CAP``
+cand_flow                      1  how much the move goes against the crowd's flow: the mean over
+                                  ``FLOW_SAMPLES`` points evenly spaced on the segment (end
+                                  included) of ``exp(-cos)``, the cosine between the move's
+                                  direction and the velocity of the sensed human nearest to that
+                                  point (0 for a standing human; 1 with no human or no move)
 human{k}_px, _py               2  k-th nearest sensed human (by centre distance), relative position
 human{k}_vx, _vy               2  its velocity (absolute, in the guide frame)
 human{k}_gap                   1  surface gap ``|p_h - p_r| - r_h - r_robot`` (negative = overlap)
@@ -52,6 +57,11 @@ candidates of one decision; the rest is computed once per observation and broadc
 sees only sensed humans (the simulator filters by range), so "visible" here means "present in
 ``obs.humans``".
 
+Version 3 added ``cand_flow``: with version 2 the PENN's choices carried most of their heuristic
+regret in the orientation term (chosen 2.3-2.4 against the heuristic minimum's 2.0-2.1 on training
+seed 7), because "which human is nearest to each point of the move" is hard to learn from the
+per-human columns.
+
 Changing any of this (order, meaning, frame) means a new ``FEATURE_VERSION``: datasets and
 checkpoints carry their schema and are refused when it differs.
 """
@@ -65,14 +75,16 @@ import numpy as np
 from lrmpc.sim.types import Observation
 
 FEATURE_NAME = "lrmpc-risk-features"
-FEATURE_VERSION = 2
+FEATURE_VERSION = 3
 DEFAULT_K_HUMANS = 8
 #: Cap (m) of the segment-gap columns, and their value for padding: the sensing range.
 GAP_CAP = 5.0
+#: Points sampled on the move for ``cand_flow`` (the heuristic risk's ``n_samples``).
+FLOW_SAMPLES = 8
 
 _HUMAN_FIELDS = ("px", "py", "vx", "vy", "gap", "mask", "seg_gap", "seg_cos")
 _HEAD = ("robot_vx", "robot_vy", "guide_dist", "goal_dist", "goal_cos", "goal_sin")
-_CAND = ("cand_dx", "cand_dy", "cand_dist", "cand_cos", "cand_sin", "cand_guide_dist", "cand_min_gap")
+_CAND = ("cand_dx", "cand_dy", "cand_dist", "cand_cos", "cand_sin", "cand_guide_dist", "cand_min_gap", "cand_flow")
 _OBST = ("obst_px", "obst_py", "obst_radius", "obst_gap", "obst_mask", "obst_seg_gap")
 _N_STATIC_HUMAN = 6  # px .. mask: candidate-independent
 _N_STATIC_OBST = 5
@@ -144,6 +156,7 @@ class _Scene:
     humans: np.ndarray  # (K, 6) px .. mask of the K nearest
     near: np.ndarray  # (n,) indices in all_pos of those n <= K humans, nearest first
     near_vel: np.ndarray  # (n, 2)
+    human_vel: np.ndarray  # (H, 2) every sensed human's velocity (its position: all_pos[:H])
     all_pos: np.ndarray  # (N, 2) every sensed human (first) and obstacle centre
     all_reach: np.ndarray  # (N,) its radius + r_robot
     obst: np.ndarray  # (5,) px .. mask of the nearest obstacle
@@ -164,19 +177,20 @@ def _scene(obs: Observation, guide, k_humans: int) -> _Scene:
     humans = np.zeros((k_humans, _N_STATIC_HUMAN))
     h = obs.humans
     empty = np.zeros((0, 2))
-    near, near_vel = np.zeros(0, int), empty
+    near, near_vel, human_vel = np.zeros(0, int), empty, empty
     all_pos, all_reach = [empty], [np.zeros(0)]
     if len(h):
         rel = (np.asarray(h.positions, float) - pos) @ R.T
         reach = np.asarray(h.radii, float) + r.radius
         all_pos.append(rel)
         all_reach.append(reach)
+        human_vel = np.asarray(h.velocities, float) @ R.T
         if k_humans:
             dist = np.hypot(rel[:, 0], rel[:, 1])
             order = np.argsort(dist, kind="stable")[:k_humans]
             n = len(order)
             near = order
-            near_vel = np.asarray(h.velocities, float)[order] @ R.T
+            near_vel = human_vel[order]
             humans[:n, 0:2] = rel[order]
             humans[:n, 2:4] = near_vel
             humans[:n, 4] = dist[order] - reach[order]
@@ -194,9 +208,27 @@ def _scene(obs: Observation, guide, k_humans: int) -> _Scene:
         obst[:] = [rel[i, 0], rel[i, 1], float(o.radii[i]), gap[i], 1.0]
         obst_index = len(h) + i
     return _Scene(
-        R, head, guide_rel, humans, near, near_vel,
+        R, head, guide_rel, humans, near, near_vel, human_vel,
         np.concatenate(all_pos), np.concatenate(all_reach), obst, obst_index,
     )  # fmt: skip
+
+
+def flow_against(moves: np.ndarray, unit: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
+    """``cand_flow`` ``(M,)``: for each move ``0 -> moves[m]`` ``(M, 2)`` with direction ``unit`` ``(M, 2)``
+    (zero for no move), the mean over :data:`FLOW_SAMPLES` points of ``exp(-cos)`` between the
+    direction and the velocity of the human (``positions``, ``velocities`` ``(H, 2)``) nearest to the
+    point; ``cos = 0`` for a standing human, so ``exp(-cos) = 1`` (also without humans)."""
+    m = len(moves)
+    if len(positions) == 0 or m == 0:
+        return np.ones(m)
+    s = np.arange(1, FLOW_SAMPLES + 1) / FLOW_SAMPLES
+    pts = s[None, :, None] * moves[:, None, :]  # (M, S, 2)
+    d2 = ((pts[:, :, None, :] - positions[None, None]) ** 2).sum(-1)  # (M, S, H)
+    v = velocities[np.argmin(d2, axis=2)]  # (M, S, 2)
+    speed = np.hypot(v[..., 0], v[..., 1])
+    cos = np.einsum("msi,mi->ms", v, unit) / np.maximum(speed, 1e-9)
+    cos = np.where(speed > 1e-6, cos, 0.0)
+    return np.exp(-cos).mean(axis=1)
 
 
 def segment_gaps(moves: np.ndarray, centers: np.ndarray, reach: np.ndarray) -> np.ndarray:
@@ -215,7 +247,7 @@ def candidate_features(obs: Observation, candidates, guide, k_humans: int = DEFA
     """Features ``(M, D)`` float32 of ``candidates`` ``(M, 2)`` (world frame) for one observation.
 
     ``guide`` ``(2,)`` is the guide waypoint (world frame). Columns as :data:`FEATURE_SCHEMA`
-    (see the module docstring); ``D = 19 + 8 * k_humans``.
+    (see the module docstring); ``D = 20 + 8 * k_humans``.
     """
     cands = np.asarray(candidates, float).reshape(-1, 2)
     sc = _scene(obs, guide, k_humans)
@@ -230,7 +262,9 @@ def candidate_features(obs: Observation, candidates, guide, k_humans: int = DEFA
     guide_dist = np.hypot(*(sc.guide[None, :] - rel).T)
     gaps = segment_gaps(rel, sc.all_pos, sc.all_reach)  # (M, N): every sensed human and obstacle, once
     min_gap = gaps.min(axis=1) if gaps.shape[1] else np.full(m, GAP_CAP)
-    cand = np.column_stack([rel[:, 0], rel[:, 1], dist, cos, sin, guide_dist, min_gap])
+    n_h = len(sc.human_vel)
+    flow = flow_against(rel, unit, sc.all_pos[:n_h], sc.human_vel)
+    cand = np.column_stack([rel[:, 0], rel[:, 1], dist, cos, sin, guide_dist, min_gap, flow])
 
     humans = np.zeros((m, k_humans, len(_HUMAN_FIELDS)))
     humans[:, :, :_N_STATIC_HUMAN] = sc.humans
