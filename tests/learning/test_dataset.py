@@ -126,7 +126,7 @@ def test_schema_version_mismatch(tmp_path):
     meta["feature_schema"]["version"] = 99
     arrays["meta"] = np.array(json.dumps(meta))
     np.savez(tmp_path / "v99.npz", **arrays)
-    with pytest.raises(DatasetError, match="feature schema version is 99, expected 2"):
+    with pytest.raises(DatasetError, match=f"feature schema version is 99, expected {FEATURE_SCHEMA['version']}"):
         load_dataset(tmp_path / "v99.npz")
     assert load_dataset(tmp_path / "v99.npz", expect_schema=None).meta["feature_schema"]["version"] == 99
     # another K is another schema, refused against the default

@@ -200,7 +200,7 @@ def test_architecture_mismatch_and_bad_files(tmp_path):
         h["feature_schema"]["version"] = 0
         blob["header"] = json.dumps(h)
 
-    with pytest.raises(CheckpointError, match="feature schema version is 0, expected 2"):
+    with pytest.raises(CheckpointError, match=f"feature schema version is 0, expected {FEATURE_SCHEMA['version']}"):
         load_checkpoint(_rewrite(path, tmp_path / "v0.pt", old_version))
     data = path.read_bytes()
     (tmp_path / "cut.pt").write_bytes(data[: len(data) // 2])
