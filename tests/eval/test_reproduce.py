@@ -182,3 +182,20 @@ def test_train_rl_gives_attn_rnn_this_runs_weights(tmp_path):
     assert plan.method_overrides == {"attn-rnn": {"weights": str((tmp_path / "rl" / rp.RL_WEIGHTS).resolve())}}
     shipped = rp._benchmark_config(rp.Context(out=tmp_path, config=rp.ReproduceConfig(methods=("orca", "attn-rnn"))))
     assert shipped["weights"]["attn-rnn"] == rp.file_digest(shipped_weights_path())
+
+
+def test_export_mirrors_the_stage_folders_and_keeps_other_files(tmp_path):
+    run, dest = tmp_path / "run", tmp_path / "docs"
+    (run / "report").mkdir(parents=True)
+    (run / "report" / "fig_ep1.png").write_bytes(b"1")
+    (run / rp.REPORT_FILE).write_text("![](report/fig_ep1.png)\n")
+    rp.export_report(run, dest)
+    assert (dest / "report" / "fig_ep1.png").read_bytes() == b"1"
+    (dest / "README.md").write_text("hand-written")
+    (run / "report" / "fig_ep1.png").unlink()
+    (run / "report" / "fig_ep0.png").write_bytes(b"0")
+    (run / rp.REPORT_FILE).write_text("![](report/fig_ep0.png)\n")
+    written = rp.export_report(run, dest)
+    assert sorted(p.relative_to(dest).as_posix() for p in written) == ["report.md", "report/fig_ep0.png"]
+    assert not (dest / "report" / "fig_ep1.png").exists()  # the earlier export's figure is gone
+    assert (dest / "README.md").read_text() == "hand-written"

@@ -1005,7 +1005,11 @@ def report_files(out: Path) -> list[Path]:
 
 
 def export_report(out: Path, dest: Path, *, records_gz: bool = True) -> list[Path]:
-    """Copy :func:`report_files` (and ``benchmark/episodes.jsonl`` gzipped) into ``dest``, keeping paths."""
+    """Copy :func:`report_files` (and ``benchmark/episodes.jsonl`` gzipped) into ``dest``, keeping paths.
+
+    The stage folders in ``dest`` (``benchmark/``, ``report/``, ...) mirror this run: a file an earlier
+    export left there that this run does not have (a Fig. 9 of another episode) is removed. Files
+    directly in ``dest`` (e.g. a hand-written README) are never touched."""
     import gzip
 
     out, dest = Path(out), Path(dest)
@@ -1019,6 +1023,13 @@ def export_report(out: Path, dest: Path, *, records_gz: bool = True) -> list[Pat
         target = dest / "benchmark" / "episodes.jsonl.gz"
         target.parent.mkdir(parents=True, exist_ok=True)
         written.append(write_atomic(target, gzip.compress(raw, mtime=0)))
+    keep = {p.resolve() for p in written}
+    for stage in STAGES:
+        folder = dest / stage
+        if folder.is_dir():
+            for f in folder.rglob("*"):
+                if f.is_file() and f.resolve() not in keep:
+                    f.unlink()
     return written
 
 
