@@ -59,7 +59,8 @@ class LRMPCConfig(HRMPCConfig):
     takes the checkpoint's. ``filters``: ``"both"``, ``"epistemic"``, ``"aleatoric"`` or ``"none"``.
     ``fallback``: what to do when nothing survives (module docstring). ``select``: which survivor is
     taken, ``"mean"`` (the paper: the lowest mixture-mean risk) or ``"cvar"`` (the lowest worst-case
-    CVaR at ``eps``: risk-averse, it prefers candidates whose risk the ensemble is sure is low). ``guide`` defaults to
+    CVaR at ``eps``: risk-averse, it prefers candidates whose risk the ensemble is sure is low; on
+    training seed 3 it was 1-4 s slower with more zone entries, see ``src/lrmpc/models/penn.md``). ``guide`` defaults to
     ``"multi-rrt"`` (the paper's LR-MPC); the risk weights (``risk``) are used by the heuristic fallback.
     """
 
