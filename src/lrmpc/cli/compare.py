@@ -22,7 +22,7 @@ def add_parser(sub) -> None:
 
 def _side(spec: str) -> tuple[Path, str | None]:
     path, sep, method = spec.rpartition(":")
-    if sep and path and "/" not in method:
+    if sep and path and method and not any(c in method for c in "/\\"):
         return Path(path), method
     return Path(spec), None
 
