@@ -42,11 +42,11 @@ import numpy as np
 
 from lrmpc.planning.base import Action
 from lrmpc.planning.hr_mpc import HRMPCConfig, HRMPCPlanner
+from lrmpc.planning.risk.filters import SELECTIONS
 from lrmpc.sim.types import Observation
 
 FALLBACKS = ("heuristic", "filter", "brake")
 FILTER_MODES = ("both", "epistemic", "aleatoric", "none")
-SELECTIONS = ("mean", "cvar")
 SHIPPED_CHECKPOINT = "penn.pt"
 
 
@@ -153,7 +153,7 @@ class LRMPCPlanner(HRMPCPlanner):
         mode = self.config.filters
         jrd = self.jrd_threshold if mode in ("both", "epistemic") else None
         cvar = self.cvar_threshold if mode in ("both", "aleatoric") else None
-        return filter_candidates(mu, var, jrd, self.cvar_eps, cvar), mu, var
+        return filter_candidates(mu, var, jrd, self.cvar_eps, cvar, self.config.select), mu, var
 
     def act(self, obs: Observation, *, explain: bool = False) -> Action:
         r = obs.robot
@@ -164,8 +164,6 @@ class LRMPCPlanner(HRMPCPlanner):
         f, mu, var = self.assess(obs, cands, guide_point)
         reason = f"filter-{f.fallback_reason}" if f.fallback else None
         choice, brake = f.choice, False
-        if not f.fallback and self.config.select == "cvar":
-            choice = int(np.argmin(np.where(f.accepted, f.cvar, np.inf)))
         if f.fallback and self.config.fallback == "heuristic":
             from lrmpc.planning.risk.heuristic import heuristic_risk
 

@@ -132,6 +132,17 @@ def test_filter_picks_min_mean_among_survivors():
     assert off.accepted.all() and off.choice == 0
 
 
+def test_select_cvar_picks_the_lowest_worst_case_cvar_among_survivors():
+    # both pass; candidate 0 has the lower mean, candidate 1 the lower CVaR (0.5 + 1.755 x 0.1)
+    mu = np.array([[0.0, 0.5]] * 3)
+    var = np.array([[1.0, 0.01]] * 3)
+    assert filter_candidates(mu, var, 0.5, 0.1, 10.0).choice == 0
+    r = filter_candidates(mu, var, 0.5, 0.1, 10.0, select="cvar")
+    assert r.choice == 1 and r.cvar[1] < r.cvar[0] and not r.fallback
+    with pytest.raises(ValueError, match="select"):
+        filter_candidates(mu, var, 0.5, 0.1, 10.0, select="median")
+
+
 def test_filter_fallbacks_are_defined_and_flagged():
     mu = np.array([[5.0, 4.0, 0.0], [5.0, 4.0, 9.0], [5.0, 4.0, -9.0]])
     var = np.array([[1.0, 2.0, 0.01]] * 3)

@@ -103,17 +103,26 @@ class FilterResult:
     fallback_reason: str | None
 
 
+#: How :func:`filter_candidates` picks among the survivors: the lowest mixture mean (the paper) or
+#: the lowest worst-case CVaR (risk-averse).
+SELECTIONS = ("mean", "cvar")
+
+
 def filter_candidates(
     mu,
     var,
     jrd_threshold: float | None,
     cvar_eps: float,
     cvar_threshold: float | None,
+    select: str = "mean",
 ) -> FilterResult:
-    """Epistemic filter, aleatoric filter, then the minimum mean risk (module docstring).
+    """Epistemic filter, aleatoric filter, then the minimum mean risk (module docstring), or with
+    ``select="cvar"`` the minimum worst-case CVaR among the survivors.
 
     ``mu, var`` ``(E, M)``; a threshold of ``None`` switches that filter off (ablations).
     """
+    if select not in SELECTIONS:
+        raise ValueError(f"select must be one of {SELECTIONS}, got {select!r}")
     mu, var = _as_pair(mu, var)
     m = mu.shape[1]
     if m == 0:
@@ -126,7 +135,7 @@ def filter_candidates(
     accepted = ep_ok & al_ok
     reason = None
     if accepted.any():
-        choice = int(np.argmin(np.where(accepted, risk, np.inf)))
+        choice = int(np.argmin(np.where(accepted, risk if select == "mean" else cvar, np.inf)))
     elif ep_ok.any():
         choice, reason = int(np.argmin(np.where(ep_ok, cvar, np.inf))), "aleatoric"
     else:
