@@ -221,14 +221,12 @@ def flow_against(moves: np.ndarray, unit: np.ndarray, positions: np.ndarray, vel
     m = len(moves)
     if len(positions) == 0 or m == 0:
         return np.ones(m)
-    s = np.arange(1, FLOW_SAMPLES + 1) / FLOW_SAMPLES
-    pts = (s[None, :, None] * moves[:, None, :]).reshape(-1, 2)  # (M * S, 2)
+    from lrmpc.planning.risk.heuristic import orientation_risk, segment_samples
+
+    pts = segment_samples(np.zeros(2), moves, FLOW_SAMPLES).reshape(-1, 2)  # (M * S, 2)
     d2 = (positions**2).sum(1)[None, :] - 2.0 * (pts @ positions.T)  # (M * S, H), up to |pts|^2
-    speed = np.hypot(velocities[:, 0], velocities[:, 1])
-    vdir = np.where(speed[:, None] > 1e-6, velocities / np.maximum(speed, 1e-9)[:, None], 0.0)  # (H, 2)
-    nearest = vdir[np.argmin(d2, axis=1)].reshape(m, FLOW_SAMPLES, 2)
-    cos = np.einsum("msi,mi->ms", nearest, unit)
-    return np.exp(-cos).mean(axis=1)
+    nearest = velocities[np.argmin(d2, axis=1)].reshape(m, FLOW_SAMPLES, 2)
+    return orientation_risk(nearest, unit) / FLOW_SAMPLES  # the heuristic's sum of exp(-cos), averaged
 
 
 def segment_gaps(moves: np.ndarray, centers: np.ndarray, reach: np.ndarray) -> np.ndarray:
