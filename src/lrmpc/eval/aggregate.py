@@ -127,6 +127,13 @@ def group_records(records: Iterable[dict]) -> dict[tuple[str, str], list[dict]]:
     return {k: groups[k] for k in keys}
 
 
+def zone_ratio(records, zone: str, kind: str) -> float | None:
+    """Zone Entry Ratio (``kind="entered"``) or Zone Time Ratio (``kind="time"``) of ``records``:
+    ``sum_e zone_<zone>_<kind>_e / sum_e H_e`` (module docstring); ``None`` without humans."""
+    humans = sum(int(r["n_humans"]) for r in records)
+    return sum(float(r[f"zone_{zone}_{kind}"]) for r in records) / humans if humans else None
+
+
 def _rate(row: dict, name: str, count: int, n: int) -> None:
     row[name] = count / n if n else None
     row[f"{name}_ci_low"], row[f"{name}_ci_high"] = wilson_interval(count, n)
@@ -159,11 +166,10 @@ def summarize_cell(method: str, scenario: str, records: list[dict]) -> dict:
     _mean_with_ci(row, "path_mean", [float(r["path_length_m"]) for r in eps])
     _mean_with_ci(row, "time_succ_mean", [float(r["time_s"]) for r in succ])
     _mean_with_ci(row, "path_succ_mean", [float(r["path_length_m"]) for r in succ])
-    humans = sum(int(r["n_humans"]) for r in eps)
-    row["n_humans_total"] = humans
+    row["n_humans_total"] = sum(int(r["n_humans"]) for r in eps)
     for z in ZONE_NAMES:
-        row[f"zone_{z}_entry_ratio"] = sum(int(r[f"zone_{z}_entered"]) for r in eps) / humans if humans else None
-        row[f"zone_{z}_time_ratio"] = sum(float(r[f"zone_{z}_time"]) for r in eps) / humans if humans else None
+        row[f"zone_{z}_entry_ratio"] = zone_ratio(eps, z, "entered")
+        row[f"zone_{z}_time_ratio"] = zone_ratio(eps, z, "time")
     for m in EXTRA_METRICS:
         values = [float(r[m]) for r in eps if r.get(m) is not None]
         row[f"{m}_mean"] = _mean(values)

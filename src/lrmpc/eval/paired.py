@@ -9,7 +9,7 @@ same crowd. Per scenario (``n`` = matched episodes, crashed ``error`` records le
   binomial test of ``only_a`` out of ``only_a + only_b`` at 1/2). With paired episodes this is far
   more sensitive than comparing two Wilson intervals.
 * ``intimate_a`` / ``personal_a`` (and ``_b``): zone entry ratios over all matched episodes, as in
-  :mod:`lrmpc.eval.aggregate` (entered humans / humans);
+  :func:`lrmpc.eval.aggregate.zone_ratio` (entered humans / humans);
 * the same over the episodes *both* solved (``*_both``) and ``time_both_a`` / ``_b``: the mean time
   to goal there. A method that collides early stops meeting humans, which lowers its entry ratio
   over all episodes; on the episodes both solved the two robots crossed the whole crowd.
@@ -18,7 +18,9 @@ same crowd. Per scenario (``n`` = matched episodes, crashed ``error`` records le
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
+
+from lrmpc.eval.aggregate import zone_ratio
 
 ZONES = ("intimate", "personal")
 
@@ -42,11 +44,6 @@ def _by_key(records: Iterable[dict], method: str) -> dict[tuple, dict]:
         for r in records
         if r.get("method") == method and r.get("outcome") != "error"
     }
-
-
-def _entry_ratio(recs: Sequence[dict], zone: str) -> float | None:
-    humans = sum(int(r["n_humans"]) for r in recs)
-    return sum(int(r[f"zone_{zone}_entered"]) for r in recs) / humans if humans else None
 
 
 def paired_rows(records_a: Iterable[dict], method_a: str, records_b: Iterable[dict], method_b: str) -> list[dict]:
@@ -81,9 +78,9 @@ def paired_rows(records_a: Iterable[dict], method_a: str, records_b: Iterable[di
             "n_both": len(both),
         }
         for z in ZONES:
-            row[f"{z}_a"], row[f"{z}_b"] = _entry_ratio(ra, z), _entry_ratio(rb, z)
-            row[f"{z}_both_a"] = _entry_ratio([ra[i] for i in both], z)
-            row[f"{z}_both_b"] = _entry_ratio([rb[i] for i in both], z)
+            row[f"{z}_a"], row[f"{z}_b"] = zone_ratio(ra, z, "entered"), zone_ratio(rb, z, "entered")
+            row[f"{z}_both_a"] = zone_ratio([ra[i] for i in both], z, "entered")
+            row[f"{z}_both_b"] = zone_ratio([rb[i] for i in both], z, "entered")
         row["time_both_a"] = sum(ra[i]["time_s"] for i in both) / len(both) if both else None
         row["time_both_b"] = sum(rb[i]["time_s"] for i in both) / len(both) if both else None
         rows.append(row)
