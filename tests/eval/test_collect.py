@@ -142,9 +142,9 @@ def test_hindsight_labels_are_the_heuristic_for_still_humans_and_see_a_crossing(
     still = HumanTrack(sim)
     for _ in range(12):
         still.record(sim)
-    raw, col = hindsight_labels(cfg, sim, still, 0, p, cands, guide, obs.humans.ids, horizon=8)
+    ids, col = obs.humans.ids, ref.collision  # the heuristic's collision flag, as collect passes it
+    raw = hindsight_labels(cfg, sim, still, 0, p, cands, guide, ids, col, horizon=8)
     np.testing.assert_allclose(raw, ref.total, rtol=1e-12)
-    np.testing.assert_array_equal(col, ref.collision)
 
     walking = HumanTrack(sim)  # the human walks at 1 m/s (0.25 m a step) onto the first segment
     start = sim.human_positions.copy()
@@ -152,11 +152,11 @@ def test_hindsight_labels_are_the_heuristic_for_still_humans_and_see_a_crossing(
         sim.human_positions = start + [0.0, 0.25 * k]
         sim.human_velocities = np.array([[0.0, 1.0]])
         walking.record(sim)
-    raw, col = hindsight_labels(cfg, sim, walking, 0, p, cands, guide, obs.humans.ids, horizon=8)
-    assert not col.any()  # not a collision now: the heuristic's collision flag is kept
+    raw = hindsight_labels(cfg, sim, walking, 0, p, cands, guide, ids, col, horizon=8)
+    assert not col.any() and raw[0] < cfg.collision_risk  # not a collision now: no collision label
     assert raw[0] >= ref.total[0] - ref.path[0] - ref.orientation[0] + cfg.lambda_dist / cfg.eps - 1e-9
     assert raw[0] > ref.total[0] + 5.0  # the crossing costs the path risk's maximum
     assert abs(raw[1] - ref.total[1]) < 1.0  # the candidate away from the human barely changes
     # beyond the horizon the future is not looked at
-    raw2, _ = hindsight_labels(cfg, sim, walking, 0, p, cands, guide, obs.humans.ids, horizon=2)
+    raw2 = hindsight_labels(cfg, sim, walking, 0, p, cands, guide, ids, col, horizon=2)
     assert raw2[0] < raw[0]

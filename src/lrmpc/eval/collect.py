@@ -172,29 +172,35 @@ class HumanTrack:
     """The crowd's recorded positions and velocities ``(T, N, 2)``, one row per step from the start."""
 
     def __init__(self, sim):
-        self.positions = [sim.human_positions.copy()]
-        self.velocities = [sim.human_velocities.copy()]
+        self._pos = [sim.human_positions.copy()]
+        self._vel = [sim.human_velocities.copy()]
+        self._stacked = None
 
     def record(self, sim) -> None:
-        self.positions.append(sim.human_positions.copy())
-        self.velocities.append(sim.human_velocities.copy())
+        self._pos.append(sim.human_positions.copy())
+        self._vel.append(sim.human_velocities.copy())
+        self._stacked = None
 
     def at(self, steps: np.ndarray, ids: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities ``steps.shape + (len(ids), 2)`` of humans ``ids`` at step indices
         ``steps``; past the recorded end, the last state moves on at constant velocity."""
-        pos = np.asarray(self.positions)[:, ids]
-        vel = np.asarray(self.velocities)[:, ids]
+        if self._stacked is None:  # stacked once per recorded length, not once per query
+            self._stacked = np.asarray(self._pos), np.asarray(self._vel)
+        pos, vel = self._stacked[0][:, ids], self._stacked[1][:, ids]
         last = len(pos) - 1
         k = np.minimum(steps, last)
         extra = (np.maximum(steps - last, 0) * dt)[..., None, None]
         return pos[k] + extra * vel[last], vel[k]
 
 
-def hindsight_labels(risk_config, sim, track: HumanTrack, step: int, p0, candidates, guide_point, ids, horizon: int):
-    """``(raw (M,), collision (M,))``: the heuristic risk of the candidates (decided at ``step`` from
-    ``p0``) against the humans sensed then (``ids``) where they actually were when a robot driving
-    straight at ``v_max`` would have reached each sampled point, at most ``horizon`` steps ahead
-    (module docstring)."""
+def hindsight_labels(
+    risk_config, sim, track: HumanTrack, step: int, p0, candidates, guide_point, ids, collision, horizon: int
+):
+    """Raw labels ``(M,)``: the heuristic risk of the candidates (decided at ``step`` from ``p0``)
+    against the humans sensed then (``ids``) where they actually were when a robot driving straight
+    at ``v_max`` would have reached each sampled point, at most ``horizon`` steps ahead (module
+    docstring). ``collision`` ``(M,)``: the heuristic's own collision flag of the candidates at that
+    decision, which the label keeps."""
     from lrmpc.planning.risk.heuristic import arrival_steps, segment_samples, space_time_risk
 
     r = sim.scenario.robot
@@ -216,13 +222,9 @@ def hindsight_labels(risk_config, sim, track: HumanTrack, step: int, p0, candida
     )
     # a collision is what the heuristic calls one (an overlap now, or with an obstacle); a human who
     # only later walks onto the straight segment costs the path risk's maximum, lambda_dist / eps
-    now = space_time_risk(
-        risk_config, p0, r.radius, candidates, guide_point, now_pos, now_vel, sim.human_radii[ids], sim.obstacles
+    return np.where(
+        collision, risk_config.collision_risk, terms.path + terms.orientation + terms.goal + terms.direction
     )
-    total = np.where(
-        now.collision, risk_config.collision_risk, terms.path + terms.orientation + terms.goal + terms.direction
-    )
-    return total, now.collision
 
 
 def rollout_label(sim, candidate, guide_point, controller, steps: int, score: RolloutScore) -> tuple[float, bool]:
@@ -305,7 +307,7 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
     horizon = max(1, int(round(cfg.rollout_horizon_s / sim.dt)))
     feats, raws, cols = [], [], []
     track = HumanTrack(sim) if cfg.labels == "hindsight" else None
-    pending = []  # hindsight: (step, robot position, kept candidates, guide point, sensed ids)
+    pending = []  # hindsight: (step, robot position, kept candidates, guide point, sensed ids, collision)
     steps = 0
     while sim.outcome is None and (cfg.max_steps is None or steps < cfg.max_steps):
         obs = sim.observe()
@@ -322,8 +324,9 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
         elif cfg.labels == "rollout":
             raw, col = rollout_labels(sim, cands[keep], guide_point, rollout_ctrl, horizon, cfg.rollout)
         else:  # hindsight: labelled once the episode's future is known
-            pending.append((steps, obs.robot.position.copy(), cands[keep], guide_point, obs.humans.ids.copy()))
-            raw, col = None, None
+            _, col = heuristic_labels(ex, keep, cfg.collision_label)
+            pending.append((steps, obs.robot.position.copy(), cands[keep], guide_point, obs.humans.ids.copy(), col))
+            raw = None
         raws.append(raw)
         cols.append(col)
         sim.step(np.asarray(action.velocity, float))
@@ -331,10 +334,8 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
         if track is not None:
             track.record(sim)
     if track is not None:
-        for i, (step, p0, cands, guide_point, ids) in enumerate(pending):
-            raws[i], cols[i] = hindsight_labels(
-                planner.config.risk, sim, track, step, p0, cands, guide_point, ids, horizon
-            )
+        for i, (step, p0, cands, guide_point, ids, col) in enumerate(pending):
+            raws[i] = hindsight_labels(planner.config.risk, sim, track, step, p0, cands, guide_point, ids, col, horizon)
     raw = np.concatenate(raws) if raws else np.zeros(0)
     col = np.concatenate(cols) if cols else np.zeros(0, bool)
     from lrmpc.learning.features import FEATURE_SCHEMA
