@@ -64,6 +64,49 @@ def test_collect_reuses_finished_episode_shards(tmp_path, monkeypatch):
     assert calls == [("free-aware", 0), ("free-aware", 1), ("free-aware", 1)]
 
 
+def test_lr_mpc_driver_labels_its_own_states_with_the_heuristic(tmp_path):
+    from lrmpc.eval.collect import collect_episode
+    from lrmpc.planning.risk.heuristic import heuristic_risk
+
+    sc = builtin_scenario("free-unaware")
+    base = {"candidates_per_step": 0, "max_steps": 25}
+    hr = collect_episode(sc, 0, 3, 0, base)
+    lr = collect_episode(sc, 0, 3, 0, {**base, "driver": "lr-mpc"})
+    assert "error" not in hr and "error" not in lr
+    n = len(hr["features"]) // 25  # all candidates of one decision
+    # the first decision sees the same observation whoever drives: identical samples
+    np.testing.assert_array_equal(lr["features"][:n], hr["features"][:n])
+    np.testing.assert_array_equal(lr["labels"][:n], hr["labels"][:n])
+    # later the robot is elsewhere (the drivers chose differently), and the labels are still the
+    # heuristic's: recompute them from the simulator state the lr-mpc driver reached
+    assert not np.array_equal(lr["features"][n:], hr["features"][n:])
+    sim = CrowdSim(sc, seed=3, episode=0)
+    from lrmpc.planning.lr_mpc import LRMPCPlanner
+
+    planner = LRMPCPlanner()
+    planner.reset(seed=int(np.random.SeedSequence([3, 0, 1]).generate_state(1)[0]))
+    for step in range(25):
+        obs = sim.observe()
+        a = planner.act(obs, explain=True)
+        ex = a.explanation
+        t = heuristic_risk(
+            planner.config.risk, obs.robot.position, obs.robot.radius, ex["candidates"], ex["guide_waypoint"],
+            obs.humans, obs.obstacles,
+        )  # fmt: skip
+        want = final_labels(t.total, t.collision, 50.0)
+        np.testing.assert_allclose(lr["labels"][step * n : (step + 1) * n], want, rtol=1e-6)
+        sim.step(np.asarray(a.velocity, float))
+
+
+def test_driver_options_are_checked(tmp_path):
+    with pytest.raises(CollectError, match="--driver must be one of"):
+        CollectConfig(driver="orca")
+    with pytest.raises(CollectError, match="needs --driver lr-mpc"):
+        CollectConfig(driver_checkpoint=tmp_path / "penn.pt")
+    with pytest.raises(CollectError, match="does not exist"):
+        CollectConfig(driver="lr-mpc", driver_checkpoint=tmp_path / "missing.pt")
+
+
 def test_evaluation_seed_is_refused(tmp_path, capsys):
     with pytest.raises(CollectError, match="evaluation seed"):
         collect(tmp_path / "r.npz", seed=0)

@@ -143,3 +143,37 @@ def test_file_is_a_plain_zip_of_npy(tmp_path):
     path = save_dataset(tmp_path / "risk.npz", x, y, {"label_kind": "heuristic"})
     with zipfile.ZipFile(path) as z:
         assert sorted(z.namelist()) == ["features.npy", "labels.npy", "meta.npy"]
+
+
+def _saved(tmp_path, name, seed, groups, **meta):
+    x, y = _data(len(groups), seed)
+    meta = {"label_kind": "heuristic", "seeds": [seed], "collect_config": {"collision_label": 50.0}, **meta}
+    extra = {"collision": y > 4}
+    return load_dataset(save_dataset(tmp_path / name, x, y, meta, groups=np.asarray(groups), extra=extra))
+
+
+def test_merged_datasets_keep_each_sources_groups_apart(tmp_path):
+    from lrmpc.learning.dataset import merge_datasets
+
+    a = _saved(tmp_path, "a.npz", 1, [0, 0, 1, 1, 1])
+    b = _saved(tmp_path, "b.npz", 8, [0, 1, 1, 7])  # the same group ids: other episodes
+    m = merge_datasets([a, b], ["a.npz", "b.npz"])
+    np.testing.assert_array_equal(m.features, np.concatenate([a.features, b.features]))
+    np.testing.assert_array_equal(m.labels, np.concatenate([a.labels, b.labels]))
+    np.testing.assert_array_equal(m.groups, [0, 0, 1, 1, 1, 2, 3, 3, 4])
+    np.testing.assert_array_equal(m.extra["collision"], np.concatenate([a.extra["collision"], b.extra["collision"]]))
+    assert m.meta["seeds"] == [1, 8] and [s["name"] for s in m.meta["sources"]] == ["a.npz", "b.npz"]
+    assert m.meta["counts"] == {"samples": 9, "features": D, "groups": 5}
+    assert merge_datasets([a]) is a
+
+
+def test_datasets_that_do_not_fit_are_not_merged(tmp_path):
+    from lrmpc.learning.dataset import merge_datasets
+
+    a = _saved(tmp_path, "a.npz", 1, [0, 1])
+    other_kind = _saved(tmp_path, "r.npz", 2, [0, 1], label_kind="rollout")
+    with pytest.raises(DatasetError, match="r.npz: label kind 'rollout'"):
+        merge_datasets([a, other_kind], ["a.npz", "r.npz"])
+    other_cap = _saved(tmp_path, "c.npz", 2, [0, 1], collect_config={"collision_label": 20.0})
+    with pytest.raises(DatasetError, match="c.npz: collision label 20.0"):
+        merge_datasets([a, other_cap], ["a.npz", "c.npz"])

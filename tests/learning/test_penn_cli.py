@@ -41,6 +41,18 @@ def test_train_cli_writes_checkpoint_and_curves(tmp_path, capsys):
     assert sorted(p.name for p in out.parent.iterdir()) == ["penn.curve.json", "penn.curve.png", "penn.pt"]
 
 
+def test_train_cli_takes_several_datasets(tmp_path, capsys):
+    a, b = tiny_dataset(tmp_path / "hr.npz"), tiny_dataset(tmp_path / "lr.npz", n=200)
+    out = tmp_path / "penn.pt"
+    argv = ["train-risk", "--data", str(a), "--data", str(b), "--out", str(out), "--max-epochs", "2", "--hidden", "8"]
+    assert main(argv) == 0
+    _, header = load_checkpoint(out)
+    assert header["data"]["path"] == [str(a), str(b)]
+    assert [s["samples"] for s in header["data"]["sources"]] == [300, 200]
+    assert header["data"]["counts"] == {"samples": 500, "features": FEATURE_SCHEMA["dim"], "groups": 50}
+    assert "500 samples" in capsys.readouterr().err
+
+
 def test_train_cli_errors_are_one_line(tmp_path, capsys):
     assert main(["train-risk", "--data", str(tmp_path / "missing.npz"), "--out", str(tmp_path / "m.pt")]) == 2
     assert "no such file" in capsys.readouterr().err

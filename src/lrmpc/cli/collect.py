@@ -54,7 +54,19 @@ def add_parser(sub) -> None:
         default=2.0,
         help="look-ahead in s of rollout and hindsight labels (default 2)",
     )
-    p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="HR-MPC guide")
+    p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="the driver's guide")
+    p.add_argument(
+        "--driver",
+        choices=["hr-mpc", "lr-mpc"],
+        default="hr-mpc",
+        help="who drives the robot: hr-mpc (the paper) or lr-mpc, so that the data covers the states the "
+        "learned planner visits (DAgger); the labels are the same",
+    )
+    p.add_argument(
+        "--driver-checkpoint",
+        default=None,
+        help="PENN checkpoint of the lr-mpc driver (default: the shipped one)",
+    )
     p.add_argument(
         "--max-samples",
         type=int,
@@ -75,6 +87,8 @@ def run(args) -> int:
         collision_label=args.collision_label,
         guide=args.guide,
         rollout_horizon_s=args.rollout_horizon,
+        driver=args.driver,
+        driver_checkpoint=args.driver_checkpoint,
     )
     progress = _Progress()
     with progress:

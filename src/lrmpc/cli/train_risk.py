@@ -21,7 +21,14 @@ def add_parser(sub) -> None:
         description="Train the PENN risk ensemble as the paper's Sec. IV-A (Gaussian NLL, Adam 1e-4, "
         "ReduceLROnPlateau 0.5/5, early stopping 10, batch 256, 5%% input noise), every member independently.",
     )
-    p.add_argument("--data", type=Path, required=True, help="dataset .npz written by 'lrmpc collect'")
+    p.add_argument(
+        "--data",
+        type=Path,
+        required=True,
+        action="append",
+        help="dataset .npz written by 'lrmpc collect'; repeat it to train on several at once (e.g. "
+        "HR-MPC-driven data plus data collected with --driver lr-mpc), each one's episodes kept apart in the split",
+    )
     p.add_argument("--out", type=Path, required=True, help="checkpoint path, e.g. models/penn.pt")
     p.add_argument("--seed", type=int, default=0, help="seed for split, initialisation, shuffling, noise (default 0)")
     p.add_argument("--max-epochs", type=int, default=1000, help="at most this many epochs (default 1000)")
@@ -59,7 +66,7 @@ def output_paths(out: Path) -> dict[str, Path]:
 
 def run(args) -> int:
     from lrmpc.cli.main import CliError
-    from lrmpc.learning.dataset import load_dataset
+    from lrmpc.learning.dataset import load_dataset, merge_datasets
 
     if args.max_epochs < 1:
         raise CliError(f"--max-epochs must be >= 1, got {args.max_epochs}")
@@ -70,7 +77,8 @@ def run(args) -> int:
     paths = output_paths(args.out)
     if args.out.exists() and args.out.is_dir():
         raise CliError(f"--out {args.out} is a directory; give a file path such as {args.out / 'penn.pt'}")
-    data = load_dataset(args.data)  # every check before any training or writing
+    data = merge_datasets([load_dataset(p) for p in args.data], [str(p) for p in args.data])  # all checks first
+    data_names = ", ".join(str(p) for p in args.data)
 
     import torch
 
@@ -80,7 +88,7 @@ def run(args) -> int:
     torch.set_num_threads(args.threads)
     config = TrainConfig(lr=args.lr, max_epochs=args.max_epochs, val_fraction=args.val_fraction, seed=args.seed)
     print(
-        f"train: {len(data)} samples x {data.features.shape[1]} features from {args.data} "
+        f"train: {len(data)} samples x {data.features.shape[1]} features from {data_names} "
         f"(labels: {data.meta.get('label_kind')}), {args.threads} thread(s)",
         file=sys.stderr,
     )
@@ -95,7 +103,9 @@ def run(args) -> int:
             on_epoch=progress.update,
         )
     header = train_header(result, config, data.meta)
-    header["data"]["path"] = str(args.data)
+    header["data"]["path"] = str(args.data[0]) if len(args.data) == 1 else [str(p) for p in args.data]
+    if "sources" in data.meta:
+        header["data"]["sources"] = data.meta["sources"]
     header["thresholds"] = _thresholds(args, data, result.model, config)
     save_checkpoint(paths["checkpoint"], result.model, header, schema=data.meta["feature_schema"])
     write_curve(result, paths["curve_json"], paths["curve_png"])

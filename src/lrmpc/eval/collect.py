@@ -12,6 +12,13 @@ scenario list) so that training can
 split by episode. Both label kinds go through the same code path (:func:`collect_episode`); only
 the labelling function differs, and the kind is stored in the metadata.
 
+``driver="lr-mpc"`` (``--driver lr-mpc``, beyond the paper) lets LR-MPC with a given PENN drive
+instead, and labels the candidates of the states *it* reaches with the same labels (HR-MPC's
+heuristic risk of the same candidate set, computed from the observation): the states a learned
+planner visits are not those of its teacher, and a dataset of the teacher's states only says
+little about them (DAgger, Ross, Gordon and Bagnell 2011). ``lrmpc train-risk --data A --data B``
+trains on both kinds together.
+
 Labels (lower = better; ``raw_labels`` and a ``collision`` flag are stored too)
 ------------------------------------------------------------------------------
 ``heuristic`` (the paper): HR-MPC's risk of the candidate
@@ -68,6 +75,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 import shutil
 import time
 from collections.abc import Callable, Sequence
@@ -99,13 +107,20 @@ class RolloutScore:
     personal: float = 1.2
 
 
+#: Who can drive the robot while collecting (``CollectConfig.driver``).
+DRIVERS = ("hr-mpc", "lr-mpc")
+
+
 @dataclass(frozen=True)
 class CollectConfig:
     """What one episode records. ``labels``: ``"heuristic"``, ``"rollout"`` or ``"hindsight"``;
     ``candidates_per_step`` (0 = all); ``collision_label``: the label of a colliding candidate (and the cap of all labels);
     ``guide``: HR-MPC's guide while collecting; ``rollout_horizon_s``: the look-ahead of rollout and
     hindsight labels; ``rollout``: the rollout label's weights;
-    ``max_steps``: stop an episode after this many decisions (None: run it to its end)."""
+    ``max_steps``: stop an episode after this many decisions (None: run it to its end);
+    ``driver``: who drives the robot, ``"hr-mpc"`` (the paper) or ``"lr-mpc"`` with the PENN
+    ``driver_checkpoint`` (None: the shipped one), so that the data covers the states the learned
+    planner itself visits (DAgger, Ross et al. 2011); the labels are the same either way."""
 
     labels: str = "heuristic"
     candidates_per_step: int = 4
@@ -114,8 +129,18 @@ class CollectConfig:
     rollout_horizon_s: float = 2.0
     rollout: RolloutScore = field(default_factory=RolloutScore)
     max_steps: int | None = None
+    driver: str = "hr-mpc"
+    driver_checkpoint: str | None = None
 
     def __post_init__(self):
+        if self.driver not in DRIVERS:
+            raise CollectError(f"--driver must be one of {', '.join(DRIVERS)}, got {self.driver!r}")
+        if self.driver_checkpoint is not None:
+            if self.driver != "lr-mpc":
+                raise CollectError("--driver-checkpoint needs --driver lr-mpc")
+            object.__setattr__(self, "driver_checkpoint", os.fspath(self.driver_checkpoint))
+            if not Path(self.driver_checkpoint).is_file():
+                raise CollectError(f"--driver-checkpoint {self.driver_checkpoint} does not exist")
         if isinstance(self.rollout, dict):
             object.__setattr__(self, "rollout", RolloutScore(**self.rollout))
         from lrmpc.learning.dataset import LABEL_KINDS
@@ -155,6 +180,32 @@ def heuristic_labels(explanation: dict, keep: np.ndarray, collision_label: float
     raw = np.asarray(explanation["risk"], float)[keep]
     col = np.asarray(explanation["risk_terms"]["collision"], bool)[keep]
     return raw, col
+
+
+def _driver(cfg: CollectConfig):
+    """The planner that drives the robot while collecting (``cfg.driver``)."""
+    if cfg.driver == "lr-mpc":
+        from lrmpc.planning.lr_mpc import LRMPCPlanner
+
+        return LRMPCPlanner.from_overrides(guide=cfg.guide, checkpoint=cfg.driver_checkpoint)
+    from lrmpc.planning.hr_mpc import HRMPCPlanner
+
+    return HRMPCPlanner.from_overrides(guide=cfg.guide)
+
+
+def _with_heuristic_risk(explanation: dict, obs, risk_config) -> dict:
+    """``explanation`` with HR-MPC's ``risk`` and ``risk_terms`` of its ``candidates`` (computed when
+    another planner drove: the labels are HR-MPC's heuristic whoever drives)."""
+    if "risk_terms" in explanation:
+        return explanation
+    from lrmpc.planning.risk.heuristic import heuristic_risk
+
+    r = obs.robot
+    t = heuristic_risk(
+        risk_config, r.position, r.radius, explanation["candidates"], explanation["guide_waypoint"],
+        obs.humans, obs.obstacles,
+    )  # fmt: skip
+    return {**explanation, "risk": t.total, "risk_terms": {"collision": t.collision}}
 
 
 def _clearance(sim) -> tuple[float, float]:
@@ -292,13 +343,12 @@ def collect_episode(scenario, scenario_index: int, seed: int, episode: int, conf
 
 def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg: CollectConfig) -> dict:
     from lrmpc.learning.features import candidate_features
-    from lrmpc.planning.hr_mpc import HRMPCPlanner
     from lrmpc.planning.mpc.controller import DCBFController
     from lrmpc.sim.simulator import CrowdSim
 
     t0 = time.perf_counter()
     sim = CrowdSim(scenario, seed=seed, episode=episode)
-    planner = HRMPCPlanner.from_overrides(guide=cfg.guide)
+    planner = _driver(cfg)
     planner.reset(seed=int(np.random.SeedSequence([seed, episode, 1]).generate_state(1)[0]))  # as run_episode
     rng = np.random.default_rng([seed, scenario_index, episode, 7])
     rollout_ctrl = None
@@ -312,7 +362,7 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
     while sim.outcome is None and (cfg.max_steps is None or steps < cfg.max_steps):
         obs = sim.observe()
         action = planner.act(obs, explain=True)
-        ex = action.explanation
+        ex = _with_heuristic_risk(action.explanation, obs, planner.config.risk)
         cands = np.asarray(ex["candidates"], float)
         c = len(cands)
         k = c if cfg.candidates_per_step == 0 else min(cfg.candidates_per_step, c)
@@ -441,6 +491,11 @@ def collect(
         raise CollectError(f"--out {out} is a directory; give a file path such as {out / 'risk.npz'}")
     out.parent.mkdir(parents=True, exist_ok=True)
     identity = {"config": config.to_dict(), "seed": seed, "package_version": __version__}
+    if config.driver == "lr-mpc":  # the shards depend on the driver's weights, not only on its path
+        from lrmpc.planning.lr_mpc import shipped_checkpoint
+
+        ckpt = Path(config.driver_checkpoint) if config.driver_checkpoint else shipped_checkpoint()
+        identity["driver_sha256"] = hashlib.sha256(ckpt.read_bytes()).hexdigest()
     shards = _shard_dir(out, identity)
     shards.mkdir(exist_ok=True)
 
@@ -512,8 +567,10 @@ def collect(
         },
         "failed_episodes": [[r["scenario"], r["episode"], r["error"]] for r in errors],
         "episode_outcomes": {f"{loaded[o[0]].name}/{o[1]}": results[o]["outcome"] for o in order},
-        "generator": "lrmpc collect (HR-MPC)",
+        "generator": f"lrmpc collect ({config.driver} driving)",
     }
+    if "driver_sha256" in identity:
+        meta["driver_sha256"] = identity["driver_sha256"]
     if len(groups) == 0:
         raise CollectError("no samples collected (every episode failed?): " + "; ".join(r["error"] for r in errors))
     path = save_dataset(

@@ -247,6 +247,59 @@ def load_dataset(path, expect_schema: dict | None = FEATURE_SCHEMA) -> Dataset:
     return Dataset(features=features, labels=labels, meta=meta, groups=groups, extra=extra)
 
 
+def merge_datasets(datasets: list[Dataset], names: list[str] | None = None) -> Dataset:
+    """One dataset of several (e.g. HR-MPC-driven data plus data the learned planner drove: DAgger).
+
+    They must share the feature schema, the label kind and the collision label; groups are
+    renumbered so that a group of one never merges with a group of another (each source's episodes
+    stay apart in the train/validation split); a source without groups gives one group per sample.
+    Extra arrays present in every source are kept. ``meta`` is the first source's, with ``seeds``
+    the union and ``sources`` (name, samples, seeds, generator) of each. A single dataset is
+    returned as it is. Raises :class:`DatasetError` naming the source that does not fit.
+    """
+    if not datasets:
+        raise DatasetError("no datasets to merge")
+    if len(datasets) == 1:
+        return datasets[0]
+    names = names or [f"dataset {i}" for i in range(len(datasets))]
+    first = datasets[0]
+
+    def cap(d):
+        return (d.meta.get("collect_config") or {}).get("collision_label")
+
+    for name, d in zip(names[1:], datasets[1:]):
+        why = schema_mismatch(d.meta["feature_schema"], first.meta["feature_schema"])
+        if why is not None:
+            raise DatasetError(f"{name}: {why} (not the feature schema of {names[0]})")
+        if d.meta.get("label_kind") != first.meta.get("label_kind"):
+            raise DatasetError(
+                f"{name}: label kind {d.meta.get('label_kind')!r}, {names[0]} has {first.meta.get('label_kind')!r}"
+            )
+        if cap(d) != cap(first):
+            raise DatasetError(f"{name}: collision label {cap(d)}, {names[0]} has {cap(first)}")
+    groups, offset = [], 0
+    for d in datasets:
+        g = d.groups if d.groups is not None else np.arange(len(d))
+        _, inverse = np.unique(g, return_inverse=True)
+        groups.append(inverse.astype(np.int64) + offset)
+        offset += int(inverse.max()) + 1 if len(inverse) else 0
+    keys = set.intersection(*(set(d.extra) for d in datasets))
+    meta = dict(first.meta)
+    meta["seeds"] = sorted({s for d in datasets for s in d.meta.get("seeds", [])})
+    meta["sources"] = [
+        {"name": n, "samples": len(d), "seeds": d.meta.get("seeds"), "generator": d.meta.get("generator")}
+        for n, d in zip(names, datasets)
+    ]
+    meta["counts"] = {"samples": sum(len(d) for d in datasets), "features": first.features.shape[1], "groups": offset}
+    return Dataset(
+        features=np.concatenate([d.features for d in datasets]),
+        labels=np.concatenate([d.labels for d in datasets]),
+        meta=meta,
+        groups=np.concatenate(groups),
+        extra={k: np.concatenate([d.extra[k] for d in datasets]) for k in sorted(keys)},
+    )
+
+
 __all__ = [
     "DATASET_FORMAT",
     "DATASET_FORMAT_VERSION",
@@ -256,5 +309,6 @@ __all__ = [
     "DatasetWriter",
     "atomic_write",
     "load_dataset",
+    "merge_datasets",
     "save_dataset",
 ]
