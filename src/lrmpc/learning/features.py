@@ -232,12 +232,14 @@ def flow_against(moves: np.ndarray, unit: np.ndarray, positions: np.ndarray, vel
 def segment_gaps(moves: np.ndarray, centers: np.ndarray, reach: np.ndarray) -> np.ndarray:
     """Surface gaps ``(M, N)``: for each move ``0 -> moves[m]`` ``(M, 2)`` the closest centre distance
     to ``centers`` ``(N, 2)`` along the segment, minus ``reach`` ``(N,)`` (the two radii), capped at
-    :data:`GAP_CAP`."""
-    from lrmpc.sim.geometry import swept_min_distance
-
-    start = -centers[None, :, :]
-    end = moves[:, None, :] - centers[None, :, :]
-    d = swept_min_distance(np.broadcast_to(start, end.shape), end)
+    :data:`GAP_CAP`. The closest point is ``s* moves[m]`` with ``s* = clip(c . m / |m|^2, 0, 1)``
+    (what :func:`lrmpc.sim.geometry.swept_min_distance` gives for the offsets ``-c`` and ``m - c``),
+    computed from the ``(M, N)`` dot products instead of ``(M, N, 2)`` offsets."""
+    dot = moves @ centers.T  # (M, N)
+    mm = np.einsum("mi,mi->m", moves, moves)[:, None]
+    cc = np.einsum("ni,ni->n", centers, centers)[None, :]
+    s = np.clip(np.where(mm > 1e-18, dot / np.maximum(mm, 1e-18), 0.0), 0.0, 1.0)
+    d = np.sqrt(np.maximum(cc - s * (2.0 * dot - s * mm), 0.0))
     return np.minimum(d - reach[None, :], GAP_CAP)
 
 
