@@ -230,3 +230,19 @@ def test_no_loader_executes_a_malicious_pickle(tmp_path):
     with pytest.raises(ValueError):
         make_planner("attn-rnn", weights=str(as_torch)).reset(seed=0)
     assert not marker.exists()
+
+
+# ------------------------------------------------------------------ collect driver options
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--driver-checkpoint", "penn.pt"], "--driver-checkpoint needs --driver lr-mpc"),
+        (["--driver", "lr-mpc", "--driver-checkpoint", "missing.pt"], "missing.pt does not exist"),
+    ],
+)
+def test_collect_driver_options_are_one_line_errors(tmp_path, capsys, extra, needle):
+    out = tmp_path / "risk.npz"
+    argv = ["collect", "--seed", "3", "--episodes", "1", "--out", str(out), *extra]
+    assert main([a.replace("missing.pt", str(tmp_path / "missing.pt")) for a in argv]) == 2
+    one_line_error(capsys, needle)
+    assert empty_or_absent(tmp_path)
