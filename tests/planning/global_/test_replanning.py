@@ -201,3 +201,26 @@ def test_async_waypoint_never_waits_and_path_follows_the_robot():
             time.sleep(0.005)
         np.testing.assert_allclose(guide.path().waypoints[0], moved)
         assert guide.stats["replans"] >= 1
+
+
+def test_sync_mode_paths_do_not_depend_on_the_machine_speed(monkeypatch):
+    """A slow machine (a clock that runs 2 ms per reading, so a 50 ms budget ends after about 25
+    iterations) gives the same seeded sync-mode paths as this one: the budget is only a safety cap."""
+    import lrmpc.planning.global_.multi_rrt as mrt
+
+    def run():
+        guide = Replanner(config=MultiRRTConfig(replan_period=1))
+        guide.reset(START, GOAL, cluttered_world(3), seed=5)
+        paths, _ = _walk(guide, steps=12)
+        return [p.waypoints for p in paths], guide.stats
+
+    fast, fast_stats = run()
+    ticks = iter(range(10**9))
+    monkeypatch.setattr(mrt.time, "perf_counter", lambda: 0.002 * next(ticks))
+    slow, _ = run()
+    assert fast_stats["budget_hits"] == 0 and len(fast) == len(slow)
+    for a, b in zip(fast, slow):
+        np.testing.assert_array_equal(a, b)
+    # the real-time budget still binds in the async mode
+    assert Replanner(mode="async")._budget(initial=False) == MultiRRTConfig().replan_budget_s
+    assert Replanner()._budget(initial=False) == MultiRRTConfig().sync_budget_s

@@ -97,9 +97,16 @@ class MultiRRTConfig:
     replan_period: int = 10
     """Synchronous re-planning: re-plan on every ``replan_period``-th ``update`` call (10 steps = 2.5 s at dt 0.25)."""
     replan_budget_s: float = 0.05
-    """Time budget (s) of each re-plan (the first plan of ``reset`` uses ``initial_budget_s``)."""
+    """Time budget (s) of each asynchronous re-plan (the first plan of ``reset`` uses ``initial_budget_s``)."""
     initial_budget_s: float = 0.5
-    """Time budget (s) of the first plan made by ``reset``."""
+    """Time budget (s) of the first plan made by ``reset`` in the asynchronous mode."""
+    sync_budget_s: float = 2.0
+    """Time cap (s) of every plan in the synchronous mode, the benchmark's: a safety cap only, far
+    above what a plan takes (median 0.9 ms, p90 64 ms, max 75 ms over 40 plans of three
+    ``obstacle-aware`` episodes on a day this machine ran about 5x slower than usual), so that the
+    iteration counts (the first solution + ``refine_iterations``, at most ``max_iterations``) end
+    each plan and an episode's seed fixes its paths on any machine. With the 50 ms real-time budget
+    a slow machine cut 10 of those 40 plans short, and the same seed gave other paths."""
     lookahead_m: float = 3.0
     """Arc length (m) ahead of the robot's closest path point at which the global waypoint is taken;
     kept inside the 5 m sensing range so that the waypoint is a point the local planner can see."""
@@ -108,7 +115,7 @@ class MultiRRTConfig:
 
     def __post_init__(self):
         positive = ("step_size", "connect_distance", "heuristic_std", "replan_budget_s",
-                    "initial_budget_s", "lookahead_m")  # fmt: skip
+                    "initial_budget_s", "sync_budget_s", "lookahead_m")  # fmt: skip
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):

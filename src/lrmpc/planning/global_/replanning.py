@@ -18,10 +18,13 @@ This is what HR-MPC and LR-MPC consume. Typical use inside a planner::
 Two modes, chosen by ``Replanner(mode=...)``:
 
 * ``"sync"`` (default): ``update(p)`` counts calls and, on every ``replan_period``-th one, re-plans
-  from ``p`` inside the call (blocking, with the ``replan_budget_s`` time budget). Re-plan number
-  ``i`` of an episode reset with seed ``s`` uses the seed ``(s, i)``, so an episode is reproducible
-  given its seed. Benchmark results use this mode unless they say otherwise.
-* ``"async"``: a background thread re-plans continuously (at most once per ``async_min_period_s``)
+  from ``p`` inside the call (blocking). Re-plan number ``i`` of an episode reset with seed ``s``
+  uses the seed ``(s, i)``, and every plan's time cap is ``sync_budget_s`` (2 s), a safety cap that
+  the iteration counts reach first, so an episode is reproducible given its seed on a fast or a slow
+  machine (``stats["budget_hits"]`` counts the plans the cap cut short). Benchmark results use this
+  mode unless they say otherwise.
+* ``"async"``: a background thread re-plans continuously, within the real-time budgets
+  ``replan_budget_s`` (50 ms) and ``initial_budget_s``, (at most once per ``async_min_period_s``)
   from the latest position handed to ``update(p)``, which only stores it and returns. The worker
   publishes each accepted path by swapping one reference, so ``waypoint()`` and ``path()`` never
   wait for it: they read whatever path was published last. Results depend on thread timing (not
@@ -129,11 +132,11 @@ class Replanner:
     @staticmethod
     def _fresh_stats() -> dict:
         return {"replans": 0, "switches": 0, "kept": 0, "skipped": 0, "pushed_out": 0, "not_found": 0,
-                "last_plan_ms": 0.0}  # fmt: skip
+                "budget_hits": 0, "last_plan_ms": 0.0}  # fmt: skip
 
     # ----------------------------------------------------------------- public API
     def reset(self, start, goal, world: World, seed: int | None = None) -> GlobalPath:
-        """Plan the first path from ``start`` to ``goal`` (blocking, ``initial_budget_s``) and, in
+        """Plan the first path from ``start`` to ``goal`` (blocking, within :meth:`_budget`) and, in
         async mode, (re)start the worker. Raises ``ValueError`` if start or goal is not free."""
         self._stop_worker()
         self._world, self._goal, self._seed = world, np.asarray(goal, float).reshape(2), seed
@@ -141,7 +144,7 @@ class Replanner:
         self._calls = self._replans = 0
         self._generation += 1
         self.stats = self._fresh_stats()
-        first = self._plan(np.asarray(start, float).reshape(2), self.config.initial_budget_s, None)
+        first = self._plan(np.asarray(start, float).reshape(2), self._budget(initial=True), None)
         self._path = first
         self._latest = None
         if self.mode == "async":
@@ -208,11 +211,22 @@ class Replanner:
             raise RuntimeError("Replanner.reset(start, goal, world) must be called first")
         return path
 
+    def _budget(self, *, initial: bool) -> float:
+        """Time budget (s) of a plan: the sync mode's safety cap, or the async mode's real-time budget."""
+        if self.mode == "sync":
+            return self.config.sync_budget_s
+        return self.config.initial_budget_s if initial else self.config.replan_budget_s
+
     def _plan(self, start: np.ndarray, budget_s: float, previous: np.ndarray | None) -> GlobalPath:
+        t0 = time.perf_counter()
         if isinstance(self.planner, MultiRRT):
             seed = None if self._seed is None else (int(self._seed), self._replans)
-            return self.planner.plan(start, self._goal, self._world, budget_s, seed=seed, heuristic=previous)
-        return self.planner.plan(start, self._goal, self._world, budget_s)
+            path = self.planner.plan(start, self._goal, self._world, budget_s, seed=seed, heuristic=previous)
+        else:
+            path = self.planner.plan(start, self._goal, self._world, budget_s)
+        if time.perf_counter() - t0 >= budget_s:
+            self.stats["budget_hits"] += 1
+        return path
 
     def _replan(self, position: np.ndarray) -> None:
         current = self._path
@@ -225,7 +239,7 @@ class Replanner:
             self.stats["pushed_out"] += 1
         previous = remaining_path(current.waypoints, start) if current.found else None
         t0 = time.perf_counter()
-        new = self._plan(start, self.config.replan_budget_s, previous)
+        new = self._plan(start, self._budget(initial=False), previous)
         self.stats["replans"] += 1
         self.stats["last_plan_ms"] = (time.perf_counter() - t0) * 1e3
         if not new.found:
