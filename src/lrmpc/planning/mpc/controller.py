@@ -52,6 +52,7 @@ class DCBFController:
         self.problem = build_problem(self.config)
         self.solver = NlpSolver(self.problem)
         self._stage_w = self._stage_blocks_w()
+        self._shift_maps: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -64,6 +65,21 @@ class DCBFController:
     def _stage_blocks_w(self) -> list[np.ndarray]:
         pr = self.problem
         return [np.r_[pr.x_idx[t], pr.u_idx[t], pr.s_idx[t], pr.z_idx[t]] for t in range(self.config.horizon)]
+
+    def _shift_map(self, shift: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Index maps of the warm start shifted by ``shift`` stages: ``w[dst_w] = w_prev[src_w]`` and
+        ``lam_g[dst_g] = lam_g_prev[src_g]``, stage ``t`` taking stage ``min(t + shift, N - 1)``
+        (one fancy-index copy instead of a loop over the stages; cached per shift)."""
+        if shift not in self._shift_maps:
+            n, g = self.config.horizon, self.problem.g_stage
+            src = [min(t + shift, n - 1) for t in range(n)]
+            self._shift_maps[shift] = (
+                np.concatenate(self._stage_w),
+                np.concatenate([self._stage_w[k] for k in src]),
+                np.concatenate(g),
+                np.concatenate([g[k] for k in src]),
+            )
+        return self._shift_maps[shift]
 
     # ------------------------------------------------------------------ parameters
     def slot_priority(self, position, humans, trajectory=None) -> np.ndarray:
@@ -149,14 +165,12 @@ class DCBFController:
         pr, c = self.problem, self.config
         if self._prev is not None and self._prev_age < c.horizon:
             w_prev, lam_g_prev, lam_x_prev = self._prev
-            shift = self._prev_age + 1
+            dst_w, src_w, dst_g, src_g = self._shift_map(self._prev_age + 1)
             w, lam_x = np.empty_like(w_prev), np.empty_like(lam_x_prev)
             lam_g = np.empty_like(lam_g_prev)
-            for t in range(c.horizon):
-                src = min(t + shift, c.horizon - 1)
-                w[self._stage_w[t]] = w_prev[self._stage_w[src]]
-                lam_x[self._stage_w[t]] = lam_x_prev[self._stage_w[src]]
-                lam_g[pr.g_stage[t]] = lam_g_prev[pr.g_stage[src]]
+            w[dst_w] = w_prev[src_w]
+            lam_x[dst_w] = lam_x_prev[src_w]
+            lam_g[dst_g] = lam_g_prev[src_g]
             lam_g[pr.g_init] = lam_g_prev[pr.g_init]
             # states re-rolled from the shifted controls through the dynamics, from the measured start
             x = np.asarray(position, float)

@@ -57,7 +57,11 @@ def _as_pair(mu, var) -> tuple[np.ndarray, np.ndarray]:
 
 def jensen_renyi_divergence(mu, var) -> np.ndarray:
     """Epistemic uncertainty ``(M,)`` float64 of the ensemble Gaussians ``mu, var (E, M)`` (module docstring)."""
-    mu, var = _as_pair(mu, var)
+    return _jrd(*_as_pair(mu, var))
+
+
+def _jrd(mu: np.ndarray, var: np.ndarray) -> np.ndarray:
+    """:func:`jensen_renyi_divergence` of already checked float64 ``(E, M)`` arrays."""
     e = mu.shape[0]
     s = var[:, None, :] + var[None, :, :]  # (E, E, M) = var_j + var_k
     d = mu[:, None, :] - mu[None, :, :]
@@ -128,8 +132,8 @@ def filter_candidates(
     if m == 0:
         raise ValueError("no candidates to filter")
     risk = mu.mean(axis=0)
-    jrd = jensen_renyi_divergence(mu, var)
-    cvar = worst_case_cvar(mu, var, cvar_eps)
+    jrd = _jrd(mu, var)  # mu, var checked once above
+    cvar = cvar_gaussian(mu, var, cvar_eps).max(axis=0)  # = worst_case_cvar
     ep_ok = np.ones(m, bool) if jrd_threshold is None else jrd <= jrd_threshold
     al_ok = np.ones(m, bool) if cvar_threshold is None else cvar <= cvar_threshold
     accepted = ep_ok & al_ok
