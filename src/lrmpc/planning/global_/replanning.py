@@ -144,7 +144,7 @@ class Replanner:
         self._calls = self._replans = 0
         self._generation += 1
         self.stats = self._fresh_stats()
-        first = self._plan(np.asarray(start, float).reshape(2), self._budget(initial=True), None)
+        first, _ = self._plan(np.asarray(start, float).reshape(2), self._budget(initial=True), None)
         self._path = first
         self._latest = None
         if self.mode == "async":
@@ -217,16 +217,18 @@ class Replanner:
             return self.config.sync_budget_s
         return self.config.initial_budget_s if initial else self.config.replan_budget_s
 
-    def _plan(self, start: np.ndarray, budget_s: float, previous: np.ndarray | None) -> GlobalPath:
+    def _plan(self, start: np.ndarray, budget_s: float, previous: np.ndarray | None) -> tuple[GlobalPath, float]:
+        """A plan from ``start`` and its wall time in ms (a plan that used up ``budget_s`` counts as a budget hit)."""
         t0 = time.perf_counter()
         if isinstance(self.planner, MultiRRT):
             seed = None if self._seed is None else (int(self._seed), self._replans)
             path = self.planner.plan(start, self._goal, self._world, budget_s, seed=seed, heuristic=previous)
         else:
             path = self.planner.plan(start, self._goal, self._world, budget_s)
-        if time.perf_counter() - t0 >= budget_s:
+        elapsed = time.perf_counter() - t0
+        if elapsed >= budget_s:
             self.stats["budget_hits"] += 1
-        return path
+        return path, elapsed * 1e3
 
     def _replan(self, position: np.ndarray) -> None:
         current = self._path
@@ -238,10 +240,9 @@ class Replanner:
         if start is not position:
             self.stats["pushed_out"] += 1
         previous = remaining_path(current.waypoints, start) if current.found else None
-        t0 = time.perf_counter()
-        new = self._plan(start, self._budget(initial=False), previous)
+        new, plan_ms = self._plan(start, self._budget(initial=False), previous)
         self.stats["replans"] += 1
-        self.stats["last_plan_ms"] = (time.perf_counter() - t0) * 1e3
+        self.stats["last_plan_ms"] = plan_ms
         if not new.found:
             self.stats["not_found"] += 1
         waypoints, switched = choose_path(previous, new, self._checker, self.config.switch_margin)

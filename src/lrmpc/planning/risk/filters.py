@@ -83,7 +83,11 @@ def cvar_gaussian(mu, var, eps: float) -> np.ndarray:
 
 def worst_case_cvar(mu, var, eps: float) -> np.ndarray:
     """Worst case over the ensemble ``(M,)``: the **maximum** over members of each member's CVaR."""
-    mu, var = _as_pair(mu, var)
+    return _worst_case_cvar(*_as_pair(mu, var), eps)
+
+
+def _worst_case_cvar(mu: np.ndarray, var: np.ndarray, eps: float) -> np.ndarray:
+    """:func:`worst_case_cvar` of already checked float64 ``(E, M)`` arrays."""
     return cvar_gaussian(mu, var, eps).max(axis=0)
 
 
@@ -133,7 +137,7 @@ def filter_candidates(
         raise ValueError("no candidates to filter")
     risk = mu.mean(axis=0)
     jrd = _jrd(mu, var)  # mu, var checked once above
-    cvar = cvar_gaussian(mu, var, cvar_eps).max(axis=0)  # = worst_case_cvar
+    cvar = _worst_case_cvar(mu, var, cvar_eps)
     ep_ok = np.ones(m, bool) if jrd_threshold is None else jrd <= jrd_threshold
     al_ok = np.ones(m, bool) if cvar_threshold is None else cvar <= cvar_threshold
     accepted = ep_ok & al_ok
