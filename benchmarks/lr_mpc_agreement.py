@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/lr_mpc_agreement.py --seed 7 --scenario obstacle-unaware --episodes 6
 
 LR-MPC (shipped PENN, or ``--checkpoint``) drives; at every decision the heuristic risk of Sec. III.A
-(:func:`lrmpc.planning.risk.heuristic.heuristic_risk`) scores the same candidates on the same
+(:func:`lrmpc.risk.heuristic.heuristic_risk`) scores the same candidates on the same
 observation. Prints per episode and overall: the share of decisions where LR-MPC chose the
 heuristic's minimum, the mean heuristic regret of its choice (risk units; capped at 50, the
 collision label), the mean distance of the chosen and of the heuristic's candidate, and the outcome.
@@ -32,7 +32,7 @@ class Scored:
         self.planner.reset(seed=seed)
 
     def act(self, obs, *, explain=False):
-        from lrmpc.planning.risk.heuristic import heuristic_risk
+        from lrmpc.risk.heuristic import heuristic_risk
 
         action = self.planner.act(obs, explain=True)
         ex, r = action.explanation, obs.robot

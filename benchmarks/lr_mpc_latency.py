@@ -53,7 +53,7 @@ def main(argv=None):
     from lrmpc.learning.features import candidate_features
     from lrmpc.planning.hr_mpc import HRMPCPlanner
     from lrmpc.planning.lr_mpc import LRMPCPlanner
-    from lrmpc.planning.risk import filters
+    from lrmpc.risk import filters
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--humans", default="5,15,30")

@@ -47,7 +47,7 @@ def main() -> None:
 
     from lrmpc.learning.features import FEATURE_SCHEMA, candidate_features
     from lrmpc.learning.penn import PENN, PENNConfig
-    from lrmpc.planning.risk.filters import filter_candidates
+    from lrmpc.risk.filters import filter_candidates
     from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
 
     torch.set_num_threads(1)

@@ -16,7 +16,7 @@ from hypothesis.extra.numpy import arrays  # noqa: E402
 from lrmpc.eval.aggregate import summarize_cell  # noqa: E402
 from lrmpc.eval.episode import EpisodeTrace  # noqa: E402
 from lrmpc.eval.metrics import ZONE_NAMES, episode_record, time_to_collision, zone_masks  # noqa: E402
-from lrmpc.planning.risk.filters import (  # noqa: E402
+from lrmpc.risk.filters import (  # noqa: E402
     cvar_gaussian,
     filter_candidates,
     jensen_renyi_divergence,
@@ -168,7 +168,7 @@ def test_jrd_is_finite_and_at_most_log_m(pair):
     jrd = jensen_renyi_divergence(mu, var)
     assert jrd.shape == (mu.shape[1],) and np.all(np.isfinite(jrd))
     assert np.all(jrd <= math.log(mu.shape[0]) + 1e-9)
-    # exact lower bound for unequal variances (module docstring of lrmpc.planning.risk.filters)
+    # exact lower bound for unequal variances (module docstring of lrmpc.risk.filters)
     half_log_d = -0.25 * np.log(2.0 * var)  # log D_jj^(1/2)
     peak = half_log_d.max(axis=0)
     log_mean = peak + np.log(np.exp(half_log_d - peak).mean(axis=0))

@@ -66,7 +66,7 @@ def test_collect_reuses_finished_episode_shards(tmp_path, monkeypatch):
 
 def test_lr_mpc_driver_labels_its_own_states_with_the_heuristic(tmp_path):
     from lrmpc.eval.collect import collect_episode
-    from lrmpc.planning.risk.heuristic import heuristic_risk
+    from lrmpc.risk.heuristic import heuristic_risk
 
     sc = builtin_scenario("free-unaware")
     base = {"candidates_per_step": 0, "max_steps": 25}
@@ -173,7 +173,7 @@ def test_clone_refuses_an_orca_crowd():
 
 
 def test_hindsight_labels_are_the_heuristic_for_still_humans_and_see_a_crossing():
-    from lrmpc.planning.risk import HeuristicRiskConfig, heuristic_risk
+    from lrmpc.risk import HeuristicRiskConfig, heuristic_risk
 
     cfg = HeuristicRiskConfig()
     sim, p = _one_human_scene()

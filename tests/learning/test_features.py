@@ -170,7 +170,7 @@ def test_degenerate_directions_are_finite():
 def test_min_gap_is_the_heuristics_collision_test_and_the_minimum_of_all_segment_gaps():
     """``cand_min_gap <= 0`` exactly when a finely sampled straight move collides (the heuristic's
     test, 400 samples), over every sensed human (also beyond K) and obstacle."""
-    from lrmpc.planning.risk.heuristic import HeuristicRiskConfig, heuristic_risk
+    from lrmpc.risk.heuristic import HeuristicRiskConfig, heuristic_risk
 
     rng = np.random.default_rng(11)
     for _ in range(50):
@@ -188,7 +188,7 @@ def test_min_gap_is_the_heuristics_collision_test_and_the_minimum_of_all_segment
 
 
 def test_cand_flow_is_the_heuristic_orientation_term_per_sample():
-    from lrmpc.planning.risk import HeuristicRiskConfig, heuristic_risk, ring_candidates
+    from lrmpc.risk import HeuristicRiskConfig, heuristic_risk, ring_candidates
 
     cfg = HeuristicRiskConfig()
     rng = np.random.default_rng(11)

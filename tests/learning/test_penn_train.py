@@ -10,7 +10,7 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from lrmpc.learning.train import EnsembleAdam, TrainConfig, split_indices, train_penn, write_curve  # noqa: E402
-from lrmpc.planning.risk.filters import jensen_renyi_divergence  # noqa: E402
+from lrmpc.risk.filters import jensen_renyi_divergence  # noqa: E402
 
 
 def hetero_data(n=1500, seed=0):

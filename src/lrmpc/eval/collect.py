@@ -22,7 +22,7 @@ trains on both kinds together.
 Labels (lower = better; ``raw_labels`` and a ``collision`` flag are stored too)
 ------------------------------------------------------------------------------
 ``heuristic`` (the paper): HR-MPC's risk of the candidate
-(:func:`lrmpc.planning.risk.heuristic.heuristic_risk`). The heuristic gives a colliding candidate
+(:func:`lrmpc.risk.heuristic.heuristic_risk`). The heuristic gives a colliding candidate
 the constant ``collision_risk`` = 1e3, while non-colliding candidates score about 3-40 (path risk
 at most ``lambda_dist / eps`` = 20, orientation at most 0.3 x 22, goal distance at most 10,
 direction at most 4). Regressing 1e3 next to that would make the target standard deviation (and
@@ -52,7 +52,7 @@ sensed at the decision *actually went*. Each of the ``S`` points sampled on the 
 candidate that a robot driving straight at ``v_max`` reaches within ``rollout_horizon_s`` (2 s, i.e.
 the first 2 m) is checked against every such human both now and at the step the robot would get
 there; later points only against now (:func:`hindsight_labels`,
-:func:`lrmpc.planning.risk.heuristic.space_time_risk`; the crowd's future is the recorded episode,
+:func:`lrmpc.risk.heuristic.space_time_risk`; the crowd's future is the recorded episode,
 extrapolated at constant velocity past its end). The path and orientation terms take the worse of
 the two, so the label is the heuristic's or higher; the collision flag (and the label 50) stays the
 heuristic's (an overlap now): a human who only later walks onto the segment costs the path risk's
@@ -198,7 +198,7 @@ def _with_heuristic_risk(explanation: dict, obs, risk_config) -> dict:
     another planner drove: the labels are HR-MPC's heuristic whoever drives)."""
     if "risk_terms" in explanation:
         return explanation
-    from lrmpc.planning.risk.heuristic import heuristic_risk
+    from lrmpc.risk.heuristic import heuristic_risk
 
     r = obs.robot
     t = heuristic_risk(
@@ -252,7 +252,7 @@ def hindsight_labels(
     at ``v_max`` would have reached each sampled point, at most ``horizon`` steps ahead (module
     docstring). ``collision`` ``(M,)``: the heuristic's own collision flag of the candidates at that
     decision, which the label keeps."""
-    from lrmpc.planning.risk.heuristic import arrival_steps, segment_samples, space_time_risk
+    from lrmpc.risk.heuristic import arrival_steps, segment_samples, space_time_risk
 
     r = sim.scenario.robot
     samples = segment_samples(p0, candidates, risk_config.n_samples)

@@ -10,5 +10,5 @@ Importing this package is cheap: it imports no torch. The modules that need torc
 - :mod:`lrmpc.learning.attn_rnn`, :mod:`lrmpc.learning.rl`: the AttnRNN baseline policy and its
   PPO training (torch, stable-baselines3).
 
-The uncertainty filters that consume PENN predictions live in :mod:`lrmpc.planning.risk.filters`.
+The uncertainty filters that consume PENN predictions live in :mod:`lrmpc.risk.filters`.
 """

@@ -221,7 +221,7 @@ def flow_against(moves: np.ndarray, unit: np.ndarray, positions: np.ndarray, vel
     m = len(moves)
     if len(positions) == 0 or m == 0:
         return np.ones(m)
-    from lrmpc.planning.risk.heuristic import orientation_risk, segment_samples
+    from lrmpc.risk.heuristic import orientation_risk, segment_samples
 
     pts = segment_samples(np.zeros(2), moves, FLOW_SAMPLES).reshape(-1, 2)  # (M * S, 2)
     d2 = (positions**2).sum(1)[None, :] - 2.0 * (pts @ positions.T)  # (M * S, H), up to |pts|^2

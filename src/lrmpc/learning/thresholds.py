@@ -39,7 +39,7 @@ def default_thresholds(
 ) -> dict:
     """``{"jrd", "cvar_eps", "cvar", "rule", "stats"}`` from held-out ``features (S, D)``, ``labels (S,)``
     and the ``collision (S,)`` flags (module docstring); ``predictor.predict(features) -> mu, var``."""
-    from lrmpc.planning.risk.filters import jensen_renyi_divergence, worst_case_cvar
+    from lrmpc.risk.filters import jensen_renyi_divergence, worst_case_cvar
 
     x = np.asarray(features, np.float32)
     col = np.asarray(collision, bool)

@@ -2,7 +2,7 @@
 
 Each decision: (1) the *guide* gives a waypoint ``p_g`` (the final goal, or a point on the way to
 it inside the sensing range); (2) candidate local waypoints are sampled in the sensing field;
-(3) each gets the heuristic risk of Sec. III.A (:mod:`lrmpc.planning.risk.heuristic`); (4) the
+(3) each gets the heuristic risk of Sec. III.A (:mod:`lrmpc.risk.heuristic`); (4) the
 minimum-risk candidate is the target of the DCBF-MPC (:mod:`lrmpc.planning.mpc`), whose first
 control is the command. Candidate scheme: ``len(ring_radii)`` rings x ``n_angles`` angles around
 the robot (odd rings staggered by half a step, one ray aligned with the robot -> ``p_g``
@@ -20,8 +20,8 @@ import numpy as np
 from lrmpc.planning.base import Action, ConfiguredPlanner
 from lrmpc.planning.global_.base import lookahead_point
 from lrmpc.planning.mpc.config import MPCConfig
-from lrmpc.planning.risk.candidates import ring_candidates
-from lrmpc.planning.risk.heuristic import HeuristicRiskConfig, heuristic_risk
+from lrmpc.risk.candidates import ring_candidates
+from lrmpc.risk.heuristic import HeuristicRiskConfig, heuristic_risk
 from lrmpc.sim.types import Observation
 
 
@@ -140,7 +140,7 @@ class HRMPCConfig:
     (N = 8 lost a few points in the unaware scenarios), risk weights as the paper's form with
     ``lambda_dist = 1``, ``lambda_dir = 2`` (doubling ``lambda_dist`` changed nothing measurable).
     The orientation-risk weight ``risk.lambda_ori = 0.3`` (the last change, on seed 1) cut the time
-    to goal by a third at no SR cost (see :class:`~lrmpc.planning.risk.HeuristicRiskConfig`).
+    to goal by a third at no SR cost (see :class:`~lrmpc.risk.HeuristicRiskConfig`).
     (That tuning constrained all humans, 30 slots.) Since then the MPC constrains the 12 humans of
     closest predicted approach and caps fatrop at 100 iterations (the K study of
     ``benchmarks/mpc_slots_study.py``, training seeds 5 and 6: no outcome changed against 30 slots;

@@ -9,7 +9,7 @@ candidate sampling and DCBF-MPC controller are reused as they are):
    batch on the torch-free :class:`~lrmpc.learning.penn.NumpyPENN` path -> ``mu, var`` ``(E, C)``;
 4. the epistemic filter (Jensen-Renyi divergence ``<= E_delta``), the aleatoric filter (worst-case
    CVaR at level ``eps`` ``<= mu_bar``) and the minimum mixture-mean risk among the survivors
-   (:func:`lrmpc.planning.risk.filters.filter_candidates`);
+   (:func:`lrmpc.risk.filters.filter_candidates`);
 5. the chosen waypoint is the DCBF-MPC's target; its first control is the command.
 
 Thresholds ``E_delta``, ``eps``, ``mu_bar`` come from the checkpoint header (``"thresholds"``,
@@ -42,7 +42,7 @@ import numpy as np
 
 from lrmpc.planning.base import Action
 from lrmpc.planning.hr_mpc import HRMPCConfig, HRMPCPlanner
-from lrmpc.planning.risk.filters import SELECTIONS
+from lrmpc.risk.filters import SELECTIONS
 from lrmpc.sim.types import Observation
 
 FALLBACKS = ("heuristic", "filter", "brake")
@@ -146,7 +146,7 @@ class LRMPCPlanner(HRMPCPlanner):
     def assess(self, obs: Observation, candidates: np.ndarray, guide_point: np.ndarray):
         """PENN + filters for ``candidates`` ``(C, 2)``: ``(FilterResult, mu (E, C), var (E, C))``."""
         from lrmpc.learning.features import candidate_features
-        from lrmpc.planning.risk.filters import filter_candidates
+        from lrmpc.risk.filters import filter_candidates
 
         feats = candidate_features(obs, candidates, guide_point, self.k_humans)
         mu, var = self.penn.predict(feats)
@@ -165,7 +165,7 @@ class LRMPCPlanner(HRMPCPlanner):
         reason = f"filter-{f.fallback_reason}" if f.fallback else None
         choice, brake = f.choice, False
         if f.fallback and self.config.fallback == "heuristic":
-            from lrmpc.planning.risk.heuristic import heuristic_risk
+            from lrmpc.risk.heuristic import heuristic_risk
 
             terms = heuristic_risk(
                 self.config.risk, r.position, r.radius, cands, guide_point, obs.humans, obs.obstacles

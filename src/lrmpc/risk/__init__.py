@@ -1,6 +1,6 @@
 """Waypoint risk: heuristic terms of HR-MPC (Sec. III.A) and candidate sampling."""
 
-from lrmpc.planning.risk.candidates import ring_candidates
-from lrmpc.planning.risk.heuristic import HeuristicRiskConfig, RiskTerms, heuristic_risk
+from lrmpc.risk.candidates import ring_candidates
+from lrmpc.risk.heuristic import HeuristicRiskConfig, RiskTerms, heuristic_risk
 
 __all__ = ["HeuristicRiskConfig", "RiskTerms", "heuristic_risk", "ring_candidates"]

@@ -1,7 +1,7 @@
 import numpy as np
 
-from lrmpc.planning.risk import HeuristicRiskConfig, heuristic_risk, ring_candidates
-from lrmpc.planning.risk.heuristic import segment_samples
+from lrmpc.risk import HeuristicRiskConfig, heuristic_risk, ring_candidates
+from lrmpc.risk.heuristic import segment_samples
 from lrmpc.sim.types import HumanArrays, StaticObstacles
 
 CFG = HeuristicRiskConfig()
@@ -65,7 +65,7 @@ def test_vectorised_matches_per_candidate():
 
 
 def test_space_time_risk_with_humans_held_still_is_the_heuristic_risk():
-    from lrmpc.planning.risk.heuristic import space_time_risk
+    from lrmpc.risk.heuristic import space_time_risk
 
     rng = np.random.default_rng(4)
     for _ in range(30):
@@ -91,7 +91,7 @@ def test_space_time_risk_with_humans_held_still_is_the_heuristic_risk():
 
 
 def test_space_time_risk_sees_a_human_walking_onto_the_segment():
-    from lrmpc.planning.risk.heuristic import arrival_steps, space_time_risk
+    from lrmpc.risk.heuristic import arrival_steps, space_time_risk
 
     # robot at the origin, candidate 2 m ahead; a human 1 m to the side of the segment's midpoint walks
     # towards it at 1 m/s and is on it after 1 s, when a robot at 1 m/s gets there

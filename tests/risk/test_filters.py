@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from lrmpc.planning.risk.filters import (
+from lrmpc.risk.filters import (
     cvar_gaussian,
     filter_candidates,
     jensen_renyi_divergence,
