@@ -51,6 +51,7 @@ def record(n_humans, steps, seed, planner, dt=0.25):
             HumanArrays(pos.copy(), vel.copy(), np.full(n_humans, 0.3), np.arange(n_humans)),
             StaticObstacles(),
             dt,
+            5.0,
         )
         observations.append(obs)
         v = planner.act(obs).velocity

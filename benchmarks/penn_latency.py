@@ -62,6 +62,7 @@ def main() -> None:
         ),
         obstacles=StaticObstacles(np.array([[2.0, 1.0]]), np.array([1.0])),
         dt=0.25,
+        sensing_range=5.0,
     )
     cands = rng.uniform(-3, 3, (args.candidates, 2))
     guide = np.array([4.0, 1.0])

@@ -29,6 +29,7 @@ def make_obs(pos=(0.0, 0.0), vel=(0.0, 0.0), goal=(0.0, 10.0), humans=(), hvel=N
         humans=HumanArrays(humans, hvel, np.full(len(humans), 0.3), np.arange(len(humans))),
         obstacles=StaticObstacles(obstacles, oradii),
         dt=0.25,
+        sensing_range=5.0,
     )
 
 

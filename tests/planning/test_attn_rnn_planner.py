@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 
@@ -45,7 +46,7 @@ def _obs(n_humans: int, seed: int = 0) -> Observation:
     p = obs.robot.position + rng.uniform(-3, 3, (n_humans, 2))
     v = rng.uniform(-1, 1, (n_humans, 2))
     humans = HumanArrays(p, v, np.full(n_humans, 0.3), np.arange(n_humans))
-    return Observation(obs.time, obs.robot, humans, obs.obstacles, obs.dt)
+    return dataclasses.replace(obs, humans=humans)
 
 
 @pytest.mark.parametrize("n_humans", [0, 1, 8, 12])
@@ -74,12 +75,8 @@ def test_permuting_the_humans_does_not_change_the_action(weights):
     obs = _obs(6, seed=4)
     perm = np.random.default_rng(0).permutation(6)
     h = obs.humans
-    permuted = Observation(
-        obs.time,
-        obs.robot,
-        HumanArrays(h.positions[perm], h.velocities[perm], h.radii[perm], h.ids[perm]),
-        obs.obstacles,
-        obs.dt,
+    permuted = dataclasses.replace(
+        obs, humans=HumanArrays(h.positions[perm], h.velocities[perm], h.radii[perm], h.ids[perm])
     )
     planner = AttnRNNPlanner(AttnRNNPlannerConfig(weights=weights))
     first = planner.act(obs).velocity

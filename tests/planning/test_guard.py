@@ -16,7 +16,7 @@ from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacle
 def make_obs(*, human=(2.0, 0.0), robot=(0.0, 0.0), human_vel=(0.0, 0.0)) -> Observation:
     r = RobotState(np.array(robot, float), np.zeros(2), 0.3, 1.0, np.array([5.0, 0.0]))
     h = HumanArrays(np.array([human], float), np.array([human_vel], float), np.array([0.3]), np.array([0]))
-    return Observation(0.0, r, h, StaticObstacles(), 0.25)
+    return Observation(0.0, r, h, StaticObstacles(), 0.25, 5.0)
 
 
 class Spy:

@@ -24,7 +24,7 @@ def test_registry_and_config_overrides():
 def test_explanation_and_straight_run_in_empty_scene():
     planner = HRMPCPlanner.from_overrides(mpc=SMALL)
     robot = RobotState(np.zeros(2), np.zeros(2), 0.3, 1.0, np.array([10.0, 0.0]))
-    obs = Observation(0.0, robot, HumanArrays.empty(), StaticObstacles(), 0.25)
+    obs = Observation(0.0, robot, HumanArrays.empty(), StaticObstacles(), 0.25, 5.0)
     a = planner.act(obs, explain=True)
     assert not a.fallback
     e = a.explanation
@@ -40,7 +40,7 @@ def test_avoids_static_obstacle_on_the_way():
     planner = HRMPCPlanner.from_overrides(mpc=SMALL)
     obstacles = StaticObstacles(np.array([[2.5, 0.0]]), np.array([1.0]))
     robot = RobotState(np.zeros(2), np.zeros(2), 0.3, 1.0, np.array([5.0, 0.0]))
-    e = planner.act(Observation(0.0, robot, HumanArrays.empty(), obstacles, 0.25), explain=True).explanation
+    e = planner.act(Observation(0.0, robot, HumanArrays.empty(), obstacles, 0.25, 5.0), explain=True).explanation
     assert e["risk_terms"]["collision"][-1]  # the guide point itself lies behind the obstacle
     assert abs(e["chosen"][1]) > 0.5
 
@@ -57,7 +57,7 @@ def test_multi_rrt_guide_routes_around_the_obstacle():
     planner.reset(seed=3)
     obstacles = StaticObstacles(np.array([[0.0, 0.0]]), np.array([1.0]))
     robot = RobotState(np.array([-4.0, 0.0]), np.zeros(2), 0.3, 1.0, np.array([4.0, 0.0]))
-    a = planner.act(Observation(0.0, robot, HumanArrays.empty(), obstacles, 0.25), explain=True)
+    a = planner.act(Observation(0.0, robot, HumanArrays.empty(), obstacles, 0.25, 5.0), explain=True)
     path = a.explanation["global_path"]
     assert len(path) >= 3  # not the straight line through the obstacle
     seg = np.linspace(path[:-1], path[1:], 20).reshape(-1, 2)
@@ -71,7 +71,7 @@ def test_multi_rrt_guide_keeps_its_clearance_from_obstacles(clearance):
     planner.reset(seed=3)
     obstacles = StaticObstacles(np.array([[0.0, 0.0]]), np.array([1.0]))
     robot = RobotState(np.array([-4.0, 0.0]), np.zeros(2), 0.3, 1.0, np.array([4.0, 0.0]))
-    path = planner.act(Observation(0.0, robot, HumanArrays.empty(), obstacles, 0.25), explain=True).explanation[
+    path = planner.act(Observation(0.0, robot, HumanArrays.empty(), obstacles, 0.25, 5.0), explain=True).explanation[
         "global_path"
     ]
     seg = np.linspace(path[:-1], path[1:], 50).reshape(-1, 2)

@@ -17,7 +17,7 @@ from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacle
 def observation(human_x: float) -> Observation:
     robot = RobotState(np.zeros(2), np.zeros(2), 0.3, 1.0, np.array([8.0, 0.0]))
     humans = HumanArrays(np.array([[human_x, 1.5]]), np.array([[0.0, -0.5]]), np.array([0.3]), np.array([0]))
-    return Observation(0.0, robot, humans, StaticObstacles(), 0.25)
+    return Observation(0.0, robot, humans, StaticObstacles(), 0.25, 5.0)
 
 
 def test_nonfinite_observation_gets_the_shifted_previous_plan():

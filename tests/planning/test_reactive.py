@@ -36,7 +36,7 @@ def test_goes_around_the_static_obstacle(method):
 def obs_with_human(position, velocity, robot_velocity=(1.0, 0.0)):
     robot = RobotState(np.zeros(2), np.array(robot_velocity, float), 0.3, 1.0, np.array([10.0, 0.0]))
     humans = HumanArrays(np.array([position], float), np.array([velocity], float), np.array([0.3]), np.array([0]))
-    return Observation(0.0, robot, humans, StaticObstacles(), 0.25)
+    return Observation(0.0, robot, humans, StaticObstacles(), 0.25, 5.0)
 
 
 @pytest.mark.parametrize("method", ["orca", "sf"])

@@ -21,7 +21,7 @@ def make_obs(positions, velocities=None, *, t=0.0, robot_at=(0.0, 0.0)) -> Obser
     velocities = np.zeros((n, 2)) if velocities is None else np.asarray(velocities, float).reshape(-1, 2)
     robot = RobotState(np.array(robot_at, float), np.array([0.5, 0.0]), 0.3, 1.0, np.array([5.0, 0.0]))
     humans = HumanArrays(positions, velocities, np.full(n, 0.3), np.arange(n))
-    return Observation(t, robot, humans, StaticObstacles(), 0.25)
+    return Observation(t, robot, humans, StaticObstacles(), 0.25, 5.0)
 
 
 @pytest.fixture(scope="module")

@@ -35,6 +35,7 @@ back the very same observation object (records are identical to a run without fa
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from collections import deque
@@ -217,7 +218,7 @@ class FaultInjector:
         if pos is humans.positions and humans is obs.humans:
             return obs
         out = HumanArrays(np.array(pos, float), np.array(vel, float), np.array(radii, float), np.array(ids))
-        return Observation(obs.time, obs.robot, out, obs.obstacles, obs.dt)
+        return dataclasses.replace(obs, humans=out)
 
 
 __all__ = [

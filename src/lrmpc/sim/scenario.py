@@ -79,6 +79,12 @@ class ScenarioConfig:
         validate_scenario(self)
 
     @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """The arena ``(xmin, ymin, xmax, ymax)`` m (``arena_size`` centred at the origin)."""
+        w, h = self.arena_size
+        return (-w / 2, -h / 2, w / 2, h / 2)
+
+    @property
     def max_steps(self) -> int:
         return int(round(self.time_limit / self.dt))
 

@@ -144,7 +144,7 @@ class CrowdSim:
         robot = RobotState(
             self.robot_position.copy(), self.robot_velocity.copy(), r.radius, r.v_max, self.robot_goal.copy()
         )
-        return Observation(self.time, robot, humans, self.obstacles, self.dt)
+        return Observation(self.time, robot, humans, self.obstacles, self.dt, r.sensing_range, self.scenario.bounds)
 
     def clone(self) -> CrowdSim:
         """An independent copy of the whole state (arrays and random streams): stepping it never

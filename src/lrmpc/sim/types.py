@@ -91,10 +91,51 @@ class StaticObstacles:
 
 @dataclass(frozen=True)
 class Observation:
-    """Everything a planner gets at one decision: time s, robot, sensed humans, obstacles, dt s."""
+    """Everything a planner gets at one decision: what a real robot would know, nothing more.
+
+    ``time`` s; ``robot``; the sensed ``humans``; static ``obstacles``; ``dt`` s, the control period
+    (the time until the next decision); ``sensing_range`` m, centre to centre: the humans beyond it
+    are not in ``humans``; ``bounds`` ``(xmin, ymin, xmax, ymax)`` m, the extent of the known map
+    the robot may move in, or None when the robot knows no map (planners then plan in a region
+    around the robot, its goal and the obstacles, see :func:`planning_region`).
+    """
 
     time: float
     robot: RobotState
     humans: HumanArrays
     obstacles: StaticObstacles
     dt: float
+    sensing_range: float
+    bounds: tuple[float, float, float, float] | None = None
+
+    def __post_init__(self):
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"observation dt must be a positive number of seconds, got {self.dt!r}")
+        if not self.sensing_range > 0:
+            raise ValueError(f"observation sensing_range must be positive (m), got {self.sensing_range!r}")
+        if self.bounds is not None:
+            b = tuple(float(v) for v in self.bounds)
+            if len(b) != 4 or not np.all(np.isfinite(b)) or b[0] >= b[2] or b[1] >= b[3]:
+                raise ValueError(
+                    f"observation bounds must be (xmin, ymin, xmax, ymax) with min < max, got {self.bounds!r}"
+                )
+            object.__setattr__(self, "bounds", b)
+
+
+def planning_region(obs: Observation, margin: float | None = None) -> tuple[float, float, float, float]:
+    """``(xmin, ymin, xmax, ymax)`` m: where a planner may search for a path.
+
+    The known map (``obs.bounds``) when there is one; otherwise the box around the robot, its goal
+    and the static obstacles, grown by ``margin`` m on every side (default: the sensing range, so a
+    detour around an obstacle next to the straight line stays inside it).
+    """
+    if obs.bounds is not None:
+        return obs.bounds
+    pad = obs.sensing_range if margin is None else float(margin)
+    pts = [obs.robot.position, obs.robot.goal]
+    if len(obs.obstacles):
+        c, r = obs.obstacles.centers, obs.obstacles.radii[:, None]
+        pts += [c - r, c + r]
+    allp = np.vstack([np.atleast_2d(p) for p in pts])
+    lo, hi = allp.min(axis=0) - pad, allp.max(axis=0) + pad
+    return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))

@@ -96,7 +96,7 @@ def test_planner_reports_fallback_in_boxed_in_scene():
     h, obstacle = boxed_in_scene()
     planner = HRMPCPlanner.from_overrides(mpc=SMALL)
     robot = RobotState(np.zeros(2), np.zeros(2), R, 1.0, np.array([5.0, 5.0]))
-    action = planner.act(Observation(0.0, robot, h, obstacle, 0.25), explain=True)
+    action = planner.act(Observation(0.0, robot, h, obstacle, 0.25, 5.0), explain=True)
     assert isinstance(action, Action) and action.fallback
     assert action.explanation["mpc_fallback"] in ("relaxed", "brake", "shifted")
 

@@ -21,12 +21,11 @@ class World:
 
     @classmethod
     def from_scenario(cls, scenario, margin: float = 0.1) -> World:
-        w, h = scenario.arena_size
         obstacles = StaticObstacles(
             np.array([o.center for o in scenario.obstacles], float).reshape(-1, 2),
             np.array([o.radius for o in scenario.obstacles], float),
         )
-        return cls((-w / 2, -h / 2, w / 2, h / 2), obstacles, scenario.robot.radius + margin)
+        return cls(scenario.bounds, obstacles, scenario.robot.radius + margin)
 
 
 @dataclass(frozen=True)
