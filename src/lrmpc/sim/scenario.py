@@ -15,7 +15,7 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lrmpc.sim.humans import OrcaCrowdConfig, SocialForceConfig
+from lrmpc.sim.humans import OrcaCrowdConfig, ReplayConfig, SocialForceConfig
 
 
 class ScenarioError(ValueError):
@@ -46,9 +46,14 @@ class RobotConfig:
 class CrowdConfig:
     """The crowd: size range (inclusive), body radius, max/preferred speed, motion model, awareness.
 
+    ``model``: ``"sf"`` (social force), ``"orca"`` or ``"replay"`` (a recorded crowd,
+    :mod:`lrmpc.sim.humans.replay`: ``file`` names the recording, ``reactive`` lets its humans
+    deviate from the robot, ``replay`` holds the replay and episode settings; ``n_humans``,
+    ``v_pref``, ``v_max``, ``goal_tolerance`` and ``aware`` are then unused: the recording decides).
     ``aware``: humans treat the robot as one more agent and avoid it; otherwise they ignore it.
     ``clearance``: min distance (m, centre to centre) of every human start and goal at t=0 from the
-    robot's start and goal. ``goal_tolerance``: a human within it of its goal draws a new goal.
+    robot's start and goal (replay: of every human from the robot's start at the start time).
+    ``goal_tolerance``: a human within it of its goal draws a new goal.
     """
 
     n_humans: tuple[int, int] = (5, 30)
@@ -61,6 +66,9 @@ class CrowdConfig:
     goal_tolerance: float = 0.3
     social_force: SocialForceConfig = field(default_factory=SocialForceConfig)
     orca: OrcaCrowdConfig = field(default_factory=OrcaCrowdConfig)
+    file: str | None = None
+    reactive: bool = False
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
 
 
 @dataclass(frozen=True)
@@ -136,12 +144,60 @@ def load_scenario(spec: str | Path) -> ScenarioConfig:
     if not isinstance(data, dict):
         raise ScenarioError(f"scenario file {path} must contain a mapping at the top level")
     data.setdefault("name", path.stem)
-    return scenario_from_dict(data)
+    return scenario_from_dict(data, base_dir=path.parent)
 
 
-def scenario_from_dict(data: dict) -> ScenarioConfig:
-    """Build a :class:`ScenarioConfig` from plain data, with errors naming the field (e.g. ``crowd.radius``)."""
+def scenario_from_dict(data: dict, base_dir: str | Path | None = None) -> ScenarioConfig:
+    """Build a :class:`ScenarioConfig` from plain data, with errors naming the field (e.g. ``crowd.radius``).
+
+    A replay crowd (``crowd.model: replay``) is resolved here, so that the result (and what
+    ``lrmpc scenario`` prints) says everything: ``crowd.file`` relative to ``base_dir`` (the scenario
+    file's folder; the current directory by default) becomes an absolute path; the recording is read
+    (format errors name the file and row); ``crowd.replay.offset`` defaults to minus the centre of
+    the recording's extent and ``arena_size`` to the extent's size (rounded up to 0.1 m); giving
+    both ``robot.start`` and ``robot.goal`` sets ``crowd.replay.robot_layout: given``.
+    """
+    if isinstance(data, dict):
+        data = _resolve_replay(data, Path(base_dir) if base_dir is not None else Path.cwd())
     return _build(ScenarioConfig, data, "")
+
+
+def _resolve_replay(data: dict, base_dir: Path) -> dict:
+    from lrmpc.sim.humans.replay import RecordingError, load_recording
+
+    crowd = data.get("crowd")
+    if not isinstance(crowd, dict) or crowd.get("model") != "replay":
+        return data
+    file = crowd.get("file")
+    if not isinstance(file, str) or not file.strip():
+        raise ScenarioError("crowd.file: a replay crowd needs the path of its recording, e.g. file: biwi_eth.txt")
+    path = Path(file).expanduser()
+    path = (path if path.is_absolute() else base_dir / path).resolve()
+    replay = crowd.get("replay", {})
+    if not isinstance(replay, dict):
+        raise ScenarioError(f"crowd.replay: expected a mapping, got {type(replay).__name__}")
+    replay = dict(replay)
+    period = replay.get("frame_period", ReplayConfig.frame_period)
+    if isinstance(period, bool) or not isinstance(period, (int, float)) or not period > 0:
+        raise ScenarioError(f"crowd.replay.frame_period must be a positive number of seconds, got {period!r}")
+    try:
+        rec = load_recording(path, float(period))
+    except RecordingError as exc:
+        raise ScenarioError(f"crowd.file: {exc}") from exc
+    if replay.get("offset") is None:
+        replay["offset"] = [-rec.center[0], -rec.center[1]]
+    robot = data.get("robot", {})
+    if isinstance(robot, dict) and "robot_layout" not in replay and ("start" in robot or "goal" in robot):
+        if not ("start" in robot and "goal" in robot):
+            raise ScenarioError(
+                "robot.start, robot.goal: give both or neither for a replay crowd (neither: drawn per episode)"
+            )
+        replay["robot_layout"] = "given"
+    out = {**data, "crowd": {**crowd, "file": str(path), "replay": replay}}
+    if "arena_size" not in data:
+        x0, y0, x1, y1 = rec.extent
+        out["arena_size"] = [math.ceil((x1 - x0) * 10 - 1e-9) / 10, math.ceil((y1 - y0) * 10 - 1e-9) / 10]
+    return out
 
 
 def _build(cls, data, prefix: str):
@@ -220,8 +276,11 @@ def validate_scenario(s: ScenarioConfig) -> None:
         _finite(r.goal_tolerance) and r.goal_tolerance > 0,
         f"robot.goal_tolerance must be positive, got {r.goal_tolerance}",
     )
+    replay = c.model == "replay"
     for label, point in (("robot.start", r.start), ("robot.goal", r.goal)):
         _require(_finite(*point), f"{label} must be finite, got {point}")
+        if replay and c.replay.robot_layout == "sampled":
+            continue  # drawn per episode
         _require(
             abs(point[0]) <= w / 2 - r.radius and abs(point[1]) <= h / 2 - r.radius,
             f"{label} {point} lies outside the {w} x {h} m arena",
@@ -234,12 +293,20 @@ def validate_scenario(s: ScenarioConfig) -> None:
         _finite(c.goal_tolerance) and c.goal_tolerance > 0,
         f"crowd.goal_tolerance must be positive, got {c.goal_tolerance}",
     )
-    _require(c.model in ("sf", "orca"), f"crowd.model must be 'sf' or 'orca', got {c.model!r}")
+    _require(c.model in ("sf", "orca", "replay"), f"crowd.model must be 'sf', 'orca' or 'replay', got {c.model!r}")
+    _require(isinstance(c.reactive, bool), f"crowd.reactive must be true/false, got {c.reactive!r}")
+    if replay:
+        _require(isinstance(c.file, str) and bool(c.file), "crowd.file: a replay crowd needs the path of its recording")
+        _validate_replay(c.replay)
+    else:
+        _require(c.file is None, f"crowd.file is only read by crowd.model replay (model is {c.model!r})")
     lo, hi = c.n_humans
     _require(0 <= lo <= hi, f"crowd.n_humans must be a range (min, max) with 0 <= min <= max, got {c.n_humans}")
     for i, ob in enumerate(s.obstacles):
         _require(_finite(ob.radius) and ob.radius > 0, f"obstacles[{i}].radius must be positive, got {ob.radius}")
         _require(_finite(*ob.center), f"obstacles[{i}].center must be finite, got {ob.center}")
+    if replay:
+        return  # the recording decides how many humans there are
     # The crowd must fit: a loose packing bound on the free area (discs at 2x their area).
     free_area = w * h - sum(math.pi * ob.radius**2 for ob in s.obstacles) - 2 * math.pi * (c.clearance + c.radius) ** 2
     needed = hi * 2.0 * math.pi * (2 * c.radius) ** 2
@@ -247,4 +314,42 @@ def validate_scenario(s: ScenarioConfig) -> None:
         needed <= free_area,
         f"crowd.n_humans max {hi} does not fit in the {w} x {h} m arena with radius {c.radius} m "
         f"(needs about {needed:.0f} m^2 of {free_area:.0f} m^2 free)",
+    )
+
+
+def _validate_replay(rc: ReplayConfig) -> None:
+    _require(
+        _finite(rc.frame_period) and rc.frame_period > 0,
+        f"crowd.replay.frame_period must be positive, got {rc.frame_period}",
+    )
+    _require(
+        rc.offset is None or (len(rc.offset) == 2 and _finite(*rc.offset)),
+        f"crowd.replay.offset must be two numbers (dx, dy) or null, got {rc.offset}",
+    )
+    _require(
+        rc.start_time is None or (_finite(rc.start_time) and rc.start_time >= 0),
+        f"crowd.replay.start_time must be >= 0 s or null, got {rc.start_time!r}",
+    )
+    _require(
+        rc.robot_layout in ("sampled", "given"),
+        f"crowd.replay.robot_layout must be 'sampled' or 'given', got {rc.robot_layout!r}",
+    )
+    _require(
+        _finite(rc.min_distance) and rc.min_distance > 0,
+        f"crowd.replay.min_distance must be positive, got {rc.min_distance}",
+    )
+    _require(
+        _finite(rc.edge_margin) and rc.edge_margin >= 0, f"crowd.replay.edge_margin must be >= 0, got {rc.edge_margin}"
+    )
+    _require(
+        _finite(rc.flow_spread_deg) and 0 <= rc.flow_spread_deg <= 90,
+        f"crowd.replay.flow_spread_deg must be in [0, 90], got {rc.flow_spread_deg}",
+    )
+    _require(
+        rc.time_factor is None or (_finite(rc.time_factor) and rc.time_factor > 0),
+        f"crowd.replay.time_factor must be positive or null, got {rc.time_factor!r}",
+    )
+    _require(
+        _finite(rc.return_time) and rc.return_time > 0,
+        f"crowd.replay.return_time must be positive, got {rc.return_time}",
     )

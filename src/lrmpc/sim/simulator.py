@@ -94,17 +94,26 @@ class CrowdSim:
             np.array([o.center for o in scenario.obstacles], float).reshape(-1, 2),
             np.array([o.radius for o in scenario.obstacles], float),
         )
+        self._replay = None
+        if c.model == "replay":  # a recorded crowd: the episode fixes start, goal and time limit
+            scenario = self._init_replay(scenario, layout_rng)
+            r = scenario.robot
         self.robot_position = np.array(r.start, float)
         self.robot_velocity = np.zeros(2)
         self.robot_goal = np.array(r.goal, float)
         self._goal_row = self.robot_goal[None]
-        n = int(layout_rng.integers(c.n_humans[0], c.n_humans[1] + 1))
-        anchors = np.stack([self.robot_position, self.robot_goal])
-        self.human_positions = _sample_points(
-            layout_rng, n, scenario, anchors, c.clearance, 2 * c.radius + 0.1, "start"
-        )
-        self.human_goals = _sample_points(layout_rng, n, scenario, anchors, c.clearance, 2 * c.radius + 0.1, "goal")
-        self.human_velocities = np.zeros((n, 2))
+        if self._replay is not None:
+            n = self._replay.n
+            self.human_positions, self.human_velocities = self._replay.state(0)
+            self.human_goals = np.full((n, 2), np.nan)  # no goals: the recording decides
+        else:
+            n = int(layout_rng.integers(c.n_humans[0], c.n_humans[1] + 1))
+            anchors = np.stack([self.robot_position, self.robot_goal])
+            self.human_positions = _sample_points(
+                layout_rng, n, scenario, anchors, c.clearance, 2 * c.radius + 0.1, "start"
+            )
+            self.human_goals = _sample_points(layout_rng, n, scenario, anchors, c.clearance, 2 * c.radius + 0.1, "goal")
+            self.human_velocities = np.zeros((n, 2))
         self.human_radii = np.full(n, c.radius)
         self.human_v_pref = np.full(n, c.v_pref)
         self.time = 0.0
@@ -123,6 +132,25 @@ class CrowdSim:
                 self.obstacles.radii,
                 r.radius if c.aware else None,
             )
+
+    def _init_replay(self, scenario: ScenarioConfig, layout_rng) -> ScenarioConfig:
+        """Draw the replay episode and make ``self.scenario`` the episode's own (its robot start,
+        goal and time limit), see :mod:`lrmpc.sim.humans.replay`."""
+        import dataclasses
+
+        from lrmpc.sim.humans.replay import ReplayCrowd, load_recording, sample_episode
+
+        rec = load_recording(scenario.crowd.file, scenario.crowd.replay.frame_period)
+        ep = sample_episode(rec, scenario, layout_rng)
+        robot = dataclasses.replace(scenario.robot, start=ep.start, goal=ep.goal)
+        replay = dataclasses.replace(
+            scenario.crowd.replay, start_time=ep.start_time, robot_layout="given", time_factor=None
+        )
+        offset = replay.offset if replay.offset is not None else (-rec.center[0], -rec.center[1])
+        crowd = dataclasses.replace(scenario.crowd, replay=dataclasses.replace(replay, offset=offset))
+        self.scenario = scenario.replace(robot=robot, crowd=crowd, time_limit=ep.time_limit)
+        self._replay = ReplayCrowd(self.scenario, ep, rec)
+        return self.scenario
 
     # ------------------------------------------------------------------ sensing
     @property
@@ -158,6 +186,15 @@ class CrowdSim:
     # ------------------------------------------------------------------ dynamics
     def _human_step(self) -> tuple[np.ndarray, np.ndarray]:
         s, c = self.scenario, self.scenario.crowd
+        if self._replay is not None:
+            return self._replay.step(
+                self.steps,
+                self.human_positions,
+                self.human_velocities,
+                self.robot_position,
+                s.robot.radius,
+                c.social_force,
+            )
         if self._orca is not None:
             to_goal = self.human_goals - self.human_positions
             dist = np.linalg.norm(to_goal, axis=1, keepdims=True)
@@ -233,7 +270,7 @@ class CrowdSim:
         q1, human_vel = self._human_step()
 
         d_h = swept_min_distances(p0, p1, q0, q1)
-        min_h = float(d_h.min()) if len(d_h) else float("inf")
+        min_h = float(np.fmin.reduce(d_h, initial=np.inf))  # NaN: an absent (replay) human
         hit_human = bool((d_h < r.radius + self.human_radii).any())
         centers = self.obstacles.centers
         hit_obs = bool((swept_min_distances(p0, p1, centers, centers) < r.radius + self.obstacles.radii).any())

@@ -82,7 +82,15 @@ class DCBFController:
         return self._shift_maps[shift]
 
     # ------------------------------------------------------------------ parameters
-    def slot_priority(self, position, humans, trajectory=None) -> np.ndarray:
+    def predictions(self, humans) -> np.ndarray:
+        """Constant-velocity predicted positions ``(M, N+1, 2)`` of the sensed humans,
+        ``o_t = position + t dt velocity`` (what the MPC assumes unless given a prediction)."""
+        c = self.config
+        pos, vel = np.asarray(humans.positions, float), np.asarray(humans.velocities, float)
+        t = np.arange(c.horizon + 1) * c.dt
+        return pos[:, None, :] + t[None, :, None] * vel[:, None, :]
+
+    def slot_priority(self, position, humans, trajectory=None, predictions=None) -> np.ndarray:
         """Priority ``(M,)`` of each sensed human for a slot (smaller first), by ``slot_priority``:
 
         - ``"approach"``: the smallest predicted surface-less distance over the horizon,
@@ -91,17 +99,18 @@ class DCBFController:
           predicted trajectory ``(N+1, 2)`` (the warm start: the shifted previous plan, or the
           straight line to the target); without a trajectory the robot is taken as standing still;
         - ``"distance"``: the current distance ``||o_0 - x_0|| - r_h``.
+
+        ``predictions`` ``(M, N+1, 2)``: the humans' predicted positions ``o_t`` (None: constant velocity).
         """
         c = self.config
         x0 = np.asarray(position, float)
-        pos, vel = np.asarray(humans.positions, float), np.asarray(humans.velocities, float)
+        pos = np.asarray(humans.positions, float)
         radii = np.asarray(humans.radii, float)
         if c.slot_priority == "distance":
             return np.linalg.norm(pos - x0, axis=1) - radii
         traj = np.repeat(x0[None], c.horizon + 1, 0) if trajectory is None else np.asarray(trajectory, float)
-        t = np.arange(len(traj)) * c.dt
-        pred = pos[:, None, :] + t[None, :, None] * vel[:, None, :]  # (M, N+1, 2)
-        return np.linalg.norm(pred - traj[None], axis=2).min(axis=1) - radii
+        pred = self.predictions(humans) if predictions is None else np.asarray(predictions, float)
+        return np.linalg.norm(pred[:, : len(traj)] - traj[None], axis=2).min(axis=1) - radii
 
     def assign_slots(self, ids: np.ndarray, priority: np.ndarray) -> np.ndarray:
         """Slot of each sensed human ``(M,)`` (-1: not constrained). The ``n_human_slots`` of
@@ -132,23 +141,30 @@ class DCBFController:
         self._changed_slots = np.flatnonzero(before != self._slot_ids)
         return slots
 
-    def parameters(self, position, target, v_max, robot_radius, humans, obstacles, slots=None) -> np.ndarray:
-        """The parameter vector (layout in :mod:`lrmpc.planning.mpc.problem`); far dummies fill free slots."""
+    def parameters(
+        self, position, target, v_max, robot_radius, humans, obstacles, slots=None, predictions=None
+    ) -> np.ndarray:
+        """The parameter vector (layout in :mod:`lrmpc.planning.mpc.problem`); far dummies fill free
+        slots. ``predictions`` ``(M, N+1, 2)``: the humans' positions at stages ``0..N`` (None:
+        constant velocity, :meth:`predictions`)."""
         c = self.config
         position = np.asarray(position, float)
         p = np.zeros(self.problem.n_p)
         p[0:2], p[2:4], p[4] = position, target, v_max
-        hp = np.zeros((c.n_human_slots, 5))
+        n_o = c.horizon + 1
+        ho = np.zeros((c.n_human_slots, n_o, 2))  # o_t per slot
+        eta = np.zeros(c.n_human_slots)
         angles = np.linspace(0, 2 * np.pi, max(c.n_human_slots, 1), endpoint=False)
-        hp[:, 0] = position[0] + c.dummy_distance * np.cos(angles[: c.n_human_slots])
-        hp[:, 1] = position[1] + c.dummy_distance * np.sin(angles[: c.n_human_slots])
+        ho[:, :, 0] = (position[0] + c.dummy_distance * np.cos(angles[: c.n_human_slots]))[:, None]
+        ho[:, :, 1] = (position[1] + c.dummy_distance * np.sin(angles[: c.n_human_slots]))[:, None]
         if slots is not None and len(slots):
             used = slots >= 0
             s = slots[used]
-            hp[s, 0:2] = humans.positions[used]
-            hp[s, 2:4] = humans.velocities[used]
-            hp[s, 4] = robot_radius + humans.radii[used] + c.margin
-        p[5 : 5 + 5 * c.n_human_slots] = hp.ravel()
+            pred = self.predictions(humans) if predictions is None else np.asarray(predictions, float)
+            ho[s] = pred[used]
+            eta[s] = robot_radius + humans.radii[used] + c.margin
+        hs = 2 * n_o + 1
+        p[5 : 5 + hs * c.n_human_slots] = np.concatenate([ho.reshape(c.n_human_slots, -1), eta[:, None]], 1).ravel()
         op = np.zeros((c.n_obstacle_slots, 3))
         op[:, 0] = position[0] - c.dummy_distance
         op[:, 1] = position[1] - c.dummy_distance * (1 + np.arange(c.n_obstacle_slots))
@@ -157,7 +173,7 @@ class DCBFController:
             near = np.argsort(d)[: c.n_obstacle_slots]
             op[: len(near), 0:2] = obstacles.centers[near]
             op[: len(near), 2] = robot_radius + obstacles.radii[near] + c.margin
-        p[5 + 5 * c.n_human_slots :] = op.ravel()
+        p[5 + hs * c.n_human_slots :] = op.ravel()
         return p
 
     # ------------------------------------------------------------------ warm start
@@ -193,21 +209,22 @@ class DCBFController:
         return w, np.zeros(pr.n_g), np.zeros(pr.n_w)
 
     # ------------------------------------------------------------------ solve
-    def solve(self, position, target, v_max, robot_radius, humans, obstacles) -> MPCResult:
+    def solve(self, position, target, v_max, robot_radius, humans, obstacles, predictions=None) -> MPCResult:
         """One decision. ``humans``: :class:`~lrmpc.sim.types.HumanArrays` (sensed); ``obstacles``:
-        :class:`~lrmpc.sim.types.StaticObstacles`. Never raises on solver trouble."""
+        :class:`~lrmpc.sim.types.StaticObstacles`; ``predictions`` ``(M, N+1, 2)``: the humans'
+        positions at stages ``0..N`` (None: constant velocity). Never raises on solver trouble."""
         c, pr = self.config, self.problem
         position = np.asarray(position, float)
         n_h = len(humans) if humans is not None else 0
         w0, lam_g0, lam_x0 = self._initial_guess(position, target, v_max)
         if n_h:
-            priority = self.slot_priority(position, humans, w0[pr.x_idx])
+            priority = self.slot_priority(position, humans, w0[pr.x_idx], predictions)
             slots = self.assign_slots(np.asarray(humans.ids), priority)
         else:
             slots = self.assign_slots(np.zeros(0, np.int64), np.zeros(0))
         if len(self._changed_slots):  # another human's multipliers are no warm start for these rows
             lam_g0[pr.g_dcbf[:, self._changed_slots].ravel()] = 0.0
-        p = self.parameters(position, target, v_max, robot_radius, humans, obstacles, slots)
+        p = self.parameters(position, target, v_max, robot_radius, humans, obstacles, slots, predictions)
         lbx, ubx = variable_bounds(pr, v_max)
         from lrmpc.planning.mpc.solver import max_violation
 
@@ -297,11 +314,12 @@ class DCBFController:
         c = self.config
         x = np.asarray(position, float)
         nxt = integrate_single_integrator(x, np.asarray(u, float), c.dt)
-        hp = p[5 : 5 + 5 * c.n_human_slots].reshape(-1, 5)
-        op = p[5 + 5 * c.n_human_slots :].reshape(-1, 3)
+        hs = 2 * (c.horizon + 1) + 1
+        hp = p[5 : 5 + hs * c.n_human_slots].reshape(-1, hs)
+        op = p[5 + hs * c.n_human_slots :].reshape(-1, 3)
         o0 = np.vstack([hp[:, 0:2], op[:, 0:2]])
-        o1 = np.vstack([hp[:, 0:2] + c.dt * hp[:, 2:4], op[:, 0:2]])
-        eta = np.r_[hp[:, 4], op[:, 2]]
+        o1 = np.vstack([hp[:, 2:4], op[:, 0:2]])
+        eta = np.r_[hp[:, -1], op[:, 2]]
         h0 = np.sum((x - o0) ** 2, axis=1) - eta**2
         h1 = np.sum((nxt - o1) ** 2, axis=1) - eta**2
         return bool(np.all(h1 - (1 - c.xi) * h0 >= -c.violation_tol))

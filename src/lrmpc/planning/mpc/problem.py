@@ -17,9 +17,11 @@ use only ``(x_t, u_t, s_t)``::
 then the speed row ``||u_t||^2 - v_max^2 <= 0``. ``f`` is the simulator's
 :func:`~lrmpc.sim.geometry.integrate_single_integrator` (one definition of the kinematics).
 
-Parameter vector ``p``: ``x_init`` (2), ``target`` (2), ``v_max`` (1), then per human slot
-``position (2), velocity (2), eta (1)`` and per obstacle slot ``center (2), eta (1)``. Humans move at
-constant velocity: ``o_t = position + t dt velocity``.
+Parameter vector ``p``: ``x_init`` (2), ``target`` (2), ``v_max`` (1), then per human slot its
+predicted positions ``o_0, ..., o_N`` (``2 (N + 1)``) and ``eta`` (1), and per obstacle slot
+``center (2), eta (1)``. The prediction is the caller's: the controller fills in the
+constant-velocity one, ``o_t = position + t dt velocity``, unless it is given per-stage positions
+(the privileged oracle's true future, :mod:`lrmpc.planning.oracle`).
 """
 
 from __future__ import annotations
@@ -65,8 +67,13 @@ class DCBFProblem:
         return int(self.g.shape[0])
 
 
+def human_slot_size(config: MPCConfig) -> int:
+    """Parameters per human slot: ``o_0 .. o_N`` (2 each) and ``eta``."""
+    return 2 * (config.horizon + 1) + 1
+
+
 def parameter_size(config: MPCConfig) -> int:
-    return 5 + 5 * config.n_human_slots + 3 * config.n_obstacle_slots
+    return 5 + human_slot_size(config) * config.n_human_slots + 3 * config.n_obstacle_slots
 
 
 def build_problem(config: MPCConfig) -> DCBFProblem:
@@ -78,10 +85,10 @@ def build_problem(config: MPCConfig) -> DCBFProblem:
     n_p = parameter_size(c)
     p = ca.SX.sym("p", n_p)
     x_init, target, v_max = p[0:2], p[2:4], p[4]
-    hp = [p[5 + 5 * j : 7 + 5 * j] for j in range(k_h)]
-    hv = [p[7 + 5 * j : 9 + 5 * j] for j in range(k_h)]
-    he = [p[9 + 5 * j] for j in range(k_h)]
-    base = 5 + 5 * k_h
+    hs = human_slot_size(c)
+    ho = [[p[5 + hs * j + 2 * t : 7 + hs * j + 2 * t] for t in range(n + 1)] for j in range(k_h)]  # o_t of slot j
+    he = [p[5 + hs * j + hs - 1] for j in range(k_h)]
+    base = 5 + hs * k_h
     oc = [p[base + 3 * j : base + 3 * j + 2] for j in range(k_o)]
     oe = [p[base + 3 * j + 2] for j in range(k_o)]
 
@@ -120,9 +127,7 @@ def build_problem(config: MPCConfig) -> DCBFProblem:
             g_init[:] = add_rows(x - x_init, 0.0, 0.0, True)
         dcbf = []
         for j in range(k_h):
-            o_now = hp[j] + (t * c.dt) * hv[j]
-            o_next = hp[j] + ((t + 1) * c.dt) * hv[j]
-            dcbf.append(dcbf_residual(barrier.h(x, o_now, he[j]), barrier.h(x_next, o_next, he[j]), c.xi, s))
+            dcbf.append(dcbf_residual(barrier.h(x, ho[j][t], he[j]), barrier.h(x_next, ho[j][t + 1], he[j]), c.xi, s))
         for j in range(k_o):
             dcbf.append(dcbf_residual(barrier.h(x, oc[j], oe[j]), barrier.h(x_next, oc[j], oe[j]), c.xi, z))
         if dcbf:
