@@ -4,6 +4,11 @@ Each step: ``obs = sim.observe()``; the observation faults of the run (``faults`
 :mod:`lrmpc.sim.faults`, seeded from ``(seed, episode)``) corrupt it; the planner, behind the guard
 (:mod:`lrmpc.planning.guard`, on by default: this is the one place the benchmark applies it) decides;
 the simulator steps with the true state.
+
+The privileged channel: a planner that declares ``privileged = True`` (only ``oracle``,
+:mod:`lrmpc.planning.oracle`) is given, before each decision, the humans' true future
+(:meth:`~lrmpc.sim.simulator.CrowdSim.true_future` over its ``future_steps``) through
+``observe_future``; nothing else ever is, and its trace and record say ``privileged``.
 """
 
 from __future__ import annotations
@@ -65,6 +70,7 @@ class EpisodeTrace:
     fallback_reasons: list = field(default_factory=list)
     decision_budget_ms: float | None = None
     planner_error: str | None = None
+    privileged: bool = False
 
     @property
     def n_steps(self) -> int:
@@ -103,6 +109,9 @@ def run_episode(
     elif not guard and decision_budget_ms is not None:
         raise ValueError("decision_budget_ms needs the guard (guard=True)")
     sim = CrowdSim(scenario, seed=seed, episode=episode)
+    privileged = bool(getattr(planner, "privileged", False))
+    if privileged:
+        from lrmpc.planning.oracle import HumanFuture
     injector = FaultInjector(faults, seed=seed, episode=episode)
     planner.reset(seed=int(np.random.SeedSequence([seed, episode, 1]).generate_state(1)[0]))
     rp, rv, hp, hv, vis = (
@@ -115,6 +124,9 @@ def run_episode(
     ms, fb, reasons, dmin, expl = [], [], [], [], []
     while sim.outcome is None:
         obs = injector(sim.observe())
+        if privileged:  # PRIVILEGED: what no robot has, for the oracle bound only
+            future, present = sim.true_future(planner.future_steps)
+            planner.observe_future(HumanFuture(sim.time, sim.dt, future, present))
         t0 = time.perf_counter()
         action = planner.act(obs, explain=explain)
         ms.append((time.perf_counter() - t0) * 1e3)
@@ -130,7 +142,7 @@ def run_episode(
         hv.append(sim.human_velocities.copy())
         vis.append(sim.visible_mask())
     return EpisodeTrace(
-        scenario=scenario,
+        scenario=sim.scenario,  # a replay episode's own: its start, goal, start time and time limit
         method=getattr(planner, "name", type(planner).__name__),
         seed=seed,
         episode=episode,
@@ -157,4 +169,5 @@ def run_episode(
         fallback_reasons=reasons,
         decision_budget_ms=planner.decision_budget_ms if isinstance(planner, GuardedPlanner) else None,
         planner_error=planner.first_error if isinstance(planner, GuardedPlanner) else None,
+        privileged=privileged,
     )

@@ -158,7 +158,7 @@ def min_surface_distance(trace: EpisodeTrace) -> float | None:
     rel = trace.human_positions - trace.robot_positions[:, None, :]  # (T+1, N, 2)
     centre = swept_min_distance(rel[:-1], rel[1:])  # (T, N)
     surface = centre - trace.robot_radius - np.asarray(trace.human_radii, float)[None, :]
-    return float(surface.min())
+    return float(np.fmin.reduce(surface, axis=None, initial=np.inf))  # NaN: an absent (replayed) human
 
 
 def time_to_collision(rel_pos: np.ndarray, rel_vel: np.ndarray, radius: np.ndarray) -> np.ndarray:
@@ -187,7 +187,7 @@ def min_ttc(trace: EpisodeTrace) -> float | None:
     rel_pos = trace.human_positions[1:] - trace.robot_positions[1:, None, :]
     rel_vel = trace.human_velocities[1:] - trace.robot_velocities[1:, None, :]
     radius = trace.robot_radius + np.asarray(trace.human_radii, float)[None, :]
-    return _num(time_to_collision(rel_pos, rel_vel, radius).min())
+    return _num(np.fmin.reduce(time_to_collision(rel_pos, rel_vel, radius), axis=None, initial=np.inf))
 
 
 def _blocked_detour(start: np.ndarray, goal: np.ndarray, center: np.ndarray, radius: float) -> float:
@@ -295,4 +295,6 @@ def episode_record(trace: EpisodeTrace) -> dict:
         **decision_stats(trace),
         "n_fallbacks": int(np.count_nonzero(trace.fallbacks)),
     }
+    if trace.privileged:  # the planner knew the humans' true future (lrmpc.planning.oracle)
+        record["privileged"] = True
     return record

@@ -32,6 +32,7 @@ from lrmpc.eval.paper_values import (
     paper_row,
 )
 from lrmpc.io import write_atomic
+from lrmpc.planning.registry import PRIVILEGED_METHODS
 
 EPISODES_FILE = "episodes.jsonl"
 CONFIG_FILE = "config.json"
@@ -165,7 +166,10 @@ def scenario_table(scenario: str, rows: list[dict], *, paper: bool = False) -> l
     body = []
     for row in rows:
         ref = paper_row(scenario, row["method"]) if paper else None
-        cells = [row["method"], str(row["n_episodes"])]
+        cells = [
+            row["method"] + (" (privileged)" if row["method"] in PRIVILEGED_METHODS else ""),
+            str(row["n_episodes"]),
+        ]
         for _, name, digits, scale in _MAIN:
             cells.append(_with_ci(row, name, digits, scale))
             if paper:
@@ -182,6 +186,24 @@ def scenario_table(scenario: str, rows: list[dict], *, paper: bool = False) -> l
                 cells += [MISSING, _fmt(ref[name], digits, scale)]
             body.append(cells + _extra_cells(None) + [MISSING])
     return _md_table(header, body)
+
+
+def headroom_lines(rows: list[dict]) -> list[str]:
+    """``oracle SR - method SR`` (percentage points) for every method of one scenario's rows, when a
+    privileged oracle ran there: what knowing the humans' true future would add (empty otherwise)."""
+    lines = []
+    for oracle in (r for r in rows if r["method"] in PRIVILEGED_METHODS and r.get("sr") is not None):
+        parts = [
+            f"{r['method']} {100 * (oracle['sr'] - r['sr']):+.1f}"
+            for r in rows
+            if r["method"] not in PRIVILEGED_METHODS and r.get("sr") is not None
+        ]
+        if parts:
+            lines.append(
+                f"Headroom ({oracle['method']} SR - method SR, points; {oracle['method']} is privileged: "
+                f"it knows the humans' true future): " + ", ".join(parts) + "."
+            )
+    return lines
 
 
 def zone_table(rows: list[dict]) -> list[str]:
@@ -286,6 +308,9 @@ def render_report(
         number = PAPER_TABLE_NUMBER.get(scenario)
         out += [f"## {scenario}" + (f" (paper Table {number})" if number else ""), ""]
         out += scenario_table(scenario, cell_rows, paper=paper and scenario in PAPER_TABLE)
+        headroom = headroom_lines(cell_rows)
+        if headroom:
+            out += ["", *headroom]
         out += ["", "Zone entry / time ratios:", ""] + zone_table(cell_rows) + [""]
         if figures and scenario in figures:
             out += [f"![zone ratios, {scenario}]({figures[scenario]})", ""]

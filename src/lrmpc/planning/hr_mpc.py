@@ -228,6 +228,11 @@ class HRMPCPlanner(ConfiguredPlanner):
         rings = ring_candidates(pos, self.config.ring_radii, self.config.n_angles, phase)
         return np.vstack([rings, guide_point[None]])
 
+    def human_predictions(self, obs: Observation, controller) -> np.ndarray | None:
+        """The sensed humans' positions ``(M, N+1, 2)`` the MPC constrains at stages ``0..N``;
+        None: the MPC's constant-velocity prediction (HR-MPC). The oracle overrides this."""
+        return None
+
     def act(self, obs: Observation, *, explain: bool = False) -> Action:
         r = obs.robot
         controller = self._controller_for(obs.dt)
@@ -236,7 +241,8 @@ class HRMPCPlanner(ConfiguredPlanner):
         terms = heuristic_risk(self.config.risk, r.position, r.radius, cands, guide_point, obs.humans, obs.obstacles)
         i = int(np.argmin(terms.total))
         target = cands[i]
-        res = controller.solve(r.position, target, r.v_max, r.radius, obs.humans, obs.obstacles)
+        predictions = self.human_predictions(obs, controller)
+        res = controller.solve(r.position, target, r.v_max, r.radius, obs.humans, obs.obstacles, predictions)
         expl = {}
         if explain:
             expl = {

@@ -21,7 +21,11 @@ METHODS: dict[str, str] = {
     "hr-mpc": "lrmpc.planning.hr_mpc:HRMPCPlanner",
     "attn-rnn": "lrmpc.planning.attn_rnn:AttnRNNPlanner",
     "lr-mpc": "lrmpc.planning.lr_mpc:LRMPCPlanner",
+    "oracle": "lrmpc.planning.oracle:OraclePlanner",  # privileged: knows the humans' true future
 }
+
+#: Methods that get what no robot has (the humans' true future): bounds, never defaults.
+PRIVILEGED_METHODS: tuple[str, ...] = ("oracle",)
 
 DEFAULT_METHOD = "lr-mpc"
 

@@ -183,6 +183,29 @@ class CrowdSim:
             raise SimulationError("clone() needs a social-force crowd; the ORCA (RVO2) crowd state cannot be copied")
         return copy.deepcopy(self)
 
+    def true_future(self, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """PRIVILEGED (the oracle bound only; the episode runner calls it, planners never do): the
+        humans' positions ``(N, steps + 1, 2)`` at ``time + s dt``, ``s = 0..steps``, and
+        ``present`` ``(N, steps + 1)``. Replay: the recording (NaN where absent). Social force: a
+        :meth:`clone` stepped ahead with the robot moving on at its current velocity (exact for
+        unaware humans). ORCA: :class:`SimulationError` (the RVO2 state cannot be copied)."""
+        if self._replay is not None:
+            return self._replay.future(self.steps, steps)
+        if self._orca is not None:
+            raise SimulationError(
+                "the humans' true future needs a social-force or replay crowd (ORCA cannot be copied)"
+            )
+        twin = self.clone()
+        out = [twin.human_positions.copy()]
+        for _ in range(int(steps)):
+            q, v = twin._human_step()
+            twin.robot_position = integrate_single_integrator(twin.robot_position, twin.robot_velocity, twin.dt)
+            twin.human_positions, twin.human_velocities = q, v
+            twin._redraw_reached_goals()
+            out.append(q.copy())
+        pos = np.stack(out, axis=1)
+        return pos, np.ones(pos.shape[:2], bool)
+
     # ------------------------------------------------------------------ dynamics
     def _human_step(self) -> tuple[np.ndarray, np.ndarray]:
         s, c = self.scenario, self.scenario.crowd
