@@ -193,7 +193,7 @@ def _resolve_replay(data: dict, base_dir: Path) -> dict:
                 "robot.start, robot.goal: give both or neither for a replay crowd (neither: drawn per episode)"
             )
         replay["robot_layout"] = "given"
-    out = {**data, "crowd": {**crowd, "file": str(path), "replay": replay}}
+    out = {**data, "crowd": {"aware": bool(crowd.get("reactive", False)), **crowd, "file": str(path), "replay": replay}}
     if "arena_size" not in data:
         x0, y0, x1, y1 = rec.extent
         out["arena_size"] = [math.ceil((x1 - x0) * 10 - 1e-9) / 10, math.ceil((y1 - y0) * 10 - 1e-9) / 10]
@@ -298,6 +298,11 @@ def validate_scenario(s: ScenarioConfig) -> None:
     if replay:
         _require(isinstance(c.file, str) and bool(c.file), "crowd.file: a replay crowd needs the path of its recording")
         _validate_replay(c.replay)
+        _require(
+            c.aware == c.reactive,
+            f"crowd.aware ({c.aware}) must equal crowd.reactive ({c.reactive}) for a replay crowd: "
+            "replayed humans are unaware of the robot unless reactive",
+        )
     else:
         _require(c.file is None, f"crowd.file is only read by crowd.model replay (model is {c.model!r})")
     lo, hi = c.n_humans

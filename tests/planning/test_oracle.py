@@ -1,0 +1,116 @@
+"""The MPC's per-stage human predictions and the privileged oracle."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+
+from lrmpc.eval.episode import run_episode  # noqa: E402
+from lrmpc.eval.metrics import episode_record  # noqa: E402
+from lrmpc.eval.report import headroom_lines  # noqa: E402
+from lrmpc.planning.mpc import MPCConfig  # noqa: E402
+from lrmpc.planning.mpc.controller import DCBFController  # noqa: E402
+from lrmpc.planning.oracle import HumanFuture, OraclePlanner  # noqa: E402
+from lrmpc.planning.registry import make_planner  # noqa: E402
+from lrmpc.sim.geometry import integrate_single_integrator  # noqa: E402
+from lrmpc.sim.scenario import builtin_scenario  # noqa: E402
+from lrmpc.sim.simulator import CrowdSim  # noqa: E402
+from lrmpc.sim.types import HumanArrays, StaticObstacles  # noqa: E402
+
+CFG = MPCConfig(horizon=8, n_human_slots=4, n_obstacle_slots=1, solver="ipopt")
+R = 0.3
+
+
+def scene(rng, n=4):
+    pos = rng.uniform(-3, 3, (n, 2))
+    pos[np.linalg.norm(pos, axis=1) < 1.2] *= 2.0
+    return HumanArrays(pos, rng.uniform(-1, 1, (n, 2)), np.full(n, 0.3), np.arange(n))
+
+
+def test_constant_velocity_constraints_are_the_hand_computed_dcbf_rows():
+    """The NLP's human rows equal psi(x_{t+1}; p + (t+1) dt v) - (1 - xi) psi(x_t; p + t dt v) + s_t
+    computed here, at arbitrary points: the constant-velocity prediction is unchanged."""
+    import casadi as ca
+
+    ctl = DCBFController(CFG)
+    pr, c = ctl.problem, ctl.config
+    g_fn = ca.Function("g", [pr.w, pr.p], [pr.g])
+    rng = np.random.default_rng(1)
+    eta = R + 0.3 + c.margin
+    for _ in range(3):
+        h = scene(rng)
+        slots = np.array([2, 0, -1, 3])  # human j in slot slots[j]; human 2 unconstrained
+        p = ctl.parameters(np.zeros(2), np.array([4.0, 1.0]), 1.0, R, h, StaticObstacles(), slots)
+        w = rng.normal(size=pr.n_w)
+        g = np.asarray(g_fn(w, p)).ravel()
+        for t in range(c.horizon):
+            x, x1, s = w[pr.x_idx[t]], integrate_single_integrator(w[pr.x_idx[t]], w[pr.u_idx[t]], c.dt), w[pr.s_idx[t]]
+            for j, slot in enumerate(slots):
+                if slot < 0:
+                    continue
+                o0 = h.positions[j] + t * c.dt * h.velocities[j]
+                o1 = h.positions[j] + (t + 1) * c.dt * h.velocities[j]
+                expect = (np.sum((x1 - o1) ** 2) - eta**2) - (1 - c.xi) * (np.sum((x - o0) ** 2) - eta**2) + s
+                assert g[pr.g_dcbf[t, slot]] == pytest.approx(expect, abs=1e-9)
+
+
+def test_explicit_constant_velocity_predictions_give_identical_solutions():
+    a, b = DCBFController(CFG), DCBFController(CFG)
+    rng = np.random.default_rng(2)
+    x = np.zeros(2)
+    for _ in range(6):  # a short closed loop, warm starts included
+        h = scene(rng)
+        ra = a.solve(x, np.array([5.0, 0.0]), 1.0, R, h, StaticObstacles())
+        rb = b.solve(x, np.array([5.0, 0.0]), 1.0, R, h, StaticObstacles(), b.predictions(h))
+        np.testing.assert_array_equal(ra.velocity, rb.velocity)
+        np.testing.assert_array_equal(ra.trajectory, rb.trajectory)
+        x = integrate_single_integrator(x, ra.velocity, CFG.dt)
+
+
+def test_predictions_enter_the_constraints():
+    """A human predicted to stand in the robot's way (instead of walking off at constant velocity)
+    makes the plan keep the DCBF distance from that predicted path."""
+    ctl = DCBFController(CFG)
+    h = HumanArrays(np.array([[1.5, 0.0]]), np.array([[0.0, 3.0]]), np.array([0.3]), np.array([0]))
+    cv = ctl.solve(np.zeros(2), np.array([4.0, 0.0]), 1.0, R, h, StaticObstacles())
+    ctl.reset()
+    stay = np.repeat(h.positions[:, None], CFG.horizon + 1, axis=1)
+    held = ctl.solve(np.zeros(2), np.array([4.0, 0.0]), 1.0, R, h, StaticObstacles(), stay)
+    eta = R + 0.3 + CFG.margin
+    assert np.linalg.norm(held.trajectory - h.positions[0], axis=1).min() >= eta - 1e-3
+    assert np.linalg.norm(cv.trajectory - h.positions[0], axis=1).min() < eta  # CV: it walks away
+
+
+def test_oracle_gets_the_true_future_through_the_runner_and_is_marked_privileged():
+    s = builtin_scenario("free-unaware")
+    trace = run_episode(make_planner("oracle"), s, seed=0, episode=1, guard=False)
+    assert trace.privileged and episode_record(trace)["privileged"] is True
+    assert "privileged" not in episode_record(run_episode(make_planner("orca"), s, seed=0, episode=1))
+
+
+def test_oracle_predictions_are_the_simulators_real_future():
+    s = builtin_scenario("free-unaware")
+    sim = CrowdSim(s, seed=2, episode=0)
+    planner = OraclePlanner()
+    obs = sim.observe()
+    pos, present = sim.true_future(planner.future_steps)
+    planner.observe_future(HumanFuture(sim.time, sim.dt, pos, present))
+    ctl = planner._controller_for(obs.dt)
+    pred = planner.human_predictions(obs, ctl)
+    ids = obs.humans.ids
+    for t in range(1, planner.future_steps + 1):
+        sim.step(np.array([0.3, 0.2]))
+        np.testing.assert_array_equal(pred[:, t], sim.human_positions[ids])
+
+
+def test_oracle_without_its_future_refuses_to_act():
+    sim = CrowdSim(builtin_scenario("free-unaware"), seed=0, episode=0)
+    with pytest.raises(RuntimeError, match="privileged"):
+        OraclePlanner().act(sim.observe())
+
+
+def test_headroom_line():
+    rows = [{"method": "hr-mpc", "sr": 0.80}, {"method": "oracle", "sr": 0.93}, {"method": "orca", "sr": 0.95}]
+    (line,) = headroom_lines(rows)
+    assert "hr-mpc +13.0" in line and "orca -2.0" in line and "privileged" in line
+    assert headroom_lines(rows[:1]) == []
