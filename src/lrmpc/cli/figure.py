@@ -32,6 +32,43 @@ def add_parser(sub) -> None:
     )
     c.add_argument("--out", type=Path, default=Path("runs/figures"), help="output directory (default runs/figures)")
     c.set_defaults(run=run_compare)
+    q = kinds.add_parser("paths", help="the robot's path of several methods over the (recorded) crowd of one episode")
+    q.add_argument("--methods", default="orca,sf", help="comma-separated method names (default orca,sf)")
+    q.add_argument("--scenario", required=True, help="scenario name or .yaml/.json file (e.g. a replayed scene)")
+    q.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    q.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
+    q.add_argument("--out", type=Path, default=Path("runs/figures"), help="output directory (default runs/figures)")
+    q.set_defaults(run=run_paths)
+
+
+def _episodes(args):
+    """``(scenario, out dir, {method: trace})`` of the methods of ``args`` on one episode."""
+    from lrmpc.cli.demo import make_out_dir
+    from lrmpc.eval.episode import run_episode
+    from lrmpc.planning.registry import make_planner
+    from lrmpc.sim.scenario import load_scenario
+
+    methods = list(dict.fromkeys(_csv(args.methods)))  # order kept, duplicates dropped
+    if not methods:
+        raise ValueError("--methods must name at least one method")
+    scenario = load_scenario(args.scenario)
+    planners = {m: make_planner(m) for m in methods}  # every name checked before any episode runs
+    out = make_out_dir(args.out)
+    traces = {}
+    for name, planner in planners.items():
+        traces[name] = run_episode(planner, scenario, seed=args.seed, episode=args.episode)
+        print(f"{name}: {traces[name].outcome} after {traces[name].time_s:.2f} s")
+    return scenario, out, traces
+
+
+def run_paths(args) -> int:
+    from lrmpc.eval.render import paths_over_crowd
+
+    scenario, out, traces = _episodes(args)
+    safe_name = re.sub(r"[^A-Za-z0-9._-]+", "_", scenario.name)
+    path = paths_over_crowd(traces, out / f"paths_{safe_name}_seed{args.seed}_ep{args.episode}.png")
+    print(f"wrote {path}")
+    return 0
 
 
 def run_compare(args) -> int:

@@ -396,3 +396,50 @@ def compare_figure(
     fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=6.5, frameon=False)
     fig.suptitle(f"{first.scenario.name}, seed {first.seed}, episode {first.episode}", fontsize=9)
     return _save(fig, path)
+
+
+def paths_over_crowd(
+    traces: Mapping[str, EpisodeTrace], path: str | os.PathLike, *, figsize=(7.0, 6.0), dpi: float = 130
+) -> Path:
+    """The robot's path of each method over the crowd of one episode (e.g. a replayed recording).
+
+    The crowd is drawn from the longest trace: every human's path during it as a faint line (absent
+    stretches, NaN, are gaps) with a dot where it is first seen; each method's robot path in its
+    own colour, ending in a circle (success), a cross (collision) or a square (timeout). Raises
+    ``ValueError`` when ``traces`` is empty or not of the same episode.
+    """
+    if not traces:
+        raise ValueError("paths_over_crowd needs at least one trace")
+    keys = {(tr.scenario.name, tr.seed, tr.episode) for tr in traces.values()}
+    if len(keys) > 1:
+        raise ValueError(f"traces are not of the same episode (scenario, seed, episode): {sorted(keys)}")
+    longest = max(traces.values(), key=lambda tr: tr.n_steps)
+    fig = _new_figure(figsize, dpi)
+    ax = fig.add_subplot()
+    _draw_world(ax, longest)
+    hp = longest.human_positions
+    for j in range(longest.n_humans):
+        ax.plot(hp[:, j, 0], hp[:, j, 1], lw=0.7, color="0.6", alpha=0.6, zorder=1)
+        seen = np.flatnonzero(~np.isnan(hp[:, j, 0]))
+        if len(seen):
+            ax.plot(*hp[seen[0], j], marker="o", ms=2.5, color="0.45", ls="none", zorder=1)
+    cmap = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f"]
+    ends = {"success": "o", "collision": "X", "timeout": "s"}
+    handles = [Line2D([], [], color="0.6", label="recorded humans")]
+    for k, (name, tr) in enumerate(traces.items()):
+        color = cmap[k % len(cmap)]
+        rp = tr.robot_positions
+        ax.plot(rp[:, 0], rp[:, 1], lw=1.8, color=color, zorder=4)
+        ax.plot(*rp[-1], marker=ends.get(tr.outcome, "o"), ms=8, color=color, mec="k", mew=0.6, ls="none", zorder=5)
+        handles.append(Line2D([], [], color=color, lw=1.8, label=f"{name}: {_outcome_text(tr)}"))
+    ax.plot(*longest.robot_positions[0], marker="s", ms=8, color="k", ls="none", zorder=6)
+    ax.legend(handles=handles, loc="upper left", fontsize=6.5, framealpha=0.85)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(
+        f"{longest.scenario.name} (seed {longest.seed}, episode {longest.episode}): "
+        f"{longest.n_humans} recorded humans; square start, star goal",
+        fontsize=8,
+    )
+    fig.tight_layout()
+    return _save(fig, path)
