@@ -1,0 +1,83 @@
+"""The real-crowds table of ``docs/real-crowds.md`` from a benchmark run directory.
+
+    .venv/bin/lrmpc benchmark --methods orca,sf,attn-rnn,hr-mpc,lr-mpc,oracle \\
+        --scenarios docs/scenarios/eth-ucy-biwi_eth.yaml,...,docs/scenarios/eth-ucy-students001.yaml \\
+        --episodes 100 --seed 0 --workers 2 --out runs/real-crowds
+    .venv/bin/python benchmarks/real_crowds_table.py runs/real-crowds
+
+One row per (scene, method): SR, collision and timeout rates with 95 % Wilson intervals, the mean
+time to goal of the successful episodes, the intimate and personal zone entry / time ratios
+(:mod:`lrmpc.eval.metrics`), and the headroom ``oracle SR - method SR`` (points) when the privileged
+``oracle`` ran. Every number comes from :func:`lrmpc.eval.aggregate.summarize` (the report's own).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from lrmpc.eval.aggregate import summarize
+from lrmpc.eval.report import read_episodes
+from lrmpc.planning.registry import PRIVILEGED_METHODS
+
+
+def _pct(row: dict, name: str) -> str:
+    v, lo, hi = row.get(name), row.get(f"{name}_ci_low"), row.get(f"{name}_ci_high")
+    return "-" if v is None else f"{100 * v:.0f} [{100 * lo:.0f}, {100 * hi:.0f}]"
+
+
+def _num(v, digits: int = 2) -> str:
+    return "-" if v is None else f"{v:.{digits}f}"
+
+
+def table(rows: list[dict]) -> list[str]:
+    """Markdown lines of the table (rows of :func:`summarize`)."""
+    head = [
+        "Scene",
+        "Method",
+        "N",
+        "SR % [95 %]",
+        "Coll. % [95 %]",
+        "Timeout % [95 %]",
+        "T_succ s",
+        "intimate entry / time",
+        "personal entry / time",
+        "oracle - SR (pts)",
+    ]
+    out = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
+    for scene in dict.fromkeys(r["scenario"] for r in rows):
+        cell = [r for r in rows if r["scenario"] == scene]
+        oracle = next((r for r in cell if r["method"] in PRIVILEGED_METHODS), None)
+        for r in cell:
+            privileged = r["method"] in PRIVILEGED_METHODS
+            headroom = "" if oracle is None or privileged else f"{100 * (oracle['sr'] - r['sr']):+.0f}"
+            out.append(
+                "| "
+                + " | ".join(
+                    [
+                        scene,
+                        r["method"] + (" (privileged)" if privileged else ""),
+                        str(r["n_episodes"]),
+                        _pct(r, "sr"),
+                        _pct(r, "collision_rate"),
+                        _pct(r, "timeout_rate"),
+                        _num(r.get("time_succ_mean"), 1),
+                        f"{_num(r.get('zone_intimate_entry_ratio'), 3)} / {_num(r.get('zone_intimate_time_ratio'), 3)}",
+                        f"{_num(r.get('zone_personal_entry_ratio'), 3)} / {_num(r.get('zone_personal_time_ratio'), 3)}",
+                        headroom,
+                    ]
+                )
+                + " |"
+            )
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("run", type=Path, help="benchmark run directory (with episodes.jsonl)")
+    args = ap.parse_args()
+    print("\n".join(table(summarize(read_episodes(args.run / "episodes.jsonl")))))
+
+
+if __name__ == "__main__":
+    main()
