@@ -27,6 +27,11 @@ def run(args) -> int:
     if not args.budget_ms > 0:
         raise ValueError(f"--budget-ms must be positive, got {args.budget_ms}")
     scenario = load_scenario(args.scenario)
+    if scenario.crowd.model == "replay" and scenario.crowd.replay.robot_layout == "sampled":
+        raise ValueError(
+            f"{scenario.name}: the robot's start and goal are drawn per episode in a replayed scene; "
+            "give robot.start and robot.goal in the scenario file to plan between them"
+        )
     world = World.from_scenario(scenario)
     start, goal = np.array(scenario.robot.start, float), np.array(scenario.robot.goal, float)
     result = MultiRRT(seed=args.seed).plan_detailed(start, goal, world, args.budget_ms / 1e3)
