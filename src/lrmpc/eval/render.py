@@ -399,7 +399,7 @@ def compare_figure(
 
 
 def paths_over_crowd(
-    traces: Mapping[str, EpisodeTrace], path: str | os.PathLike, *, figsize=(7.0, 6.0), dpi: float = 130
+    traces: Mapping[str, EpisodeTrace], path: str | os.PathLike, *, figsize=(7.0, 7.0), dpi: float = 130
 ) -> Path:
     """The robot's path of each method over the crowd of one episode (e.g. a replayed recording).
 
@@ -433,7 +433,7 @@ def paths_over_crowd(
         ax.plot(*rp[-1], marker=ends.get(tr.outcome, "o"), ms=8, color=color, mec="k", mew=0.6, ls="none", zorder=5)
         handles.append(Line2D([], [], color=color, lw=1.8, label=f"{name}: {_outcome_text(tr)}"))
     ax.plot(*longest.robot_positions[0], marker="s", ms=8, color="k", ls="none", zorder=6)
-    ax.legend(handles=handles, loc="upper left", fontsize=6.5, framealpha=0.85)
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=7, frameon=False)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(
