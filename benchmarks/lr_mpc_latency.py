@@ -50,10 +50,10 @@ def _near_goal(obs, distance: float):
 
 
 def main(argv=None):
+    from lrmpc.learning import learned_risk
     from lrmpc.learning.features import candidate_features
     from lrmpc.planning.hr_mpc import HRMPCPlanner
     from lrmpc.planning.lr_mpc import LRMPCPlanner
-    from lrmpc.risk import filters
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--humans", default="5,15,30")
@@ -66,7 +66,7 @@ def main(argv=None):
     driver = HRMPCPlanner()
     planner = LRMPCPlanner.from_overrides(checkpoint=args.checkpoint, guide="goal")
     timers = {"penn": [], "filters": []}
-    predict, filt = planner.penn.predict, filters.filter_candidates
+    predict, filt = planner.risk_model.penn.predict, learned_risk.filter_candidates
 
     class TimedPENN:
         def predict(self, x):
@@ -81,8 +81,8 @@ def main(argv=None):
         timers["filters"].append(time.perf_counter() - t)
         return out
 
-    planner.penn = TimedPENN()
-    filters.filter_candidates = timed_filter
+    planner.risk_model.penn = TimedPENN()
+    learned_risk.filter_candidates = timed_filter
     import lrmpc.learning.features as feats
 
     def timed_features(*a, **k):

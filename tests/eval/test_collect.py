@@ -3,6 +3,8 @@ hindsight labels."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -139,7 +141,7 @@ def test_rollout_label_ranks_a_candidate_through_a_human_worse(tmp_path):
     from lrmpc.planning.mpc.controller import DCBFController
 
     sim, p = _one_human_scene()
-    ctrl = DCBFController(HRMPCPlanner().config.mpc)
+    ctrl = DCBFController(dataclasses.replace(HRMPCPlanner().config.mpc, dt=0.25))
     guide = p + [0.0, 3.0]  # both candidates make the same progress towards it
     cands = np.array([p + [1.2, 0.0], p + [-1.2, 0.0]])  # on the human / away from it
     before = sim.robot_position.copy(), sim.human_positions.copy(), sim.steps

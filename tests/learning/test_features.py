@@ -18,7 +18,9 @@ from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacle
 COL = {n: i for i, n in enumerate(FEATURE_SCHEMA["names"])}
 
 
-def make_obs(pos=(0.0, 0.0), vel=(0.0, 0.0), goal=(0.0, 10.0), humans=(), hvel=None, obstacles=(), oradii=None):
+def make_obs(
+    pos=(0.0, 0.0), vel=(0.0, 0.0), goal=(0.0, 10.0), humans=(), hvel=None, obstacles=(), oradii=None, sensing_range=5.0
+):
     humans = np.asarray(humans, float).reshape(-1, 2)
     hvel = np.zeros_like(humans) if hvel is None else np.asarray(hvel, float).reshape(-1, 2)
     obstacles = np.asarray(obstacles, float).reshape(-1, 2)
@@ -29,14 +31,14 @@ def make_obs(pos=(0.0, 0.0), vel=(0.0, 0.0), goal=(0.0, 10.0), humans=(), hvel=N
         humans=HumanArrays(humans, hvel, np.full(len(humans), 0.3), np.arange(len(humans))),
         obstacles=StaticObstacles(obstacles, oradii),
         dt=0.25,
-        sensing_range=5.0,
+        sensing_range=sensing_range,
     )
 
 
 def test_schema_is_plain_versioned_data():
     s = FEATURE_SCHEMA
     assert json.loads(json.dumps(s)) == s
-    assert s["version"] == 3 and s["dim"] == len(s["names"]) == 20 + 8 * s["k_humans"]
+    assert s["version"] == 4 and s["dim"] == len(s["names"]) == 20 + 8 * s["k_humans"]
     assert len(set(s["names"])) == s["dim"]
     assert schema_mismatch(s, feature_schema()) is None
     assert "k_humans" in schema_mismatch(feature_schema(4), s)
@@ -126,11 +128,11 @@ def test_invariant_to_rotating_and_translating_the_scene():
 
 def test_k_nearest_humans_sorted_and_padded():
     k = FEATURE_SCHEMA["k_humans"]
-    dists = np.arange(k + 4, 0, -1.0)  # given far to near, more than K
+    dists = 0.4 * np.arange(k + 4, 0, -1.0)  # given far to near, more than K, all sensed (<= 5 m)
     humans = np.column_stack([dists, np.zeros_like(dists)])
     f = candidate_features(make_obs(humans=humans, goal=(10, 0)), [[1, 0]], (5, 0))[0]
     px = [f[COL[f"human{i}_px"]] for i in range(k)]
-    assert px == pytest.approx(list(range(1, k + 1)))
+    assert px == pytest.approx(0.4 * np.arange(1, k + 1))
     assert all(f[COL[f"human{i}_mask"]] == 1 for i in range(k))
     few = candidate_features(make_obs(humans=[[0, 2]]), [[1, 0]], (0, 5))[0]
     pad = [COL[f"human{i}_{x}"] for i in range(1, k) for x in ("px", "py", "vx", "vy", "gap", "mask", "seg_cos")]
@@ -177,10 +179,12 @@ def test_min_gap_is_the_heuristics_collision_test_and_the_minimum_of_all_segment
     for _ in range(50):
         n = int(rng.integers(0, 14))
         humans, obst = rng.uniform(-5, 5, (n, 2)), rng.uniform(-5, 5, (1, 2))
-        humans = humans[np.hypot(*humans.T) > 0.7]  # the robot starts clear (the heuristic skips the start)
+        d = np.hypot(*humans.T)
+        humans = humans[(d > 0.7) & (d <= 5.0)]  # sensed, and the robot starts clear (the heuristic skips the start)
         obst = obst[np.hypot(*obst.T) > 1.4]
         obs = make_obs(humans=humans, hvel=rng.normal(size=humans.shape), obstacles=obst, oradii=np.ones(len(obst)))
-        cands = rng.uniform(-5, 5, (20, 2))
+        cands = rng.uniform(-5, 5, (40, 2))
+        cands = cands[np.hypot(*cands.T) <= 5.0]  # inside the view range, as the planners sample them
         f = candidate_features(obs, cands, (3, 3))
         h = heuristic_risk(HeuristicRiskConfig(n_samples=400), (0, 0), 0.3, cands, (3, 3), obs.humans, obs.obstacles)
         np.testing.assert_array_equal(f[:, COL["cand_min_gap"]] <= 0, h.collision)
@@ -204,3 +208,33 @@ def test_cand_flow_is_the_heuristic_orientation_term_per_sample():
         np.testing.assert_allclose(cfg.lambda_ori * cfg.n_samples * flow, ref, rtol=1e-5)
     none = candidate_features(make_obs(), ring_candidates(np.zeros(2), [2.0], 4), [0.0, 5.0])
     np.testing.assert_array_equal(none[:, COL["cand_flow"]], 1.0)  # no humans: exp(0)
+
+
+def test_features_are_bounded_by_the_view_range_in_any_arena():
+    """Schema 4: the goal distance is capped at the view range, obstacles and humans beyond it are
+    left out, and the same local scene gives the same features wherever it lies in a larger world."""
+    humans, hvel = [[1.0, 1.0], [-2.0, 0.5]], [[0.5, 0.0], [0.0, -1.0]]
+    cands = np.array([[2.0, 0.0], [0.0, 3.0], [-1.0, -1.0]])
+    near = make_obs(humans=humans, hvel=hvel, goal=(0.0, 12.0), obstacles=[[3.0, 3.0]])
+    # the same scene 30 m away, the goal 40 m off in the same direction, one more obstacle far away
+    shift = np.array([30.0, -25.0])
+    far = make_obs(
+        pos=shift,
+        humans=np.array(humans) + shift,
+        hvel=hvel,
+        goal=shift + (0.0, 40.0),
+        obstacles=[shift + (3.0, 3.0), shift + (15.0, 0.0)],
+    )
+    a = candidate_features(near, cands, (0.0, 5.0))
+    b = candidate_features(far, cands + shift, shift + (0.0, 5.0))
+    np.testing.assert_allclose(a, b, atol=1e-5)
+    assert a[0, COL["goal_dist"]] == pytest.approx(5.0)  # 12 m away, capped at the 5 m range
+    assert a[0, COL["obst_mask"]] == 1.0
+    lone = candidate_features(make_obs(obstacles=[[0.0, 9.0]]), cands, (0.0, 5.0))
+    assert np.all(lone[:, COL["obst_mask"]] == 0) and np.all(lone[:, COL["obst_seg_gap"]] == 5.0)
+    # an 8 m sensor seen through a 5 m view: the human at 6 m is left out, gaps capped at 5
+    wide = make_obs(humans=[[6.0, 0.0]], sensing_range=8.0)
+    f8 = candidate_features(wide, cands, (0.0, 5.0))
+    f5 = candidate_features(wide, cands, (0.0, 5.0), view_range=5.0)
+    assert f8[0, COL["human0_mask"]] == 1.0 and f5[0, COL["human0_mask"]] == 0.0
+    assert f5[:, COL["cand_min_gap"]].max() <= 5.0 and f8[:, COL["human0_seg_gap"]].max() > 5.0

@@ -33,7 +33,7 @@ def test_explanation_and_straight_run_in_empty_scene():
     np.testing.assert_allclose(e["guide_waypoint"], [5.0, 0.0])
     assert e["predicted_trajectory"].shape == (SMALL["horizon"] + 1, 2)
     np.testing.assert_allclose(a.velocity, [1.0, 0.0], atol=1e-3)
-    assert planner.act(obs).explanation == {}
+    assert set(planner.act(obs).explanation) == {"risk_stats"}  # cheap per-decision stats only
 
 
 def test_avoids_static_obstacle_on_the_way():

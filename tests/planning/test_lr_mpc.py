@@ -42,7 +42,11 @@ def short(name="obstacle-aware", t=4.0):
 def test_lr_mpc_runs_an_episode_end_to_end(tiny_checkpoint):
     planner = make_planner("lr-mpc", checkpoint=str(tiny_checkpoint))
     assert planner.config.guide == "multi-rrt"
-    assert (planner.jrd_threshold, planner.cvar_eps, planner.cvar_threshold) == (0.5, 0.1, 45.0)
+    assert (planner.risk_model.jrd_threshold, planner.risk_model.cvar_eps, planner.risk_model.cvar_threshold) == (
+        0.5,
+        0.1,
+        45.0,
+    )
     tr = run_episode(planner, short(), seed=1, episode=0, explain=True)
     assert tr.outcome in ("success", "collision", "timeout") and tr.n_steps > 0
     assert tr.guard_counts["planner_error"] == 0
@@ -78,14 +82,14 @@ def _obs():
 def test_filters_reject_what_they_should_on_a_hand_built_prediction(tiny_checkpoint):
     planner = LRMPCPlanner.from_overrides(checkpoint=str(tiny_checkpoint), guide="goal")
     obs = _obs()
-    gp, _ = planner.guide.waypoint(obs)
-    c = len(planner.candidates(obs, gp))
+    gp, _ = planner.guide.waypoint(obs, obs.sensing_range)
+    c = len(planner.candidates(obs, gp, obs.sensing_range))
     mu = np.full((3, c), 20.0)
     var = np.full((3, c), 1.0)
     mu[:, 0] = [1.0, 9.0, 17.0]  # lowest mean, but the members disagree: epistemic
     mu[:, 1], var[:, 1] = 2.0, 900.0  # low mean, heavy tail: CVaR 2 + 30 x 1.755 > 45, aleatoric
     mu[:, 2] = 5.0  # the best trustworthy candidate
-    planner.penn = _Stub(mu, var)
+    planner.risk_model.penn = _Stub(mu, var)
     action = planner.act(obs, explain=True)
     ex = action.explanation
     assert ex["epistemic_rejected"][0] and not ex["aleatoric_rejected"][0]
@@ -99,13 +103,13 @@ def test_select_cvar_takes_the_lowest_worst_case_cvar_among_survivors(tiny_check
     chosen = {}
     for select in ("mean", "cvar"):
         planner = LRMPCPlanner.from_overrides(checkpoint=str(tiny_checkpoint), guide="goal", select=select)
-        gp, _ = planner.guide.waypoint(obs)
-        c = len(planner.candidates(obs, gp))
+        gp, _ = planner.guide.waypoint(obs, obs.sensing_range)
+        c = len(planner.candidates(obs, gp, obs.sensing_range))
         mu, var = np.full((3, c), 20.0), np.full((3, c), 1.0)
         mu[:, 3], var[:, 3] = 4.0, 36.0  # lowest mean, wide: CVaR 4 + 6 x 1.755 = 14.5
         mu[:, 4], var[:, 4] = 6.0, 1.0  # a little higher mean, narrow: CVaR 7.8
         mu[:, 5], var[:, 5] = 1.0, 900.0  # lower still, but rejected by the aleatoric filter
-        planner.penn = _Stub(mu, var)
+        planner.risk_model.penn = _Stub(mu, var)
         ex = planner.act(obs, explain=True).explanation
         assert ex["aleatoric_rejected"][5]
         chosen[select] = ex["chosen_index"]
@@ -119,11 +123,11 @@ def test_nothing_survives_falls_back_and_counts(tiny_checkpoint):
     mu_all = None
     for fallback in ("heuristic", "filter", "brake"):
         planner = LRMPCPlanner.from_overrides(checkpoint=str(tiny_checkpoint), guide="goal", fallback=fallback)
-        gp, _ = planner.guide.waypoint(obs)
-        c = len(planner.candidates(obs, gp))
+        gp, _ = planner.guide.waypoint(obs, obs.sensing_range)
+        c = len(planner.candidates(obs, gp, obs.sensing_range))
         if mu_all is None:
             mu_all = np.full((3, c), 48.0)
-        planner.penn = _Stub(mu_all, np.full((3, c), 4.0))  # every CVaR above 45
+        planner.risk_model.penn = _Stub(mu_all, np.full((3, c), 4.0))  # every CVaR above 45
         action = planner.act(obs, explain=True)
         assert action.fallback and action.explanation["fallback_reason"] == "filter-aleatoric"
         assert action.explanation["rejected"].all()
@@ -136,7 +140,7 @@ def test_nothing_survives_falls_back_and_counts(tiny_checkpoint):
             np.testing.assert_allclose(action.explanation["chosen"], hr.explanation["chosen"])
     # with the filters off nothing is rejected and there is no filter fallback
     planner = LRMPCPlanner.from_overrides(checkpoint=str(tiny_checkpoint), guide="goal", filters="none")
-    planner.penn = _Stub(mu_all, np.full(mu_all.shape, 4.0))
+    planner.risk_model.penn = _Stub(mu_all, np.full(mu_all.shape, 4.0))
     ex = planner.act(obs, explain=True).explanation
     assert not ex["rejected"].any() and ex["filter_fallback"] is None
 
@@ -158,7 +162,7 @@ def test_missing_checkpoint_and_missing_thresholds_are_clear(tmp_path):
     with pytest.raises(ValueError, match="no threshold"):
         make_planner("lr-mpc", checkpoint=str(path))
     p = make_planner("lr-mpc", checkpoint=str(path), jrd_threshold=1.0, cvar_eps=0.2, cvar_threshold=30.0)
-    assert (p.jrd_threshold, p.cvar_eps, p.cvar_threshold) == (1.0, 0.2, 30.0)
+    assert (p.risk_model.jrd_threshold, p.risk_model.cvar_eps, p.risk_model.cvar_threshold) == (1.0, 0.2, 30.0)
 
 
 def test_demo_passes_checkpoint_to_the_planner(tmp_path, tiny_checkpoint, monkeypatch, capsys):

@@ -56,6 +56,8 @@ EXTRA_METRICS: tuple[str, ...] = (
     "stalled_time_s",
     "failure_to_progress",
     "n_fallbacks",
+    "epistemic_rejection",
+    "stall_recoveries",
 )
 #: Extra metrics that can be undefined (``None``) in a record: their rows also carry ``<name>_n``.
 OPTIONAL_METRICS: tuple[str, ...] = (
@@ -64,6 +66,8 @@ OPTIONAL_METRICS: tuple[str, ...] = (
     "path_efficiency",
     "jerk_mean_mps3",
     "jerk_max_mps3",
+    "epistemic_rejection",
+    "stall_recoveries",
 )
 #: Scenario and method orders of the report (others follow in alphabetical order).
 SCENARIO_ORDER: tuple[str, ...] = ("free-aware", "obstacle-aware", "free-unaware", "obstacle-unaware")

@@ -552,6 +552,7 @@ def collect(
     meta = {
         "label_kind": config.labels,
         "scenarios": [s.name for s in loaded],
+        "view_range_m": max(s.robot.sensing_range for s in loaded),
         "seeds": [seed],
         "episodes_per_scenario": episodes,
         "episodes": [[s.name, list(range(episodes))] for s in loaded],

@@ -35,7 +35,8 @@ class EpisodeTrace:
     (:meth:`~lrmpc.sim.faults.ObservationFaults.to_dict`), ``fault_counts`` what the injector did
     (``dropped`` detections, ``stale_steps``, ``glitches``), ``guard_counts`` the guard's counters
     (:class:`~lrmpc.planning.guard.GuardedPlanner`; empty when run unguarded), ``fallback_reasons``
-    ``(T,)`` the reason of each fallback step (None elsewhere), ``decision_budget_ms`` the budget, ``planner_error`` the first exception text the guard caught.
+    ``(T,)`` the reason of each fallback step (None elsewhere), ``risk_stats`` ``(T,)`` the risk-guided
+    planners' per-decision statistics (``explanation["risk_stats"]``, None for other planners), ``decision_budget_ms`` the budget, ``planner_error`` the first exception text the guard caught.
     """
 
     scenario: ScenarioConfig
@@ -63,6 +64,7 @@ class EpisodeTrace:
     fault_counts: dict = field(default_factory=dict)
     guard_counts: dict = field(default_factory=dict)
     fallback_reasons: list = field(default_factory=list)
+    risk_stats: list = field(default_factory=list)
     decision_budget_ms: float | None = None
     planner_error: str | None = None
 
@@ -112,7 +114,7 @@ def run_episode(
         [sim.human_velocities.copy()],
         [sim.visible_mask()],
     )
-    ms, fb, reasons, dmin, expl = [], [], [], [], []
+    ms, fb, reasons, dmin, expl, stats = [], [], [], [], [], []
     while sim.outcome is None:
         obs = injector(sim.observe())
         t0 = time.perf_counter()
@@ -120,6 +122,7 @@ def run_episode(
         ms.append((time.perf_counter() - t0) * 1e3)
         fb.append(bool(action.fallback))
         reasons.append(action.explanation.get("fallback_reason", "planner") if action.fallback else None)
+        stats.append(action.explanation.get("risk_stats"))
         if explain:
             expl.append(action.explanation)
         result = sim.step(action.velocity)
@@ -155,6 +158,7 @@ def run_episode(
         fault_counts=dict(injector.counts),
         guard_counts=dict(planner.counts) if isinstance(planner, GuardedPlanner) else {},
         fallback_reasons=reasons,
+        risk_stats=stats,
         decision_budget_ms=planner.decision_budget_ms if isinstance(planner, GuardedPlanner) else None,
         planner_error=planner.first_error if isinstance(planner, GuardedPlanner) else None,
     )

@@ -76,6 +76,10 @@ Progress:
 
 Planner:
 
+* ``epistemic_rejection`` -- the mean over decisions of the share of candidates the epistemic
+  (Jensen-Renyi) filter rejected; ``None`` for planners without one.
+* ``stall_recoveries`` -- how often the risk-guided planners' progress check started a recovery;
+  ``None`` for other planners.
 * ``decision_ms_median`` / ``decision_ms_p95`` / ``decision_ms_max`` -- median, 95th percentile
   (linear interpolation) and maximum of the per-step wall time of ``act`` in ms (wall-time
   dependent: see :data:`TIMING_FIELDS`).
@@ -263,6 +267,20 @@ def decision_stats(trace: EpisodeTrace) -> dict[str, float | None]:
     }
 
 
+def risk_stats(trace: EpisodeTrace) -> dict[str, float | int | None]:
+    """What the risk-guided planners report per decision, over the episode: the mean share of
+    candidates the epistemic filter rejected (``epistemic_rejection``, None for planners without
+    one) and the number of stall recoveries of the progress check (``stall_recoveries``, None for
+    planners without one)."""
+    steps = [s for s in getattr(trace, "risk_stats", []) or [] if s]
+    rejected = [s["epistemic_rejected"] for s in steps if "epistemic_rejected" in s]
+    recoveries = [s["stall_recoveries"] for s in steps if "stall_recoveries" in s]
+    return {
+        "epistemic_rejection": _num(np.mean(rejected)) if rejected else None,
+        "stall_recoveries": int(max(recoveries)) if recoveries else None,
+    }
+
+
 def episode_record(trace: EpisodeTrace) -> dict:
     """One flat JSON-serialisable record of the episode (every field is defined in the module docstring)."""
     path_length = float(np.linalg.norm(np.diff(np.asarray(trace.robot_positions, float), axis=0), axis=1).sum())
@@ -294,5 +312,6 @@ def episode_record(trace: EpisodeTrace) -> dict:
         "failure_to_progress": failure_to_progress(trace),
         **decision_stats(trace),
         "n_fallbacks": int(np.count_nonzero(trace.fallbacks)),
+        **risk_stats(trace),
     }
     return record

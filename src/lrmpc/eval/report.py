@@ -138,6 +138,8 @@ _EXTRA = (
     ("Stalled (s)", "stalled_time_s_mean", 2, 1.0, False),
     ("No progress (%)", "failure_to_progress_mean", 1, 100.0, False),
     ("Fallbacks", "n_fallbacks_mean", 2, 1.0, False),
+    ("Epist. rejected (%)", "epistemic_rejection_mean", 1, 100.0, False),
+    ("Stall recoveries", "stall_recoveries_mean", 2, 1.0, False),
     ("Decision ms med/p95", ("decision_ms_median", "decision_ms_p95"), 2, 1.0, False),
 )
 

@@ -286,6 +286,8 @@ def merge_datasets(datasets: list[Dataset], names: list[str] | None = None) -> D
     keys = set.intersection(*(set(d.extra) for d in datasets))
     meta = dict(first.meta)
     meta["seeds"] = sorted({s for d in datasets for s in d.meta.get("seeds", [])})
+    ranges = [d.meta["view_range_m"] for d in datasets if d.meta.get("view_range_m") is not None]
+    meta["view_range_m"] = max(ranges) if ranges else None
     meta["sources"] = [
         {"name": n, "samples": len(d), "seeds": d.meta.get("seeds"), "generator": d.meta.get("generator")}
         for n, d in zip(names, datasets)

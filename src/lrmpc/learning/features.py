@@ -6,21 +6,27 @@ world x-axis when that coincides too). Risk does not depend on the world's orien
 makes the features rotation invariant and the data go further; no world heading is stored.
 Angles appear as ``(cos, sin)`` pairs, never raw (no wrap-around at +-pi).
 
-Schema version 3 (``K = k_humans``, 8 by default, ``D = 20 + 8 K`` = 84):
+Scale. Every distance is bounded by the *view range* ``R`` (m): the sensing range of the observation,
+or the range the model was trained with when that is shorter (:func:`candidate_features`'s
+``view_range``). Humans and obstacles farther than ``R`` are not in the features, gaps are capped at
+``R`` and the goal is a bearing plus a distance capped at ``R``; so the features of any arena, of
+any size or shape, lie in the range of the training data.
+
+Schema version 4 (``K = k_humans``, 8 by default, ``D = 20 + 8 K`` = 84):
 
 ==========================  ====  ==========================================================
 name                        dims  meaning (metres, m/s, guide frame)
 ==========================  ====  ==========================================================
 robot_vx, robot_vy             2  robot velocity
 guide_dist                     1  distance robot -> guide waypoint (the guide lies at (d, 0))
-goal_dist, goal_cos, goal_sin  3  goal: distance and bearing
+goal_dist, goal_cos, goal_sin  3  goal: distance (capped at ``R``) and bearing
 cand_dx, cand_dy               2  candidate relative to the robot
 cand_dist, cand_cos, cand_sin  3  candidate: distance and bearing (cos = alignment with guide)
 cand_guide_dist                1  distance candidate -> guide waypoint
 cand_min_gap                   1  clearance of the straight move robot -> candidate: the smallest
                                   surface gap between the robot disc anywhere on that segment and
                                   any sensed human (current position) or obstacle, capped at
-                                  ``GAP_CAP``
+                                  ``R``
 cand_flow                      1  how much the move goes against the crowd's flow: the mean over
                                   ``FLOW_SAMPLES`` points evenly spaced on the segment (end
                                   included) of ``exp(-cos)``, the cosine between the move's
@@ -31,18 +37,19 @@ human{k}_vx, _vy               2  its velocity (absolute, in the guide frame)
 human{k}_gap                   1  surface gap ``|p_h - p_r| - r_h - r_robot`` (negative = overlap)
 human{k}_mask                  1  1 for a real human, 0 for padding
 human{k}_seg_gap               1  surface gap between the robot disc on the segment robot ->
-                                  candidate and this human, capped at ``GAP_CAP``
+                                  candidate and this human, capped at ``R``
 human{k}_seg_cos               1  cosine between this human's velocity and the move's direction
                                   (0 for a standing human or a zero move)
-obst_px, obst_py               2  centre of the nearest static obstacle (by surface gap)
+obst_px, obst_py               2  centre of the nearest static obstacle (by surface gap), when
+                                  its surface lies within ``R`` of the robot's centre
 obst_radius                    1  its radius
 obst_gap                       1  surface gap ``|c - p_r| - r_c - r_robot``
 obst_mask                      1  1 when there is an obstacle, 0 otherwise
-obst_seg_gap                   1  segment gap to that obstacle, capped at ``GAP_CAP``
+obst_seg_gap                   1  segment gap to that obstacle, capped at ``R``
 ==========================  ====  ==========================================================
 
 Padding: a missing human's or obstacle's columns are all 0 except its ``seg_gap``, which is
-``GAP_CAP`` ("nothing near the move"), as is ``cand_min_gap`` with nothing sensed.
+``R`` ("nothing near the move"), as is ``cand_min_gap`` with nothing sensed.
 
 Why version 2 added the candidate-dependent geometry (``cand_guide_dist``, the segment gaps and
 cosines): with version 1 the PENN had to learn "does the segment to this candidate pass a human"
@@ -57,6 +64,8 @@ candidates of one decision; the rest is computed once per observation and broadc
 sees only sensed humans (the simulator filters by range), so "visible" here means "present in
 ``obs.humans``".
 
+Version 4 bounded every distance by the view range (goal distance capped, far obstacles and
+humans left out), so that arenas unlike the training one give features inside its data.
 Version 3 added ``cand_flow``: with version 2 the PENN's choices carried most of their heuristic
 regret in the orientation term (chosen 2.3-2.4 against the heuristic minimum's 2.0-2.1 on training
 seed 7), because "which human is nearest to each point of the move" is hard to learn from the
@@ -75,10 +84,8 @@ import numpy as np
 from lrmpc.sim.types import Observation
 
 FEATURE_NAME = "lrmpc-risk-features"
-FEATURE_VERSION = 3
+FEATURE_VERSION = 4
 DEFAULT_K_HUMANS = 8
-#: Cap (m) of the segment-gap columns, and their value for padding: the sensing range.
-GAP_CAP = 5.0
 #: Points sampled on the move for ``cand_flow`` (the heuristic risk's ``n_samples``).
 FLOW_SAMPLES = 8
 
@@ -163,7 +170,7 @@ class _Scene:
     obst_index: int | None  # its index in all_pos (None: no obstacle)
 
 
-def _scene(obs: Observation, guide, k_humans: int) -> _Scene:
+def _scene(obs: Observation, guide, k_humans: int, view: float) -> _Scene:
     r = obs.robot
     pos = np.asarray(r.position, float)
     R = guide_frame(obs, guide)
@@ -172,19 +179,21 @@ def _scene(obs: Observation, guide, k_humans: int) -> _Scene:
     goal_rel = R @ (np.asarray(r.goal, float) - pos)
     goal_dist = float(np.hypot(*goal_rel))
     goal_dir = goal_rel / goal_dist if goal_dist > 1e-9 else np.array([1.0, 0.0])
-    head = np.array([vel[0], vel[1], float(np.hypot(*guide_rel)), goal_dist, goal_dir[0], goal_dir[1]])
+    head = np.array([vel[0], vel[1], float(np.hypot(*guide_rel)), min(goal_dist, view), goal_dir[0], goal_dir[1]])
 
     humans = np.zeros((k_humans, _N_STATIC_HUMAN))
-    h = obs.humans
     empty = np.zeros((0, 2))
     near, near_vel, human_vel = np.zeros(0, int), empty, empty
     all_pos, all_reach = [empty], [np.zeros(0)]
-    if len(h):
-        rel = (np.asarray(h.positions, float) - pos) @ R.T
-        reach = np.asarray(h.radii, float) + r.radius
+    h_pos = np.asarray(obs.humans.positions, float).reshape(-1, 2)
+    seen = np.hypot(*(h_pos - pos).T) <= view if len(h_pos) else np.zeros(0, bool)
+    n_seen = int(seen.sum())
+    if n_seen:
+        rel = (h_pos[seen] - pos) @ R.T
+        reach = np.asarray(obs.humans.radii, float)[seen] + r.radius
         all_pos.append(rel)
         all_reach.append(reach)
-        human_vel = np.asarray(h.velocities, float) @ R.T
+        human_vel = np.asarray(obs.humans.velocities, float)[seen] @ R.T
         if k_humans:
             dist = np.hypot(rel[:, 0], rel[:, 1])
             order = np.argsort(dist, kind="stable")[:k_humans]
@@ -200,13 +209,16 @@ def _scene(obs: Observation, guide, k_humans: int) -> _Scene:
     o = obs.obstacles
     if len(o):
         rel = (np.asarray(o.centers, float) - pos) @ R.T
-        reach = np.asarray(o.radii, float) + r.radius
-        all_pos.append(rel)
-        all_reach.append(reach)
-        gap = np.hypot(rel[:, 0], rel[:, 1]) - reach
-        i = int(np.argmin(gap))
-        obst[:] = [rel[i, 0], rel[i, 1], float(o.radii[i]), gap[i], 1.0]
-        obst_index = len(h) + i
+        near_obst = np.hypot(rel[:, 0], rel[:, 1]) - np.asarray(o.radii, float) <= view
+        rel, radii = rel[near_obst], np.asarray(o.radii, float)[near_obst]
+        if len(rel):
+            reach = radii + r.radius
+            all_pos.append(rel)
+            all_reach.append(reach)
+            gap = np.hypot(rel[:, 0], rel[:, 1]) - reach
+            i = int(np.argmin(gap))
+            obst[:] = [rel[i, 0], rel[i, 1], float(radii[i]), gap[i], 1.0]
+            obst_index = n_seen + i
     return _Scene(
         R, head, guide_rel, humans, near, near_vel, human_vel,
         np.concatenate(all_pos), np.concatenate(all_reach), obst, obst_index,
@@ -229,10 +241,10 @@ def flow_against(moves: np.ndarray, unit: np.ndarray, positions: np.ndarray, vel
     return orientation_risk(nearest, unit) / FLOW_SAMPLES  # the heuristic's sum of exp(-cos), averaged
 
 
-def segment_gaps(moves: np.ndarray, centers: np.ndarray, reach: np.ndarray) -> np.ndarray:
+def segment_gaps(moves: np.ndarray, centers: np.ndarray, reach: np.ndarray, cap: float) -> np.ndarray:
     """Surface gaps ``(M, N)``: for each move ``0 -> moves[m]`` ``(M, 2)`` the closest centre distance
     to ``centers`` ``(N, 2)`` along the segment, minus ``reach`` ``(N,)`` (the two radii), capped at
-    :data:`GAP_CAP`. The closest point is ``s* moves[m]`` with ``s* = clip(c . m / |m|^2, 0, 1)``
+    ``cap`` m (the view range). The closest point is ``s* moves[m]`` with ``s* = clip(c . m / |m|^2, 0, 1)``
     (what :func:`lrmpc.sim.geometry.swept_min_distance` gives for the offsets ``-c`` and ``m - c``),
     computed from the ``(M, N)`` dot products instead of ``(M, N, 2)`` offsets."""
     dot = moves @ centers.T  # (M, N)
@@ -240,17 +252,22 @@ def segment_gaps(moves: np.ndarray, centers: np.ndarray, reach: np.ndarray) -> n
     cc = np.einsum("ni,ni->n", centers, centers)[None, :]
     s = np.clip(np.where(mm > 1e-18, dot / np.maximum(mm, 1e-18), 0.0), 0.0, 1.0)
     d = np.sqrt(np.maximum(cc - s * (2.0 * dot - s * mm), 0.0))
-    return np.minimum(d - reach[None, :], GAP_CAP)
+    return np.minimum(d - reach[None, :], cap)
 
 
-def candidate_features(obs: Observation, candidates, guide, k_humans: int = DEFAULT_K_HUMANS) -> np.ndarray:
+def candidate_features(
+    obs: Observation, candidates, guide, k_humans: int = DEFAULT_K_HUMANS, view_range: float | None = None
+) -> np.ndarray:
     """Features ``(M, D)`` float32 of ``candidates`` ``(M, 2)`` (world frame) for one observation.
 
-    ``guide`` ``(2,)`` is the guide waypoint (world frame). Columns as :data:`FEATURE_SCHEMA`
-    (see the module docstring); ``D = 20 + 8 * k_humans``.
+    ``guide`` ``(2,)`` is the guide waypoint (world frame). ``view_range`` m: the range ``R`` that
+    bounds every distance (None: the observation's sensing range; a model trained with a shorter
+    range passes its own). Columns as :data:`FEATURE_SCHEMA` (see the module docstring);
+    ``D = 20 + 8 * k_humans``.
     """
     cands = np.asarray(candidates, float).reshape(-1, 2)
-    sc = _scene(obs, guide, k_humans)
+    view = float(obs.sensing_range if view_range is None else min(view_range, obs.sensing_range))
+    sc = _scene(obs, guide, k_humans, view)
     rel = (cands - np.asarray(obs.robot.position, float)) @ sc.R.T  # (M, 2)
     m = len(cands)
     dist = np.hypot(rel[:, 0], rel[:, 1])
@@ -260,15 +277,15 @@ def candidate_features(obs: Observation, candidates, guide, k_humans: int = DEFA
     cos = np.where(moving, unit[:, 0], 1.0)
     sin = np.where(moving, unit[:, 1], 0.0)
     guide_dist = np.hypot(*(sc.guide[None, :] - rel).T)
-    gaps = segment_gaps(rel, sc.all_pos, sc.all_reach)  # (M, N): every sensed human and obstacle, once
-    min_gap = gaps.min(axis=1) if gaps.shape[1] else np.full(m, GAP_CAP)
+    gaps = segment_gaps(rel, sc.all_pos, sc.all_reach, view)  # (M, N): every sensed human and obstacle, once
+    min_gap = gaps.min(axis=1) if gaps.shape[1] else np.full(m, view)
     n_h = len(sc.human_vel)
     flow = flow_against(rel, unit, sc.all_pos[:n_h], sc.human_vel)
     cand = np.column_stack([rel[:, 0], rel[:, 1], dist, cos, sin, guide_dist, min_gap, flow])
 
     humans = np.zeros((m, k_humans, len(_HUMAN_FIELDS)))
     humans[:, :, :_N_STATIC_HUMAN] = sc.humans
-    humans[:, :, _N_STATIC_HUMAN] = GAP_CAP
+    humans[:, :, _N_STATIC_HUMAN] = view
     n = len(sc.near)
     if n:
         humans[:, :n, _N_STATIC_HUMAN] = gaps[:, sc.near]
@@ -278,7 +295,7 @@ def candidate_features(obs: Observation, candidates, guide, k_humans: int = DEFA
 
     obst = np.zeros((m, len(_OBST)))
     obst[:, :_N_STATIC_OBST] = sc.obst
-    obst[:, _N_STATIC_OBST] = GAP_CAP
+    obst[:, _N_STATIC_OBST] = view
     if sc.obst_index is not None:
         obst[:, _N_STATIC_OBST] = gaps[:, sc.obst_index]
 

@@ -302,7 +302,9 @@ def train_header(result: TrainResult, config: TrainConfig, data_meta: dict | Non
     meta = dict(data_meta or {})
     return {
         "training": {"config": dataclasses.asdict(config), "summary": result.summary},
-        "data": {k: meta.get(k) for k in ("label_kind", "scenarios", "seeds", "counts", "package_version")},
+        "data": {
+            k: meta.get(k) for k in ("label_kind", "scenarios", "seeds", "counts", "package_version", "view_range_m")
+        },
     }
 
 

@@ -6,17 +6,27 @@ builds the network input from the :class:`~lrmpc.sim.types.Observation` with the
 :func:`~lrmpc.sim.env.observation_arrays` (so it sees exactly what it was trained on), and takes the
 mean action of the Gaussian policy (deterministic). The LSTM state is carried across ``act`` calls and
 cleared by ``reset``. torch and sb3-contrib are imported only when the planner is made.
+
+Other worlds (:class:`TrainingFrame`). The policy's input holds the robot's world position and the
+goal offset, so it only knows the arena it was trained in (the scenarios named in its weights'
+``train_config``). Each episode, the planner shows the policy its world in that arena's frame: one
+rotation and translation, fixed at the episode's first decision, takes the episode's goal to the
+training goal and its start->goal direction to the training one; the goal offset is capped at the
+training arena's diagonal; humans beyond the training sensing range are left out. Commands are
+rotated back. In the training scenarios themselves the frame is the identity.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from lrmpc.planning.base import Action, ConfiguredPlanner
-from lrmpc.sim.types import Observation
+from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
 
 SHIPPED_WEIGHTS = "attn_rnn.pt"
 
@@ -54,6 +64,81 @@ class AttnRNNPlannerConfig:
     torch_threads: int = 1
 
 
+def _subset(h: HumanArrays, keep: np.ndarray) -> HumanArrays:
+    return HumanArrays(h.positions[keep], h.velocities[keep], h.radii[keep], h.ids[keep])
+
+
+class TrainingFrame:
+    """A rigid transform of observations into the training arena's frame (module docstring).
+
+    ``start``, ``goal`` ``(2,)``: the training start and goal; ``diagonal`` m: the training arena's
+    diagonal (the cap of the goal offset); ``sensing_range`` m: the training sensing range.
+    """
+
+    def __init__(self, start, goal, diagonal: float, sensing_range: float):
+        self.start, self.goal = np.asarray(start, float), np.asarray(goal, float)
+        self.diagonal, self.sensing_range = float(diagonal), float(sensing_range)
+        self.R: np.ndarray | None = None
+        self.identity = False
+
+    @classmethod
+    def from_meta(cls, meta: dict) -> TrainingFrame | None:
+        """The frame of the training scenarios named in the weights' metadata, or None when they
+        are not known or do not share one start, goal, arena and sensing range."""
+        from lrmpc.sim.scenario import ScenarioError, load_scenario
+
+        names = (meta.get("train_config") or {}).get("scenarios") or []
+        try:
+            scenarios = [load_scenario(n) for n in names]
+        except (ScenarioError, OSError):
+            return None
+        keys = {(s.robot.start, s.robot.goal, s.arena_size, s.robot.sensing_range) for s in scenarios}
+        if len(keys) != 1:
+            return None
+        start, goal, (w, h), sensing = keys.pop()
+        return cls(start, goal, float(np.hypot(w, h)), sensing)
+
+    def reset(self) -> None:
+        self.R = None
+
+    def _fix(self, obs: Observation) -> None:
+        """Fix the transform from this episode's first observation (robot start, goal)."""
+        train_dir = self.goal - self.start
+        real_dir = obs.robot.goal - obs.robot.position
+        a = np.arctan2(train_dir[1], train_dir[0]) - np.arctan2(real_dir[1], real_dir[0])
+        if np.linalg.norm(real_dir) < 1e-9:
+            a = 0.0
+        c, s = np.cos(a), np.sin(a)
+        self.R = np.array([[c, -s], [s, c]]) if abs(a) > 1e-12 else np.eye(2)
+        self.identity = abs(a) <= 1e-12 and np.allclose(obs.robot.goal, self.goal, rtol=0, atol=1e-12)
+
+    def to_training(self, obs: Observation) -> Observation:
+        """The observation as the policy would have seen it in its training arena."""
+        if self.R is None:
+            self._fix(obs)
+        R, r, h = self.R, obs.robot, obs.humans
+        offset = R @ (r.goal - r.position)
+        d = float(np.linalg.norm(offset))
+        keep = np.linalg.norm(h.positions - r.position, axis=1) <= self.sensing_range if len(h) else np.zeros(0, bool)
+        if self.identity and d <= self.diagonal:  # the training arena itself: only the sensing range applies
+            return obs if keep.all() else dataclasses.replace(obs, humans=_subset(h, keep))
+        if d > self.diagonal:
+            offset = offset * (self.diagonal / d)
+        position = self.goal - offset
+        rel = (h.positions[keep] - r.position) @ R.T
+        humans = HumanArrays(position + rel, h.velocities[keep] @ R.T, h.radii[keep], h.ids[keep])
+        o = obs.obstacles
+        centers = position + (o.centers - r.position) @ R.T if len(o) else o.centers
+        robot = RobotState(position, R @ r.velocity, r.radius, r.v_max, self.goal.copy())
+        return dataclasses.replace(
+            obs, robot=robot, humans=humans, obstacles=StaticObstacles(centers, o.radii), bounds=None
+        )
+
+    def to_world(self, velocity: np.ndarray) -> np.ndarray:
+        """A velocity command of the training frame in the world frame."""
+        return self.R.T @ velocity
+
+
 class AttnRNNPlanner(ConfiguredPlanner):
     """Learned attention + recurrent policy (``attn-rnn``); explanation: the robot-human attention."""
 
@@ -79,31 +164,44 @@ class AttnRNNPlanner(ConfiguredPlanner):
         self.weights_path = path
         self.policy, self.arch, self.meta = _load(path)
         self._initial_state = initial_state
+        self.frame = TrainingFrame.from_meta(self.meta)
+        if self.frame is None:
+            warnings.warn(
+                f"attn-rnn: {path} does not name one training arena; observations are given to it unchanged",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         self.reset()
 
     def reset(self, *, seed: int | None = None) -> None:
         """Clear the recurrent state (the policy is deterministic, so ``seed`` is not needed)."""
         self._state = self._initial_state(self.policy, 1)
         self._start = True
+        if self.frame is not None:
+            self.frame.reset()
 
     def act(self, obs: Observation, *, explain: bool = False) -> Action:
         from lrmpc.sim.env import observation_arrays
 
-        arrays = observation_arrays(obs, self.arch.max_humans, self.arch.max_obstacles)
+        seen = self.frame.to_training(obs) if self.frame is not None else obs
+        arrays = observation_arrays(seen, self.arch.max_humans, self.arch.max_obstacles)
         action, self._state = self.policy.predict(
             arrays, state=self._state, episode_start=np.array([self._start]), deterministic=True
         )
         self._start = False
         velocity = np.asarray(action, dtype=float).reshape(2)
+        if self.frame is not None:
+            velocity = self.frame.to_world(velocity)
         explanation = {}
         if explain:
             weights = self.policy.features_extractor.last_attention
             if weights is not None:
-                h = obs.humans
-                order = np.argsort(np.linalg.norm(h.positions - obs.robot.position, axis=1), kind="stable")
+                h = seen.humans
+                order = np.argsort(np.linalg.norm(h.positions - seen.robot.position, axis=1), kind="stable")
                 order = order[: self.arch.max_humans]
+                world = {int(i): p for i, p in zip(obs.humans.ids, obs.humans.positions)}
                 explanation = {
-                    "attention_positions": h.positions[order].copy(),
+                    "attention_positions": np.array([world[int(i)] for i in h.ids[order]]).reshape(-1, 2),
                     "attention_weights": weights[0, : len(order)].copy(),
                 }
         return Action(velocity=velocity, explanation=explanation)

@@ -9,7 +9,7 @@ from lrmpc.planning.mpc.controller import DCBFController  # noqa: E402
 from lrmpc.sim.geometry import integrate_single_integrator  # noqa: E402
 from lrmpc.sim.types import HumanArrays, StaticObstacles  # noqa: E402
 
-SMALL = dict(horizon=8, n_human_slots=6, n_obstacle_slots=1)
+SMALL = dict(horizon=8, n_human_slots=6, n_obstacle_slots=1, dt=0.25)
 R = 0.3
 
 
@@ -134,7 +134,7 @@ def test_slots_are_stable_and_nearest_are_kept():
 def test_slot_priority_prefers_the_closest_predicted_approach():
     # robot at the origin heading +x at 1 m/s; human 0 is 1.5 m away walking away from the path,
     # human 1 is 3 m away but walks straight into the robot's predicted path
-    ctl = DCBFController(MPCConfig(horizon=8, n_human_slots=1, n_obstacle_slots=1))
+    ctl = DCBFController(MPCConfig(horizon=8, n_human_slots=1, n_obstacle_slots=1, dt=0.25))
     traj = np.stack([np.arange(9) * 0.25, np.zeros(9)], 1)
     h = HumanArrays(
         np.array([[-1.5, 0.0], [3.0, 0.0]]), np.array([[-1.0, 0.0], [-1.0, 0.0]]), np.full(2, 0.3), np.array([7, 8])
@@ -143,7 +143,7 @@ def test_slot_priority_prefers_the_closest_predicted_approach():
     assert pri[1] < pri[0]
     assert ctl.assign_slots(h.ids, pri).tolist() == [-1, 0]
     # the same humans by current distance alone: the near one wins
-    near = DCBFController(MPCConfig(horizon=8, n_human_slots=1, n_obstacle_slots=1, slot_priority="distance"))
+    near = DCBFController(MPCConfig(horizon=8, n_human_slots=1, n_obstacle_slots=1, slot_priority="distance", dt=0.25))
     assert near.assign_slots(h.ids, near.slot_priority(np.zeros(2), h, traj)).tolist() == [0, -1]
     with pytest.raises(ValueError):
         MPCConfig(slot_priority="nearest")
@@ -152,7 +152,7 @@ def test_slot_priority_prefers_the_closest_predicted_approach():
 def test_solve_picks_the_approaching_human_and_avoids_it():
     # K = 1: of a near human walking away and a farther one standing on the way, the constrained
     # slot holds the one on the way, so the plan keeps the safety distance from it
-    ctl = DCBFController(MPCConfig(horizon=8, n_human_slots=1, n_obstacle_slots=1))
+    ctl = DCBFController(MPCConfig(horizon=8, n_human_slots=1, n_obstacle_slots=1, dt=0.25))
     h = HumanArrays(
         np.array([[-1.5, 0.2], [2.5, 0.1]]), np.array([[-1.0, 0.0], [0.0, 0.0]]), np.full(2, 0.3), np.array([0, 1])
     )

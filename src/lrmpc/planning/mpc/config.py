@@ -10,7 +10,8 @@ class MPCConfig:
     """DCBF-MPC (paper Sec. III.E, eqs. (a)-(e)); units m, s, m/s.
 
     Problem (*what* is solved):
-    ``horizon`` N steps of ``dt`` s (the simulator's 0.25 s). Cost
+    ``horizon`` N steps of ``dt`` s (None: the observation's control period, set by the planner;
+    the controller needs it resolved). Cost
     ``q_terminal ||x_N - target||^2 + sum_t r_control ||u_t||^2 + q_stage sum_t ||x_t - target||^2``
     (the paper's eq. (a) is ``q_stage = 0``; its ``1/2`` in the weighted norm is absorbed in the weights)
     plus ``slack_linear * s_t + slack_quadratic * s_t^2`` for the DCBF slack of the human rows of each
@@ -78,7 +79,7 @@ class MPCConfig:
     """
 
     horizon: int = 10
-    dt: float = 0.25
+    dt: float | None = None
     q_terminal: float = 10.0
     q_stage: float = 0.0
     r_control: float = 1.0
@@ -105,7 +106,7 @@ class MPCConfig:
             raise ValueError(f"horizon must be >= 1, got {self.horizon}")
         if not 0.0 < self.xi <= 1.0:
             raise ValueError(f"xi must be in (0, 1], got {self.xi}")
-        if self.dt <= 0:
+        if self.dt is not None and not self.dt > 0:
             raise ValueError(f"dt must be positive, got {self.dt}")
         if self.solver not in ("fatrop", "ipopt"):
             raise ValueError(f"solver must be 'fatrop' or 'ipopt', got {self.solver!r}")

@@ -49,6 +49,8 @@ class DCBFController:
         from lrmpc.planning.mpc.solver import NlpSolver
 
         self.config = config if config is not None else MPCConfig()
+        if self.config.dt is None:
+            raise ValueError("MPCConfig.dt is None: give the control period (the observation's dt, s)")
         self.problem = build_problem(self.config)
         self.solver = NlpSolver(self.problem)
         self._stage_w = self._stage_blocks_w()

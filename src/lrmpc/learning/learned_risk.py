@@ -1,0 +1,141 @@
+"""The learned risk of LR-MPC (paper Sec. III.B-D) as a :class:`~lrmpc.risk.model.RiskModel`.
+
+Each decision: the candidates' features (:func:`~lrmpc.learning.features.candidate_features`) go
+through the PENN in one batch (the torch-free :class:`~lrmpc.learning.penn.NumpyPENN`) ->
+``mu, var`` ``(E, C)``; then the epistemic filter (Jensen-Renyi divergence ``<= E_delta``), the
+aleatoric filter (worst-case CVaR at level ``eps`` ``<= mu_bar``) and the selection among the
+survivors (:func:`~lrmpc.risk.filters.filter_candidates`).
+
+When no candidate survives (``fallback``): ``"heuristic"`` takes the heuristic risk's choice (the
+rule the PENN learned from), ``"filter"`` the filters' own fallback (lowest worst-case CVaR),
+``"brake"`` stops for this step. Such a decision reports ``fallback = "filter-aleatoric"`` or
+``"filter-epistemic"``.
+
+Other worlds. The model sees the world through its *view range*: the sensing range of the data it
+was trained on (``header["data"]["view_range_m"]``), or the robot's, when that is shorter. With a
+longer sensor than in training it scores candidates and humans within its own range (the MPC keeps
+every sensed human in its constraints) and warns once; with a shorter one it warns once that it
+sees less than it learned with. When every candidate is out of its data (all rejected by the
+epistemic filter) for ``OOD_WARN_DECISIONS`` decisions in a row, it warns once; the fallback keeps
+the robot driving. Every decision records the share of candidates the epistemic filter rejected
+(``stats["epistemic_rejected"]``), so out-of-distribution use shows in the benchmark report.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from lrmpc.risk.filters import filter_candidates
+from lrmpc.risk.model import HeuristicRisk, RiskAssessment
+from lrmpc.sim.types import Observation
+
+FALLBACKS = ("heuristic", "filter", "brake")
+FILTER_MODES = ("both", "epistemic", "aleatoric", "none")
+#: consecutive decisions with every candidate out of distribution before the one-time warning
+OOD_WARN_DECISIONS = 20
+
+
+class LearnedRisk:
+    """PENN + uncertainty filters (module docstring).
+
+    ``penn``: a predictor with ``predict(features (C, D)) -> mu, var (E, C)``; ``header``: its
+    checkpoint header (feature schema, data, thresholds); ``jrd_threshold`` / ``cvar_eps`` /
+    ``cvar_threshold``: ``E_delta``, ``eps``, ``mu_bar``; ``filters``: which filters run;
+    ``select``: ``"mean"`` or ``"cvar"``; ``fallback``: one of :data:`FALLBACKS`; ``heuristic``:
+    the heuristic risk used by the ``"heuristic"`` fallback.
+    """
+
+    def __init__(
+        self,
+        penn,
+        header: dict,
+        *,
+        jrd_threshold: float,
+        cvar_eps: float,
+        cvar_threshold: float,
+        filters: str = "both",
+        select: str = "mean",
+        fallback: str = "heuristic",
+        heuristic: HeuristicRisk | None = None,
+        name: str = "lr-mpc",
+    ):
+        if filters not in FILTER_MODES:
+            raise ValueError(f"filters must be one of {FILTER_MODES}, got {filters!r}")
+        if fallback not in FALLBACKS:
+            raise ValueError(f"fallback must be one of {FALLBACKS}, got {fallback!r}")
+        self.penn, self.header, self.name = penn, header, name
+        self.k_humans = int(header["feature_schema"]["k_humans"])
+        trained = (header.get("data") or {}).get("view_range_m")
+        self.trained_range = None if trained is None else float(trained)
+        self.jrd_threshold = jrd_threshold if filters in ("both", "epistemic") else None
+        self.cvar_threshold = cvar_threshold if filters in ("both", "aleatoric") else None
+        self.cvar_eps, self.select, self.fallback = cvar_eps, select, fallback
+        self.heuristic = heuristic if heuristic is not None else HeuristicRisk()
+        self._warned: set[str] = set()
+        self._ood_run = 0
+
+    def _warn_once(self, key: str, message: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            warnings.warn(message, RuntimeWarning, stacklevel=3)
+
+    def view_range(self, obs: Observation) -> float:
+        sensed = float(obs.sensing_range)
+        if self.trained_range is None or abs(sensed - self.trained_range) < 1e-9:
+            return sensed
+        if sensed > self.trained_range:
+            self._warn_once(
+                "range",
+                f"{self.name}: the PENN was trained with a {self.trained_range:g} m sensing range; with this "
+                f"{sensed:g} m sensor it scores candidates and humans within {self.trained_range:g} m "
+                "(the MPC still avoids every sensed human)",
+            )
+            return self.trained_range
+        self._warn_once(
+            "range",
+            f"{self.name}: the PENN was trained with a {self.trained_range:g} m sensing range and sees only "
+            f"{sensed:g} m here: its risk is outside its data near the sensing edge",
+        )
+        return sensed
+
+    def score(self, obs: Observation, candidates: np.ndarray, guide_point: np.ndarray) -> RiskAssessment:
+        from lrmpc.learning.features import candidate_features
+
+        view = self.view_range(obs)
+        feats = candidate_features(obs, candidates, guide_point, self.k_humans, view)
+        mu, var = self.penn.predict(feats)
+        f = filter_candidates(mu, var, self.jrd_threshold, self.cvar_eps, self.cvar_threshold, self.select)
+        all_ood = not f.epistemic_ok.any()
+        self._ood_run = self._ood_run + 1 if all_ood else 0
+        if self._ood_run >= OOD_WARN_DECISIONS:
+            self._warn_once(
+                "ood",
+                f"{self.name}: every candidate was out of the PENN's data (JRD > {self.jrd_threshold:g}) for "
+                f"{OOD_WARN_DECISIONS} decisions in a row; it drives by its '{self.fallback}' fallback",
+            )
+        choice, brake, explanation = f.choice, False, {}
+        if f.fallback and self.fallback == "heuristic":
+            h = self.heuristic.score(obs, candidates, guide_point)
+            choice, explanation = h.choice, dict(h.explanation)
+        elif f.fallback and self.fallback == "brake":
+            brake = True
+        explanation.update(
+            mu=mu,
+            var=var,
+            jrd=f.jrd,
+            cvar=f.cvar,
+            rejected=~f.accepted,
+            epistemic_rejected=~f.epistemic_ok,
+            aleatoric_rejected=~f.aleatoric_ok,
+            filter_fallback=f.fallback_reason,
+            thresholds={"jrd": self.jrd_threshold, "cvar_eps": self.cvar_eps, "cvar": self.cvar_threshold},
+            view_range=view,
+        )
+        stats = {
+            "epistemic_rejected": float(np.mean(~f.epistemic_ok)),
+            "aleatoric_rejected": float(np.mean(~f.aleatoric_ok)),
+        }
+        reason = f"filter-{f.fallback_reason}" if f.fallback else None
+        return RiskAssessment(f.risk, mu, var, choice, reason, brake, explanation, stats)
