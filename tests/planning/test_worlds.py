@@ -19,7 +19,11 @@ NO_CROWD = CrowdConfig(n_humans=(0, 0))
 WORLDS = {
     # 30 x 12 m, start and goal beyond +-10 m, control period 0.1 s
     "corridor-30x12-dt0.1": ScenarioConfig(
-        name="corridor", arena_size=(30.0, 12.0), dt=0.1, robot=RobotConfig(start=(-13, 1), goal=(-2, -1)), crowd=NO_CROWD
+        name="corridor",
+        arena_size=(30.0, 12.0),
+        dt=0.1,
+        robot=RobotConfig(start=(-13, 1), goal=(-2, -1)),
+        crowd=NO_CROWD,
     ),
     # 40 x 40 m, an 8 m sensor, off the diagonal
     "open-40x40-8m": ScenarioConfig(
@@ -103,3 +107,39 @@ def test_progress_check_recovers_a_robot_that_does_not_get_closer():
     assert planner._recoveries == 2
     planner.reset()
     assert planner._recoveries == 0
+
+
+def test_attn_rnn_sees_any_world_in_its_training_frame():
+    """A scene rotated and moved elsewhere (a goal 30 m away in another direction) is shown to the
+    policy as the same scene in its training arena: the same command, rotated back; in the
+    training arena itself the frame changes nothing."""
+    from lrmpc.planning.attn_rnn import TrainingFrame
+
+    frame = TrainingFrame(start=(-8, -8), goal=(8, 8), diagonal=float(np.hypot(20, 20)), sensing_range=5.0)
+    rng = np.random.default_rng(4)
+    hp, hv = rng.uniform(-3, 3, (4, 2)), rng.normal(0, 0.5, (4, 2))
+
+    def scene(R, t, start, goal):
+        robot = RobotState(R @ start + t, R @ np.array([0.3, 0.2]), 0.3, 1.0, R @ goal + t)
+        humans = HumanArrays((hp + start) @ R.T + t, hv @ R.T, np.full(4, 0.3), np.arange(4))
+        obstacles = StaticObstacles((np.array([[2.0, 1.5]]) + start) @ R.T + t, [1.0])
+        return Observation(0.0, robot, humans, obstacles, 0.25, 5.0, None)
+
+    paper = scene(np.eye(2), np.zeros(2), np.array([-8.0, -8.0]), np.array([8.0, 8.0]))
+    assert frame.to_training(paper) is paper  # identity in the training arena
+    a = 1.1
+    R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    elsewhere = scene(R, np.array([40.0, -25.0]), np.array([-8.0, -8.0]), np.array([8.0, 8.0]))
+    frame.reset()
+    seen = frame.to_training(elsewhere)
+    np.testing.assert_allclose(seen.robot.position, paper.robot.position, atol=1e-9)
+    np.testing.assert_allclose(seen.robot.velocity, paper.robot.velocity, atol=1e-9)
+    np.testing.assert_allclose(seen.humans.positions, paper.humans.positions, atol=1e-9)
+    np.testing.assert_allclose(seen.humans.velocities, paper.humans.velocities, atol=1e-9)
+    np.testing.assert_allclose(seen.obstacles.centers, paper.obstacles.centers, atol=1e-9)
+    np.testing.assert_allclose(frame.to_world(np.array([1.0, 0.0])), R @ [1.0, 0.0], atol=1e-12)
+    # a goal farther than the training arena's diagonal is shown at that distance, same bearing
+    far = scene(np.eye(2), np.zeros(2), np.array([-8.0, -8.0]), np.array([60.0, 60.0]))
+    frame.reset()
+    seen = frame.to_training(far)
+    assert np.linalg.norm(seen.robot.goal - seen.robot.position) == pytest.approx(np.hypot(20, 20))

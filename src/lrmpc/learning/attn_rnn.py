@@ -46,8 +46,8 @@ from torch import nn
 FORMAT = "lrmpc-attn-rnn"
 VERSION = 1
 
-GOAL_SCALE = 10.0  # m
-POSITION_SCALE = 5.0  # m (the sensing range)
+GOAL_SCALE = 10.0  # m, input scale of the network (fixed at training)
+POSITION_SCALE = 5.0  # m, input scale of the network (fixed at training; other worlds: planning.attn_rnn.TrainingFrame)
 VELOCITY_SCALE = 1.0  # m/s
 
 

@@ -19,11 +19,12 @@ from lrmpc.sim.types import Observation
 
 @dataclass(frozen=True)
 class OrcaPlannerConfig:
-    """RVO2 parameters of the robot agent (m, s). ``safety_margin`` inflates the robot radius.
+    """RVO2 parameters of the robot agent (m, s). ``neighbor_dist``: how far other agents are
+    considered (None: the observation's sensing range). ``safety_margin`` inflates the robot radius.
     ``pref_noise``: std (m/s) of a tiny perturbation of the preferred velocity that breaks
     symmetric deadlocks (seeded by :meth:`reset`)."""
 
-    neighbor_dist: float = 5.0
+    neighbor_dist: float | None = None
     max_neighbors: int = 10
     time_horizon: float = 2.0
     time_horizon_obst: float = 1.0
@@ -51,7 +52,7 @@ class OrcaPlanner(ConfiguredPlanner):
         c = self.config
         sim = self._pyrvo.RVOSimulator(
             obs.dt,
-            c.neighbor_dist,
+            obs.sensing_range if c.neighbor_dist is None else c.neighbor_dist,
             c.max_neighbors,
             c.time_horizon,
             c.time_horizon_obst,
