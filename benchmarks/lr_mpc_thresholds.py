@@ -5,7 +5,7 @@
 
 Each grid entry is a set of ``lr-mpc`` overrides (``{}`` = the checkpoint's own thresholds, which
 ``lrmpc train-risk`` chose on its validation split); ``hr-mpc`` runs as the reference. Episodes go
-through the benchmark's ``run_one`` and the backends module. Prints per setting and scenario: SR,
+through the benchmark's ``run_one`` and the executors module. Prints per setting and scenario: SR,
 collisions, mean intimate- and personal-zone entry ratios (entered humans / humans), the fallback
 rate and the mean SR. ``--write K`` stores grid entry ``K``'s thresholds in the checkpoint header
 (weights unchanged, previous values kept under ``previous``).
@@ -26,9 +26,9 @@ import numpy as np  # noqa: E402
 
 
 def main(argv=None) -> int:
-    from lrmpc.eval.backends import make_executor
-    from lrmpc.eval.collect import check_training_seed
+    from lrmpc.eval.executors import make_executor
     from lrmpc.eval.runner import run_one
+    from lrmpc.pipelines.collect import check_training_seed
     from lrmpc.sim.scenario import SCENARIO_NAMES, builtin_scenario
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

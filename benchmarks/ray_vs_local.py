@@ -8,7 +8,7 @@ episodes per minute over the run (``run``: from the first submitted episode to t
 written, which includes starting the worker processes) and over the whole call (``total``: for Ray
 also connecting to, or starting, the instance). The records of both are checked to be identical
 (ignoring timing fields). Per-task overhead is the wall time per trivial no-op task through the same
-executors (:mod:`lrmpc.eval.backends`), with every task in flight at once (throughput) and with one
+executors (:mod:`lrmpc.eval.executors`), with every task in flight at once (throughput) and with one
 at a time (round-trip latency). ``--address local`` (default) starts a Ray instance with
 ``num_cpus=--workers``; pass ``HOST:PORT`` to measure an existing cluster instead.
 """
@@ -65,7 +65,7 @@ def bench_noop(args, backend: str) -> dict:
     tasks = [(i,) for i in range(args.noop)]
     n1 = min(len(tasks), 300)
     if backend == "ray":
-        from lrmpc.eval.backends import make_executor
+        from lrmpc.eval.executors import make_executor
 
         with make_executor("ray", workers=None, address=args.address) as ex:
             list(ex.imap_unordered(noop, tasks[:50]))  # warm up: workers started, function shipped
@@ -77,7 +77,7 @@ def bench_noop(args, backend: str) -> dict:
             list(ex.imap_unordered(noop, tasks[:n1]))
             one_ms = 1000.0 * (time.perf_counter() - t0) / n1
         return {"backend": backend, "all_in_flight_ms": all_ms, "one_at_a_time_ms": one_ms}
-    # the same spawn pool as lrmpc.eval.backends.LocalExecutor, kept warm across the measurements
+    # the same spawn pool as lrmpc.eval.executors.LocalExecutor, kept warm across the measurements
     import concurrent.futures as cf
     import multiprocessing
 
@@ -99,7 +99,7 @@ def bench_startup(args) -> dict:
     import concurrent.futures as cf
     import multiprocessing
 
-    from lrmpc.eval.backends import make_executor
+    from lrmpc.eval.executors import make_executor
 
     t0 = time.perf_counter()
     with make_executor("ray", workers=args.workers, address=args.address):

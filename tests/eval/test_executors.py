@@ -28,7 +28,7 @@ import pytest
 ray = pytest.importorskip("ray")
 
 from lrmpc.cli.main import main  # noqa: E402
-from lrmpc.eval import backends, runner  # noqa: E402
+from lrmpc.eval import executors, runner  # noqa: E402
 from lrmpc.eval.metrics import TIMING_FIELDS  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc and ray start")
@@ -108,7 +108,7 @@ def ray_head():
     )  # fmt: skip
     address = f"127.0.0.1:{port}"
     deadline = time.monotonic() + 60
-    while not backends._answers(address, timeout=0.5):
+    while not executors._answers(address, timeout=0.5):
         if head.poll() is not None or time.monotonic() > deadline:
             head.kill()
             _restore(saved)
@@ -230,7 +230,7 @@ def test_a_task_whose_worker_always_dies_becomes_an_error_row_after_the_retries(
         return {"i": i}
 
     results = {}
-    n = backends.run_tasks(
+    n = executors.run_tasks(
         dies_on_one,
         [(0,), (1,), (2,)],
         backend="ray",
@@ -243,8 +243,8 @@ def test_a_task_whose_worker_always_dies_becomes_an_error_row_after_the_retries(
     assert results[1]["i"] == 1 and results[1]["lost"] == "WorkerCrashedError"
     assert (tmp_path / "attempts").read_text() == "xx"  # the first run and max_retries=1 re-run
 
-    with pytest.raises(backends.TaskLost, match="WorkerCrashedError"):  # without on_lost: raised, not dropped
-        backends.run_tasks(dies_on_one, [(1,)], backend="ray", address=address, max_retries=0)
+    with pytest.raises(executors.TaskLost, match="WorkerCrashedError"):  # without on_lost: raised, not dropped
+        executors.run_tasks(dies_on_one, [(1,)], backend="ray", address=address, max_retries=0)
 
 
 def test_lost_episode_record_names_the_episode(short):
@@ -262,14 +262,14 @@ def test_auto_finds_a_running_cluster_only_if_it_answers(tmp_path, ray_head, mon
     address, _, _ = ray_head
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     current = tmp_path / "ray_current_cluster"
-    monkeypatch.setattr(backends, "ray_address_file", lambda: str(current))
-    assert backends.find_running_cluster() is None  # no file: start a local instance
+    monkeypatch.setattr(executors, "ray_address_file", lambda: str(current))
+    assert executors.find_running_cluster() is None  # no file: start a local instance
     current.write_text(f"127.0.0.1:{_free_port()}\n")
-    assert backends.find_running_cluster() is None  # a stale file of a stopped cluster
+    assert executors.find_running_cluster() is None  # a stale file of a stopped cluster
     current.write_text(address)
-    assert backends.find_running_cluster() == address
+    assert executors.find_running_cluster() == address
     monkeypatch.setenv("RAY_ADDRESS", "10.1.2.3:6379")
-    assert backends.find_running_cluster() == "10.1.2.3:6379"  # RAY_ADDRESS wins, as in ray.init
+    assert executors.find_running_cluster() == "10.1.2.3:6379"  # RAY_ADDRESS wins, as in ray.init
 
 
 def test_a_wrong_address_fails_fast_with_one_line(tmp_path, short, capsys):
@@ -288,14 +288,14 @@ def test_auto_without_a_cluster_starts_and_stops_a_local_instance(tmp_path, monk
     monkeypatch.setenv("RAY_TMPDIR", temp_dir)  # Ray's session files go there, not /tmp/ray
     monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
-    monkeypatch.setattr(backends, "find_running_cluster", lambda: None)
+    monkeypatch.setattr(executors, "find_running_cluster", lambda: None)
     before = descendants(os.getpid())
 
     def power(a, b):  # nested, so that Ray pickles it by value (this test module is not importable there)
         return a**b
 
     try:
-        with backends.make_executor("ray", workers=2, address="auto") as ex:
+        with executors.make_executor("ray", workers=2, address="auto") as ex:
             assert ex.started_local and ray.cluster_resources()["CPU"] == 2
             started = descendants(os.getpid()) - before
             got = sorted(r for _, r in ex.imap_unordered(power, [(2, 3), (3, 2), (5, 1)]))

@@ -237,18 +237,18 @@ def _dies_on_one(i, marks):
 
 
 def test_a_task_that_kills_its_local_worker_becomes_an_error_row_and_the_rest_run(tmp_path):
-    from lrmpc.eval import backends
+    from lrmpc.eval import executors
 
     marks = str(tmp_path / "attempts")
     results = {}
-    n = backends.run_tasks(
+    n = executors.run_tasks(
         _dies_on_one,
         [(i, marks) for i in range(5)],
         backend="local",
         workers=2,
         max_retries=1,
         on_result=results.__setitem__,
-        on_lost=lambda task, exc: ("lost", task[0], backends.is_worker_death(exc)),
+        on_lost=lambda task, exc: ("lost", task[0], executors.is_worker_death(exc)),
     )
     assert n == 5 and results == {0: 0, 1: ("lost", 1, True), 2: 20, 3: 30, 4: 40}
     assert (tmp_path / "attempts").read_text() == "xx"  # in the pool, then alone once (max_retries=1)
@@ -315,7 +315,7 @@ def _blas_env(*_):
 
 
 def test_local_workers_run_with_one_blas_thread(monkeypatch):
-    from lrmpc.eval.backends import make_executor
+    from lrmpc.eval.executors import make_executor
 
     monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
     with make_executor("local", workers=2) as ex:

@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from lrmpc.cli.main import main
-from lrmpc.eval.collect import (
+from lrmpc.learning.dataset import load_dataset
+from lrmpc.learning.features import FEATURE_SCHEMA
+from lrmpc.pipelines.collect import (
     GROUP_STRIDE,
     CollectConfig,
     CollectError,
@@ -18,8 +20,6 @@ from lrmpc.eval.collect import (
     hindsight_labels,
     rollout_labels,
 )
-from lrmpc.learning.dataset import load_dataset
-from lrmpc.learning.features import FEATURE_SCHEMA
 from lrmpc.sim.scenario import builtin_scenario
 from lrmpc.sim.simulator import CrowdSim, SimulationError
 
@@ -43,7 +43,7 @@ def test_collect_tiny_dataset_of_each_label_kind(tmp_path, labels):
 
 
 def test_collect_reuses_finished_episode_shards(tmp_path, monkeypatch):
-    import lrmpc.eval.collect as mod
+    import lrmpc.pipelines.collect as mod
 
     cfg = CollectConfig(candidates_per_step=1, max_steps=2)
     out = tmp_path / "risk.npz"
@@ -65,7 +65,7 @@ def test_collect_reuses_finished_episode_shards(tmp_path, monkeypatch):
 
 
 def test_lr_mpc_driver_labels_its_own_states_with_the_heuristic(tmp_path):
-    from lrmpc.eval.collect import collect_episode
+    from lrmpc.pipelines.collect import collect_episode
     from lrmpc.risk.heuristic import heuristic_risk
 
     sc = builtin_scenario("free-unaware")

@@ -8,8 +8,8 @@ import json
 import pytest
 
 from lrmpc.cli.main import main
-from lrmpc.eval import reproduce as rp
 from lrmpc.eval.paper_values import PAPER_TABLE_NUMBER
+from lrmpc.pipelines import reproduce as rp
 from lrmpc.sim.scenario import SCENARIO_NAMES
 
 MINI = [
@@ -49,9 +49,9 @@ def _interrupt(*args, **kwargs):
 
 @pytest.mark.slow
 def test_miniature_reproduce_end_to_end_and_resume(tmp_path, monkeypatch, capsys):
-    import lrmpc.eval.collect as collect_mod
     import lrmpc.eval.runner as runner_mod
     import lrmpc.learning.train as train_mod
+    import lrmpc.pipelines.collect as collect_mod
 
     out = tmp_path / "paper"
     # 1. interrupted in the benchmark stage: collection and training are done and recorded

@@ -23,9 +23,9 @@ THRESHOLDS = {"jrd": 0.5, "cvar_eps": 0.1, "cvar": 45.0}
 @pytest.fixture(scope="module")
 def tiny_checkpoint(tmp_path_factory):
     """A PENN trained for 3 epochs on a few collected heuristic samples."""
-    from lrmpc.eval.collect import CollectConfig, collect
     from lrmpc.learning.dataset import load_dataset
     from lrmpc.learning.train import TrainConfig, train_penn
+    from lrmpc.pipelines.collect import CollectConfig, collect
 
     tmp = tmp_path_factory.mktemp("lr")
     cfg = CollectConfig(candidates_per_step=8, max_steps=6, guide="goal")

@@ -4,7 +4,7 @@ Everything is validated before anything is written. Records go to ``OUT/episodes
 episode finishes; ``OUT/config.json`` holds the resolved configuration; ``--resume`` continues a
 killed run. ``--backend ray`` runs each episode as a Ray task on a cluster (``--address``, see
 ``docs/ray.md``) and writes exactly the same files. See :mod:`lrmpc.eval.runner` and
-:mod:`lrmpc.eval.backends`.
+:mod:`lrmpc.eval.executors`.
 
 Reliability options (:mod:`lrmpc.sim.faults`, :mod:`lrmpc.planning.guard`): ``--obs-noise SIGMA``
 (``0.05`` or ``5%``: a fraction of each human's range and speed; ``0.1m``: absolute metres and m/s),
@@ -149,7 +149,7 @@ def add_backend_arguments(parser, *, default_workers: int = 2) -> None:
     """``--workers``, ``--backend``, ``--address``, ``--max-retries``: shared by every command that runs
     episodes in parallel (``benchmark``; ``collect`` and ``reproduce`` should use it too), read back
     with :func:`backend_options`."""
-    from lrmpc.eval.backends import DEFAULT_MAX_RETRIES  # stdlib only: cheap
+    from lrmpc.eval.executors import DEFAULT_MAX_RETRIES  # stdlib only: cheap
 
     parser.add_argument(
         "--workers",
@@ -184,8 +184,8 @@ def add_backend_arguments(parser, *, default_workers: int = 2) -> None:
 
 def backend_options(args) -> dict:
     """Keyword arguments for :func:`lrmpc.eval.runner.plan_benchmark` (and
-    :func:`lrmpc.eval.backends.make_executor`) from :func:`add_backend_arguments`' options."""
-    from lrmpc.eval.backends import DEFAULT_MAX_RETRIES
+    :func:`lrmpc.eval.executors.make_executor`) from :func:`add_backend_arguments`' options."""
+    from lrmpc.eval.executors import DEFAULT_MAX_RETRIES
 
     workers = args.workers
     if workers is None and args.backend == "local":

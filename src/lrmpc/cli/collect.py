@@ -1,5 +1,5 @@
 """``lrmpc collect --episodes E --seed S --out data/risk.npz [--labels heuristic|rollout|hindsight]``: the PENN's
-training data, from HR-MPC episodes on a training seed (:mod:`lrmpc.eval.collect`)."""
+training data, from HR-MPC episodes on a training seed (:mod:`lrmpc.pipelines.collect`)."""
 
 from __future__ import annotations
 
@@ -78,7 +78,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from lrmpc.eval.collect import CollectConfig, check_training_seed, collect
+    from lrmpc.pipelines.collect import CollectConfig, check_training_seed, collect
 
     check_training_seed(args.seed)  # before anything else
     config = CollectConfig(

@@ -1,6 +1,6 @@
 """``lrmpc reproduce --out runs/paper [--episodes 100] [--workers N] [--resume] [--fresh] [--train-rl]``:
 the paper's evaluation end to end (collect -> train-risk -> benchmark -> report), see
-:mod:`lrmpc.eval.reproduce` for the stages and the rules by which they are skipped or continued."""
+:mod:`lrmpc.pipelines.reproduce` for the stages and the rules by which they are skipped or continued."""
 
 from __future__ import annotations
 
@@ -57,7 +57,7 @@ def _csv(text: str) -> list[str]:
 
 
 def config_from_args(args):
-    from lrmpc.eval.reproduce import ReproduceConfig
+    from lrmpc.pipelines.reproduce import ReproduceConfig
     from lrmpc.sim.scenario import SCENARIO_NAMES
 
     scenarios = list(SCENARIO_NAMES) if args.scenarios.strip() == "all" else _csv(args.scenarios)
@@ -87,7 +87,7 @@ def command_line(argv: list[str] | None = None) -> str:
 
 
 def run(args) -> int:
-    from lrmpc.eval.reproduce import active_stages, export_report, reproduce
+    from lrmpc.pipelines.reproduce import active_stages, export_report, reproduce
 
     config = config_from_args(args)
     if args.resume and args.fresh:

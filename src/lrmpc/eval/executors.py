@@ -458,7 +458,7 @@ def _start_reaper() -> subprocess.Popen | None:
     fate-sharing stops the GCS, raylet and workers, but not the raylet's agent processes."""
     if not sys.platform.startswith("linux"):
         return None
-    code = "import sys; from lrmpc.eval.backends import _reaper_main; _reaper_main(int(sys.argv[1]))"
+    code = "import sys; from lrmpc.eval.executors import _reaper_main; _reaper_main(int(sys.argv[1]))"
     try:
         return subprocess.Popen(
             [sys.executable, "-c", code, str(os.getpid())], stdin=subprocess.PIPE, start_new_session=True

@@ -29,7 +29,7 @@ exception no longer makes an error record: it is a guarded fallback, counted in 
 with the first message in ``planner_error``. ``n_over_budget`` depends on wall time, like
 :data:`lrmpc.eval.metrics.TIMING_FIELDS` (it is always 0 without a budget).
 
-Where episodes run is the plan's ``backend`` (:mod:`lrmpc.eval.backends`): ``local`` worker processes
+Where episodes run is the plan's ``backend`` (:mod:`lrmpc.eval.executors`): ``local`` worker processes
 use the ``spawn`` start method (no state, threads, locks or open files, is inherited from the parent,
 and each worker exits if the parent dies, so killed runs leave no orphans behind); ``ray`` runs each
 episode as one Ray task on a cluster (``address``). Either way the records come back to this process,
@@ -54,7 +54,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lrmpc.eval.backends import (
+from lrmpc.eval.executors import (
     BACKENDS,
     DEFAULT_MAX_RETRIES,
     START_METHOD,
@@ -101,7 +101,7 @@ class BenchmarkAborted(RuntimeError):
 class BenchmarkPlan:
     """A validated benchmark: methods (registry names), scenarios (``ScenarioConfig``), seed, episodes, and
     where it runs: ``backend`` (``local``/``ray``), ``workers`` (episodes at once; None only for ``ray``:
-    all of the cluster's CPUs), ``address`` (Ray only) and ``max_retries`` (see :mod:`lrmpc.eval.backends`)."""
+    all of the cluster's CPUs), ``address`` (Ray only) and ``max_retries`` (see :mod:`lrmpc.eval.executors`)."""
 
     methods: tuple[str, ...]
     scenarios: tuple  # tuple[ScenarioConfig, ...]
@@ -164,7 +164,7 @@ def plan_benchmark(
     ``method_overrides``: ``{method: {option: value}}`` config overrides (e.g. an ``lr-mpc``
     ``checkpoint``); they are part of the resolved configs in ``config.json`` and reach the workers.
     Raises :class:`BenchmarkError` (or the registry's / scenario loader's / fault config's ``ValueError``), and
-    :class:`lrmpc.eval.backends.RayNotInstalled` (an ``ImportError``) for ``backend="ray"`` without Ray.
+    :class:`lrmpc.eval.executors.RayNotInstalled` (an ``ImportError``) for ``backend="ray"`` without Ray.
     """
     from lrmpc.planning.registry import method_config
     from lrmpc.sim.scenario import SCENARIO_NAMES, ScenarioConfig, load_scenario
@@ -683,7 +683,7 @@ def lost_record(task: tuple, exc: BaseException) -> dict:
 def _execute(
     executor, todo: list[Key], scenarios: dict, seed: int, faults=NO_FAULTS, budget_ms=None, overrides=None
 ) -> Iterable[dict]:
-    """Records of ``todo`` in completion order, from ``executor`` (:mod:`lrmpc.eval.backends`)."""
+    """Records of ``todo`` in completion order, from ``executor`` (:mod:`lrmpc.eval.executors`)."""
     tasks = episode_tasks(todo, scenarios, seed, faults, budget_ms, overrides)
     try:
         for _, record in executor.imap_unordered(run_one, tasks, on_lost=lost_record):

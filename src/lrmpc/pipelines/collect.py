@@ -332,7 +332,7 @@ def collect_episode(scenario, scenario_index: int, seed: int, episode: int, conf
 
     try:
         return _collect_episode(scenario, scenario_index, seed, episode, CollectConfig(**config))
-    except Exception as exc:  # a task turns its errors into a result (lrmpc.eval.backends)
+    except Exception as exc:  # a task turns its errors into a result (lrmpc.eval.executors)
         return {
             "scenario": scenario.name,
             "episode": episode,
@@ -465,9 +465,9 @@ def collect(
     """Collect ``episodes`` episodes per scenario on training ``seed`` and write the dataset ``out``
     atomically (module docstring). ``max_samples``: when more were collected, keep a seeded uniform
     random subset of that size (None: keep all). Episodes run through
-    :func:`lrmpc.eval.backends.make_executor`; failed episodes are reported in ``errors`` and left out."""
+    :func:`lrmpc.eval.executors.make_executor`; failed episodes are reported in ``errors`` and left out."""
     from lrmpc import __version__
-    from lrmpc.eval.backends import DEFAULT_MAX_RETRIES, make_executor
+    from lrmpc.eval.executors import DEFAULT_MAX_RETRIES, make_executor
     from lrmpc.learning.dataset import save_dataset
     from lrmpc.learning.features import FEATURE_SCHEMA
     from lrmpc.sim.scenario import SCENARIO_NAMES, load_scenario

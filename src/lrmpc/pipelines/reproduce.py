@@ -2,7 +2,7 @@
 
 Stages, each in its own directory of the output ``OUT``::
 
-    collect/    risk.npz                 HR-MPC risk dataset on the training seed (lrmpc.eval.collect)
+    collect/    risk.npz                 HR-MPC risk dataset on the training seed (lrmpc.pipelines.collect)
     train/      penn.pt, penn.curve.*    the PENN trained on it, thresholds from its validation split
     rl/         attn_rnn.pt              (only with train_rl) AttnRNN trained with PPO (lrmpc.learning.rl)
     benchmark/  episodes.jsonl, ...      orca, sf, attn-rnn, hr-mpc, lr-mpc on the four scenarios,
@@ -47,7 +47,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lrmpc.eval.backends import SINGLE_THREAD_ENV, single_thread_blas
+from lrmpc.eval.executors import SINGLE_THREAD_ENV, single_thread_blas
 from lrmpc.io import write_atomic
 
 MANIFEST = "manifest.json"
@@ -230,7 +230,7 @@ def _scenarios(cfg: ReproduceConfig) -> list:
 
 def _collect_config(ctx: Context) -> dict:
     from lrmpc import __version__
-    from lrmpc.eval.collect import CollectConfig
+    from lrmpc.pipelines.collect import CollectConfig
 
     c = ctx.config
     cc = CollectConfig(candidates_per_step=c.candidates_per_step, max_steps=c.collect_max_steps)
@@ -245,7 +245,7 @@ def _collect_config(ctx: Context) -> dict:
 
 
 def _run_collect(ctx: Context, partial: bool) -> list[Path]:
-    from lrmpc.eval.collect import CollectConfig, collect
+    from lrmpc.pipelines.collect import CollectConfig, collect
 
     c, p = ctx.config, ctx.progress
     cc = CollectConfig(candidates_per_step=c.candidates_per_step, max_steps=c.collect_max_steps)
@@ -513,7 +513,7 @@ def figure_trace(method: str, scenario, seed: int, episode: int, overrides: dict
         from lrmpc.planning.registry import make_planner
 
         return run_episode(make_planner(method, **overrides), scenario, seed=seed, episode=episode, explain=explain)
-    except Exception as exc:  # a task turns its errors into a result (lrmpc.eval.backends)
+    except Exception as exc:  # a task turns its errors into a result (lrmpc.eval.executors)
         return {"error": f"{method}: {type(exc).__name__}: {exc}"}
 
 
@@ -521,7 +521,7 @@ def _figures(ctx: Context) -> list[Path]:
     """Fig. 9 (every method on one episode of the figure scenario at three time points) and the GIF of
     LR-MPC (or the last method) in that episode, with its explanations. The episodes run in worker
     processes like the benchmark's (same thread settings)."""
-    from lrmpc.eval.backends import make_executor
+    from lrmpc.eval.executors import make_executor
     from lrmpc.eval.render import animate_episode, compare_figure
 
     c = ctx.config
@@ -653,7 +653,7 @@ def reproduce(
             _clear_stage(out, s)
         for name in (REPORT_FILE, STATE_FILE):
             (out / name).unlink(missing_ok=True)
-    with single_thread_blas():  # inherited by every spawned worker process (see lrmpc.eval.backends)
+    with single_thread_blas():  # inherited by every spawned worker process (see lrmpc.eval.executors)
         return _reproduce(out, config, ctx, resume=resume, fresh=fresh, redo=redo, names=names, command=command)
 
 
