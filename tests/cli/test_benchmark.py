@@ -203,7 +203,7 @@ def test_set_overrides_a_method_option_and_is_recorded(tmp_path, short, capsys):
 
 
 def test_set_nested_option_keeps_the_methods_other_sub_defaults():
-    from lrmpc.cli.benchmark import parse_set_options
+    from lrmpc.cli.common import parse_set_options
     from lrmpc.planning.registry import method_config
 
     got = parse_set_options(

@@ -6,7 +6,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from lrmpc.cli.benchmark import add_backend_arguments, backend_options
+from lrmpc.cli.common import add_backend_arguments, backend_options
 from lrmpc.learning.dataset import LABEL_KINDS
 
 

@@ -28,7 +28,7 @@ def _side(spec: str) -> tuple[Path, str | None]:
 
 
 def _load(spec: str):
-    from lrmpc.cli.main import CliError
+    from lrmpc.cli.common import CliError
     from lrmpc.eval.runner import read_records
 
     run_dir, method = _side(spec)

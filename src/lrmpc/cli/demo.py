@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from lrmpc.cli.common import make_out_dir
 from lrmpc.planning.registry import DEFAULT_METHOD
 
 
@@ -29,15 +30,6 @@ def add_parser(sub) -> None:
         help="PENN checkpoint for lr-mpc (default: the one shipped in the package)",
     )
     p.set_defaults(run=run)
-
-
-def make_out_dir(out: Path) -> Path:
-    """Create the output directory; a path that cannot be one is a user error (``ValueError``)."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ValueError(f"cannot create output directory {out}: {exc.strerror or exc}") from exc
-    return out
 
 
 def run(args) -> int:

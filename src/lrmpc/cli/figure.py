@@ -35,7 +35,7 @@ def add_parser(sub) -> None:
 
 
 def run_compare(args) -> int:
-    from lrmpc.cli.demo import make_out_dir
+    from lrmpc.cli.common import make_out_dir
     from lrmpc.eval.episode import run_episode
     from lrmpc.planning.registry import make_planner
     from lrmpc.sim.scenario import load_scenario

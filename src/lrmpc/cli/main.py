@@ -15,6 +15,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 from lrmpc import __version__  # noqa: E402 (cheap: no numpy)
+from lrmpc.cli.common import CliError  # noqa: E402 (stdlib only)
 
 # sub-command name -> module with ``add_parser(subparsers)`` and ``run(args) -> int``
 COMMANDS = {
@@ -30,10 +31,6 @@ COMMANDS = {
     "reproduce": "lrmpc.cli.reproduce",
     "compare": "lrmpc.cli.compare",
 }
-
-
-class CliError(Exception):
-    """A user error: printed as one line, exit code 2."""
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from lrmpc.cli.benchmark import add_backend_arguments, backend_options
+from lrmpc.cli.common import add_backend_arguments, backend_options
 
 
 def add_parser(sub) -> None:
@@ -91,7 +91,7 @@ def run(args) -> int:
 
     config = config_from_args(args)
     if args.resume and args.fresh:
-        from lrmpc.cli.main import CliError
+        from lrmpc.cli.common import CliError
 
         raise CliError("--resume and --fresh exclude each other")
     progress = StageProgress([s.name for s in active_stages(config)], {s.name: s.title for s in active_stages(config)})

@@ -65,7 +65,7 @@ def output_paths(out: Path) -> dict[str, Path]:
 
 
 def run(args) -> int:
-    from lrmpc.cli.main import CliError
+    from lrmpc.cli.common import CliError
     from lrmpc.learning.dataset import load_dataset, merge_datasets
 
     if args.max_epochs < 1:
