@@ -12,7 +12,7 @@ import pytest
 from lrmpc.eval import runner
 from lrmpc.eval.metrics import TIMING_FIELDS
 from lrmpc.planning.base import Action, ConfiguredPlanner
-from lrmpc.planning.registry import METHODS, UnknownMethodError
+from lrmpc.planning.registry import PLANNERS, PlannerSpec, UnknownMethodError
 from lrmpc.sim.scenario import SCENARIO_NAMES, ScenarioError
 
 
@@ -194,8 +194,9 @@ class ResetBoomPlanner(BoomPlanner):
 def test_a_planner_exception_is_a_guarded_fallback_and_an_episode_that_raises_an_error_record(
     tmp_path, short, monkeypatch
 ):
-    monkeypatch.setitem(METHODS, "boom", f"{__name__}:BoomPlanner")  # in-process only: --workers 1
-    monkeypatch.setitem(METHODS, "reset-boom", f"{__name__}:ResetBoomPlanner")
+    # registered in this process only: --workers 1
+    monkeypatch.setitem(PLANNERS, "boom", PlannerSpec("boom", f"{__name__}:BoomPlanner", "Boom"))
+    monkeypatch.setitem(PLANNERS, "reset-boom", PlannerSpec("reset-boom", f"{__name__}:ResetBoomPlanner", "Boom"))
     plan = runner.plan_benchmark("boom,reset-boom,orca", str(short), episodes=2, workers=1)
     result = runner.run_benchmark(plan, tmp_path / "run")
     assert result.n_run == 6 and result.n_errors == 2

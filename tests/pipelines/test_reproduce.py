@@ -181,7 +181,7 @@ def test_train_rl_gives_attn_rnn_this_runs_weights(tmp_path):
     plan = rp._benchmark_plan(ctx)
     assert plan.method_overrides == {"attn-rnn": {"weights": str((tmp_path / "rl" / rp.RL_WEIGHTS).resolve())}}
     shipped = rp._benchmark_config(rp.Context(out=tmp_path, config=rp.ReproduceConfig(methods=("orca", "attn-rnn"))))
-    assert shipped["weights"]["attn-rnn"] == rp.file_digest(shipped_weights_path())
+    assert shipped["weights"]["attn-rnn"]["weights"] == rp.file_digest(shipped_weights_path())
 
 
 def test_export_mirrors_the_stage_folders_and_keeps_other_files(tmp_path):

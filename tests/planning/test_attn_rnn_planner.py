@@ -17,7 +17,7 @@ from lrmpc.sim.types import HumanArrays, Observation
 def test_registry_and_module_import_do_not_import_torch():
     code = (
         "import sys, lrmpc, lrmpc.planning.registry as r, lrmpc.planning.attn_rnn;"
-        "assert 'attn-rnn' in r.METHODS; assert 'torch' not in sys.modules, 'torch imported'"
+        "assert 'attn-rnn' in r.PLANNERS; assert 'torch' not in sys.modules, 'torch imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
 

@@ -18,7 +18,13 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from lrmpc.cli.common import add_backend_arguments, add_set_argument, backend_options, method_overrides
+from lrmpc.cli.common import (
+    add_artefact_arguments,
+    add_backend_arguments,
+    add_set_argument,
+    backend_options,
+    method_overrides,
+)
 
 
 def add_parser(sub) -> None:
@@ -28,7 +34,10 @@ def add_parser(sub) -> None:
         description="Run every (method, scenario, episode) once, in parallel worker processes; "
         "each finished episode is saved at once, so a killed run can be --resume'd.",
     )
-    p.add_argument("--methods", default="orca,sf", help="comma-separated method names (default: orca,sf)")
+    from lrmpc.planning.registry import method_names
+
+    names = ", ".join(method_names())
+    p.add_argument("--methods", default="orca,sf", help=f"comma-separated method names ({names}; default: orca,sf)")
     p.add_argument(
         "--scenarios",
         default="all",
@@ -41,12 +50,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/bench"), help="run directory (default runs/bench)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out: run only missing episodes")
     p.add_argument("--paper", action="store_true", help="show the paper's numbers next to ours in the report")
-    p.add_argument(
-        "--checkpoint",
-        type=Path,
-        default=None,
-        help="PENN checkpoint for lr-mpc (default: the shipped one); recorded in config.json",
-    )
+    add_artefact_arguments(p)
     add_set_argument(p)
     p.set_defaults(run=run)
 

@@ -149,14 +149,45 @@ def _typed(item: str, default, value, raw: str):
     return value
 
 
-def method_overrides(args) -> dict:
-    """Per-method config overrides from the options: ``--set`` items, and ``--checkpoint`` for ``lr-mpc``."""
+def add_artefact_arguments(parser, *, several: bool = True) -> None:
+    """One option per artefact flag in the registry (``--checkpoint``, ``--weights``: files a method
+    loads instead of its default, :class:`lrmpc.planning.registry.Artefact`); read back with
+    :func:`artefact_options`. ``several``: the command runs several methods (help says which)."""
+    from lrmpc.planning.registry import PLANNERS, artefact_flags
 
+    for flag in artefact_flags():
+        owners = [(s.name, a) for s in PLANNERS.values() if (a := s.artefact(flag)) is not None]
+        what = "; ".join(f"{a.description} for {name}" for name, a in owners)
+        parser.add_argument(
+            f"--{flag}",
+            type=Path,
+            default=None,
+            help=f"{what} (default: the shipped one)" + ("; recorded in config.json" if several else ""),
+        )
+
+
+def artefact_options(args, methods) -> dict:
+    """``{method: {option: path}}`` from :func:`add_artefact_arguments`' options given for ``methods``."""
+    from lrmpc.planning.registry import artefact_flags, artefact_overrides
+
+    out: dict = {}
+    for flag in artefact_flags():
+        path = getattr(args, flag, None)
+        if path is None:
+            continue
+        try:
+            for method, opts in artefact_overrides(methods, flag, path).items():
+                out.setdefault(method, {}).update(opts)
+        except ValueError as exc:
+            raise CliError(str(exc)) from exc
+    return out
+
+
+def method_overrides(args) -> dict:
+    """Per-method config overrides from the options: ``--set`` items and the artefact options
+    (:func:`artefact_options`); an artefact option wins over a ``--set`` of the same config field."""
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     out = parse_set_options(getattr(args, "set", None) or [], methods)
-    if getattr(args, "checkpoint", None) is None:
-        return out
-    if "lr-mpc" not in methods:
-        raise CliError("--checkpoint is an lr-mpc option, but lr-mpc is not in --methods")
-    out.setdefault("lr-mpc", {})["checkpoint"] = str(args.checkpoint)
+    for method, opts in artefact_options(args, methods).items():
+        out.setdefault(method, {}).update(opts)
     return out

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from lrmpc.cli.common import make_out_dir
+from lrmpc.cli.common import add_artefact_arguments, artefact_options, make_out_dir
 from lrmpc.planning.registry import DEFAULT_METHOD
 
 
@@ -23,12 +23,7 @@ def add_parser(sub) -> None:
         default=200,
         help="at most this many GIF frames, spread over the episode (default 200)",
     )
-    p.add_argument(
-        "--checkpoint",
-        type=Path,
-        default=None,
-        help="PENN checkpoint for lr-mpc (default: the one shipped in the package)",
-    )
+    add_artefact_arguments(p, several=False)
     p.set_defaults(run=run)
 
 
@@ -42,7 +37,7 @@ def run(args) -> int:
     if args.max_frames < 2:
         raise ValueError(f"--max-frames must be at least 2, got {args.max_frames}")
     scenario = load_scenario(args.scenario)
-    overrides = {} if args.checkpoint is None else {"checkpoint": str(args.checkpoint)}
+    overrides = artefact_options(args, [args.method]).get(args.method, {})
     planner = make_planner(args.method, **overrides)
     out = make_out_dir(args.out)
     trace = run_episode(planner, scenario, seed=args.seed, episode=args.episode, explain=True)

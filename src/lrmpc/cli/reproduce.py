@@ -11,6 +11,19 @@ import time
 from pathlib import Path
 
 from lrmpc.cli.common import add_backend_arguments, backend_options
+from lrmpc.pipelines.reproduce import STAGES
+
+#: ReproduceConfig fields settable by hidden options (``--collect-episodes`` ...) and their types.
+HIDDEN_OPTIONS = {
+    "collect_episodes": int,
+    "collect_max_steps": int,
+    "candidates_per_step": int,
+    "max_samples": int,
+    "max_epochs": int,
+    "scenario_time_limit": float,
+    "rl_steps": int,
+    "gif_max_frames": int,
+}
 
 
 def add_parser(sub) -> None:
@@ -29,7 +42,7 @@ def add_parser(sub) -> None:
     p.add_argument("--fresh", action="store_true", help="remove every stage's outputs in --out and redo all")
     p.add_argument(
         "--redo",
-        choices=["collect", "train", "rl", "benchmark", "report"],
+        choices=STAGES,
         default=None,
         help="with --resume: redo this stage and every later one (e.g. after changing a planner's code)",
     )
@@ -38,16 +51,10 @@ def add_parser(sub) -> None:
     )
     add_backend_arguments(p, default_workers=2)
     h = argparse.SUPPRESS  # smaller runs (tests, quick looks); they enter the stages' config hashes
-    p.add_argument("--collect-episodes", type=int, default=22, help=h)
-    p.add_argument("--collect-max-steps", type=int, default=None, help=h)
-    p.add_argument("--candidates-per-step", type=int, default=4, help=h)
-    p.add_argument("--max-samples", type=int, default=40_000, help=h)
-    p.add_argument("--max-epochs", type=int, default=1000, help=h)
-    p.add_argument("--scenario-time-limit", type=float, default=None, help=h)
+    for name, kind in HIDDEN_OPTIONS.items():  # default None: ReproduceConfig's own default
+        p.add_argument(f"--{name.replace('_', '-')}", type=kind, default=None, help=h)
     p.add_argument("--scenarios", default="all", help=h)
-    p.add_argument("--methods", default=",".join(("orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc")), help=h)
-    p.add_argument("--rl-steps", type=int, default=3_000_000, help=h)
-    p.add_argument("--gif-max-frames", type=int, default=50, help=h)
+    p.add_argument("--methods", default=None, help=h)  # default: the paper's methods (the registry's)
     p.add_argument("--export", type=Path, default=None, help=h)  # copy the report and its files there
     p.set_defaults(run=run)
 
@@ -57,28 +64,17 @@ def _csv(text: str) -> list[str]:
 
 
 def config_from_args(args):
-    from lrmpc.pipelines.reproduce import ReproduceConfig
+    from lrmpc.pipelines.reproduce import FIGURE_SCENARIO, ReproduceConfig
     from lrmpc.sim.scenario import SCENARIO_NAMES
 
     scenarios = list(SCENARIO_NAMES) if args.scenarios.strip() == "all" else _csv(args.scenarios)
     kwargs = {}
-    if "obstacle-unaware" not in scenarios and scenarios:
+    if FIGURE_SCENARIO not in scenarios and scenarios:
         kwargs["figure_scenario"] = scenarios[-1]
-    return ReproduceConfig(
-        episodes=args.episodes,
-        methods=tuple(_csv(args.methods)),
-        scenarios=tuple(scenarios),
-        scenario_time_limit=args.scenario_time_limit,
-        collect_episodes=args.collect_episodes,
-        candidates_per_step=args.candidates_per_step,
-        collect_max_steps=args.collect_max_steps,
-        max_samples=args.max_samples,
-        max_epochs=args.max_epochs,
-        train_rl=args.train_rl,
-        rl_steps=args.rl_steps,
-        gif_max_frames=args.gif_max_frames,
-        **kwargs,
-    )
+    kwargs.update({k: getattr(args, k) for k in HIDDEN_OPTIONS if getattr(args, k) is not None})
+    if args.methods is not None:
+        kwargs["methods"] = tuple(_csv(args.methods))
+    return ReproduceConfig(episodes=args.episodes, scenarios=tuple(scenarios), train_rl=args.train_rl, **kwargs)
 
 
 def command_line(argv: list[str] | None = None) -> str:

@@ -32,6 +32,8 @@ from collections.abc import Iterable
 import numpy as np
 
 from lrmpc.eval.metrics import ZONE_NAMES
+from lrmpc.planning.registry import method_order
+from lrmpc.sim.scenario import SCENARIO_NAMES
 
 #: Two-sided confidence level of every interval.
 CONFIDENCE = 0.95
@@ -65,9 +67,6 @@ OPTIONAL_METRICS: tuple[str, ...] = (
     "jerk_mean_mps3",
     "jerk_max_mps3",
 )
-#: Scenario and method orders of the report (others follow in alphabetical order).
-SCENARIO_ORDER: tuple[str, ...] = ("free-aware", "obstacle-aware", "free-unaware", "obstacle-unaware")
-METHOD_ORDER: tuple[str, ...] = ("orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc")
 
 
 def _z_value(confidence: float = CONFIDENCE) -> float:
@@ -114,16 +113,18 @@ def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def _order(value: str, known: tuple[str, ...]) -> tuple[int, str]:
-    return (known.index(value) if value in known else len(known), value)
+def _scenario_order(name: str) -> tuple[int, str]:
+    return (SCENARIO_NAMES.index(name), "") if name in SCENARIO_NAMES else (len(SCENARIO_NAMES), name)
 
 
 def group_records(records: Iterable[dict]) -> dict[tuple[str, str], list[dict]]:
-    """Records grouped by (method, scenario), in report order (scenario order, then method order)."""
+    """Records grouped by (method, scenario), in report order: scenarios as
+    :data:`~lrmpc.sim.scenario.SCENARIO_NAMES`, methods as the registry's ``order``
+    (:func:`~lrmpc.planning.registry.method_order`), unknown names of either alphabetically after."""
     groups: dict[tuple[str, str], list[dict]] = {}
     for rec in records:
         groups.setdefault((str(rec.get("method")), str(rec.get("scenario"))), []).append(rec)
-    keys = sorted(groups, key=lambda k: (_order(k[1], SCENARIO_ORDER), _order(k[0], METHOD_ORDER)))
+    keys = sorted(groups, key=lambda k: (_scenario_order(k[1]), method_order(k[0])))
     return {k: groups[k] for k in keys}
 
 

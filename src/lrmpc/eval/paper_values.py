@@ -1,7 +1,8 @@
 """The paper's own results (Tables I-IV of the LR-MPC paper), as one data table.
 
 ``PAPER_TABLE[scenario][method]`` is ``(SR %, mean T s, mean L m, mean T_succ s, mean L_succ m)``
-in the order of :data:`PAPER_COLUMNS`, copied from the paper (and issue 3).
+in the order of :data:`PAPER_COLUMNS`, copied from the paper (and issue 3); ``method`` is the
+paper's name of a method, the ``paper`` field of its spec in :mod:`lrmpc.planning.registry`.
 """
 
 from __future__ import annotations
@@ -9,7 +10,6 @@ from __future__ import annotations
 #: Summary-row fields (:mod:`lrmpc.eval.aggregate`) that the paper's five columns correspond to.
 #: The paper reports SR in percent; our ``sr`` is a fraction.
 PAPER_COLUMNS: tuple[str, ...] = ("sr", "time_mean", "path_mean", "time_succ_mean", "path_succ_mean")
-PAPER_METHODS: tuple[str, ...] = ("ORCA", "SF", "AttnRNN", "HR-MPC", "LR-MPC")
 #: Table number of each scenario in the paper.
 PAPER_TABLE_NUMBER: dict[str, str] = {
     "free-aware": "I",
@@ -57,9 +57,21 @@ def _normalise(name: str) -> str:
 
 
 def paper_method_name(method: str) -> str | None:
-    """The paper's name of one of our methods (``"lr-mpc"``, ``"lr_mpc"`` -> ``"LR-MPC"``), or None."""
+    """The paper's name of one of our methods (``"lr-mpc"``, ``"lr_mpc"`` -> ``"LR-MPC"``; from the
+    registry's specs, spelling of dashes, underscores and case aside), or None."""
+    from lrmpc.planning.registry import PLANNERS
+
     key = _normalise(method)
-    return next((m for m in PAPER_METHODS if _normalise(m) == key), None)
+    return next(
+        (s.paper for s in PLANNERS.values() if s.paper and key in (_normalise(s.name), _normalise(s.paper))), None
+    )
+
+
+def paper_method_names() -> list[str]:
+    """The paper's names of the registered methods that it reports, in table order."""
+    from lrmpc.planning.registry import PLANNERS, paper_methods
+
+    return [PLANNERS[m].paper for m in paper_methods()]
 
 
 def paper_row(scenario: str, method: str) -> dict[str, float] | None:

@@ -25,10 +25,10 @@ from lrmpc.eval.aggregate import BOOTSTRAP_RESAMPLES, CONFIDENCE, ERROR_OUTCOME,
 from lrmpc.eval.metrics import RECORD_KEY, ZONE_NAMES
 from lrmpc.eval.paper_values import (
     PAPER_COLUMNS,
-    PAPER_METHODS,
     PAPER_TABLE,
     PAPER_TABLE_NUMBER,
     paper_method_name,
+    paper_method_names,
     paper_row,
 )
 from lrmpc.io import write_atomic
@@ -173,7 +173,7 @@ def scenario_table(scenario: str, rows: list[dict], *, paper: bool = False) -> l
         body.append(cells + _extra_cells(row) + [str(row["n_errors"])])
     if paper:
         ran = {paper_method_name(r["method"]) for r in rows}
-        for method in PAPER_METHODS:
+        for method in paper_method_names():
             ref = paper_row(scenario, method)
             if ref is None or method in ran:
                 continue

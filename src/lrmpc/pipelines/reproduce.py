@@ -5,9 +5,11 @@ Stages, each in its own directory of the output ``OUT``::
     collect/    risk.npz                 HR-MPC risk dataset on the training seed (lrmpc.pipelines.collect)
     train/      penn.pt, penn.curve.*    the PENN trained on it, thresholds from its validation split
     rl/         attn_rnn.pt              (only with train_rl) AttnRNN trained with PPO (lrmpc.learning.rl)
-    benchmark/  episodes.jsonl, ...      orca, sf, attn-rnn, hr-mpc, lr-mpc on the four scenarios,
-                                         evaluation seed 0, episodes 0..N-1 (lrmpc.eval.runner);
-                                         lr-mpc uses *this run's* checkpoint (``checkpoint=`` override)
+    benchmark/  episodes.jsonl, ...      the paper's methods (registry specs with a paper name) on the
+                                         four scenarios, evaluation seed 0, episodes 0..N-1
+                                         (lrmpc.eval.runner); a method whose artefact an earlier stage
+                                         trains (``Artefact.produced_by``: lr-mpc's checkpoint, with
+                                         train_rl attn-rnn's weights) uses *this run's* file
     report/     fig9_*.png, *.gif        Fig. 9 and the LR-MPC animation; the benchmark's report.md,
                                          summary.csv and zone figures (lrmpc.eval.report.write_report)
     report.md                            the reproduction report (tables vs paper, figures, timings)
@@ -49,16 +51,28 @@ from pathlib import Path
 
 from lrmpc.eval.executors import SINGLE_THREAD_ENV, single_thread_blas
 from lrmpc.io import write_atomic
+from lrmpc.planning.registry import DEFAULT_METHOD  # the GIF's method and the Fig. 9 episode rule's
 
 MANIFEST = "manifest.json"
 STATE_FILE = "reproduce.json"
 REPORT_FILE = "report.md"
 STAGES = ("collect", "train", "rl", "benchmark", "report")
-PAPER_METHODS = ("orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc")
 FIGURE_SCENARIO = "obstacle-unaware"
 DATASET = "risk.npz"
 CHECKPOINT = "penn.pt"
 RL_WEIGHTS = "attn_rnn.pt"
+
+
+def _paper_methods() -> list[str]:
+    from lrmpc.planning.registry import paper_methods
+
+    return paper_methods()
+
+
+def _scenario_names() -> list[str]:
+    from lrmpc.sim.scenario import SCENARIO_NAMES
+
+    return list(SCENARIO_NAMES)
 
 
 class ReproduceError(ValueError):
@@ -80,8 +94,8 @@ class ReproduceConfig:
 
     episodes: int = 100
     seed: int = 0
-    methods: tuple[str, ...] = PAPER_METHODS
-    scenarios: tuple[str, ...] = ("free-aware", "obstacle-aware", "free-unaware", "obstacle-unaware")
+    methods: tuple[str, ...] = field(default_factory=lambda: tuple(_paper_methods()))
+    scenarios: tuple[str, ...] = field(default_factory=lambda: tuple(_scenario_names()))
     scenario_time_limit: float | None = None
     collect_episodes: int = 22
     collect_seed: int = 1
@@ -361,23 +375,29 @@ def _run_rl(ctx: Context, partial: bool) -> list[Path]:
     return [weights]
 
 
-def _attn_weights(ctx: Context) -> Path:
-    if ctx.config.train_rl:
-        return ctx.path("rl", RL_WEIGHTS).resolve()
-    from lrmpc.planning.attn_rnn import shipped_weights_path
+def _artefacts(ctx: Context) -> dict[str, dict[str, tuple[Path, bool]]]:
+    """``{method: {option: (path, trained_here)}}``: every artefact of the benchmarked methods, the file
+    an active stage of this run trains (``Artefact.produced_by``) or else the artefact's default."""
+    from lrmpc.planning.registry import spec
 
-    return shipped_weights_path()
+    active = {s.name for s in active_stages(ctx.config)}
+    out: dict = {}
+    for m in ctx.config.methods:
+        for a in spec(m).artefacts:
+            if a.produced_by is not None and a.produced_by[0] in active:
+                out.setdefault(m, {})[a.option] = (ctx.path(*a.produced_by).resolve(), True)
+            elif (default := a.default_path()) is not None:
+                out.setdefault(m, {})[a.option] = (default, False)
+    return out
 
 
 def _benchmark_plan(ctx: Context):
     from lrmpc.eval.runner import plan_benchmark
 
     c = ctx.config
-    overrides = {}
-    if "lr-mpc" in c.methods:
-        overrides["lr-mpc"] = {"checkpoint": str(ctx.path("train", CHECKPOINT).resolve())}
-    if "attn-rnn" in c.methods and c.train_rl:
-        overrides["attn-rnn"] = {"weights": str(_attn_weights(ctx))}
+    overrides = {
+        m: {opt: str(path) for opt, (path, here) in arts.items() if here} for m, arts in _artefacts(ctx).items()
+    }
     return plan_benchmark(
         list(c.methods),
         _scenarios(c),
@@ -389,17 +409,18 @@ def _benchmark_plan(ctx: Context):
 
 
 def _validate(ctx: Context) -> None:
-    """Methods, scenarios and backend checked before anything is written (``lr-mpc`` is checked once its
-    checkpoint exists: resolving its config loads it)."""
+    """Methods, scenarios and backend checked before anything is written (a method with artefacts, such
+    as ``lr-mpc``, is checked once they exist: resolving its config loads them)."""
     from lrmpc.eval.runner import plan_benchmark
-    from lrmpc.planning.registry import method_names
+    from lrmpc.planning.registry import PLANNERS, method_names
 
     c = ctx.config
-    unknown = [m for m in c.methods if m not in method_names()]
+    unknown = [m for m in c.methods if m not in PLANNERS]
     if unknown:
         raise ReproduceError(f"unknown method {unknown[0]!r}; known: {', '.join(method_names())}")
+    plain = [m for m in c.methods if not PLANNERS[m].artefacts]
     plan_benchmark(
-        [m for m in c.methods if m not in ("lr-mpc", "attn-rnn")] or ["orca"],
+        plain or [next(n for n in method_names() if not PLANNERS[n].artefacts)],
         _scenarios(c),
         seed=c.seed,
         episodes=c.episodes,
@@ -408,14 +429,14 @@ def _validate(ctx: Context) -> None:
 
 
 def _benchmark_config(ctx: Context) -> dict:
-    """The plan's identity (method configs incl. the checkpoint path, full scenarios, seed), the
-    upstream hashes and the weights' digests; ``episodes`` is compared separately (a run can grow)."""
-    c = ctx.config
+    """The plan's identity (method configs incl. artefact paths, full scenarios, seed), the upstream
+    hashes and the digests of the artefacts' files in use; ``episodes`` is compared separately (a run
+    can grow)."""
     plan = _benchmark_plan(ctx)
-    weights = {}
-    if "attn-rnn" in c.methods:
-        w = _attn_weights(ctx)
-        weights["attn-rnn"] = file_digest(w) if w.is_file() else None
+    weights = {
+        m: {opt: file_digest(path) if path.is_file() else None for opt, (path, _) in arts.items()}
+        for m, arts in _artefacts(ctx).items()
+    }
     return {
         "identity": json.loads(_json(plan.identity())),
         "upstream": ctx.upstream("train", "rl"),
@@ -486,7 +507,7 @@ def _records(ctx: Context) -> list[dict]:
     return read_episodes(ctx.out / "benchmark" / "episodes.jsonl", [])
 
 
-def figure_episode(records: list[dict], scenario: str, method: str = "lr-mpc") -> int:
+def figure_episode(records: list[dict], scenario: str, method: str = DEFAULT_METHOD) -> int:
     """The Fig. 9 episode: the lowest-index episode of ``scenario`` that ``method`` finished successfully
     (an episode where the comparison is informative), else 0."""
     ok = sorted(
@@ -527,7 +548,7 @@ def _figures(ctx: Context) -> list[Path]:
     c = ctx.config
     plan = _benchmark_plan(ctx)
     scenario = next(s for s in plan.scenarios if s.name == c.figure_scenario)
-    gif_method = "lr-mpc" if "lr-mpc" in c.methods else c.methods[-1]
+    gif_method = DEFAULT_METHOD if DEFAULT_METHOD in c.methods else c.methods[-1]
     episode = figure_episode(_records(ctx), scenario.name, gif_method)
     tasks = [(m, scenario, c.seed, episode, plan.method_overrides.get(m, {}), m == gif_method) for m in c.methods]
     results = {}

@@ -1,6 +1,13 @@
 """Methods found by name, imported lazily (so ``lrmpc benchmark --methods orca`` never imports torch).
 
-Each entry is ``"module:factory"``; the factory takes keyword overrides of the planner's config.
+Each method is one :class:`PlannerSpec`: its registry name, where its planner class lives
+(``"module:Class"``, a :class:`~lrmpc.planning.base.ConfiguredPlanner` whose ``from_overrides`` takes
+keyword overrides of its config), its display name, its name in the paper's tables, its position in
+every table and list, and its artefacts (files it loads, such as a PENN checkpoint or policy
+weights) with the config option and CLI flag that override each one. Everything that lists, orders
+or feeds methods (the benchmark, its report, the paper's tables, ``lrmpc reproduce``, the CLI's
+``--checkpoint``/``--weights``) reads these specs; nothing else names a method. A new planner is one
+:func:`register` call (or one entry in :data:`PLANNERS`) and its module.
 
 :func:`make_planner` returns the plain planner, not guarded: the planner guard
 (:mod:`lrmpc.planning.guard`: non-finite observations, exceptions, invalid velocities, time budget)
@@ -12,16 +19,105 @@ reach the planner itself. On a robot, wrap it once: ``guard(make_planner("orca")
 from __future__ import annotations
 
 import importlib
+from dataclasses import dataclass
+from pathlib import Path
 
 from lrmpc.planning.base import Planner
 
-METHODS: dict[str, str] = {
-    "orca": "lrmpc.planning.orca:OrcaPlanner",
-    "sf": "lrmpc.planning.social_force:SocialForcePlanner",
-    "hr-mpc": "lrmpc.planning.hr_mpc:HRMPCPlanner",
-    "attn-rnn": "lrmpc.planning.attn_rnn:AttnRNNPlanner",
-    "lr-mpc": "lrmpc.planning.lr_mpc:LRMPCPlanner",
-}
+
+@dataclass(frozen=True)
+class Artefact:
+    """A file a planner loads. ``option``: the config field holding its path (None there means the
+    default file); ``flag``: the CLI option that sets it (``"checkpoint"`` is ``--checkpoint``);
+    ``description``: what it is, for help texts; ``default``: ``"module:function"`` returning the
+    default file's path (imported only when asked); ``produced_by``: ``(stage, file name)`` of the
+    ``lrmpc reproduce`` stage that trains it there, or None when a reproduction uses the default."""
+
+    option: str
+    flag: str
+    description: str
+    default: str | None = None
+    produced_by: tuple[str, str] | None = None
+
+    def default_path(self) -> Path | None:
+        if self.default is None:
+            return None
+        module, attr = self.default.split(":")
+        return Path(getattr(importlib.import_module(module), attr)())
+
+
+@dataclass(frozen=True)
+class PlannerSpec:
+    """One method: ``name`` (registry and record name), ``factory`` (``"module:Class"``),
+    ``display`` (human-readable name), ``paper`` (its name in the paper's Tables I-IV, None if the
+    paper has no such row), ``order`` (position in tables and lists, ascending) and ``artefacts``."""
+
+    name: str
+    factory: str
+    display: str
+    paper: str | None = None
+    order: int = 100
+    artefacts: tuple[Artefact, ...] = ()
+
+    def artefact(self, flag: str) -> Artefact | None:
+        """The artefact set by CLI option ``--flag``, or None."""
+        return next((a for a in self.artefacts if a.flag == flag), None)
+
+
+PLANNERS: dict[str, PlannerSpec] = {}
+
+
+def register(spec: PlannerSpec, *, replace: bool = False) -> PlannerSpec:
+    """Add ``spec`` to the registry (``replace``: allow overwriting an entry of the same name)."""
+    if spec.name in PLANNERS and not replace:
+        raise ValueError(f"method {spec.name!r} is already registered")
+    PLANNERS[spec.name] = spec
+    return spec
+
+
+def unregister(name: str) -> None:
+    """Remove a method (for tests that register a planner of their own)."""
+    PLANNERS.pop(name, None)
+
+
+for _spec in (
+    PlannerSpec("orca", "lrmpc.planning.orca:OrcaPlanner", "ORCA", paper="ORCA", order=10),
+    PlannerSpec("sf", "lrmpc.planning.social_force:SocialForcePlanner", "Social force", paper="SF", order=20),
+    PlannerSpec(
+        "attn-rnn",
+        "lrmpc.planning.attn_rnn:AttnRNNPlanner",
+        "AttnRNN",
+        paper="AttnRNN",
+        order=30,
+        artefacts=(
+            Artefact(
+                "weights",
+                "weights",
+                "AttnRNN policy weights of lrmpc train-rl",
+                default="lrmpc.planning.attn_rnn:shipped_weights_path",
+                produced_by=("rl", "attn_rnn.pt"),
+            ),
+        ),
+    ),
+    PlannerSpec("hr-mpc", "lrmpc.planning.hr_mpc:HRMPCPlanner", "HR-MPC", paper="HR-MPC", order=40),
+    PlannerSpec(
+        "lr-mpc",
+        "lrmpc.planning.lr_mpc:LRMPCPlanner",
+        "LR-MPC",
+        paper="LR-MPC",
+        order=50,
+        artefacts=(
+            Artefact(
+                "checkpoint",
+                "checkpoint",
+                "PENN risk checkpoint of lrmpc train-risk",
+                default="lrmpc.planning.lr_mpc:shipped_checkpoint",
+                produced_by=("train", "penn.pt"),
+            ),
+        ),
+    ),
+):
+    register(_spec)
 
 DEFAULT_METHOD = "lr-mpc"
 
@@ -30,14 +126,50 @@ class UnknownMethodError(ValueError):
     """A method name that is not in the registry."""
 
 
+def spec(name: str) -> PlannerSpec:
+    """The spec of method ``name`` (:class:`UnknownMethodError` if there is none)."""
+    if name not in PLANNERS:
+        raise UnknownMethodError(f"unknown method {name!r}; known: {', '.join(method_names())}")
+    return PLANNERS[name]
+
+
 def method_names() -> list[str]:
-    return list(METHODS)
+    """Every registered method, in table order."""
+    return [s.name for s in sorted(PLANNERS.values(), key=lambda s: s.order)]
+
+
+def paper_methods() -> list[str]:
+    """The methods that have a row in the paper's tables, in table order."""
+    return [n for n in method_names() if PLANNERS[n].paper is not None]
+
+
+def method_order(name: str) -> tuple[int, str]:
+    """Sort key: registered methods by their ``order``, then unknown names alphabetically."""
+    s = PLANNERS.get(name)
+    return (s.order, "") if s is not None else (1 << 30, name)
+
+
+def artefact_flags() -> list[str]:
+    """Every artefact flag of the registered methods (``checkpoint``, ``weights``), sorted."""
+    return sorted({a.flag for s in PLANNERS.values() for a in s.artefacts})
+
+
+def artefact_overrides(methods, flag: str, path) -> dict[str, dict]:
+    """``{method: {option: path}}`` for CLI option ``--flag PATH``: every method in ``methods`` that has
+    an artefact of that flag gets it. A flag that none of them has is a ``ValueError`` naming the
+    methods that do."""
+    out = {m: {a.option: str(path)} for m in methods if (a := spec(m).artefact(flag)) is not None}
+    if not out:
+        owners = [n for n in method_names() if PLANNERS[n].artefact(flag) is not None]
+        raise ValueError(
+            f"--{flag} is an option of {', '.join(owners) or 'no method'}, none of which is among "
+            f"the methods ({', '.join(methods)})"
+        )
+    return out
 
 
 def _factory(name: str):
-    if name not in METHODS:
-        raise UnknownMethodError(f"unknown method {name!r}; known: {', '.join(METHODS)}")
-    module, attr = METHODS[name].split(":")
+    module, attr = spec(name).factory.split(":")
     return getattr(importlib.import_module(module), attr)
 
 
