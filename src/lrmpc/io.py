@@ -1,8 +1,14 @@
-"""Atomic file output: a file is either absent, its old version, or completely written.
+"""Atomic file output and provenance.
 
-Every writer of the project (benchmark records and config, reports, figures, animations,
-datasets, checkpoints) goes through here, so a run killed at any moment never leaves a
-half-written file behind.
+:func:`atomic_path` is the one place that writes a file atomically: a file is either absent, its
+old version, or completely written, with the permissions of a normally created file. Every writer
+of the project (benchmark config, reports, figures, animations, datasets, checkpoints, weights,
+learning curves) goes through it, directly or through :func:`write_atomic`, so a run killed at any
+moment never leaves a half-written file behind. (``episodes.jsonl`` grows by fsynced appends,
+:class:`lrmpc.eval.records.EpisodeWriter`; it is rewritten as a whole only through here.)
+
+:func:`provenance` is the one description of where a result came from (package version, git
+commit, Python, numpy, platform) that configs, manifests and checkpoints record.
 """
 
 from __future__ import annotations
@@ -10,8 +16,9 @@ from __future__ import annotations
 import contextlib
 import os
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import BinaryIO
 
 
 def _fsync_dir(directory: Path) -> None:
@@ -48,9 +55,49 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     _fsync_dir(path.parent)
 
 
-def write_atomic(path: str | os.PathLike, data: str | bytes) -> Path:
-    """Write ``data`` (text as UTF-8) to ``path`` atomically; returns ``path``."""
+def write_atomic(path: str | os.PathLike, data: str | bytes | Callable[[BinaryIO], object]) -> Path:
+    """Write ``data`` to ``path`` atomically (:func:`atomic_path`); returns ``path``. ``data``: text
+    (written as UTF-8), bytes, or a function that writes into the binary file object it is given
+    (``lambda f: torch.save(obj, f)``)."""
     path = Path(path)
     with atomic_path(path) as tmp:
-        tmp.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)
+        if callable(data):
+            with open(tmp, "wb") as fh:
+                data(fh)
+        else:
+            tmp.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)
     return path
+
+
+def git_commit(cwd: str | os.PathLike | None = None) -> str | None:
+    """``git rev-parse HEAD`` of the source tree of this package (or of ``cwd``), or None when not available."""
+    import subprocess
+
+    here = Path(cwd) if cwd is not None else Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    commit = out.stdout.strip()
+    return commit if out.returncode == 0 and commit else None
+
+
+def provenance(*, commit: bool = True, libraries: tuple[str, ...] = ("numpy",)) -> dict:
+    """Where a result comes from: ``lrmpc_version``, ``git_commit`` (when ``commit``), ``python``,
+    ``platform`` and ``<library>`` versions of the already importable ``libraries`` (None if absent)."""
+    import importlib.metadata
+    import platform
+
+    from lrmpc import __version__
+
+    out: dict = {"lrmpc_version": __version__}
+    if commit:
+        out["git_commit"] = git_commit()
+    out["python"] = platform.python_version()
+    for name in libraries:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = None
+    out["platform"] = platform.platform()
+    return out

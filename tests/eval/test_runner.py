@@ -158,7 +158,7 @@ def test_a_bad_line_in_the_middle_is_an_error(tmp_path):
     path = tmp_path / runner.EPISODES_FILE
     good = json.dumps({"method": "orca", "scenario": "s", "episode": 0, "outcome": "success"})
     path.write_text(f"{good}\nnot json\n{good}\n")
-    with pytest.raises(runner.BenchmarkError, match="line 2"):
+    with pytest.raises(ValueError, match="line 2"):
         runner.read_records(path)
 
 

@@ -102,7 +102,8 @@ def fault_options(args) -> dict:
 
 
 def run(args) -> int:
-    from lrmpc.eval.runner import BenchmarkAborted, plan_benchmark, prepare_run, read_records, run_benchmark
+    from lrmpc.eval.records import EPISODES_FILE, read_records
+    from lrmpc.eval.runner import BenchmarkAborted, plan_benchmark, prepare_run, run_benchmark
 
     plan = plan_benchmark(
         args.methods,
@@ -145,7 +146,7 @@ def run(args) -> int:
     written = write_report(Path(args.out), paper=args.paper)
     report = next((p for p in written if Path(p).name == "report.md"), Path(args.out) / "report.md")
     print(f"report: {report} ({len(written)} file(s) in {args.out})")
-    records, _ = read_records(Path(args.out) / "episodes.jsonl")
+    records, _ = read_records(Path(args.out) / EPISODES_FILE)
     print(sr_table(records, plan.methods, plan.scenario_names))
     return 0
 

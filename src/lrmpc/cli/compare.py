@@ -29,7 +29,7 @@ def _side(spec: str) -> tuple[Path, str | None]:
 
 def _load(spec: str):
     from lrmpc.cli.common import CliError
-    from lrmpc.eval.runner import read_records
+    from lrmpc.eval.records import read_records
 
     run_dir, method = _side(spec)
     path = next((p for p in (run_dir / "episodes.jsonl", run_dir / "episodes.jsonl.gz") if p.is_file()), None)

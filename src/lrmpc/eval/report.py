@@ -3,10 +3,9 @@
 Input: ``DIR/episodes.jsonl`` (one :func:`~lrmpc.eval.metrics.episode_record` per line; rows with
 ``"outcome": "error"`` are crashed episodes) and, if present, ``DIR/config.json``.
 
-* A last line that is not valid JSON (a run killed while writing it) is skipped with a warning;
-  an invalid line anywhere else is an error (``ValueError`` naming the line).
-* A key (:data:`~lrmpc.eval.metrics.RECORD_KEY`) that occurs more than once is kept once (with a
-  warning): its last non-error record, or its last record if all are errors.
+* Records are read by :func:`lrmpc.eval.records.read_records` (the one reader: a damaged last line
+  is skipped, an invalid line anywhere else is an error naming the line, a key kept once: its first
+  non-error record); each repair is a warning and a note in the report.
 * Error records are counted and listed separately and left out of every metric.
 
 Every file is written atomically (a temporary file in ``DIR``, then ``os.replace``). matplotlib
@@ -22,7 +21,7 @@ import warnings
 from pathlib import Path
 
 from lrmpc.eval.aggregate import BOOTSTRAP_RESAMPLES, CONFIDENCE, ERROR_OUTCOME, summarize
-from lrmpc.eval.metrics import RECORD_KEY, ZONE_NAMES
+from lrmpc.eval.metrics import ZONE_NAMES
 from lrmpc.eval.paper_values import (
     PAPER_COLUMNS,
     PAPER_TABLE,
@@ -31,10 +30,9 @@ from lrmpc.eval.paper_values import (
     paper_method_names,
     paper_row,
 )
+from lrmpc.eval.records import CONFIG_FILE, EPISODES_FILE, read_records
 from lrmpc.io import write_atomic
 
-EPISODES_FILE = "episodes.jsonl"
-CONFIG_FILE = "config.json"
 SUMMARY_FILE = "summary.csv"
 REPORT_FILE = "report.md"
 FIGURE_DPI = 120
@@ -51,34 +49,14 @@ def _warn(message: str, notes: list[str]) -> None:
 
 
 def read_episodes(path: Path, notes: list[str] | None = None) -> list[dict]:
-    """The records of ``episodes.jsonl``, one per key (see the module docstring for the rules)."""
+    """The records of ``episodes.jsonl`` (:func:`lrmpc.eval.records.read_records`); each repair (a
+    dropped last line, ignored duplicates) is added to ``notes`` and warned as a :class:`ReportWarning`."""
     notes = [] if notes is None else notes
-    lines = Path(path).read_text(encoding="utf-8").split("\n")
-    numbered = [(i + 1, line) for i, line in enumerate(lines) if line.strip()]
-    records: list[dict] = []
-    for pos, (lineno, line) in enumerate(numbered):
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError as exc:
-            if pos == len(numbered) - 1:
-                _warn(f"{path}: skipped truncated last line {lineno}", notes)
-                break
-            raise ValueError(f"{path}:{lineno}: invalid JSON ({exc.msg})") from exc
-        if not isinstance(rec, dict) or any(k not in rec for k in RECORD_KEY):
-            raise ValueError(f"{path}:{lineno}: not an episode record (needs {', '.join(RECORD_KEY)})")
-        records.append(rec)
-    kept: dict[tuple, dict] = {}
-    duplicates = 0
-    for rec in records:
-        key = tuple(rec[k] for k in RECORD_KEY)
-        if key in kept:
-            duplicates += 1
-            if rec.get("outcome") == ERROR_OUTCOME and kept[key].get("outcome") != ERROR_OUTCOME:
-                continue
-        kept[key] = rec
-    if duplicates:
-        _warn(f"{path}: {duplicates} duplicate record(s) of the same (method, scenario, episode) ignored", notes)
-    return list(kept.values())
+    repairs: list[str] = []
+    records, _ = read_records(path, repairs)
+    for message in repairs:
+        _warn(message, notes)
+    return records
 
 
 def _safe_name(text: str) -> str:

@@ -45,9 +45,6 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
-import os
-import platform
-import subprocess
 import time
 import traceback
 from collections.abc import Callable, Iterable, Sequence
@@ -63,14 +60,21 @@ from lrmpc.eval.executors import (
     is_worker_death,
     make_executor,
 )
-from lrmpc.io import write_atomic
+from lrmpc.eval.records import (
+    CONFIG_FILE,
+    EPISODES_FILE,
+    EpisodeWriter,
+    Key,
+    dump_json,
+    read_records,
+    record_key,
+    record_line,
+)
+from lrmpc.io import provenance, write_atomic
 from lrmpc.sim.faults import NO_FAULTS, ObservationFaults
 
-EPISODES_FILE = "episodes.jsonl"
-CONFIG_FILE = "config.json"
 LOCK_FILE = ".lock"
 
-Key = tuple[str, str, int]
 
 #: Fields every record gets from the run's reliability settings and the episode's guard and injector.
 RELIABILITY_FIELDS: tuple[str, ...] = (
@@ -316,120 +320,17 @@ def error_record(method: str, scenario: str, episode: int, seed: int, exc: BaseE
 # Files
 
 
-def _json_default(obj):
-    import numpy as np
-
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
-
-
-def record_key(record: dict) -> Key:
-    return (str(record["method"]), str(record["scenario"]), int(record["episode"]))
-
-
-def read_records(path: Path) -> tuple[list[dict], bool]:
-    """The records of an ``episodes.jsonl`` (or a gzipped ``episodes.jsonl.gz``, as exported by
-    ``lrmpc reproduce``) and whether its last line was truncated (and dropped).
-
-    Only the last line may be incomplete (a run killed while appending); a bad line elsewhere is an
-    error. Duplicate keys keep the first record.
-    """
-    path = Path(path)
-    if not path.exists():
-        return [], False
-    data = path.read_bytes()
-    if path.suffix == ".gz":
-        import gzip
-
-        data = gzip.decompress(data)
-    lines = data.split(b"\n")
-    complete_end = data.endswith(b"\n")
-    if complete_end:
-        lines = lines[:-1]
-    records, seen, truncated = [], set(), False
-    for n, raw in enumerate(lines, start=1):
-        last = n == len(lines)
-        if not raw.strip():
-            if last and not complete_end:
-                truncated = True
-            continue
-        try:
-            record = json.loads(raw)
-            key = record_key(record)
-        except (ValueError, KeyError, TypeError) as exc:
-            if last:
-                truncated = True
-                break
-            raise BenchmarkError(f"{path}: line {n} is not a valid episode record ({exc}); fix or remove it") from exc
-        if last and not complete_end:
-            truncated = True  # a complete JSON object without its newline: keep it, rewrite the line
-        if key not in seen:
-            seen.add(key)
-            records.append(record)
-    return records, truncated
-
-
-def _dump_record(record: dict) -> str:
-    return json.dumps(record, default=_json_default)
-
-
-class EpisodeWriter:
-    """Appends records to ``episodes.jsonl``, one line each, flushed and fsynced at once."""
-
-    def __init__(self, path: Path):
-        self.path = Path(path)
-        self._f = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 (closed in close())
-
-    def append(self, record: dict) -> None:
-        self._f.write(_dump_record(record) + "\n")
-        self._f.flush()
-        os.fsync(self._f.fileno())
-
-    def close(self) -> None:
-        self._f.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-
 # --------------------------------------------------------------------------------------------------
 # Configuration
 
 
-def git_commit(cwd: Path | None = None) -> str | None:
-    """``git rev-parse HEAD`` of the source tree of this package, or None when not available."""
-    here = Path(cwd) if cwd is not None else Path(__file__).resolve().parent
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    commit = out.stdout.strip()
-    return commit if out.returncode == 0 and commit else None
-
-
 def resolved_config(plan: BenchmarkPlan) -> dict:
     """What ``config.json`` holds: the run's identity plus episodes, workers, versions and start time."""
-    import numpy as np
-
-    import lrmpc
-
     return {
         **plan.identity(),
         "episodes": plan.episodes,
         "workers": plan.workers,
-        "lrmpc_version": lrmpc.__version__,
-        "git_commit": git_commit(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "platform": platform.platform(),
+        **provenance(),
         "start_method": START_METHOD,
         "backend": {"name": plan.backend, **({"address": plan.address} if plan.backend == "ray" else {})},
         "start_time": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -463,7 +364,7 @@ def _json_equal(a, b) -> bool:
 
 def check_resume_config(stored: dict, plan: BenchmarkPlan) -> list[str]:
     """Why ``plan`` cannot continue the run stored as ``stored`` (empty list: it can)."""
-    current = json.loads(json.dumps(plan.identity(), default=_json_default))
+    current = json.loads(dump_json(plan.identity()))
     problems = []
     if list(stored.get("methods", {})) != list(current["methods"]):
         problems.append(f"methods: stored {','.join(stored.get('methods', {}))}, now {','.join(current['methods'])}")
@@ -592,7 +493,7 @@ def _run_locked(plan, out, resume, existing, truncated, config, on_start, on_rec
     episodes_path = out / EPISODES_FILE
     if truncated or (resume and existing):
         # rewrite without the truncated last line (and without duplicates), atomically
-        write_atomic(episodes_path, "".join(_dump_record(r) + "\n" for r in existing))
+        write_atomic(episodes_path, "".join(record_line(r) for r in existing))
     elif episodes_path.exists() and not resume:
         episodes_path.unlink()  # empty file of an earlier attempt
     result = BenchmarkResult(
@@ -604,7 +505,7 @@ def _run_locked(plan, out, resume, existing, truncated, config, on_start, on_rec
     with executor:  # Ray: connects (or starts a local instance) here, so config.json can say where it ran
         if todo:
             config["backend"] = executor.describe()
-        write_atomic(out / CONFIG_FILE, json.dumps(config, indent=2, default=_json_default) + "\n")
+        write_atomic(out / CONFIG_FILE, dump_json(config, indent=2) + "\n")
         result.backend = config["backend"]
         if on_start is not None:
             on_start(todo, existing)

@@ -32,8 +32,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -261,16 +259,10 @@ def build_policy(arch: AttnRNNArch, observation_space=None, action_space=None):
 
 
 def _atomic_torch_save(obj, path: Path) -> None:
+    from lrmpc.io import write_atomic
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    os.close(fd)
-    try:
-        torch.save(obj, tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    write_atomic(path, lambda f: torch.save(obj, f))
 
 
 def save_weights(path: str | Path, policy, arch: AttnRNNArch, meta: dict[str, Any] | None = None) -> Path:

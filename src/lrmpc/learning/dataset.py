@@ -26,8 +26,6 @@ into one :class:`DatasetError` naming the file and the problem.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 import zlib
 from dataclasses import dataclass, field
@@ -35,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lrmpc.io import write_atomic
 from lrmpc.learning.features import FEATURE_SCHEMA, schema_mismatch
 
 DATASET_FORMAT = "lrmpc-risk-dataset"
@@ -58,23 +57,6 @@ class Dataset:
 
     def __len__(self) -> int:
         return len(self.labels)
-
-
-def atomic_write(path, write) -> Path:
-    """Call ``write(fileobj)`` on a temporary file next to ``path``, fsync it, then ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def _check_arrays(features, labels, groups, schema) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -144,7 +126,8 @@ def save_dataset(
         if a.dtype.kind not in "biuf" or a.shape[:1] != y.shape:
             raise DatasetError(f"extra array {name!r} must be numeric with {len(y)} rows, got {a.dtype} {a.shape}")
         arrays[name] = a
-    return atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays))
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return write_atomic(path, lambda fh: np.savez_compressed(fh, **arrays))
 
 
 class DatasetWriter:
@@ -307,7 +290,6 @@ __all__ = [
     "Dataset",
     "DatasetError",
     "DatasetWriter",
-    "atomic_write",
     "load_dataset",
     "merge_datasets",
     "save_dataset",

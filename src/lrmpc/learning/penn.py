@@ -255,7 +255,7 @@ def save_checkpoint(path, model: PENN, header: dict | None = None, *, schema: di
     """Write ``model`` and a JSON header atomically; returns the path. ``header`` adds keys (training
     config, summary, thresholds); ``schema`` defaults to :data:`~lrmpc.learning.features.FEATURE_SCHEMA`."""
     from lrmpc import __version__
-    from lrmpc.learning.dataset import atomic_write
+    from lrmpc.io import write_atomic
 
     schema = dict(schema if schema is not None else FEATURE_SCHEMA)
     if schema["dim"] != model.config.in_dim:
@@ -271,7 +271,8 @@ def save_checkpoint(path, model: PENN, header: dict | None = None, *, schema: di
     )
     state = {k: v.detach().clone().contiguous() for k, v in model.state_dict().items()}
     blob = {"header": json.dumps(head), "state_dict": state}
-    return atomic_write(path, lambda f: torch.save(blob, f))
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return write_atomic(path, lambda f: torch.save(blob, f))
 
 
 def load_checkpoint(path, expect_schema: dict | None = FEATURE_SCHEMA) -> tuple[PENN, dict]:

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import pickle
 import time
 from collections.abc import Callable, Sequence
@@ -33,6 +32,7 @@ import gymnasium
 import numpy as np
 import torch
 
+from lrmpc.io import git_commit, write_atomic
 from lrmpc.learning.attn_rnn import (
     ArchitectureMismatchError,
     AttnRNNArch,
@@ -222,15 +222,11 @@ def _plot_curve(history: dict[str, list], path: Path) -> None:
     if tr or ev:
         ax2.legend(fontsize=6, loc="best")
     fig.tight_layout()
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp)
-    os.replace(tmp, path)
+    write_atomic(path, lambda f: fig.savefig(f, format="png"))
 
 
 def _write_json(obj, path: Path) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=1))
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(obj, indent=1))
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
@@ -448,18 +444,6 @@ def train(
     return history
 
 
-def _git_commit() -> str | None:
-    import subprocess
-
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True, cwd=Path(__file__).parent
-        )
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
-
-
 def write_model_card(weights: str | Path, run_dir: str | Path, command: str, commit: str | None = None) -> Path:
     """``<weights>.json`` next to the weights: the command, timesteps, wall time, commit, configs, evaluations."""
     from lrmpc.learning.attn_rnn import read_weights_file
@@ -471,7 +455,7 @@ def write_model_card(weights: str | Path, run_dir: str | Path, command: str, com
     card = {
         "weights": weights.name,
         "command": command,
-        "commit": commit if commit is not None else _git_commit(),
+        "commit": commit if commit is not None else git_commit(),
         "timesteps": meta.get("timesteps"),
         "wall_s": meta.get("wall_s"),
         "library": meta.get("library"),

@@ -308,12 +308,13 @@ def train_header(result: TrainResult, config: TrainConfig, data_meta: dict | Non
 
 def write_curve(result_or_curve, json_path, png_path=None) -> list[Path]:
     """Write the learning curve as JSON and (when ``png_path``) a PNG figure, both atomically."""
-    from lrmpc.learning.dataset import atomic_write
+    from lrmpc.io import write_atomic
 
     curve = result_or_curve.curve if isinstance(result_or_curve, TrainResult) else result_or_curve
-    written = [atomic_write(json_path, lambda f: f.write((json.dumps(curve, indent=1) + "\n").encode()))]
+    Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+    written = [write_atomic(json_path, json.dumps(curve, indent=1) + "\n")]
     if png_path is not None:
-        written.append(atomic_write(png_path, lambda f: _plot_curve(curve, f)))
+        written.append(write_atomic(png_path, lambda f: _plot_curve(curve, f)))
     return written
 
 

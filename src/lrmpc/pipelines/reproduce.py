@@ -50,7 +50,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lrmpc.eval.executors import SINGLE_THREAD_ENV, single_thread_blas
-from lrmpc.io import write_atomic
+from lrmpc.io import git_commit, provenance, write_atomic
 from lrmpc.planning.registry import DEFAULT_METHOD  # the GIF's method and the Fig. 9 episode rule's
 
 MANIFEST = "manifest.json"
@@ -502,9 +502,9 @@ def _run_report(ctx: Context, partial: bool) -> list[Path]:
 
 
 def _records(ctx: Context) -> list[dict]:
-    from lrmpc.eval.report import read_episodes
+    from lrmpc.eval.records import EPISODES_FILE, read_records
 
-    return read_episodes(ctx.out / "benchmark" / "episodes.jsonl", [])
+    return read_records(ctx.out / "benchmark" / EPISODES_FILE)[0]
 
 
 def figure_episode(records: list[dict], scenario: str, method: str = DEFAULT_METHOD) -> int:
@@ -744,8 +744,6 @@ def _reproduce(out, config, ctx, *, resume, fresh, redo, names, command) -> Repr
             wall_s=previous + wall,
         )
         manifest["attempts"][-1]["wall_s"] = wall
-        from lrmpc.eval.runner import git_commit
-
         manifest["git_commit"] = git_commit()
         _write_manifest(out, stage.name, manifest)
         ctx.manifests[stage.name] = manifest
@@ -771,15 +769,9 @@ def _read_state(out: Path) -> dict:
 
 
 def _write_state(out: Path, config: ReproduceConfig, state: dict, invocation: dict) -> None:
-    from lrmpc import __version__
-    from lrmpc.eval.runner import git_commit
-
     data = {
         "config": config.to_dict(),
-        "lrmpc_version": __version__,
-        "git_commit": git_commit(),
-        "python": platform.python_version(),
-        "platform": platform.platform(),
+        **provenance(libraries=()),
         "cpus": os.cpu_count(),
         "invocations": [*state.get("invocations", []), invocation],
     }
@@ -889,7 +881,6 @@ def write_report_md(
 ) -> Path:
     """``OUT/report.md`` (module docstring)."""
     from lrmpc.eval.aggregate import summarize
-    from lrmpc.eval.runner import git_commit
 
     c, out = ctx.config, ctx.out
     records = _records(ctx)
