@@ -9,7 +9,9 @@ import pytest
 
 from lrmpc.cli.main import main
 from lrmpc.eval.paper_values import PAPER_TABLE_NUMBER
+from lrmpc.pipelines import engine
 from lrmpc.pipelines import reproduce as rp
+from lrmpc.pipelines import reproduce_report as rr
 from lrmpc.sim.scenario import SCENARIO_NAMES
 
 MINI = [
@@ -33,7 +35,7 @@ MINI = [
 
 
 def _manifest(out, stage):
-    return json.loads((out / stage / rp.MANIFEST).read_text())
+    return json.loads((out / stage / engine.MANIFEST).read_text())
 
 
 def _refuse(name):
@@ -93,7 +95,7 @@ def test_miniature_reproduce_end_to_end_and_resume(tmp_path, monkeypatch, capsys
         assert f"(paper Table {number})" in report
     for section in ("Decision latency", "Fallbacks", "PENN learning curve", "Fig. 9", "Stages: wall time"):
         assert section in report
-    files = rp.report_files(out)
+    files = rr.report_files(out)
     for link in ("benchmark/zones_obstacle-unaware.png", "train/penn.curve.png", f"report/{figures['gif']}"):
         assert out / link in files
     config = json.loads((bench / "config.json").read_text())
@@ -124,23 +126,23 @@ def test_miniature_reproduce_end_to_end_and_resume(tmp_path, monkeypatch, capsys
 
 def test_stage_state_and_export(tmp_path):
     out = tmp_path
-    assert rp.stage_state(out, "train", "h") == "new"
+    assert engine.stage_state(out, "train", "h") == "new"
     (out / "train").mkdir()
     (out / "train" / "a.txt").write_text("x")
     manifest = {
         "config_hash": "h",
         "status": "done",
-        "outputs": {"train/a.txt": rp.file_digest(out / "train" / "a.txt")},
+        "outputs": {"train/a.txt": engine.file_digest(out / "train" / "a.txt")},
     }
-    (out / "train" / rp.MANIFEST).write_text(json.dumps(manifest))
-    assert rp.stage_state(out, "train", "h") == "done"
-    assert rp.stage_state(out, "train", "other") == "stale"
+    (out / "train" / engine.MANIFEST).write_text(json.dumps(manifest))
+    assert engine.stage_state(out, "train", "h") == "done"
+    assert engine.stage_state(out, "train", "other") == "stale"
     (out / "train" / "a.txt").write_text("y")  # damaged output
-    assert rp.stage_state(out, "train", "h") == "stale"
+    assert engine.stage_state(out, "train", "h") == "stale"
     manifest["status"] = "running"
-    (out / "train" / rp.MANIFEST).write_text(json.dumps(manifest))
-    assert rp.stage_state(out, "train", "h") == "partial"
-    assert rp.config_hash({"a": 1, "b": [2]}) == rp.config_hash({"b": [2], "a": 1})
+    (out / "train" / engine.MANIFEST).write_text(json.dumps(manifest))
+    assert engine.stage_state(out, "train", "h") == "partial"
+    assert engine.config_hash({"a": 1, "b": [2]}) == engine.config_hash({"b": [2], "a": 1})
 
 
 def test_bad_options_are_one_line_errors(tmp_path, capsys):
@@ -181,7 +183,7 @@ def test_train_rl_gives_attn_rnn_this_runs_weights(tmp_path):
     plan = rp._benchmark_plan(ctx)
     assert plan.method_overrides == {"attn-rnn": {"weights": str((tmp_path / "rl" / rp.RL_WEIGHTS).resolve())}}
     shipped = rp._benchmark_config(rp.Context(out=tmp_path, config=rp.ReproduceConfig(methods=("orca", "attn-rnn"))))
-    assert shipped["weights"]["attn-rnn"]["weights"] == rp.file_digest(shipped_weights_path())
+    assert shipped["weights"]["attn-rnn"]["weights"] == engine.file_digest(shipped_weights_path())
 
 
 def test_export_mirrors_the_stage_folders_and_keeps_other_files(tmp_path):
@@ -189,13 +191,13 @@ def test_export_mirrors_the_stage_folders_and_keeps_other_files(tmp_path):
     (run / "report").mkdir(parents=True)
     (run / "report" / "fig_ep1.png").write_bytes(b"1")
     (run / rp.REPORT_FILE).write_text("![](report/fig_ep1.png)\n")
-    rp.export_report(run, dest)
+    rr.export_report(run, dest)
     assert (dest / "report" / "fig_ep1.png").read_bytes() == b"1"
     (dest / "README.md").write_text("hand-written")
     (run / "report" / "fig_ep1.png").unlink()
     (run / "report" / "fig_ep0.png").write_bytes(b"0")
     (run / rp.REPORT_FILE).write_text("![](report/fig_ep0.png)\n")
-    written = rp.export_report(run, dest)
+    written = rr.export_report(run, dest)
     assert sorted(p.relative_to(dest).as_posix() for p in written) == ["report.md", "report/fig_ep0.png"]
     assert not (dest / "report" / "fig_ep1.png").exists()  # the earlier export's figure is gone
     assert (dest / "README.md").read_text() == "hand-written"

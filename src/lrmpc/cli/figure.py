@@ -36,8 +36,8 @@ def add_parser(sub) -> None:
 
 def run_compare(args) -> int:
     from lrmpc.cli.common import make_out_dir
-    from lrmpc.eval.episode import run_episode
-    from lrmpc.planning.registry import make_planner
+    from lrmpc.pipelines.figures import episode_traces
+    from lrmpc.planning.registry import spec
     from lrmpc.sim.scenario import load_scenario
 
     methods = list(dict.fromkeys(_csv(args.methods)))  # order kept, duplicates dropped
@@ -47,13 +47,16 @@ def run_compare(args) -> int:
     if times is not None and (not times or any(t < 0 for t in times)):
         raise ValueError(f"--times must be one or more non-negative numbers, got {args.times!r}")
     scenario = load_scenario(args.scenario)
-    planners = {m: make_planner(m) for m in methods}  # every name checked before any episode runs
+    for m in methods:  # every name checked before any episode runs
+        spec(m)
     out = make_out_dir(args.out)
-    traces = {}
-    for name, planner in planners.items():
-        trace = run_episode(planner, scenario, seed=args.seed, episode=args.episode)
-        traces[name] = trace
-        print(f"{name}: {trace.outcome} after {trace.time_s:.2f} s")
+    traces = episode_traces(
+        methods,
+        scenario,
+        seed=args.seed,
+        episode=args.episode,
+        on_trace=lambda name, trace: print(f"{name}: {trace.outcome} after {trace.time_s:.2f} s"),
+    )
 
     from lrmpc.eval.render import compare_figure
 

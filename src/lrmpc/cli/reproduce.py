@@ -83,7 +83,8 @@ def command_line(argv: list[str] | None = None) -> str:
 
 
 def run(args) -> int:
-    from lrmpc.pipelines.reproduce import active_stages, export_report, reproduce
+    from lrmpc.pipelines.reproduce import active_stages, reproduce
+    from lrmpc.pipelines.reproduce_report import export_report
 
     config = config_from_args(args)
     if args.resume and args.fresh:

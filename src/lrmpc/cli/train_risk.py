@@ -1,11 +1,8 @@
 """``lrmpc train-risk --data data/risk.npz --out models/penn.pt``: train the PENN risk ensemble (Sec. IV-A).
 
-Writes, next to ``--out``: the checkpoint (``penn.pt``: weights, scalers and a JSON header with the
-feature schema, architecture, training config, summary and the uncertainty filters' thresholds
-``"thresholds"``: E_delta, eps, mu_bar, from the options or chosen on the validation split by
-:func:`lrmpc.learning.thresholds.default_thresholds`), the learning curve as
-``penn.curve.json`` and ``penn.curve.png``. All writes are atomic. Progress (epochs, each member's
-validation NLL, members still training) goes to stderr.
+Writes, next to ``--out``, the checkpoint and its learning curve (:mod:`lrmpc.pipelines.train_risk`,
+which ``lrmpc reproduce`` also runs); the thresholds come from the options or from the validation
+split. Progress (epochs, each member's validation NLL, members still training) goes to stderr.
 """
 
 from __future__ import annotations
@@ -53,17 +50,6 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-def output_paths(out: Path) -> dict[str, Path]:
-    """The files written for checkpoint ``out``: ``checkpoint``, ``curve_json``, ``curve_png``."""
-    out = Path(out)
-    stem = out.with_suffix("") if out.suffix else out
-    return {
-        "checkpoint": out,
-        "curve_json": stem.with_name(stem.name + ".curve.json"),
-        "curve_png": stem.with_name(stem.name + ".curve.png"),
-    }
-
-
 def run(args) -> int:
     from lrmpc.cli.common import CliError
     from lrmpc.learning.dataset import load_dataset, merge_datasets
@@ -74,18 +60,14 @@ def run(args) -> int:
         raise CliError(f"--threads must be >= 1, got {args.threads}")
     if not 0 < args.cvar_eps < 1:
         raise CliError(f"--cvar-eps must be in (0, 1), got {args.cvar_eps}")
-    paths = output_paths(args.out)
     if args.out.exists() and args.out.is_dir():
         raise CliError(f"--out {args.out} is a directory; give a file path such as {args.out / 'penn.pt'}")
     data = merge_datasets([load_dataset(p) for p in args.data], [str(p) for p in args.data])  # all checks first
     data_names = ", ".join(str(p) for p in args.data)
 
-    import torch
+    from lrmpc.learning.train import TrainConfig
+    from lrmpc.pipelines.train_risk import train_risk
 
-    from lrmpc.learning.penn import save_checkpoint
-    from lrmpc.learning.train import TrainConfig, train_header, train_penn, write_curve
-
-    torch.set_num_threads(args.threads)
     config = TrainConfig(lr=args.lr, max_epochs=args.max_epochs, val_fraction=args.val_fraction, seed=args.seed)
     print(
         f"train: {len(data)} samples x {data.features.shape[1]} features from {data_names} "
@@ -94,62 +76,32 @@ def run(args) -> int:
     )
     progress = _Progress(config.max_epochs)
     with progress:
-        result = train_penn(
-            data.features,
-            data.labels,
-            groups=data.groups,
+        trained = train_risk(
+            data,
+            args.out,
             config=config,
-            arch={"hidden": args.hidden},
+            hidden=args.hidden,
+            threads=args.threads,
+            cvar_eps=args.cvar_eps,
+            jrd_threshold=args.jrd_threshold,
+            cvar_threshold=args.cvar_threshold,
+            data_path=str(args.data[0]) if len(args.data) == 1 else [str(p) for p in args.data],
             on_epoch=progress.update,
         )
-    header = train_header(result, config, data.meta)
-    header["data"]["path"] = str(args.data[0]) if len(args.data) == 1 else [str(p) for p in args.data]
-    if "sources" in data.meta:
-        header["data"]["sources"] = data.meta["sources"]
-    header["thresholds"] = _thresholds(args, data, result.model, config)
-    save_checkpoint(paths["checkpoint"], result.model, header, schema=data.meta["feature_schema"])
-    write_curve(result, paths["curve_json"], paths["curve_png"])
-    s = result.summary
-    members = ", ".join(
-        f"#{e}: best {s['best_val_nll'][e]:.4f} @ epoch {s['best_epoch'][e]}" for e in range(len(s["best_epoch"]))
-    )
-    print(f"trained {s['epochs_run']} epoch(s) in {s['wall_s']:.1f} s; validation NLL {members}")
-    for key in ("checkpoint", "curve_json", "curve_png"):
-        print(paths[key])
-    return 0
-
-
-def _thresholds(args, data, model, config) -> dict:
-    """The filters' thresholds for the header: the options, or defaults from the validation split
-    (:func:`lrmpc.learning.thresholds.default_thresholds`)."""
-    import numpy as np
-
-    from lrmpc.learning.thresholds import default_thresholds
-    from lrmpc.learning.train import split_indices
-
-    cap = (data.meta.get("collect_config") or {}).get("collision_label")
-    collision = data.extra.get("collision")
-    if collision is None:
-        collision = data.labels >= cap if cap is not None else np.zeros(len(data), bool)
-    _, va = split_indices(len(data), config.val_fraction, config.seed, data.groups)
-    th = default_thresholds(
-        model.numpy_predictor(),
-        data.features[va],
-        data.labels[va],
-        np.asarray(collision, bool)[va],
-        collision_label=cap,
-        cvar_eps=args.cvar_eps,
-    )
-    if args.jrd_threshold is not None:
-        th["jrd"], th["rule"] = float(args.jrd_threshold), th["rule"] + "; jrd given by --jrd-threshold"
-    if args.cvar_threshold is not None:
-        th["cvar"], th["rule"] = float(args.cvar_threshold), th["rule"] + "; cvar given by --cvar-threshold"
+    th = trained.header["thresholds"]
     print(
         f"thresholds: E_delta {th['jrd']:.4g}, eps {th['cvar_eps']:g}, mu_bar {th['cvar']:.4g} "
         f"(validation pass rate of non-colliding candidates {th['stats']['pass_rate_safe']})",
         file=sys.stderr,
     )
-    return th
+    s = trained.result.summary
+    members = ", ".join(
+        f"#{e}: best {s['best_val_nll'][e]:.4f} @ epoch {s['best_epoch'][e]}" for e in range(len(s["best_epoch"]))
+    )
+    print(f"trained {s['epochs_run']} epoch(s) in {s['wall_s']:.1f} s; validation NLL {members}")
+    for key in ("checkpoint", "curve_json", "curve_png"):
+        print(trained.paths[key])
+    return 0
 
 
 class _Progress:

@@ -15,13 +15,17 @@ Stages, each in its own directory of the output ``OUT``::
     report.md                            the reproduction report (tables vs paper, figures, timings)
     reproduce.json                       configuration, command, commit and every invocation's timings
 
+Each stage body calls the function its CLI command calls (``collect``:
+:func:`lrmpc.pipelines.collect.collect`; ``train``: :func:`lrmpc.pipelines.train_risk.train_risk`;
+``rl``: :func:`lrmpc.learning.rl.train`; ``benchmark``: :func:`lrmpc.eval.runner.run_benchmark`;
+``report``: :func:`lrmpc.eval.report.write_report`, the Fig. 9 episodes, and
+:mod:`lrmpc.pipelines.reproduce_report` for ``report.md``).
+
 Skipping rules
 --------------
-Every stage writes ``<stage>/manifest.json`` next to its outputs: the stage's configuration (its own
-options plus, for every upstream stage, that stage's config hash and output digests), its SHA-256
-``config_hash``, the SHA-256 and size of every output file, its status (``running`` / ``done``) and
-its wall time (summed over attempts). A stage is **skipped** when its manifest says ``done`` with the
-same config hash and every listed output still has its recorded digest. Otherwise it runs; because
+The stages run on :mod:`lrmpc.pipelines.engine`: each keeps a manifest with its config hash and
+output digests; a stage is **skipped** when its manifest says ``done`` with the same config hash
+and every listed output still has its recorded digest. Otherwise it runs; because
 downstream configurations contain the upstream hashes and digests, a changed configuration redoes
 that stage and every stage after it. An interrupted stage (manifest ``running`` with the same hash)
 **continues**: collection reuses its finished episode shards, the benchmark resumes its
@@ -37,23 +41,27 @@ backend) is not part of any configuration: it does not change the records.
 from __future__ import annotations
 
 import dataclasses
-import datetime as _dt
-import hashlib
 import json
 import os
-import platform
-import shutil
-import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lrmpc.eval.executors import SINGLE_THREAD_ENV, single_thread_blas
-from lrmpc.io import git_commit, provenance, write_atomic
+from lrmpc.eval.executors import single_thread_blas
+from lrmpc.io import provenance, write_atomic
+from lrmpc.pipelines.engine import (
+    MANIFEST,
+    Progress,
+    Stage,
+    StageContext,
+    canonical_json,
+    clear_stage,
+    file_digest,
+    now,
+    run_stages,
+)
 from lrmpc.planning.registry import DEFAULT_METHOD  # the GIF's method and the Fig. 9 episode rule's
 
-MANIFEST = "manifest.json"
 STATE_FILE = "reproduce.json"
 REPORT_FILE = "report.md"
 STAGES = ("collect", "train", "rl", "benchmark", "report")
@@ -135,102 +143,20 @@ class ReproduceConfig:
 
 
 # --------------------------------------------------------------------------------------------------
-# progress
-
-
-class Progress:
-    """What the stages report (the CLI draws it; the default does nothing). ``total`` may be None."""
-
-    def stage_start(self, stage: str, total: int | None, note: str = "") -> None: ...
-
-    def stage_advance(self, stage: str, n: int = 1, status: str = "", total: int | None = None) -> None: ...
-
-    def stage_end(self, stage: str, note: str) -> None: ...
-
-    def log(self, message: str) -> None: ...
-
-
-# --------------------------------------------------------------------------------------------------
-# manifests
-
-
-def _json(obj) -> str:
-    return json.dumps(obj, sort_keys=True, default=str)
-
-
-def config_hash(config: dict) -> str:
-    return hashlib.sha256(_json(config).encode()).hexdigest()
-
-
-def file_digest(path: Path) -> dict:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return {"sha256": h.hexdigest(), "bytes": Path(path).stat().st_size}
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-
-
-def read_manifest(stage_dir: Path) -> dict | None:
-    try:
-        data = json.loads((Path(stage_dir) / MANIFEST).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
-
-
-def outputs_valid(out: Path, manifest: dict) -> bool:
-    """Every output of ``manifest`` exists with its recorded digest."""
-    outputs = manifest.get("outputs")
-    if not isinstance(outputs, dict) or not outputs:
-        return False
-    for rel, want in outputs.items():
-        p = Path(out) / rel
-        if not p.is_file() or p.stat().st_size != want.get("bytes") or file_digest(p) != want:
-            return False
-    return True
-
-
-def stage_state(out: Path, stage: str, chash: str) -> str:
-    """``"done"`` (skip), ``"partial"`` (continue), ``"stale"`` (start over) or ``"new"`` (nothing there)."""
-    m = read_manifest(Path(out) / stage)
-    if m is None:
-        return "new" if not (Path(out) / stage).exists() else "stale"
-    if m.get("config_hash") != chash:
-        return "stale"
-    if m.get("status") == "done":
-        return "done" if outputs_valid(out, m) else "stale"
-    return "partial"
-
-
-def _write_manifest(out: Path, stage: str, data: dict) -> None:
-    write_atomic(Path(out) / stage / MANIFEST, json.dumps(data, indent=1, default=str) + "\n")
-
-
-# --------------------------------------------------------------------------------------------------
 # stages
 
 
 @dataclass
-class Context:
-    out: Path
-    config: ReproduceConfig
+class Context(StageContext):
+    """The stages' shared state: :class:`~lrmpc.pipelines.engine.StageContext` plus the configuration,
+    the backend options, and for ``report.md`` the command, the earlier invocations (``state``) and
+    when this invocation started (``t_start``, ``perf_counter``)."""
+
+    config: ReproduceConfig = field(default_factory=lambda: ReproduceConfig())
     backend: dict = field(default_factory=lambda: {"workers": 1})
-    progress: Progress = field(default_factory=Progress)
-    manifests: dict = field(default_factory=dict)  # stage -> manifest (done this invocation or skipped)
-
-    def upstream(self, *stages: str) -> dict:
-        return {
-            s: {"config_hash": self.manifests[s]["config_hash"], "outputs": self.manifests[s]["outputs"]}
-            for s in stages
-            if s in self.manifests
-        }
-
-    def path(self, stage: str, name: str) -> Path:
-        return self.out / stage / name
+    command: str | None = None
+    state: dict = field(default_factory=dict)
+    t_start: float = field(default_factory=time.perf_counter)
 
 
 def _scenarios(cfg: ReproduceConfig) -> list:
@@ -307,54 +233,35 @@ def _train_config(ctx: Context) -> dict:
 
 
 def _run_train(ctx: Context, partial: bool) -> list[Path]:
-    """As ``lrmpc train-risk`` with its defaults (thresholds from the validation split)."""
-    import numpy as np
-    import torch
-
+    """``lrmpc train-risk`` with its defaults (thresholds from the validation split)."""
     from lrmpc.learning.dataset import load_dataset
-    from lrmpc.learning.penn import save_checkpoint
-    from lrmpc.learning.thresholds import DEFAULT_CVAR_EPS, default_thresholds
-    from lrmpc.learning.train import TrainConfig, split_indices, train_header, train_penn, write_curve
+    from lrmpc.learning.train import TrainConfig
+    from lrmpc.pipelines.train_risk import train_risk
 
     c, p = ctx.config, ctx.progress
     data_path = ctx.path("collect", DATASET)
     data = load_dataset(data_path)
-    torch.set_num_threads(1)
-    config = TrainConfig(max_epochs=c.max_epochs, seed=c.train_seed)
     p.stage_start("train", c.max_epochs, f"{len(data)} samples")
 
     def on_epoch(info):
         vals = " ".join("-" if v is None else f"{v:+.3f}" for v in info["val"])
         p.stage_advance("train", 1, f"val NLL {vals}, training {sum(info['active'])}/{len(info['active'])}")
 
-    result = train_penn(
-        data.features, data.labels, groups=data.groups, config=config, arch={"hidden": c.hidden}, on_epoch=on_epoch
+    trained = train_risk(
+        data,
+        ctx.path("train", CHECKPOINT),
+        config=TrainConfig(max_epochs=c.max_epochs, seed=c.train_seed),
+        hidden=c.hidden,
+        threads=1,
+        data_path=str(data_path),
+        on_epoch=on_epoch,
     )
-    header = train_header(result, config, data.meta)
-    header["data"]["path"] = str(data_path)
-    cap = (data.meta.get("collect_config") or {}).get("collision_label")
-    collision = data.extra.get("collision")
-    if collision is None:
-        collision = data.labels >= cap if cap is not None else np.zeros(len(data), bool)
-    _, va = split_indices(len(data), config.val_fraction, config.seed, data.groups)
-    header["thresholds"] = default_thresholds(
-        result.model.numpy_predictor(),
-        data.features[va],
-        data.labels[va],
-        np.asarray(collision, bool)[va],
-        collision_label=cap,
-        cvar_eps=DEFAULT_CVAR_EPS,
-    )
-    ckpt = ctx.path("train", CHECKPOINT)
-    save_checkpoint(ckpt, result.model, header, schema=data.meta["feature_schema"])
-    curve_json, curve_png = ctx.path("train", "penn.curve.json"), ctx.path("train", "penn.curve.png")
-    write_curve(result, curve_json, curve_png)
-    s, th = result.summary, header["thresholds"]
+    s, th = trained.result.summary, trained.header["thresholds"]
     p.log(
         f"train: {s['epochs_run']} epoch(s) in {s['wall_s']:.1f} s; thresholds E_delta {th['jrd']:.4g}, "
         f"eps {th['cvar_eps']:g}, mu_bar {th['cvar']:.4g}"
     )
-    return [ckpt, curve_json, curve_png]
+    return [trained.paths[k] for k in ("checkpoint", "curve_json", "curve_png")]
 
 
 def _rl_config(ctx: Context) -> dict:
@@ -438,7 +345,7 @@ def _benchmark_config(ctx: Context) -> dict:
         for m, arts in _artefacts(ctx).items()
     }
     return {
-        "identity": json.loads(_json(plan.identity())),
+        "identity": json.loads(canonical_json(plan.identity())),
         "upstream": ctx.upstream("train", "rl"),
         "weights": weights,
     }
@@ -489,6 +396,7 @@ def _report_config(ctx: Context) -> dict:
 
 def _run_report(ctx: Context, partial: bool) -> list[Path]:
     from lrmpc.eval.report import write_report
+    from lrmpc.pipelines.reproduce_report import write_report_md
 
     p = ctx.progress
     p.stage_start("report", 3, "tables and zone figures")
@@ -498,10 +406,15 @@ def _run_report(ctx: Context, partial: bool) -> list[Path]:
     figs = _figures(ctx)
     p.stage_advance("report", 1, "report.md")
     written += figs
+    # report.md shows every stage's time, this one's up to now
+    wall = time.perf_counter() - ctx.stage_t0
+    ctx.timings["report"] = {"status": "ran", "wall_s": wall, "total_wall_s": wall}
+    written.append(write_report_md(ctx, invocation_wall=time.perf_counter() - ctx.t_start))
     return written
 
 
-def _records(ctx: Context) -> list[dict]:
+def records(ctx: Context) -> list[dict]:
+    """The benchmark stage's episode records."""
     from lrmpc.eval.records import EPISODES_FILE, read_records
 
     return read_records(ctx.out / "benchmark" / EPISODES_FILE)[0]
@@ -527,39 +440,31 @@ def figure_times(n_steps: list[int], dt: float) -> list[float]:
     return [round(k * n / 3) * dt for k in (1, 2, 3)]
 
 
-def figure_trace(method: str, scenario, seed: int, episode: int, overrides: dict, explain: bool):
-    """One episode's full trace (a worker task of the report stage); ``{"error": ...}`` instead of raising."""
-    try:
-        from lrmpc.eval.episode import run_episode
-        from lrmpc.planning.registry import make_planner
-
-        return run_episode(make_planner(method, **overrides), scenario, seed=seed, episode=episode, explain=explain)
-    except Exception as exc:  # a task turns its errors into a result (lrmpc.eval.executors)
-        return {"error": f"{method}: {type(exc).__name__}: {exc}"}
-
-
 def _figures(ctx: Context) -> list[Path]:
     """Fig. 9 (every method on one episode of the figure scenario at three time points) and the GIF of
     LR-MPC (or the last method) in that episode, with its explanations. The episodes run in worker
     processes like the benchmark's (same thread settings)."""
-    from lrmpc.eval.executors import make_executor
     from lrmpc.eval.render import animate_episode, compare_figure
+    from lrmpc.pipelines.figures import FigureEpisodeError, episode_traces
 
     c = ctx.config
     plan = _benchmark_plan(ctx)
     scenario = next(s for s in plan.scenarios if s.name == c.figure_scenario)
     gif_method = DEFAULT_METHOD if DEFAULT_METHOD in c.methods else c.methods[-1]
-    episode = figure_episode(_records(ctx), scenario.name, gif_method)
-    tasks = [(m, scenario, c.seed, episode, plan.method_overrides.get(m, {}), m == gif_method) for m in c.methods]
-    results = {}
-    opts = {k: v for k, v in ctx.backend.items() if k in ("workers", "address", "max_retries")}
-    with make_executor(ctx.backend.get("backend", "local"), **opts) as ex:
-        for i, res in ex.imap_unordered(figure_trace, tasks, on_lost=lambda t, e: {"error": f"worker lost: {e}"}):
-            if isinstance(res, dict):
-                raise ReproduceError(f"report: the Fig. 9 episode failed: {res['error']}")
-            results[tasks[i][0]] = res
-            ctx.progress.stage_advance("report", 0, f"Fig. 9: {tasks[i][0]} {res.outcome}")
-    traces = {m: results[m] for m in c.methods}
+    episode = figure_episode(records(ctx), scenario.name, gif_method)
+    try:
+        traces = episode_traces(
+            c.methods,
+            scenario,
+            seed=c.seed,
+            episode=episode,
+            overrides=plan.method_overrides,
+            explain=[gif_method],
+            backend=ctx.backend,
+            on_trace=lambda m, t: ctx.progress.stage_advance("report", 0, f"Fig. 9: {m} {t.outcome}"),
+        )
+    except FigureEpisodeError as exc:
+        raise ReproduceError(f"report: {exc}") from exc
     ref = traces[gif_method]
     times = figure_times([t.n_steps for t in traces.values()], ref.dt)
     fig_dir = ctx.out / "report"
@@ -590,19 +495,28 @@ def _figures(ctx: Context) -> list[Path]:
     return [fig9, gif, meta]
 
 
-@dataclass(frozen=True)
-class Stage:
-    name: str
-    config: Callable[[Context], dict]
-    run: Callable[[Context, bool], list[Path]]
-    title: str
+def _benchmark_episodes(state: str, old: dict, ctx: Context) -> str:
+    """More episodes than a finished run continue it; fewer, or an interrupted run of more, start over."""
+    had, want = int(old.get("episodes") or 0), ctx.config.episodes
+    if state == "done" and had != want:
+        return "partial" if had < want else "stale"
+    if state == "partial" and had > want:
+        return "stale"
+    return state
 
 
 STAGE_LIST = (
     Stage("collect", _collect_config, _run_collect, "collect (HR-MPC, training seed)"),
     Stage("train", _train_config, _run_train, "train-risk (PENN)"),
     Stage("rl", _rl_config, _run_rl, "train-rl (AttnRNN, PPO)"),
-    Stage("benchmark", _benchmark_config, _run_benchmark, "benchmark (5 methods x 4 scenarios)"),
+    Stage(
+        "benchmark",
+        _benchmark_config,
+        _run_benchmark,
+        "benchmark (methods x scenarios)",
+        adjust=_benchmark_episodes,
+        extra=lambda ctx: {"episodes": ctx.config.episodes},
+    ),
     Stage("report", _report_config, _run_report, "report"),
 )
 
@@ -626,12 +540,6 @@ class ReproduceResult:
 def has_run(out: Path) -> bool:
     out = Path(out)
     return (out / STATE_FILE).is_file() or any((out / s / MANIFEST).is_file() for s in STAGES)
-
-
-def _clear_stage(out: Path, stage: str) -> None:
-    d = Path(out) / stage
-    if d.is_dir():
-        shutil.rmtree(d)
 
 
 def reproduce(
@@ -663,7 +571,13 @@ def reproduce(
             f"{out} already holds a reproduction; use --resume to continue it (valid stages are skipped) "
             f"or --fresh to redo everything"
         )
-    ctx = Context(out=out, config=config, backend=dict(backend or {"workers": 1}), progress=progress or Progress())
+    ctx = Context(
+        out=out,
+        config=config,
+        backend=dict(backend or {"workers": 1}),
+        progress=progress or Progress(),
+        command=command,
+    )
     names = [s.name for s in active_stages(config)]
     if redo is not None and redo not in names:
         raise ReproduceError(f"--redo must be one of {', '.join(names)}, got {redo!r}")
@@ -671,93 +585,23 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     if fresh:
         for s in STAGES:
-            _clear_stage(out, s)
+            clear_stage(out, s)
         for name in (REPORT_FILE, STATE_FILE):
             (out / name).unlink(missing_ok=True)
     with single_thread_blas():  # inherited by every spawned worker process (see lrmpc.eval.executors)
-        return _reproduce(out, config, ctx, resume=resume, fresh=fresh, redo=redo, names=names, command=command)
+        return _reproduce(ctx, resume=resume, fresh=fresh, redo=redo)
 
 
-def _reproduce(out, config, ctx, *, resume, fresh, redo, names, command) -> ReproduceResult:
-    t_start = time.perf_counter()
-    started = _now()
-    state = _read_state(out)
-    invocation = {"started": started, "command": command, "resume": resume, "fresh": fresh, "stages": {}}
-    stages_done: dict = {}
-    for stage in active_stages(config):
-        cfg = stage.config(ctx)
-        chash = config_hash(cfg)
-        st = stage_state(out, stage.name, chash)
-        if redo is not None and names.index(stage.name) >= names.index(redo) and st != "new":
-            st = "stale"
-        old = read_manifest(out / stage.name) or {}
-        if stage.name == "benchmark" and st == "done" and old.get("episodes") != config.episodes:
-            # more episodes continue the finished run; fewer need a new one
-            st = "partial" if int(old.get("episodes") or 0) < config.episodes else "stale"
-        elif stage.name == "benchmark" and st == "partial" and int(old.get("episodes") or 0) > config.episodes:
-            st = "stale"  # an interrupted run of more episodes cannot shrink
-        if st == "done":
-            ctx.manifests[stage.name] = old
-            ctx.progress.stage_start(stage.name, 1, "")
-            ctx.progress.stage_end(stage.name, f"skipped: valid for this configuration ({old.get('wall_s', 0):.0f} s)")
-            stages_done[stage.name] = {"status": "skipped", "wall_s": 0.0, "total_wall_s": old.get("wall_s", 0.0)}
-            invocation["stages"][stage.name] = stages_done[stage.name]
-            continue
-        if st == "stale":
-            _clear_stage(out, stage.name)
-            old = {}
-        partial = st == "partial"
-        (out / stage.name).mkdir(parents=True, exist_ok=True)
-        previous = float(old.get("wall_s", 0.0)) if partial else 0.0
-        attempts = list(old.get("attempts", [])) if partial else []
-        manifest = {
-            "stage": stage.name,
-            "status": "running",
-            "config": cfg,
-            "config_hash": chash,
-            "outputs": {},
-            "wall_s": previous,
-            "attempts": attempts + [{"started": _now(), "wall_s": None}],
-        }
-        if stage.name == "benchmark":
-            manifest["episodes"] = config.episodes
-        _write_manifest(out, stage.name, manifest)
-        t0 = time.perf_counter()
-        if stage.name == "report":
-            # the report shows every stage's time: write it last, after its own figures (timed up to then)
-            written = stage.run(ctx, partial)
-            stages_done["report"] = {
-                "status": "ran",
-                "wall_s": time.perf_counter() - t0,
-                "total_wall_s": time.perf_counter() - t0,
-            }
-            written.append(
-                write_report_md(ctx, stages_done, state, invocation_wall=time.perf_counter() - t_start, command=command)
-            )
-        else:
-            written = stage.run(ctx, partial)
-        wall = time.perf_counter() - t0
-        manifest.update(
-            status="done",
-            finished=_now(),
-            outputs={str(Path(p).resolve().relative_to(out.resolve())): file_digest(Path(p)) for p in written},
-            wall_s=previous + wall,
-        )
-        manifest["attempts"][-1]["wall_s"] = wall
-        manifest["git_commit"] = git_commit()
-        _write_manifest(out, stage.name, manifest)
-        ctx.manifests[stage.name] = manifest
-        stages_done[stage.name] = {
-            "status": "continued" if partial else "ran",
-            "wall_s": wall,
-            "total_wall_s": previous + wall,
-        }
-        invocation["stages"][stage.name] = stages_done[stage.name]
-        ctx.progress.stage_end(stage.name, f"done in {wall:.0f} s")
-    wall = time.perf_counter() - t_start
-    invocation["wall_s"] = wall
-    _write_state(out, config, state, invocation)
-    return ReproduceResult(out=out, report=out / REPORT_FILE, stages=stages_done, wall_s=wall)
+def _reproduce(ctx: Context, *, resume: bool, fresh: bool, redo: str | None) -> ReproduceResult:
+    out, config = ctx.out, ctx.config
+    ctx.t_start = time.perf_counter()
+    ctx.state = _read_state(out)
+    invocation = {"started": now(), "command": ctx.command, "resume": resume, "fresh": fresh}
+    timings = run_stages(ctx, active_stages(config), redo=redo)
+    wall = time.perf_counter() - ctx.t_start
+    invocation.update(stages=timings, wall_s=wall)
+    _write_state(out, config, ctx.state, invocation)
+    return ReproduceResult(out=out, report=out / REPORT_FILE, stages=timings, wall_s=wall)
 
 
 def _read_state(out: Path) -> dict:
@@ -776,274 +620,3 @@ def _write_state(out: Path, config: ReproduceConfig, state: dict, invocation: di
         "invocations": [*state.get("invocations", []), invocation],
     }
     write_atomic(out / STATE_FILE, json.dumps(data, indent=1, default=str) + "\n")
-
-
-# --------------------------------------------------------------------------------------------------
-# report.md
-
-
-def _fmt(v, digits=2, scale=1.0) -> str:
-    return "—" if v is None else f"{v * scale:.{digits}f}"
-
-
-def _md(header: list[str], rows: list[list[str]]) -> list[str]:
-    return ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"] + [
-        "| " + " | ".join(r) + " |" for r in rows
-    ]
-
-
-def sr_comparison(rows: list[dict], methods, scenarios) -> list[str]:
-    """Markdown: SR (%) with 95% interval per method and scenario, the paper's SR next to it."""
-    from lrmpc.eval.paper_values import paper_row
-
-    by = {(r["method"], r["scenario"]): r for r in rows}
-    body = []
-    for m in methods:
-        cells = [m]
-        for s in scenarios:
-            r = by.get((m, s))
-            ref = paper_row(s, m)
-            ours = (
-                "—"
-                if r is None or r.get("sr") is None
-                else f"{100 * r['sr']:.0f} [{100 * r['sr_ci_low']:.0f}, {100 * r['sr_ci_high']:.0f}]"
-            )
-            cells.append(f"{ours} / {_fmt(ref['sr'], 0, 100) if ref else '—'}")
-        body.append(cells)
-    return _md(["SR % ours [95% CI] / paper"] + list(scenarios), body)
-
-
-def latency_table(records: list[dict], methods) -> list[str]:
-    import numpy as np
-
-    body = []
-    for m in methods:
-        recs = [r for r in records if r.get("method") == m and r.get("outcome") != "error"]
-        med = [r["decision_ms_median"] for r in recs if r.get("decision_ms_median") is not None]
-        p95 = [r["decision_ms_p95"] for r in recs if r.get("decision_ms_p95") is not None]
-        mx = [r["decision_ms_max"] for r in recs if r.get("decision_ms_max") is not None]
-        steps = sum(int(r.get("n_steps", 0)) for r in recs)
-        body.append(
-            [
-                m,
-                str(len(recs)),
-                str(steps),
-                _fmt(float(np.median(med)) if med else None),
-                _fmt(float(np.median(p95)) if p95 else None),
-                _fmt(float(np.percentile(p95, 95)) if p95 else None),
-                _fmt(float(max(mx)) if mx else None, 1),
-            ]
-        )
-    return _md(
-        ["Method", "Episodes", "Decisions", "median ms", "p95 ms (median ep.)", "p95 ms (p95 ep.)", "max ms"], body
-    )
-
-
-def fallback_table(records: list[dict], methods, scenarios) -> list[str]:
-    body = []
-    for m in methods:
-        cells = [m]
-        tot_f = tot_s = 0
-        for s in scenarios:
-            recs = [
-                r for r in records if r.get("method") == m and r.get("scenario") == s and r.get("outcome") != "error"
-            ]
-            f = sum(int(r.get("n_fallbacks") or 0) for r in recs)
-            n = sum(int(r.get("n_steps") or 0) for r in recs)
-            tot_f, tot_s = tot_f + f, tot_s + n
-            cells.append(f"{f} ({100 * f / n:.1f}%)" if n else "—")
-        errs = sum(int(r.get("n_planner_errors") or 0) for r in records if r.get("method") == m)
-        crashed = sum(r.get("outcome") == "error" for r in records if r.get("method") == m)
-        cells += [f"{tot_f} ({100 * tot_f / tot_s:.1f}%)" if tot_s else "—", str(errs), str(crashed)]
-        body.append(cells)
-    return _md(["Method"] + list(scenarios) + ["all", "planner exceptions", "crashed episodes"], body)
-
-
-def _bench_report_body(ctx: Context) -> list[str]:
-    """The benchmark's report.md (Tables I-IV vs paper, zone tables and figures), one heading level
-    down, image links pointing into ``benchmark/``."""
-    import re
-
-    text = (ctx.out / "benchmark" / "report.md").read_text(encoding="utf-8")
-    lines = []
-    for line in text.splitlines():
-        if line.startswith("# "):
-            continue
-        if line.startswith("#"):
-            line = "#" + line
-        line = re.sub(r"\]\((zones_[^)]+\.png)\)", r"](benchmark/\1)", line)
-        lines.append(line)
-    return lines
-
-
-def write_report_md(
-    ctx: Context, stages: dict, state: dict, *, invocation_wall: float, command: str | None = None
-) -> Path:
-    """``OUT/report.md`` (module docstring)."""
-    from lrmpc.eval.aggregate import summarize
-
-    c, out = ctx.config, ctx.out
-    records = _records(ctx)
-    rows = [r for r in summarize(records) if r["n_episodes"] > 0]
-    methods = [m for m in c.methods]
-    scenarios = list(c.scenarios)
-    fig = json.loads((out / "report" / "figures.json").read_text(encoding="utf-8"))
-    train_m = ctx.manifests.get("train") or read_manifest(out / "train") or {}
-    collect_m = ctx.manifests.get("collect") or read_manifest(out / "collect") or {}
-    lines = [
-        "# LR-MPC paper reproduction (`lrmpc reproduce`)",
-        "",
-        f"- command: `{command or 'lrmpc reproduce'}`",
-        f"- commit: `{git_commit()}`; written {_now()}; Python {platform.python_version()}, "
-        f"{platform.platform()}, {os.cpu_count()} CPU(s)",
-        f"- benchmark: methods {', '.join(methods)}; scenarios {', '.join(scenarios)}; evaluation seed "
-        f"{c.seed}, episodes 0..{c.episodes - 1}"
-        + (f"; scenario time limit {c.scenario_time_limit:g} s" if c.scenario_time_limit else ""),
-        f"- data: {c.collect_episodes} HR-MPC episodes per scenario on training seed {c.collect_seed}, "
-        f"{c.candidates_per_step} candidates per step, at most {c.max_samples} samples; PENN at most "
-        f"{c.max_epochs} epochs; lr-mpc uses the checkpoint trained in this run (`train/penn.pt`); attn-rnn "
-        + ("weights trained in this run (`rl/attn_rnn.pt`)" if c.train_rl else "the shipped weights"),
-        f"- worker processes: {ctx.backend.get('workers')} ({ctx.backend.get('backend', 'local')}), with "
-        + ", ".join(f"{k}={os.environ.get(k)}" for k in SINGLE_THREAD_ENV),
-        "",
-        "## Stages: wall time and share",
-        "",
-    ]
-    total = sum(float(v.get("total_wall_s") or 0.0) for v in stages.values())
-    body = []
-    for name, v in stages.items():
-        t = float(v.get("total_wall_s") or 0.0)
-        body.append([name, v["status"], f"{t:.1f}", f"{100 * t / total:.1f}%" if total else "—", f"{v['wall_s']:.1f}"])
-    body.append(["total", "", f"{total:.1f}", "100%", f"{invocation_wall:.1f}"])
-    lines += _md(["Stage", "this invocation", "wall s (all attempts)", "share", "wall s this invocation"], body)
-    lines += [
-        "",
-        "A skipped stage's time is the one measured when it ran. The report stage is timed up to writing "
-        "this file. Times depend on the machine's load: this machine is shared.",
-        "",
-        "## Success rate vs the paper",
-        "",
-    ]
-    lines += sr_comparison(rows, methods, scenarios)
-    lines += ["", "## Tables I-IV and zone ratios (Figs. 5-8)", ""]
-    lines += _bench_report_body(ctx)
-    lines += [
-        "",
-        "## Decision latency per method",
-        "",
-        "Wall time of each `act` call, all scenarios pooled: median over episodes of each episode's median "
-        "and 95th percentile, the 95th percentile over episodes of the per-episode p95, and the largest "
-        "single decision. Measured with the benchmark's worker processes sharing the machine.",
-        "",
-    ]
-    lines += latency_table(records, methods)
-    lines += [
-        "",
-        "## Fallbacks",
-        "",
-        "Decisions where the planner could not make its normal decision (count and share of all decisions): "
-        "MPC fallbacks (shifted plan or brake) for the MPC methods; for lr-mpc also the filter fallbacks "
-        "(no candidate passed both uncertainty filters); guard fallbacks for every method. "
-        "`planner exceptions`: decisions where the planner raised (caught by the guard).",
-        "",
-    ]
-    lines += fallback_table(records, methods, scenarios)
-    summary = ((train_m.get("config") or {}), _checkpoint_summary(out / "train" / CHECKPOINT))
-    lines += ["", "## PENN learning curve", ""]
-    stats = (collect_m.get("config") or {}).get("collect_config")
-    ckpt = summary[1]
-    if ckpt:
-        s, th = ckpt["summary"], ckpt["thresholds"]
-        lines += [
-            f"Dataset: {ckpt['samples']} samples (heuristic labels, collect config `{_json(stats)}`). "
-            f"{s['epochs_run']} epochs ({s['n_train']} train / {s['n_val']} validation samples, split by "
-            f"episode); best validation NLL per member "
-            + ", ".join(f"{v:.3f} @ {e}" for v, e in zip(s["best_val_nll"], s["best_epoch"]))
-            + f". Thresholds from the validation split: E_delta {th['jrd']:.4g}, eps {th['cvar_eps']:g}, "
-            f"mu_bar {th['cvar']:.4g}.",
-            "",
-        ]
-    lines += ["![PENN learning curve](train/penn.curve.png)", ""]
-    lines += [
-        f"## Fig. 9: the five methods on one {fig['scenario']} episode",
-        "",
-        f"Seed {fig['seed']}, episode {fig['episode']} ({fig['rule']}); time points "
-        + ", ".join(f"{t:.1f} s" for t in fig["times_s"])
-        + " (a third, two thirds and all of the median episode length of the methods). Outcomes: "
-        + "; ".join(f"{m} {o['outcome']} at {o['time_s']:.1f} s" for m, o in fig["outcomes"].items())
-        + ".",
-        "",
-        f"![Fig. 9](report/{fig['fig9']})",
-        "",
-        f"## {fig['gif_method']} in {fig['scenario']} (animation)",
-        "",
-        "Orange: candidate waypoints; grey crosses: rejected by the uncertainty filters; green diamond: "
-        "the chosen waypoint; blue: the Multi-RRT global path; green dashed: the MPC plan.",
-        "",
-        f"![{fig['gif_method']} animation](report/{fig['gif']})",
-        "",
-    ]
-    return write_atomic(out / REPORT_FILE, "\n".join(lines) + "\n")
-
-
-def _checkpoint_summary(path: Path) -> dict | None:
-    try:
-        from lrmpc.learning.penn import load_checkpoint
-
-        _, header = load_checkpoint(path)
-    except Exception:  # the report still renders without it
-        return None
-    return {
-        "summary": header["training"]["summary"],
-        "thresholds": header["thresholds"],
-        "samples": (header.get("data") or {}).get("counts", {}).get("samples")
-        if isinstance((header.get("data") or {}).get("counts"), dict)
-        else None,
-    }
-
-
-def report_files(out: Path) -> list[Path]:
-    """``report.md`` and every file it links (relative paths), plus the summary, configs and manifests."""
-    import re
-
-    out = Path(out)
-    text = (out / REPORT_FILE).read_text(encoding="utf-8")
-    files = [out / REPORT_FILE, out / STATE_FILE]
-    files += [out / m for m in re.findall(r"\]\(([^)]+)\)", text) if (out / m).is_file()]
-    files += [out / "benchmark" / "summary.csv", out / "benchmark" / "config.json", out / "report" / "figures.json"]
-    files += [out / s / MANIFEST for s in STAGES if (out / s / MANIFEST).is_file()]
-    files += [out / "train" / "penn.curve.json"]
-    return list(dict.fromkeys(f for f in files if f.is_file()))
-
-
-def export_report(out: Path, dest: Path, *, records_gz: bool = True) -> list[Path]:
-    """Copy :func:`report_files` (and ``benchmark/episodes.jsonl`` gzipped) into ``dest``, keeping paths.
-
-    The stage folders in ``dest`` (``benchmark/``, ``report/``, ...) mirror this run: a file an earlier
-    export left there that this run does not have (a Fig. 9 of another episode) is removed. Files
-    directly in ``dest`` (e.g. a hand-written README) are never touched."""
-    import gzip
-
-    out, dest = Path(out), Path(dest)
-    written = []
-    for f in report_files(out):
-        target = dest / f.relative_to(out)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        written.append(write_atomic(target, f.read_bytes()))
-    if records_gz and (out / "benchmark" / "episodes.jsonl").is_file():
-        raw = (out / "benchmark" / "episodes.jsonl").read_bytes()
-        target = dest / "benchmark" / "episodes.jsonl.gz"
-        target.parent.mkdir(parents=True, exist_ok=True)
-        written.append(write_atomic(target, gzip.compress(raw, mtime=0)))
-    keep = {p.resolve() for p in written}
-    for stage in STAGES:
-        folder = dest / stage
-        if folder.is_dir():
-            for f in folder.rglob("*"):
-                if f.is_file() and f.resolve() not in keep:
-                    f.unlink()
-    return written
-
-
-def log_line(message: str) -> None:
-    print(message, file=sys.stderr)

@@ -1,0 +1,278 @@
+"""``OUT/report.md`` of ``lrmpc reproduce`` and its export: the success rate next to the paper's, the
+benchmark's own report (Tables I-IV, zone ratios), decision latency, fallbacks, the PENN learning
+curve, Fig. 9 and the animation, and every stage's wall time."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+from pathlib import Path
+
+from lrmpc.eval.executors import SINGLE_THREAD_ENV
+from lrmpc.io import git_commit, write_atomic
+from lrmpc.pipelines.engine import MANIFEST, canonical_json, now, read_manifest
+from lrmpc.pipelines.reproduce import CHECKPOINT, REPORT_FILE, STAGES, STATE_FILE, Context
+from lrmpc.pipelines.reproduce import records as benchmark_records
+
+
+def _fmt(v, digits=2, scale=1.0) -> str:
+    return "—" if v is None else f"{v * scale:.{digits}f}"
+
+
+def _md(header: list[str], rows: list[list[str]]) -> list[str]:
+    return ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"] + [
+        "| " + " | ".join(r) + " |" for r in rows
+    ]
+
+
+def sr_comparison(rows: list[dict], methods, scenarios) -> list[str]:
+    """Markdown: SR (%) with 95% interval per method and scenario, the paper's SR next to it."""
+    from lrmpc.eval.paper_values import paper_row
+
+    by = {(r["method"], r["scenario"]): r for r in rows}
+    body = []
+    for m in methods:
+        cells = [m]
+        for s in scenarios:
+            r = by.get((m, s))
+            ref = paper_row(s, m)
+            ours = (
+                "—"
+                if r is None or r.get("sr") is None
+                else f"{100 * r['sr']:.0f} [{100 * r['sr_ci_low']:.0f}, {100 * r['sr_ci_high']:.0f}]"
+            )
+            cells.append(f"{ours} / {_fmt(ref['sr'], 0, 100) if ref else '—'}")
+        body.append(cells)
+    return _md(["SR % ours [95% CI] / paper"] + list(scenarios), body)
+
+
+def latency_table(records: list[dict], methods) -> list[str]:
+    import numpy as np
+
+    body = []
+    for m in methods:
+        recs = [r for r in records if r.get("method") == m and r.get("outcome") != "error"]
+        med = [r["decision_ms_median"] for r in recs if r.get("decision_ms_median") is not None]
+        p95 = [r["decision_ms_p95"] for r in recs if r.get("decision_ms_p95") is not None]
+        mx = [r["decision_ms_max"] for r in recs if r.get("decision_ms_max") is not None]
+        steps = sum(int(r.get("n_steps", 0)) for r in recs)
+        body.append(
+            [
+                m,
+                str(len(recs)),
+                str(steps),
+                _fmt(float(np.median(med)) if med else None),
+                _fmt(float(np.median(p95)) if p95 else None),
+                _fmt(float(np.percentile(p95, 95)) if p95 else None),
+                _fmt(float(max(mx)) if mx else None, 1),
+            ]
+        )
+    return _md(
+        ["Method", "Episodes", "Decisions", "median ms", "p95 ms (median ep.)", "p95 ms (p95 ep.)", "max ms"], body
+    )
+
+
+def fallback_table(records: list[dict], methods, scenarios) -> list[str]:
+    body = []
+    for m in methods:
+        cells = [m]
+        tot_f = tot_s = 0
+        for s in scenarios:
+            recs = [
+                r for r in records if r.get("method") == m and r.get("scenario") == s and r.get("outcome") != "error"
+            ]
+            f = sum(int(r.get("n_fallbacks") or 0) for r in recs)
+            n = sum(int(r.get("n_steps") or 0) for r in recs)
+            tot_f, tot_s = tot_f + f, tot_s + n
+            cells.append(f"{f} ({100 * f / n:.1f}%)" if n else "—")
+        errs = sum(int(r.get("n_planner_errors") or 0) for r in records if r.get("method") == m)
+        crashed = sum(r.get("outcome") == "error" for r in records if r.get("method") == m)
+        cells += [f"{tot_f} ({100 * tot_f / tot_s:.1f}%)" if tot_s else "—", str(errs), str(crashed)]
+        body.append(cells)
+    return _md(["Method"] + list(scenarios) + ["all", "planner exceptions", "crashed episodes"], body)
+
+
+def _bench_report_body(ctx: Context) -> list[str]:
+    """The benchmark's report.md (Tables I-IV vs paper, zone tables and figures), one heading level
+    down, image links pointing into ``benchmark/``."""
+    import re
+
+    text = (ctx.out / "benchmark" / "report.md").read_text(encoding="utf-8")
+    lines = []
+    for line in text.splitlines():
+        if line.startswith("# "):
+            continue
+        if line.startswith("#"):
+            line = "#" + line
+        line = re.sub(r"\]\((zones_[^)]+\.png)\)", r"](benchmark/\1)", line)
+        lines.append(line)
+    return lines
+
+
+def write_report_md(ctx: Context, *, invocation_wall: float) -> Path:
+    """``OUT/report.md`` (module docstring); ``invocation_wall``: s since this invocation started."""
+    stages, command = ctx.timings, ctx.command
+    from lrmpc.eval.aggregate import summarize
+
+    c, out = ctx.config, ctx.out
+    records = benchmark_records(ctx)
+    rows = [r for r in summarize(records) if r["n_episodes"] > 0]
+    methods = [m for m in c.methods]
+    scenarios = list(c.scenarios)
+    fig = json.loads((out / "report" / "figures.json").read_text(encoding="utf-8"))
+    train_m = ctx.manifests.get("train") or read_manifest(out / "train") or {}
+    collect_m = ctx.manifests.get("collect") or read_manifest(out / "collect") or {}
+    lines = [
+        "# LR-MPC paper reproduction (`lrmpc reproduce`)",
+        "",
+        f"- command: `{command or 'lrmpc reproduce'}`",
+        f"- commit: `{git_commit()}`; written {now()}; Python {platform.python_version()}, "
+        f"{platform.platform()}, {os.cpu_count()} CPU(s)",
+        f"- benchmark: methods {', '.join(methods)}; scenarios {', '.join(scenarios)}; evaluation seed "
+        f"{c.seed}, episodes 0..{c.episodes - 1}"
+        + (f"; scenario time limit {c.scenario_time_limit:g} s" if c.scenario_time_limit else ""),
+        f"- data: {c.collect_episodes} HR-MPC episodes per scenario on training seed {c.collect_seed}, "
+        f"{c.candidates_per_step} candidates per step, at most {c.max_samples} samples; PENN at most "
+        f"{c.max_epochs} epochs; lr-mpc uses the checkpoint trained in this run (`train/penn.pt`); attn-rnn "
+        + ("weights trained in this run (`rl/attn_rnn.pt`)" if c.train_rl else "the shipped weights"),
+        f"- worker processes: {ctx.backend.get('workers')} ({ctx.backend.get('backend', 'local')}), with "
+        + ", ".join(f"{k}={os.environ.get(k)}" for k in SINGLE_THREAD_ENV),
+        "",
+        "## Stages: wall time and share",
+        "",
+    ]
+    total = sum(float(v.get("total_wall_s") or 0.0) for v in stages.values())
+    body = []
+    for name, v in stages.items():
+        t = float(v.get("total_wall_s") or 0.0)
+        body.append([name, v["status"], f"{t:.1f}", f"{100 * t / total:.1f}%" if total else "—", f"{v['wall_s']:.1f}"])
+    body.append(["total", "", f"{total:.1f}", "100%", f"{invocation_wall:.1f}"])
+    lines += _md(["Stage", "this invocation", "wall s (all attempts)", "share", "wall s this invocation"], body)
+    lines += [
+        "",
+        "A skipped stage's time is the one measured when it ran. The report stage is timed up to writing "
+        "this file. Times depend on the machine's load: this machine is shared.",
+        "",
+        "## Success rate vs the paper",
+        "",
+    ]
+    lines += sr_comparison(rows, methods, scenarios)
+    lines += ["", "## Tables I-IV and zone ratios (Figs. 5-8)", ""]
+    lines += _bench_report_body(ctx)
+    lines += [
+        "",
+        "## Decision latency per method",
+        "",
+        "Wall time of each `act` call, all scenarios pooled: median over episodes of each episode's median "
+        "and 95th percentile, the 95th percentile over episodes of the per-episode p95, and the largest "
+        "single decision. Measured with the benchmark's worker processes sharing the machine.",
+        "",
+    ]
+    lines += latency_table(records, methods)
+    lines += [
+        "",
+        "## Fallbacks",
+        "",
+        "Decisions where the planner could not make its normal decision (count and share of all decisions): "
+        "MPC fallbacks (shifted plan or brake) for the MPC methods; for lr-mpc also the filter fallbacks "
+        "(no candidate passed both uncertainty filters); guard fallbacks for every method. "
+        "`planner exceptions`: decisions where the planner raised (caught by the guard).",
+        "",
+    ]
+    lines += fallback_table(records, methods, scenarios)
+    summary = ((train_m.get("config") or {}), _checkpoint_summary(out / "train" / CHECKPOINT))
+    lines += ["", "## PENN learning curve", ""]
+    stats = (collect_m.get("config") or {}).get("collect_config")
+    ckpt = summary[1]
+    if ckpt:
+        s, th = ckpt["summary"], ckpt["thresholds"]
+        lines += [
+            f"Dataset: {ckpt['samples']} samples (heuristic labels, collect config `{canonical_json(stats)}`). "
+            f"{s['epochs_run']} epochs ({s['n_train']} train / {s['n_val']} validation samples, split by "
+            f"episode); best validation NLL per member "
+            + ", ".join(f"{v:.3f} @ {e}" for v, e in zip(s["best_val_nll"], s["best_epoch"]))
+            + f". Thresholds from the validation split: E_delta {th['jrd']:.4g}, eps {th['cvar_eps']:g}, "
+            f"mu_bar {th['cvar']:.4g}.",
+            "",
+        ]
+    lines += ["![PENN learning curve](train/penn.curve.png)", ""]
+    lines += [
+        f"## Fig. 9: the five methods on one {fig['scenario']} episode",
+        "",
+        f"Seed {fig['seed']}, episode {fig['episode']} ({fig['rule']}); time points "
+        + ", ".join(f"{t:.1f} s" for t in fig["times_s"])
+        + " (a third, two thirds and all of the median episode length of the methods). Outcomes: "
+        + "; ".join(f"{m} {o['outcome']} at {o['time_s']:.1f} s" for m, o in fig["outcomes"].items())
+        + ".",
+        "",
+        f"![Fig. 9](report/{fig['fig9']})",
+        "",
+        f"## {fig['gif_method']} in {fig['scenario']} (animation)",
+        "",
+        "Orange: candidate waypoints; grey crosses: rejected by the uncertainty filters; green diamond: "
+        "the chosen waypoint; blue: the Multi-RRT global path; green dashed: the MPC plan.",
+        "",
+        f"![{fig['gif_method']} animation](report/{fig['gif']})",
+        "",
+    ]
+    return write_atomic(out / REPORT_FILE, "\n".join(lines) + "\n")
+
+
+def _checkpoint_summary(path: Path) -> dict | None:
+    try:
+        from lrmpc.learning.penn import load_checkpoint
+
+        _, header = load_checkpoint(path)
+    except Exception:  # the report still renders without it
+        return None
+    return {
+        "summary": header["training"]["summary"],
+        "thresholds": header["thresholds"],
+        "samples": (header.get("data") or {}).get("counts", {}).get("samples")
+        if isinstance((header.get("data") or {}).get("counts"), dict)
+        else None,
+    }
+
+
+def report_files(out: Path) -> list[Path]:
+    """``report.md`` and every file it links (relative paths), plus the summary, configs and manifests."""
+    import re
+
+    out = Path(out)
+    text = (out / REPORT_FILE).read_text(encoding="utf-8")
+    files = [out / REPORT_FILE, out / STATE_FILE]
+    files += [out / m for m in re.findall(r"\]\(([^)]+)\)", text) if (out / m).is_file()]
+    files += [out / "benchmark" / "summary.csv", out / "benchmark" / "config.json", out / "report" / "figures.json"]
+    files += [out / s / MANIFEST for s in STAGES if (out / s / MANIFEST).is_file()]
+    files += [out / "train" / "penn.curve.json"]
+    return list(dict.fromkeys(f for f in files if f.is_file()))
+
+
+def export_report(out: Path, dest: Path, *, records_gz: bool = True) -> list[Path]:
+    """Copy :func:`report_files` (and ``benchmark/episodes.jsonl`` gzipped) into ``dest``, keeping paths.
+
+    The stage folders in ``dest`` (``benchmark/``, ``report/``, ...) mirror this run: a file an earlier
+    export left there that this run does not have (a Fig. 9 of another episode) is removed. Files
+    directly in ``dest`` (e.g. a hand-written README) are never touched."""
+    import gzip
+
+    out, dest = Path(out), Path(dest)
+    written = []
+    for f in report_files(out):
+        target = dest / f.relative_to(out)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        written.append(write_atomic(target, f.read_bytes()))
+    if records_gz and (out / "benchmark" / "episodes.jsonl").is_file():
+        raw = (out / "benchmark" / "episodes.jsonl").read_bytes()
+        target = dest / "benchmark" / "episodes.jsonl.gz"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        written.append(write_atomic(target, gzip.compress(raw, mtime=0)))
+    keep = {p.resolve() for p in written}
+    for stage in STAGES:
+        folder = dest / stage
+        if folder.is_dir():
+            for f in folder.rglob("*"):
+                if f.is_file() and f.resolve() not in keep:
+                    f.unlink()
+    return written
