@@ -12,7 +12,7 @@ import pytest
 from lrmpc.eval import runner
 from lrmpc.eval.metrics import TIMING_FIELDS
 from lrmpc.planning.base import Action, ConfiguredPlanner
-from lrmpc.planning.registry import METHODS, UnknownMethodError
+from lrmpc.planning.registry import PLANNERS, PlannerSpec, UnknownMethodError
 from lrmpc.sim.scenario import SCENARIO_NAMES, ScenarioError
 
 
@@ -158,7 +158,7 @@ def test_a_bad_line_in_the_middle_is_an_error(tmp_path):
     path = tmp_path / runner.EPISODES_FILE
     good = json.dumps({"method": "orca", "scenario": "s", "episode": 0, "outcome": "success"})
     path.write_text(f"{good}\nnot json\n{good}\n")
-    with pytest.raises(runner.BenchmarkError, match="line 2"):
+    with pytest.raises(ValueError, match="line 2"):
         runner.read_records(path)
 
 
@@ -194,8 +194,9 @@ class ResetBoomPlanner(BoomPlanner):
 def test_a_planner_exception_is_a_guarded_fallback_and_an_episode_that_raises_an_error_record(
     tmp_path, short, monkeypatch
 ):
-    monkeypatch.setitem(METHODS, "boom", f"{__name__}:BoomPlanner")  # in-process only: --workers 1
-    monkeypatch.setitem(METHODS, "reset-boom", f"{__name__}:ResetBoomPlanner")
+    # registered in this process only: --workers 1
+    monkeypatch.setitem(PLANNERS, "boom", PlannerSpec("boom", f"{__name__}:BoomPlanner", "Boom"))
+    monkeypatch.setitem(PLANNERS, "reset-boom", PlannerSpec("reset-boom", f"{__name__}:ResetBoomPlanner", "Boom"))
     plan = runner.plan_benchmark("boom,reset-boom,orca", str(short), episodes=2, workers=1)
     result = runner.run_benchmark(plan, tmp_path / "run")
     assert result.n_run == 6 and result.n_errors == 2
@@ -237,18 +238,18 @@ def _dies_on_one(i, marks):
 
 
 def test_a_task_that_kills_its_local_worker_becomes_an_error_row_and_the_rest_run(tmp_path):
-    from lrmpc.eval import backends
+    from lrmpc.eval import executors
 
     marks = str(tmp_path / "attempts")
     results = {}
-    n = backends.run_tasks(
+    n = executors.run_tasks(
         _dies_on_one,
         [(i, marks) for i in range(5)],
         backend="local",
         workers=2,
         max_retries=1,
         on_result=results.__setitem__,
-        on_lost=lambda task, exc: ("lost", task[0], backends.is_worker_death(exc)),
+        on_lost=lambda task, exc: ("lost", task[0], executors.is_worker_death(exc)),
     )
     assert n == 5 and results == {0: 0, 1: ("lost", 1, True), 2: 20, 3: 30, 4: 40}
     assert (tmp_path / "attempts").read_text() == "xx"  # in the pool, then alone once (max_retries=1)
@@ -315,7 +316,7 @@ def _blas_env(*_):
 
 
 def test_local_workers_run_with_one_blas_thread(monkeypatch):
-    from lrmpc.eval.backends import make_executor
+    from lrmpc.eval.executors import make_executor
 
     monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
     with make_executor("local", workers=2) as ex:

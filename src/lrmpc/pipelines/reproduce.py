@@ -1,0 +1,622 @@
+"""``lrmpc reproduce``: the paper's evaluation end to end, as a chain of skippable, resumable stages.
+
+Stages, each in its own directory of the output ``OUT``::
+
+    collect/    risk.npz                 HR-MPC risk dataset on the training seed (lrmpc.pipelines.collect)
+    train/      penn.pt, penn.curve.*    the PENN trained on it, thresholds from its validation split
+    rl/         attn_rnn.pt              (only with train_rl) AttnRNN trained with PPO (lrmpc.learning.rl)
+    benchmark/  episodes.jsonl, ...      the paper's methods (registry specs with a paper name) on the
+                                         four scenarios, evaluation seed 0, episodes 0..N-1
+                                         (lrmpc.eval.runner); a method whose artefact an earlier stage
+                                         trains (``Artefact.produced_by``: lr-mpc's checkpoint, with
+                                         train_rl attn-rnn's weights) uses *this run's* file
+    report/     fig9_*.png, *.gif        Fig. 9 and the LR-MPC animation; the benchmark's report.md,
+                                         summary.csv and zone figures (lrmpc.eval.report.write_report)
+    report.md                            the reproduction report (tables vs paper, figures, timings)
+    reproduce.json                       configuration, command, commit and every invocation's timings
+
+Each stage body calls the function its CLI command calls (``collect``:
+:func:`lrmpc.pipelines.collect.collect`; ``train``: :func:`lrmpc.pipelines.train_risk.train_risk`;
+``rl``: :func:`lrmpc.learning.rl.train`; ``benchmark``: :func:`lrmpc.eval.runner.run_benchmark`;
+``report``: :func:`lrmpc.eval.report.write_report`, the Fig. 9 episodes, and
+:mod:`lrmpc.pipelines.reproduce_report` for ``report.md``).
+
+Skipping rules
+--------------
+The stages run on :mod:`lrmpc.pipelines.engine`: each keeps a manifest with its config hash and
+output digests; a stage is **skipped** when its manifest says ``done`` with the same config hash
+and every listed output still has its recorded digest. Otherwise it runs; because
+downstream configurations contain the upstream hashes and digests, a changed configuration redoes
+that stage and every stage after it. An interrupted stage (manifest ``running`` with the same hash)
+**continues**: collection reuses its finished episode shards, the benchmark resumes its
+``episodes.jsonl`` (``run_benchmark(resume=True)``; asking for more episodes than a finished run has
+also continues it), RL training resumes its checkpoint. A ``running`` manifest of another
+configuration, or a damaged output, makes the stage start over (its old outputs are removed first).
+``fresh=True`` removes every stage directory and redoes everything; ``redo=STAGE`` redoes that stage
+and every later one. Code changes are not part of any hash (only the package version is): after
+changing a planner, redo from the stage that uses it. Where episodes run (workers,
+backend) is not part of any configuration: it does not change the records.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lrmpc.eval.executors import single_thread_blas
+from lrmpc.io import provenance, write_atomic
+from lrmpc.pipelines.engine import (
+    MANIFEST,
+    Progress,
+    Stage,
+    StageContext,
+    canonical_json,
+    clear_stage,
+    file_digest,
+    now,
+    run_stages,
+)
+from lrmpc.planning.registry import DEFAULT_METHOD  # the GIF's method and the Fig. 9 episode rule's
+
+STATE_FILE = "reproduce.json"
+REPORT_FILE = "report.md"
+STAGES = ("collect", "train", "rl", "benchmark", "report")
+FIGURE_SCENARIO = "obstacle-unaware"
+DATASET = "risk.npz"
+CHECKPOINT = "penn.pt"
+RL_WEIGHTS = "attn_rnn.pt"
+
+
+def _paper_methods() -> list[str]:
+    from lrmpc.planning.registry import paper_methods
+
+    return paper_methods()
+
+
+def _scenario_names() -> list[str]:
+    from lrmpc.sim.scenario import SCENARIO_NAMES
+
+    return list(SCENARIO_NAMES)
+
+
+class ReproduceError(ValueError):
+    """A reproduction that cannot start or continue as asked (one line, says what to do)."""
+
+
+@dataclass(frozen=True)
+class ReproduceConfig:
+    """What the reproduction computes (every field enters some stage's config hash).
+
+    Benchmark: ``episodes`` per (method, scenario), evaluation ``seed``, ``methods``, ``scenarios``,
+    ``scenario_time_limit`` (s; None: the scenarios' own 200 s; a test option). Collection:
+    ``collect_episodes`` per scenario on ``collect_seed``, ``candidates_per_step``,
+    ``collect_max_steps`` (decisions per episode; None: whole episodes), ``max_samples``. PENN:
+    ``max_epochs``, ``train_seed``, ``hidden``. AttnRNN: the shipped weights unless ``train_rl``
+    (then ``rl_steps`` PPO timesteps). Report: ``figure_scenario`` (Fig. 9 and the GIF),
+    ``gif_max_frames``, ``gif_dpi``, ``figure_dpi``.
+    """
+
+    episodes: int = 100
+    seed: int = 0
+    methods: tuple[str, ...] = field(default_factory=lambda: tuple(_paper_methods()))
+    scenarios: tuple[str, ...] = field(default_factory=lambda: tuple(_scenario_names()))
+    scenario_time_limit: float | None = None
+    collect_episodes: int = 22
+    collect_seed: int = 1
+    candidates_per_step: int = 4
+    collect_max_steps: int | None = None
+    max_samples: int | None = 40_000
+    max_epochs: int = 1000
+    train_seed: int = 0
+    hidden: int = 128
+    train_rl: bool = False
+    rl_steps: int = 3_000_000
+    figure_scenario: str = FIGURE_SCENARIO
+    gif_max_frames: int = 50
+    gif_dpi: int = 48
+    figure_dpi: int = 80
+
+    def __post_init__(self):
+        object.__setattr__(self, "methods", tuple(self.methods))
+        object.__setattr__(self, "scenarios", tuple(self.scenarios))
+        for name in ("episodes", "collect_episodes", "max_epochs", "rl_steps", "gif_max_frames"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ReproduceError(f"--{name.replace('_', '-')} must be an integer >= 1, got {v!r}")
+        if self.collect_seed == self.seed:
+            raise ReproduceError(f"the collection seed must differ from the evaluation seed {self.seed}")
+        if self.scenario_time_limit is not None and not self.scenario_time_limit > 0:
+            raise ReproduceError(f"--scenario-time-limit must be positive, got {self.scenario_time_limit}")
+        if not self.methods or not self.scenarios:
+            raise ReproduceError("methods and scenarios must not be empty")
+        if self.figure_scenario not in self.scenarios:
+            raise ReproduceError(f"figure scenario {self.figure_scenario!r} is not among the scenarios")
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["methods"], d["scenarios"] = list(self.methods), list(self.scenarios)
+        return d
+
+
+# --------------------------------------------------------------------------------------------------
+# stages
+
+
+@dataclass
+class Context(StageContext):
+    """The stages' shared state: :class:`~lrmpc.pipelines.engine.StageContext` plus the configuration,
+    the backend options, and for ``report.md`` the command, the earlier invocations (``state``) and
+    when this invocation started (``t_start``, ``perf_counter``)."""
+
+    config: ReproduceConfig = field(default_factory=lambda: ReproduceConfig())
+    backend: dict = field(default_factory=lambda: {"workers": 1})
+    command: str | None = None
+    state: dict = field(default_factory=dict)
+    t_start: float = field(default_factory=time.perf_counter)
+
+
+def _scenarios(cfg: ReproduceConfig) -> list:
+    from lrmpc.sim.scenario import load_scenario
+
+    loaded = [load_scenario(s) for s in cfg.scenarios]
+    if cfg.scenario_time_limit is not None:
+        loaded = [s.replace(time_limit=float(cfg.scenario_time_limit)) for s in loaded]
+    return loaded
+
+
+def _collect_config(ctx: Context) -> dict:
+    from lrmpc import __version__
+    from lrmpc.pipelines.collect import CollectConfig
+
+    c = ctx.config
+    cc = CollectConfig(candidates_per_step=c.candidates_per_step, max_steps=c.collect_max_steps)
+    return {
+        "collect_config": cc.to_dict(),
+        "episodes": c.collect_episodes,
+        "seed": c.collect_seed,
+        "scenarios": list(c.scenarios),
+        "max_samples": c.max_samples,
+        "package_version": __version__,
+    }
+
+
+def _run_collect(ctx: Context, partial: bool) -> list[Path]:
+    from lrmpc.pipelines.collect import CollectConfig, collect
+
+    c, p = ctx.config, ctx.progress
+    cc = CollectConfig(candidates_per_step=c.candidates_per_step, max_steps=c.collect_max_steps)
+    state = {"samples": 0}
+
+    def on_start(todo, reused):
+        p.stage_start("collect", todo, f"{todo} episode(s), {reused} reused")
+
+    def on_episode(res):
+        state["samples"] += len(res.get("labels", ()))
+        p.stage_advance("collect", 1, f"{state['samples']} samples")
+
+    res = collect(
+        ctx.path("collect", DATASET),
+        scenarios=",".join(c.scenarios),
+        episodes=c.collect_episodes,
+        seed=c.collect_seed,
+        config=cc,
+        max_samples=c.max_samples,
+        on_start=on_start,
+        on_episode=on_episode,
+        **ctx.backend,
+    )
+    if res.errors:
+        first = res.errors[0]
+        raise ReproduceError(
+            f"collect: {len(res.errors)} episode(s) failed (e.g. {first['scenario']}/{first['episode']}: "
+            f"{first['error']}); rerun with --resume to retry them"
+        )
+    return [res.path]
+
+
+def _train_config(ctx: Context) -> dict:
+    from lrmpc.learning.thresholds import DEFAULT_CVAR_EPS
+
+    c = ctx.config
+    return {
+        "upstream": ctx.upstream("collect"),
+        "max_epochs": c.max_epochs,
+        "seed": c.train_seed,
+        "hidden": c.hidden,
+        "torch_threads": 1,
+        "cvar_eps": DEFAULT_CVAR_EPS,
+    }
+
+
+def _run_train(ctx: Context, partial: bool) -> list[Path]:
+    """``lrmpc train-risk`` with its defaults (thresholds from the validation split)."""
+    from lrmpc.learning.dataset import load_dataset
+    from lrmpc.learning.train import TrainConfig
+    from lrmpc.pipelines.train_risk import train_risk
+
+    c, p = ctx.config, ctx.progress
+    data_path = ctx.path("collect", DATASET)
+    data = load_dataset(data_path)
+    p.stage_start("train", c.max_epochs, f"{len(data)} samples")
+
+    def on_epoch(info):
+        vals = " ".join("-" if v is None else f"{v:+.3f}" for v in info["val"])
+        p.stage_advance("train", 1, f"val NLL {vals}, training {sum(info['active'])}/{len(info['active'])}")
+
+    trained = train_risk(
+        data,
+        ctx.path("train", CHECKPOINT),
+        config=TrainConfig(max_epochs=c.max_epochs, seed=c.train_seed),
+        hidden=c.hidden,
+        threads=1,
+        data_path=str(data_path),
+        on_epoch=on_epoch,
+    )
+    s, th = trained.result.summary, trained.header["thresholds"]
+    p.log(
+        f"train: {s['epochs_run']} epoch(s) in {s['wall_s']:.1f} s; thresholds E_delta {th['jrd']:.4g}, "
+        f"eps {th['cvar_eps']:g}, mu_bar {th['cvar']:.4g}"
+    )
+    return [trained.paths[k] for k in ("checkpoint", "curve_json", "curve_png")]
+
+
+def _rl_config(ctx: Context) -> dict:
+    from lrmpc.learning.rl import TrainConfig
+
+    return {"steps": ctx.config.rl_steps, "train_config": TrainConfig().to_dict()}
+
+
+def _run_rl(ctx: Context, partial: bool) -> list[Path]:
+    from lrmpc.learning.rl import train
+
+    c, p = ctx.config, ctx.progress
+    run_dir = ctx.out / "rl" / "run"
+    resume = partial and (run_dir / "checkpoint.pt").is_file()
+    p.stage_start("rl", None, f"{c.rl_steps} PPO timesteps" + (" (resumed)" if resume else ""))
+    weights = ctx.path("rl", RL_WEIGHTS)
+    train(c.rl_steps, weights, run_dir=run_dir, resume=resume, log=lambda m: p.stage_advance("rl", 0, str(m)))
+    return [weights]
+
+
+def _artefacts(ctx: Context) -> dict[str, dict[str, tuple[Path, bool]]]:
+    """``{method: {option: (path, trained_here)}}``: every artefact of the benchmarked methods, the file
+    an active stage of this run trains (``Artefact.produced_by``) or else the artefact's default."""
+    from lrmpc.planning.registry import spec
+
+    active = {s.name for s in active_stages(ctx.config)}
+    out: dict = {}
+    for m in ctx.config.methods:
+        for a in spec(m).artefacts:
+            if a.produced_by is not None and a.produced_by[0] in active:
+                out.setdefault(m, {})[a.option] = (ctx.path(*a.produced_by).resolve(), True)
+            elif (default := a.default_path()) is not None:
+                out.setdefault(m, {})[a.option] = (default, False)
+    return out
+
+
+def _benchmark_plan(ctx: Context):
+    from lrmpc.eval.runner import plan_benchmark
+
+    c = ctx.config
+    overrides = {
+        m: {opt: str(path) for opt, (path, here) in arts.items() if here} for m, arts in _artefacts(ctx).items()
+    }
+    return plan_benchmark(
+        list(c.methods),
+        _scenarios(c),
+        seed=c.seed,
+        episodes=c.episodes,
+        method_overrides=overrides,
+        **ctx.backend,
+    )
+
+
+def _validate(ctx: Context) -> None:
+    """Methods, scenarios and backend checked before anything is written (a method with artefacts, such
+    as ``lr-mpc``, is checked once they exist: resolving its config loads them)."""
+    from lrmpc.eval.runner import plan_benchmark
+    from lrmpc.planning.registry import PLANNERS, method_names
+
+    c = ctx.config
+    unknown = [m for m in c.methods if m not in PLANNERS]
+    if unknown:
+        raise ReproduceError(f"unknown method {unknown[0]!r}; known: {', '.join(method_names())}")
+    plain = [m for m in c.methods if not PLANNERS[m].artefacts]
+    plan_benchmark(
+        plain or [next(n for n in method_names() if not PLANNERS[n].artefacts)],
+        _scenarios(c),
+        seed=c.seed,
+        episodes=c.episodes,
+        **ctx.backend,
+    )
+
+
+def _benchmark_config(ctx: Context) -> dict:
+    """The plan's identity (method configs incl. artefact paths, full scenarios, seed), the upstream
+    hashes and the digests of the artefacts' files in use; ``episodes`` is compared separately (a run
+    can grow)."""
+    plan = _benchmark_plan(ctx)
+    weights = {
+        m: {opt: file_digest(path) if path.is_file() else None for opt, (path, _) in arts.items()}
+        for m, arts in _artefacts(ctx).items()
+    }
+    return {
+        "identity": json.loads(canonical_json(plan.identity())),
+        "upstream": ctx.upstream("train", "rl"),
+        "weights": weights,
+    }
+
+
+def _run_benchmark(ctx: Context, partial: bool) -> list[Path]:
+    from lrmpc.eval.runner import CONFIG_FILE, EPISODES_FILE, BenchmarkAborted, run_benchmark
+
+    p = ctx.progress
+    plan = _benchmark_plan(ctx)
+    bench = ctx.out / "benchmark"
+    resume = partial and (bench / EPISODES_FILE).is_file()
+    state = {"errors": 0}
+
+    def on_start(todo, existing):
+        p.stage_start(
+            "benchmark",
+            len(todo),
+            f"{len(todo)} episode(s) to run" + (f", {len(existing)} kept from before" if existing else ""),
+        )
+
+    def on_record(rec):
+        state["errors"] += rec.get("outcome") == "error"
+        p.stage_advance(
+            "benchmark",
+            1,
+            f"{rec['method']}/{rec['scenario']}/{rec['episode']}"
+            + (f" ({state['errors']} error(s))" if state["errors"] else ""),
+        )
+
+    try:
+        run_benchmark(plan, bench, resume=resume, on_start=on_start, on_record=on_record)
+    except BenchmarkAborted as exc:
+        raise ReproduceError(f"benchmark: {exc}") from exc
+    return [bench / EPISODES_FILE, bench / CONFIG_FILE]
+
+
+def _report_config(ctx: Context) -> dict:
+    c = ctx.config
+    return {
+        "upstream": ctx.upstream("train", "benchmark"),
+        "figure_scenario": c.figure_scenario,
+        "gif_max_frames": c.gif_max_frames,
+        "gif_dpi": c.gif_dpi,
+        "figure_dpi": c.figure_dpi,
+    }
+
+
+def _run_report(ctx: Context, partial: bool) -> list[Path]:
+    from lrmpc.eval.report import write_report
+    from lrmpc.pipelines.reproduce_report import write_report_md
+
+    p = ctx.progress
+    p.stage_start("report", 3, "tables and zone figures")
+    bench = ctx.out / "benchmark"
+    written = [Path(w) for w in write_report(bench, paper=True)]
+    p.stage_advance("report", 1, "Fig. 9 (one episode per method)")
+    figs = _figures(ctx)
+    p.stage_advance("report", 1, "report.md")
+    written += figs
+    # report.md shows every stage's time, this one's up to now
+    wall = time.perf_counter() - ctx.stage_t0
+    ctx.timings["report"] = {"status": "ran", "wall_s": wall, "total_wall_s": wall}
+    written.append(write_report_md(ctx, invocation_wall=time.perf_counter() - ctx.t_start))
+    return written
+
+
+def records(ctx: Context) -> list[dict]:
+    """The benchmark stage's episode records."""
+    from lrmpc.eval.records import EPISODES_FILE, read_records
+
+    return read_records(ctx.out / "benchmark" / EPISODES_FILE)[0]
+
+
+def figure_episode(records: list[dict], scenario: str, method: str = DEFAULT_METHOD) -> int:
+    """The Fig. 9 episode: the lowest-index episode of ``scenario`` that ``method`` finished successfully
+    (an episode where the comparison is informative), else 0."""
+    ok = sorted(
+        int(r["episode"])
+        for r in records
+        if r.get("scenario") == scenario and r.get("method") == method and r.get("outcome") == "success"
+    )
+    return ok[0] if ok else 0
+
+
+def figure_times(n_steps: list[int], dt: float) -> list[float]:
+    """Fig. 9's three time points: a third, two thirds and all of the *median* episode length of the
+    methods (on the ``dt`` grid), so that most methods are still under way in the first panels."""
+    import numpy as np
+
+    n = float(np.median(n_steps))
+    return [round(k * n / 3) * dt for k in (1, 2, 3)]
+
+
+def _figures(ctx: Context) -> list[Path]:
+    """Fig. 9 (every method on one episode of the figure scenario at three time points) and the GIF of
+    LR-MPC (or the last method) in that episode, with its explanations. The episodes run in worker
+    processes like the benchmark's (same thread settings)."""
+    from lrmpc.eval.render import animate_episode, compare_figure
+    from lrmpc.pipelines.figures import FigureEpisodeError, episode_traces
+
+    c = ctx.config
+    plan = _benchmark_plan(ctx)
+    scenario = next(s for s in plan.scenarios if s.name == c.figure_scenario)
+    gif_method = DEFAULT_METHOD if DEFAULT_METHOD in c.methods else c.methods[-1]
+    episode = figure_episode(records(ctx), scenario.name, gif_method)
+    try:
+        traces = episode_traces(
+            c.methods,
+            scenario,
+            seed=c.seed,
+            episode=episode,
+            overrides=plan.method_overrides,
+            explain=[gif_method],
+            backend=ctx.backend,
+            on_trace=lambda m, t: ctx.progress.stage_advance("report", 0, f"Fig. 9: {m} {t.outcome}"),
+        )
+    except FigureEpisodeError as exc:
+        raise ReproduceError(f"report: {exc}") from exc
+    ref = traces[gif_method]
+    times = figure_times([t.n_steps for t in traces.values()], ref.dt)
+    fig_dir = ctx.out / "report"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    fig9 = compare_figure(
+        traces, fig_dir / f"fig9_{scenario.name}_ep{episode}.png", times=times, panel_in=1.9, dpi=c.figure_dpi
+    )
+    gif = animate_episode(
+        ref,
+        fig_dir / f"{gif_method}_{scenario.name}_ep{episode}.gif",
+        fps=6.0,
+        max_frames=c.gif_max_frames,
+        dpi=c.gif_dpi,
+        figsize=(4.0, 4.0),
+    )
+    info = {
+        "scenario": scenario.name,
+        "seed": c.seed,
+        "episode": episode,
+        "times_s": times,
+        "outcomes": {m: {"outcome": t.outcome, "time_s": t.time_s} for m, t in traces.items()},
+        "gif_method": gif_method,
+        "fig9": fig9.name,
+        "gif": gif.name,
+        "rule": f"lowest-index episode of {scenario.name} that {gif_method} finished successfully in the benchmark",
+    }
+    meta = write_atomic(fig_dir / "figures.json", json.dumps(info, indent=1) + "\n")
+    return [fig9, gif, meta]
+
+
+def _benchmark_episodes(state: str, old: dict, ctx: Context) -> str:
+    """More episodes than a finished run continue it; fewer, or an interrupted run of more, start over."""
+    had, want = int(old.get("episodes") or 0), ctx.config.episodes
+    if state == "done" and had != want:
+        return "partial" if had < want else "stale"
+    if state == "partial" and had > want:
+        return "stale"
+    return state
+
+
+STAGE_LIST = (
+    Stage("collect", _collect_config, _run_collect, "collect (HR-MPC, training seed)"),
+    Stage("train", _train_config, _run_train, "train-risk (PENN)"),
+    Stage("rl", _rl_config, _run_rl, "train-rl (AttnRNN, PPO)"),
+    Stage(
+        "benchmark",
+        _benchmark_config,
+        _run_benchmark,
+        "benchmark (methods x scenarios)",
+        adjust=_benchmark_episodes,
+        extra=lambda ctx: {"episodes": ctx.config.episodes},
+    ),
+    Stage("report", _report_config, _run_report, "report"),
+)
+
+
+def active_stages(config: ReproduceConfig) -> list[Stage]:
+    return [s for s in STAGE_LIST if s.name != "rl" or config.train_rl]
+
+
+# --------------------------------------------------------------------------------------------------
+# the driver
+
+
+@dataclass
+class ReproduceResult:
+    out: Path
+    report: Path
+    stages: dict  # stage -> {"status": "ran"/"skipped"/"continued", "wall_s": this invocation, "total_wall_s": ...}
+    wall_s: float
+
+
+def has_run(out: Path) -> bool:
+    out = Path(out)
+    return (out / STATE_FILE).is_file() or any((out / s / MANIFEST).is_file() for s in STAGES)
+
+
+def reproduce(
+    out,
+    config: ReproduceConfig | None = None,
+    *,
+    resume: bool = False,
+    fresh: bool = False,
+    redo: str | None = None,
+    backend: dict | None = None,
+    progress: Progress | None = None,
+    command: str | None = None,
+) -> ReproduceResult:
+    """Run every stage that is not already valid (module docstring) into ``out``; return what was done.
+
+    ``resume``: continue/skip stages of an earlier run in ``out`` (without it, an ``out`` that holds a
+    reproduction is refused); ``fresh``: remove every stage's outputs first; ``redo``: a stage name, redo
+    that stage and every later one (for code changes, which no config hash sees). ``backend``: keyword
+    arguments ``workers``, ``backend``, ``address``, ``max_retries`` for collection and the benchmark.
+    """
+    out = Path(out)
+    config = config or ReproduceConfig()
+    if resume and fresh:
+        raise ReproduceError("--resume and --fresh exclude each other")
+    if out.exists() and not out.is_dir():
+        raise ReproduceError(f"--out {out} exists and is not a directory")
+    if has_run(out) and not (resume or fresh):
+        raise ReproduceError(
+            f"{out} already holds a reproduction; use --resume to continue it (valid stages are skipped) "
+            f"or --fresh to redo everything"
+        )
+    ctx = Context(
+        out=out,
+        config=config,
+        backend=dict(backend or {"workers": 1}),
+        progress=progress or Progress(),
+        command=command,
+    )
+    names = [s.name for s in active_stages(config)]
+    if redo is not None and redo not in names:
+        raise ReproduceError(f"--redo must be one of {', '.join(names)}, got {redo!r}")
+    _validate(ctx)
+    out.mkdir(parents=True, exist_ok=True)
+    if fresh:
+        for s in STAGES:
+            clear_stage(out, s)
+        for name in (REPORT_FILE, STATE_FILE):
+            (out / name).unlink(missing_ok=True)
+    with single_thread_blas():  # inherited by every spawned worker process (see lrmpc.eval.executors)
+        return _reproduce(ctx, resume=resume, fresh=fresh, redo=redo)
+
+
+def _reproduce(ctx: Context, *, resume: bool, fresh: bool, redo: str | None) -> ReproduceResult:
+    out, config = ctx.out, ctx.config
+    ctx.t_start = time.perf_counter()
+    ctx.state = _read_state(out)
+    invocation = {"started": now(), "command": ctx.command, "resume": resume, "fresh": fresh}
+    timings = run_stages(ctx, active_stages(config), redo=redo)
+    wall = time.perf_counter() - ctx.t_start
+    invocation.update(stages=timings, wall_s=wall)
+    _write_state(out, config, ctx.state, invocation)
+    return ReproduceResult(out=out, report=out / REPORT_FILE, stages=timings, wall_s=wall)
+
+
+def _read_state(out: Path) -> dict:
+    try:
+        data = json.loads((out / STATE_FILE).read_text(encoding="utf-8"))
+        return data if isinstance(data, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _write_state(out: Path, config: ReproduceConfig, state: dict, invocation: dict) -> None:
+    data = {
+        "config": config.to_dict(),
+        **provenance(libraries=()),
+        "cpus": os.cpu_count(),
+        "invocations": [*state.get("invocations", []), invocation],
+    }
+    write_atomic(out / STATE_FILE, json.dumps(data, indent=1, default=str) + "\n")
