@@ -18,7 +18,7 @@ from pathlib import Path
 
 from lrmpc.eval.aggregate import summarize
 from lrmpc.eval.report import read_episodes
-from lrmpc.planning.registry import PRIVILEGED_METHODS
+from lrmpc.planning.registry import privileged_methods
 
 
 def _pct(row: dict, name: str) -> str:
@@ -47,9 +47,9 @@ def table(rows: list[dict]) -> list[str]:
     out = ["| " + " | ".join(head) + " |", "|" + "|".join("---" for _ in head) + "|"]
     for scene in dict.fromkeys(r["scenario"] for r in rows):
         cell = [r for r in rows if r["scenario"] == scene]
-        oracle = next((r for r in cell if r["method"] in PRIVILEGED_METHODS), None)
+        oracle = next((r for r in cell if r["method"] in privileged_methods()), None)
         for r in cell:
-            privileged = r["method"] in PRIVILEGED_METHODS
+            privileged = r["method"] in privileged_methods()
             headroom = "" if oracle is None or privileged else f"{100 * (oracle['sr'] - r['sr']):+.0f}"
             out.append(
                 "| "

@@ -17,7 +17,7 @@ from lrmpc.sim.scenario import builtin_scenario  # noqa: E402
 from lrmpc.sim.simulator import CrowdSim  # noqa: E402
 from lrmpc.sim.types import HumanArrays, StaticObstacles  # noqa: E402
 
-CFG = MPCConfig(horizon=8, n_human_slots=4, n_obstacle_slots=1, solver="ipopt")
+CFG = MPCConfig(horizon=8, dt=0.25, n_human_slots=4, n_obstacle_slots=1, solver="ipopt")
 R = 0.3
 
 
