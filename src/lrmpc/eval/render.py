@@ -425,7 +425,7 @@ def paths_over_crowd(
             ax.plot(*hp[seen[0], j], marker="o", ms=2.5, color="0.45", ls="none", zorder=1)
     cmap = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f"]
     ends = {"success": "o", "collision": "X", "timeout": "s"}
-    handles = [Line2D([], [], color="0.6", label="recorded humans")]
+    handles = [Line2D([], [], color="0.6", label="humans (dot: first seen)")]
     for k, (name, tr) in enumerate(traces.items()):
         color = cmap[k % len(cmap)]
         rp = tr.robot_positions
@@ -436,9 +436,10 @@ def paths_over_crowd(
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=7, frameon=False)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
+    seen = int((~np.isnan(hp[..., 0])).any(axis=0).sum())
     ax.set_title(
         f"{longest.scenario.name} (seed {longest.seed}, episode {longest.episode}): "
-        f"{longest.n_humans} recorded humans; square start, star goal",
+        f"{seen} humans in these {longest.time_s:.0f} s; square start, star goal",
         fontsize=8,
     )
     fig.tight_layout()

@@ -330,8 +330,10 @@ def sample_episode(rec: Recording, scenario, rng: np.random.Generator) -> Replay
 class ReplayCrowd:
     """The recorded humans of one episode, resampled on the simulator's time grid.
 
-    ``positions`` / ``velocities`` ``(K, N, 2)`` on the grid ``start_time + k dt`` for
-    ``k = 0 .. K-1`` (``K = max_steps + 1 + future_steps``), NaN where the human is absent;
+    The humans are the pedestrians recorded at some time of the episode's window
+    ``[start_time, start_time + time_limit]``. ``positions`` / ``velocities`` ``(K, N, 2)`` on the grid
+    ``start_time + k dt`` for ``k = 0 .. K-1`` (``K = max_steps + 1 + future_steps``, the extra steps
+    for the oracle's look-ahead at the end), NaN where the human is absent;
     ``present`` ``(K, N)``; ``ids`` ``(N,)`` the pedestrians' ids in the file.
     """
 
@@ -345,7 +347,8 @@ class ReplayCrowd:
         offset = np.asarray(cfg.offset if cfg.offset is not None else (-rec.center[0], -rec.center[1]), float)
         k_total = scenario.max_steps + 1 + int(future_steps)
         grid = episode.start_time + self.dt * np.arange(k_total)
-        keep = [i for i, ti in enumerate(rec.times) if ti[-1] >= grid[0] - 1e-9 and ti[0] <= grid[-1] + 1e-9]
+        end = grid[scenario.max_steps]  # the humans of the episode's window (the future beyond it is theirs only)
+        keep = [i for i, ti in enumerate(rec.times) if ti[-1] >= grid[0] - 1e-9 and ti[0] <= end + 1e-9]
         self.ids = np.array([rec.ids[i] for i in keep], dtype=np.int64)
         n = len(keep)
         self.positions = np.full((k_total, n, 2), np.nan)
