@@ -207,3 +207,12 @@ def test_true_future_is_refused_for_orca_crowds():
     s = s.replace(crowd=s.crowd.__class__(**{**s.crowd.__dict__, "model": "orca"}))
     with pytest.raises(SimulationError, match="ORCA"):
         CrowdSim(s, seed=0, episode=0).true_future(3)
+
+
+def test_an_episodes_own_scenario_reproduces_it(tmp_path):
+    s = replay_scenario(crossing_scene(tmp_path))
+    a = CrowdSim(s, seed=2, episode=5)
+    b = CrowdSim(a.scenario, seed=9, episode=0)  # everything given: nothing is drawn
+    assert a.scenario.crowd.replay.robot_layout == "given" and b.scenario == a.scenario
+    np.testing.assert_array_equal(a.robot_position, b.robot_position)
+    np.testing.assert_array_equal(a._replay.positions, b._replay.positions)

@@ -46,7 +46,8 @@ across its flow, e.g. biwi_hotel), any angle is allowed. The time limit is
 ``time_factor * |goal - start| / v_max`` (the scenario's ``time_limit`` when ``time_factor`` is
 None); the start time is drawn uniformly in ``[0, duration - time limit]`` (0 when the recording is
 shorter) unless ``crowd.replay.start_time`` is given. A draw is rejected when a human is within
-``crowd.clearance`` m of the robot's start at the start time. 200 draws at most.
+``crowd.clearance`` m of the robot's start at the start time (unless both the start time and the
+robot's start and goal are given: nothing is drawn then). 200 draws at most.
 """
 
 from __future__ import annotations
@@ -314,12 +315,13 @@ def sample_episode(rec: Recording, scenario, rng: np.random.Generator) -> Replay
             t0 = float(cfg.start_time)
         else:
             t0 = float(rng.uniform(0.0, max(rec.duration - limit, 0.0)))
+        episode = ReplayEpisode(t0, (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1])), float(limit))
+        if cfg.robot_layout == "given" and cfg.start_time is not None:
+            return episode  # nothing is drawn: the scenario's own episode, as given
         humans = _positions_at(rec, t0, offset)
         if len(humans) and np.min(np.linalg.norm(humans - start, axis=1)) < scenario.crowd.clearance:
-            if cfg.robot_layout == "given" and cfg.start_time is not None:
-                break  # nothing left to draw
             continue
-        return ReplayEpisode(t0, (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1])), float(limit))
+        return episode
     raise RecordingError(
         f"{rec.path}: no episode found in {_MAX_ATTEMPTS} draws (start/goal at least {cfg.min_distance} m apart "
         f"inside the arena shrunk by {cfg.edge_margin} m, no human within {scenario.crowd.clearance} m of the start)"
