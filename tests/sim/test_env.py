@@ -73,11 +73,11 @@ def test_same_seed_gives_bit_identical_sequences():
 def test_seed_mapping_avoids_evaluation_seed_and_replays_it_when_asked():
     env = CrowdNavEnv()
     _, info = env.reset(seed=0)
-    assert (info["seed"], info["episode"]) == (TRAIN_SEED_OFFSET, 0)
+    assert (info["sim_seed"], info["sim_episode"]) == (TRAIN_SEED_OFFSET, 0)
     _, info = env.reset()
-    assert (info["seed"], info["episode"]) == (TRAIN_SEED_OFFSET, 1)
+    assert (info["sim_seed"], info["sim_episode"]) == (TRAIN_SEED_OFFSET, 1)
     _, info = CrowdNavEnv().reset()  # unseeded: a random seed, still above the offset
-    assert info["seed"] >= TRAIN_SEED_OFFSET
+    assert info["sim_seed"] >= TRAIN_SEED_OFFSET
 
     scenario = builtin_scenario("obstacle-unaware")
     replay = CrowdNavEnv(scenario, seed_offset=0)

@@ -2,20 +2,17 @@
 
 Registration
 ------------
-Gymnasium >= 1.0 no longer loads the ``gymnasium.envs`` entry-point group (the plugin system was
-removed in 1.0), so the entry point declared in ``pyproject.toml`` is not called by gymnasium 1.x.
-Importing this module registers the id (idempotently)::
+``import lrmpc`` registers the id (:mod:`lrmpc.gym_registration`; Gymnasium 1.x has no plugin entry
+points, so there is none to declare), without importing Gymnasium itself until you do::
 
-    import gymnasium
-    import lrmpc.sim.env  # registers "lrmpc/CrowdNav-v0"
-    env = gymnasium.make("lrmpc/CrowdNav-v0", scenario="obstacle-aware")
+    import gymnasium as gym
+    import lrmpc
 
-or, without importing anything first, with gymnasium's ``module:id`` syntax::
+    env = gym.make("lrmpc/CrowdNav-v0", scenario="obstacle-aware")  # a name or a YAML/JSON file
+    envs = gym.make_vec("lrmpc/CrowdNav-v0", num_envs=4, vectorization_mode="async")
+    envs.reset(seed=0)  # sub-env i gets gymnasium seed i
 
-    env = gymnasium.make("lrmpc.sim.env:lrmpc/CrowdNav-v0")
-
-``import lrmpc`` and ``import lrmpc.sim`` do not import this module (nor gymnasium).
-:func:`register_envs` (called on import) registers the id; it is safe to call repeatedly.
+Gymnasium's ``module:id`` syntax works too: ``gym.make("lrmpc.sim.env:lrmpc/CrowdNav-v0")``.
 
 Seeds (gymnasium seed -> CrowdSim ``(seed, episode)``)
 ------------------------------------------------------
@@ -52,11 +49,11 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from lrmpc.gym_registration import register_envs
 from lrmpc.sim.scenario import ScenarioConfig, load_scenario
 from lrmpc.sim.simulator import CrowdSim
 from lrmpc.sim.types import Observation
 
-ENV_ID = "lrmpc/CrowdNav-v0"
 TRAIN_SEED_OFFSET = 1_000_000
 DEFAULT_SCENARIO = "obstacle-unaware"
 _MIXTURE_TAG = 0x5CE  # extra SeedSequence word: the mixture draw is independent of CrowdSim's own streams
@@ -64,12 +61,6 @@ _MIXTURE_TAG = 0x5CE  # extra SeedSequence word: the mixture draw is independent
 ROBOT_FIELDS = ("goal_dx", "goal_dy", "vx", "vy", "px", "py", "radius", "v_max")
 """Layout of ``obs["robot"]`` (8,): goal minus robot position (m), robot velocity (m/s), robot
 position (m, world frame), robot radius (m), robot max speed (m/s)."""
-
-
-def register_envs() -> None:
-    """Register ``lrmpc/CrowdNav-v0`` with gymnasium (no-op if it is already registered)."""
-    if ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=ENV_ID, entry_point="lrmpc.sim.env:CrowdNavEnv")
 
 
 @dataclass(frozen=True)
@@ -186,7 +177,8 @@ class CrowdNavEnv(gymnasium.Env):
         reward: the :class:`RewardConfig`.
         seed_offset: added to gymnasium's seed to get CrowdSim's seed (module docstring); default
             :data:`TRAIN_SEED_OFFSET` so that training never uses the evaluation seed 0.
-        render_mode: ``None`` or ``"rgb_array"`` (a small matplotlib drawing, ``(400, 400, 3)`` uint8).
+        render_mode: ``None`` or ``"rgb_array"``: a matplotlib drawing ``(H, W, 3)`` uint8 with 400 px on
+            its long side and the arena's aspect ratio (the largest arena of ``scenarios``).
 
     Action: ``Box(-v_max, v_max, (2,))`` float32, the commanded velocity ``(vx, vy)`` m/s in the world
     frame; the simulator scales it down to ``||v|| <= v_max``. Non-finite actions raise ``ValueError``.
@@ -202,7 +194,8 @@ class CrowdNavEnv(gymnasium.Env):
 
     Episode end: ``terminated`` on success or collision, ``truncated`` on the scenario's time limit.
     ``info``: ``outcome`` (None while running), ``collision_kind`` (``"human"``/``"obstacle"``/None),
-    ``time`` s, ``is_success``, ``scenario``, ``seed``/``episode`` (CrowdSim's), ``n_sensed``,
+    ``time`` s, ``is_success``, ``scenario``, ``sim_seed``/``sim_episode`` (CrowdSim's ``seed`` and
+    ``episode``; not ``episode``, which SB3's ``Monitor`` and Gymnasium's ``RecordEpisodeStatistics`` own), ``n_sensed``,
     ``min_human_surface_distance`` (swept over the step, inf without humans) and ``reward_terms``.
     """
 
@@ -368,8 +361,8 @@ class CrowdNavEnv(gymnasium.Env):
             "time": float(sim.time),
             "is_success": sim.outcome == "success",
             "scenario": self.scenario.name,
-            "seed": sim.seed,
-            "episode": sim.episode,
+            "sim_seed": sim.seed,
+            "sim_episode": sim.episode,
             "n_sensed": int(np.count_nonzero(sim.visible_mask())),
             "min_human_surface_distance": float(surface),
             "reward_terms": dict(terms) if terms is not None else {"terminal": 0.0, "discomfort": 0.0, "progress": 0.0},
@@ -383,12 +376,14 @@ class CrowdNavEnv(gymnasium.Env):
         from matplotlib.patches import Circle, Rectangle
 
         if self._figure is None:
-            fig = Figure(figsize=(5, 5), dpi=80)
+            w = max(s.arena_size[0] for s in self.scenarios) + 2.0
+            h = max(s.arena_size[1] for s in self.scenarios) + 2.0
+            fig = Figure(figsize=(5.0 * min(1.0, w / h), 5.0 * min(1.0, h / w)), dpi=80)
             FigureCanvasAgg(fig)
             self._figure = fig
         fig = self._figure
         fig.clear()
-        ax = fig.add_axes((0.02, 0.02, 0.96, 0.92))
+        ax = fig.add_axes((0.01, 0.01, 0.98, 0.90))
         sim, s = self.sim, self.scenario
         w, hgt = s.arena_size
         ax.add_patch(Rectangle((-w / 2, -hgt / 2), w, hgt, fill=False, lw=1.0, ec="black"))
@@ -410,4 +405,4 @@ class CrowdNavEnv(gymnasium.Env):
         return np.array(fig.canvas.buffer_rgba())[..., :3].copy()
 
 
-register_envs()
+register_envs()  # also for ``gym.make("lrmpc.sim.env:lrmpc/CrowdNav-v0")`` without ``import lrmpc``
