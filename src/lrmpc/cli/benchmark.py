@@ -40,6 +40,14 @@ def add_parser(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue the run in --out: run only missing episodes")
     p.add_argument("--paper", action="store_true", help="show the paper's numbers next to ours in the report")
     p.add_argument(
+        "--mcap-episodes",
+        type=int,
+        default=0,
+        metavar="K",
+        help="after the run, record episodes 0..K-1 of each method and scenario as OUT/recordings/METHOD/SCENARIO/"
+        "episode-K.mcap (re-run with explanations; default 0: none)",
+    )
+    p.add_argument(
         "--checkpoint",
         type=Path,
         default=None,
@@ -252,6 +260,12 @@ def run(args) -> int:
         **backend_options(args),
         **fault_options(args),
     )
+    if args.mcap_episodes < 0:
+        raise ValueError(f"--mcap-episodes must be >= 0, got {args.mcap_episodes}")
+    if args.mcap_episodes:
+        from lrmpc.cli.demo import require_mcap
+
+        require_mcap()
     prepare_run(plan, args.out, resume=args.resume)  # every check before the first write
 
     progress = _Progress(plan)
@@ -286,6 +300,13 @@ def run(args) -> int:
     print(f"report: {report} ({len(written)} file(s) in {args.out})")
     records, _ = read_records(Path(args.out) / "episodes.jsonl")
     print(sr_table(records, plan.methods, plan.scenario_names))
+    if args.mcap_episodes:
+        from lrmpc.eval.recording import RECORDINGS_DIR, record_benchmark_episodes
+
+        paths, mismatches = record_benchmark_episodes(plan, args.out, args.mcap_episodes, records)
+        print(f"recorded {len(paths)} episode(s) in {Path(args.out) / RECORDINGS_DIR}")
+        for line in mismatches:
+            print(f"lrmpc benchmark: warning: {line}", file=sys.stderr)
     return 0
 
 

@@ -28,6 +28,11 @@ def add_parser(sub) -> None:
         default=None,
         help="PENN checkpoint for lr-mpc (default: the one shipped in the package)",
     )
+    p.add_argument(
+        "--mcap",
+        action="store_true",
+        help="also write episode.mcap (ROS 2 messages for Foxglove and ros2 bag; needs lrmpc[mcap])",
+    )
     p.set_defaults(run=run)
 
 
@@ -40,6 +45,14 @@ def make_out_dir(out: Path) -> Path:
     return out
 
 
+def require_mcap() -> None:
+    """MCAP output needs the ``mcap`` extra; without it, a user error before anything runs."""
+    import importlib.util
+
+    if importlib.util.find_spec("mcap_ros2") is None:
+        raise ValueError("MCAP output needs the mcap-ros2-support package: pip install 'lrmpc[mcap]'")
+
+
 def run(args) -> int:
     from lrmpc.eval.episode import run_episode
     from lrmpc.planning.registry import make_planner
@@ -49,6 +62,8 @@ def run(args) -> int:
         raise ValueError(f"--fps must be positive, got {args.fps}")
     if args.max_frames < 2:
         raise ValueError(f"--max-frames must be at least 2, got {args.max_frames}")
+    if args.mcap:
+        require_mcap()
     scenario = load_scenario(args.scenario)
     overrides = {} if args.checkpoint is None else {"checkpoint": str(args.checkpoint)}
     planner = make_planner(args.method, **overrides)
@@ -72,5 +87,11 @@ def run(args) -> int:
     print(f"{trace.method} in {scenario.name}: {trace.outcome} after {trace.time_s:.2f} s, path {length:.2f} m")
     render.draw_trajectory(trace, out / "trajectory.png")
     render.animate_episode(trace, out / "episode.gif", fps=args.fps, max_frames=args.max_frames)
-    print(f"wrote {out / 'episode.gif'}, {out / 'trajectory.png'}, {out / 'metrics.json'}")
+    written = [out / "episode.gif", out / "trajectory.png", out / "metrics.json"]
+    if args.mcap:
+        from lrmpc.eval.recording import write_mcap
+
+        write_mcap(trace, out / "episode.mcap")
+        written.append(out / "episode.mcap")
+    print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
