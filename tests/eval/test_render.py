@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from PIL import Image
@@ -129,3 +131,93 @@ def test_atomic_path_leaves_target_untouched_on_error(tmp_path):
         raise RuntimeError("boom")
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["out.json"]
+
+
+def reshaped(trace: EpisodeTrace, size, start, goal) -> EpisodeTrace:
+    """``trace`` moved into another arena: the robot walks from ``start`` towards ``goal``."""
+    robot = dataclasses.replace(trace.scenario.robot, start=start, goal=goal)
+    scenario = trace.scenario.replace(name=f"{size[0]:g}x{size[1]:g}", arena_size=size, robot=robot)
+    path = np.linspace(start, goal, len(trace.robot_positions)) * 0.9
+    return dataclasses.replace(trace, scenario=scenario, robot_positions=path, robot_goal=np.array(goal, float))
+
+
+ARENAS = {
+    "square": ((20.0, 20.0), (-8.0, -8.0), (8.0, 8.0)),
+    "wide": ((30.0, 12.0), (-13.0, 0.0), (13.0, 0.0)),
+    "tall": ((12.0, 30.0), (0.0, -13.0), (0.0, 13.0)),
+}
+
+
+@pytest.mark.parametrize("arena", ARENAS)
+def test_gif_frames_are_large_and_keep_the_arena_aspect(tmp_path, arena):
+    trace = reshaped(synthetic_trace(), *ARENAS[arena])
+    path = render.animate_episode(trace, tmp_path / "ep.gif", max_frames=5)
+    (width, height), rect, _ = render.animation_layout(trace)
+    with Image.open(path) as im:
+        assert im.size == (width, height) and max(im.size) >= 700
+        assert width % 2 == 0 and height % 2 == 0
+    ew, eh = render.arena_extent(trace)
+    map_w, map_h = rect[2] * width, rect[3] * height
+    assert map_w / map_h == pytest.approx(ew / eh, rel=0.02)  # the map's box has the arena's aspect
+    assert max(map_w, map_h) >= 599  # and is most of the frame
+    assert rect[1] > 0 and rect[1] + rect[3] < 1  # legend strip below, header strip above
+
+
+def test_mp4_has_the_gif_frames(tmp_path):
+    imageio = pytest.importorskip("imageio.v2")
+    pytest.importorskip("imageio_ffmpeg")
+    trace = reshaped(synthetic_trace(), *ARENAS["wide"])
+    gif = render.animate_episode(trace, tmp_path / "ep.gif", max_frames=6, fps=4)
+    mp4 = render.animate_episode(trace, tmp_path / "ep.mp4", max_frames=6, fps=4)
+    with Image.open(gif) as im:
+        gif_frames = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            gif_frames.append(np.asarray(im.convert("RGB"), float))
+    with imageio.get_reader(mp4, format="FFMPEG") as reader:
+        video = [np.asarray(f, float) for f in reader]
+        assert reader.get_meta_data()["fps"] == pytest.approx(4)
+    assert len(video) == 6 + 4  # frames plus the last held for a second
+    assert len(gif_frames) == 6  # Pillow merges the held copies into one frame of longer duration
+    assert video[0].shape == gif_frames[0].shape
+
+    def changed(a, b):  # fraction of pixels that differ by more than codec and palette noise
+        return (np.abs(a - b).max(axis=2) > 80).mean()
+
+    for k, frame in enumerate(video[:6]):  # lossy codecs, the same pictures in the same order
+        assert changed(frame, gif_frames[k]) < 0.002
+        assert changed(frame, gif_frames[k]) < changed(frame, gif_frames[5 - k if k != 5 - k else 0])
+
+
+def test_unknown_animation_suffix_is_a_value_error(tmp_path):
+    with pytest.raises(ValueError, match="gif, mp4"):
+        render.animate_episode(synthetic_trace(), tmp_path / "ep.avi")
+    assert not list(tmp_path.iterdir())
+
+
+def _box(artist, renderer):
+    return artist.get_window_extent(renderer)
+
+
+@pytest.mark.parametrize("arena", ARENAS)
+def test_trajectory_figure_in_any_arena_shape(arena):
+    """Legend off the map (the start visible), colour bar as tall as the map, title inside the figure."""
+    trace = reshaped(synthetic_trace(), *ARENAS[arena])
+    fig = render.trajectory_figure(trace)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    (ax,), (cax,) = fig.axes, fig.axes[0].child_axes
+    map_box, legend_box = _box(ax, renderer), _box(ax.get_legend(), renderer)
+    assert not map_box.overlaps(legend_box)
+    start = ax.transData.transform(trace.robot_positions[0])
+    assert map_box.contains(*start) and not legend_box.contains(*start)
+    assert _box(cax, renderer).height == pytest.approx(map_box.height, abs=1.0)
+    assert _box(cax, renderer).x0 >= map_box.x1
+    ew, eh = render.arena_extent(trace)
+    assert map_box.width / map_box.height == pytest.approx(ew / eh, rel=0.02)
+    tight = fig.get_tightbbox(renderer).transformed(
+        fig.dpi_scale_trans
+    )  # what draw_trajectory saves: everything drawn, nothing cut
+    for artist in (ax.title, ax.get_legend(), cax):
+        box = _box(artist, renderer)
+        assert tight.padded(1.0).contains(*box.min) and tight.padded(1.0).contains(*box.max)

@@ -29,6 +29,11 @@ def add_parser(sub) -> None:
         help="PENN checkpoint for lr-mpc (default: the one shipped in the package)",
     )
     p.add_argument(
+        "--mp4",
+        action="store_true",
+        help="also write episode.mp4 (H.264, for slides; needs lrmpc[video])",
+    )
+    p.add_argument(
         "--mcap",
         action="store_true",
         help="also write episode.mcap (ROS 2 messages for Foxglove and ros2 bag; needs lrmpc[mcap])",
@@ -64,6 +69,10 @@ def run(args) -> int:
         raise ValueError(f"--max-frames must be at least 2, got {args.max_frames}")
     if args.mcap:
         require_mcap()
+    if args.mp4:
+        from lrmpc.eval.render import require_ffmpeg
+
+        require_ffmpeg()
     scenario = load_scenario(args.scenario)
     overrides = {} if args.checkpoint is None else {"checkpoint": str(args.checkpoint)}
     planner = make_planner(args.method, **overrides)
@@ -88,6 +97,9 @@ def run(args) -> int:
     render.draw_trajectory(trace, out / "trajectory.png")
     render.animate_episode(trace, out / "episode.gif", fps=args.fps, max_frames=args.max_frames)
     written = [out / "episode.gif", out / "trajectory.png", out / "metrics.json"]
+    if args.mp4:
+        render.animate_episode(trace, out / "episode.mp4", fps=args.fps, max_frames=args.max_frames)
+        written.append(out / "episode.mp4")
     if args.mcap:
         from lrmpc.eval.recording import write_mcap
 

@@ -19,7 +19,6 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
@@ -90,14 +89,27 @@ def path_length(trace: EpisodeTrace) -> float:
     return float(np.linalg.norm(np.diff(trace.robot_positions, axis=0), axis=1).sum())
 
 
-def draw_trajectory(trace: EpisodeTrace, path: str | os.PathLike, *, figsize=(6.0, 5.2), dpi: float = 120) -> Path:
-    """Draw the whole episode on one picture and save it to ``path`` (format from the suffix).
+def draw_trajectory(
+    trace: EpisodeTrace, path: str | os.PathLike, *, long_side_in: float = 7.0, dpi: float = 120
+) -> Path:
+    """Draw the whole episode on one picture (:func:`trajectory_figure`) and save it to ``path``
+    (format from the suffix), cropped to what is drawn."""
+    return _save(
+        trajectory_figure(trace, long_side_in=long_side_in, dpi=dpi), path, bbox_inches="tight", pad_inches=0.15
+    )
+
+
+def trajectory_figure(trace: EpisodeTrace, *, long_side_in: float = 7.0, dpi: float = 120) -> Figure:
+    """The whole episode on one figure.
 
     Arena, static obstacles, the robot's path coloured by time, start and goal, every human's path
-    (faint) and final position, and the outcome in the title.
+    (faint) and final position, and the outcome in the title. The map keeps the arena's aspect ratio
+    with ``long_side_in`` inches on its longer side; the colour bar is as tall as the map, the legend
+    sits below it, so nothing covers the arena.
     """
-    fig = _new_figure(figsize, dpi)
-    ax = fig.add_subplot()
+    aw, ah = _fit(arena_extent(trace), long_side_in)
+    fig = _new_figure((aw + 1.6, ah + 1.2), dpi)
+    ax = fig.add_axes((0.8 / (aw + 1.6), 0.6 / (ah + 1.2), aw / (aw + 1.6), ah / (ah + 1.2)))
     _draw_world(ax, trace)
     t = np.arange(len(trace.robot_positions)) * trace.dt
     # human paths, faint, and their final positions
@@ -113,14 +125,14 @@ def draw_trajectory(trace: EpisodeTrace, path: str | os.PathLike, *, figsize=(6.
                 final_h, trace.human_radii, ax, np.where(final_vis, VISIBLE_COLOR, HIDDEN_COLOR), alpha=0.7, zorder=3
             )
         )
-    # robot path coloured by time
+    # robot path coloured by time; the colour bar spans the map's height (an inset follows the aspect)
     pts = trace.robot_positions
     if len(pts) > 1:
         segs = np.stack([pts[:-1], pts[1:]], axis=1)
         lc = LineCollection(segs, cmap="viridis", lw=2.2, zorder=4)
         lc.set_array(t[1:])
         ax.add_collection(lc)
-        cbar = fig.colorbar(lc, ax=ax, fraction=0.046, pad=0.03)
+        cbar = fig.colorbar(lc, cax=ax.inset_axes((1.0 + 0.12 / aw, 0.0, 0.18 / aw, 1.0)))
         cbar.set_label("time [s]")
     ax.plot(*pts[0], marker="s", ms=8, color="k", ls="none", zorder=6, label="start")
     ax.add_patch(Circle(tuple(pts[-1]), trace.robot_radius, fc=ROBOT_COLOR, ec="k", lw=0.8, zorder=5))
@@ -134,16 +146,22 @@ def draw_trajectory(trace: EpisodeTrace, path: str | os.PathLike, *, figsize=(6.
         Line2D([], [], marker="o", color=VISIBLE_COLOR, ls="none", label="human at end, sensed"),
         Line2D([], [], marker="o", color=HIDDEN_COLOR, ls="none", label="human at end, not sensed"),
     ]
-    ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.85)
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.5 / ah),  # below the x label
+        ncol=3 if aw >= 4.5 else 2,
+        fontsize=8,
+        frameon=False,
+    )
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(
-        f"{trace.method} in {trace.scenario.name} (seed {trace.seed}, ep {trace.episode}): "
+        f"{trace.method} in {trace.scenario.name} (seed {trace.seed}, ep {trace.episode})\n"
         f"{_outcome_text(trace)}, path {path_length(trace):.1f} m",
-        fontsize=9,
+        fontsize=10,
     )
-    fig.tight_layout()
-    return _save(fig, path)
+    return fig
 
 
 def _discs(centers, radii, ax, colors, **kwargs) -> EllipseCollection:
@@ -191,6 +209,60 @@ def _split_candidates(expl: Mapping) -> tuple[np.ndarray, np.ndarray]:
     return cand[~mask], cand[mask]
 
 
+VIDEO_FORMATS = ("gif", "mp4")
+LONG_SIDE_PX = 800  # default long side (pixels) of an animation frame
+
+
+def arena_extent(trace: EpisodeTrace, margin: float = 0.5) -> tuple[float, float]:
+    """Width and height (m) of what a drawing shows: the arena plus ``margin`` on every side."""
+    w, h = trace.scenario.arena_size
+    return w + 2 * margin, h + 2 * margin
+
+
+def _fit(extent: tuple[float, float], long_side: float) -> tuple[float, float]:
+    """``(width, height)`` with the aspect ratio of ``extent`` and the longer one equal to ``long_side``."""
+    w, h = extent
+    return (long_side, long_side * h / w) if w >= h else (long_side * w / h, long_side)
+
+
+def animation_layout(trace: EpisodeTrace, long_side_px: int = LONG_SIDE_PX, dpi: float = 100.0):
+    """Pixel size ``(width, height)`` of the animation's frames and the axes rectangle (figure fractions).
+
+    The arena's axes get ``long_side_px`` on their longer side and keep its aspect ratio; a header
+    strip above them holds the title, the clock and the outcome, a strip below the legend, so
+    nothing is drawn over the arena. Both sizes are even (H.264 needs it)."""
+    aw, ah = _fit(arena_extent(trace), long_side_px)
+    ah = max(ah, 2.5 * dpi)  # very wide arenas: at least 2.5 in of map (aspect kept by set_aspect)
+    aw = max(aw, 2.5 * dpi)
+    width = max(aw, 6.0 * dpi)  # room for the title and the legend
+    ncol = 6 if width >= 7.5 * dpi else 3
+    top, bottom = 0.75 * dpi, (0.45 if ncol == 6 else 0.75) * dpi
+    height = ah + top + bottom
+    width_px, height_px = 2 * round(width / 2), 2 * round(height / 2)
+    rect = ((width_px - aw) / 2 / width_px, bottom / height_px, aw / width_px, ah / height_px)
+    return (width_px, height_px), rect, ncol
+
+
+def _legend_handles(has_expl: bool) -> list[Line2D]:
+    handles = [
+        Line2D([], [], marker="o", ms=8, color=ROBOT_COLOR, mec="k", ls="none", label="robot"),
+        Line2D([], [], marker="*", ms=10, color=GOAL_COLOR, mec="k", mew=0.4, ls="none", label="goal"),
+        Line2D([], [], color="0.3", ls="--", label="sensing range"),
+        Line2D([], [], marker="o", ms=7, color=VISIBLE_COLOR, mec="k", ls="none", label="human, sensed"),
+        Line2D([], [], marker="o", ms=7, color=HIDDEN_COLOR, mec="k", ls="none", label="human, not sensed"),
+        Line2D([], [], marker="o", ms=8, color=OBSTACLE_COLOR, ls="none", label="obstacle"),
+    ]
+    if has_expl:
+        handles += [
+            Line2D([], [], marker="o", ms=5, color=CANDIDATE_COLOR, ls="none", label="candidates"),
+            Line2D([], [], marker="x", ms=6, color=REJECTED_COLOR, ls="none", label="rejected"),
+            Line2D([], [], marker="D", ms=6, color=CHOSEN_COLOR, mec="k", ls="none", label="chosen"),
+            Line2D([], [], color=GLOBAL_PATH_COLOR, lw=1.6, label="global path"),
+            Line2D([], [], color=PREDICTED_COLOR, lw=1.6, ls="--", label="MPC plan"),
+        ]
+    return handles
+
+
 def animate_episode(
     trace: EpisodeTrace,
     path: str | os.PathLike,
@@ -198,21 +270,40 @@ def animate_episode(
     fps: float = 10.0,
     max_frames: int = 200,
     trail_s: float = 3.0,
-    figsize=(4.2, 4.2),
-    dpi: float = 72,
+    long_side_px: int = LONG_SIDE_PX,
+    figsize: tuple[float, float] | None = None,
+    dpi: float = 100.0,
 ) -> Path:
-    """Write an animated GIF of the episode to ``path`` and return the path.
+    """Write an animation of the episode to ``path`` (GIF or MP4, from the suffix) and return the path.
 
-    At most ``max_frames`` frames, spread evenly over the episode (the last state always shown).
-    Each frame: robot disc with its sensing circle, goal, static obstacles, humans coloured by
-    whether the robot senses them (``trace.visible``), trails of the last ``trail_s`` seconds, the
-    time, and (when the trace holds explanations) the planner's candidates, rejected candidates,
-    chosen waypoint, global path and MPC predicted trajectory.
+    Frames keep the arena's aspect ratio with ``long_side_px`` pixels on the map's longer side
+    (:func:`animation_layout`; ``figsize`` in inches, if given, sets that long side to
+    ``max(figsize) * dpi`` instead), with the title, clock, outcome and legend outside the map.
+    At most ``max_frames`` frames, spread evenly over the episode (the last state always shown and
+    held for about a second). Each frame: robot disc with its sensing circle, goal, static
+    obstacles, humans coloured by whether the robot senses them (``trace.visible``), trails of the
+    last ``trail_s`` seconds, and (when the trace holds explanations) the planner's candidates,
+    rejected candidates, chosen waypoint, global path and MPC predicted trajectory.
+
+    MP4 is H.264 through imageio's ffmpeg plugin (``pip install 'lrmpc[video]'``; its wheel ships
+    ffmpeg); a missing plugin raises ``ImportError`` naming it before anything is drawn.
     """
-    fig = _new_figure(figsize, dpi)
-    ax = fig.add_axes((0.01, 0.01, 0.98, 0.89))
+    path = Path(path)
+    fmt = path.suffix.lower().lstrip(".")
+    if fmt not in VIDEO_FORMATS:
+        raise ValueError(
+            f"animation format must be one of {', '.join(VIDEO_FORMATS)} (from the suffix), got {path.name}"
+        )
+    if fmt == "mp4":
+        require_ffmpeg()
+    if figsize is not None:
+        long_side_px = int(round(max(figsize) * dpi))
+    (width_px, height_px), rect, ncol = animation_layout(trace, long_side_px, dpi)
+    fig = _new_figure((width_px / dpi, height_px / dpi), dpi)
+    scale = min(1.0, max(0.6, long_side_px / LONG_SIDE_PX))  # fonts follow the frame size, never tiny
+    ax = fig.add_axes(rect)
     _bare(ax)
-    _draw_world(ax, trace, goal_size=12.0)
+    _draw_world(ax, trace, goal_size=16.0 * scale)
     rp, hp, vis = trace.robot_positions, trace.human_positions, trace.visible
     n_states = len(rp)
     frames = frame_indices(n_states, max_frames)
@@ -221,54 +312,39 @@ def animate_episode(
     explanations = trace.explanations or []
     has_expl = any(isinstance(e, Mapping) and any(k in e for k in EXPLANATION_KEYS) for e in explanations)
 
-    robot_trail = ax.plot([], [], color=ROBOT_COLOR, lw=1.4, zorder=3)[0]
-    human_trails = LineCollection([], colors="0.5", lw=0.7, alpha=0.6, zorder=2)
+    robot_trail = ax.plot([], [], color=ROBOT_COLOR, lw=2.0, zorder=3)[0]
+    human_trails = LineCollection([], colors="0.5", lw=0.9, alpha=0.6, zorder=2)
     ax.add_collection(human_trails)
     humans = _discs(hp[0], trace.human_radii, ax, HIDDEN_COLOR, zorder=4)
     ax.add_collection(humans)
-    sensing_circle = Circle(tuple(rp[0]), sensing, fill=False, ls="--", lw=0.8, ec="0.3", zorder=3)
+    sensing_circle = Circle(tuple(rp[0]), sensing, fill=False, ls="--", lw=1.0, ec="0.3", zorder=3)
     robot = Circle(tuple(rp[0]), trace.robot_radius, fc=ROBOT_COLOR, ec="k", lw=0.8, zorder=6)
     ax.add_patch(sensing_circle)
     ax.add_patch(robot)
-    global_path = ax.plot([], [], color=GLOBAL_PATH_COLOR, lw=1.2, zorder=3)[0]
-    predicted = ax.plot([], [], color=PREDICTED_COLOR, lw=1.2, ls="--", zorder=5)[0]
-    candidates = ax.scatter([], [], s=9, c=CANDIDATE_COLOR, zorder=5)
-    rejected = ax.scatter([], [], s=12, c=REJECTED_COLOR, marker="x", linewidths=0.8, zorder=5)
-    chosen = ax.scatter([], [], s=42, c=CHOSEN_COLOR, marker="D", edgecolors="k", linewidths=0.6, zorder=7)
-    clock = ax.text(
-        0.02,
-        0.98,
-        "",
-        transform=ax.transAxes,
-        va="top",
-        ha="left",
-        fontsize=8,
-        bbox={"fc": "white", "ec": "none", "alpha": 0.7, "pad": 1.5},
-        zorder=8,
+    global_path = ax.plot([], [], color=GLOBAL_PATH_COLOR, lw=1.6, zorder=3)[0]
+    predicted = ax.plot([], [], color=PREDICTED_COLOR, lw=1.6, ls="--", zorder=5)[0]
+    candidates = ax.scatter([], [], s=16 * scale, c=CANDIDATE_COLOR, zorder=5)
+    rejected = ax.scatter([], [], s=22 * scale, c=REJECTED_COLOR, marker="x", linewidths=1.0, zorder=5)
+    chosen = ax.scatter([], [], s=70 * scale, c=CHOSEN_COLOR, marker="D", edgecolors="k", linewidths=0.6, zorder=7)
+    title_y, clock_y = 1.0 - 0.22 * dpi / height_px, 1.0 - 0.55 * dpi / height_px  # in the header strip
+    fig.text(
+        0.5, title_y, f"{trace.method} in {trace.scenario.name} (seed {trace.seed}, ep {trace.episode})",
+        ha="center", va="center", fontsize=13 * scale, weight="bold",
+    )  # fmt: skip
+    clock = fig.text(0.03, clock_y, "", ha="left", va="center", fontsize=12 * scale, family="monospace")
+    status = fig.text(0.97, clock_y, "", ha="right", va="center", fontsize=12 * scale)
+    fig.legend(
+        handles=_legend_handles(has_expl),
+        loc="lower center",
+        ncol=ncol if not has_expl else max(ncol, 6) if ncol == 6 else 4,
+        fontsize=9.5 * scale,
+        frameon=False,
+        handlelength=1.4,
+        columnspacing=1.0,
+        borderaxespad=0.2,
     )
-    fig.suptitle(
-        f"{trace.method} in {trace.scenario.name} (seed {trace.seed}, ep {trace.episode})", fontsize=8, y=0.985
-    )
-    status = fig.text(0.5, 0.915, "", ha="center", va="bottom", fontsize=7.5)
-    if has_expl:
-        legend = [
-            Line2D([], [], marker="o", ms=4, color=CANDIDATE_COLOR, ls="none", label="candidates"),
-            Line2D([], [], marker="x", ms=4, color=REJECTED_COLOR, ls="none", label="rejected"),
-            Line2D([], [], marker="D", ms=4, color=CHOSEN_COLOR, mec="k", ls="none", label="chosen"),
-            Line2D([], [], color=GLOBAL_PATH_COLOR, label="global path"),
-            Line2D([], [], color=PREDICTED_COLOR, ls="--", label="MPC plan"),
-        ]
-        ax.legend(
-            handles=legend,
-            loc="lower right",
-            fontsize=5.5,
-            framealpha=0.8,
-            handlelength=1.2,
-            borderpad=0.3,
-            labelspacing=0.2,
-        )
 
-    def update(i: int):
+    def update(i: int) -> None:
         lo = max(0, i - trail)
         robot.center = tuple(rp[i])
         sensing_circle.center = tuple(rp[i])
@@ -290,16 +366,62 @@ def animate_episode(
         predicted.set_data(pt[:, 0], pt[:, 1])
         clock.set_text(f"t = {i * trace.dt:5.1f} s")
         status.set_text(_outcome_text(trace) if i == n_states - 1 else "")
-        return ()
 
-    # hold the last frame for about a second so the outcome can be read
-    hold = int(round(fps))
-    sequence = list(frames) + [int(frames[-1])] * hold if len(frames) else []
-    anim = FuncAnimation(fig, update, frames=sequence, blit=False, repeat=False, cache_frame_data=False)
-    path = Path(path)
+    hold = int(round(fps))  # hold the last frame for about a second so the outcome can be read
+    sequence = [int(i) for i in frames] + [int(frames[-1])] * hold if len(frames) else []
+
+    # blitting: the static part (arena, obstacles, goal, title, legend) is drawn once; each frame
+    # restores it and draws only the moving artists, in z order
+    moving = [robot_trail, human_trails, humans, sensing_circle, robot, global_path, predicted]
+    moving += [candidates, rejected, chosen]
+    moving.sort(key=lambda a: a.get_zorder())
+    for artist in [*moving, clock, status]:
+        artist.set_animated(True)
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
+
+    def rendered():
+        for i in sequence:
+            update(i)
+            fig.canvas.restore_region(background)
+            for artist in moving:
+                ax.draw_artist(artist)
+            fig.draw_artist(clock)
+            fig.draw_artist(status)
+            yield np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+
     with atomic_path(path) as tmp:
-        anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
+        (_write_mp4 if fmt == "mp4" else _write_gif)(tmp, rendered(), fps)
     return path
+
+
+def _write_gif(path: Path, frames, fps: float) -> None:
+    from PIL import Image
+
+    frames = list(frames)
+    # one palette for the whole animation, from the first, middle and last frames (no flicker)
+    sample = np.concatenate([frames[0], frames[len(frames) // 2], frames[-1]], axis=0)
+    palette = Image.fromarray(sample).quantize(colors=255, method=Image.Quantize.MEDIANCUT)
+    images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
+
+
+def require_ffmpeg() -> None:
+    """Raise ``ImportError`` naming the extra when imageio's ffmpeg plugin is not installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("imageio_ffmpeg") is None or importlib.util.find_spec("imageio") is None:
+        raise ImportError("MP4 output needs imageio and imageio-ffmpeg: pip install 'lrmpc[video]'")
+
+
+def _write_mp4(path: Path, frames, fps: float) -> None:
+    import imageio.v2 as imageio
+
+    with imageio.get_writer(
+        path, format="FFMPEG", fps=fps, codec="libx264", quality=8, macro_block_size=2, ffmpeg_log_level="error"
+    ) as writer:
+        for frame in frames:
+            writer.append_data(frame)
 
 
 def _snapshot(ax, trace: EpisodeTrace, i: int, *, trail_s: float = 3.0, numbers: bool = True) -> None:
@@ -344,7 +466,8 @@ def compare_figure(
 ) -> Path:
     """The paper's Fig. 9: several methods on the same episode at a few time points.
 
-    One row per method (in the order of ``traces``), one column per time point (T1, T2, ...).
+    One row per method (in the order of ``traces``), one column per time point (T1, T2, ...); each
+    panel keeps the arena's aspect ratio with ``panel_in`` inches on its longer side.
     ``times`` (s) default to :func:`default_times` (three points over the shortest episode). A
     method whose episode ended before a time point shows its final state, labelled "ended".
     Raises ``ValueError`` when ``traces`` is empty or the traces are not of the same episode.
@@ -360,7 +483,8 @@ def compare_figure(
     if any(not np.isfinite(t) or t < 0 for t in times):
         raise ValueError(f"time points must be finite and >= 0, got {times}")
     rows, cols = len(traces), len(times)
-    fig = _new_figure((panel_in * cols + 0.4, panel_in * rows + 0.8), dpi, layout="constrained")
+    pw, ph = _fit(arena_extent(next(iter(traces.values()))), panel_in)  # the arena's aspect, long side panel_in
+    fig = _new_figure((pw * cols + 0.6, ph * rows + 0.9), dpi, layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False)
     for r, (name, tr) in enumerate(traces.items()):
         last = len(tr.robot_positions) - 1
