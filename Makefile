@@ -6,13 +6,13 @@ STAMP   = $(VENV)/.installed
 # CPU build, found on local disk here; a plain `torch` requirement would pull a multi-GB CUDA build.
 TORCH_VERSION ?= 2.13.0
 
-.PHONY: install demo test lint format bench
+.PHONY: install demo test lint format bench check-extras wheel-check
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q torch==$(TORCH_VERSION)
-	$(BIN)/python -m pip install -q -e '.[learn,ray,dev]'
+	$(BIN)/python -m pip install -q -e '.[learn,ray,dev,bench,mcap,video]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -28,8 +28,21 @@ format: install
 	$(BIN)/ruff check --fix src tests benchmarks
 	$(BIN)/ruff format src tests benchmarks
 
-test: lint
+# The optional tools the suite exercises (OMPL reference planner, MCAP writer, ffmpeg for MP4): their
+# tests skip without them, so here a missing one is an error rather than a silent skip.
+check-extras: install
+	$(BIN)/python -c "import ompl, mcap_ros2, imageio_ffmpeg"
+
+test: lint check-extras
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
+
+# `pip wheel .`, then the wheel alone (dependencies borrowed from $(VENV), see .ci/check_wheel.py) in a
+# fresh venv must run `lrmpc demo --mcap` from an empty directory.
+WHEEL_DIR ?= build/wheel-check
+wheel-check: install
+	rm -rf $(WHEEL_DIR)
+	$(BIN)/python -m pip wheel -q --no-deps -w $(WHEEL_DIR) .
+	$(BIN)/python .ci/check_wheel.py $(WHEEL_DIR)/lrmpc-*.whl
 
 bench: install
 	$(BIN)/python benchmarks/sim_step_speed.py
