@@ -49,6 +49,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from lrmpc.gym_registration import ENV_ID as ENV_ID  # re-exported: the id lives with the registration
 from lrmpc.gym_registration import register_envs
 from lrmpc.sim.scenario import ScenarioConfig, load_scenario
 from lrmpc.sim.simulator import CrowdSim
