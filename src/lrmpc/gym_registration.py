@@ -24,8 +24,13 @@ ENTRY_POINT = "lrmpc.sim.env:CrowdNavEnv"
 
 
 def register_envs() -> None:
-    """Register ``lrmpc/CrowdNav-v0`` with Gymnasium (imports it; a no-op when already registered)."""
+    """Register ``lrmpc/CrowdNav-v0`` with Gymnasium (imports it; a no-op when already registered).
+
+    Also imports ``gymnasium.utils.env_checker`` (small; Gymnasium does not import it itself), so that
+    ``gym.utils.env_checker.check_env(env.unwrapped)`` works right after ``import gymnasium as gym, lrmpc``.
+    """
     import gymnasium
+    import gymnasium.utils.env_checker  # noqa: F401
 
     if ENV_ID not in gymnasium.registry:
         gymnasium.register(id=ENV_ID, entry_point=ENTRY_POINT)

@@ -37,11 +37,10 @@ def wide_file(tmp_path):
     ["import gymnasium as gym, lrmpc", "import lrmpc, gymnasium as gym", "import lrmpc; import gymnasium as gym"],
 )
 def test_import_lrmpc_registers_the_id_in_either_order_and_check_env_passes(imports):
-    code = (
+    code = (  # the snippet of issue 20, literally
         f"{imports}\n"
-        "from gymnasium.utils.env_checker import check_env\n"
         "env = gym.make('lrmpc/CrowdNav-v0')\n"
-        "check_env(env.unwrapped)\n"
+        "gym.utils.env_checker.check_env(env.unwrapped)\n"
         "import sys; assert 'lrmpc.sim.env' in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
