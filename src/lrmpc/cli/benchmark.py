@@ -4,7 +4,7 @@ Everything is validated before anything is written. Records go to ``OUT/episodes
 episode finishes; ``OUT/config.json`` holds the resolved configuration; ``--resume`` continues a
 killed run. ``--backend ray`` runs each episode as a Ray task on a cluster (``--address``, see
 ``docs/ray.md``) and writes exactly the same files. See :mod:`lrmpc.eval.runner` and
-:mod:`lrmpc.eval.backends`.
+:mod:`lrmpc.eval.executors`.
 
 Reliability options (:mod:`lrmpc.sim.faults`, :mod:`lrmpc.planning.guard`): ``--obs-noise SIGMA``
 (``0.05`` or ``5%``: a fraction of each human's range and speed; ``0.1m``: absolute metres and m/s),
@@ -18,6 +18,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from lrmpc.cli.common import (
+    add_artefact_arguments,
+    add_backend_arguments,
+    add_set_argument,
+    backend_options,
+    method_overrides,
+)
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
@@ -26,7 +34,10 @@ def add_parser(sub) -> None:
         description="Run every (method, scenario, episode) once, in parallel worker processes; "
         "each finished episode is saved at once, so a killed run can be --resume'd.",
     )
-    p.add_argument("--methods", default="orca,sf", help="comma-separated method names (default: orca,sf)")
+    from lrmpc.planning.registry import method_names
+
+    names = ", ".join(method_names())
+    p.add_argument("--methods", default="orca,sf", help=f"comma-separated method names ({names}; default: orca,sf)")
     p.add_argument(
         "--scenarios",
         default="all",
@@ -39,6 +50,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/bench"), help="run directory (default runs/bench)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out: run only missing episodes")
     p.add_argument("--paper", action="store_true", help="show the paper's numbers next to ours in the report")
+    add_artefact_arguments(p)
     p.add_argument(
         "--mcap-episodes",
         type=int,
@@ -47,64 +59,8 @@ def add_parser(sub) -> None:
         help="after the run, record episodes 0..K-1 of each method and scenario as OUT/recordings/METHOD/SCENARIO/"
         "episode-K.mcap (re-run with explanations; default 0: none)",
     )
-    p.add_argument(
-        "--checkpoint",
-        type=Path,
-        default=None,
-        help="PENN checkpoint for lr-mpc (default: the shipped one); recorded in config.json",
-    )
     add_set_argument(p)
     p.set_defaults(run=run)
-
-
-def add_set_argument(parser) -> None:
-    """``--set METHOD.OPTION=VALUE`` (repeatable); read back with :func:`parse_set_options`."""
-    parser.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="METHOD.OPTION=VALUE",
-        help="override one config option of a method (repeatable), e.g. --set lr-mpc.filters=none, "
-        "--set hr-mpc.mpc.horizon=12, --set orca.time_horizon=3; VALUE is JSON (numbers, true/false, "
-        "null, lists) or else a plain string; recorded in config.json and checked by --resume",
-    )
-
-
-def parse_set_options(items, methods) -> dict:
-    """``{method: overrides}`` from ``--set`` items. A nested option (``hr-mpc.mpc.horizon``) starts
-    from the method's own default of that sub-config, so its other fields keep their defaults.
-    Unknown methods or options are one clear error."""
-    import json
-
-    from lrmpc.cli.main import CliError
-    from lrmpc.planning.registry import method_config
-
-    out: dict = {}
-    for item in items:
-        key, eq, raw = item.partition("=")
-        method, dot, path = key.strip().partition(".")
-        if not eq or not dot or not path:
-            raise CliError(f"--set {item!r}: expected METHOD.OPTION=VALUE, e.g. lr-mpc.filters=none")
-        if method not in methods:
-            raise CliError(f"--set {item!r}: method {method!r} is not in --methods ({', '.join(methods)})")
-        try:
-            value = json.loads(raw)
-        except ValueError:
-            value = raw
-        defaults = method_config(method)
-        names = path.split(".")
-        target, node = out.setdefault(method, {}), defaults
-        for depth, name in enumerate(names):
-            if not isinstance(node, dict) or name not in node:
-                where = ".".join([method, *names[:depth]])
-                allowed = ", ".join(sorted(node)) if isinstance(node, dict) else "none (not a sub-config)"
-                raise CliError(f"--set {item!r}: {where} has no option {name!r}; options: {allowed}")
-            if depth == len(names) - 1:
-                target[name] = _typed(item, node[name], value, raw)
-            else:
-                target = target.setdefault(name, dict(node[name]) if isinstance(node[name], dict) else {})
-                node = node[name]
-    return out
 
 
 def add_fault_arguments(parser) -> None:
@@ -153,103 +109,9 @@ def fault_options(args) -> dict:
     return {"faults": faults, "decision_budget_ms": args.decision_budget_ms}
 
 
-def add_backend_arguments(parser, *, default_workers: int = 2) -> None:
-    """``--workers``, ``--backend``, ``--address``, ``--max-retries``: shared by every command that runs
-    episodes in parallel (``benchmark``; ``collect`` and ``reproduce`` should use it too), read back
-    with :func:`backend_options`."""
-    from lrmpc.eval.backends import DEFAULT_MAX_RETRIES  # stdlib only: cheap
-
-    parser.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        help=f"episodes at once: local worker processes, 1 runs in-process (default {default_workers}); "
-        "ray: at most this many tasks in flight and the CPUs of a locally started instance "
-        "(default: all of the cluster's CPUs)",
-    )
-    parser.add_argument(
-        "--backend",
-        choices=["local", "ray"],
-        default="local",
-        help="where episodes run: local processes (default) or a Ray cluster (needs pip install lrmpc[ray])",
-    )
-    parser.add_argument(
-        "--address",
-        default="auto",
-        help="Ray only: 'auto' (default: the cluster in RAY_ADDRESS or the last one 'ray start' started "
-        "on this machine if it answers, else a new local instance), 'local' (always a new local "
-        "instance), HOST:PORT of a head node, or ray://HOST:10001",
-    )
-    parser.add_argument(
-        "--max-retries",
-        type=int,
-        default=None,
-        help="re-runs of an episode whose worker process died before it is recorded as an error "
-        f"(default {DEFAULT_MAX_RETRIES})",
-    )
-    parser.set_defaults(default_workers=default_workers)
-
-
-def backend_options(args) -> dict:
-    """Keyword arguments for :func:`lrmpc.eval.runner.plan_benchmark` (and
-    :func:`lrmpc.eval.backends.make_executor`) from :func:`add_backend_arguments`' options."""
-    from lrmpc.eval.backends import DEFAULT_MAX_RETRIES
-
-    workers = args.workers
-    if workers is None and args.backend == "local":
-        workers = args.default_workers
-    return {
-        "workers": workers,
-        "backend": args.backend,
-        "address": args.address,
-        "max_retries": DEFAULT_MAX_RETRIES if args.max_retries is None else args.max_retries,
-    }
-
-
-def _typed(item: str, default, value, raw: str):
-    """``value`` checked against the type of the option's ``default`` (one clear error)."""
-    from lrmpc.cli.main import CliError
-
-    def bad(kind):
-        return CliError(f"--set {item!r}: expected {kind} (the default is {default!r}), got {raw!r}")
-
-    if default is None:
-        return value
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise bad("true or false")
-    elif isinstance(default, (int, float)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise bad("a number")
-        if isinstance(default, int) and not float(value).is_integer():
-            raise bad("an integer")
-        return type(default)(value)
-    elif isinstance(default, str):
-        return raw
-    elif isinstance(default, (list, tuple)):
-        if not isinstance(value, list):
-            raise bad("a JSON list such as [1, 2]")
-    elif isinstance(default, dict):
-        raise CliError(f"--set {item!r}: a sub-config; set one of its options: {', '.join(sorted(default))}")
-    return value
-
-
-def method_overrides(args) -> dict:
-    """Per-method config overrides from the options: ``--set`` items, and ``--checkpoint`` for ``lr-mpc``."""
-    from lrmpc.cli.main import CliError
-
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    out = parse_set_options(getattr(args, "set", None) or [], methods)
-    if getattr(args, "checkpoint", None) is None:
-        return out
-    if "lr-mpc" not in methods:
-        raise CliError("--checkpoint is an lr-mpc option, but lr-mpc is not in --methods")
-    out.setdefault("lr-mpc", {})["checkpoint"] = str(args.checkpoint)
-    return out
-
-
 def run(args) -> int:
-    from lrmpc.eval.runner import BenchmarkAborted, plan_benchmark, prepare_run, read_records, run_benchmark
+    from lrmpc.eval.records import EPISODES_FILE, read_records
+    from lrmpc.eval.runner import BenchmarkAborted, plan_benchmark, prepare_run, run_benchmark
 
     plan = plan_benchmark(
         args.methods,
@@ -263,7 +125,7 @@ def run(args) -> int:
     if args.mcap_episodes < 0:
         raise ValueError(f"--mcap-episodes must be >= 0, got {args.mcap_episodes}")
     if args.mcap_episodes:
-        from lrmpc.cli.demo import require_mcap
+        from lrmpc.eval.recording import require_mcap
 
         require_mcap()
     prepare_run(plan, args.out, resume=args.resume)  # every check before the first write
@@ -298,7 +160,7 @@ def run(args) -> int:
     written = write_report(Path(args.out), paper=args.paper)
     report = next((p for p in written if Path(p).name == "report.md"), Path(args.out) / "report.md")
     print(f"report: {report} ({len(written)} file(s) in {args.out})")
-    records, _ = read_records(Path(args.out) / "episodes.jsonl")
+    records, _ = read_records(Path(args.out) / EPISODES_FILE)
     print(sr_table(records, plan.methods, plan.scenario_names))
     if args.mcap_episodes:
         from lrmpc.eval.recording import RECORDINGS_DIR, record_benchmark_episodes

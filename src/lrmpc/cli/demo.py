@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from lrmpc.cli.common import add_artefact_arguments, artefact_options, make_out_dir
 from lrmpc.planning.registry import DEFAULT_METHOD
 
 
@@ -22,12 +23,7 @@ def add_parser(sub) -> None:
         default=200,
         help="at most this many GIF frames, spread over the episode (default 200)",
     )
-    p.add_argument(
-        "--checkpoint",
-        type=Path,
-        default=None,
-        help="PENN checkpoint for lr-mpc (default: the one shipped in the package)",
-    )
+    add_artefact_arguments(p, several=False)
     p.add_argument(
         "--mp4",
         action="store_true",
@@ -41,23 +37,6 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-def make_out_dir(out: Path) -> Path:
-    """Create the output directory; a path that cannot be one is a user error (``ValueError``)."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ValueError(f"cannot create output directory {out}: {exc.strerror or exc}") from exc
-    return out
-
-
-def require_mcap() -> None:
-    """MCAP output needs the ``mcap`` extra; without it, a user error before anything runs."""
-    import importlib.util
-
-    if importlib.util.find_spec("mcap_ros2") is None:
-        raise ValueError("MCAP output needs the mcap-ros2-support package: pip install 'lrmpc[mcap]'")
-
-
 def run(args) -> int:
     from lrmpc.eval.episode import run_episode
     from lrmpc.planning.registry import make_planner
@@ -68,13 +47,15 @@ def run(args) -> int:
     if args.max_frames < 2:
         raise ValueError(f"--max-frames must be at least 2, got {args.max_frames}")
     if args.mcap:
+        from lrmpc.eval.recording import require_mcap
+
         require_mcap()
     if args.mp4:
         from lrmpc.eval.render import require_ffmpeg
 
         require_ffmpeg()
     scenario = load_scenario(args.scenario)
-    overrides = {} if args.checkpoint is None else {"checkpoint": str(args.checkpoint)}
+    overrides = artefact_options(args, [args.method]).get(args.method, {})
     planner = make_planner(args.method, **overrides)
     out = make_out_dir(args.out)
     trace = run_episode(planner, scenario, seed=args.seed, episode=args.episode, explain=True)

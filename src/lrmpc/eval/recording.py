@@ -289,6 +289,15 @@ def _plain(obj):
 # ---------------------------------------------------------------------------------------------- writer
 
 
+def require_mcap() -> None:
+    """Raise ``ImportError`` naming the extra when the MCAP writer is not installed (call it before
+    running anything, so that a missing package is a one-line user error)."""
+    import importlib.util
+
+    if importlib.util.find_spec("mcap_ros2") is None:
+        raise ImportError("MCAP output needs the mcap-ros2-support package: pip install 'lrmpc[mcap]'")
+
+
 def write_mcap(trace: EpisodeTrace, path: str | os.PathLike) -> dict[str, int]:
     """Write ``trace`` to ``path`` (atomically) as an MCAP file of ROS 2 messages; return the number
     of messages per topic (see the module docstring for the topics, types and time base)."""

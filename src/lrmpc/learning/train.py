@@ -302,18 +302,21 @@ def train_header(result: TrainResult, config: TrainConfig, data_meta: dict | Non
     meta = dict(data_meta or {})
     return {
         "training": {"config": dataclasses.asdict(config), "summary": result.summary},
-        "data": {k: meta.get(k) for k in ("label_kind", "scenarios", "seeds", "counts", "package_version")},
+        "data": {
+            k: meta.get(k) for k in ("label_kind", "scenarios", "seeds", "counts", "package_version", "view_range_m")
+        },
     }
 
 
 def write_curve(result_or_curve, json_path, png_path=None) -> list[Path]:
     """Write the learning curve as JSON and (when ``png_path``) a PNG figure, both atomically."""
-    from lrmpc.learning.dataset import atomic_write
+    from lrmpc.io import write_atomic
 
     curve = result_or_curve.curve if isinstance(result_or_curve, TrainResult) else result_or_curve
-    written = [atomic_write(json_path, lambda f: f.write((json.dumps(curve, indent=1) + "\n").encode()))]
+    Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+    written = [write_atomic(json_path, json.dumps(curve, indent=1) + "\n")]
     if png_path is not None:
-        written.append(atomic_write(png_path, lambda f: _plot_curve(curve, f)))
+        written.append(write_atomic(png_path, lambda f: _plot_curve(curve, f)))
     return written
 
 
