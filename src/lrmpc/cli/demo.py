@@ -24,6 +24,16 @@ def add_parser(sub) -> None:
         help="at most this many GIF frames, spread over the episode (default 200)",
     )
     add_artefact_arguments(p, several=False)
+    p.add_argument(
+        "--mp4",
+        action="store_true",
+        help="also write episode.mp4 (H.264, for slides; needs lrmpc[video])",
+    )
+    p.add_argument(
+        "--mcap",
+        action="store_true",
+        help="also write episode.mcap (ROS 2 messages for Foxglove and ros2 bag; needs lrmpc[mcap])",
+    )
     p.set_defaults(run=run)
 
 
@@ -36,6 +46,14 @@ def run(args) -> int:
         raise ValueError(f"--fps must be positive, got {args.fps}")
     if args.max_frames < 2:
         raise ValueError(f"--max-frames must be at least 2, got {args.max_frames}")
+    if args.mcap:
+        from lrmpc.eval.recording import require_mcap
+
+        require_mcap()
+    if args.mp4:
+        from lrmpc.eval.render import require_ffmpeg
+
+        require_ffmpeg()
     scenario = load_scenario(args.scenario)
     overrides = artefact_options(args, [args.method]).get(args.method, {})
     planner = make_planner(args.method, **overrides)
@@ -59,5 +77,14 @@ def run(args) -> int:
     print(f"{trace.method} in {scenario.name}: {trace.outcome} after {trace.time_s:.2f} s, path {length:.2f} m")
     render.draw_trajectory(trace, out / "trajectory.png")
     render.animate_episode(trace, out / "episode.gif", fps=args.fps, max_frames=args.max_frames)
-    print(f"wrote {out / 'episode.gif'}, {out / 'trajectory.png'}, {out / 'metrics.json'}")
+    written = [out / "episode.gif", out / "trajectory.png", out / "metrics.json"]
+    if args.mp4:
+        render.animate_episode(trace, out / "episode.mp4", fps=args.fps, max_frames=args.max_frames)
+        written.append(out / "episode.mp4")
+    if args.mcap:
+        from lrmpc.eval.recording import write_mcap
+
+        write_mcap(trace, out / "episode.mcap")
+        written.append(out / "episode.mcap")
+    print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
