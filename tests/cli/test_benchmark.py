@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from lrmpc.cli.main import main
-from lrmpc.eval.metrics import TIMING_FIELDS
+from lrmpc.eval.records import comparable
 from lrmpc.eval.runner import CONFIG_FILE, EPISODES_FILE, read_records, record_key
 
 
@@ -33,18 +33,6 @@ def report_module(monkeypatch):
 
     monkeypatch.setitem(sys.modules, "lrmpc.eval.report", types.SimpleNamespace(write_report=write_report))
     yield
-
-
-@pytest.fixture
-def short(tmp_path):
-    path = tmp_path / "short.yaml"
-    path.write_text("time_limit: 20\n")
-    return path
-
-
-def comparable(records):
-    rows = [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in records]
-    return sorted(json.dumps(r, sort_keys=True) for r in rows)
 
 
 def bench(*args):

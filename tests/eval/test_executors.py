@@ -29,14 +29,9 @@ ray = pytest.importorskip("ray")
 
 from lrmpc.cli.main import main  # noqa: E402
 from lrmpc.eval import executors, runner  # noqa: E402
-from lrmpc.eval.metrics import TIMING_FIELDS  # noqa: E402
+from lrmpc.eval.records import comparable  # noqa: E402
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc and ray start")
-
-
-def comparable(records):
-    rows = [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in records]
-    return sorted(json.dumps(r, sort_keys=True) for r in rows)
 
 
 def _free_port() -> int:
@@ -133,13 +128,6 @@ def ray_head():
         shutil.rmtree(temp_dir, ignore_errors=True)
         _restore(saved)
         assert not left, f"Ray processes left behind: {left}"
-
-
-@pytest.fixture
-def short(tmp_path):
-    path = tmp_path / "short.yaml"
-    path.write_text("time_limit: 20\n")
-    return path
 
 
 @pytest.fixture

@@ -10,23 +10,10 @@ import numpy as np
 import pytest
 
 from lrmpc.eval import runner
-from lrmpc.eval.metrics import TIMING_FIELDS
+from lrmpc.eval.records import comparable
 from lrmpc.planning.base import Action, ConfiguredPlanner
 from lrmpc.planning.registry import PLANNERS, PlannerSpec, UnknownMethodError
 from lrmpc.sim.scenario import SCENARIO_NAMES, ScenarioError
-
-
-@pytest.fixture
-def short(tmp_path):
-    path = tmp_path / "short.yaml"
-    path.write_text("time_limit: 20\n")
-    return path
-
-
-def comparable(records):
-    """Records without wall-time fields, sorted by key, as canonical JSON (NaN-safe)."""
-    rows = [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in records]
-    return sorted(json.dumps(r, sort_keys=True) for r in rows)
 
 
 def test_plan_resolves_and_interleaves(short):

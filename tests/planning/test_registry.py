@@ -78,10 +78,8 @@ def toy(tmp_path, monkeypatch):
 
 
 @pytest.fixture
-def empty_arena(tmp_path):
-    path = tmp_path / "empty.yaml"
-    path.write_text("crowd:\n  n_humans: [0, 0]\ntime_limit: 60\n")
-    return path
+def empty_arena(scenario_file):
+    return scenario_file("empty", "crowd:\n  n_humans: [0, 0]\ntime_limit: 60\n")
 
 
 def mean_speed(record: dict) -> float:

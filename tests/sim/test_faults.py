@@ -211,20 +211,17 @@ def test_episodes_with_faults_are_reproducible_and_keep_running(scenario):
     assert set(reasons) <= {"nonfinite_observation"} and len(reasons) == a.fault_counts["glitches"]
 
 
-def test_benchmark_records_with_faults_are_the_same_in_process_and_in_workers(tmp_path):
+def test_benchmark_records_with_faults_are_the_same_in_process_and_in_workers(tmp_path, scenario_file):
     from lrmpc.eval import runner
-    from lrmpc.eval.metrics import TIMING_FIELDS
+    from lrmpc.eval.records import comparable
 
-    short = tmp_path / "short.yaml"
-    short.write_text("time_limit: 10\n")
+    short = scenario_file("short", "time_limit: 10\n")
     recs = {}
     for workers in (1, 2):
         plan = runner.plan_benchmark("orca,sf", str(short), episodes=2, workers=workers, faults=ALL)
         runner.run_benchmark(plan, tmp_path / f"w{workers}")
         records, _ = runner.read_records(tmp_path / f"w{workers}" / runner.EPISODES_FILE)
-        recs[workers] = sorted(
-            json.dumps({k: v for k, v in r.items() if k not in TIMING_FIELDS}, sort_keys=True) for r in records
-        )
+        recs[workers] = comparable(records)
         config = json.loads((tmp_path / f"w{workers}" / runner.CONFIG_FILE).read_text())
         assert config["faults"] == ALL.to_dict() and config["decision_budget_ms"] is None
     assert recs[1] == recs[2]

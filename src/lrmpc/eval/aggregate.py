@@ -12,13 +12,14 @@ Definitions (paper Sec. IV-D, Table V; ``e`` runs over the ``N_total`` valid epi
   ``zone_<z>_time_ratio = sum_e zone_<z>_time_e / sum_e H_e`` (Zone Time Ratio), with ``H_e`` the
   number of humans of episode ``e``: the denominator sums the humans of *all* episodes of the cell,
   the numerator sums over all humans of all episodes (``None`` when the cell has no humans at all).
-* ``<m>_mean`` for each extra metric ``m`` of :data:`EXTRA_METRICS`: the mean over the episodes where
-  the metric is defined (not ``None``); for the metrics of :data:`OPTIONAL_METRICS`, ``<m>_n`` says how
-  many those were (e.g. ``path_efficiency`` is defined on successful episodes only). ``collision_human`` / ``collision_obstacle`` / ``failure_to_progress`` means are rates.
-* ``decision_ms_median`` = median over episodes of the per-episode median; ``decision_ms_p95`` = median
-  over episodes of the per-episode 95th percentile; ``decision_ms_max`` = the largest per-episode
-  maximum. (Records keep per-episode summaries, not every step, so these are not percentiles of the
-  pooled steps.)
+* each metric ``m`` of :data:`lrmpc.eval.metrics.METRICS`, reduced as it declares over the episodes
+  where it is defined (not ``None``): ``<m>_mean`` for a mean, ``<m>`` for a median or maximum;
+  ``<m>_n`` says how many episodes that was for an optional one (e.g. ``path_efficiency`` is defined on
+  successful episodes only). ``collision_human`` / ``collision_obstacle`` / ``failure_to_progress``
+  means are rates. ``decision_ms_median`` = median over episodes of the per-episode median;
+  ``decision_ms_p95`` = median over episodes of the per-episode 95th percentile; ``decision_ms_max`` =
+  the largest per-episode maximum. (Records keep per-episode summaries, not every step, so these are
+  not percentiles of the pooled steps.)
 
 Records with ``outcome == "error"`` (crashed episodes) are not episodes of the metrics: they are left
 out of everything above and counted in ``n_errors``.
@@ -31,6 +32,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from lrmpc.eval import metrics as _metrics
 from lrmpc.eval.metrics import ZONE_NAMES
 from lrmpc.planning.registry import method_order
 from lrmpc.sim.scenario import SCENARIO_NAMES
@@ -43,30 +45,6 @@ BOOTSTRAP_RESAMPLES = 2000
 BOOTSTRAP_SEED = 0
 #: Outcome of a record written for an episode that crashed.
 ERROR_OUTCOME = "error"
-#: Per-episode metrics averaged into ``<name>_mean`` (the paper's T and L have their own columns).
-EXTRA_METRICS: tuple[str, ...] = (
-    "min_distance_m",
-    "min_ttc_s",
-    "path_efficiency",
-    "spl",
-    "collision_human",
-    "collision_obstacle",
-    "accel_mean_mps2",
-    "accel_max_mps2",
-    "jerk_mean_mps3",
-    "jerk_max_mps3",
-    "stalled_time_s",
-    "failure_to_progress",
-    "n_fallbacks",
-)
-#: Extra metrics that can be undefined (``None``) in a record: their rows also carry ``<name>_n``.
-OPTIONAL_METRICS: tuple[str, ...] = (
-    "min_distance_m",
-    "min_ttc_s",
-    "path_efficiency",
-    "jerk_mean_mps3",
-    "jerk_max_mps3",
-)
 
 
 def _z_value(confidence: float = CONFIDENCE) -> float:
@@ -107,6 +85,9 @@ def bootstrap_ci(
     alpha = (1.0 - confidence) / 2.0
     low, high = np.quantile(means, [alpha, 1.0 - alpha])
     return float(low), float(high)
+
+
+_REDUCE = {"mean": np.mean, "median": np.median, "max": np.max}
 
 
 def _mean(values: list[float]) -> float | None:
@@ -171,18 +152,11 @@ def summarize_cell(method: str, scenario: str, records: list[dict]) -> dict:
     for z in ZONE_NAMES:
         row[f"zone_{z}_entry_ratio"] = zone_ratio(eps, z, "entered")
         row[f"zone_{z}_time_ratio"] = zone_ratio(eps, z, "time")
-    for m in EXTRA_METRICS:
-        values = [float(r[m]) for r in eps if r.get(m) is not None]
-        row[f"{m}_mean"] = _mean(values)
-        if m in OPTIONAL_METRICS:
-            row[f"{m}_n"] = len(values)
-    for field, reduce in (
-        ("decision_ms_median", np.median),
-        ("decision_ms_p95", np.median),
-        ("decision_ms_max", np.max),
-    ):
-        values = [float(r[field]) for r in eps if r.get(field) is not None]
-        row[field] = float(reduce(values)) if values else None
+    for m in _metrics.METRICS:
+        values = [float(r[m.field]) for r in eps if r.get(m.field) is not None]
+        row[m.summary_field] = float(_REDUCE[m.reduce](values)) if values else None
+        if m.optional:
+            row[f"{m.field}_n"] = len(values)
     return row
 
 

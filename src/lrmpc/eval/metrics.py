@@ -85,6 +85,7 @@ Planner:
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -115,6 +116,53 @@ DECISION_TIME_FIELDS: tuple[str, ...] = ("decision_ms_median", "decision_ms_p95"
 TIMING_FIELDS: tuple[str, ...] = (*DECISION_TIME_FIELDS, "n_over_budget")
 #: The keys that identify one episode of a benchmark run.
 RECORD_KEY: tuple[str, ...] = ("method", "scenario", "episode")
+
+
+@dataclass(frozen=True)
+class Metric:
+    """A per-episode record field (computed by :func:`episode_record`) declared once: how
+    :mod:`lrmpc.eval.aggregate` reduces it over a cell's episodes and how :mod:`lrmpc.eval.report`
+    shows it.
+
+    ``reduce``: ``"mean"`` (summary field ``<field>_mean``, the mean over the episodes where the
+    value is defined), ``"median"`` or ``"max"`` (summary field ``<field>``). ``optional``: the
+    value can be ``None`` in a record; the summary also carries ``<field>_n``, the number of
+    episodes where it was defined. ``column``: the report column's title (None: no column of its
+    own); ``joins``: shown in the previous metric's column as ``a / b``. ``digits`` and ``scale``
+    (100 for a rate shown in %) format the value."""
+
+    field: str
+    reduce: str = "mean"
+    column: str | None = None
+    digits: int = 2
+    scale: float = 1.0
+    optional: bool = False
+    joins: bool = False
+
+    @property
+    def summary_field(self) -> str:
+        return f"{self.field}_mean" if self.reduce == "mean" else self.field
+
+
+#: Every metric beyond the paper's T, L and zone ratios, in report column order.
+METRICS: tuple[Metric, ...] = (
+    Metric("collision_human", column="Human coll. (%)", digits=1, scale=100.0),
+    Metric("collision_obstacle", column="Obst. coll. (%)", digits=1, scale=100.0),
+    Metric("min_distance_m", column="Min dist (m)", optional=True),
+    Metric("min_ttc_s", column="Min TTC (s)", optional=True),
+    Metric("path_efficiency", column="Path eff.", digits=3, optional=True),
+    Metric("spl", column="SPL", digits=3),
+    Metric("accel_mean_mps2", column="Acc. mean/max (m/s²)"),
+    Metric("accel_max_mps2", joins=True),
+    Metric("jerk_mean_mps3", column="Jerk mean/max (m/s³)", optional=True),
+    Metric("jerk_max_mps3", optional=True, joins=True),
+    Metric("stalled_time_s", column="Stalled (s)"),
+    Metric("failure_to_progress", column="No progress (%)", digits=1, scale=100.0),
+    Metric("n_fallbacks", column="Fallbacks"),
+    Metric("decision_ms_median", reduce="median", column="Decision ms med/p95"),
+    Metric("decision_ms_p95", reduce="median", joins=True),
+    Metric("decision_ms_max", reduce="max"),
+)
 
 
 def _num(x) -> float | None:

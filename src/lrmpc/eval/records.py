@@ -140,3 +140,12 @@ class EpisodeWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def comparable(records) -> list[str]:
+    """``records`` without their wall-time fields (:data:`lrmpc.eval.metrics.TIMING_FIELDS`), as sorted
+    canonical JSON lines: two runs of the same episodes give equal lists (NaN-safe)."""
+    from lrmpc.eval.metrics import TIMING_FIELDS
+
+    rows = [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in records]
+    return sorted(dump_json(r, sort_keys=True) for r in rows)

@@ -20,8 +20,9 @@ import json
 import warnings
 from pathlib import Path
 
+from lrmpc.eval import metrics as _metrics
 from lrmpc.eval.aggregate import BOOTSTRAP_RESAMPLES, CONFIDENCE, ERROR_OUTCOME, summarize
-from lrmpc.eval.metrics import ZONE_NAMES
+from lrmpc.eval.metrics import ZONE_NAMES, Metric
 from lrmpc.eval.paper_values import (
     PAPER_COLUMNS,
     PAPER_TABLE,
@@ -102,33 +103,32 @@ _MAIN = (
     ("T_succ (s)", "time_succ_mean", 2, 1.0),
     ("L_succ (m)", "path_succ_mean", 2, 1.0),
 )
-_EXTRA = (
-    ("Coll. (%)", "collision_rate", 1, 100.0, True),
-    ("Timeout (%)", "timeout_rate", 1, 100.0, True),
-    ("Human coll. (%)", "collision_human_mean", 1, 100.0, False),
-    ("Obst. coll. (%)", "collision_obstacle_mean", 1, 100.0, False),
-    ("Min dist (m)", "min_distance_m_mean", 2, 1.0, False),
-    ("Min TTC (s)", "min_ttc_s_mean", 2, 1.0, False),
-    ("Path eff.", "path_efficiency_mean", 3, 1.0, False),
-    ("SPL", "spl_mean", 3, 1.0, False),
-    ("Acc. mean/max (m/s²)", ("accel_mean_mps2_mean", "accel_max_mps2_mean"), 2, 1.0, False),
-    ("Jerk mean/max (m/s³)", ("jerk_mean_mps3_mean", "jerk_max_mps3_mean"), 2, 1.0, False),
-    ("Stalled (s)", "stalled_time_s_mean", 2, 1.0, False),
-    ("No progress (%)", "failure_to_progress_mean", 1, 100.0, False),
-    ("Fallbacks", "n_fallbacks_mean", 2, 1.0, False),
-    ("Decision ms med/p95", ("decision_ms_median", "decision_ms_p95"), 2, 1.0, False),
-)
+#: Outcome rates with their Wilson intervals, then every metric with a column (its declaration).
+_RATES = (("Coll. (%)", "collision_rate"), ("Timeout (%)", "timeout_rate"))
+
+
+def _columns() -> list[tuple[str, tuple[Metric, ...]]]:
+    """``(title, metrics)`` of each column of :data:`lrmpc.eval.metrics.METRICS` (a metric that
+    ``joins`` shares the column before it)."""
+    columns: list[tuple[str, tuple[Metric, ...]]] = []
+    for m in _metrics.METRICS:
+        if m.joins and columns:
+            columns[-1] = (columns[-1][0], (*columns[-1][1], m))
+        elif m.column is not None:
+            columns.append((m.column, (m,)))
+    return columns
+
+
+def _extra_titles() -> list[str]:
+    return [title for title, _ in _RATES] + [title for title, _ in _columns()]
 
 
 def _extra_cells(row: dict | None) -> list[str]:
-    cells = []
-    for _, key, digits, scale, ci in _EXTRA:
-        if row is None:
-            cells.append(MISSING)
-        elif isinstance(key, tuple):
-            cells.append(" / ".join(_fmt(row.get(k), digits, scale) for k in key))
-        else:
-            cells.append(_with_ci(row, key, digits, scale) if ci else _fmt(row.get(key), digits, scale))
+    if row is None:
+        return [MISSING] * len(_extra_titles())
+    cells = [_with_ci(row, key, 1, 100.0) for _, key in _RATES]
+    for _, metrics in _columns():
+        cells.append(" / ".join(_fmt(row.get(m.summary_field), m.digits, m.scale) for m in metrics))
     return cells
 
 
@@ -139,7 +139,7 @@ def scenario_table(scenario: str, rows: list[dict], *, paper: bool = False) -> l
         header.append(title)
         if paper and name in PAPER_COLUMNS:
             header.append("paper")
-    header += [title for title, *_ in _EXTRA] + ["Errors"]
+    header += _extra_titles() + ["Errors"]
     body = []
     for row in rows:
         ref = paper_row(scenario, row["method"]) if paper else None
