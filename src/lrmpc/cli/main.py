@@ -8,9 +8,8 @@ import os
 import sys
 
 # One BLAS thread per process, set before numpy is first imported (and inherited by every worker
-# process): parallelism comes from worker processes, and OpenBLAS's own threads on small matrices
-# (the PENN's 81 x 128 layers) oversubscribe the cores: measured 182 ms instead of 0.6 ms per PENN
-# batch on 2 loaded cores. An explicit setting in the environment wins.
+# process): parallelism comes from worker processes, and BLAS threads on the PENN's small matrices
+# oversubscribe the cores (docs/tuning.md). An explicit setting in the environment wins.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 

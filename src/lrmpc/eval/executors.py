@@ -191,9 +191,8 @@ def _tracked(task_fn: Callable, i: int, *task):
 
 
 #: BLAS thread-count variables set to 1 (unless already set) for local worker processes: N workers
-#: with a multi-threaded BLAS each oversubscribe N cores (measured here: the PENN's numpy forward
-#: pass took 0.9 ms with one OpenBLAS thread and 10-170 ms with two on the loaded 2-core machine).
-#: (Ray already gives each 1-CPU task one OpenMP thread.)
+#: with a multi-threaded BLAS each oversubscribe N cores (docs/tuning.md). (Ray already gives each
+#: 1-CPU task one OpenMP thread.)
 SINGLE_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 

@@ -102,11 +102,9 @@ class MultiRRTConfig:
     """Time budget (s) of the first plan made by ``reset`` in the asynchronous mode."""
     sync_budget_s: float = 2.0
     """Time cap (s) of every plan in the synchronous mode, the benchmark's: a safety cap only, far
-    above what a plan takes (median 0.9 ms, p90 64 ms, max 75 ms over 40 plans of three
-    ``obstacle-aware`` episodes on a day this machine ran about 5x slower than usual), so that the
-    iteration counts (the first solution + ``refine_iterations``, at most ``max_iterations``) end
-    each plan and an episode's seed fixes its paths on any machine. With the 50 ms real-time budget
-    a slow machine cut 10 of those 40 plans short, and the same seed gave other paths."""
+    above what a plan takes, so that the iteration counts (the first solution +
+    ``refine_iterations``, at most ``max_iterations``) end each plan and an episode's seed fixes its
+    paths on any machine (the plan times behind it: ``docs/tuning.md``)."""
     lookahead_m: float = 3.0
     """Arc length (m) ahead of the robot's closest path point at which the global waypoint is taken;
     kept inside the 5 m sensing range so that the waypoint is a point the local planner can see."""

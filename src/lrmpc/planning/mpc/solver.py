@@ -32,7 +32,7 @@ class RawSolution:
 
 
 def solver_options(problem: DCBFProblem) -> dict:
-    """The measured settings (DESIGN "Numerics"; values and reasons in :class:`MPCConfig`). fatrop
+    """The solver options of ``problem``'s config (values in :class:`MPCConfig`, why in ``docs/tuning.md``). fatrop
     (through CasADi 3.7) takes the primal warm start only: it ignores ``lam_g0`` / ``lam_x0``."""
     c = problem.config
     common = {"expand": True, "print_time": False, "error_on_fail": False}
