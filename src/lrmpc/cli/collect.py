@@ -8,6 +8,7 @@ from pathlib import Path
 
 from lrmpc.cli.common import add_backend_arguments, backend_options
 from lrmpc.learning.dataset import LABEL_KINDS
+from lrmpc.pipelines.collect import DRIVERS
 
 
 def add_parser(sub) -> None:
@@ -57,7 +58,7 @@ def add_parser(sub) -> None:
     p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="the driver's guide")
     p.add_argument(
         "--driver",
-        choices=["hr-mpc", "lr-mpc"],
+        choices=DRIVERS,
         default="hr-mpc",
         help="who drives the robot: hr-mpc (the paper) or lr-mpc, so that the data covers the states the "
         "learned planner visits (DAgger); the labels are the same",

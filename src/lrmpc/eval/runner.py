@@ -6,7 +6,8 @@ A run directory holds
   seed, number of episodes, versions, git commit, start time), written atomically;
 - ``episodes.jsonl``: one record per finished episode (:func:`lrmpc.eval.metrics.episode_record`,
   or an ``outcome: "error"`` record when the episode raised), appended by the parent process only,
-  flushed and fsynced as soon as the episode finishes, in completion order.
+  flushed and fsynced as soon as the episode finishes, in completion order (read and appended
+  through :mod:`lrmpc.eval.records`, the one reader of the file).
 
 A run killed at any moment therefore keeps every finished episode (at worst the last line is
 truncated); :func:`run_benchmark` with ``resume=True`` drops such a line, checks that the stored
