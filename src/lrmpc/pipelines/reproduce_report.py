@@ -10,20 +10,11 @@ import platform
 from pathlib import Path
 
 from lrmpc.eval.executors import SINGLE_THREAD_ENV
+from lrmpc.eval.report import _fmt, _md_table  # the benchmark report's cell and table format
 from lrmpc.io import git_commit, write_atomic
 from lrmpc.pipelines.engine import MANIFEST, canonical_json, now, read_manifest
 from lrmpc.pipelines.reproduce import CHECKPOINT, REPORT_FILE, STAGES, STATE_FILE, Context
 from lrmpc.pipelines.reproduce import records as benchmark_records
-
-
-def _fmt(v, digits=2, scale=1.0) -> str:
-    return "—" if v is None else f"{v * scale:.{digits}f}"
-
-
-def _md(header: list[str], rows: list[list[str]]) -> list[str]:
-    return ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"] + [
-        "| " + " | ".join(r) + " |" for r in rows
-    ]
 
 
 def sr_comparison(rows: list[dict], methods, scenarios) -> list[str]:
@@ -44,7 +35,7 @@ def sr_comparison(rows: list[dict], methods, scenarios) -> list[str]:
             )
             cells.append(f"{ours} / {_fmt(ref['sr'], 0, 100) if ref else '—'}")
         body.append(cells)
-    return _md(["SR % ours [95% CI] / paper"] + list(scenarios), body)
+    return _md_table(["SR % ours [95% CI] / paper"] + list(scenarios), body)
 
 
 def latency_table(records: list[dict], methods) -> list[str]:
@@ -68,7 +59,7 @@ def latency_table(records: list[dict], methods) -> list[str]:
                 _fmt(float(max(mx)) if mx else None, 1),
             ]
         )
-    return _md(
+    return _md_table(
         ["Method", "Episodes", "Decisions", "median ms", "p95 ms (median ep.)", "p95 ms (p95 ep.)", "max ms"], body
     )
 
@@ -90,7 +81,7 @@ def fallback_table(records: list[dict], methods, scenarios) -> list[str]:
         crashed = sum(r.get("outcome") == "error" for r in records if r.get("method") == m)
         cells += [f"{tot_f} ({100 * tot_f / tot_s:.1f}%)" if tot_s else "—", str(errs), str(crashed)]
         body.append(cells)
-    return _md(["Method"] + list(scenarios) + ["all", "planner exceptions", "crashed episodes"], body)
+    return _md_table(["Method"] + list(scenarios) + ["all", "planner exceptions", "crashed episodes"], body)
 
 
 def _bench_report_body(ctx: Context) -> list[str]:
@@ -148,7 +139,7 @@ def write_report_md(ctx: Context, *, invocation_wall: float) -> Path:
         t = float(v.get("total_wall_s") or 0.0)
         body.append([name, v["status"], f"{t:.1f}", f"{100 * t / total:.1f}%" if total else "—", f"{v['wall_s']:.1f}"])
     body.append(["total", "", f"{total:.1f}", "100%", f"{invocation_wall:.1f}"])
-    lines += _md(["Stage", "this invocation", "wall s (all attempts)", "share", "wall s this invocation"], body)
+    lines += _md_table(["Stage", "this invocation", "wall s (all attempts)", "share", "wall s this invocation"], body)
     lines += [
         "",
         "A skipped stage's time is the one measured when it ran. The report stage is timed up to writing "
