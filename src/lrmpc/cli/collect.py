@@ -6,7 +6,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from lrmpc.cli.common import add_backend_arguments, backend_options
+from lrmpc.cli.common import add_backend_arguments, backend_options, stderr_progress
 from lrmpc.learning.dataset import LABEL_KINDS
 from lrmpc.pipelines.collect import DRIVERS
 
@@ -122,19 +122,7 @@ class _Progress:
     """A rich bar over episodes (stderr); log lines every 10% when stderr is not a terminal."""
 
     def __init__(self):
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-        self.console = Console(stderr=True)
-        self.progress = Progress(
-            TextColumn("collect"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeRemainingColumn(),
-            TextColumn("{task.fields[status]}"),
-            console=self.console,
-            disable=not self.console.is_terminal,
-        )
+        self.console, self.progress = stderr_progress("collect", remaining=True)
         self.task = None
         self.total = self.done = self.samples = 0
 

@@ -20,6 +20,35 @@ def make_out_dir(out: Path) -> Path:
     return out
 
 
+def stderr_progress(label: str, *, remaining: bool = False):
+    """``(console, progress)``: a rich display on stderr with a ``label`` column (a rich format
+    string, e.g. ``"{task.description:<38}"``), a bar, done / total, the elapsed (or, with
+    ``remaining``, the remaining) time and each task's ``status`` field; drawn only when stderr is a
+    terminal (commands print log lines otherwise)."""
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    console = Console(stderr=True)
+    progress = Progress(
+        TextColumn(label),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn() if remaining else TimeElapsedColumn(),
+        TextColumn("{task.fields[status]}"),
+        console=console,
+        transient=False,
+        disable=not console.is_terminal,
+    )
+    return console, progress
+
+
 def add_backend_arguments(parser, *, default_workers: int = 2) -> None:
     """``--workers``, ``--backend``, ``--address``, ``--max-retries``: shared by every command that runs
     episodes in parallel (``benchmark``, ``collect``, ``reproduce``), read back

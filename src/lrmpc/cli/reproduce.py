@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from lrmpc.cli.common import add_backend_arguments, backend_options
+from lrmpc.cli.common import add_backend_arguments, backend_options, stderr_progress
 from lrmpc.pipelines.reproduce import STAGES
 
 #: ReproduceConfig fields settable by hidden options (``--collect-episodes`` ...) and their types.
@@ -129,21 +129,8 @@ class StageProgress:
     """One rich display for all stages (a bar per stage, on stderr); log lines when stderr is not a terminal."""
 
     def __init__(self, stages: list[str], titles: dict[str, str]):
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-        self.console = Console(stderr=True)
+        self.console, self.progress = stderr_progress("{task.description:<38}")
         self.live = self.console.is_terminal
-        self.progress = Progress(
-            TextColumn("{task.description:<38}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TextColumn("{task.fields[status]}"),
-            console=self.console,
-            transient=False,
-            disable=not self.live,
-        )
         self.titles = titles
         self.tasks = {s: self.progress.add_task(titles.get(s, s), total=None, start=False, status="") for s in stages}
         self.counts: dict[str, list] = {}

@@ -108,20 +108,9 @@ class _Progress:
     """A rich bar over epochs with each member's validation NLL (on stderr); log lines when not a terminal."""
 
     def __init__(self, max_epochs: int):
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+        from lrmpc.cli.common import stderr_progress
 
-        self.console = Console(stderr=True)
-        self.progress = Progress(
-            TextColumn("epoch"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TextColumn("{task.fields[status]}"),
-            console=self.console,
-            transient=False,
-            disable=not self.console.is_terminal,
-        )
+        self.console, self.progress = stderr_progress("epoch")
         self.task = self.progress.add_task("train", total=max_epochs, status="")
 
     def __enter__(self):
