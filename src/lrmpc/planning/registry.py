@@ -161,10 +161,8 @@ def artefact_overrides(methods, flag: str, path) -> dict[str, dict]:
     out = {m: {a.option: str(path)} for m in methods if (a := spec(m).artefact(flag)) is not None}
     if not out:
         owners = [n for n in method_names() if PLANNERS[n].artefact(flag) is not None]
-        raise ValueError(
-            f"--{flag} is an option of {', '.join(owners) or 'no method'}, none of which is among "
-            f"the methods ({', '.join(methods)})"
-        )
+        which = f"{', '.join(owners)}, which {'is' if len(owners) == 1 else 'are'}" if owners else "no method, which is"
+        raise ValueError(f"--{flag} applies to {which} not among the methods ({', '.join(methods)})")
     return out
 
 
