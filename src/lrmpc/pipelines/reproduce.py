@@ -97,7 +97,7 @@ class ReproduceConfig:
     ``collect_max_steps`` (decisions per episode; None: whole episodes), ``max_samples``. PENN:
     ``max_epochs``, ``train_seed``, ``hidden``. AttnRNN: the shipped weights unless ``train_rl``
     (then ``rl_steps`` PPO timesteps). Report: ``figure_scenario`` (Fig. 9 and the GIF),
-    ``gif_max_frames``, ``gif_dpi``, ``figure_dpi``.
+    ``gif_max_frames``, ``figure_dpi`` (the GIF has the demo's size).
     """
 
     episodes: int = 100
@@ -117,7 +117,6 @@ class ReproduceConfig:
     rl_steps: int = 3_000_000
     figure_scenario: str = FIGURE_SCENARIO
     gif_max_frames: int = 50
-    gif_dpi: int = 48
     figure_dpi: int = 80
 
     def __post_init__(self):
@@ -389,7 +388,6 @@ def _report_config(ctx: Context) -> dict:
         "upstream": ctx.upstream("train", "benchmark"),
         "figure_scenario": c.figure_scenario,
         "gif_max_frames": c.gif_max_frames,
-        "gif_dpi": c.gif_dpi,
         "figure_dpi": c.figure_dpi,
     }
 
@@ -477,8 +475,6 @@ def _figures(ctx: Context) -> list[Path]:
         fig_dir / f"{gif_method}_{scenario.name}_ep{episode}.gif",
         fps=6.0,
         max_frames=c.gif_max_frames,
-        dpi=c.gif_dpi,
-        figsize=(4.0, 4.0),
     )
     info = {
         "scenario": scenario.name,

@@ -156,7 +156,7 @@ def space_time_risk(
     reaches sampled point ``s`` of candidate ``c`` (``S = config.n_samples``, the points of
     :func:`segment_samples`), ``human_radii`` ``(M,)``. The terms are those of :func:`heuristic_risk`
     with ``d_min(q_s)`` and ``theta_rth(q_s)`` taken at that time; with every human held where it is
-    now, the two functions agree. Used for the ``hindsight`` risk labels (:mod:`lrmpc.eval.collect`),
+    now, the two functions agree. Used for the ``hindsight`` risk labels (:mod:`lrmpc.pipelines.collect`),
     where the times are the recorded future of the episode."""
     cfg = config
     p0 = np.asarray(robot_position, float)
