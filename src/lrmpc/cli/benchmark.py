@@ -263,13 +263,15 @@ def run(args) -> int:
     except BenchmarkAborted as exc:
         print(f"lrmpc benchmark: error: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        from lrmpc import interrupts
+
         print(
             f"lrmpc benchmark: interrupted; finished episodes are in {args.out / 'episodes.jsonl'}, "
             f"continue with --resume",
             file=sys.stderr,
         )
-        return 130
+        return interrupts.exit_code(exc)
 
     note = f" (kept {result.n_existing} from before)" if result.n_existing else ""
     dropped = "; dropped a truncated last line" if result.truncated_line_dropped else ""

@@ -45,18 +45,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def interrupted_message(command: str, hint: str = "") -> str:
+    """The one line an interrupted command prints (``hint``: how to continue, e.g. ``--resume``)."""
+    return f"lrmpc {command}: interrupted" + (f"; {hint}" if hint else "")
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one sub-command: its exit status; 2 after a user error (one line), 130 / 143 after SIGINT /
+    SIGTERM (:mod:`lrmpc.interrupts`), with a hint to ``--resume`` for commands that can."""
+    from lrmpc import interrupts
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    interrupts.install()
     try:
         return int(args.run(args) or 0)
     except (CliError, ValueError, OSError, ImportError) as exc:
         message = " ".join(str(exc).split())  # always one line, whatever the message
         print(f"lrmpc {args.command}: error: {message}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"lrmpc {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        hint = "continue with --resume" if hasattr(args, "resume") else ""
+        print(interrupted_message(args.command, hint), file=sys.stderr)
+        return interrupts.exit_code(exc)
 
 
 if __name__ == "__main__":

@@ -108,13 +108,15 @@ def run(args) -> int:
                 progress=progress,
                 command=command_line(),
             )
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        from lrmpc import interrupts
+
         print(
             f"lrmpc reproduce: interrupted after {time.perf_counter() - t0:.0f} s; finished work is kept in "
             f"{args.out}, continue with: lrmpc reproduce --out {args.out} --resume",
             file=sys.stderr,
         )
-        return 130
+        return interrupts.exit_code(exc)
     total = sum(v["total_wall_s"] for v in result.stages.values())
     for name, v in result.stages.items():
         share = 100 * v["total_wall_s"] / total if total else 0.0

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lrmpc import interrupts
 from lrmpc.planning.mpc.barriers import CircleBarrier, dcbf_residual
 from lrmpc.planning.mpc.config import MPCConfig
 from lrmpc.sim.geometry import integrate_single_integrator
@@ -69,6 +70,7 @@ def parameter_size(config: MPCConfig) -> int:
     return 5 + 5 * config.n_human_slots + 3 * config.n_obstacle_slots
 
 
+@interrupts.unswallowed()  # CasADi's symbolic operations swallow a KeyboardInterrupt
 def build_problem(config: MPCConfig) -> DCBFProblem:
     """Build the NLP of ``config`` (once; everything scene-dependent is a parameter)."""
     import casadi as ca

@@ -3,6 +3,10 @@
 Both back-ends take the same inputs (parameters, bounds, a primal-dual warm start) and return a
 :class:`RawSolution`; the solver's own status is kept but never trusted alone: the caller checks
 the constraint violation of the returned point (:func:`max_violation`).
+
+CasADi consumes a ``KeyboardInterrupt`` raised inside a solve and reports a failed solve instead;
+:meth:`NlpSolver.solve` raises the signal again (:mod:`lrmpc.interrupts`), so an interrupted
+solve is never mistaken for a solver failure.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lrmpc import interrupts
 from lrmpc.planning.mpc.problem import DCBFProblem
 
 
@@ -66,6 +71,7 @@ def solver_options(problem: DCBFProblem) -> dict:
 class NlpSolver:
     """A raw ``nlpsol`` of ``problem`` with the back-end ``problem.config.solver``."""
 
+    @interrupts.unswallowed()
     def __init__(self, problem: DCBFProblem):
         import casadi as ca
 
@@ -73,7 +79,9 @@ class NlpSolver:
         nlp = {"x": problem.w, "p": problem.p, "f": problem.f, "g": problem.g}
         self._fn = ca.nlpsol("dcbf_mpc", problem.config.solver, nlp, solver_options(problem))
 
+    @interrupts.unswallowed()
     def solve(self, p, lbx, ubx, x0, lam_g0, lam_x0) -> RawSolution:
+        """One solve; raises :class:`lrmpc.interrupts.Interrupted` if SIGINT/SIGTERM arrived during it."""
         t0 = time.perf_counter()
         out = self._fn(
             x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.problem.lbg, ubg=self.problem.ubg, lam_g0=lam_g0, lam_x0=lam_x0
