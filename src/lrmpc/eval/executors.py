@@ -132,10 +132,12 @@ def run_tasks(
     each, in completion order. Returns the number of results. See the module docstring."""
     n = 0
     with make_executor(backend, workers=workers, address=address, max_retries=max_retries) as ex:
-        for i, result in ex.imap_unordered(task_fn, tasks, on_lost=on_lost):
-            n += 1
-            if on_result is not None:
-                on_result(i, result)
+        results = ex.imap_unordered(task_fn, tasks, on_lost=on_lost)
+        with contextlib.closing(results):  # closed at once on an interrupt: the workers stop
+            for i, result in results:
+                n += 1
+                if on_result is not None:
+                    on_result(i, result)
     return n
 
 
@@ -213,6 +215,22 @@ def single_thread_blas() -> Iterator[None]:
                 os.environ[k] = v
 
 
+@contextlib.contextmanager
+def _stopping(pool: cf.ProcessPoolExecutor) -> Iterator[cf.ProcessPoolExecutor]:
+    """``pool`` until the block ends, then shut down. Ended by an exception (an interrupt, or the
+    consumer closing the generator early), its workers are terminated first instead of awaited, so
+    Ctrl-C and SIGTERM stop the run at once and the pool's queues and semaphores are released."""
+    try:
+        yield pool
+    except BaseException:
+        for process in list((getattr(pool, "_processes", None) or {}).values()):  # no public API for this
+            with contextlib.suppress(Exception):
+                process.terminate()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
 class LocalExecutor:
     """``workers == 1`` (or one task): in this process, in order. Otherwise a ``spawn`` process pool whose
     workers exit when this process dies, so a killed run leaves no orphans, and run with one BLAS
@@ -265,8 +283,7 @@ class LocalExecutor:
         while remaining:
             done: set[int] = set()
             broken: BaseException | None = None
-            pool = self._pool(min(self.workers, len(remaining)), states)
-            try:
+            with _stopping(self._pool(min(self.workers, len(remaining)), states)) as pool:
                 futures = {pool.submit(_tracked, task_fn, i, *tasks[i]): i for i in remaining}
                 for future in cf.as_completed(futures):
                     i = futures[future]
@@ -279,8 +296,6 @@ class LocalExecutor:
                         result = _lost(on_lost, tasks[i], exc)
                     done.add(i)
                     yield i, result
-            finally:
-                pool.shutdown(wait=True, cancel_futures=True)
             if broken is None:
                 return
             suspects = [i for i in remaining if i not in done and states[i] == 1]
@@ -296,7 +311,7 @@ class LocalExecutor:
         exc: BaseException | None = None
         for _ in range(self.max_retries):
             states[i] = 0
-            with self._pool(1, states) as pool:
+            with _stopping(self._pool(1, states)) as pool:
                 try:
                     return pool.submit(_tracked, task_fn, i, *task).result()
                 except cf.process.BrokenProcessPool as err:

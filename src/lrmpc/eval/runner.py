@@ -42,6 +42,7 @@ died (either backend) is re-run up to ``max_retries`` times and then written as 
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import json
 import math
@@ -610,10 +611,12 @@ def _run_locked(plan, out, resume, existing, truncated, config, on_start, on_rec
             on_start(todo, existing)
         t0 = time.perf_counter()
         scenarios = {s.name: s for s in plan.scenarios}
-        with EpisodeWriter(episodes_path) as writer:
-            for record in _execute(
-                executor, todo, scenarios, plan.seed, plan.faults, plan.decision_budget_ms, plan.method_overrides
-            ):
+        records = _execute(
+            executor, todo, scenarios, plan.seed, plan.faults, plan.decision_budget_ms, plan.method_overrides
+        )
+        # closing: an interrupt stops the workers at once (lrmpc.eval.executors), it does not wait for them
+        with EpisodeWriter(episodes_path) as writer, contextlib.closing(records):
+            for record in records:
                 writer.append(record)
                 result.n_run += 1
                 result.n_errors += record.get("outcome") == "error"
@@ -685,9 +688,11 @@ def _execute(
 ) -> Iterable[dict]:
     """Records of ``todo`` in completion order, from ``executor`` (:mod:`lrmpc.eval.executors`)."""
     tasks = episode_tasks(todo, scenarios, seed, faults, budget_ms, overrides)
+    results = executor.imap_unordered(run_one, tasks, on_lost=lost_record)
     try:
-        for _, record in executor.imap_unordered(run_one, tasks, on_lost=lost_record):
-            yield record
+        with contextlib.closing(results):
+            for _, record in results:
+                yield record
     except PoolBroken as exc:
         method, scenario, _, episode = exc.task[:4]
         raise BenchmarkAborted(
