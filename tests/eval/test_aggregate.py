@@ -110,16 +110,14 @@ def test_paper_equations_with_uneven_human_counts():
     rows = summarize(records)
     assert [(r["method"], r["scenario"]) for r in rows] == [("orca", "free-aware"), ("sf", "free-aware")]
     row = rows[0]
-    assert (row["n_episodes"], row["n_errors"], row["n_success"], row["n_collision"], row["n_timeout"]) == (
-        3,
-        1,
-        1,
-        1,
-        1,
-    )
-    assert row["sr"] == pytest.approx(1 / 3)
-    assert row["collision_rate"] == pytest.approx(1 / 3) and row["timeout_rate"] == pytest.approx(1 / 3)
-    assert row["time_mean"] == pytest.approx((30 + 10 + 200) / 3)  # over ALL episodes
+    counts = ("n_episodes", "n_ran", "n_errors", "n_success", "n_collision", "n_timeout")
+    assert tuple(row[k] for k in counts) == (4, 3, 1, 1, 1, 1)
+    # the crashed episode is a failure: every share is over all 4 episodes, and the shares add up to 1
+    assert row["sr"] == pytest.approx(1 / 4)
+    assert row["collision_rate"] == pytest.approx(1 / 4) and row["timeout_rate"] == pytest.approx(1 / 4)
+    assert row["error_rate"] == pytest.approx(1 / 4)
+    assert (row["error_rate_ci_low"], row["error_rate_ci_high"]) == pytest.approx(wilson_interval(1, 4))
+    assert row["time_mean"] == pytest.approx((30 + 10 + 200) / 3)  # over ALL episodes that ran
     assert row["path_mean"] == pytest.approx((25 + 8 + 40) / 3)
     assert row["time_succ_mean"] == pytest.approx(30.0)  # over successful episodes
     assert row["path_succ_mean"] == pytest.approx(25.0)

@@ -85,7 +85,11 @@ def test_report_files(run_dir):
         ("free-aware", "orca"),
         ("free-aware", "sf"),
         ("obstacle-aware", "orca"),
+        ("obstacle-aware", "sf"),  # only a crash: a cell with SR 0, not a missing one
     ]
+    crashed = rows[3]
+    assert (crashed["n_episodes"], crashed["n_ran"], crashed["n_errors"]) == ("1", "0", "1")
+    assert (float(crashed["sr"]), float(crashed["error_rate"]), crashed["time_mean"]) == (0.0, 1.0, "")
     orca = rows[0]
     assert (orca["n_episodes"], orca["n_errors"], orca["n_success"]) == ("3", "0", "1")
     assert float(orca["sr"]) == pytest.approx(1 / 3)
@@ -97,7 +101,7 @@ def test_report_files(run_dir):
     assert "## free-aware (paper Table I)" in md and "## obstacle-aware (paper Table II)" in md
     assert "| orca | 3 | 33.3 [" in md and "| 72.0 |" in md  # ours, then the paper's ORCA SR in Table I
     assert "LR-MPC (paper only)" in md
-    assert "1 crashed episode(s)" in md and "solver exploded" in md
+    assert "1 of them crashed: counted as failures in SR" in md and "solver exploded" in md
     assert "truncated last line" in md
     assert "zones_free-aware.png" in md and "- seed: `0`" in md
 

@@ -1,10 +1,14 @@
 """Aggregate per-episode records (:func:`lrmpc.eval.metrics.episode_record`) into one row per (method, scenario).
 
-Definitions (paper Sec. IV-D, Table V; ``e`` runs over the ``N_total`` valid episodes of a cell):
+Definitions (paper Sec. IV-D, Table V). A cell's ``N_total = n_episodes`` counts *every* episode,
+crashed ones (``outcome == "error"``, ``n_errors``) included: a crash is a failure, so a planner that
+crashes on its hardest episodes does not look better for it. ``e`` runs over the
+``N_ran = N_total - n_errors`` episodes that ran to an outcome (``n_ran``):
 
 * ``sr = N_succ / N_total``; ``collision_rate = N_collision / N_total``; ``timeout_rate = N_timeout / N_total``;
-  each with a 95% Wilson score interval (``*_ci_low``, ``*_ci_high``), see :func:`wilson_interval`.
-* ``time_mean = (1/N_total) sum_e T_e`` and ``path_mean = (1/N_total) sum_e L_e`` over *all* episodes;
+  ``error_rate = n_errors / N_total`` (the four shares add up to 1); each with a 95% Wilson score
+  interval (``*_ci_low``, ``*_ci_high``), see :func:`wilson_interval`.
+* ``time_mean = (1/N_ran) sum_e T_e`` and ``path_mean = (1/N_ran) sum_e L_e`` over *all* episodes that ran;
   ``time_succ_mean`` / ``path_succ_mean`` the same over the ``N_succ`` successful episodes only
   (``None`` when there are none); each with a 95% percentile-bootstrap interval of the mean
   (:data:`BOOTSTRAP_RESAMPLES` resamples, seeded with :data:`BOOTSTRAP_SEED`), see :func:`bootstrap_ci`.
@@ -20,8 +24,12 @@ Definitions (paper Sec. IV-D, Table V; ``e`` runs over the ``N_total`` valid epi
   maximum. (Records keep per-episode summaries, not every step, so these are not percentiles of the
   pooled steps.)
 
-Records with ``outcome == "error"`` (crashed episodes) are not episodes of the metrics: they are left
-out of everything above and counted in ``n_errors``.
+A crashed episode has no time, path or zones: it is left out of every mean and ratio above.
+
+Every aggregate is a function of the *set* of records: a cell's records are sorted by their key
+(:data:`~lrmpc.eval.metrics.RECORD_KEY`) before anything is computed, so the bootstrap resamples the
+same list whatever order ``episodes.jsonl`` holds them in (completion order depends on the worker
+count, the backend and resuming).
 """
 
 from __future__ import annotations
@@ -144,16 +152,25 @@ def _mean_with_ci(row: dict, name: str, values: list[float]) -> None:
     row[f"{name}_ci_low"], row[f"{name}_ci_high"] = bootstrap_ci(values)
 
 
+def _record_order(record: dict) -> tuple:
+    """Sort key of a record: its :data:`~lrmpc.eval.metrics.RECORD_KEY`, the episode as a number."""
+    episode = record.get("episode")
+    number = episode if isinstance(episode, (int, float)) and not isinstance(episode, bool) else math.inf
+    return (str(record.get("method")), str(record.get("scenario")), number, str(episode))
+
+
 def summarize_cell(method: str, scenario: str, records: list[dict]) -> dict:
     """The summary row of one (method, scenario) cell (every field is defined in the module docstring)."""
+    records = sorted(records, key=_record_order)
     errors = [r for r in records if r.get("outcome") == ERROR_OUTCOME]
     eps = [r for r in records if r.get("outcome") != ERROR_OUTCOME]
-    n = len(eps)
+    n = len(records)
     succ = [r for r in eps if r["outcome"] == "success"]
     row: dict = {
         "method": method,
         "scenario": scenario,
         "n_episodes": n,
+        "n_ran": len(eps),
         "n_errors": len(errors),
         "n_success": len(succ),
         "n_collision": sum(r["outcome"] == "collision" for r in eps),
@@ -162,6 +179,7 @@ def summarize_cell(method: str, scenario: str, records: list[dict]) -> dict:
     _rate(row, "sr", row["n_success"], n)
     _rate(row, "collision_rate", row["n_collision"], n)
     _rate(row, "timeout_rate", row["n_timeout"], n)
+    _rate(row, "error_rate", row["n_errors"], n)
     _mean_with_ci(row, "time_mean", [float(r["time_s"]) for r in eps])
     _mean_with_ci(row, "path_mean", [float(r["path_length_m"]) for r in eps])
     _mean_with_ci(row, "time_succ_mean", [float(r["time_s"]) for r in succ])
@@ -186,5 +204,6 @@ def summarize_cell(method: str, scenario: str, records: list[dict]) -> dict:
 
 
 def summarize(records: list[dict]) -> list[dict]:
-    """One summary row per (method, scenario), in report order; error records are counted, not averaged."""
+    """One summary row per (method, scenario), in report order; error records count as failures in the
+    rates and are left out of the means (module docstring). Independent of the order of ``records``."""
     return [summarize_cell(method, scenario, recs) for (method, scenario), recs in group_records(records).items()]

@@ -7,7 +7,8 @@ Input: ``DIR/episodes.jsonl`` (one :func:`~lrmpc.eval.metrics.episode_record` pe
   an invalid line anywhere else is an error (``ValueError`` naming the line).
 * A key (:data:`~lrmpc.eval.metrics.RECORD_KEY`) that occurs more than once is kept once (with a
   warning): its last non-error record, or its last record if all are errors.
-* Error records are counted and listed separately and left out of every metric.
+* Error records (crashed episodes) count as failures in SR and the outcome shares (``Error (%)``),
+  are listed separately, and are left out of the means (:mod:`lrmpc.eval.aggregate`).
 
 Every file is written atomically (a temporary file in ``DIR``, then ``os.replace``). matplotlib
 is imported only to draw the figures, through its Agg canvas (no pyplot, no global backend change).
@@ -127,6 +128,7 @@ _MAIN = (
 _EXTRA = (
     ("Coll. (%)", "collision_rate", 1, 100.0, True),
     ("Timeout (%)", "timeout_rate", 1, 100.0, True),
+    ("Error (%)", "error_rate", 1, 100.0, True),
     ("Human coll. (%)", "collision_human_mean", 1, 100.0, False),
     ("Obst. coll. (%)", "collision_obstacle_mean", 1, 100.0, False),
     ("Min dist (m)", "min_distance_m_mean", 2, 1.0, False),
@@ -269,14 +271,14 @@ def render_report(
     figures: dict[str, str] | None = None,
 ) -> str:
     """The text of ``report.md``."""
-    n_valid = sum(r["n_episodes"] for r in rows)
-    out = [
-        "# Benchmark report",
-        "",
-        f"{n_valid} episodes in {len(rows)} (method, scenario) cells; "
-        f"{len(errors)} crashed episode(s) excluded from the metrics.",
-        "",
-    ]
+    n_total = sum(r["n_episodes"] for r in rows)
+    crashed = (
+        f"{len(errors)} of them crashed: counted as failures in SR and the outcome shares (Error %), "
+        "left out of the means and zone ratios."
+        if errors
+        else "none crashed."
+    )
+    out = ["# Benchmark report", "", f"{n_total} episodes in {len(rows)} (method, scenario) cells; {crashed}", ""]
     out += _config_lines(config)
     if notes:
         out += ["## Warnings", "", *[f"- {n}" for n in notes], ""]
@@ -308,8 +310,9 @@ def render_report(
     out += [
         "## Definitions",
         "",
-        f"SR, collision and timeout rates with {level}% Wilson intervals; means with {level}% percentile-"
-        f"bootstrap intervals ({BOOTSTRAP_RESAMPLES} seeded resamples). T and L are averaged over all episodes, "
+        f"SR, collision, timeout and error rates over all N episodes (a crashed episode is a failure) with "
+        f"{level}% Wilson intervals; means with {level}% percentile-bootstrap intervals ({BOOTSTRAP_RESAMPLES} "
+        "seeded resamples of the records sorted by episode). T and L are averaged over all episodes that ran, "
         "T_succ and L_succ over successful ones; zone ratios divide by the humans of all episodes "
         "(paper Sec. IV-D). Every per-episode metric is defined in `lrmpc.eval.metrics`, every aggregate in "
         "`lrmpc.eval.aggregate`." + (" Paper values: the paper's Tables I-IV." if paper else ""),
