@@ -222,10 +222,6 @@ def validate_scenario(s: ScenarioConfig) -> None:
     )
     for label, point in (("robot.start", r.start), ("robot.goal", r.goal)):
         _require(_finite(*point), f"{label} must be finite, got {point}")
-        _require(
-            abs(point[0]) <= w / 2 - r.radius and abs(point[1]) <= h / 2 - r.radius,
-            f"{label} {point} lies outside the {w} x {h} m arena",
-        )
     _require(_finite(c.radius) and c.radius > 0, f"crowd.radius must be positive, got {c.radius}")
     _require(_finite(c.v_max) and c.v_max > 0, f"crowd.v_max must be positive, got {c.v_max}")
     _require(_finite(c.v_pref) and 0 < c.v_pref <= c.v_max, f"crowd.v_pref must be in (0, crowd.v_max], got {c.v_pref}")
@@ -240,11 +236,59 @@ def validate_scenario(s: ScenarioConfig) -> None:
     for i, ob in enumerate(s.obstacles):
         _require(_finite(ob.radius) and ob.radius > 0, f"obstacles[{i}].radius must be positive, got {ob.radius}")
         _require(_finite(*ob.center), f"obstacles[{i}].center must be finite, got {ob.center}")
+    for label, point in (("robot.start", r.start), ("robot.goal", r.goal)):
+        _check_robot_point(s, label, point)
     # The crowd must fit: a loose packing bound on the free area (discs at 2x their area).
-    free_area = w * h - sum(math.pi * ob.radius**2 for ob in s.obstacles) - 2 * math.pi * (c.clearance + c.radius) ** 2
+    covered = obstacle_area_in_arena(s)
+    free_area = max(w * h - covered - 2 * math.pi * (c.clearance + c.radius) ** 2, 0.0)
     needed = hi * 2.0 * math.pi * (2 * c.radius) ** 2
     _require(
         needed <= free_area,
-        f"crowd.n_humans max {hi} does not fit in the {w} x {h} m arena with radius {c.radius} m "
-        f"(needs about {needed:.0f} m^2 of {free_area:.0f} m^2 free)",
+        f"crowd.n_humans max {hi} does not fit in the {w:g} x {h:g} m arena with radius {c.radius} m: "
+        f"needs about {needed:.0f} m^2, and {free_area:.0f} m^2 are free ({w * h:.0f} m^2 minus "
+        f"{covered:.0f} m^2 of obstacles and the clearance around the robot's start and goal)",
     )
+
+
+def _check_robot_point(s: ScenarioConfig, label: str, point) -> None:
+    """``point`` (the robot's start or goal) leaves the robot's body clear of the walls and every
+    obstacle; the message gives the distance (m) from the robot's centre to the wall or obstacle edge."""
+    r = s.robot
+    x, y = point
+    xmin, ymin, xmax, ymax = s.bounds
+    to_wall = min(x - xmin, xmax - x, y - ymin, ymax - y)  # < 0: outside
+    _require(
+        to_wall >= 0,
+        f"{label} {tuple(point)} lies outside the {s.arena_size[0]:g} x {s.arena_size[1]:g} m arena "
+        f"(x in [{xmin:g}, {xmax:g}], y in [{ymin:g}, {ymax:g}]), {-to_wall:.2f} m beyond its wall",
+    )
+    _require(
+        to_wall >= r.radius,
+        f"{label} {tuple(point)} is {to_wall:.2f} m from the arena wall, closer than robot.radius {r.radius:g} m",
+    )
+    for i, ob in enumerate(s.obstacles):
+        gap = math.hypot(x - ob.center[0], y - ob.center[1]) - ob.radius  # centre to the obstacle's edge
+        where = f"obstacles[{i}] (center {tuple(ob.center)}, radius {ob.radius:g} m)"
+        _require(gap >= 0, f"{label} {tuple(point)} lies inside {where}, {-gap:.2f} m from its edge")
+        _require(
+            gap >= r.radius,
+            f"{label} {tuple(point)} is {gap:.2f} m from the edge of {where}, closer than robot.radius {r.radius:g} m",
+        )
+
+
+def obstacle_area_in_arena(s: ScenarioConfig, cells: int = 400) -> float:
+    """The area (m^2) of the arena covered by the obstacles: overlaps counted once, parts outside
+    the arena not at all; midpoint rule on ``cells`` x ``cells`` cells (error below 1% of the arena)."""
+    if not s.obstacles:
+        return 0.0
+    import numpy as np
+
+    xmin, ymin, xmax, ymax = s.bounds
+    xs = xmin + (np.arange(cells) + 0.5) * (xmax - xmin) / cells
+    ys = ymin + (np.arange(cells) + 0.5) * (ymax - ymin) / cells
+    covered = np.zeros((cells, cells), bool)
+    for ob in s.obstacles:
+        dx2 = (xs - ob.center[0]) ** 2
+        dy2 = (ys - ob.center[1]) ** 2
+        covered |= dx2[:, None] + dy2[None, :] <= ob.radius**2
+    return float(covered.mean() * (xmax - xmin) * (ymax - ymin))
