@@ -3,8 +3,9 @@
 Input: ``DIR/episodes.jsonl`` (one :func:`~lrmpc.eval.metrics.episode_record` per line; rows with
 ``"outcome": "error"`` are crashed episodes) and, if present, ``DIR/config.json``.
 
-* A last line that is not valid JSON (a run killed while writing it) is skipped with a warning;
-  an invalid line anywhere else is an error (``ValueError`` naming the line).
+* A final line without its newline that is not valid JSON (a run killed while writing it) is
+  skipped with a warning; any other invalid line is an error (``ValueError`` naming the line).
+* A file with no valid record is an error (``ValueError``): there is nothing to report.
 * A key (:data:`~lrmpc.eval.metrics.RECORD_KEY`) that occurs more than once is kept once (with a
   warning): its last non-error record, or its last record if all are errors.
 * Error records (crashed episodes) count as failures in SR and the outcome shares (``Error (%)``),
@@ -57,11 +58,11 @@ def read_episodes(path: Path, notes: list[str] | None = None) -> list[dict]:
     lines = Path(path).read_text(encoding="utf-8").split("\n")
     numbered = [(i + 1, line) for i, line in enumerate(lines) if line.strip()]
     records: list[dict] = []
-    for pos, (lineno, line) in enumerate(numbered):
+    for lineno, line in numbered:
         try:
             rec = json.loads(line)
         except json.JSONDecodeError as exc:
-            if pos == len(numbered) - 1:
+            if lineno == len(lines):  # the final line, without a newline: an append that was cut off
                 _warn(f"{path}: skipped truncated last line {lineno}", notes)
                 break
             raise ValueError(f"{path}:{lineno}: invalid JSON ({exc.msg})") from exc
@@ -331,6 +332,8 @@ def write_report(run_dir: Path, *, paper: bool = False) -> list[Path]:
         raise FileNotFoundError(f"no {EPISODES_FILE} in {run_dir}")
     notes: list[str] = []
     records = read_episodes(episodes, notes)
+    if not records:
+        raise ValueError(f"{episodes} holds no episode record: nothing to report")
     errors = [r for r in records if r.get("outcome") == ERROR_OUTCOME]
     config = None
     if (run_dir / CONFIG_FILE).is_file():

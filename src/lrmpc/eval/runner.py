@@ -337,8 +337,8 @@ def read_records(path: Path) -> tuple[list[dict], bool]:
     """The records of an ``episodes.jsonl`` (or a gzipped ``episodes.jsonl.gz``, as exported by
     ``lrmpc reproduce``) and whether its last line was truncated (and dropped).
 
-    Only the last line may be incomplete (a run killed while appending); a bad line elsewhere is an
-    error. Duplicate keys keep the first record.
+    Only a final line without its newline may be incomplete (a run killed while appending); any
+    other bad line, a complete last line included, is an error. Duplicate keys keep the first record.
     """
     path = Path(path)
     if not path.exists():
@@ -363,7 +363,7 @@ def read_records(path: Path) -> tuple[list[dict], bool]:
             record = json.loads(raw)
             key = record_key(record)
         except (ValueError, KeyError, TypeError) as exc:
-            if last:
+            if last and not complete_end:  # only a final line without its newline is a cut-off append
                 truncated = True
                 break
             raise BenchmarkError(f"{path}: line {n} is not a valid episode record ({exc}); fix or remove it") from exc
