@@ -54,3 +54,34 @@ def write_atomic(path: str | os.PathLike, data: str | bytes) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)
     return path
+
+
+@contextlib.contextmanager
+def staged_files(directory: str | os.PathLike) -> Iterator[Path]:
+    """A set of files written as one: the block writes them into the yielded temporary folder inside
+    ``directory``; when it succeeds every file moves into ``directory`` (``os.replace``, with SIGINT and
+    SIGTERM held back meanwhile, so an interrupt leaves all of them or none), otherwise none does.
+    The temporary folder is removed either way. Creating it is also the check that ``directory`` is
+    writable, so call this before the expensive work."""
+    import shutil
+    import signal
+    import tempfile
+
+    directory = Path(directory)
+    stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=directory))
+    try:
+        yield stage
+        files = sorted(p for p in stage.iterdir() if p.is_file() and not p.name.startswith("."))
+        for f in files:
+            with open(f, "rb") as fh:
+                os.fsync(fh.fileno())
+        held = {signal.SIGINT, signal.SIGTERM}
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+        try:
+            for f in files:
+                os.replace(f, directory / f.name)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        _fsync_dir(directory)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 
-from lrmpc.cli.common import add_artefact_arguments, artefact_options, make_out_dir
+from lrmpc.cli.common import CliError, add_artefact_arguments, artefact_options, make_out_dir
+from lrmpc.io import staged_files
 from lrmpc.planning.registry import DEFAULT_METHOD
 
 
@@ -40,24 +42,40 @@ def run(args) -> int:
     overrides = artefact_options(args, [args.method]).get(args.method, {})
     planner = make_planner(args.method, **overrides)
     out = make_out_dir(args.out)
-    trace = run_episode(planner, scenario, seed=args.seed, episode=args.episode, explain=True)
+    names = ("metrics.json", "trajectory.png", "episode.gif")
+    with contextlib.ExitStack() as files:
+        with _writable(out, out):  # checked before the episode runs
+            stage = files.enter_context(staged_files(out))  # all three files or none
+        trace = run_episode(planner, scenario, seed=args.seed, episode=args.episode, explain=True)
 
-    from lrmpc.eval import render  # matplotlib only once there is something to draw
+        from lrmpc.eval import render  # matplotlib only once there is something to draw
 
-    length = render.path_length(trace)
-    metrics = {
-        "method": trace.method,
-        "scenario": scenario.name,
-        "seed": args.seed,
-        "episode": args.episode,
-        "outcome": trace.outcome,
-        "time_s": trace.time_s,
-        "path_length_m": length,
-    }
-    with render.atomic_path(out / "metrics.json") as tmp:
-        tmp.write_text(json.dumps(metrics, indent=2) + "\n")
-    print(f"{trace.method} in {scenario.name}: {trace.outcome} after {trace.time_s:.2f} s, path {length:.2f} m")
-    render.draw_trajectory(trace, out / "trajectory.png")
-    render.animate_episode(trace, out / "episode.gif", fps=args.fps, max_frames=args.max_frames)
-    print(f"wrote {out / 'episode.gif'}, {out / 'trajectory.png'}, {out / 'metrics.json'}")
+        length = render.path_length(trace)
+        metrics = {
+            "method": trace.method,
+            "scenario": scenario.name,
+            "seed": args.seed,
+            "episode": args.episode,
+            "outcome": trace.outcome,
+            "time_s": trace.time_s,
+            "path_length_m": length,
+        }
+        print(f"{trace.method} in {scenario.name}: {trace.outcome} after {trace.time_s:.2f} s, path {length:.2f} m")
+        with _writable(out / names[0], out):
+            (stage / names[0]).write_text(json.dumps(metrics, indent=2) + "\n")
+        with _writable(out / names[1], out):
+            render.draw_trajectory(trace, stage / names[1])
+        with _writable(out / names[2], out):
+            render.animate_episode(trace, stage / names[2], fps=args.fps, max_frames=args.max_frames)
+    print(f"wrote {', '.join(str(out / n) for n in reversed(names))}")
     return 0
+
+
+@contextlib.contextmanager
+def _writable(target: Path, out: Path):
+    """An ``OSError`` in the block (disk full, no permission) as one line naming ``target``, the path the
+    user asked for (not a temporary file); nothing of the set is left in ``out``."""
+    try:
+        yield
+    except OSError as exc:
+        raise CliError(f"cannot write {target}: {exc.strerror or exc}; nothing was written to {out}") from exc
