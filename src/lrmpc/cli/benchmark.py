@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from lrmpc.cli.common import (
+    CliError,
     add_artefact_arguments,
     add_backend_arguments,
     add_set_argument,
@@ -113,7 +114,11 @@ def run(args) -> int:
         **backend_options(args),
         **fault_options(args),
     )
-    prepare_run(plan, args.out, resume=args.resume)  # every check before the first write
+    if args.resume and not args.out.is_dir():
+        raise CliError(f"--resume: {args.out} does not exist, so there is no run to continue; leave out --resume")
+    existing, truncated, _ = prepare_run(plan, args.out, resume=args.resume)  # every check before the first write
+    if args.resume:
+        print(_resume_note(plan, args.out, existing, truncated), file=sys.stderr)
 
     progress = _Progress(plan)
     try:
@@ -150,6 +155,21 @@ def run(args) -> int:
     records, _ = read_records(Path(args.out) / "episodes.jsonl")
     print(sr_table(records, plan.methods, plan.scenario_names))
     return 0
+
+
+def _resume_note(plan, out: Path, existing: list[dict], truncated: bool) -> str:
+    """What ``--resume`` is about to do: episodes kept and to run, and any line it drops."""
+    from lrmpc.eval.runner import EPISODES_FILE, read_records
+
+    stats: dict = {}
+    read_records(out / EPISODES_FILE, stats)
+    total = len(plan.keys())
+    note = f"resuming {out}: {len(existing)} of {total} episode(s) done, {total - len(existing)} to run"
+    if truncated:
+        note += "; dropping a truncated last line"
+    if stats.get("duplicates"):
+        note += f"; dropping {stats['duplicates']} duplicate record(s) (the first of each key is kept)"
+    return note
 
 
 def _where(plan, result) -> str:

@@ -137,9 +137,14 @@ class BenchmarkPlan:
         }
 
 
-def _split(text: str | Sequence[str]) -> list[str]:
-    items = text.split(",") if isinstance(text, str) else list(text)
-    return [item.strip() for item in items if item.strip()]
+def _split(text: str | Sequence[str], option: str = "--methods") -> list[str]:
+    """The names of a comma-separated option (or a list); an empty name between commas is an error."""
+    if not isinstance(text, str):
+        return [item.strip() for item in text if item.strip()]
+    names = [item.strip() for item in text.split(",")]
+    if len(names) > 1 and not all(names):
+        raise BenchmarkError(f"{option} {text!r} has an empty name (two commas in a row or a comma at an end)")
+    return [n for n in names if n]
 
 
 def plan_benchmark(
@@ -208,7 +213,7 @@ def plan_benchmark(
     configs = {m: method_config(m, **overrides.get(m, {})) for m in names}  # raises UnknownMethodError
 
     if isinstance(scenarios, str):
-        specs = list(SCENARIO_NAMES) if scenarios.strip() == "all" else _split(scenarios)
+        specs = list(SCENARIO_NAMES) if scenarios.strip() == "all" else _split(scenarios, "--scenarios")
     else:
         specs = list(scenarios)
     if not specs:
@@ -333,12 +338,13 @@ def record_key(record: dict) -> Key:
     return (str(record["method"]), str(record["scenario"]), int(record["episode"]))
 
 
-def read_records(path: Path) -> tuple[list[dict], bool]:
+def read_records(path: Path, stats: dict | None = None) -> tuple[list[dict], bool]:
     """The records of an ``episodes.jsonl`` (or a gzipped ``episodes.jsonl.gz``, as exported by
     ``lrmpc reproduce``) and whether its last line was truncated (and dropped).
 
     Only a final line without its newline may be incomplete (a run killed while appending); any
-    other bad line, a complete last line included, is an error. Duplicate keys keep the first record.
+    other bad line, a complete last line included, is an error. Duplicate keys keep the first record;
+    ``stats``, if given, gets ``duplicates``: how many records were dropped as such.
     """
     path = Path(path)
     if not path.exists():
@@ -372,6 +378,8 @@ def read_records(path: Path) -> tuple[list[dict], bool]:
         if key not in seen:
             seen.add(key)
             records.append(record)
+        elif stats is not None:
+            stats["duplicates"] = stats.get("duplicates", 0) + 1
     return records, truncated
 
 
@@ -466,11 +474,12 @@ def check_resume_config(stored: dict, plan: BenchmarkPlan) -> list[str]:
     """Why ``plan`` cannot continue the run stored as ``stored`` (empty list: it can)."""
     current = json.loads(json.dumps(plan.identity(), default=_json_default))
     problems = []
-    if list(stored.get("methods", {})) != list(current["methods"]):
+    # the same methods and scenarios in another order are the same run (records are keyed by name)
+    if set(stored.get("methods", {})) != set(current["methods"]):
         problems.append(f"methods: stored {','.join(stored.get('methods', {}))}, now {','.join(current['methods'])}")
     else:
         problems += [f"method setting {d}" for d in _differences(stored["methods"], current["methods"])]
-    if list(stored.get("scenarios", {})) != list(current["scenarios"]):
+    if set(stored.get("scenarios", {})) != set(current["scenarios"]):
         problems.append(
             f"scenarios: stored {','.join(stored.get('scenarios', {}))}, now {','.join(current['scenarios'])}"
         )
