@@ -103,7 +103,8 @@ def fault_options(args) -> dict:
 
 
 def run(args) -> int:
-    from lrmpc.eval.runner import BenchmarkAborted, plan_benchmark, prepare_run, read_records, run_benchmark
+    from lrmpc.eval.records import EPISODES_FILE, read_records
+    from lrmpc.eval.runner import BenchmarkAborted, plan_benchmark, prepare_run, run_benchmark
 
     plan = plan_benchmark(
         args.methods,
@@ -152,24 +153,22 @@ def run(args) -> int:
     written = write_report(Path(args.out), paper=args.paper)
     report = next((p for p in written if Path(p).name == "report.md"), Path(args.out) / "report.md")
     print(f"report: {report} ({len(written)} file(s) in {args.out})")
-    records, _ = read_records(Path(args.out) / "episodes.jsonl")
+    records, _ = read_records(Path(args.out) / EPISODES_FILE)
     print(sr_table(records, plan.methods, plan.scenario_names))
     return 0
 
 
 def _resume_note(plan, out: Path, existing: list[dict], truncated: bool) -> str:
     """What ``--resume`` is about to do: episodes kept and to run, and any line it drops."""
-    from lrmpc.eval.runner import EPISODES_FILE, read_records
+    from lrmpc.eval.records import EPISODES_FILE, read_records
 
-    stats: dict = {}
-    read_records(out / EPISODES_FILE, stats)
+    repairs: list[str] = []
+    read_records(out / EPISODES_FILE, repairs)
     total = len(plan.keys())
     note = f"resuming {out}: {len(existing)} of {total} episode(s) done, {total - len(existing)} to run"
-    if truncated:
-        note += "; dropping a truncated last line"
-    if stats.get("duplicates"):
-        note += f"; dropping {stats['duplicates']} duplicate record(s) (the first of each key is kept)"
-    return note
+    if truncated and not repairs:
+        note += f"; {out / EPISODES_FILE}: rewriting its last line, which lacks its newline"
+    return "; ".join([note, *repairs])
 
 
 def _where(plan, result) -> str:
