@@ -61,15 +61,24 @@ def installed() -> bool:
     return signal.getsignal(signal.SIGINT) is _handler
 
 
-def install(signals=SIGNALS) -> None:
+def install(signals=SIGNALS) -> dict:
     """Handle ``signals`` (default SIGINT and SIGTERM) with :func:`_handler` (main thread only;
     elsewhere a no-op). A signal this process inherited as ignored (a background job's SIGINT,
-    ``nohup``) stays ignored."""
+    ``nohup``) stays ignored. Returns the handlers replaced, for :func:`restore`."""
     if threading.current_thread() is not threading.main_thread():
-        return
+        return {}
+    replaced = {}
     for sig in signals:
-        if signal.getsignal(sig) is not signal.SIG_IGN:
-            signal.signal(sig, _handler)
+        previous = signal.getsignal(sig)
+        if previous is not signal.SIG_IGN:
+            replaced[sig] = signal.signal(sig, _handler)
+    return replaced
+
+
+def restore(replaced: dict) -> None:
+    """Put back the handlers :func:`install` replaced."""
+    for sig, handler in replaced.items():
+        signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
 def install_if_default() -> None:

@@ -74,7 +74,7 @@ def add_parser(sub) -> None:
         help="keep a random subset of at most this many (default 40000; 0 = keep all)",
     )
     add_backend_arguments(p, default_workers=2)
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, interrupt_hint="finished episodes are kept: run the same command again to continue")
 
 
 def run(args) -> int:

@@ -42,19 +42,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def interrupted_message(command: str, hint: str = "") -> str:
-    """The one line an interrupted command prints (``hint``: how to continue, e.g. ``--resume``)."""
-    return f"lrmpc {command}: interrupted" + (f"; {hint}" if hint else "")
-
-
 def main(argv: list[str] | None = None) -> int:
     """Run one sub-command: its exit status; 2 after a user error (one line), 130 / 143 after SIGINT /
-    SIGTERM (:mod:`lrmpc.interrupts`), with a hint to ``--resume`` for commands that can."""
+    SIGTERM (:mod:`lrmpc.interrupts`), with how to continue: ``--resume`` for the commands that have
+    it, or a sub-command's own ``interrupt_hint`` default."""
     from lrmpc import interrupts
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    interrupts.install()
+    replaced = interrupts.install()
     try:
         return int(args.run(args) or 0)
     except (CliError, ValueError, OSError, ImportError) as exc:
@@ -62,9 +58,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lrmpc {args.command}: error: {message}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
-        hint = "continue with --resume" if hasattr(args, "resume") else ""
-        print(interrupted_message(args.command, hint), file=sys.stderr)
+        hint = getattr(args, "interrupt_hint", None) or ("continue with --resume" if hasattr(args, "resume") else "")
+        print(f"lrmpc {args.command}: interrupted" + (f"; {hint}" if hint else ""), file=sys.stderr)
         return interrupts.exit_code(exc)
+    finally:
+        interrupts.restore(replaced)
 
 
 if __name__ == "__main__":
