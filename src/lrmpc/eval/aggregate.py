@@ -153,7 +153,7 @@ def _mean_with_ci(row: dict, name: str, values: list[float]) -> None:
     row[f"{name}_ci_low"], row[f"{name}_ci_high"] = bootstrap_ci(values)
 
 
-def _record_order(record: dict) -> tuple:
+def record_order(record: dict) -> tuple:
     """Sort key of a record: its :data:`~lrmpc.eval.metrics.RECORD_KEY`, the episode as a number."""
     episode = record.get("episode")
     number = episode if isinstance(episode, (int, float)) and not isinstance(episode, bool) else math.inf
@@ -162,7 +162,7 @@ def _record_order(record: dict) -> tuple:
 
 def summarize_cell(method: str, scenario: str, records: list[dict]) -> dict:
     """The summary row of one (method, scenario) cell (every field is defined in the module docstring)."""
-    records = sorted(records, key=_record_order)
+    records = sorted(records, key=record_order)
     errors = [r for r in records if r.get("outcome") == ERROR_OUTCOME]
     eps = [r for r in records if r.get("outcome") != ERROR_OUTCOME]
     n = len(records)

@@ -22,7 +22,7 @@ import json
 import warnings
 from pathlib import Path
 
-from lrmpc.eval.aggregate import BOOTSTRAP_RESAMPLES, CONFIDENCE, ERROR_OUTCOME, summarize
+from lrmpc.eval.aggregate import BOOTSTRAP_RESAMPLES, CONFIDENCE, ERROR_OUTCOME, record_order, summarize
 from lrmpc.eval.metrics import ZONE_NAMES
 from lrmpc.eval.paper_values import (
     PAPER_COLUMNS,
@@ -312,7 +312,7 @@ def write_report(run_dir: Path, *, paper: bool = False) -> list[Path]:
     records = read_episodes(episodes, notes)
     if not records:
         raise ValueError(f"{episodes} holds no episode record: nothing to report")
-    errors = [r for r in records if r.get("outcome") == ERROR_OUTCOME]
+    errors = sorted((r for r in records if r.get("outcome") == ERROR_OUTCOME), key=record_order)  # not file order
     config = None
     if (run_dir / CONFIG_FILE).is_file():
         try:
