@@ -47,7 +47,7 @@ def test_plan_start_inside_obstacle_is_a_clear_error(tmp_path, capsys):
     path.write_text(json.dumps(scenario))
     assert main(["plan", "--scenario", str(path), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert "start" in err and "inside obstacle 0" in err
+    assert "robot.start" in err and "inside obstacles[0]" in err  # refused by the scenario check
 
 
 def test_plan_no_path_in_budget_exits_1(tmp_path, capsys):
