@@ -397,3 +397,30 @@ def test_datasets_are_written_with_the_usual_file_mode(tmp_path):
     finally:
         os.umask(umask)
     assert (path.stat().st_mode & 0o777) == 0o644
+
+
+def test_a_full_disk_names_the_file_asked_for_not_a_temporary_one(tmp_path):
+    from lrmpc.eval.records import EpisodeWriter
+    from lrmpc.io import write_atomic
+
+    def full(fh):
+        fh.write(b"half")
+        raise OSError(errno.ENOSPC, "No space left on device", fh.name)
+
+    target = tmp_path / "summary.csv"
+    with pytest.raises(OSError, match=r"No space left on device: '.*summary\.csv'") as caught:
+        write_atomic(target, full)
+    assert caught.value.errno == errno.ENOSPC and ".tmp" not in str(caught.value)
+    assert list(tmp_path.iterdir()) == []  # nothing left behind
+
+    class FullFile:
+        def write(self, *args):
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+        flush = close = write
+
+    with pytest.raises(OSError, match=r"No space left on device: '.*episodes\.jsonl'"):
+        with EpisodeWriter(tmp_path / EPISODES_FILE) as writer:
+            writer._f.close()
+            writer._f = FullFile()
+            writer.append({"method": "orca", "scenario": "s", "episode": 0})

@@ -39,7 +39,8 @@ def _fsync_dir(directory: Path) -> None:
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path next to ``path`` (same suffix, so writers that dispatch on the suffix
     work); when the block succeeds, fsync it and move it onto ``path``. On an exception the
-    temporary file is removed and ``path`` is left as it was."""
+    temporary file is removed and ``path`` is left as it was. An ``OSError`` (disk full, no
+    permission) names ``path``, the file asked for, not the temporary one."""
     path = Path(path)
     # a fresh unique name (not mkstemp, whose 0600 mode would survive the rename); the writer creates it
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex[:12]}.tmp{path.suffix}")
@@ -48,11 +49,18 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
+    except BaseException as exc:
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.errno is not None:
+            raise named_os_error(exc, path) from exc
         raise
     _fsync_dir(path.parent)
+
+
+def named_os_error(exc: OSError, path: str | os.PathLike) -> OSError:
+    """``exc`` again, naming ``path`` (``[Errno 28] No space left on device: 'PATH'``)."""
+    return type(exc)(exc.errno, exc.strerror, str(path))
 
 
 def write_atomic(path: str | os.PathLike, data: str | bytes | Callable[[BinaryIO], object]) -> Path:

@@ -130,6 +130,11 @@ def run(args) -> int:
     except BenchmarkAborted as exc:
         print(f"lrmpc benchmark: error: {exc}", file=sys.stderr)
         return 1
+    except OSError as exc:  # e.g. disk full while appending: what was finished is kept
+        episodes = args.out / EPISODES_FILE
+        kept = "; finished episodes are kept, continue with --resume" if episodes.is_file() else ""
+        print(f"lrmpc benchmark: error: {exc}{kept}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt as exc:
         from lrmpc import interrupts
 

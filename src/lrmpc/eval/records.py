@@ -129,12 +129,22 @@ class EpisodeWriter:
         self._f = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 (closed in close())
 
     def append(self, record: dict) -> None:
-        self._f.write(record_line(record))
-        self._f.flush()
-        os.fsync(self._f.fileno())
+        try:
+            self._f.write(record_line(record))
+            self._f.flush()
+            os.fsync(self._f.fileno())
+        except OSError as exc:  # disk full: name the file (a cut-off line is dropped on --resume)
+            from lrmpc.io import named_os_error
+
+            raise named_os_error(exc, self.path) from exc
 
     def close(self) -> None:
-        self._f.close()
+        try:
+            self._f.close()
+        except OSError as exc:  # the rest of a line that did not fit
+            from lrmpc.io import named_os_error
+
+            raise named_os_error(exc, self.path) from exc
 
     def __enter__(self):
         return self
