@@ -45,8 +45,11 @@ class Interrupted(KeyboardInterrupt):
 
 
 def exit_code(exc: BaseException) -> int:
-    """The exit status for an interrupt: ``128 + signum`` (130 for a plain ``KeyboardInterrupt``)."""
-    return exc.exit_code if isinstance(exc, Interrupted) else 128 + signal.SIGINT
+    """The exit status for an interrupt: ``128 + signum``. A plain ``KeyboardInterrupt`` (a library
+    that re-raised the signal as one, as Ray's ``wait`` does) is the last signal counted, else SIGINT."""
+    if isinstance(exc, Interrupted):
+        return exc.exit_code
+    return 128 + (_last if _count else signal.SIGINT)
 
 
 def _handler(signum, frame) -> None:

@@ -394,13 +394,15 @@ class RayExecutor:
             os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no reporting home on the user's behalf
             self._reaper = _start_reaper()
             try:
-                ray.init(address="local", num_cpus=self.workers, include_dashboard=False, **common)
+                with _ray_init_signals():
+                    ray.init(address="local", num_cpus=self.workers, include_dashboard=False, **common)
             except BaseException:
                 self.__exit__()
                 raise
             self.started_local = True
         else:
-            ray.init(address=target, **common)
+            with _ray_init_signals():
+                ray.init(address=target, **common)
         self._owns_connection = True
         self.connected_to = ray.get_runtime_context().gcs_address
         return self
@@ -461,6 +463,27 @@ class RayExecutor:
             for ref in pending:  # interrupted or aborted: do not leave work running on the cluster
                 with contextlib.suppress(Exception):
                     ray.cancel(ref, force=True)
+
+
+@contextlib.contextmanager
+def _ray_init_signals() -> Iterator[None]:
+    """Around ``ray.init``: the processes it starts inherit SIGINT as ignored (a terminal's Ctrl-C
+    reaches the whole process group, and a local instance's raylet and workers killed by it crash
+    the driver instead of letting it shut them down), and where ``lrmpc`` handles SIGTERM
+    (:mod:`lrmpc.interrupts`) it keeps doing so (``ray.init`` installs a handler of its own)."""
+    from lrmpc import interrupts
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous_int = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    previous_term = signal.getsignal(signal.SIGTERM)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous_int)
+        if previous_term is interrupts._handler:
+            signal.signal(signal.SIGTERM, previous_term)
 
 
 # --------------------------------------------------------------------------------------------------
