@@ -38,7 +38,7 @@ def test_paired_rows_by_hand():
         _rec("a", "s", 1, "success", 2, 5, time_s=40.0),
         _rec("a", "s", 2, "collision", 0, 1),
         _rec("a", "s", 3, "success", 0, 2),  # B has no episode 3: not paired
-        _rec("a", "s", 4, "error", 0, 0),  # crashed: left out
+        _rec("a", "s", 4, "error", 0, 0),  # crashed: a failure, no zones
     ]
     b = [
         _rec("b", "s", 0, "success", 3, 6, time_s=36.0),
@@ -48,10 +48,12 @@ def test_paired_rows_by_hand():
         _rec("a", "s", 0, "collision", 9, 9),  # another method in B's run: ignored
     ]
     (row,) = paired_rows(a, "a", b, "b")
-    assert row["n"] == 3 and row["n_both"] == 1
-    assert (row["only_a"], row["only_b"]) == (1, 1) and row["mcnemar_p"] == 1.0
-    assert row["sr_a"] == pytest.approx(2 / 3) and row["sr_b"] == pytest.approx(2 / 3)
-    assert row["intimate_a"] == pytest.approx(3 / 30) and row["personal_b"] == pytest.approx(11 / 30)
+    assert row["n"] == 4 and row["n_both"] == 1 and (row["errors_a"], row["errors_b"]) == (1, 0)
+    # McNemar of 1 vs 2 discordant pairs: 2 * (C(3,0) + C(3,1)) / 2^3 = 1
+    assert (row["only_a"], row["only_b"]) == (1, 2) and row["mcnemar_p"] == 1.0
+    assert row["sr_a"] == pytest.approx(2 / 4) and row["sr_b"] == pytest.approx(3 / 4)
+    # zones over the episodes that ran: A's three, B's four (humans 10 each)
+    assert row["intimate_a"] == pytest.approx(3 / 30) and row["personal_b"] == pytest.approx(11 / 40)
     assert row["intimate_both_a"] == pytest.approx(0.1) and row["intimate_both_b"] == pytest.approx(0.3)
     assert row["time_both_a"] == 30.0 and row["time_both_b"] == 36.0
 

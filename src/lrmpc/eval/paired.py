@@ -2,13 +2,15 @@
 
 Two benchmark runs (or one run holding both methods) are matched episode by episode on
 ``(scenario, seed, episode)``: the simulator is deterministic given those, so both methods met the
-same crowd. Per scenario (``n`` = matched episodes, crashed ``error`` records left out):
+same crowd. Per scenario (``n`` = matched episodes; a crashed ``error`` episode is a failure, as in
+:mod:`lrmpc.eval.aggregate`, so a method that crashes on the hard episodes does not look better):
 
 * ``sr_a``, ``sr_b``: success rates; ``only_a`` / ``only_b``: episodes only A / only B solved;
+  ``errors_a`` / ``errors_b``: crashed episodes;
   ``mcnemar_p``: the exact two-sided McNemar test of that discordance (:func:`mcnemar_exact`: a
   binomial test of ``only_a`` out of ``only_a + only_b`` at 1/2). With paired episodes this is far
   more sensitive than comparing two Wilson intervals.
-* ``intimate_a`` / ``personal_a`` (and ``_b``): zone entry ratios over all matched episodes, as in
+* ``intimate_a`` / ``personal_a`` (and ``_b``): zone entry ratios over all matched episodes that ran, as in
   :func:`lrmpc.eval.aggregate.zone_ratio` (entered humans / humans);
 * the same over the episodes *both* solved (``*_both``) and ``time_both_a`` / ``_b``: the mean time
   to goal there. A method that collides early stops meeting humans, which lowers its entry ratio
@@ -20,7 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 
-from lrmpc.eval.aggregate import zone_ratio
+from lrmpc.eval.aggregate import ERROR_OUTCOME, zone_ratio
 
 ZONES = ("intimate", "personal")
 
@@ -39,11 +41,11 @@ def mcnemar_exact(only_a: int, only_b: int) -> float:
 
 
 def _by_key(records: Iterable[dict], method: str) -> dict[tuple, dict]:
-    return {
-        (r["scenario"], r["seed"], r["episode"]): r
-        for r in records
-        if r.get("method") == method and r.get("outcome") != "error"
-    }
+    return {(r["scenario"], r["seed"], r["episode"]): r for r in records if r.get("method") == method}
+
+
+def _ran(records: list[dict]) -> list[dict]:
+    return [r for r in records if r.get("outcome") != ERROR_OUTCOME]
 
 
 def paired_rows(records_a: Iterable[dict], method_a: str, records_b: Iterable[dict], method_b: str) -> list[dict]:
@@ -75,10 +77,12 @@ def paired_rows(records_a: Iterable[dict], method_a: str, records_b: Iterable[di
             "only_a": only_a,
             "only_b": only_b,
             "mcnemar_p": mcnemar_exact(only_a, only_b),
+            "errors_a": sum(r.get("outcome") == ERROR_OUTCOME for r in ra),
+            "errors_b": sum(r.get("outcome") == ERROR_OUTCOME for r in rb),
             "n_both": len(both),
         }
         for z in ZONES:
-            row[f"{z}_a"], row[f"{z}_b"] = zone_ratio(ra, z, "entered"), zone_ratio(rb, z, "entered")
+            row[f"{z}_a"], row[f"{z}_b"] = zone_ratio(_ran(ra), z, "entered"), zone_ratio(_ran(rb), z, "entered")
             row[f"{z}_both_a"] = zone_ratio([ra[i] for i in both], z, "entered")
             row[f"{z}_both_b"] = zone_ratio([rb[i] for i in both], z, "entered")
         row["time_both_a"] = sum(ra[i]["time_s"] for i in both) / len(both) if both else None
@@ -93,6 +97,9 @@ def format_rows(rows: list[dict], name_a: str, name_b: str) -> str:
     def f(v, spec="{:.3f}"):
         return "-" if v is None else spec.format(v)
 
+    def crashed(r):
+        return f" ({r['errors_a']} / {r['errors_b']} crashed)" if r["errors_a"] or r["errors_b"] else ""
+
     head = (
         f"A = {name_a}, B = {name_b}; paired on (scenario, seed, episode)\n\n"
         "| scenario | n | SR A / B % | only A / only B | McNemar p | intimate A / B | personal A / B "
@@ -102,7 +109,7 @@ def format_rows(rows: list[dict], name_a: str, name_b: str) -> str:
     lines = [head]
     for r in rows:
         lines.append(
-            f"| {r['scenario']} | {r['n']} | {100 * r['sr_a']:.0f} / {100 * r['sr_b']:.0f} | "
+            f"| {r['scenario']} | {r['n']}{crashed(r)} | {100 * r['sr_a']:.0f} / {100 * r['sr_b']:.0f} | "
             f"{r['only_a']} / {r['only_b']} | {r['mcnemar_p']:.3f} | {f(r['intimate_a'])} / {f(r['intimate_b'])} | "
             f"{f(r['personal_a'])} / {f(r['personal_b'])} | {r['n_both']} | "
             f"{f(r['intimate_both_a'])} / {f(r['intimate_both_b'])} | "
