@@ -112,31 +112,26 @@ def provenance(*, commit: bool = True, libraries: tuple[str, ...] = ("numpy",)) 
 
 
 @contextlib.contextmanager
-def staged_files(directory: str | os.PathLike) -> Iterator[Path]:
-    """A set of files written as one: the block writes them into the yielded temporary folder inside
-    ``directory``; when it succeeds every file moves into ``directory`` (``os.replace``, with SIGINT and
-    SIGTERM held back meanwhile, so an interrupt leaves all of them or none), otherwise none does.
-    The temporary folder is removed either way. Creating it is also the check that ``directory`` is
-    writable, so call this before the expensive work."""
-    import shutil
+def staged_files(directory: str | os.PathLike, names) -> Iterator[dict[str, Path]]:
+    """A set of files written as one: yields ``{name: temporary path}`` for each of ``names`` (files of
+    ``directory``); when the block succeeds every file is moved into place (:func:`atomic_path`, with
+    SIGINT and SIGTERM held back meanwhile, so an interrupt leaves all of them or none), otherwise
+    none is. First checks that ``directory`` is writable (an ``OSError`` naming it), so enter this
+    before the expensive work."""
     import signal
     import tempfile
 
     directory = Path(directory)
-    stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=directory))
     try:
-        yield stage
-        files = sorted(p for p in stage.iterdir() if p.is_file() and not p.name.startswith("."))
-        for f in files:
-            with open(f, "rb") as fh:
-                os.fsync(fh.fileno())
-        held = {signal.SIGINT, signal.SIGTERM}
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-        try:
-            for f in files:
-                os.replace(f, directory / f.name)
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
-        _fsync_dir(directory)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
+        with tempfile.TemporaryFile(dir=directory):  # an unnamed file: nothing is left behind
+            pass
+    except OSError as exc:
+        raise named_os_error(exc, directory) from exc
+    held = None
+    with contextlib.ExitStack() as restore:
+        restore.callback(lambda: held is not None and signal.pthread_sigmask(signal.SIG_SETMASK, held))
+        with contextlib.ExitStack() as files:
+            paths = {name: files.enter_context(atomic_path(directory / name)) for name in names}
+            yield paths
+            held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        # here every file has been moved into place

@@ -43,9 +43,9 @@ def run(args) -> int:
     planner = make_planner(args.method, **overrides)
     out = make_out_dir(args.out)
     names = ("metrics.json", "trajectory.png", "episode.gif")
-    with contextlib.ExitStack() as files:
+    with contextlib.ExitStack() as stack:
         with _writable(out, out):  # checked before the episode runs
-            stage = files.enter_context(staged_files(out))  # all three files or none
+            files = stack.enter_context(staged_files(out, names))  # all three files or none
         trace = run_episode(planner, scenario, seed=args.seed, episode=args.episode, explain=True)
 
         from lrmpc.eval import render  # matplotlib only once there is something to draw
@@ -62,11 +62,11 @@ def run(args) -> int:
         }
         print(f"{trace.method} in {scenario.name}: {trace.outcome} after {trace.time_s:.2f} s, path {length:.2f} m")
         with _writable(out / names[0], out):
-            (stage / names[0]).write_text(json.dumps(metrics, indent=2) + "\n")
+            files[names[0]].write_text(json.dumps(metrics, indent=2) + "\n")
         with _writable(out / names[1], out):
-            render.draw_trajectory(trace, stage / names[1])
+            render.draw_trajectory(trace, files[names[1]])
         with _writable(out / names[2], out):
-            render.animate_episode(trace, stage / names[2], fps=args.fps, max_frames=args.max_frames)
+            render.animate_episode(trace, files[names[2]], fps=args.fps, max_frames=args.max_frames)
     print(f"wrote {', '.join(str(out / n) for n in reversed(names))}")
     return 0
 
