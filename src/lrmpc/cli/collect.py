@@ -6,8 +6,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from lrmpc.cli.common import add_backend_arguments, backend_options
+from lrmpc.cli.common import add_backend_arguments, backend_options, stderr_progress
 from lrmpc.learning.dataset import LABEL_KINDS
+from lrmpc.pipelines.collect import DRIVERS
 
 
 def add_parser(sub) -> None:
@@ -57,7 +58,7 @@ def add_parser(sub) -> None:
     p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="the driver's guide")
     p.add_argument(
         "--driver",
-        choices=["hr-mpc", "lr-mpc"],
+        choices=DRIVERS,
         default="hr-mpc",
         help="who drives the robot: hr-mpc (the paper) or lr-mpc, so that the data covers the states the "
         "learned planner visits (DAgger); the labels are the same",
@@ -121,19 +122,7 @@ class _Progress:
     """A rich bar over episodes (stderr); log lines every 10% when stderr is not a terminal."""
 
     def __init__(self):
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-        self.console = Console(stderr=True)
-        self.progress = Progress(
-            TextColumn("collect"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeRemainingColumn(),
-            TextColumn("{task.fields[status]}"),
-            console=self.console,
-            disable=not self.console.is_terminal,
-        )
+        self.console, self.progress = stderr_progress("collect", remaining=True)
         self.task = None
         self.total = self.done = self.samples = 0
 

@@ -26,6 +26,16 @@ def add_parser(sub) -> None:
         help="at most this many GIF frames, spread over the episode (default 200)",
     )
     add_artefact_arguments(p, several=False)
+    p.add_argument(
+        "--mp4",
+        action="store_true",
+        help="also write episode.mp4 (H.264, for slides; needs lrmpc[video])",
+    )
+    p.add_argument(
+        "--mcap",
+        action="store_true",
+        help="also write episode.mcap (ROS 2 messages for Foxglove and ros2 bag; needs lrmpc[mcap])",
+    )
     p.set_defaults(run=run)
 
 
@@ -38,14 +48,23 @@ def run(args) -> int:
         raise ValueError(f"--fps must be positive, got {args.fps}")
     if args.max_frames < 2:
         raise ValueError(f"--max-frames must be at least 2, got {args.max_frames}")
+    if args.mcap:
+        from lrmpc.eval.recording import require_mcap
+
+        require_mcap()
+    if args.mp4:
+        from lrmpc.eval.render import require_ffmpeg
+
+        require_ffmpeg()
     scenario = load_scenario(args.scenario)
     overrides = artefact_options(args, [args.method]).get(args.method, {})
     planner = make_planner(args.method, **overrides)
     out = make_out_dir(args.out)
-    names = ("metrics.json", "trajectory.png", "episode.gif")
+    names = ["episode.gif", "trajectory.png", "metrics.json"]
+    names += ["episode.mp4"] * bool(args.mp4) + ["episode.mcap"] * bool(args.mcap)
     with contextlib.ExitStack() as stack:
         with _writable(out, out):  # checked before the episode runs
-            files = stack.enter_context(staged_files(out, names))  # all three files or none
+            files = stack.enter_context(staged_files(out, names))  # all of them or none
         trace = run_episode(planner, scenario, seed=args.seed, episode=args.episode, explain=True)
 
         from lrmpc.eval import render  # matplotlib only once there is something to draw
@@ -61,13 +80,20 @@ def run(args) -> int:
             "path_length_m": length,
         }
         print(f"{trace.method} in {scenario.name}: {trace.outcome} after {trace.time_s:.2f} s, path {length:.2f} m")
-        with _writable(out / names[0], out):
-            files[names[0]].write_text(json.dumps(metrics, indent=2) + "\n")
-        with _writable(out / names[1], out):
-            render.draw_trajectory(trace, files[names[1]])
-        with _writable(out / names[2], out):
-            render.animate_episode(trace, files[names[2]], fps=args.fps, max_frames=args.max_frames)
-    print(f"wrote {', '.join(str(out / n) for n in reversed(names))}")
+        with _writable(out / "metrics.json", out):
+            files["metrics.json"].write_text(json.dumps(metrics, indent=2) + "\n")
+        with _writable(out / "trajectory.png", out):
+            render.draw_trajectory(trace, files["trajectory.png"])
+        for name in ("episode.gif", "episode.mp4"):
+            if name in files:
+                with _writable(out / name, out):
+                    render.animate_episode(trace, files[name], fps=args.fps, max_frames=args.max_frames)
+        if "episode.mcap" in files:
+            from lrmpc.eval.recording import write_mcap
+
+            with _writable(out / "episode.mcap", out):
+                write_mcap(trace, files["episode.mcap"])
+    print(f"wrote {', '.join(str(out / n) for n in names)}")
     return 0
 
 
