@@ -22,15 +22,11 @@ import pytest
 from lrmpc import interrupts
 from lrmpc.cli.main import main
 from lrmpc.eval.aggregate import summarize
-from lrmpc.eval.metrics import TIMING_FIELDS, ZONE_NAMES
-from lrmpc.eval.records import CONFIG_FILE, EPISODES_FILE, read_records, record_key
+from lrmpc.eval.metrics import ZONE_NAMES
+from lrmpc.eval.records import CONFIG_FILE, EPISODES_FILE, comparable, read_records, record_key
 from lrmpc.sim.scenario import ObstacleConfig, RobotConfig, ScenarioConfig, ScenarioError, builtin_scenario
 
 linux_only = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="POSIX signals and /proc")
-
-
-def comparable(record: dict) -> dict:
-    return {k: v for k, v in record.items() if k not in TIMING_FIELDS}
 
 
 # --------------------------------------------------------------------------------------------------
@@ -101,9 +97,9 @@ def test_a_signal_stops_the_run_at_once_and_writes_no_interrupted_episode(tmp_pa
     records, truncated = read_records(out / EPISODES_FILE)
     assert not truncated and 1 <= len(records) < 6
     scenario = builtin_scenario("free-unaware")
-    for r in records:  # every record written is the record of an uninterrupted episode
-        assert r["outcome"] != "error"
-        assert comparable(r) == comparable(run_one("hr-mpc", scenario, 3, r["episode"]))
+    assert all(r["outcome"] != "error" for r in records)
+    clean = [run_one("hr-mpc", scenario, 3, r["episode"]) for r in records]
+    assert comparable(records) == comparable(clean)  # every record written is that of an uninterrupted episode
 
 
 @linux_only
@@ -342,13 +338,6 @@ def test_demo_checks_its_output_directory_before_running_the_episode(tmp_path, s
 # 8: the small ones
 
 
-@pytest.fixture
-def short_yaml(tmp_path):
-    path = tmp_path / "short.yaml"
-    path.write_text("time_limit: 10\n")
-    return path
-
-
 def bench(*args):
     return main(["benchmark", *map(str, args)])
 
@@ -365,9 +354,9 @@ def test_resume_of_a_missing_directory_is_an_error(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err and not (tmp_path / "nope").exists()
 
 
-def test_resume_says_what_it_keeps_and_drops_and_takes_methods_in_any_order(tmp_path, short_yaml, capsys):
+def test_resume_says_what_it_keeps_and_drops_and_takes_methods_in_any_order(tmp_path, short, capsys):
     out = tmp_path / "run"
-    common = ["--scenarios", short_yaml, "--workers", 1, "--out", out]
+    common = ["--scenarios", short, "--workers", 1, "--out", out]
     assert bench("--methods", "orca,sf", "--episodes", 1, *common) == 0
     path = out / EPISODES_FILE
     first = path.read_text().splitlines()[0]
