@@ -42,17 +42,26 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one sub-command: its exit status; 2 after a user error (one line), 130 / 143 after SIGINT /
+    SIGTERM (:mod:`lrmpc.interrupts`), with how to continue: ``--resume`` for the commands that have
+    it, or a sub-command's own ``interrupt_hint`` default."""
+    from lrmpc import interrupts
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    replaced = interrupts.install()
     try:
         return int(args.run(args) or 0)
     except (CliError, ValueError, OSError, ImportError) as exc:
         message = " ".join(str(exc).split())  # always one line, whatever the message
         print(f"lrmpc {args.command}: error: {message}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"lrmpc {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        hint = getattr(args, "interrupt_hint", None) or ("continue with --resume" if hasattr(args, "resume") else "")
+        print(f"lrmpc {args.command}: interrupted" + (f"; {hint}" if hint else ""), file=sys.stderr)
+        return interrupts.exit_code(exc)
+    finally:
+        interrupts.restore(replaced)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,9 @@ Input: ``DIR/episodes.jsonl`` (one :func:`~lrmpc.eval.metrics.episode_record` pe
 * Records are read by :func:`lrmpc.eval.records.read_records` (the one reader: a damaged last line
   is skipped, an invalid line anywhere else is an error naming the line, a key kept once: its first
   non-error record); each repair is a warning and a note in the report.
-* Error records are counted and listed separately and left out of every metric.
+* A file with no record is an error (``ValueError``): there is nothing to report.
+* Error records (crashed episodes) count as failures in SR and the outcome shares (``Error (%)``),
+  are listed separately, and are left out of the means (:mod:`lrmpc.eval.aggregate`).
 
 Every file is written atomically (a temporary file in ``DIR``, then ``os.replace``). matplotlib
 is imported only to draw the figures, through its Agg canvas (no pyplot, no global backend change).
@@ -21,7 +23,7 @@ import warnings
 from pathlib import Path
 
 from lrmpc.eval import metrics as _metrics
-from lrmpc.eval.aggregate import BOOTSTRAP_RESAMPLES, CONFIDENCE, ERROR_OUTCOME, summarize
+from lrmpc.eval.aggregate import BOOTSTRAP_RESAMPLES, CONFIDENCE, ERROR_OUTCOME, record_order, summarize
 from lrmpc.eval.metrics import ZONE_NAMES, Metric
 from lrmpc.eval.paper_values import (
     PAPER_COLUMNS,
@@ -104,7 +106,7 @@ _MAIN = (
     ("L_succ (m)", "path_succ_mean", 2, 1.0),
 )
 #: Outcome rates with their Wilson intervals, then every metric with a column (its declaration).
-_RATES = (("Coll. (%)", "collision_rate"), ("Timeout (%)", "timeout_rate"))
+_RATES = (("Coll. (%)", "collision_rate"), ("Timeout (%)", "timeout_rate"), ("Error (%)", "error_rate"))
 
 
 def _columns() -> list[tuple[str, tuple[Metric, ...]]]:
@@ -247,14 +249,14 @@ def render_report(
     figures: dict[str, str] | None = None,
 ) -> str:
     """The text of ``report.md``."""
-    n_valid = sum(r["n_episodes"] for r in rows)
-    out = [
-        "# Benchmark report",
-        "",
-        f"{n_valid} episodes in {len(rows)} (method, scenario) cells; "
-        f"{len(errors)} crashed episode(s) excluded from the metrics.",
-        "",
-    ]
+    n_total = sum(r["n_episodes"] for r in rows)
+    crashed = (
+        f"{len(errors)} of them crashed: counted as failures in SR and the outcome shares (Error %), "
+        "left out of the means and zone ratios."
+        if errors
+        else "none crashed."
+    )
+    out = ["# Benchmark report", "", f"{n_total} episodes in {len(rows)} (method, scenario) cells; {crashed}", ""]
     out += _config_lines(config)
     if notes:
         out += ["## Warnings", "", *[f"- {n}" for n in notes], ""]
@@ -286,8 +288,9 @@ def render_report(
     out += [
         "## Definitions",
         "",
-        f"SR, collision and timeout rates with {level}% Wilson intervals; means with {level}% percentile-"
-        f"bootstrap intervals ({BOOTSTRAP_RESAMPLES} seeded resamples). T and L are averaged over all episodes, "
+        f"SR, collision, timeout and error rates over all N episodes (a crashed episode is a failure) with "
+        f"{level}% Wilson intervals; means with {level}% percentile-bootstrap intervals ({BOOTSTRAP_RESAMPLES} "
+        "seeded resamples of the records sorted by episode). T and L are averaged over all episodes that ran, "
         "T_succ and L_succ over successful ones; zone ratios divide by the humans of all episodes "
         "(paper Sec. IV-D). Every per-episode metric is defined in `lrmpc.eval.metrics`, every aggregate in "
         "`lrmpc.eval.aggregate`." + (" Paper values: the paper's Tables I-IV." if paper else ""),
@@ -306,7 +309,9 @@ def write_report(run_dir: Path, *, paper: bool = False) -> list[Path]:
         raise FileNotFoundError(f"no {EPISODES_FILE} in {run_dir}")
     notes: list[str] = []
     records = read_episodes(episodes, notes)
-    errors = [r for r in records if r.get("outcome") == ERROR_OUTCOME]
+    if not records:
+        raise ValueError(f"{episodes} holds no episode record: nothing to report")
+    errors = sorted((r for r in records if r.get("outcome") == ERROR_OUTCOME), key=record_order)  # not file order
     config = None
     if (run_dir / CONFIG_FILE).is_file():
         try:
