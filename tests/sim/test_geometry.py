@@ -36,3 +36,26 @@ def test_circle_polygon_contains_circle_and_is_ccw():
     assert np.all(cross > 0)  # centre on the left of every edge: counter-clockwise
     mid = 0.5 * (poly + np.roll(poly, -1, axis=0))
     assert np.all(np.linalg.norm(mid - [1.0, 2.0], axis=1) >= 1.0 - 1e-12)
+
+
+def test_step_contacts_matches_the_numpy_reference():
+    from lrmpc.sim.humans._sf_kernel import step_contacts
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        n, k = int(rng.integers(0, 8)), int(rng.integers(0, 3))
+        p0 = rng.uniform(-2, 2, 2)
+        p1 = p0 + rng.uniform(-0.5, 0.5, 2)
+        q0 = rng.uniform(-2, 2, (n, 2))
+        q1 = q0 + rng.uniform(-0.5, 0.5, (n, 2))
+        radii, obs_c, obs_r = rng.uniform(0.1, 0.5, n), rng.uniform(-2, 2, (k, 2)), rng.uniform(0.2, 1.0, k)
+        goal, goals = rng.uniform(-2, 2, 2), q1 + rng.uniform(-0.6, 0.6, (n, 2))
+        min_h, hit_h, hit_o, reached, redraw = step_contacts(
+            p0, p1, q0, q1, radii, 0.3, obs_c, obs_r, goal, 0.4, goals, 0.3**2
+        )
+        d_h = swept_min_distance(p0 - q0, p1 - q1)
+        assert min_h == (pytest.approx(d_h.min(), abs=1e-12) if n else np.inf)
+        assert hit_h == bool((d_h < 0.3 + radii).any())
+        assert hit_o == bool((swept_min_distance(p0 - obs_c, p1 - obs_c) < 0.3 + obs_r).any())
+        assert reached == bool(swept_min_distance(p0 - goal, p1 - goal) <= 0.4)
+        np.testing.assert_array_equal(redraw, np.flatnonzero(np.linalg.norm(goals - q1, axis=1) < 0.3))

@@ -15,7 +15,7 @@ import numpy as np
 
 from lrmpc.sim.geometry import integrate_single_integrator
 from lrmpc.sim.humans import OrcaCrowd
-from lrmpc.sim.humans._sf_kernel import social_force_step, swept_min_distances
+from lrmpc.sim.humans._sf_kernel import social_force_step, step_contacts
 from lrmpc.sim.scenario import ScenarioConfig
 from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
 
@@ -51,6 +51,7 @@ def _sample_points(rng, n, scenario: ScenarioConfig, avoid_points, avoid_dist, m
     batches; candidates are accepted in the order drawn, so the result depends only on ``rng``."""
     c = scenario.crowd
     hx, hy = scenario.arena_size[0] / 2 - c.radius, scenario.arena_size[1] / 2 - c.radius
+    low, span = np.array([-hx, -hy]), np.array([2 * hx, 2 * hy])
     obs_c = np.array([o.center for o in scenario.obstacles], float).reshape(-1, 2)
     obs_r = np.array([o.radius for o in scenario.obstacles], float)
     points = np.empty((n, 2))
@@ -58,16 +59,22 @@ def _sample_points(rng, n, scenario: ScenarioConfig, avoid_points, avoid_dist, m
     for _ in range(200):
         if k == n:
             return points
-        cand = rng.uniform((-hx, -hy), (hx, hy), size=(max(16, 4 * (n - k)), 2))
+        # low + span * U[0, 1): the same numbers as rng.uniform((-hx, -hy), (hx, hy)), without its argument checks
+        cand = low + span * rng.random((max(16, 4 * (n - k)), 2))
         ok = np.ones(len(cand), bool)
         if len(obs_r):
             ok &= (np.linalg.norm(cand[:, None] - obs_c[None], axis=2) >= obs_r + c.radius + 0.1).all(axis=1)
         if len(avoid_points):
             ok &= (np.linalg.norm(cand[:, None] - avoid_points[None], axis=2) >= avoid_dist).all(axis=1)
+        if min_sep <= 0:  # no spacing rule: the first accepted candidates, in order
+            take = cand[ok][: n - k]
+            points[k : k + len(take)] = take
+            k += len(take)
+            continue
         for p in cand[ok]:
             if k == n:
                 break
-            if min_sep > 0 and k and np.min(np.sum((points[:k] - p) ** 2, axis=1)) < min_sep**2:
+            if k and np.min(np.sum((points[:k] - p) ** 2, axis=1)) < min_sep**2:
                 continue
             points[k] = p
             k += 1
@@ -97,7 +104,6 @@ class CrowdSim:
         self.robot_position = np.array(r.start, float)
         self.robot_velocity = np.zeros(2)
         self.robot_goal = np.array(r.goal, float)
-        self._goal_row = self.robot_goal[None]
         n = int(layout_rng.integers(c.n_humans[0], c.n_humans[1] + 1))
         anchors = np.stack([self.robot_position, self.robot_goal])
         self.human_positions = _sample_points(
@@ -111,6 +117,9 @@ class CrowdSim:
         self.steps = 0
         self.outcome: str | None = None
         self.collision_kind: str | None = None
+        self._no_sources = (np.zeros((0, 2)), np.zeros(0))
+        self._robot_radius_row = np.array([r.radius])
+        self._human_tol2 = c.goal_tolerance**2
         self._orca = None
         if c.model == "orca":
             self._orca = OrcaCrowd(
@@ -138,9 +147,8 @@ class CrowdSim:
         """What the robot senses now (humans beyond the sensing range are removed)."""
         r = self.scenario.robot
         vis = np.flatnonzero(self.visible_mask())
-        humans = HumanArrays(
-            self.human_positions[vis].copy(), self.human_velocities[vis].copy(), self.human_radii[vis].copy(), vis
-        )
+        # fancy indexing copies: the planner's arrays are its own
+        humans = HumanArrays(self.human_positions[vis], self.human_velocities[vis], self.human_radii[vis], vis)
         robot = RobotState(
             self.robot_position.copy(), self.robot_velocity.copy(), r.radius, r.v_max, self.robot_goal.copy()
         )
@@ -172,9 +180,9 @@ class CrowdSim:
             )
         sf = c.social_force
         if c.aware:
-            src_pos, src_radii = self.robot_position[None], np.array([s.robot.radius])
+            src_pos, src_radii = self.robot_position[None], self._robot_radius_row
         else:
-            src_pos, src_radii = np.zeros((0, 2)), np.zeros(0)
+            src_pos, src_radii = self._no_sources
         return social_force_step(
             self.human_positions,
             self.human_velocities,
@@ -201,10 +209,8 @@ class CrowdSim:
             True,
         )
 
-    def _redraw_reached_goals(self) -> None:
-        c = self.scenario.crowd
-        gap = self.human_goals - self.human_positions
-        reached = np.flatnonzero(np.einsum("ij,ij->i", gap, gap) < c.goal_tolerance**2)
+    def _redraw_goals(self, reached: np.ndarray) -> None:
+        """New uniform goals for the humans ``reached`` (indices) that came within the goal tolerance."""
         if len(reached):
             self.human_goals[reached] = _sample_points(
                 self._goal_rng, len(reached), self.scenario, np.zeros((0, 2)), 0.0, 0.0, "goal"
@@ -222,26 +228,33 @@ class CrowdSim:
         v = np.asarray(velocity, dtype=float)
         if v.shape != (2,):
             raise ValueError(f"robot action must be a velocity of shape (2,), got shape {v.shape}")
-        if not np.isfinite(v).all():
+        vx, vy = float(v[0]), float(v[1])
+        if not (math.isfinite(vx) and math.isfinite(vy)):
             raise ValueError(f"robot action must be finite, got {v.tolist()}")
         r = self.scenario.robot
-        speed = math.hypot(v[0], v[1])
+        speed = math.hypot(vx, vy)
         if speed > r.v_max:
             v = v * (r.v_max / speed)
         p0, p1 = self.robot_position, integrate_single_integrator(self.robot_position, v, self.dt)
         q0 = self.human_positions
         q1, human_vel = self._human_step()
-
-        d_h = swept_min_distances(p0, p1, q0, q1)
-        min_h = float(d_h.min()) if len(d_h) else float("inf")
-        hit_human = bool((d_h < r.radius + self.human_radii).any())
-        centers = self.obstacles.centers
-        hit_obs = bool((swept_min_distances(p0, p1, centers, centers) < r.radius + self.obstacles.radii).any())
-        reached = swept_min_distances(p0, p1, self._goal_row, self._goal_row)[0] <= r.goal_tolerance
-
+        min_h, hit_human, hit_obs, reached, redraw = step_contacts(
+            p0,
+            p1,
+            q0,
+            q1,
+            self.human_radii,
+            r.radius,
+            self.obstacles.centers,
+            self.obstacles.radii,
+            self.robot_goal,
+            r.goal_tolerance,
+            self.human_goals,
+            self._human_tol2,
+        )
         self.robot_position, self.robot_velocity = p1, v
         self.human_positions, self.human_velocities = q1, human_vel
-        self._redraw_reached_goals()
+        self._redraw_goals(redraw)
         self.steps += 1
         self.time = self.steps * self.dt
         if hit_human or hit_obs:

@@ -120,3 +120,44 @@ def swept_min_distances(p0, p1, q0, q1):
         cy = ry + s * ey
         out[i] = math.sqrt(cx * cx + cy * cy)
     return out
+
+
+@numba.njit(cache=True)
+def step_contacts(
+    p0, p1, q0, q1, human_radii, robot_radius, obs_c, obs_r, goal, goal_tolerance, human_goals, human_tol2
+):
+    """Everything :meth:`~lrmpc.sim.simulator.CrowdSim.step` checks after a move, in one compiled call.
+
+    The robot moves ``p0 -> p1`` ``(2,)``, the humans ``q0 -> q1`` ``(N, 2)``, linearly (the swept
+    distances of :func:`swept_min_distances`). Returns ``(min_h, hit_human, hit_obstacle, reached,
+    redraw)``: the smallest robot-human centre distance during the step (inf without humans);
+    whether the robot's body (``robot_radius``) overlapped a human's (``human_radii`` ``(N,)``) or a
+    static circle's (``obs_c`` ``(K, 2)``, ``obs_r`` ``(K,)``) at any moment; whether its centre came
+    within ``goal_tolerance`` m of ``goal`` ``(2,)``; and the indices of the humans whose new position
+    is closer than ``sqrt(human_tol2)`` m to their goal ``human_goals`` ``(N, 2)`` (they draw a new one).
+    """
+    d_h = swept_min_distances(p0, p1, q0, q1)
+    min_h = np.inf
+    hit_human = False
+    for i in range(d_h.shape[0]):
+        if d_h[i] < min_h:
+            min_h = d_h[i]
+        if d_h[i] < robot_radius + human_radii[i]:
+            hit_human = True
+    d_o = swept_min_distances(p0, p1, obs_c, obs_c)
+    hit_obstacle = False
+    for k in range(d_o.shape[0]):
+        if d_o[k] < robot_radius + obs_r[k]:
+            hit_obstacle = True
+    g = goal.reshape(1, 2)
+    reached = swept_min_distances(p0, p1, g, g)[0] <= goal_tolerance
+    n = q1.shape[0]
+    redraw = np.empty(n, np.int64)
+    m = 0
+    for i in range(n):
+        gx = human_goals[i, 0] - q1[i, 0]
+        gy = human_goals[i, 1] - q1[i, 1]
+        if gx * gx + gy * gy < human_tol2:
+            redraw[m] = i
+            m += 1
+    return min_h, hit_human, hit_obstacle, reached, redraw[:m]
