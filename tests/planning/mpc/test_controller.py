@@ -209,3 +209,21 @@ def test_reassigned_slot_starts_without_the_previous_humans_duals():
     ctl.solve(np.zeros(2), goal, 1.0, R, h2, StaticObstacles())
     assert ctl._slot_ids[slot] == 2
     np.testing.assert_array_equal(seen[-1][rows], 0.0)
+
+
+@pytest.mark.slow
+def test_compiled_functions_give_the_same_plans(controllers):
+    import shutil
+
+    if shutil.which("gcc") is None:
+        pytest.skip("jit needs gcc")
+    jit = DCBFController(MPCConfig(solver="fatrop", jit=True, **SMALL))
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        h, target = random_scene(rng, 6), rng.uniform(-5, 5, 2)
+        controllers["fatrop"].reset()
+        jit.reset()
+        a = controllers["fatrop"].solve(np.zeros(2), target, 1.0, R, h, StaticObstacles())
+        b = jit.solve(np.zeros(2), target, 1.0, R, h, StaticObstacles())
+        assert a.fallback == b.fallback
+        np.testing.assert_allclose(b.trajectory, a.trajectory, atol=1e-9)

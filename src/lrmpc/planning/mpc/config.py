@@ -72,6 +72,12 @@ class MPCConfig:
     solve (IPOPT's ``max_wall_time``; fatrop has no time option, its time is bounded by ``max_iter``);
     a solve stopped by either returns its current point, which the acceptance check then judges.
 
+    ``jit``: compile the NLP's functions (cost, constraints and their derivatives) to C with the
+    system's ``gcc`` when the solver is built (CasADi's ``jit``, ``-O2``). Off by default: it costs
+    about 6 s per build (every controller, i.e. every planner instance) for about 1.3x on a fatrop
+    solve at 30 humans (same iterates); worth it only for a long-lived controller (see
+    ``docs/performance.md``).
+
     ``fallback_chain``: what runs, in order, when the plan is not accepted (see
     :mod:`lrmpc.planning.mpc.controller`): ``"shifted"`` previous plan, ``"relaxed"`` (this solve's
     plan of the penalised relaxation), ``"brake"`` (always last, implied).
@@ -97,6 +103,7 @@ class MPCConfig:
     fatrop_tol: float = 1e-4
     violation_tol: float = 1e-4
     time_limit_s: float | None = None
+    jit: bool = False
     dummy_distance: float = 100.0
     fallback_chain: tuple[str, ...] = ("shifted", "relaxed", "brake")
 

@@ -35,7 +35,10 @@ def solver_options(problem: DCBFProblem) -> dict:
     """The measured settings (DESIGN "Numerics"; values and reasons in :class:`MPCConfig`). fatrop
     (through CasADi 3.7) takes the primal warm start only: it ignores ``lam_g0`` / ``lam_x0``."""
     c = problem.config
-    common = {"expand": True, "print_time": False, "error_on_fail": False}
+    # calc_lam_p off: the parameter multipliers (an extra Jacobian over the 71 parameters) are never used
+    common = {"expand": True, "print_time": False, "error_on_fail": False, "calc_lam_p": False}
+    if c.jit:
+        common.update(jit=True, compiler="shell", jit_options={"flags": ["-O2"], "verbose": False})
     if c.solver == "ipopt":
         time_limit = {} if c.time_limit_s is None else {"max_wall_time": float(c.time_limit_s)}
         return {
@@ -72,12 +75,11 @@ class NlpSolver:
         self.problem = problem
         nlp = {"x": problem.w, "p": problem.p, "f": problem.f, "g": problem.g}
         self._fn = ca.nlpsol("dcbf_mpc", problem.config.solver, nlp, solver_options(problem))
+        self._lbg, self._ubg = ca.DM(problem.lbg), ca.DM(problem.ubg)  # converted once
 
     def solve(self, p, lbx, ubx, x0, lam_g0, lam_x0) -> RawSolution:
         t0 = time.perf_counter()
-        out = self._fn(
-            x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.problem.lbg, ubg=self.problem.ubg, lam_g0=lam_g0, lam_x0=lam_x0
-        )
+        out = self._fn(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg, lam_g0=lam_g0, lam_x0=lam_x0)
         ms = (time.perf_counter() - t0) * 1e3
         stats = self._fn.stats()
         return RawSolution(
