@@ -59,3 +59,14 @@ def test_step_contacts_matches_the_numpy_reference():
         assert hit_o == bool((swept_min_distance(p0 - obs_c, p1 - obs_c) < 0.3 + obs_r).any())
         assert reached == bool(swept_min_distance(p0 - goal, p1 - goal) <= 0.4)
         np.testing.assert_array_equal(redraw, np.flatnonzero(np.linalg.norm(goals - q1, axis=1) < 0.3))
+
+
+def test_within_range_matches_numpy():
+    from lrmpc.sim.humans._sf_kernel import within_range
+
+    rng = np.random.default_rng(2)
+    pts, c = rng.uniform(-6, 6, (500, 2)), np.array([0.5, -0.25])
+    pts[0] = c + [5.0, 0.0]  # exactly on the boundary counts as inside
+    np.testing.assert_array_equal(within_range(pts, c, 5.0), np.linalg.norm(pts - c, axis=1) <= 5.0)
+    assert within_range(pts, c, 5.0)[0]
+    assert within_range(np.zeros((0, 2)), c, 5.0).shape == (0,)

@@ -15,7 +15,7 @@ import numpy as np
 
 from lrmpc.sim.geometry import integrate_single_integrator
 from lrmpc.sim.humans import OrcaCrowd
-from lrmpc.sim.humans._sf_kernel import social_force_step, step_contacts
+from lrmpc.sim.humans._sf_kernel import social_force_step, step_contacts, within_range
 from lrmpc.sim.scenario import ScenarioConfig
 from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
 
@@ -140,8 +140,7 @@ class CrowdSim:
 
     def visible_mask(self) -> np.ndarray:
         """``(N,)`` bool: humans whose centre is within ``sensing_range`` of the robot's centre."""
-        d = np.linalg.norm(self.human_positions - self.robot_position, axis=1)
-        return d <= self.scenario.robot.sensing_range
+        return within_range(self.human_positions, self.robot_position, self.scenario.robot.sensing_range)
 
     def observe(self) -> Observation:
         """What the robot senses now (humans beyond the sensing range are removed)."""

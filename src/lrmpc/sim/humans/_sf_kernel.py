@@ -161,3 +161,16 @@ def step_contacts(
             redraw[m] = i
             m += 1
     return min_h, hit_human, hit_obstacle, reached, redraw[:m]
+
+
+@numba.njit(cache=True)
+def within_range(points, center, radius):
+    """``(N,)`` bool: ``||points_i - center|| <= radius`` (``points`` ``(N, 2)``, ``center`` ``(2,)``, m),
+    with the same arithmetic as ``np.linalg.norm(points - center, axis=1) <= radius``."""
+    n = points.shape[0]
+    out = np.empty(n, np.bool_)
+    for i in range(n):
+        dx = points[i, 0] - center[0]
+        dy = points[i, 1] - center[1]
+        out[i] = math.sqrt(dx * dx + dy * dy) <= radius
+    return out

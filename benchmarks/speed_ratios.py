@@ -1,0 +1,452 @@
+"""Speed as ratios, measured in one run: the MPC solve, LR-MPC's overhead, the simulator step (issue 19).
+
+    .venv/bin/python benchmarks/speed_ratios.py [--steps 200] [--runs 2] [--episodes 6] [--jit]
+
+Prints every row of the issue's table with its ratio, then the details they come from. Everything
+is measured in this one process, with the compared variants interleaved (per recorded sequence,
+per episode, per repeat), so that the load of a shared machine hits both sides alike; the absolute
+times are this machine's, the ratios are what count. Rows:
+
+1. HR-MPC decision at 30 humans, IPOPT / fatrop: the stress test of ``hr_mpc_latency.py`` (30
+   constant-velocity walkers always within 2-5 m, recorded once, replayed for each solver).
+2. HR-MPC full decision in benchmark episodes (obstacle-unaware, ``--episodes`` episodes of
+   ``--episode-seed``, in-process), ``mpc.solver=ipopt`` / the default: pooled per-step medians.
+3. Fallback share: decisions whose MPC plan was not accepted, in the stress test of row 1 (per link
+   of the fallback chain, and how many of them had *no* control satisfying the hard DCBF for the
+   executed step: no control on a 1,441-point grid of the speed disk does) and in the episodes of row 2.
+4. LR-MPC / HR-MPC full decision at 30 humans, both on the same sequences of ``lr_mpc_latency.py``
+   (the goal moved 15 m ahead so that the PENN stays in distribution; guide ``goal``).
+5. Features + PENN share of the median LR-MPC decision (``candidate_features`` + the PENN's
+   ``predict``, timed around the calls).
+6-7. Simulator step at 30 social-force humans vs PySocialForce 1.1.2 on a crowd of the same size
+   (``../shared/tools/peer_sim_speed.py``'s set-up; the robot is parked outside the arena so no
+   collision ends the run), without and with the central obstacle; skipped without pysocialforce.
+8. Simulator step at 5 humans (the fixed cost), and the growth up to 200 humans (cost ~ N^k).
+
+``--jit`` adds fatrop with compiled functions (``MPCConfig.jit``) to rows 1 and 3. An "NLP check"
+section solves the NLPs recorded in row 1 again with each solver and compares them with IPOPT at
+``tol = 1e-9`` from the same initial guess: the share whose objective is within 1e-3 (relative) of
+the reference's (and of those, the share whose first control is within 0.01 m/s), and how many
+ended in another local optimum (the DCBF-MPC is non-convex: passing a human on the left or on the
+right), at a lower or a higher objective than the reference.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # before numpy: see lrmpc.cli.main
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import importlib.util  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+
+def _sibling(name: str):
+    path = Path(__file__).with_name(f"{name}.py")
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _q(x, q):
+    return float(np.percentile(x, q)) if len(x) else float("nan")
+
+
+# ---------------------------------------------------------------------- MPC
+_ANG = np.linspace(0, 2 * np.pi, 72, endpoint=False)
+_DISK = np.vstack(
+    [
+        np.zeros((1, 2)),
+        (np.linspace(0, 1, 21)[1:, None, None] * np.stack([np.cos(_ANG), np.sin(_ANG)], 1)).reshape(-1, 2),
+    ]
+)
+
+
+def hard_step_possible(position, v_max, p, c) -> bool:
+    """Whether some control on a grid of the speed disk satisfies the hard DCBF step condition
+    ``psi(x + dt u; o_1) >= (1 - xi) psi(x; o_0)`` for every slot of the parameter vector ``p``."""
+    hp = p[5 : 5 + 5 * c.n_human_slots].reshape(-1, 5)
+    op = p[5 + 5 * c.n_human_slots :].reshape(-1, 3)
+    o0 = np.vstack([hp[:, 0:2], op[:, 0:2]])
+    o1 = np.vstack([hp[:, 0:2] + c.dt * hp[:, 2:4], op[:, 0:2]])
+    eta = np.r_[hp[:, 4], op[:, 2]]
+    h0 = np.sum((position - o0) ** 2, axis=1) - eta**2
+    nxt = position + c.dt * v_max * _DISK
+    h1 = np.sum((nxt[:, None] - o1[None]) ** 2, axis=2) - eta**2
+    return bool(np.any(np.all(h1 - (1 - c.xi) * h0 >= 0, axis=1)))
+
+
+class Recorder:
+    """Replays observations through one planner, recording decision times, fallback links, the
+    hard-step feasibility and the NLPs (inputs of each solve)."""
+
+    def __init__(self, planner, keep_nlps=False):
+        self.planner = planner
+        planner._controller_for(0.25)  # build the NLP now, not in the first timed decision
+        self.ctl = planner._controller
+        self.keep_nlps = keep_nlps
+        self.ms, self.links, self.hard, self.nlps = [], [], [], []
+        self._p = None
+        params, solve = self.ctl.parameters, self.ctl.solver.solve
+
+        def parameters(*a, **k):
+            self._p = params(*a, **k)
+            return self._p
+
+        def raw_solve(*a):
+            if self.keep_nlps:
+                self.nlps.append(tuple(np.array(x, copy=True) for x in a))
+            return solve(*a)
+
+        self.ctl.parameters, self.ctl.solver.solve = parameters, raw_solve
+
+    def decide(self, obs):
+        t0 = time.perf_counter()
+        a = self.planner.act(obs, explain=True)
+        self.ms.append((time.perf_counter() - t0) * 1e3)
+        link = a.explanation["mpc_fallback"]
+        self.links.append("accepted" if link is None else link)
+        if link is not None:
+            r = obs.robot
+            self.hard.append(hard_step_possible(r.position, r.v_max, self._p, self.ctl.config))
+
+
+def mpc_rows(args, out):
+    from lrmpc.planning.hr_mpc import HRMPCPlanner
+
+    hr = _sibling("hr_mpc_latency")
+    driver = HRMPCPlanner()
+    seqs = [hr.record(30, args.steps, 3000 + i, driver) for i in range(args.runs)]
+    variants = {"fatrop": {}, "ipopt": {"solver": "ipopt"}}
+    if args.jit:
+        variants["fatrop+jit"] = {"jit": True}
+    recs = {k: Recorder(HRMPCPlanner.from_overrides(mpc=v), keep_nlps=(k == "fatrop")) for k, v in variants.items()}
+    for seq in seqs:  # interleaved per decision: each planner keeps its own warm start
+        for rec in recs.values():
+            rec.planner.reset(seed=0)
+        for obs in seq:
+            for rec in recs.values():
+                rec.decide(obs)
+    out["stress"] = recs
+    return recs
+
+
+def nlp_check(recs, max_nlps=300):
+    """Each solver on the NLPs fatrop met in the stress test, against IPOPT at tol 1e-9."""
+    import casadi as ca
+
+    nlps = recs["fatrop"].nlps[:: max(1, len(recs["fatrop"].nlps) // max_nlps)]
+    pr = recs["fatrop"].ctl.problem
+    nlp = {"x": pr.w, "p": pr.p, "f": pr.f, "g": pr.g}
+    ref = ca.nlpsol(
+        "reference",
+        "ipopt",
+        nlp,
+        {"expand": True, "print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-9, "max_iter": 1000}},
+    )
+    refs = []
+    for p, lbx, ubx, x0, _, _ in nlps:
+        o = ref(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=pr.lbg, ubg=pr.ubg)
+        refs.append((np.asarray(o["x"]).ravel(), float(o["f"])))
+    rows = []
+    for name, rec in recs.items():
+        rec.keep_nlps = False
+        du, gap = [], []
+        for (p, lbx, ubx, x0, lg, lx), (w_ref, f_ref) in zip(nlps, refs):
+            sol = rec.ctl.solver.solve(p, lbx, ubx, x0, lg, lx)
+            du.append(np.abs(sol.w[pr.u_idx[0]] - w_ref[pr.u_idx[0]]).max())
+            gap.append((sol.f - f_ref) / max(1.0, abs(f_ref)))
+        du, gap = np.array(du), np.array(gap)
+        same = np.abs(gap) <= 1e-3
+        rows.append((name, len(nlps), same.mean(), np.mean(du[same] <= 1e-2), (gap < -1e-3).sum(), (gap > 1e-3).sum()))
+    return rows
+
+
+def episode_rows(args):
+    from lrmpc.eval.episode import run_episode
+    from lrmpc.planning.registry import make_planner
+    from lrmpc.sim import builtin_scenario
+
+    scenario = builtin_scenario("obstacle-unaware")
+    res = {"fatrop": [[], 0, 0], "ipopt": [[], 0, 0]}
+    for ep in range(args.episodes):
+        for solver in ("fatrop", "ipopt"):
+            planner = make_planner("hr-mpc", **({} if solver == "fatrop" else {"mpc": {"solver": "ipopt"}}))
+            trace = run_episode(planner, scenario, seed=args.episode_seed, episode=ep)
+            r = res[solver]
+            r[0].extend(trace.decision_ms[1:])  # the first decision also builds the NLP
+            r[1] += int(np.count_nonzero(trace.fallbacks))
+            r[2] += len(trace.fallbacks)
+    return res
+
+
+def lr_rows(args):
+    from lrmpc.planning.hr_mpc import HRMPCPlanner
+    from lrmpc.planning.lr_mpc import LRMPCPlanner
+
+    hr, lr = _sibling("hr_mpc_latency"), _sibling("lr_mpc_latency")
+    driver = HRMPCPlanner()
+    seqs = [[lr._near_goal(o, 15.0) for o in hr.record(30, args.steps, 3000 + i, driver)] for i in range(args.runs)]
+    lrp = LRMPCPlanner.from_overrides(guide="goal")
+    hrp = HRMPCPlanner()
+    for p in (lrp, hrp):
+        p._controller_for(0.25)
+    learned = [0.0]
+    try:  # time candidate_features + the PENN where the planner calls them
+        import lrmpc.learning.features as feats
+
+        features, predict = feats.candidate_features, lrp.penn.predict
+
+        def timed_features(*a, **k):
+            t = time.perf_counter()
+            try:
+                return features(*a, **k)
+            finally:
+                learned[0] += time.perf_counter() - t
+
+        class TimedPENN:
+            def predict(self, x):
+                t = time.perf_counter()
+                try:
+                    return predict(x)
+                finally:
+                    learned[0] += time.perf_counter() - t
+
+        feats.candidate_features, lrp.penn = timed_features, TimedPENN()
+    except AttributeError:
+        learned = None
+    ms = {"lr-mpc": [], "hr-mpc": []}
+    share = []
+    for seq in seqs:  # interleaved per decision
+        lrp.reset(seed=0)
+        hrp.reset(seed=0)
+        for obs in seq:
+            for name, planner in (("lr-mpc", lrp), ("hr-mpc", hrp)):
+                if learned is not None:
+                    learned[0] = 0.0
+                t0 = time.perf_counter()
+                planner.act(obs)
+                dt = time.perf_counter() - t0
+                ms[name].append(1e3 * dt)
+                if name == "lr-mpc" and learned is not None:
+                    share.append(learned[0] * 1e3)
+    if learned is not None:
+        feats.candidate_features = features
+    return ms, share
+
+
+# ---------------------------------------------------------------------- simulator
+def _our_sim(n, obstacle, arena=None):
+    from lrmpc.sim import CrowdSim, builtin_scenario
+    from lrmpc.sim.scenario import CrowdConfig
+
+    base = builtin_scenario("obstacle-unaware" if obstacle else "free-unaware")
+    sc = base.replace(
+        time_limit=1e9,
+        crowd=CrowdConfig(**{**base.crowd.__dict__, "n_humans": (n, n)}),
+        arena_size=base.arena_size if arena is None else arena,
+    )
+    sim = CrowdSim(sc, seed=0, episode=0)
+    sim.robot_position = np.array([sc.arena_size[0] / 2 + 3.0, 0.0])  # parked outside: no collision ends it
+    return sim
+
+
+def our_step_s(n, obstacle, steps, arena=None):
+    sim = _our_sim(n, obstacle, arena)
+    still = np.zeros(2)
+    sim.step(still)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        sim.step(still)
+    return (time.perf_counter() - t0) / steps
+
+
+def _import_psf():
+    import logging
+    import tempfile
+    import warnings
+
+    warnings.filterwarnings("ignore")
+    cwd = os.getcwd()
+    os.chdir(tempfile.mkdtemp())  # PySocialForce writes ./file.log on import
+    logging.disable(logging.INFO)  # and sets the root logger to DEBUG
+    try:
+        import pysocialforce as psf
+    finally:
+        os.chdir(cwd)
+        logging.getLogger().setLevel(logging.WARNING)
+        logging.disable(logging.NOTSET)
+    return psf
+
+
+def psf_step_s(psf, n, obstacle, steps):
+    rng = np.random.default_rng(0)
+    p, g = rng.uniform(-9, 9, (n, 2)), rng.uniform(-9, 9, (n, 2))
+    v = (g - p) / np.linalg.norm(g - p, axis=1, keepdims=True) * 0.5
+    obs = None
+    if obstacle:  # the centre disc as 16 segments [x1, x2, y1, y2]
+        a = np.linspace(0, 2 * np.pi, 17)
+        obs = [[np.cos(a[i]), np.cos(a[i + 1]), np.sin(a[i]), np.sin(a[i + 1])] for i in range(16)]
+    s = psf.Simulator(np.hstack([p, v, g]), groups=None, obstacles=obs)
+    s.step(1)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        s.step(1)
+    return (time.perf_counter() - t0) / steps
+
+
+def sim_rows(args):
+    try:
+        psf = _import_psf()
+    except ImportError:
+        psf = None
+    peer = {}
+    for obstacle in (False, True):
+        ours, theirs = [], []
+        for _ in range(args.sim_repeats):
+            ours.append(our_step_s(30, obstacle, args.sim_steps))
+            if psf is not None:
+                theirs.append(psf_step_s(psf, 30, obstacle, args.sim_steps))
+        peer[obstacle] = (np.median(ours), np.median(theirs) if theirs else None)
+    growth = []
+    for n in (5, 15, 30, 100, 200):
+        arena = (40.0, 40.0) if n > 30 else None
+        growth.append((n, np.median([our_step_s(n, False, args.sim_steps, arena) for _ in range(args.sim_repeats)])))
+    return peer, growth
+
+
+# ---------------------------------------------------------------------- main
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=200, help="decisions per recorded sequence (rows 1, 3, 4, 5)")
+    ap.add_argument("--runs", type=int, default=2, help="recorded sequences of 30 humans")
+    ap.add_argument("--episodes", type=int, default=6, help="obstacle-unaware episodes per solver (rows 2, 3)")
+    ap.add_argument("--episode-seed", type=int, default=1, help="their seed (a training seed, not 0)")
+    ap.add_argument("--sim-steps", type=int, default=1000)
+    ap.add_argument("--sim-repeats", type=int, default=5)
+    ap.add_argument("--jit", action="store_true", help="also fatrop with compiled functions (about 10 s to build)")
+    ap.add_argument("--no-nlp-check", action="store_true")
+    args = ap.parse_args(argv)
+    import casadi
+    import numba
+
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.platform()}, python "
+        f"{platform.python_version()}, numpy {np.__version__}, casadi {casadi.__version__}, numba {numba.__version__}"
+    )
+    t_start = time.perf_counter()
+    recs = mpc_rows(args, {})
+    eps = episode_rows(args)
+    lr_ms, learned = lr_rows(args)
+    peer, growth = sim_rows(args)
+
+    rows = []
+    f, i = np.array(recs["fatrop"].ms), np.array(recs["ipopt"].ms)
+    rows.append(
+        (
+            "HR-MPC decision at 30 humans (stress test): IPOPT / fatrop",
+            f"median {np.median(i) / np.median(f):.2f} x, p99 {_q(i, 99) / _q(f, 99):.2f} x "
+            f"({np.median(i):.2f} / {np.median(f):.2f} ms, p99 {_q(i, 99):.1f} / {_q(f, 99):.1f})",
+            "median >= 6 x, p99 >= 4 x",
+        )
+    )
+    if "fatrop+jit" in recs:
+        j = np.array(recs["fatrop+jit"].ms)
+        rows.append(
+            (
+                "  same, IPOPT / fatrop with compiled functions (MPCConfig.jit)",
+                f"median {np.median(i) / np.median(j):.2f} x, p99 {_q(i, 99) / _q(j, 99):.2f} x ({np.median(j):.2f} ms)",
+                "",
+            )
+        )
+    ef, ei = np.array(eps["fatrop"][0]), np.array(eps["ipopt"][0])
+    rows.append(
+        (
+            f"HR-MPC decision in {args.episodes} obstacle-unaware episodes (seed {args.episode_seed}): IPOPT / fatrop",
+            f"median {np.median(ei) / np.median(ef):.2f} x ({np.median(ei):.2f} / {np.median(ef):.2f} ms), "
+            f"mean {ei.mean() / ef.mean():.2f} x",
+            ">= 3 x",
+        )
+    )
+    for name, rec in recs.items():
+        links = np.array(rec.links)
+        fb = links != "accepted"
+        hard = np.array(rec.hard, bool)
+        parts = ", ".join(f"{k} {100 * np.mean(links == k):.1f}" for k in ("relaxed", "shifted", "brake"))
+        rows.append(
+            (
+                f"fallback share, stress test, {name}",
+                f"{100 * fb.mean():.1f} % ({parts}); no hard-feasible step in {100 * (~hard).sum() / len(links):.1f} "
+                f"points of it",
+                "<= 5 %",
+            )
+        )
+    for s in ("fatrop", "ipopt"):
+        _, n_fb, n = eps[s]
+        rows.append(
+            (f"fallback share, {args.episodes} obstacle-unaware episodes, {s}", f"{100 * n_fb / n:.1f} %", "<= 5 %")
+        )
+    lm, hm = np.array(lr_ms["lr-mpc"]), np.array(lr_ms["hr-mpc"])
+    rows.append(
+        (
+            "LR-MPC / HR-MPC decision at 30 humans (same sequences)",
+            f"{np.median(lm):.2f} / {np.median(hm):.2f} ms = {np.median(lm) / np.median(hm):.2f} x",
+            "<= 1.25 x",
+        )
+    )
+    if learned:
+        rows.append(
+            (
+                "features + PENN share of the LR-MPC decision",
+                f"{100 * np.median(learned) / np.median(lm):.0f} % ({np.median(learned):.3f} ms of {np.median(lm):.2f})",
+                "<= 15 %",
+            )
+        )
+    for obstacle, target in ((False, ">= 20 x"), (True, ">= 30 x")):
+        ours, theirs = peer[obstacle]
+        what = "with the central obstacle" if obstacle else "no obstacle"
+        val = (
+            f"{theirs / ours:.1f} x faster ({1e6 * ours:.1f} vs {1e6 * theirs:.1f} us)"
+            if theirs is not None
+            else f"{1e6 * ours:.1f} us (pysocialforce not installed)"
+        )
+        rows.append((f"simulator step at 30 SF humans vs PySocialForce 1.1.2, {what}", val, target))
+    rows.append(("simulator step at 5 humans (fixed cost)", f"{1e6 * growth[0][1]:.1f} us", "<= 15 us"))
+
+    width = max(len(r[0]) for r in rows)
+    print(f"\n{'what':{width}}  measured  [target]")
+    for what, val, target in rows:
+        print(f"{what:{width}}  {val}  [{target}]" if target else f"{what:{width}}  {val}")
+
+    print("\nsimulator step vs crowd size (SF, unaware, no obstacle; 40 m arena above 30 humans):")
+    prev = None
+    for n, s in growth:
+        k = "" if prev is None else f", growth k = {np.log(s / prev[1]) / np.log(n / prev[0]):.2f}"
+        print(f"  N = {n:3d}: {1e6 * s:7.1f} us/step{k}")
+        prev = (n, s)
+    print("\nMPC stress test details (30 humans, ms):")
+    for name, rec in recs.items():
+        ms = np.array(rec.ms)
+        print(
+            f"  {name:10s} median {np.median(ms):6.2f}  p95 {_q(ms, 95):6.2f}  p99 {_q(ms, 99):6.2f}  max {ms.max():6.2f}"
+        )
+    if not args.no_nlp_check:
+        print("\nNLP check against IPOPT (tol 1e-9, same initial guess) on the stress test's NLPs:")
+        for name, n, same, same_u, better, worse in nlp_check(recs):
+            print(
+                f"  {name:10s} {n} NLPs: objective within 1e-3 (relative) of the reference in {100 * same:.1f} % "
+                f"(first control within 0.01 m/s in {100 * same_u:.1f} % of those); other local optima: "
+                f"{better} lower, {worse} higher"
+            )
+    print(f"\n(total {time.perf_counter() - t_start:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
