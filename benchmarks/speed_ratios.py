@@ -41,6 +41,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # b
 import argparse  # noqa: E402
 import importlib.util  # noqa: E402
 import platform  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -92,7 +93,7 @@ class Recorder:
         planner._controller_for(0.25)  # build the NLP now, not in the first timed decision
         self.ctl = planner._controller
         self.keep_nlps = keep_nlps
-        self.ms, self.links, self.hard, self.nlps = [], [], [], []
+        self.ms, self.solve_ms, self.iters, self.links, self.hard, self.nlps = [], [], [], [], [], []
         self._p = None
         params, solve = self.ctl.parameters, self.ctl.solver.solve
 
@@ -103,7 +104,9 @@ class Recorder:
         def raw_solve(*a):
             if self.keep_nlps:
                 self.nlps.append(tuple(np.array(x, copy=True) for x in a))
-            return solve(*a)
+            sol = solve(*a)
+            self.iters.append(sol.iterations)
+            return sol
 
         self.ctl.parameters, self.ctl.solver.solve = parameters, raw_solve
 
@@ -111,6 +114,7 @@ class Recorder:
         t0 = time.perf_counter()
         a = self.planner.act(obs, explain=True)
         self.ms.append((time.perf_counter() - t0) * 1e3)
+        self.solve_ms.append(a.explanation["mpc_solve_ms"])
         link = a.explanation["mpc_fallback"]
         self.links.append("accepted" if link is None else link)
         if link is not None:
@@ -167,6 +171,24 @@ def nlp_check(recs, max_nlps=300):
         same = np.abs(gap) <= 1e-3
         rows.append((name, len(nlps), same.mean(), np.mean(du[same] <= 1e-2), (gap < -1e-3).sum(), (gap > 1e-3).sum()))
     return rows
+
+
+def fixed_call_ms(rec, max_nlps=200) -> float:
+    """Median wall time of a fatrop call that stops before its first iteration, on recorded NLPs."""
+    import casadi as ca
+
+    from lrmpc.planning.mpc.solver import solver_options
+
+    pr = rec.ctl.problem
+    opts = solver_options(pr)
+    opts["fatrop"] = {**opts["fatrop"], "max_iter": 0}
+    fn = ca.nlpsol("fixed_cost", "fatrop", {"x": pr.w, "p": pr.p, "f": pr.f, "g": pr.g}, opts)
+    ms = []
+    for p, lbx, ubx, x0, _, _ in rec.nlps[:max_nlps]:
+        t0 = time.perf_counter()
+        fn(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=pr.lbg, ubg=pr.ubg)
+        ms.append((time.perf_counter() - t0) * 1e3)
+    return float(np.median(ms))
 
 
 def episode_rows(args):
@@ -341,6 +363,7 @@ def main(argv=None):
         f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.platform()}, python "
         f"{platform.python_version()}, numpy {np.__version__}, casadi {casadi.__version__}, numba {numba.__version__}"
     )
+    print(f"command: {' '.join(sys.argv)}; load average at start {os.getloadavg()[0]:.1f}")
     t_start = time.perf_counter()
     recs = mpc_rows(args, {})
     eps = episode_rows(args)
@@ -433,10 +456,13 @@ def main(argv=None):
         prev = (n, s)
     print("\nMPC stress test details (30 humans, ms):")
     for name, rec in recs.items():
-        ms = np.array(rec.ms)
+        ms, solve = np.array(rec.ms), np.array(rec.solve_ms)
         print(
-            f"  {name:10s} median {np.median(ms):6.2f}  p95 {_q(ms, 95):6.2f}  p99 {_q(ms, 99):6.2f}  max {ms.max():6.2f}"
+            f"  {name:10s} decision median {np.median(ms):6.2f}  p95 {_q(ms, 95):6.2f}  p99 {_q(ms, 99):6.2f}  "
+            f"max {ms.max():6.2f}; solve median {np.median(solve):6.2f}, the rest of the decision "
+            f"{np.median(ms - solve):5.2f}; iterations median {np.median(rec.iters):.0f}, p99 {_q(rec.iters, 99):.0f}"
         )
+    print(f"  fatrop's fixed cost per call (the same NLPs, max_iter 0): {fixed_call_ms(recs['fatrop']):.2f} ms")
     if not args.no_nlp_check:
         print("\nNLP check against IPOPT (tol 1e-9, same initial guess) on the stress test's NLPs:")
         for name, n, same, same_u, better, worse in nlp_check(recs):
@@ -445,7 +471,7 @@ def main(argv=None):
                 f"(first control within 0.01 m/s in {100 * same_u:.1f} % of those); other local optima: "
                 f"{better} lower, {worse} higher"
             )
-    print(f"\n(total {time.perf_counter() - t_start:.0f} s)")
+    print(f"\n(total {time.perf_counter() - t_start:.0f} s, load average at the end {os.getloadavg()[0]:.1f})")
 
 
 if __name__ == "__main__":
