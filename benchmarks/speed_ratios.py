@@ -24,8 +24,9 @@ times are this machine's, the ratios are what count. Rows:
 8. Simulator step at 5 humans (the fixed cost), and the growth up to 200 humans (cost ~ N^k).
 
 ``--jit`` adds fatrop with compiled functions (``MPCConfig.jit``) to rows 1 and 3. An "NLP check"
-section solves the NLPs recorded in row 1 again with each solver and compares them with IPOPT at
-``tol = 1e-9`` from the same initial guess: the share whose objective is within 1e-3 (relative) of
+section solves the NLPs recorded in row 1 again with each solver (``--solver-study``: also fatrop
+option variants and CasADi's SQP with the DAQP, qpOASES and HPIPM QP solvers), interleaved per NLP,
+and compares them with IPOPT at ``tol = 1e-9`` from the same initial guess: the share whose objective is within 1e-3 (relative) of
 the reference's (and of those, the share whose first control is within 0.01 m/s), and how many
 ended in another local optimum (the DCBF-MPC is non-convex: passing a human on the left or on the
 right), at a lower or a higher objective than the reference.
@@ -46,6 +47,8 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+
+from lrmpc.planning.mpc.solver import max_violation  # noqa: E402
 
 
 def _sibling(name: str):
@@ -94,7 +97,8 @@ class Recorder:
         self.ctl = planner._controller
         self.keep_nlps = keep_nlps
         self.ms, self.solve_ms, self.iters, self.links, self.hard, self.nlps = [], [], [], [], [], []
-        self._p = None
+        self.hard_resolved = 0  # relaxed decisions that a re-solve with a hard first step would accept
+        self._p, self._last, self._hard_solver = None, None, None
         params, solve = self.ctl.parameters, self.ctl.solver.solve
 
         def parameters(*a, **k):
@@ -105,6 +109,7 @@ class Recorder:
             if self.keep_nlps:
                 self.nlps.append(tuple(np.array(x, copy=True) for x in a))
             sol = solve(*a)
+            self._last = (a, sol)
             self.iters.append(sol.iterations)
             return sol
 
@@ -120,6 +125,25 @@ class Recorder:
         if link is not None:
             r = obs.robot
             self.hard.append(hard_step_possible(r.position, r.v_max, self._p, self.ctl.config))
+            if link == "relaxed" and self.hard[-1]:
+                self.hard_resolved += self._hard_resolve_accepts()
+
+    def _hard_resolve_accepts(self) -> bool:
+        """Would the relaxed plan's NLP, solved again with its stage-0 slacks fixed to 0 (from the
+        relaxed plan), give an accepted plan? Not part of the timed decision nor of the planner's state."""
+        (p, lbx, ubx, _, _, _), sol = self._last
+        pr = self.ctl.problem
+        ubx = ubx.copy()
+        ubx[[pr.s_idx[0], pr.z_idx[0]]] = 0.0
+        w0 = sol.w.copy()
+        w0[[pr.s_idx[0], pr.z_idx[0]]] = 0.0
+        if self._hard_solver is None:  # its own solver: fatrop's memory outlives a call (see docs/performance.md)
+            from lrmpc.planning.mpc.solver import NlpSolver
+
+            self._hard_solver = NlpSolver(pr)
+        hard = self._hard_solver.solve(p, lbx, ubx, w0, sol.lam_g, sol.lam_x)
+        ok = max_violation(pr, hard.w, hard.g, lbx, ubx) <= pr.config.violation_tol
+        return bool(ok and self.ctl.first_step_hard_ok(hard.w, hard.g))
 
 
 def mpc_rows(args, out):
@@ -142,8 +166,61 @@ def mpc_rows(args, out):
     return recs
 
 
-def nlp_check(recs, max_nlps=300):
-    """Each solver on the NLPs fatrop met in the stress test, against IPOPT at tol 1e-9."""
+def _raw(fn, pr):
+    """A ``solve(p, lbx, ubx, x0, lam_g0, lam_x0) -> (w, f, success, ms)`` over a CasADi ``nlpsol``."""
+
+    def solve(p, lbx, ubx, x0, lg, lx):
+        t0 = time.perf_counter()
+        o = fn(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=pr.lbg, ubg=pr.ubg, lam_g0=lg, lam_x0=lx)
+        ms = (time.perf_counter() - t0) * 1e3
+        w = np.asarray(o["x"]).ravel()
+        feasible = max_violation(pr, w, np.asarray(o["g"]).ravel(), lbx, ubx) <= pr.config.violation_tol
+        return w, float(o["f"]), bool(fn.stats()["success"]) and feasible, ms
+
+    return solve
+
+
+def study_solvers(pr) -> dict:
+    """The solver variants of ``--solver-study`` (fatrop options; CasADi's SQP with each QP solver)."""
+    import casadi as ca
+
+    from lrmpc.planning.mpc.solver import solver_options
+
+    nlp = {"x": pr.w, "p": pr.p, "f": pr.f, "g": pr.g}
+    base = solver_options(pr)
+    fatrop = {
+        "fatrop, no iterative refinement": {"linsol_it_ref": False},
+        "fatrop, mu decrease 0.05 / power 1.8": {
+            "mu_linear_decrease_factor": 0.05,
+            "mu_superlinear_decrease_power": 1.8,
+        },
+        "fatrop, bound push/frac 1e-4": {"bound_push": 1e-4, "bound_frac": 1e-4},
+        "fatrop, mu_init 1e-2, decrease 0.05": {"mu_init": 1e-2, "mu_linear_decrease_factor": 0.05},
+    }
+    out = {}
+    for name, extra in fatrop.items():
+        opts = {**base, "fatrop": {**base["fatrop"], **extra}}
+        out[name] = _raw(ca.nlpsol("variant", "fatrop", nlp, opts), pr)
+    sqp = {"print_header": False, "print_iteration": False, "print_status": False, "max_iter": 10}
+    for qp, qp_opts in (("daqp", {}), ("qpoases", {"printLevel": "none"}), ("hpipm", {})):
+        opts = {
+            "expand": True,
+            "print_time": False,
+            "error_on_fail": False,
+            "calc_lam_p": False,
+            **sqp,
+            "qpsol": qp,
+            "convexify_strategy": "regularize",
+            "qpsol_options": {"error_on_fail": False, **qp_opts},
+        }
+        out[f"SQP (sqpmethod) + {qp}, 10 iterations"] = _raw(ca.nlpsol("variant", "sqpmethod", nlp, opts), pr)
+    return out
+
+
+def nlp_check(recs, study=False, max_nlps=300):
+    """Each solver on the NLPs fatrop met in the stress test, interleaved per NLP, against IPOPT at
+    tol 1e-9 from the same initial guess. Rows: ``(name, n, median ms, converged share, agreeing
+    share, first control within 0.01 m/s among the agreeing, lower-objective count, higher count)``."""
     import casadi as ca
 
     nlps = recs["fatrop"].nlps[:: max(1, len(recs["fatrop"].nlps) // max_nlps)]
@@ -155,21 +232,43 @@ def nlp_check(recs, max_nlps=300):
         nlp,
         {"expand": True, "print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-9, "max_iter": 1000}},
     )
-    refs = []
-    for p, lbx, ubx, x0, _, _ in nlps:
-        o = ref(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=pr.lbg, ubg=pr.ubg)
-        refs.append((np.asarray(o["x"]).ravel(), float(o["f"])))
-    rows = []
+    solvers = {}
     for name, rec in recs.items():
         rec.keep_nlps = False
-        du, gap = [], []
-        for (p, lbx, ubx, x0, lg, lx), (w_ref, f_ref) in zip(nlps, refs):
-            sol = rec.ctl.solver.solve(p, lbx, ubx, x0, lg, lx)
-            du.append(np.abs(sol.w[pr.u_idx[0]] - w_ref[pr.u_idx[0]]).max())
-            gap.append((sol.f - f_ref) / max(1.0, abs(f_ref)))
-        du, gap = np.array(du), np.array(gap)
-        same = np.abs(gap) <= 1e-3
-        rows.append((name, len(nlps), same.mean(), np.mean(du[same] <= 1e-2), (gap < -1e-3).sum(), (gap > 1e-3).sum()))
+
+        def solve(*a, _s=rec.ctl.solver):
+            sol = _s.solve(*a)
+            ok = max_violation(pr, sol.w, sol.g, a[1], a[2]) <= pr.config.violation_tol
+            return sol.w, sol.f, ok, sol.solve_ms
+
+        solvers[name] = solve
+    if study:
+        solvers.update(study_solvers(pr))
+    res = {k: [] for k in solvers}
+    for p, lbx, ubx, x0, lg, lx in nlps:
+        o = ref(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=pr.lbg, ubg=pr.ubg)
+        w_ref, f_ref = np.asarray(o["x"]).ravel(), float(o["f"])
+        for name, solve in solvers.items():
+            w, f, ok, ms = solve(p, lbx, ubx, x0, lg, lx)
+            res[name].append(
+                (ms, ok, (f - f_ref) / max(1.0, abs(f_ref)), np.abs(w[pr.u_idx[0]] - w_ref[pr.u_idx[0]]).max())
+            )
+    rows = []
+    for name, r in res.items():
+        ms, ok, gap, du = (np.array(x) for x in zip(*r))
+        same = ok & (np.abs(gap) <= 1e-3)
+        rows.append(
+            (
+                name,
+                len(r),
+                np.median(ms),
+                ok.mean(),
+                same.mean(),
+                np.mean(du[same] <= 1e-2) if same.any() else 0.0,
+                int((ok & (gap < -1e-3)).sum()),
+                int((ok & (gap > 1e-3)).sum()),
+            )
+        )
     return rows
 
 
@@ -355,6 +454,9 @@ def main(argv=None):
     ap.add_argument("--sim-repeats", type=int, default=5)
     ap.add_argument("--jit", action="store_true", help="also fatrop with compiled functions (about 10 s to build)")
     ap.add_argument("--no-nlp-check", action="store_true")
+    ap.add_argument(
+        "--solver-study", action="store_true", help="also fatrop option variants and CasADi SQP + QP solvers"
+    )
     args = ap.parse_args(argv)
     import casadi
     import numba
@@ -407,7 +509,7 @@ def main(argv=None):
             (
                 f"fallback share, stress test, {name}",
                 f"{100 * fb.mean():.1f} % ({parts}); no hard-feasible step in {100 * (~hard).sum() / len(links):.1f} "
-                f"points of it",
+                f"points of it; a hard re-solve would accept {100 * rec.hard_resolved / len(links):.1f} points",
                 "<= 5 %",
             )
         )
@@ -465,11 +567,11 @@ def main(argv=None):
     print(f"  fatrop's fixed cost per call (the same NLPs, max_iter 0): {fixed_call_ms(recs['fatrop']):.2f} ms")
     if not args.no_nlp_check:
         print("\nNLP check against IPOPT (tol 1e-9, same initial guess) on the stress test's NLPs:")
-        for name, n, same, same_u, better, worse in nlp_check(recs):
+        for name, n, ms, ok, same, same_u, better, worse in nlp_check(recs, study=args.solver_study):
             print(
-                f"  {name:10s} {n} NLPs: objective within 1e-3 (relative) of the reference in {100 * same:.1f} % "
-                f"(first control within 0.01 m/s in {100 * same_u:.1f} % of those); other local optima: "
-                f"{better} lower, {worse} higher"
+                f"  {name:38s} {n} NLPs, median {ms:5.2f} ms, converged and feasible {100 * ok:5.1f} %, objective "
+                f"within 1e-3 of the reference {100 * same:5.1f} % (first control within 0.01 m/s in "
+                f"{100 * same_u:.0f} % of those); other local optima: {better} lower, {worse} higher"
             )
     print(f"\n(total {time.perf_counter() - t_start:.0f} s, load average at the end {os.getloadavg()[0]:.1f})")
 
