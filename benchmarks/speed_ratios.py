@@ -59,6 +59,9 @@ def _sibling(name: str):
     return mod
 
 
+_clock = time.thread_time  # or time.perf_counter (--clock wall); see main
+
+
 def _q(x, q):
     return float(np.percentile(x, q)) if len(x) else float("nan")
 
@@ -97,6 +100,7 @@ class Recorder:
         self.ctl = planner._controller
         self.keep_nlps = keep_nlps
         self.ms, self.solve_ms, self.iters, self.links, self.hard, self.nlps = [], [], [], [], [], []
+        self.solve_cpu = []  # the solve's share of each decision, on the benchmark's clock
         self.hard_resolved = 0  # relaxed decisions that a re-solve with a hard first step would accept
         self._p, self._last, self._hard_solver = None, None, None
         params, solve = self.ctl.parameters, self.ctl.solver.solve
@@ -108,7 +112,9 @@ class Recorder:
         def raw_solve(*a):
             if self.keep_nlps:
                 self.nlps.append(tuple(np.array(x, copy=True) for x in a))
+            t0 = _clock()
             sol = solve(*a)
+            self.solve_cpu.append((_clock() - t0) * 1e3)
             self._last = (a, sol)
             self.iters.append(sol.iterations)
             return sol
@@ -116,10 +122,10 @@ class Recorder:
         self.ctl.parameters, self.ctl.solver.solve = parameters, raw_solve
 
     def decide(self, obs):
-        t0 = time.perf_counter()
+        t0 = _clock()
         a = self.planner.act(obs, explain=True)
-        self.ms.append((time.perf_counter() - t0) * 1e3)
-        self.solve_ms.append(a.explanation["mpc_solve_ms"])
+        self.ms.append((_clock() - t0) * 1e3)
+        self.solve_ms.append(self.solve_cpu[-1])
         link = a.explanation["mpc_fallback"]
         self.links.append("accepted" if link is None else link)
         if link is not None:
@@ -170,9 +176,9 @@ def _raw(fn, pr):
     """A ``solve(p, lbx, ubx, x0, lam_g0, lam_x0) -> (w, f, success, ms)`` over a CasADi ``nlpsol``."""
 
     def solve(p, lbx, ubx, x0, lg, lx):
-        t0 = time.perf_counter()
+        t0 = _clock()
         o = fn(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=pr.lbg, ubg=pr.ubg, lam_g0=lg, lam_x0=lx)
-        ms = (time.perf_counter() - t0) * 1e3
+        ms = (_clock() - t0) * 1e3
         w = np.asarray(o["x"]).ravel()
         feasible = max_violation(pr, w, np.asarray(o["g"]).ravel(), lbx, ubx) <= pr.config.violation_tol
         return w, float(o["f"]), bool(fn.stats()["success"]) and feasible, ms
@@ -236,10 +242,10 @@ def nlp_check(recs, study=False, max_nlps=300):
     for name, rec in recs.items():
         rec.keep_nlps = False
 
-        def solve(*a, _s=rec.ctl.solver):
-            sol = _s.solve(*a)
+        def solve(*a, _r=rec):
+            sol = _r.ctl.solver.solve(*a)  # the recorder's timed call
             ok = max_violation(pr, sol.w, sol.g, a[1], a[2]) <= pr.config.violation_tol
-            return sol.w, sol.f, ok, sol.solve_ms
+            return sol.w, sol.f, ok, _r.solve_cpu[-1]
 
         solvers[name] = solve
     if study:
@@ -284,9 +290,9 @@ def fixed_call_ms(rec, max_nlps=200) -> float:
     fn = ca.nlpsol("fixed_cost", "fatrop", {"x": pr.w, "p": pr.p, "f": pr.f, "g": pr.g}, opts)
     ms = []
     for p, lbx, ubx, x0, _, _ in rec.nlps[:max_nlps]:
-        t0 = time.perf_counter()
+        t0 = _clock()
         fn(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=pr.lbg, ubg=pr.ubg)
-        ms.append((time.perf_counter() - t0) * 1e3)
+        ms.append((_clock() - t0) * 1e3)
     return float(np.median(ms))
 
 
@@ -300,9 +306,18 @@ def episode_rows(args):
     for ep in range(args.episodes):
         for solver in ("fatrop", "ipopt"):
             planner = make_planner("hr-mpc", **({} if solver == "fatrop" else {"mpc": {"solver": "ipopt"}}))
+            times, act = [], planner.act
+
+            def timed_act(obs, _act=act, _times=times, **k):
+                t0 = _clock()
+                out = _act(obs, **k)
+                _times.append((_clock() - t0) * 1e3)
+                return out
+
+            planner.act = timed_act
             trace = run_episode(planner, scenario, seed=args.episode_seed, episode=ep)
             r = res[solver]
-            r[0].extend(trace.decision_ms[1:])  # the first decision also builds the NLP
+            r[0].extend(times[1:])  # the first decision also builds the NLP
             r[1] += int(np.count_nonzero(trace.fallbacks))
             r[2] += len(trace.fallbacks)
     return res
@@ -326,19 +341,19 @@ def lr_rows(args):
         features, predict = feats.candidate_features, lrp.penn.predict
 
         def timed_features(*a, **k):
-            t = time.perf_counter()
+            t = _clock()
             try:
                 return features(*a, **k)
             finally:
-                learned[0] += time.perf_counter() - t
+                learned[0] += _clock() - t
 
         class TimedPENN:
             def predict(self, x):
-                t = time.perf_counter()
+                t = _clock()
                 try:
                     return predict(x)
                 finally:
-                    learned[0] += time.perf_counter() - t
+                    learned[0] += _clock() - t
 
         feats.candidate_features, lrp.penn = timed_features, TimedPENN()
     except AttributeError:
@@ -352,9 +367,9 @@ def lr_rows(args):
             for name, planner in (("lr-mpc", lrp), ("hr-mpc", hrp)):
                 if learned is not None:
                     learned[0] = 0.0
-                t0 = time.perf_counter()
+                t0 = _clock()
                 planner.act(obs)
-                dt = time.perf_counter() - t0
+                dt = _clock() - t0
                 ms[name].append(1e3 * dt)
                 if name == "lr-mpc" and learned is not None:
                     share.append(learned[0] * 1e3)
@@ -383,10 +398,10 @@ def our_step_s(n, obstacle, steps, arena=None):
     sim = _our_sim(n, obstacle, arena)
     still = np.zeros(2)
     sim.step(still)
-    t0 = time.perf_counter()
+    t0 = _clock()
     for _ in range(steps):
         sim.step(still)
-    return (time.perf_counter() - t0) / steps
+    return (_clock() - t0) / steps
 
 
 def _import_psf():
@@ -417,10 +432,10 @@ def psf_step_s(psf, n, obstacle, steps):
         obs = [[np.cos(a[i]), np.cos(a[i + 1]), np.sin(a[i]), np.sin(a[i + 1])] for i in range(16)]
     s = psf.Simulator(np.hstack([p, v, g]), groups=None, obstacles=obs)
     s.step(1)
-    t0 = time.perf_counter()
+    t0 = _clock()
     for _ in range(steps):
         s.step(1)
-    return (time.perf_counter() - t0) / steps
+    return (_clock() - t0) / steps
 
 
 def sim_rows(args):
@@ -455,9 +470,17 @@ def main(argv=None):
     ap.add_argument("--jit", action="store_true", help="also fatrop with compiled functions (about 10 s to build)")
     ap.add_argument("--no-nlp-check", action="store_true")
     ap.add_argument(
+        "--clock",
+        choices=("cpu", "wall"),
+        default="cpu",
+        help="cpu: this thread's CPU time (default: on a loaded machine, waiting for a core is not counted); wall",
+    )
+    ap.add_argument(
         "--solver-study", action="store_true", help="also fatrop option variants and CasADi SQP + QP solvers"
     )
     args = ap.parse_args(argv)
+    global _clock
+    _clock = time.thread_time if args.clock == "cpu" else time.perf_counter
     import casadi
     import numba
 
@@ -465,7 +488,10 @@ def main(argv=None):
         f"machine: {platform.machine()}, {os.cpu_count()} cores, {platform.platform()}, python "
         f"{platform.python_version()}, numpy {np.__version__}, casadi {casadi.__version__}, numba {numba.__version__}"
     )
-    print(f"command: {' '.join(sys.argv)}; load average at start {os.getloadavg()[0]:.1f}")
+    print(
+        f"command: {' '.join(sys.argv)}; clock: {'thread CPU time' if args.clock == 'cpu' else 'wall time'}; "
+        f"load average at start {os.getloadavg()[0]:.1f}"
+    )
     t_start = time.perf_counter()
     recs = mpc_rows(args, {})
     eps = episode_rows(args)
