@@ -251,11 +251,12 @@ def nlp_check(recs, study=False, max_nlps=300):
     if study:
         solvers.update(study_solvers(pr))
     res = {k: [] for k in solvers}
-    for p, lbx, ubx, x0, lg, lx in nlps:
+    names = list(solvers)
+    for i, (p, lbx, ubx, x0, lg, lx) in enumerate(nlps):
         o = ref(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=pr.lbg, ubg=pr.ubg)
         w_ref, f_ref = np.asarray(o["x"]).ravel(), float(o["f"])
-        for name, solve in solvers.items():
-            w, f, ok, ms = solve(p, lbx, ubx, x0, lg, lx)
+        for name in names[i % len(names) :] + names[: i % len(names)]:  # a rotating order: none always first
+            w, f, ok, ms = solvers[name](p, lbx, ubx, x0, lg, lx)
             res[name].append(
                 (ms, ok, (f - f_ref) / max(1.0, abs(f_ref)), np.abs(w[pr.u_idx[0]] - w_ref[pr.u_idx[0]]).max())
             )
