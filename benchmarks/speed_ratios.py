@@ -456,7 +456,28 @@ def sim_rows(args):
     for n in (5, 15, 30, 100, 200):
         arena = (40.0, 40.0) if n > 30 else None
         growth.append((n, np.median([our_step_s(n, False, args.sim_steps, arena) for _ in range(args.sim_repeats)])))
-    return peer, growth
+    return peer, growth, observe_costs(args.sim_steps)
+
+
+def observe_costs(calls: int) -> tuple[float, float, float]:
+    """Seconds per ``CrowdSim.observe()`` at 30 humans, and per construction of its ``Observation``
+    with the known map's bounds and without them (the same robot, humans and obstacles)."""
+    from lrmpc.sim.types import Observation
+
+    sim = _our_sim(30, True)
+    sim.robot_position = np.zeros(2)  # in the arena: some humans sensed
+    o = sim.observe()
+    out = []
+    for make in (
+        sim.observe,
+        lambda: Observation(o.time, o.robot, o.humans, o.obstacles, o.dt, o.sensing_range, o.bounds),
+        lambda: Observation(o.time, o.robot, o.humans, o.obstacles, o.dt, o.sensing_range, None),
+    ):
+        t0 = _clock()
+        for _ in range(calls):
+            make()
+        out.append((_clock() - t0) / calls)
+    return tuple(out)
 
 
 # ---------------------------------------------------------------------- main
@@ -497,7 +518,7 @@ def main(argv=None):
     recs = mpc_rows(args, {})
     eps = episode_rows(args)
     lr_ms, learned = lr_rows(args)
-    peer, growth = sim_rows(args)
+    peer, growth, observe = sim_rows(args)
 
     rows = []
     f, i = np.array(recs["fatrop"].ms), np.array(recs["ipopt"].ms)
@@ -583,6 +604,10 @@ def main(argv=None):
         k = "" if prev is None else f", growth k = {np.log(s / prev[1]) / np.log(n / prev[0]):.2f}"
         print(f"  N = {n:3d}: {1e6 * s:7.1f} us/step{k}")
         prev = (n, s)
+    print(
+        f"  observe() at 30 humans: {1e6 * observe[0]:.1f} us, of which its Observation {1e6 * observe[1]:.1f} us "
+        f"({1e6 * observe[2]:.1f} us without the map's bounds)"
+    )
     print("\nMPC stress test details (30 humans, ms):")
     for name, rec in recs.items():
         ms, solve = np.array(rec.ms), np.array(rec.solve_ms)

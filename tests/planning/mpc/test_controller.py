@@ -212,11 +212,12 @@ def test_reassigned_slot_starts_without_the_previous_humans_duals():
 
 
 @pytest.mark.slow
-def test_compiled_functions_give_the_same_plans(controllers):
+def test_compiled_functions_give_the_same_plans(controllers, tmp_path, monkeypatch):
     import shutil
 
     if shutil.which("gcc") is None:
         pytest.skip("jit needs gcc")
+    monkeypatch.chdir(tmp_path)  # CasADi writes the generated C source in the working directory
     jit = DCBFController(MPCConfig(solver="fatrop", jit=True, **SMALL))
     rng = np.random.default_rng(5)
     for _ in range(10):

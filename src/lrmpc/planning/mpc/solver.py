@@ -7,6 +7,8 @@ the constraint violation of the returned point (:func:`max_violation`).
 
 from __future__ import annotations
 
+import os
+import tempfile
 import time
 from dataclasses import dataclass
 
@@ -37,8 +39,13 @@ def solver_options(problem: DCBFProblem) -> dict:
     c = problem.config
     # calc_lam_p off: the parameter multipliers (an extra Jacobian over the 71 parameters) are never used
     common = {"expand": True, "print_time": False, "error_on_fail": False, "calc_lam_p": False}
-    if c.jit:
-        common.update(jit=True, compiler="shell", jit_options={"flags": ["-O2"], "verbose": False})
+    if c.jit:  # compiled objects go to the temporary directory; CasADi writes its C source in the working one
+        common.update(
+            jit=True,
+            compiler="shell",
+            jit_name="lrmpc_dcbf_mpc",
+            jit_options={"flags": ["-O2"], "verbose": False, "directory": tempfile.gettempdir() + os.sep},
+        )
     if c.solver == "ipopt":
         time_limit = {} if c.time_limit_s is None else {"max_wall_time": float(c.time_limit_s)}
         return {
