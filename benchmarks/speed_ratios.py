@@ -238,16 +238,7 @@ def nlp_check(recs, study=False, max_nlps=300):
         nlp,
         {"expand": True, "print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-9, "max_iter": 1000}},
     )
-    solvers = {}
-    for name, rec in recs.items():
-        rec.keep_nlps = False
-
-        def solve(*a, _r=rec):
-            sol = _r.ctl.solver.solve(*a)  # the recorder's timed call
-            ok = max_violation(pr, sol.w, sol.g, a[1], a[2]) <= pr.config.violation_tol
-            return sol.w, sol.f, ok, _r.solve_cpu[-1]
-
-        solvers[name] = solve
+    solvers = {name: _raw(rec.ctl.solver._fn, pr) for name, rec in recs.items()}  # one harness for all
     if study:
         solvers.update(study_solvers(pr))
     res = {k: [] for k in solvers}
