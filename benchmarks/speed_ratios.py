@@ -330,7 +330,8 @@ def lr_rows(args):
     try:  # time candidate_features + the PENN where the planner calls them
         import lrmpc.learning.features as feats
 
-        features, predict = feats.candidate_features, lrp.penn.predict
+        holder = getattr(lrp, "risk_model", lrp)  # the PENN lives in the planner's risk model
+        features, predict = feats.candidate_features, holder.penn.predict
 
         def timed_features(*a, **k):
             t = _clock()
@@ -347,7 +348,7 @@ def lr_rows(args):
                 finally:
                     learned[0] += _clock() - t
 
-        feats.candidate_features, lrp.penn = timed_features, TimedPENN()
+        feats.candidate_features, holder.penn = timed_features, TimedPENN()
     except AttributeError:
         learned = None
     ms = {"lr-mpc": [], "hr-mpc": []}
