@@ -196,7 +196,7 @@ def test_set_overrides_a_method_option_and_is_recorded(tmp_path, short, capsys):
     assert bench(*args, "--set", "orca.time_horizon=3", "--set", "orca.max_neighbors=4") == 0
     cfg = json.loads((out / CONFIG_FILE).read_text())["methods"]["orca"]
     assert cfg["time_horizon"] == 3.0 and isinstance(cfg["time_horizon"], float) and cfg["max_neighbors"] == 4
-    assert cfg["neighbor_dist"] == 5.0  # the others keep their defaults
+    assert cfg["neighbor_dist"] is None  # the others keep their defaults (None: the sensing range)
     capsys.readouterr()
     assert bench(*args, "--resume", "--set", "orca.time_horizon=4") == 2  # another config: refused
     assert "time_horizon" in capsys.readouterr().err
