@@ -161,7 +161,11 @@ def mpc_rows(args, out):
     variants = {"fatrop": {}, "ipopt": {"solver": "ipopt"}}
     if args.jit:
         variants["fatrop+jit"] = {"jit": True}
-    recs = {k: Recorder(HRMPCPlanner.from_overrides(mpc=v), keep_nlps=(k == "fatrop")) for k, v in variants.items()}
+    recs = {}
+    for k, v in variants.items():
+        t0 = time.perf_counter()
+        recs[k] = Recorder(HRMPCPlanner.from_overrides(mpc=v), keep_nlps=(k == "fatrop"))
+        recs[k].build_s = time.perf_counter() - t0  # wall time: building the NLP and its solver
     for seq in seqs:  # interleaved per decision: each planner keeps its own warm start
         for rec in recs.values():
             rec.planner.reset(seed=0)
@@ -286,6 +290,25 @@ def fixed_call_ms(rec, max_nlps=200) -> float:
         fn(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=pr.lbg, ubg=pr.ubg)
         ms.append((_clock() - t0) * 1e3)
     return float(np.median(ms))
+
+
+def fatrop_memory_check(rec, n=50) -> tuple[int, int]:
+    """On ``n`` recorded NLPs: solve another NLP with the stage-0 slacks fixed (``lbx == ubx = 0``) on
+    one solver, then this NLP with its usual bounds on it and on a fresh solver; count differences."""
+    from lrmpc.planning.mpc.solver import NlpSolver
+
+    pr = rec.ctl.problem
+    used, fresh = NlpSolver(pr), NlpSolver(pr)
+    nlps = rec.nlps[:: max(1, len(rec.nlps) // n)][:n]
+    changed = 0
+    for i, (p, lbx, ubx, x0, lg, lx) in enumerate(nlps):
+        q = nlps[i - 1]
+        fixed = q[2].copy()
+        fixed[[pr.s_idx[0], pr.z_idx[0]]] = 0.0
+        used.solve(q[0], q[1], fixed, q[3], q[4], q[5])
+        a, b = used.solve(p, lbx, ubx, x0, lg, lx), fresh.solve(p, lbx, ubx, x0, lg, lx)
+        changed += bool(np.abs(a.w - b.w).max() > 0)
+    return changed, len(nlps)
 
 
 def episode_rows(args):
@@ -609,6 +632,12 @@ def main(argv=None):
             f"{np.median(ms - solve):5.2f}; iterations median {np.median(rec.iters):.0f}, p99 {_q(rec.iters, 99):.0f}"
         )
     print(f"  fatrop's fixed cost per call (the same NLPs, max_iter 0): {fixed_call_ms(recs['fatrop']):.2f} ms")
+    print("  controller build (wall s): " + ", ".join(f"{k} {r.build_s:.2f}" for k, r in recs.items()))
+    changed, n = fatrop_memory_check(recs["fatrop"])
+    print(
+        f"  a fatrop solver called once with the stage-0 slacks fixed (lbx == ubx): {changed} of its next {n} "
+        f"solves (usual bounds) differ from a fresh solver's"
+    )
     if not args.no_nlp_check:
         print("\nNLP check against IPOPT (tol 1e-9, same initial guess) on the stress test's NLPs:")
         for name, n, ms, ok, same, same_u, better, worse in nlp_check(recs, study=args.solver_study):
