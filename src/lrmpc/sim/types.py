@@ -6,6 +6,7 @@ Units: metres, m/s, seconds, world frame.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -109,17 +110,13 @@ class Observation:
     bounds: tuple[float, float, float, float] | None = None
 
     def __post_init__(self):
-        if not (np.isfinite(self.dt) and self.dt > 0):
+        if not (math.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"observation dt must be a positive number of seconds, got {self.dt!r}")
         if not self.sensing_range > 0:
             raise ValueError(f"observation sensing_range must be positive (m), got {self.sensing_range!r}")
-        if self.bounds is not None:
-            b = tuple(float(v) for v in self.bounds)
-            if len(b) != 4 or not np.all(np.isfinite(b)) or b[0] >= b[2] or b[1] >= b[3]:
-                raise ValueError(
-                    f"observation bounds must be (xmin, ymin, xmax, ymax) with min < max, got {self.bounds!r}"
-                )
-            object.__setattr__(self, "bounds", b)
+        b = self.bounds
+        if b is not None and not (len(b) == 4 and all(math.isfinite(v) for v in b) and b[0] < b[2] and b[1] < b[3]):
+            raise ValueError(f"observation bounds must be (xmin, ymin, xmax, ymax) with min < max, got {b!r}")
 
 
 def planning_region(obs: Observation, margin: float | None = None) -> tuple[float, float, float, float]:
