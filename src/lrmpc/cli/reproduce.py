@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from lrmpc.cli.common import add_backend_arguments, backend_options
+from lrmpc.cli.common import add_backend_arguments, backend_options, stderr_progress
 from lrmpc.pipelines.reproduce import STAGES
 
 #: ReproduceConfig fields settable by hidden options (``--collect-episodes`` ...) and their types.
@@ -105,13 +105,15 @@ def run(args) -> int:
                 progress=progress,
                 command=command_line(),
             )
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
+        from lrmpc import interrupts
+
         print(
             f"lrmpc reproduce: interrupted after {time.perf_counter() - t0:.0f} s; finished work is kept in "
             f"{args.out}, continue with: lrmpc reproduce --out {args.out} --resume",
             file=sys.stderr,
         )
-        return 130
+        return interrupts.exit_code(exc)
     total = sum(v["total_wall_s"] for v in result.stages.values())
     for name, v in result.stages.items():
         share = 100 * v["total_wall_s"] / total if total else 0.0
@@ -129,21 +131,8 @@ class StageProgress:
     """One rich display for all stages (a bar per stage, on stderr); log lines when stderr is not a terminal."""
 
     def __init__(self, stages: list[str], titles: dict[str, str]):
-        from rich.console import Console
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-        self.console = Console(stderr=True)
+        self.console, self.progress = stderr_progress("{task.description:<38}")
         self.live = self.console.is_terminal
-        self.progress = Progress(
-            TextColumn("{task.description:<38}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TextColumn("{task.fields[status]}"),
-            console=self.console,
-            transient=False,
-            disable=not self.live,
-        )
         self.titles = titles
         self.tasks = {s: self.progress.add_task(titles.get(s, s), total=None, start=False, status="") for s in stages}
         self.counts: dict[str, list] = {}

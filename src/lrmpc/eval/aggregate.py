@@ -1,10 +1,14 @@
 """Aggregate per-episode records (:func:`lrmpc.eval.metrics.episode_record`) into one row per (method, scenario).
 
-Definitions (paper Sec. IV-D, Table V; ``e`` runs over the ``N_total`` valid episodes of a cell):
+Definitions (paper Sec. IV-D, Table V). A cell's ``N_total = n_episodes`` counts *every* episode,
+crashed ones (``outcome == "error"``, ``n_errors``) included: a crash is a failure, so a planner that
+crashes on its hardest episodes does not look better for it. ``e`` runs over the
+``N_ran = N_total - n_errors`` episodes that ran to an outcome (``n_ran``):
 
 * ``sr = N_succ / N_total``; ``collision_rate = N_collision / N_total``; ``timeout_rate = N_timeout / N_total``;
-  each with a 95% Wilson score interval (``*_ci_low``, ``*_ci_high``), see :func:`wilson_interval`.
-* ``time_mean = (1/N_total) sum_e T_e`` and ``path_mean = (1/N_total) sum_e L_e`` over *all* episodes;
+  ``error_rate = n_errors / N_total`` (the four shares add up to 1); each with a 95% Wilson score
+  interval (``*_ci_low``, ``*_ci_high``), see :func:`wilson_interval`.
+* ``time_mean = (1/N_ran) sum_e T_e`` and ``path_mean = (1/N_ran) sum_e L_e`` over *all* episodes that ran;
   ``time_succ_mean`` / ``path_succ_mean`` the same over the ``N_succ`` successful episodes only
   (``None`` when there are none); each with a 95% percentile-bootstrap interval of the mean
   (:data:`BOOTSTRAP_RESAMPLES` resamples, seeded with :data:`BOOTSTRAP_SEED`), see :func:`bootstrap_ci`.
@@ -12,16 +16,21 @@ Definitions (paper Sec. IV-D, Table V; ``e`` runs over the ``N_total`` valid epi
   ``zone_<z>_time_ratio = sum_e zone_<z>_time_e / sum_e H_e`` (Zone Time Ratio), with ``H_e`` the
   number of humans of episode ``e``: the denominator sums the humans of *all* episodes of the cell,
   the numerator sums over all humans of all episodes (``None`` when the cell has no humans at all).
-* ``<m>_mean`` for each extra metric ``m`` of :data:`EXTRA_METRICS`: the mean over the episodes where
-  the metric is defined (not ``None``); for the metrics of :data:`OPTIONAL_METRICS`, ``<m>_n`` says how
-  many those were (e.g. ``path_efficiency`` is defined on successful episodes only). ``collision_human`` / ``collision_obstacle`` / ``failure_to_progress`` means are rates.
-* ``decision_ms_median`` = median over episodes of the per-episode median; ``decision_ms_p95`` = median
-  over episodes of the per-episode 95th percentile; ``decision_ms_max`` = the largest per-episode
-  maximum. (Records keep per-episode summaries, not every step, so these are not percentiles of the
-  pooled steps.)
+* each metric ``m`` of :data:`lrmpc.eval.metrics.METRICS`, reduced as it declares over the episodes
+  where it is defined (not ``None``): ``<m>_mean`` for a mean, ``<m>`` for a median or maximum;
+  ``<m>_n`` says how many episodes that was for an optional one (e.g. ``path_efficiency`` is defined on
+  successful episodes only). ``collision_human`` / ``collision_obstacle`` / ``failure_to_progress``
+  means are rates. ``decision_ms_median`` = median over episodes of the per-episode median;
+  ``decision_ms_p95`` = median over episodes of the per-episode 95th percentile; ``decision_ms_max`` =
+  the largest per-episode maximum. (Records keep per-episode summaries, not every step, so these are
+  not percentiles of the pooled steps.)
 
-Records with ``outcome == "error"`` (crashed episodes) are not episodes of the metrics: they are left
-out of everything above and counted in ``n_errors``.
+A crashed episode has no time, path or zones: it is left out of every mean and ratio above.
+
+Every aggregate is a function of the *set* of records: a cell's records are sorted by their key
+(:data:`~lrmpc.eval.metrics.RECORD_KEY`) before anything is computed, so the bootstrap resamples the
+same list whatever order ``episodes.jsonl`` holds them in (completion order depends on the worker
+count, the backend and resuming).
 """
 
 from __future__ import annotations
@@ -31,6 +40,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from lrmpc.eval import metrics as _metrics
 from lrmpc.eval.metrics import ZONE_NAMES
 from lrmpc.planning.registry import method_order
 from lrmpc.sim.scenario import SCENARIO_NAMES
@@ -43,34 +53,6 @@ BOOTSTRAP_RESAMPLES = 2000
 BOOTSTRAP_SEED = 0
 #: Outcome of a record written for an episode that crashed.
 ERROR_OUTCOME = "error"
-#: Per-episode metrics averaged into ``<name>_mean`` (the paper's T and L have their own columns).
-EXTRA_METRICS: tuple[str, ...] = (
-    "min_distance_m",
-    "min_ttc_s",
-    "path_efficiency",
-    "spl",
-    "collision_human",
-    "collision_obstacle",
-    "accel_mean_mps2",
-    "accel_max_mps2",
-    "jerk_mean_mps3",
-    "jerk_max_mps3",
-    "stalled_time_s",
-    "failure_to_progress",
-    "n_fallbacks",
-    "epistemic_rejection",
-    "stall_recoveries",
-)
-#: Extra metrics that can be undefined (``None``) in a record: their rows also carry ``<name>_n``.
-OPTIONAL_METRICS: tuple[str, ...] = (
-    "min_distance_m",
-    "min_ttc_s",
-    "path_efficiency",
-    "jerk_mean_mps3",
-    "jerk_max_mps3",
-    "epistemic_rejection",
-    "stall_recoveries",
-)
 
 
 def _z_value(confidence: float = CONFIDENCE) -> float:
@@ -113,6 +95,9 @@ def bootstrap_ci(
     return float(low), float(high)
 
 
+_REDUCE = {"mean": np.mean, "median": np.median, "max": np.max}
+
+
 def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
@@ -149,16 +134,25 @@ def _mean_with_ci(row: dict, name: str, values: list[float]) -> None:
     row[f"{name}_ci_low"], row[f"{name}_ci_high"] = bootstrap_ci(values)
 
 
+def record_order(record: dict) -> tuple:
+    """Sort key of a record: its :data:`~lrmpc.eval.metrics.RECORD_KEY`, the episode as a number."""
+    episode = record.get("episode")
+    number = episode if isinstance(episode, (int, float)) and not isinstance(episode, bool) else math.inf
+    return (str(record.get("method")), str(record.get("scenario")), number, str(episode))
+
+
 def summarize_cell(method: str, scenario: str, records: list[dict]) -> dict:
     """The summary row of one (method, scenario) cell (every field is defined in the module docstring)."""
+    records = sorted(records, key=record_order)
     errors = [r for r in records if r.get("outcome") == ERROR_OUTCOME]
     eps = [r for r in records if r.get("outcome") != ERROR_OUTCOME]
-    n = len(eps)
+    n = len(records)
     succ = [r for r in eps if r["outcome"] == "success"]
     row: dict = {
         "method": method,
         "scenario": scenario,
         "n_episodes": n,
+        "n_ran": len(eps),
         "n_errors": len(errors),
         "n_success": len(succ),
         "n_collision": sum(r["outcome"] == "collision" for r in eps),
@@ -167,6 +161,7 @@ def summarize_cell(method: str, scenario: str, records: list[dict]) -> dict:
     _rate(row, "sr", row["n_success"], n)
     _rate(row, "collision_rate", row["n_collision"], n)
     _rate(row, "timeout_rate", row["n_timeout"], n)
+    _rate(row, "error_rate", row["n_errors"], n)
     _mean_with_ci(row, "time_mean", [float(r["time_s"]) for r in eps])
     _mean_with_ci(row, "path_mean", [float(r["path_length_m"]) for r in eps])
     _mean_with_ci(row, "time_succ_mean", [float(r["time_s"]) for r in succ])
@@ -175,21 +170,15 @@ def summarize_cell(method: str, scenario: str, records: list[dict]) -> dict:
     for z in ZONE_NAMES:
         row[f"zone_{z}_entry_ratio"] = zone_ratio(eps, z, "entered")
         row[f"zone_{z}_time_ratio"] = zone_ratio(eps, z, "time")
-    for m in EXTRA_METRICS:
-        values = [float(r[m]) for r in eps if r.get(m) is not None]
-        row[f"{m}_mean"] = _mean(values)
-        if m in OPTIONAL_METRICS:
-            row[f"{m}_n"] = len(values)
-    for field, reduce in (
-        ("decision_ms_median", np.median),
-        ("decision_ms_p95", np.median),
-        ("decision_ms_max", np.max),
-    ):
-        values = [float(r[field]) for r in eps if r.get(field) is not None]
-        row[field] = float(reduce(values)) if values else None
+    for m in _metrics.METRICS:
+        values = [float(r[m.field]) for r in eps if r.get(m.field) is not None]
+        row[m.summary_field] = float(_REDUCE[m.reduce](values)) if values else None
+        if m.optional:
+            row[f"{m.field}_n"] = len(values)
     return row
 
 
 def summarize(records: list[dict]) -> list[dict]:
-    """One summary row per (method, scenario), in report order; error records are counted, not averaged."""
+    """One summary row per (method, scenario), in report order; error records count as failures in the
+    rates and are left out of the means (module docstring). Independent of the order of ``records``."""
     return [summarize_cell(method, scenario, recs) for (method, scenario), recs in group_records(records).items()]

@@ -6,7 +6,8 @@ A run directory holds
   seed, number of episodes, versions, git commit, start time), written atomically;
 - ``episodes.jsonl``: one record per finished episode (:func:`lrmpc.eval.metrics.episode_record`,
   or an ``outcome: "error"`` record when the episode raised), appended by the parent process only,
-  flushed and fsynced as soon as the episode finishes, in completion order.
+  flushed and fsynced as soon as the episode finishes, in completion order (read and appended
+  through :mod:`lrmpc.eval.records`, the one reader of the file).
 
 A run killed at any moment therefore keeps every finished episode (at worst the last line is
 truncated); :func:`run_benchmark` with ``resume=True`` drops such a line, checks that the stored
@@ -42,6 +43,7 @@ died (either backend) is re-run up to ``max_retries`` times and then written as 
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import json
 import math
@@ -140,9 +142,14 @@ class BenchmarkPlan:
         }
 
 
-def _split(text: str | Sequence[str]) -> list[str]:
-    items = text.split(",") if isinstance(text, str) else list(text)
-    return [item.strip() for item in items if item.strip()]
+def _split(text: str | Sequence[str], option: str = "--methods") -> list[str]:
+    """The names of a comma-separated option (or a list); an empty name between commas is an error."""
+    if not isinstance(text, str):
+        return [item.strip() for item in text if item.strip()]
+    names = [item.strip() for item in text.split(",")]
+    if len(names) > 1 and not all(names):
+        raise BenchmarkError(f"{option} {text!r} has an empty name (two commas in a row or a comma at an end)")
+    return [n for n in names if n]
 
 
 def plan_benchmark(
@@ -211,7 +218,7 @@ def plan_benchmark(
     configs = {m: method_config(m, **overrides.get(m, {})) for m in names}  # raises UnknownMethodError
 
     if isinstance(scenarios, str):
-        specs = list(SCENARIO_NAMES) if scenarios.strip() == "all" else _split(scenarios)
+        specs = list(SCENARIO_NAMES) if scenarios.strip() == "all" else _split(scenarios, "--scenarios")
     else:
         specs = list(scenarios)
     if not specs:
@@ -366,11 +373,12 @@ def check_resume_config(stored: dict, plan: BenchmarkPlan) -> list[str]:
     """Why ``plan`` cannot continue the run stored as ``stored`` (empty list: it can)."""
     current = json.loads(dump_json(plan.identity()))
     problems = []
-    if list(stored.get("methods", {})) != list(current["methods"]):
+    # the same methods and scenarios in another order are the same run (records are keyed by name)
+    if set(stored.get("methods", {})) != set(current["methods"]):
         problems.append(f"methods: stored {','.join(stored.get('methods', {}))}, now {','.join(current['methods'])}")
     else:
         problems += [f"method setting {d}" for d in _differences(stored["methods"], current["methods"])]
-    if list(stored.get("scenarios", {})) != list(current["scenarios"]):
+    if set(stored.get("scenarios", {})) != set(current["scenarios"]):
         problems.append(
             f"scenarios: stored {','.join(stored.get('scenarios', {}))}, now {','.join(current['scenarios'])}"
         )
@@ -511,10 +519,12 @@ def _run_locked(plan, out, resume, existing, truncated, config, on_start, on_rec
             on_start(todo, existing)
         t0 = time.perf_counter()
         scenarios = {s.name: s for s in plan.scenarios}
-        with EpisodeWriter(episodes_path) as writer:
-            for record in _execute(
-                executor, todo, scenarios, plan.seed, plan.faults, plan.decision_budget_ms, plan.method_overrides
-            ):
+        records = _execute(
+            executor, todo, scenarios, plan.seed, plan.faults, plan.decision_budget_ms, plan.method_overrides
+        )
+        # closing: an interrupt stops the workers at once (lrmpc.eval.executors), it does not wait for them
+        with EpisodeWriter(episodes_path) as writer, contextlib.closing(records):
+            for record in records:
                 writer.append(record)
                 result.n_run += 1
                 result.n_errors += record.get("outcome") == "error"
@@ -586,9 +596,11 @@ def _execute(
 ) -> Iterable[dict]:
     """Records of ``todo`` in completion order, from ``executor`` (:mod:`lrmpc.eval.executors`)."""
     tasks = episode_tasks(todo, scenarios, seed, faults, budget_ms, overrides)
+    results = executor.imap_unordered(run_one, tasks, on_lost=lost_record)
     try:
-        for _, record in executor.imap_unordered(run_one, tasks, on_lost=lost_record):
-            yield record
+        with contextlib.closing(results):
+            for _, record in results:
+                yield record
     except PoolBroken as exc:
         method, scenario, _, episode = exc.task[:4]
         raise BenchmarkAborted(

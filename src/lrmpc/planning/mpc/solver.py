@@ -3,15 +3,22 @@
 Both back-ends take the same inputs (parameters, bounds, a primal-dual warm start) and return a
 :class:`RawSolution`; the solver's own status is kept but never trusted alone: the caller checks
 the constraint violation of the returned point (:func:`max_violation`).
+
+CasADi consumes a ``KeyboardInterrupt`` raised inside a solve and reports a failed solve instead;
+:meth:`NlpSolver.solve` raises the signal again (:mod:`lrmpc.interrupts`), so an interrupted
+solve is never mistaken for a solver failure.
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
+from lrmpc import interrupts
 from lrmpc.planning.mpc.problem import DCBFProblem
 
 
@@ -32,10 +39,18 @@ class RawSolution:
 
 
 def solver_options(problem: DCBFProblem) -> dict:
-    """The measured settings (DESIGN "Numerics"; values and reasons in :class:`MPCConfig`). fatrop
+    """The solver options of ``problem``'s config (values in :class:`MPCConfig`, why in ``docs/tuning.md``). fatrop
     (through CasADi 3.7) takes the primal warm start only: it ignores ``lam_g0`` / ``lam_x0``."""
     c = problem.config
-    common = {"expand": True, "print_time": False, "error_on_fail": False}
+    # calc_lam_p off: the parameter multipliers (an extra Jacobian over the 71 parameters) are never used
+    common = {"expand": True, "print_time": False, "error_on_fail": False, "calc_lam_p": False}
+    if c.jit:  # compiled objects go to the temporary directory; CasADi writes its C source in the working one
+        common.update(
+            jit=True,
+            compiler="shell",
+            jit_name="lrmpc_dcbf_mpc",
+            jit_options={"flags": ["-O2"], "verbose": False, "directory": tempfile.gettempdir() + os.sep},
+        )
     if c.solver == "ipopt":
         time_limit = {} if c.time_limit_s is None else {"max_wall_time": float(c.time_limit_s)}
         return {
@@ -66,18 +81,20 @@ def solver_options(problem: DCBFProblem) -> dict:
 class NlpSolver:
     """A raw ``nlpsol`` of ``problem`` with the back-end ``problem.config.solver``."""
 
+    @interrupts.unswallowed()
     def __init__(self, problem: DCBFProblem):
         import casadi as ca
 
         self.problem = problem
         nlp = {"x": problem.w, "p": problem.p, "f": problem.f, "g": problem.g}
         self._fn = ca.nlpsol("dcbf_mpc", problem.config.solver, nlp, solver_options(problem))
+        self._lbg, self._ubg = ca.DM(problem.lbg), ca.DM(problem.ubg)  # converted once
 
+    @interrupts.unswallowed()
     def solve(self, p, lbx, ubx, x0, lam_g0, lam_x0) -> RawSolution:
+        """One solve; raises :class:`lrmpc.interrupts.Interrupted` if SIGINT/SIGTERM arrived during it."""
         t0 = time.perf_counter()
-        out = self._fn(
-            x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self.problem.lbg, ubg=self.problem.ubg, lam_g0=lam_g0, lam_x0=lam_x0
-        )
+        out = self._fn(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg, lam_g0=lam_g0, lam_x0=lam_x0)
         ms = (time.perf_counter() - t0) * 1e3
         stats = self._fn.stats()
         return RawSolution(
