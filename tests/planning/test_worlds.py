@@ -43,16 +43,18 @@ WORLDS = {
 }
 #: The shipped AttnRNN policy hits a static obstacle even in its own training arena with no humans
 #: (it learned obstacle avoidance only among its crowds): a limit of the model, not of the world.
+#: There it runs with its Multi-RRT guide option.
 KNOWN_POLICY_LIMITS = {("attn-rnn", "small-12x12-3m-obstacle")}
 
 
 @pytest.mark.parametrize("world", list(WORLDS))
 @pytest.mark.parametrize("method", method_names())
 def test_every_method_reaches_the_goal_in_crowd_free_worlds(method, world):
+    overrides = {}
     if (method, world) in KNOWN_POLICY_LIMITS:
-        pytest.skip("the shipped AttnRNN policy does not avoid static obstacles (see KNOWN_POLICY_LIMITS)")
+        overrides = {"guide": "multi-rrt"}  # the policy follows a path around the obstacle instead
     scenario = WORLDS[world]
-    trace = run_episode(make_planner(method), scenario, seed=3, episode=0)
+    trace = run_episode(make_planner(method, **overrides), scenario, seed=3, episode=0)
     assert trace.outcome == "success", f"{method} in {world}: {trace.outcome} after {trace.time_s:.1f} s"
     assert trace.guard_counts.get("planner_error", 0) == 0
 

@@ -58,10 +58,20 @@ def shipped_weights_path() -> Path:
 class AttnRNNPlannerConfig:
     """``weights``: a weights file of ``lrmpc train-rl`` (``None``: the shipped ones);
     ``torch_threads``: threads torch may use in this process (1 is fastest for this small network
-    and keeps parallel benchmark workers from oversubscribing the cores; 0 leaves torch's setting)."""
+    and keeps parallel benchmark workers from oversubscribing the cores; 0 leaves torch's setting).
+    ``guide``: ``"none"`` (the paper's baseline: the policy is given the goal) or ``"multi-rrt"``
+    (it is given the point one sensing range along a Multi-RRT path that keeps ``guide_clearance``
+    m from the static obstacles, as HR-MPC's guide: for worlds with obstacles the policy never
+    learned to go around)."""
 
     weights: str | None = None
     torch_threads: int = 1
+    guide: str = "none"
+    guide_clearance: float = 0.5
+
+    def __post_init__(self):
+        if self.guide not in ("none", "multi-rrt"):
+            raise ValueError(f"guide must be 'none' or 'multi-rrt', got {self.guide!r}")
 
 
 def _subset(h: HumanArrays, keep: np.ndarray) -> HumanArrays:
@@ -165,6 +175,11 @@ class AttnRNNPlanner(ConfiguredPlanner):
         self.policy, self.arch, self.meta = _load(path)
         self._initial_state = initial_state
         self.frame = TrainingFrame.from_meta(self.meta)
+        self._guide = None
+        if self.config.guide == "multi-rrt":
+            from lrmpc.planning.risk_mpc import MultiRRTGuide
+
+            self._guide = MultiRRTGuide(self.config.guide_clearance)
         if self.frame is None:
             warnings.warn(
                 f"attn-rnn: {path} does not name one training arena; observations are given to it unchanged",
@@ -179,10 +194,15 @@ class AttnRNNPlanner(ConfiguredPlanner):
         self._start = True
         if self.frame is not None:
             self.frame.reset()
+        if self._guide is not None:
+            self._guide.reset(seed)
 
     def act(self, obs: Observation, *, explain: bool = False) -> Action:
         from lrmpc.sim.env import observation_arrays
 
+        if self._guide is not None:
+            waypoint, _ = self._guide.waypoint(obs, obs.sensing_range)
+            obs = dataclasses.replace(obs, robot=dataclasses.replace(obs.robot, goal=np.asarray(waypoint, float)))
         seen = self.frame.to_training(obs) if self.frame is not None else obs
         arrays = observation_arrays(seen, self.arch.max_humans, self.arch.max_obstacles)
         action, self._state = self.policy.predict(

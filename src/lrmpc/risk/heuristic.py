@@ -29,13 +29,9 @@ import numpy as np
 class HeuristicRiskConfig:
     """Weights of the heuristic risk (see module docstring); distances in m.
 
-    Chosen values: ``lambda_dist = 1.0``, ``eps = 0.05`` m, ``lambda_dir = 2.0``, ``n_samples = 8``,
-    ``lambda_goal = 1`` (the paper's unweighted term) and ``lambda_ori = 0.3``: unweighted, the
-    orientation sum (8 samples x ``exp(-cos)`` in [0.37, 2.72], i.e. 3-22) outweighs the goal terms
-    (at most about 10 + 4), so the robot picked waypoints aligned with whichever human was nearest
-    and wandered: on training seed 1 (20 episodes each of free-aware / free-unaware) 0.3 cut the
-    mean time from 51.6 / 48.6 s to 34.2 / 32.5 s at equal or better SR (100 / 75 vs 100 / 70 %).
-    The study of the other parameters is in :class:`~lrmpc.planning.hr_mpc.HRMPCConfig`.
+    ``lambda_ori`` weights the orientation sum (8 samples x ``exp(-cos)`` in [0.37, 2.72], i.e.
+    3-22) against the goal terms (at most about 10 + 4); how the values were chosen:
+    ``docs/tuning.md``.
     """
 
     lambda_dist: float = 1.0
