@@ -413,3 +413,34 @@ def test_a_full_disk_names_the_file_asked_for_not_a_temporary_one(tmp_path):
             writer._f.close()
             writer._f = FullFile()
             writer.append({"method": "orca", "scenario": "s", "episode": 0})
+
+
+def test_a_signal_swallowed_anywhere_in_a_planner_step_still_stops_the_episode():
+    """Not only the wrapped CasADi calls: the episode loop checks the signal count once per step."""
+    import signal as _signal
+
+    import numpy as np
+
+    from lrmpc import interrupts
+    from lrmpc.eval.episode import run_episode
+    from lrmpc.planning.base import Action
+
+    class Swallower:
+        name = "swallower"
+        calls = 0
+
+        def reset(self, *, seed=None):
+            pass
+
+        def act(self, obs, *, explain=False):
+            Swallower.calls += 1
+            if Swallower.calls == 3:
+                try:  # a library that catches the KeyboardInterrupt and carries on
+                    interrupts._handler(_signal.SIGINT, None)
+                except BaseException:  # noqa: BLE001
+                    pass
+            return Action(np.zeros(2))
+
+    with pytest.raises(interrupts.Interrupted):
+        run_episode(Swallower(), builtin_scenario("free-aware"), seed=0, episode=0)
+    assert Swallower.calls == 3

@@ -101,3 +101,16 @@ def unswallowed() -> Iterator[None]:
     yield
     if _count != start:
         raise Interrupted(_last)
+
+
+def count() -> int:
+    """Signals :func:`_handler` has received in this process so far (for :func:`raise_if_since`)."""
+    return _count
+
+
+def raise_if_since(start: int) -> None:
+    """Raise :class:`Interrupted` if a signal arrived since :func:`count` was ``start``, whether or
+    not something swallowed it: a control loop calls it once per step, so a signal swallowed
+    anywhere in a planner's step (not only in a wrapped solver call) still stops the loop."""
+    if _count != start:
+        raise Interrupted(_last)

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lrmpc import interrupts
 from lrmpc.planning.base import Planner
 from lrmpc.planning.guard import GuardedPlanner
 from lrmpc.sim.faults import FaultInjector, ObservationFaults
@@ -124,6 +125,7 @@ def run_episode(
         [sim.visible_mask()],
     )
     ms, fb, reasons, dmin, expl, stats = [], [], [], [], [], []
+    signals = interrupts.count()
     while sim.outcome is None:
         obs = injector(sim.observe())
         if privileged:  # PRIVILEGED: what no robot has, for the oracle bound only
@@ -132,6 +134,7 @@ def run_episode(
         t0 = time.perf_counter()
         action = planner.act(obs, explain=explain)
         ms.append((time.perf_counter() - t0) * 1e3)
+        interrupts.raise_if_since(signals)  # a signal swallowed inside the planner still stops the episode
         fb.append(bool(action.fallback))
         reasons.append(action.explanation.get("fallback_reason", "planner") if action.fallback else None)
         stats.append(action.explanation.get("risk_stats"))
