@@ -1,0 +1,103 @@
+"""The batched rollout kernel against stepping :meth:`CrowdSim.clone` copies one by one."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from lrmpc.sim.batch import rollout_batch, tracking_command
+from lrmpc.sim.scenario import builtin_scenario
+from lrmpc.sim.simulator import CrowdSim
+
+
+def _reference(sim, target, guide, switch, n_steps, goals=None, v_pref=None, intimate=0.45, personal=1.2):
+    """One rollout with the simulator itself: clone, track ``target`` then ``guide``."""
+    s = sim.clone()
+    if goals is not None:
+        s.human_goals = goals.copy()
+        s.human_v_pref = v_pref.copy()
+    s.scenario = s.scenario.replace(crowd=dataclasses.replace(s.scenario.crowd, goal_tolerance=1e-9))
+    r = s.scenario.robot
+    cmin, n_int, n_pers, steps, tracking = np.inf, 0, 0, 0, True
+    for t in range(n_steps):
+        if tracking and (t >= switch or np.linalg.norm(target - s.robot_position) <= 0.05):
+            tracking = False
+        u = tracking_command(s.robot_position, target if tracking else guide, r.v_max, s.dt)
+        p0 = s.robot_position.copy()
+        res = s.step(u)
+        steps += 1
+        near = res.min_human_distance - s.human_radii[0] - r.radius if s.n_humans else np.inf
+        o = np.linalg.norm(s.obstacles.centers - s.robot_position, axis=1) - s.obstacles.radii - r.radius
+        cmin = min(cmin, near, o.min() if len(o) else np.inf)
+        n_int += near < intimate
+        n_pers += intimate <= near < personal
+        assert np.allclose(s.robot_position, p0 + s.dt * u)
+        if s.outcome in ("collision", "success"):
+            break
+    return s.outcome == "collision", cmin, n_int, n_pers, steps, s.outcome == "success", s.robot_position
+
+
+def _busy_state(name, seed, episode, warmup):
+    sim = CrowdSim(builtin_scenario(name), seed=seed, episode=episode)
+    for _ in range(warmup):
+        sim.step(tracking_command(sim.robot_position, sim.robot_goal, sim.scenario.robot.v_max, sim.dt))
+        if sim.outcome:
+            break
+    assert sim.outcome is None
+    return sim
+
+
+@pytest.mark.parametrize("name", ["free-unaware", "obstacle-unaware", "obstacle-aware"])
+def test_batch_matches_cloned_simulators(name):
+    sim = _busy_state(name, seed=5, episode=0, warmup=8)
+    if sim.n_humans == 0:
+        pytest.skip("empty crowd")
+    rng = np.random.default_rng(1)
+    # half the targets at random, half onto humans (collisions and zone entries to compare)
+    closest = np.argsort(np.linalg.norm(sim.human_positions - sim.robot_position, axis=1))[:3]
+    pick = rng.choice(closest, 12)
+    ahead = 0.5 * np.linalg.norm(sim.human_positions[pick] - sim.robot_position, axis=1, keepdims=True)
+    near = sim.human_positions[pick] + ahead * sim.human_velocities[pick] + rng.normal(0, 0.3, size=(12, 2))
+    targets = np.concatenate([sim.robot_position + rng.uniform(-4, 4, size=(12, 2)), near])
+    guide = sim.robot_goal * 0.5 + sim.robot_position * 0.5
+    n = sim.n_humans
+    goals = sim.human_goals + rng.normal(0, 1.0, size=(24, n, 2))
+    v_pref = sim.human_v_pref * rng.uniform(0.8, 1.2, size=(24, n))
+    # humans keep their goals in the kernel: the reference disables redraws the same way
+    out = rollout_batch(sim, targets, guide, switch_steps=10, n_steps=14, goals=goals, v_pref=v_pref)
+    for b in range(len(targets)):
+        ref = _reference(sim, targets[b], guide, 10, 14, goals[b], v_pref[b])
+        assert out.collided[b] == ref[0]
+        assert out.min_clearance[b] == pytest.approx(ref[1], abs=1e-9)
+        assert (out.intimate_steps[b], out.personal_steps[b], out.steps[b]) == ref[2:5]
+        assert out.reached_goal[b] == ref[5]
+        np.testing.assert_allclose(out.final_position[b], ref[6], atol=1e-12)
+    assert out.personal_steps.sum() > 0
+    assert out.collided.any() and out.intimate_steps.sum() > 0
+    assert sim.steps == 8 and sim.outcome is None  # the source simulator is untouched
+
+
+def test_batch_detects_a_head_on_collision_and_stops_there():
+    sim = _busy_state("free-unaware", seed=3, episode=0, warmup=0)
+    h = sim.human_positions[0]
+    out = rollout_batch(sim, np.array([h, h + 0.1]), h, switch_steps=40, n_steps=40)
+    assert out.collided.all() and (out.min_clearance < 0).all() and (out.steps < 40).all()
+    # standing still (target and guide where the robot is): no collision here; the reference agrees
+    p = sim.robot_position.copy()
+    still = rollout_batch(sim, p[None], p, switch_steps=40, n_steps=40)
+    ref = _reference(sim, p, p, 40, 40)
+    assert not still.collided[0] and not ref[0] and still.steps[0] == ref[4] == 40
+
+
+def test_batch_default_goals_are_the_simulators():
+    sim = _busy_state("free-aware", seed=7, episode=1, warmup=3)
+    t = sim.robot_position + np.array([[2.0, 1.0], [-1.0, 2.0]])
+    a = rollout_batch(sim, t, sim.robot_goal, switch_steps=4, n_steps=10)
+    b = rollout_batch(
+        sim, t, sim.robot_goal, switch_steps=4, n_steps=10,
+        goals=np.repeat(sim.human_goals[None], 2, 0), v_pref=np.repeat(sim.human_v_pref[None], 2, 0),
+    )  # fmt: skip
+    np.testing.assert_array_equal(a.final_position, b.final_position)
+    np.testing.assert_array_equal(a.min_clearance, b.min_clearance)
