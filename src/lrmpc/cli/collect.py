@@ -1,4 +1,4 @@
-"""``lrmpc collect --episodes E --seed S --out data/risk.npz [--labels heuristic|rollout|hindsight]``: the PENN's
+"""``lrmpc collect --episodes E --seed S --out data/risk.npz [--labels heuristic|rollout|hindsight|outcome]``: the PENN's
 training data, from HR-MPC episodes on a training seed (:mod:`lrmpc.pipelines.collect`)."""
 
 from __future__ import annotations
@@ -32,7 +32,8 @@ def add_parser(sub) -> None:
         choices=list(LABEL_KINDS),
         default="heuristic",
         help="label kind: heuristic (HR-MPC's risk, the paper), rollout (drive the MPC towards the candidate "
-        "on a copy of the simulator) or hindsight (the heuristic risk against where the humans actually went)",
+        "on a copy of the simulator) hindsight (the heuristic risk against where the humans actually went) or outcome (several batched "
+        "counterfactual rollouts per candidate with a tracking controller: mean outcome, spread stored too)",
     )
     p.add_argument("--scenarios", default="all", help="'all' (the four paper scenarios) or comma-separated names")
     p.add_argument(
@@ -52,7 +53,27 @@ def add_parser(sub) -> None:
         "--rollout-horizon",
         type=float,
         default=2.0,
-        help="look-ahead in s of rollout and hindsight labels (default 2)",
+        help="look-ahead in s of rollout and hindsight labels, and how long outcome rollouts track the candidate "
+        "(default 2)",
+    )
+    p.add_argument(
+        "--outcome-continue",
+        type=float,
+        default=2.0,
+        help="outcome labels: s the rollout then heads for the guide waypoint (default 2)",
+    )
+    p.add_argument("--rollouts", type=int, default=4, help="outcome labels: rollouts per candidate (default 4)")
+    p.add_argument(
+        "--intent-noise",
+        type=float,
+        default=0.35,
+        help="outcome labels: std in rad of each rollout's turn of every human's goal direction (default 0.35)",
+    )
+    p.add_argument(
+        "--speed-noise",
+        type=float,
+        default=0.15,
+        help="outcome labels: relative std of each rollout's human preferred speeds (default 0.15)",
     )
     p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="the driver's guide")
     p.add_argument(
@@ -78,10 +99,29 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from lrmpc.pipelines.collect import CollectConfig, check_training_seed, collect
+    from lrmpc.pipelines.collect import CollectConfig, CollectError, check_training_seed, collect
+    from lrmpc.pipelines.outcome import OutcomeConfig
 
     check_training_seed(args.seed)  # before anything else
+    for flag, value, ok in (
+        ("--rollouts", args.rollouts, args.rollouts >= 1),
+        ("--outcome-continue", args.outcome_continue, args.outcome_continue >= 0),
+        ("--intent-noise", args.intent_noise, args.intent_noise >= 0),
+        ("--speed-noise", args.speed_noise, args.speed_noise >= 0),
+    ):
+        if not ok:
+            raise CollectError(f"{flag} must be {'>= 1' if flag == '--rollouts' else '>= 0'}, got {value}")
+    if not args.rollout_horizon > 0:
+        raise CollectError(f"--rollout-horizon must be positive, got {args.rollout_horizon}")
+    outcome = OutcomeConfig(
+        track_s=args.rollout_horizon,
+        continue_s=args.outcome_continue,
+        n_rollouts=args.rollouts,
+        intent_noise=args.intent_noise,
+        speed_noise=args.speed_noise,
+    )
     config = CollectConfig(
+        outcome=outcome,
         labels=args.labels,
         candidates_per_step=args.candidates_per_step,
         collision_label=args.collision_label,

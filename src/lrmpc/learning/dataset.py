@@ -13,7 +13,7 @@ File layout (``numpy.savez_compressed``, nothing pickled):
 - ``meta``: a 0-d unicode array holding one JSON object::
 
       {"format": "lrmpc-risk-dataset", "format_version": 1,
-       "feature_schema": {...}, "label_kind": "heuristic" | "rollout" | "hindsight",
+       "feature_schema": {...}, "label_kind": "heuristic" | "rollout" | "hindsight" | "outcome",
        "scenarios": [...], "seeds": [...], "package_version": "0.1.0",
        "counts": {"samples": S, "features": D, "groups": G}, ...any extra keys}
 
@@ -38,7 +38,7 @@ from lrmpc.learning.features import FEATURE_SCHEMA, schema_mismatch
 
 DATASET_FORMAT = "lrmpc-risk-dataset"
 DATASET_FORMAT_VERSION = 1
-LABEL_KINDS = ("heuristic", "rollout", "hindsight")
+LABEL_KINDS = ("heuristic", "rollout", "hindsight", "outcome")
 
 
 class DatasetError(ValueError):

@@ -64,6 +64,12 @@ extra simulation (in robot-aware scenarios the crowd reacts to HR-MPC's chosen m
 candidate's). Why these choices (the horizon, "now" kept, no collision flag from the future) is
 measured in ``src/lrmpc/models/penn.md``.
 
+``outcome`` (beyond the paper): several counterfactual rollouts per candidate on the exact
+simulator state, the robot tracking the candidate with a cheap controller and then heading for the
+guide, all candidates of a decision in one compiled kernel call; the label is the mean outcome
+(collision, closest approach, zone time, progress) and its spread is stored as ``label_std``: the
+equation is in :mod:`lrmpc.pipelines.outcome`.
+
 Partial results are safe: each finished episode is written (atomically) as one shard
 ``<out-dir>/.<out-name>.parts-<config hash>/<scenario>-<episode>.npz``; a rerun of the same command
 reuses the shards it finds, and the final dataset is written atomically at the end, after which
@@ -83,6 +89,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from lrmpc.pipelines.outcome import OutcomeConfig, outcome_labels
 
 #: The benchmark's evaluation seed: never collect training data on it.
 EVALUATION_SEED = 0
@@ -131,6 +139,7 @@ class CollectConfig:
     max_steps: int | None = None
     driver: str = "hr-mpc"
     driver_checkpoint: str | None = None
+    outcome: OutcomeConfig = field(default_factory=OutcomeConfig)
 
     def __post_init__(self):
         if self.driver not in DRIVERS:
@@ -143,6 +152,8 @@ class CollectConfig:
                 raise CollectError(f"--driver-checkpoint {self.driver_checkpoint} does not exist")
         if isinstance(self.rollout, dict):
             object.__setattr__(self, "rollout", RolloutScore(**self.rollout))
+        if isinstance(self.outcome, dict):
+            object.__setattr__(self, "outcome", OutcomeConfig(**self.outcome))
         from lrmpc.learning.dataset import LABEL_KINDS
 
         if self.labels not in LABEL_KINDS:
@@ -355,7 +366,8 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
     if cfg.labels == "rollout":
         rollout_ctrl = DCBFController(dataclasses.replace(planner.config.mpc, dt=sim.dt))
     horizon = max(1, int(round(cfg.rollout_horizon_s / sim.dt)))
-    feats, raws, cols = [], [], []
+    feats, raws, cols, spreads, pcols = [], [], [], [], []
+    intent_rng = np.random.default_rng([seed, scenario_index, episode, 13])
     track = HumanTrack(sim) if cfg.labels == "hindsight" else None
     pending = []  # hindsight: (step, robot position, kept candidates, guide point, sensed ids, collision)
     steps = 0
@@ -373,6 +385,13 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
             raw, col = heuristic_labels(ex, keep, cfg.collision_label)
         elif cfg.labels == "rollout":
             raw, col = rollout_labels(sim, cands[keep], guide_point, rollout_ctrl, horizon, cfg.rollout)
+        elif cfg.labels == "outcome":
+            raw, std, pcol = outcome_labels(
+                sim, cands[keep], guide_point, cfg.outcome, cfg.rollout, cfg.collision_label, intent_rng
+            )
+            col = pcol >= 1.0
+            spreads.append(std)
+            pcols.append(pcol)
         else:  # hindsight: labelled once the episode's future is known
             _, col = heuristic_labels(ex, keep, cfg.collision_label)
             pending.append((steps, obs.robot.position.copy(), cands[keep], guide_point, obs.humans.ids.copy(), col))
@@ -390,7 +409,7 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
     col = np.concatenate(cols) if cols else np.zeros(0, bool)
     from lrmpc.learning.features import FEATURE_SCHEMA
 
-    return {
+    out = {
         "scenario": scenario.name,
         "episode": episode,
         "features": np.concatenate(feats) if feats else np.zeros((0, FEATURE_SCHEMA["dim"]), np.float32),
@@ -402,6 +421,10 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
         "outcome": sim.outcome or "stopped",
         "wall_s": time.perf_counter() - t0,
     }
+    if cfg.labels == "outcome":
+        out["label_std"] = np.concatenate(spreads).astype(np.float32) if spreads else np.zeros(0, np.float32)
+        out["collision_prob"] = np.concatenate(pcols).astype(np.float32) if pcols else np.zeros(0, np.float32)
+    return out
 
 
 # --------------------------------------------------------------------------------------------------
@@ -424,13 +447,18 @@ def _shard_dir(out: Path, identity: dict) -> Path:
     return out.parent / f".{out.name}.parts-{digest}"
 
 
+#: per-sample arrays of an episode's result; the optional ones only with some label kinds
+_SAMPLE_KEYS = ("features", "labels", "raw_labels", "collision")
+_OPTIONAL_KEYS = ("label_std", "collision_prob")
+
+
 def _save_shard(path: Path, result: dict) -> None:
     from lrmpc.io import atomic_path
 
     with atomic_path(path) as tmp:
         np.savez(
             tmp,
-            **{k: np.asarray(result[k]) for k in ("features", "labels", "raw_labels", "collision")},
+            **{k: np.asarray(result[k]) for k in _SAMPLE_KEYS + _OPTIONAL_KEYS if k in result},
             group=np.int64(result["group"]),
             stats=np.array(json.dumps({k: result[k] for k in ("steps", "outcome", "wall_s")})),
         )
@@ -439,7 +467,7 @@ def _save_shard(path: Path, result: dict) -> None:
 def _load_shard(path: Path) -> dict | None:
     try:
         with np.load(path, allow_pickle=False) as z:
-            out = {k: z[k] for k in ("features", "labels", "raw_labels", "collision")}
+            out = {k: z[k] for k in _SAMPLE_KEYS + _OPTIONAL_KEYS if k in z.files}
             out["group"] = int(z["group"])
             out.update(json.loads(str(z["stats"])))
         return out
@@ -535,8 +563,11 @@ def collect(
     d = FEATURE_SCHEMA["dim"]
     cat = {
         k: (np.concatenate([results[o][k] for o in order]) if order else np.zeros((0, d) if k == "features" else 0))
-        for k in ("features", "labels", "raw_labels", "collision")
+        for k in _SAMPLE_KEYS
     }
+    for k in _OPTIONAL_KEYS:
+        if order and all(k in results[o] for o in order):
+            cat[k] = np.concatenate([results[o][k] for o in order])
     groups = (
         np.concatenate([np.full(len(results[o]["labels"]), results[o]["group"], np.int64) for o in order])
         if order
@@ -580,7 +611,11 @@ def collect(
         cat["labels"],
         meta,
         groups=groups,
-        extra={"collision": col, "raw_labels": np.nan_to_num(cat["raw_labels"], nan=-1.0)},
+        extra={
+            "collision": col,
+            "raw_labels": np.nan_to_num(cat["raw_labels"], nan=-1.0),
+            **{k: cat[k] for k in _OPTIONAL_KEYS if k in cat},
+        },
     )
     if not errors:
         shutil.rmtree(shards, ignore_errors=True)

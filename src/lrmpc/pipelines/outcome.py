@@ -1,0 +1,99 @@
+"""Outcome labels (``lrmpc collect --labels outcome``): what happens if the robot heads for a candidate.
+
+At a decision with robot position ``p``, guide waypoint ``g`` and candidate ``c``, ``K`` counterfactual
+rollouts start from the simulator's exact state (:func:`lrmpc.sim.batch.rollout_batch`, all
+candidates x rollouts of the decision in one compiled kernel call). In rollout ``k`` the robot
+tracks ``c`` for ``T_c = track_s / dt`` steps (or until it is within 5 cm of it), then heads for
+``g`` until ``T = (track_s + continue_s) / dt`` steps, with the tracking controller
+``u = (x - p) / |x - p| min(v_max, |x - p| / dt)``; the crowd is the simulator's social force. The
+crowd's intent is what a robot cannot know, so each rollout draws it: every human's goal direction
+is turned by ``delta ~ N(0, intent_noise^2)`` about its position and its preferred speed scaled by
+``clip(1 + speed_noise z, 0.5, 1.5)``, ``z ~ N(0, 1)`` (``K = 1``: the true intent, no noise).
+
+One rollout's outcome (lower = better; surface distances; ``C`` = ``collision_label``)::
+
+    y_k = C                                                               if rollout k collided
+    y_k = lambda_dist / (max(d_min,k, 0) + eps)                           closest approach (human, obstacle)
+        + w_intimate * n_int,k / n_k + w_personal * n_pers,k / n_k        share of its n_k steps with the
+                                                                          nearest human in the intimate
+                                                                          (< 0.45 m) / personal (< 1.2 m) zone
+        + w_progress * (1 - clip((|g - p| - |g - p_k,end|) / (v_max T dt), -1, 1))   progress to the guide
+                                                                          (1 if it reached the goal)
+
+with the weights of :class:`lrmpc.pipelines.collect.RolloutScore` (``lambda_dist = 1``, ``eps =
+0.05``, ``w_intimate = 5``, ``w_personal = 2``, ``w_progress = 5``; at most 37 without a collision).
+The stored label is the mean ``y = (1/K) sum_k y_k`` (the PENN's mean target); ``label_std`` (the
+spread ``sqrt((1/K) sum_k (y_k - y)^2)``, the aleatoric part) and ``collision_prob`` (the share of
+colliding rollouts) are stored beside it. ``collision`` (the dataset's flag) is set when every
+rollout collided.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class OutcomeConfig:
+    """Outcome-label rollouts (module docstring): seconds tracking the candidate (``track_s``), then
+    heading for the guide (``continue_s``); ``n_rollouts`` K per candidate; the crowd's intent noise
+    (``intent_noise`` rad, ``speed_noise`` relative)."""
+
+    track_s: float = 2.0
+    continue_s: float = 2.0
+    n_rollouts: int = 4
+    intent_noise: float = 0.35
+    speed_noise: float = 0.15
+
+    def __post_init__(self):
+        if not (self.track_s > 0 and self.continue_s >= 0):
+            raise ValueError(f"outcome track_s must be > 0 and continue_s >= 0, got {self.track_s}, {self.continue_s}")
+        if self.n_rollouts < 1:
+            raise ValueError(f"outcome n_rollouts must be >= 1, got {self.n_rollouts}")
+        if self.intent_noise < 0 or self.speed_noise < 0:
+            raise ValueError("outcome intent_noise and speed_noise must be >= 0")
+
+
+def perturbed_intents(sim, k: int, cfg: OutcomeConfig, rng) -> tuple[np.ndarray, np.ndarray]:
+    """``k`` draws of the crowd's intent: goals ``(k, N, 2)`` and preferred speeds ``(k, N)``."""
+    n = sim.n_humans
+    if cfg.n_rollouts == 1:
+        return np.repeat(sim.human_goals[None], k, 0), np.repeat(sim.human_v_pref[None], k, 0)
+    rel = sim.human_goals - sim.human_positions
+    a = rng.normal(0.0, cfg.intent_noise, size=(k, n)) if cfg.intent_noise else np.zeros((k, n))
+    c, s = np.cos(a), np.sin(a)
+    goals = sim.human_positions + np.stack([c * rel[:, 0] - s * rel[:, 1], s * rel[:, 0] + c * rel[:, 1]], axis=-1)
+    scale = np.clip(1.0 + cfg.speed_noise * rng.standard_normal((k, n)), 0.5, 1.5)
+    return goals, sim.human_v_pref * scale
+
+
+def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, collision_label: float, rng):
+    """Outcome labels of candidates ``(M, 2)`` from the state of ``sim`` (not changed; module
+    docstring). Returns ``(mean (M,), std (M,), collision_prob (M,))``."""
+    from lrmpc.sim.batch import rollout_batch
+
+    cands = np.asarray(candidates, float).reshape(-1, 2)
+    m, K = len(cands), cfg.n_rollouts
+    track = max(1, int(round(cfg.track_s / sim.dt)))
+    total = track + int(round(cfg.continue_s / sim.dt))
+    goals, v_pref = perturbed_intents(sim, m * K, cfg, rng)
+    g = np.asarray(guide_point, float)
+    out = rollout_batch(
+        sim, np.repeat(cands, K, axis=0), g, switch_steps=track, n_steps=total, goals=goals, v_pref=v_pref,
+        intimate=score.intimate, personal=score.personal,
+    )  # fmt: skip
+    r = sim.scenario.robot
+    d0 = float(np.linalg.norm(g - sim.robot_position))
+    progress = (d0 - np.linalg.norm(g - out.final_position, axis=1)) / (r.v_max * total * sim.dt)
+    progress = np.where(out.reached_goal, 1.0, np.clip(progress, -1.0, 1.0))
+    steps = np.maximum(out.steps, 1)
+    y = (
+        score.lambda_dist / (np.maximum(out.min_clearance, 0.0) + score.eps)
+        + score.w_intimate * out.intimate_steps / steps
+        + score.w_personal * out.personal_steps / steps
+        + score.w_progress * (1.0 - progress)
+    )
+    y = np.where(out.collided, collision_label, np.minimum(y, collision_label)).reshape(m, K)
+    return y.mean(axis=1), y.std(axis=1), out.collided.reshape(m, K).mean(axis=1)
