@@ -26,7 +26,7 @@ from lrmpc.sim.scenario import builtin_scenario
 from lrmpc.sim.simulator import CrowdSim, SimulationError
 
 
-@pytest.mark.parametrize("labels", ["heuristic", "rollout", "hindsight"])
+@pytest.mark.parametrize("labels", ["heuristic", "rollout", "hindsight", "outcome"])
 def test_collect_tiny_dataset_of_each_label_kind(tmp_path, labels):
     cfg = CollectConfig(labels=labels, candidates_per_step=2, max_steps=3, rollout_horizon_s=0.5)
     out = tmp_path / "data" / "risk.npz"

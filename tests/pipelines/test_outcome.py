@@ -1,0 +1,93 @@
+"""Outcome labels: hand-computed answers in an empty arena, a sure collision, the spread of
+stochastic rollouts, the CLI end to end."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from lrmpc.cli.main import main
+from lrmpc.learning.dataset import load_dataset
+from lrmpc.pipelines.collect import RolloutScore
+from lrmpc.pipelines.outcome import OutcomeConfig, outcome_labels
+from lrmpc.sim.scenario import ObstacleConfig, builtin_scenario
+from lrmpc.sim.simulator import CrowdSim
+
+
+def _empty_sim(obstacles=()):
+    sc = builtin_scenario("free-aware")
+    sc = sc.replace(crowd=dataclasses.replace(sc.crowd, n_humans=(0, 0)), obstacles=tuple(obstacles))
+    return CrowdSim(sc, seed=1, episode=0)
+
+
+def test_empty_arena_labels_are_the_progress_term_by_hand():
+    sim = _empty_sim()  # robot at (-8, -8), v_max 1 m/s, dt 0.25 s; 2 s tracking + 2 s to the guide
+    p = sim.robot_position
+    e = np.array([1.0, 0.0])
+    guide = p + 4 * e
+    cands = np.stack([p + 2 * e, p - 2 * e, p + np.array([0.0, 2.0])])
+    cfg = OutcomeConfig(n_rollouts=1)
+    y, std, pcol = outcome_labels(sim, cands, guide, cfg, RolloutScore(), 50.0, np.random.default_rng(0))
+    # ahead: 2 m to the candidate and 2 m on to the guide = 4 m of the possible 4 m: no cost at all
+    # behind: 2 m back, 2 m forward: no progress, w_progress * 1 = 5
+    # sideways: 2 m up, then 2 s towards the guide from (-8, -6): |g - p_end| = 2 sqrt(2) - 2... by hand:
+    d_end = np.hypot(4, 2) - 2.0  # straight at the guide for 2 m
+    side = 5 * (1 - (4 - d_end) / 4)
+    np.testing.assert_allclose(y, [0.0, 5.0, side], atol=1e-9)
+    assert (std == 0).all() and (pcol == 0).all()
+
+
+def test_a_candidate_inside_an_obstacle_is_a_sure_collision():
+    sim = _empty_sim([ObstacleConfig(center=(-6.0, -8.0), radius=0.5)])
+    p = sim.robot_position
+    y, std, pcol = outcome_labels(
+        sim, np.array([[-6.0, -8.0], [-8.0, -6.0]]), p + [0, 4], OutcomeConfig(), RolloutScore(), 50.0,
+        np.random.default_rng(0),
+    )  # fmt: skip
+    assert y[0] == 50.0 and pcol[0] == 1.0 and std[0] == 0.0
+    # the other goes away from it: clearance >= 1.2 m all the way, no collision
+    assert pcol[1] == 0.0 and y[1] < 50.0
+
+
+def test_stochastic_intents_give_a_spread_and_the_true_intent_none():
+    sim = CrowdSim(builtin_scenario("free-unaware"), seed=5, episode=0)
+    for _ in range(8):
+        sim.step(np.array([0.7, 0.7]))
+    rng = np.random.default_rng(2)
+    cands = sim.robot_position + rng.uniform(-3, 3, size=(40, 2))
+    guide = sim.robot_position + [2.0, 2.0]
+    y, std, _ = outcome_labels(sim, cands, guide, OutcomeConfig(n_rollouts=8), RolloutScore(), 50.0, rng)
+    assert (std > 0).any() and (std >= 0).all() and np.isfinite(y).all()
+    y1, std1, _ = outcome_labels(sim, cands, guide, OutcomeConfig(n_rollouts=1), RolloutScore(), 50.0, rng)
+    assert (std1 == 0).all()
+    # without intent noise the K rollouts are the true future K times: the same label, no spread
+    quiet = OutcomeConfig(n_rollouts=4, intent_noise=0.0, speed_noise=0.0)
+    y4, std4, _ = outcome_labels(sim, cands, guide, quiet, RolloutScore(), 50.0, rng)
+    np.testing.assert_allclose(y4, y1, atol=1e-12)
+    assert np.allclose(std4, 0.0)
+
+
+def test_cli_collects_outcome_labels_with_spread(tmp_path):
+    out = tmp_path / "o.npz"
+    rc = main([
+        "collect", "--labels", "outcome", "--episodes", "1", "--seed", "2", "--scenarios", "free-unaware",
+        "--candidates-per-step", "0", "--max-samples", "0", "--rollouts", "3", "--workers", "1",
+        "--out", str(out),
+    ])  # fmt: skip
+    assert rc == 0
+    d = load_dataset(out)
+    assert d.meta["label_kind"] == "outcome" and d.meta["collect_config"]["outcome"]["n_rollouts"] == 3
+    assert len(d) % 81 == 0 and len(d) > 81
+    s, pc = d.extra["label_std"], d.extra["collision_prob"]
+    assert s.shape == pc.shape == d.labels.shape and (pc >= 0).all() and (pc <= 1).all()
+    assert np.array_equal(d.extra["collision"].astype(bool), pc == 1.0)
+
+
+@pytest.mark.parametrize("flag,value", [("--rollouts", "0"), ("--intent-noise", "-1"), ("--outcome-continue", "-1")])
+def test_cli_bad_outcome_options_exit_2(tmp_path, capsys, flag, value):
+    out = tmp_path / "o.npz"
+    args = ["collect", "--labels", "outcome", "--episodes", "1", "--seed", "2", flag, value, "--out", str(out)]
+    assert main(args) == 2
+    assert flag in capsys.readouterr().err and not out.exists()
