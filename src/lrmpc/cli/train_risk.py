@@ -32,6 +32,15 @@ def add_parser(sub) -> None:
     p.add_argument("--lr", type=float, default=1e-4, help="Adam learning rate (default 1e-4, the paper's)")
     p.add_argument("--val-fraction", type=float, default=0.1, help="validation share of samples/groups (0.1)")
     p.add_argument("--hidden", type=int, default=128, help="hidden layer width (default 128)")
+    p.add_argument("--batch-size", type=int, default=256, help="minibatch size (default 256, the paper's)")
+    p.add_argument(
+        "--patience", type=int, default=10, help="early stopping: epochs without a validation gain (default 10)"
+    )
+    p.add_argument(
+        "--no-spread",
+        action="store_true",
+        help="ignore the rollouts' spread (label_std) of outcome data and fit the mean labels only",
+    )
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument(
         "--jrd-threshold",
@@ -56,6 +65,8 @@ def run(args) -> int:
 
     if args.max_epochs < 1:
         raise CliError(f"--max-epochs must be >= 1, got {args.max_epochs}")
+    if args.batch_size < 1 or args.patience < 1:
+        raise CliError(f"--batch-size and --patience must be >= 1, got {args.batch_size}, {args.patience}")
     if args.threads < 1:
         raise CliError(f"--threads must be >= 1, got {args.threads}")
     if not 0 < args.cvar_eps < 1:
@@ -68,7 +79,14 @@ def run(args) -> int:
     from lrmpc.learning.train import TrainConfig
     from lrmpc.pipelines.train_risk import train_risk
 
-    config = TrainConfig(lr=args.lr, max_epochs=args.max_epochs, val_fraction=args.val_fraction, seed=args.seed)
+    config = TrainConfig(
+        lr=args.lr,
+        max_epochs=args.max_epochs,
+        val_fraction=args.val_fraction,
+        seed=args.seed,
+        batch_size=args.batch_size,
+        patience=args.patience,
+    )
     print(
         f"train: {len(data)} samples x {data.features.shape[1]} features from {data_names} "
         f"(labels: {data.meta.get('label_kind')}), {args.threads} thread(s)",
@@ -86,6 +104,7 @@ def run(args) -> int:
             jrd_threshold=args.jrd_threshold,
             cvar_threshold=args.cvar_threshold,
             data_path=str(args.data[0]) if len(args.data) == 1 else [str(p) for p in args.data],
+            spread=not args.no_spread,
             on_epoch=progress.update,
         )
     th = trained.header["thresholds"]

@@ -152,10 +152,10 @@ def split_indices(n: int, val_fraction: float, seed: int, groups=None) -> tuple[
     return np.flatnonzero(~is_val), np.flatnonzero(is_val)
 
 
-def _chunked_nll(model: PENN, x: torch.Tensor, y: torch.Tensor, chunk: int = 8192) -> torch.Tensor:
+def _chunked_nll(model: PENN, x: torch.Tensor, y: torch.Tensor, y_var=None, chunk: int = 8192) -> torch.Tensor:
     total = torch.zeros(model.ensemble_size, dtype=torch.float64)
     for s in range(0, len(x), chunk):
-        part = model.nll(x[s : s + chunk], y[s : s + chunk])
+        part = model.nll(x[s : s + chunk], y[s : s + chunk], None if y_var is None else y_var[s : s + chunk])
         total += part.double() * len(x[s : s + chunk])
     return total / len(x)
 
@@ -165,11 +165,16 @@ def train_penn(
     labels,
     *,
     groups=None,
+    label_var=None,
     config: TrainConfig | None = None,
     arch: dict | None = None,
     on_epoch: Callable[[dict], None] | None = None,
 ) -> TrainResult:
     """Train a PENN on ``features (S, D)`` and ``labels (S,)`` (module docstring for the recipe).
+
+    ``label_var`` ``(S,)`` (label units squared, optional): the variance of the samples each label
+    is the mean of (outcome labels: the rollouts' spread); the loss is then the NLL's expectation
+    over them (:meth:`~lrmpc.learning.penn.PENN.nll`).
 
     ``arch`` overrides :class:`~lrmpc.learning.penn.PENNConfig` fields (``in_dim`` comes from the
     data). ``on_epoch(info)`` is called after every epoch with ``epoch``, per-member ``train``,
@@ -194,6 +199,10 @@ def train_penn(
         yt = model.normalize_targets(torch.from_numpy(y[tr]))
         xv = model.normalize_inputs(torch.from_numpy(x[va]))
         yv = model.normalize_targets(torch.from_numpy(y[va]))
+        vt = vv = None
+        if label_var is not None:
+            lv = torch.from_numpy(np.asarray(label_var, np.float32).reshape(-1)) / model.target_std**2
+            vt, vv = lv[tr], lv[va]
 
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     opt = EnsembleAdam(model.parameters(), E, cfg.lr)
@@ -225,7 +234,7 @@ def train_penn(
             xb = xt[idx]  # E x B x D
             if cfg.input_noise > 0:
                 xb = xb + cfg.input_noise * torch.randn(xb.shape, generator=gen)
-            losses = model.nll(xb, yt[idx]) + model.bound_penalty()  # (E,)
+            losses = model.nll(xb, yt[idx], None if vt is None else vt[idx]) + model.bound_penalty()  # (E,)
             opt.zero_grad()
             losses.sum().backward()
             opt.step(active)
@@ -233,7 +242,7 @@ def train_penn(
         train_loss = (sums / n).tolist()
         model.eval()
         with torch.no_grad():
-            val_loss = _chunked_nll(model, xv, yv).tolist()
+            val_loss = _chunked_nll(model, xv, yv, vv).tolist()
 
         curve["epoch"].append(epoch)
         was_active = active.clone()
@@ -281,6 +290,7 @@ def train_penn(
         "n_train": int(len(tr)),
         "n_val": int(len(va)),
         "split": "group" if groups is not None else "iid",
+        "target_spread": label_var is not None,
         "epochs_run": len(curve["epoch"]),
         "best_epoch": best_epoch,
         "best_val_nll": best,

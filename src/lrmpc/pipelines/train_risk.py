@@ -47,6 +47,7 @@ def train_risk(
     jrd_threshold: float | None = None,
     cvar_threshold: float | None = None,
     data_path: str | list[str] | None = None,
+    spread: bool = True,
     on_epoch: Callable[[dict], None] | None = None,
 ) -> TrainedRisk:
     """Train on ``data`` (a :class:`lrmpc.learning.dataset.Dataset`) with ``config``
@@ -54,7 +55,9 @@ def train_risk(
     threads; write the checkpoint ``out`` and its curves. ``cvar_eps`` (None:
     :data:`~lrmpc.learning.thresholds.DEFAULT_CVAR_EPS`), ``jrd_threshold`` and ``cvar_threshold``
     (None: chosen on the validation split) go into the header's thresholds; ``data_path`` is
-    recorded as where the data came from. ``on_epoch`` gets each epoch's info (validation NLL per
+    recorded as where the data came from. ``spread``: when the data has ``label_std`` (outcome
+    labels), train on the NLL's expectation over the rollouts (their variance is a target too).
+    ``on_epoch`` gets each epoch's info (validation NLL per
     member, members still training)."""
     import numpy as np
     import torch
@@ -64,8 +67,15 @@ def train_risk(
     from lrmpc.learning.train import split_indices, train_header, train_penn, write_curve
 
     torch.set_num_threads(threads)
+    std = data.extra.get("label_std") if spread else None
     result = train_penn(
-        data.features, data.labels, groups=data.groups, config=config, arch={"hidden": hidden}, on_epoch=on_epoch
+        data.features,
+        data.labels,
+        groups=data.groups,
+        label_var=None if std is None else np.square(std.astype(np.float64)),
+        config=config,
+        arch={"hidden": hidden},
+        on_epoch=on_epoch,
     )
     header = train_header(result, config, data.meta)
     if data_path is not None:
