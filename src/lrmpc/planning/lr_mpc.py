@@ -26,13 +26,17 @@ from lrmpc.risk.filters import SELECTIONS
 from lrmpc.risk.model import HeuristicRisk
 
 SHIPPED_CHECKPOINT = "penn.pt"
+#: shipped PENNs by name (``checkpoint="outcome"``): ``heuristic`` is the paper's (the default),
+#: ``outcome`` the one learned from counterfactual rollouts (``src/lrmpc/models/penn_outcome.md``)
+SHIPPED_VARIANTS = {"heuristic": SHIPPED_CHECKPOINT, "outcome": "penn_outcome.pt"}
 
 
 @dataclass(frozen=True)
 class LRMPCConfig(HRMPCConfig):
     """LR-MPC: HR-MPC's guide, candidates and MPC (inherited fields) plus the learned risk.
 
-    ``checkpoint``: a PENN checkpoint path (None: the one shipped in ``lrmpc/models/penn.pt``).
+    ``checkpoint``: a PENN checkpoint path, or the name of a shipped one (:data:`SHIPPED_VARIANTS`:
+    ``"heuristic"``, ``"outcome"``); None: ``lrmpc/models/penn.pt``, the paper's heuristic-label PENN.
     ``jrd_threshold`` (``E_delta``), ``cvar_eps`` (``eps``), ``cvar_threshold`` (``mu_bar``): None
     takes the checkpoint's. ``filters``: ``"both"``, ``"epistemic"``, ``"aleatoric"`` or ``"none"``.
     ``fallback``: what to do when nothing survives (module docstring). ``select``: which survivor is
@@ -65,9 +69,9 @@ class LRMPCConfig(HRMPCConfig):
             raise ValueError(f"cvar_eps must be in (0, 1), got {self.cvar_eps}")
 
 
-def shipped_checkpoint() -> Path:
-    """Path of the PENN checkpoint shipped with the package (``lrmpc/models/penn.pt``)."""
-    return Path(str(resources.files("lrmpc") / "models" / SHIPPED_CHECKPOINT))
+def shipped_checkpoint(variant: str = "heuristic") -> Path:
+    """Path of a PENN checkpoint shipped with the package (default ``lrmpc/models/penn.pt``)."""
+    return Path(str(resources.files("lrmpc") / "models" / SHIPPED_VARIANTS[variant]))
 
 
 @functools.lru_cache(maxsize=8)
@@ -85,7 +89,10 @@ def load_risk_model(path=None):
     (a ``ValueError``) whose message names the file and says what to do."""
     from lrmpc.learning.penn import CheckpointError
 
-    p = Path(path) if path is not None else shipped_checkpoint()
+    if path is None or str(path) in SHIPPED_VARIANTS:
+        p = shipped_checkpoint("heuristic" if path is None else str(path))
+    else:
+        p = Path(path)
     if not p.is_file():
         where = "the shipped checkpoint" if path is None else "--checkpoint"
         raise CheckpointError(f"lr-mpc: {where} {p} does not exist")
