@@ -91,3 +91,13 @@ def test_cli_bad_outcome_options_exit_2(tmp_path, capsys, flag, value):
     args = ["collect", "--labels", "outcome", "--episodes", "1", "--seed", "2", flag, value, "--out", str(out)]
     assert main(args) == 2
     assert flag in capsys.readouterr().err and not out.exists()
+
+
+def test_shipped_variants_by_name():
+    from lrmpc.planning.lr_mpc import SHIPPED_VARIANTS, load_risk_model, shipped_checkpoint
+
+    assert load_risk_model("heuristic")[1] == load_risk_model(None)[1]
+    for name in SHIPPED_VARIANTS:
+        assert shipped_checkpoint(name).is_file()
+    outcome = load_risk_model("outcome")[1]
+    assert outcome["data"]["label_kind"] == "outcome" and outcome["thresholds"]["jrd"] > 0

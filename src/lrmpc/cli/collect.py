@@ -62,6 +62,12 @@ def add_parser(sub) -> None:
         default=2.0,
         help="outcome labels: s the rollout then heads for the guide waypoint (default 2)",
     )
+    p.add_argument(
+        "--progress-weight",
+        type=float,
+        default=5.0,
+        help="rollout and outcome labels: weight of the missing progress towards the guide (default 5)",
+    )
     p.add_argument("--rollouts", type=int, default=4, help="outcome labels: rollouts per candidate (default 4)")
     p.add_argument(
         "--intent-noise",
@@ -99,12 +105,13 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from lrmpc.pipelines.collect import CollectConfig, CollectError, check_training_seed, collect
+    from lrmpc.pipelines.collect import CollectConfig, CollectError, RolloutScore, check_training_seed, collect
     from lrmpc.pipelines.outcome import OutcomeConfig
 
     check_training_seed(args.seed)  # before anything else
     for flag, value, ok in (
         ("--rollouts", args.rollouts, args.rollouts >= 1),
+        ("--progress-weight", args.progress_weight, args.progress_weight >= 0),
         ("--outcome-continue", args.outcome_continue, args.outcome_continue >= 0),
         ("--intent-noise", args.intent_noise, args.intent_noise >= 0),
         ("--speed-noise", args.speed_noise, args.speed_noise >= 0),
@@ -122,6 +129,7 @@ def run(args) -> int:
     )
     config = CollectConfig(
         outcome=outcome,
+        rollout=RolloutScore(w_progress=args.progress_weight),
         labels=args.labels,
         candidates_per_step=args.candidates_per_step,
         collision_label=args.collision_label,
