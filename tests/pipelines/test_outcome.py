@@ -28,7 +28,7 @@ def test_empty_arena_labels_are_the_progress_term_by_hand():
     e = np.array([1.0, 0.0])
     guide = p + 4 * e
     cands = np.stack([p + 2 * e, p - 2 * e, p + np.array([0.0, 2.0])])
-    cfg = OutcomeConfig(n_rollouts=1)
+    cfg = OutcomeConfig(n_rollouts=1, continue_s=2.0, w_progress=5.0)
     y, std, pcol = outcome_labels(sim, cands, guide, cfg, RolloutScore(), 50.0, np.random.default_rng(0))
     # ahead: 2 m to the candidate and 2 m on to the guide = 4 m of the possible 4 m: no cost at all
     # behind: 2 m back, 2 m forward: no progress, w_progress * 1 = 5

@@ -59,14 +59,15 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--outcome-continue",
         type=float,
-        default=2.0,
-        help="outcome labels: s the rollout then heads for the guide waypoint (default 2)",
+        default=1.0,
+        help="outcome labels: s the rollout then heads for the guide waypoint (default 1)",
     )
     p.add_argument(
         "--progress-weight",
         type=float,
-        default=5.0,
-        help="rollout and outcome labels: weight of the missing progress towards the guide (default 5)",
+        default=None,
+        help="rollout and outcome labels: weight of the missing progress towards the guide (default 5 for "
+        "rollout, 15 for outcome: see docs/outcome-labels.md)",
     )
     p.add_argument("--rollouts", type=int, default=4, help="outcome labels: rollouts per candidate (default 4)")
     p.add_argument(
@@ -111,7 +112,7 @@ def run(args) -> int:
     check_training_seed(args.seed)  # before anything else
     for flag, value, ok in (
         ("--rollouts", args.rollouts, args.rollouts >= 1),
-        ("--progress-weight", args.progress_weight, args.progress_weight >= 0),
+        ("--progress-weight", args.progress_weight, args.progress_weight is None or args.progress_weight >= 0),
         ("--outcome-continue", args.outcome_continue, args.outcome_continue >= 0),
         ("--intent-noise", args.intent_noise, args.intent_noise >= 0),
         ("--speed-noise", args.speed_noise, args.speed_noise >= 0),
@@ -120,7 +121,9 @@ def run(args) -> int:
             raise CollectError(f"{flag} must be {'>= 1' if flag == '--rollouts' else '>= 0'}, got {value}")
     if not args.rollout_horizon > 0:
         raise CollectError(f"--rollout-horizon must be positive, got {args.rollout_horizon}")
+    weight = {} if args.progress_weight is None else {"w_progress": args.progress_weight}
     outcome = OutcomeConfig(
+        **weight,
         track_s=args.rollout_horizon,
         continue_s=args.outcome_continue,
         n_rollouts=args.rollouts,
@@ -129,7 +132,7 @@ def run(args) -> int:
     )
     config = CollectConfig(
         outcome=outcome,
-        rollout=RolloutScore(w_progress=args.progress_weight),
+        rollout=RolloutScore(**weight),
         labels=args.labels,
         candidates_per_step=args.candidates_per_step,
         collision_label=args.collision_label,

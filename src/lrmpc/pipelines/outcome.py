@@ -3,8 +3,8 @@
 At a decision with robot position ``p``, guide waypoint ``g`` and candidate ``c``, ``K`` counterfactual
 rollouts start from the simulator's exact state (:func:`lrmpc.sim.batch.rollout_batch`, all
 candidates x rollouts of the decision in one compiled kernel call). In rollout ``k`` the robot
-tracks ``c`` for ``T_c = track_s / dt`` steps (or until it is within 5 cm of it), then heads for
-``g`` until ``T = (track_s + continue_s) / dt`` steps, with the tracking controller
+tracks ``c`` for ``T_c = track_s / dt`` steps (2 s) (or until it is within 5 cm of it), then heads for
+``g`` until ``T = (track_s + continue_s) / dt`` steps (3 s), with the tracking controller
 ``u = (x - p) / |x - p| min(v_max, |x - p| / dt)``; the crowd is the simulator's social force. The
 crowd's intent is what a robot cannot know, so each rollout draws it: every human's goal direction
 is turned by ``delta ~ N(0, intent_noise^2)`` about its position and its preferred speed scaled by
@@ -21,7 +21,10 @@ One rollout's outcome (lower = better; surface distances; ``C`` = ``collision_la
                                                                           (1 if it reached the goal)
 
 with the weights of :class:`lrmpc.pipelines.collect.RolloutScore` (``lambda_dist = 1``, ``eps =
-0.05``, ``w_intimate = 5``, ``w_personal = 2``, ``w_progress = 5``; at most 37 without a collision).
+0.05``, ``w_intimate = 5``, ``w_personal = 2``) and the outcome label's own progress weight
+``w_progress`` = :attr:`OutcomeConfig.w_progress` (15; the rollout label's 5 made the learned
+planner stall in crowds, docs/outcome-labels.md); at most 20 + 5 + 2 + 30 = 57 without a
+collision, capped at ``C``.
 The stored label is the mean ``y = (1/K) sum_k y_k`` (the PENN's mean target); ``label_std`` (the
 spread ``sqrt((1/K) sum_k (y_k - y)^2)``, the aleatoric part) and ``collision_prob`` (the share of
 colliding rollouts) are stored beside it. ``collision`` (the dataset's flag) is set when every
@@ -39,21 +42,22 @@ import numpy as np
 class OutcomeConfig:
     """Outcome-label rollouts (module docstring): seconds tracking the candidate (``track_s``), then
     heading for the guide (``continue_s``); ``n_rollouts`` K per candidate; the crowd's intent noise
-    (``intent_noise`` rad, ``speed_noise`` relative)."""
+    (``intent_noise`` rad, ``speed_noise`` relative); ``w_progress``: the weight of missing progress."""
 
     track_s: float = 2.0
-    continue_s: float = 2.0
+    continue_s: float = 1.0
     n_rollouts: int = 4
     intent_noise: float = 0.35
     speed_noise: float = 0.15
+    w_progress: float = 15.0
 
     def __post_init__(self):
         if not (self.track_s > 0 and self.continue_s >= 0):
             raise ValueError(f"outcome track_s must be > 0 and continue_s >= 0, got {self.track_s}, {self.continue_s}")
         if self.n_rollouts < 1:
             raise ValueError(f"outcome n_rollouts must be >= 1, got {self.n_rollouts}")
-        if self.intent_noise < 0 or self.speed_noise < 0:
-            raise ValueError("outcome intent_noise and speed_noise must be >= 0")
+        if self.intent_noise < 0 or self.speed_noise < 0 or self.w_progress < 0:
+            raise ValueError("outcome intent_noise, speed_noise and w_progress must be >= 0")
 
 
 def perturbed_intents(sim, k: int, cfg: OutcomeConfig, rng) -> tuple[np.ndarray, np.ndarray]:
@@ -71,7 +75,8 @@ def perturbed_intents(sim, k: int, cfg: OutcomeConfig, rng) -> tuple[np.ndarray,
 
 def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, collision_label: float, rng):
     """Outcome labels of candidates ``(M, 2)`` from the state of ``sim`` (not changed; module
-    docstring). Returns ``(mean (M,), std (M,), collision_prob (M,))``."""
+    docstring); ``score``: the other weights and the zone radii. Returns ``(mean (M,), std (M,),
+    collision_prob (M,))``."""
     from lrmpc.sim.batch import rollout_batch
 
     cands = np.asarray(candidates, float).reshape(-1, 2)
@@ -93,7 +98,7 @@ def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, coll
         score.lambda_dist / (np.maximum(out.min_clearance, 0.0) + score.eps)
         + score.w_intimate * out.intimate_steps / steps
         + score.w_personal * out.personal_steps / steps
-        + score.w_progress * (1.0 - progress)
+        + cfg.w_progress * (1.0 - progress)
     )
     y = np.where(out.collided, collision_label, np.minimum(y, collision_label)).reshape(m, K)
     return y.mean(axis=1), y.std(axis=1), out.collided.reshape(m, K).mean(axis=1)
