@@ -18,7 +18,6 @@ def _reference(sim, target, guide, switch, n_steps, goals=None, v_pref=None, int
     if goals is not None:
         s.human_goals = goals.copy()
         s.human_v_pref = v_pref.copy()
-    s.scenario = s.scenario.replace(crowd=dataclasses.replace(s.scenario.crowd, goal_tolerance=1e-9))
     r = s.scenario.robot
     cmin, n_int, n_pers, steps, tracking = np.inf, 0, 0, 0, True
     for t in range(n_steps):
@@ -40,7 +39,9 @@ def _reference(sim, target, guide, switch, n_steps, goals=None, v_pref=None, int
 
 
 def _busy_state(name, seed, episode, warmup):
-    sim = CrowdSim(builtin_scenario(name), seed=seed, episode=episode)
+    """A running episode whose humans never draw new goals (the kernel's humans keep theirs)."""
+    sc = builtin_scenario(name)
+    sim = CrowdSim(sc.replace(crowd=dataclasses.replace(sc.crowd, goal_tolerance=1e-9)), seed=seed, episode=episode)
     for _ in range(warmup):
         sim.step(tracking_command(sim.robot_position, sim.robot_goal, sim.scenario.robot.v_max, sim.dt))
         if sim.outcome:
