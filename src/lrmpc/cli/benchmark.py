@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from lrmpc.cli.common import (
+    CliError,
     add_artefact_arguments,
     add_backend_arguments,
     add_set_argument,
@@ -51,6 +52,14 @@ def add_parser(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue the run in --out: run only missing episodes")
     p.add_argument("--paper", action="store_true", help="show the paper's numbers next to ours in the report")
     add_artefact_arguments(p)
+    p.add_argument(
+        "--mcap-episodes",
+        type=int,
+        default=0,
+        metavar="K",
+        help="after the run, record episodes 0..K-1 of each method and scenario as OUT/recordings/METHOD/SCENARIO/"
+        "episode-K.mcap (re-run with explanations; default 0: none)",
+    )
     add_set_argument(p)
     p.set_defaults(run=run)
 
@@ -114,7 +123,17 @@ def run(args) -> int:
         **backend_options(args),
         **fault_options(args),
     )
-    prepare_run(plan, args.out, resume=args.resume)  # every check before the first write
+    if args.mcap_episodes < 0:
+        raise ValueError(f"--mcap-episodes must be >= 0, got {args.mcap_episodes}")
+    if args.mcap_episodes:
+        from lrmpc.eval.recording import require_mcap
+
+        require_mcap()
+    if args.resume and not args.out.is_dir():
+        raise CliError(f"--resume: {args.out} does not exist, so there is no run to continue; leave out --resume")
+    existing, truncated, _ = prepare_run(plan, args.out, resume=args.resume)  # every check before the first write
+    if args.resume:
+        print(_resume_note(plan, args.out, existing, truncated), file=sys.stderr)
 
     progress = _Progress(plan)
     try:
@@ -125,13 +144,20 @@ def run(args) -> int:
     except BenchmarkAborted as exc:
         print(f"lrmpc benchmark: error: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except OSError as exc:  # e.g. disk full while appending: what was finished is kept
+        episodes = args.out / EPISODES_FILE
+        kept = "; finished episodes are kept, continue with --resume" if episodes.is_file() else ""
+        print(f"lrmpc benchmark: error: {exc}{kept}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as exc:
+        from lrmpc import interrupts
+
         print(
             f"lrmpc benchmark: interrupted; finished episodes are in {args.out / 'episodes.jsonl'}, "
             f"continue with --resume",
             file=sys.stderr,
         )
-        return 130
+        return interrupts.exit_code(exc)
 
     note = f" (kept {result.n_existing} from before)" if result.n_existing else ""
     dropped = "; dropped a truncated last line" if result.truncated_line_dropped else ""
@@ -148,7 +174,27 @@ def run(args) -> int:
     print(f"report: {report} ({len(written)} file(s) in {args.out})")
     records, _ = read_records(Path(args.out) / EPISODES_FILE)
     print(sr_table(records, plan.methods, plan.scenario_names))
+    if args.mcap_episodes:
+        from lrmpc.eval.recording import RECORDINGS_DIR, record_benchmark_episodes
+
+        paths, mismatches = record_benchmark_episodes(plan, args.out, args.mcap_episodes, records)
+        print(f"recorded {len(paths)} episode(s) in {Path(args.out) / RECORDINGS_DIR}")
+        for line in mismatches:
+            print(f"lrmpc benchmark: warning: {line}", file=sys.stderr)
     return 0
+
+
+def _resume_note(plan, out: Path, existing: list[dict], truncated: bool) -> str:
+    """What ``--resume`` is about to do: episodes kept and to run, and any line it drops."""
+    from lrmpc.eval.records import EPISODES_FILE, read_records
+
+    repairs: list[str] = []
+    read_records(out / EPISODES_FILE, repairs)
+    total = len(plan.keys())
+    note = f"resuming {out}: {len(existing)} of {total} episode(s) done, {total - len(existing)} to run"
+    if truncated and not repairs:
+        note += f"; {out / EPISODES_FILE}: rewriting its last line, which lacks its newline"
+    return "; ".join([note, *repairs])
 
 
 def _where(plan, result) -> str:

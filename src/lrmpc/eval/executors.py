@@ -132,10 +132,12 @@ def run_tasks(
     each, in completion order. Returns the number of results. See the module docstring."""
     n = 0
     with make_executor(backend, workers=workers, address=address, max_retries=max_retries) as ex:
-        for i, result in ex.imap_unordered(task_fn, tasks, on_lost=on_lost):
-            n += 1
-            if on_result is not None:
-                on_result(i, result)
+        results = ex.imap_unordered(task_fn, tasks, on_lost=on_lost)
+        with contextlib.closing(results):  # closed at once on an interrupt: the workers stop
+            for i, result in results:
+                n += 1
+                if on_result is not None:
+                    on_result(i, result)
     return n
 
 
@@ -191,9 +193,8 @@ def _tracked(task_fn: Callable, i: int, *task):
 
 
 #: BLAS thread-count variables set to 1 (unless already set) for local worker processes: N workers
-#: with a multi-threaded BLAS each oversubscribe N cores (measured here: the PENN's numpy forward
-#: pass took 0.9 ms with one OpenBLAS thread and 10-170 ms with two on the loaded 2-core machine).
-#: (Ray already gives each 1-CPU task one OpenMP thread.)
+#: with a multi-threaded BLAS each oversubscribe N cores (docs/tuning.md). (Ray already gives each
+#: 1-CPU task one OpenMP thread.)
 SINGLE_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
@@ -211,6 +212,22 @@ def single_thread_blas() -> Iterator[None]:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+@contextlib.contextmanager
+def _stopping(pool: cf.ProcessPoolExecutor) -> Iterator[cf.ProcessPoolExecutor]:
+    """``pool`` until the block ends, then shut down. Ended by an exception (an interrupt, or the
+    consumer closing the generator early), its workers are terminated first instead of awaited, so
+    Ctrl-C and SIGTERM stop the run at once and the pool's queues and semaphores are released."""
+    try:
+        yield pool
+    except BaseException:
+        for process in list((getattr(pool, "_processes", None) or {}).values()):  # no public API for this
+            with contextlib.suppress(Exception):
+                process.terminate()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 class LocalExecutor:
@@ -265,8 +282,7 @@ class LocalExecutor:
         while remaining:
             done: set[int] = set()
             broken: BaseException | None = None
-            pool = self._pool(min(self.workers, len(remaining)), states)
-            try:
+            with _stopping(self._pool(min(self.workers, len(remaining)), states)) as pool:
                 futures = {pool.submit(_tracked, task_fn, i, *tasks[i]): i for i in remaining}
                 for future in cf.as_completed(futures):
                     i = futures[future]
@@ -279,8 +295,6 @@ class LocalExecutor:
                         result = _lost(on_lost, tasks[i], exc)
                     done.add(i)
                     yield i, result
-            finally:
-                pool.shutdown(wait=True, cancel_futures=True)
             if broken is None:
                 return
             suspects = [i for i in remaining if i not in done and states[i] == 1]
@@ -296,7 +310,7 @@ class LocalExecutor:
         exc: BaseException | None = None
         for _ in range(self.max_retries):
             states[i] = 0
-            with self._pool(1, states) as pool:
+            with _stopping(self._pool(1, states)) as pool:
                 try:
                     return pool.submit(_tracked, task_fn, i, *task).result()
                 except cf.process.BrokenProcessPool as err:
@@ -379,13 +393,15 @@ class RayExecutor:
             os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no reporting home on the user's behalf
             self._reaper = _start_reaper()
             try:
-                ray.init(address="local", num_cpus=self.workers, include_dashboard=False, **common)
+                with _ray_init_signals():
+                    ray.init(address="local", num_cpus=self.workers, include_dashboard=False, **common)
             except BaseException:
                 self.__exit__()
                 raise
             self.started_local = True
         else:
-            ray.init(address=target, **common)
+            with _ray_init_signals():
+                ray.init(address=target, **common)
         self._owns_connection = True
         self.connected_to = ray.get_runtime_context().gcs_address
         return self
@@ -446,6 +462,27 @@ class RayExecutor:
             for ref in pending:  # interrupted or aborted: do not leave work running on the cluster
                 with contextlib.suppress(Exception):
                     ray.cancel(ref, force=True)
+
+
+@contextlib.contextmanager
+def _ray_init_signals() -> Iterator[None]:
+    """Around ``ray.init``: the processes it starts inherit SIGINT as ignored (a terminal's Ctrl-C
+    reaches the whole process group, and a local instance's raylet and workers killed by it crash
+    the driver instead of letting it shut them down), and where ``lrmpc`` handles SIGTERM
+    (:mod:`lrmpc.interrupts`) it keeps doing so (``ray.init`` installs a handler of its own)."""
+    from lrmpc import interrupts
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous_int = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    previous_term = signal.getsignal(signal.SIGTERM)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous_int)
+        if previous_term is interrupts._handler:
+            signal.signal(signal.SIGTERM, previous_term)
 
 
 # --------------------------------------------------------------------------------------------------

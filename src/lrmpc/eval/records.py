@@ -6,10 +6,11 @@ A run directory's ``episodes.jsonl`` holds one JSON object per line, each the re
 records (``benchmark --resume``, ``report``, ``compare``, ``reproduce``) reads them through
 :func:`read_records`, so they agree on the same file:
 
-* Only the last line may be damaged (a run killed while appending): a last line that is not a
-  complete record is dropped and reported as truncated; a complete record without its final
-  newline is kept (and also reported, so that a resumed run rewrites the line). An invalid line
-  anywhere else is a :class:`RecordFileError` naming the line.
+* Only a final line without its newline may be damaged (a run killed while appending): such a
+  line that is not a complete record is dropped and reported as truncated; a complete record
+  without its final newline is kept (and also reported, so that a resumed run rewrites the line).
+  Any other invalid line, a complete last line included (every append ends with its newline, so
+  that is no interrupted append), is a :class:`RecordFileError` naming the line.
 * A key that occurs more than once is kept once: its first record that is not an error, or its
   first record if all are errors.
 * ``episodes.jsonl.gz`` (as exported by ``lrmpc reproduce``) is read the same way.
@@ -67,7 +68,7 @@ def read_records(path: str | os.PathLike, notes: list[str] | None = None) -> tup
                 raise ValueError(f"not an episode record (needs {', '.join(RECORD_KEY)})")
             record_key(record)
         except (ValueError, TypeError) as exc:
-            if last:
+            if last and not complete_end:
                 truncated = True
                 if notes is not None:
                     notes.append(f"{path}: skipped truncated last line {n}")
@@ -128,15 +129,34 @@ class EpisodeWriter:
         self._f = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 (closed in close())
 
     def append(self, record: dict) -> None:
-        self._f.write(record_line(record))
-        self._f.flush()
-        os.fsync(self._f.fileno())
+        try:
+            self._f.write(record_line(record))
+            self._f.flush()
+            os.fsync(self._f.fileno())
+        except OSError as exc:  # disk full: name the file (a cut-off line is dropped on --resume)
+            from lrmpc.io import named_os_error
+
+            raise named_os_error(exc, self.path) from exc
 
     def close(self) -> None:
-        self._f.close()
+        try:
+            self._f.close()
+        except OSError as exc:  # the rest of a line that did not fit
+            from lrmpc.io import named_os_error
+
+            raise named_os_error(exc, self.path) from exc
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
         self.close()
+
+
+def comparable(records) -> list[str]:
+    """``records`` without their wall-time fields (:data:`lrmpc.eval.metrics.TIMING_FIELDS`), as sorted
+    canonical JSON lines: two runs of the same episodes give equal lists (NaN-safe)."""
+    from lrmpc.eval.metrics import TIMING_FIELDS
+
+    rows = [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in records]
+    return sorted(dump_json(r, sort_keys=True) for r in rows)

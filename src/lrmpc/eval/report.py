@@ -6,7 +6,9 @@ Input: ``DIR/episodes.jsonl`` (one :func:`~lrmpc.eval.metrics.episode_record` pe
 * Records are read by :func:`lrmpc.eval.records.read_records` (the one reader: a damaged last line
   is skipped, an invalid line anywhere else is an error naming the line, a key kept once: its first
   non-error record); each repair is a warning and a note in the report.
-* Error records are counted and listed separately and left out of every metric.
+* A file with no record is an error (``ValueError``): there is nothing to report.
+* Error records (crashed episodes) count as failures in SR and the outcome shares (``Error (%)``),
+  are listed separately, and are left out of the means (:mod:`lrmpc.eval.aggregate`).
 
 Every file is written atomically (a temporary file in ``DIR``, then ``os.replace``). matplotlib
 is imported only to draw the figures, through its Agg canvas (no pyplot, no global backend change).
@@ -20,8 +22,9 @@ import json
 import warnings
 from pathlib import Path
 
-from lrmpc.eval.aggregate import BOOTSTRAP_RESAMPLES, CONFIDENCE, ERROR_OUTCOME, summarize
-from lrmpc.eval.metrics import ZONE_NAMES
+from lrmpc.eval import metrics as _metrics
+from lrmpc.eval.aggregate import BOOTSTRAP_RESAMPLES, CONFIDENCE, ERROR_OUTCOME, record_order, summarize
+from lrmpc.eval.metrics import ZONE_NAMES, Metric
 from lrmpc.eval.paper_values import (
     PAPER_COLUMNS,
     PAPER_TABLE,
@@ -102,35 +105,32 @@ _MAIN = (
     ("T_succ (s)", "time_succ_mean", 2, 1.0),
     ("L_succ (m)", "path_succ_mean", 2, 1.0),
 )
-_EXTRA = (
-    ("Coll. (%)", "collision_rate", 1, 100.0, True),
-    ("Timeout (%)", "timeout_rate", 1, 100.0, True),
-    ("Human coll. (%)", "collision_human_mean", 1, 100.0, False),
-    ("Obst. coll. (%)", "collision_obstacle_mean", 1, 100.0, False),
-    ("Min dist (m)", "min_distance_m_mean", 2, 1.0, False),
-    ("Min TTC (s)", "min_ttc_s_mean", 2, 1.0, False),
-    ("Path eff.", "path_efficiency_mean", 3, 1.0, False),
-    ("SPL", "spl_mean", 3, 1.0, False),
-    ("Acc. mean/max (m/s²)", ("accel_mean_mps2_mean", "accel_max_mps2_mean"), 2, 1.0, False),
-    ("Jerk mean/max (m/s³)", ("jerk_mean_mps3_mean", "jerk_max_mps3_mean"), 2, 1.0, False),
-    ("Stalled (s)", "stalled_time_s_mean", 2, 1.0, False),
-    ("No progress (%)", "failure_to_progress_mean", 1, 100.0, False),
-    ("Fallbacks", "n_fallbacks_mean", 2, 1.0, False),
-    ("Epist. rejected (%)", "epistemic_rejection_mean", 1, 100.0, False),
-    ("Stall recoveries", "stall_recoveries_mean", 2, 1.0, False),
-    ("Decision ms med/p95", ("decision_ms_median", "decision_ms_p95"), 2, 1.0, False),
-)
+#: Outcome rates with their Wilson intervals, then every metric with a column (its declaration).
+_RATES = (("Coll. (%)", "collision_rate"), ("Timeout (%)", "timeout_rate"), ("Error (%)", "error_rate"))
+
+
+def _columns() -> list[tuple[str, tuple[Metric, ...]]]:
+    """``(title, metrics)`` of each column of :data:`lrmpc.eval.metrics.METRICS` (a metric that
+    ``joins`` shares the column before it)."""
+    columns: list[tuple[str, tuple[Metric, ...]]] = []
+    for m in _metrics.METRICS:
+        if m.joins and columns:
+            columns[-1] = (columns[-1][0], (*columns[-1][1], m))
+        elif m.column is not None:
+            columns.append((m.column, (m,)))
+    return columns
+
+
+def _extra_titles() -> list[str]:
+    return [title for title, _ in _RATES] + [title for title, _ in _columns()]
 
 
 def _extra_cells(row: dict | None) -> list[str]:
-    cells = []
-    for _, key, digits, scale, ci in _EXTRA:
-        if row is None:
-            cells.append(MISSING)
-        elif isinstance(key, tuple):
-            cells.append(" / ".join(_fmt(row.get(k), digits, scale) for k in key))
-        else:
-            cells.append(_with_ci(row, key, digits, scale) if ci else _fmt(row.get(key), digits, scale))
+    if row is None:
+        return [MISSING] * len(_extra_titles())
+    cells = [_with_ci(row, key, 1, 100.0) for _, key in _RATES]
+    for _, metrics in _columns():
+        cells.append(" / ".join(_fmt(row.get(m.summary_field), m.digits, m.scale) for m in metrics))
     return cells
 
 
@@ -141,7 +141,7 @@ def scenario_table(scenario: str, rows: list[dict], *, paper: bool = False) -> l
         header.append(title)
         if paper and name in PAPER_COLUMNS:
             header.append("paper")
-    header += [title for title, *_ in _EXTRA] + ["Errors"]
+    header += _extra_titles() + ["Errors"]
     body = []
     for row in rows:
         ref = paper_row(scenario, row["method"]) if paper else None
@@ -249,14 +249,14 @@ def render_report(
     figures: dict[str, str] | None = None,
 ) -> str:
     """The text of ``report.md``."""
-    n_valid = sum(r["n_episodes"] for r in rows)
-    out = [
-        "# Benchmark report",
-        "",
-        f"{n_valid} episodes in {len(rows)} (method, scenario) cells; "
-        f"{len(errors)} crashed episode(s) excluded from the metrics.",
-        "",
-    ]
+    n_total = sum(r["n_episodes"] for r in rows)
+    crashed = (
+        f"{len(errors)} of them crashed: counted as failures in SR and the outcome shares (Error %), "
+        "left out of the means and zone ratios."
+        if errors
+        else "none crashed."
+    )
+    out = ["# Benchmark report", "", f"{n_total} episodes in {len(rows)} (method, scenario) cells; {crashed}", ""]
     out += _config_lines(config)
     if notes:
         out += ["## Warnings", "", *[f"- {n}" for n in notes], ""]
@@ -288,8 +288,9 @@ def render_report(
     out += [
         "## Definitions",
         "",
-        f"SR, collision and timeout rates with {level}% Wilson intervals; means with {level}% percentile-"
-        f"bootstrap intervals ({BOOTSTRAP_RESAMPLES} seeded resamples). T and L are averaged over all episodes, "
+        f"SR, collision, timeout and error rates over all N episodes (a crashed episode is a failure) with "
+        f"{level}% Wilson intervals; means with {level}% percentile-bootstrap intervals ({BOOTSTRAP_RESAMPLES} "
+        "seeded resamples of the records sorted by episode). T and L are averaged over all episodes that ran, "
         "T_succ and L_succ over successful ones; zone ratios divide by the humans of all episodes "
         "(paper Sec. IV-D). Every per-episode metric is defined in `lrmpc.eval.metrics`, every aggregate in "
         "`lrmpc.eval.aggregate`." + (" Paper values: the paper's Tables I-IV." if paper else ""),
@@ -308,7 +309,9 @@ def write_report(run_dir: Path, *, paper: bool = False) -> list[Path]:
         raise FileNotFoundError(f"no {EPISODES_FILE} in {run_dir}")
     notes: list[str] = []
     records = read_episodes(episodes, notes)
-    errors = [r for r in records if r.get("outcome") == ERROR_OUTCOME]
+    if not records:
+        raise ValueError(f"{episodes} holds no episode record: nothing to report")
+    errors = sorted((r for r in records if r.get("outcome") == ERROR_OUTCOME), key=record_order)  # not file order
     config = None
     if (run_dir / CONFIG_FILE).is_file():
         try:
