@@ -28,7 +28,7 @@ def test_spread_alone_teaches_the_variance():
     x = rng.uniform(-3, 3, (1500, 1)).astype(np.float32)
     y = np.sin(x[:, 0]).astype(np.float32)
     spread = np.where(x[:, 0] < 0, 0.05, 0.5)
-    cfg = TrainConfig(lr=1e-3, max_epochs=120, seed=0)
+    cfg = TrainConfig(lr=2e-3, max_epochs=60, seed=0)
     res = train_penn(x, y, label_var=spread**2, config=cfg, arch={"hidden": 32})
     assert res.summary["target_spread"] is True
     grid = np.linspace(-2.8, 2.8, 57, dtype=np.float32)[:, None]

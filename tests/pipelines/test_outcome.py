@@ -72,7 +72,7 @@ def test_stochastic_intents_give_a_spread_and_the_true_intent_none():
 def test_cli_collects_outcome_labels_with_spread(tmp_path):
     out = tmp_path / "o.npz"
     rc = main([
-        "collect", "--labels", "outcome", "--episodes", "1", "--seed", "2", "--scenarios", "free-unaware",
+        "collect", "--labels", "outcome", "--episodes", "2", "--seed", "2", "--scenarios", "free-unaware",
         "--candidates-per-step", "0", "--max-samples", "0", "--rollouts", "3", "--workers", "1",
         "--out", str(out),
     ])  # fmt: skip
@@ -83,6 +83,15 @@ def test_cli_collects_outcome_labels_with_spread(tmp_path):
     s, pc = d.extra["label_std"], d.extra["collision_prob"]
     assert s.shape == pc.shape == d.labels.shape and (pc >= 0).all() and (pc <= 1).all()
     assert np.array_equal(d.extra["collision"].astype(bool), pc == 1.0)
+    # and it trains end to end, the spread as a target, thresholds re-derived for the new model
+    from lrmpc.learning.penn import load_checkpoint
+
+    ckpt = tmp_path / "p.pt"
+    args = ["train-risk", "--data", str(out), "--out", str(ckpt), "--batch-size", "128", "--patience", "2"]
+    assert main([*args, "--max-epochs", "3", "--val-fraction", "0.5"]) == 0
+    _, header = load_checkpoint(ckpt)
+    assert header["training"]["summary"]["target_spread"] is True and header["training"]["config"]["batch_size"] == 128
+    assert header["thresholds"]["jrd"] > 0 and header["data"]["label_kind"] == "outcome"
 
 
 @pytest.mark.parametrize("flag,value", [("--rollouts", "0"), ("--intent-noise", "-1"), ("--outcome-continue", "-1")])
