@@ -99,8 +99,7 @@ def unswallowed() -> Iterator[None]:
     install_if_default()
     start = _count
     yield
-    if _count != start:
-        raise Interrupted(_last)
+    raise_if_since(start)
 
 
 def count() -> int:

@@ -14,6 +14,7 @@ The privileged channel: a planner that declares ``privileged = True`` (only ``or
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -86,6 +87,16 @@ class EpisodeTrace:
     @property
     def n_humans(self) -> int:
         return self.human_positions.shape[1]
+
+
+def explanation_points(explanation: Mapping, key: str) -> np.ndarray:
+    """The points ``(K, 2)`` a planner explanation holds under ``key`` (candidates, a path, a
+    predicted trajectory), world frame, m; ``(0, 2)`` when the key is missing or empty."""
+    value = explanation.get(key)
+    if value is None:
+        return np.empty((0, 2))
+    arr = np.asarray(value, dtype=float)
+    return arr.reshape(-1, 2) if arr.size else np.empty((0, 2))
 
 
 def run_episode(

@@ -322,7 +322,7 @@ def risk_stats(trace: EpisodeTrace) -> dict[str, float | int | None]:
     candidates the epistemic filter rejected (``epistemic_rejection``, None for planners without
     one) and the number of stall recoveries of the progress check (``stall_recoveries``, None for
     planners without one)."""
-    steps = [s for s in getattr(trace, "risk_stats", []) or [] if s]
+    steps = [s for s in trace.risk_stats if s]
     rejected = [s["epistemic_rejected"] for s in steps if "epistemic_rejected" in s]
     recoveries = [s["stall_recoveries"] for s in steps if "stall_recoveries" in s]
     return {

@@ -53,7 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lrmpc.eval.episode import EpisodeTrace
+from lrmpc.eval.episode import EpisodeTrace, explanation_points
 from lrmpc.io import atomic_path
 
 FRAME = "map"
@@ -199,14 +199,6 @@ def _risk_colors(risk: np.ndarray | None, n: int) -> list[dict]:
     return [_color(min(1.0, 2 * x), min(1.0, 2 * (1 - x)), 0.0) for x in u]
 
 
-def _points(expl: Mapping, key: str) -> np.ndarray:
-    value = expl.get(key)
-    if value is None:
-        return np.empty((0, 2))
-    arr = np.asarray(value, dtype=float)
-    return arr.reshape(-1, 2) if arr.size else np.empty((0, 2))
-
-
 def _mask(expl: Mapping, key: str, n: int) -> np.ndarray | None:
     value = expl.get(key)
     if value is None:
@@ -216,7 +208,7 @@ def _mask(expl: Mapping, key: str, n: int) -> np.ndarray | None:
 
 
 def _candidate_markers(t_ns: int, expl: Mapping, z: float = 0.1) -> dict:
-    cand = _points(expl, "candidates")
+    cand = explanation_points(expl, "candidates")
     n = len(cand)
     risk = expl.get("risk")
     risk = None if risk is None else np.asarray(risk, float).reshape(-1)
@@ -244,7 +236,7 @@ def _candidate_markers(t_ns: int, expl: Mapping, z: float = 0.1) -> dict:
                 t_ns, ns, i, CUBE_LIST, scale=(0.12, 0.12, 0.12), color=color, points=[_point(p, z + 0.2) for p in pts]
             )
         )
-    chosen = _points(expl, "chosen")
+    chosen = explanation_points(expl, "chosen")
     markers.append(
         _marker(
             t_ns,
@@ -269,7 +261,7 @@ def _status(trace: EpisodeTrace, k: int, expl: Mapping) -> dict:
     for key in ("mpc_status", "mpc_fallback", "filter_fallback", "chosen_index"):
         if key in expl:
             status[key] = expl[key]
-    cand = _points(expl, "candidates")
+    cand = explanation_points(expl, "candidates")
     if len(cand):
         status["n_candidates"] = len(cand)
         rejected = _mask(expl, "rejected", len(cand))
@@ -417,9 +409,9 @@ def _write_decisions(trace: EpisodeTrace, publish) -> None:
         expl = explanations[k] if k < len(explanations) and isinstance(explanations[k], Mapping) else {}
         publish("/planner/status", _status(trace, k, expl), t_ns)
         if "global_path" in expl:
-            publish("/planner/global_path", _path(t_ns, _points(expl, "global_path")), t_ns)
+            publish("/planner/global_path", _path(t_ns, explanation_points(expl, "global_path")), t_ns)
         if "predicted_trajectory" in expl:
-            predicted = np.vstack([trace.robot_positions[k], _points(expl, "predicted_trajectory")])
+            predicted = np.vstack([trace.robot_positions[k], explanation_points(expl, "predicted_trajectory")])
             publish("/planner/predicted_trajectory", _path(t_ns, predicted), t_ns)
         if "candidates" in expl:
             publish("/planner/candidates", _candidate_markers(t_ns, expl), t_ns)

@@ -25,7 +25,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Rectangle
 
-from lrmpc.eval.episode import EpisodeTrace
+from lrmpc.eval.episode import EpisodeTrace, explanation_points
 from lrmpc.io import atomic_path
 
 ROBOT_COLOR = "#f2c14e"  # yellow, as in the paper's Fig. 9
@@ -189,17 +189,9 @@ def frame_indices(n_states: int, max_frames: int) -> np.ndarray:
     return np.unique(np.linspace(0, n_states - 1, n).round().astype(int))
 
 
-def _points(expl: Mapping, key: str) -> np.ndarray:
-    value = expl.get(key)
-    if value is None:
-        return np.empty((0, 2))
-    arr = np.asarray(value, dtype=float)
-    return arr.reshape(-1, 2) if arr.size else np.empty((0, 2))
-
-
 def _split_candidates(expl: Mapping) -> tuple[np.ndarray, np.ndarray]:
     """(kept, rejected) candidate waypoints of one explanation."""
-    cand = _points(expl, "candidates")
+    cand = explanation_points(expl, "candidates")
     rejected = expl.get("rejected")
     if rejected is None or len(cand) == 0:
         return cand, np.empty((0, 2))
@@ -357,10 +349,10 @@ def animate_episode(
         kept, rej = _split_candidates(expl)
         candidates.set_offsets(kept)
         rejected.set_offsets(rej)
-        chosen.set_offsets(_points(expl, "chosen"))
-        gp = _points(expl, "global_path")
+        chosen.set_offsets(explanation_points(expl, "chosen"))
+        gp = explanation_points(expl, "global_path")
         global_path.set_data(gp[:, 0], gp[:, 1])
-        pt = _points(expl, "predicted_trajectory")
+        pt = explanation_points(expl, "predicted_trajectory")
         if len(pt):
             pt = np.vstack([rp[i], pt])
         predicted.set_data(pt[:, 0], pt[:, 1])
