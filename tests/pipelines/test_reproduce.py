@@ -181,7 +181,9 @@ def test_train_rl_gives_attn_rnn_this_runs_weights(tmp_path):
     (tmp_path / "rl").mkdir()
     shutil.copy(shipped_weights_path(), tmp_path / "rl" / rp.RL_WEIGHTS)
     plan = rp._benchmark_plan(ctx)
-    assert plan.method_overrides == {"attn-rnn": {"weights": str((tmp_path / "rl" / rp.RL_WEIGHTS).resolve())}}
+    weights = str((tmp_path / "rl" / rp.RL_WEIGHTS).resolve())
+    # the paper's set-up: AttnRNN is given the goal, without the library's guide and safety filter
+    assert plan.method_overrides == {"attn-rnn": {"guide": "none", "safety_filter": False, "weights": weights}}
     shipped = rp._benchmark_config(rp.Context(out=tmp_path, config=rp.ReproduceConfig(methods=("orca", "attn-rnn"))))
     assert shipped["weights"]["attn-rnn"]["weights"] == engine.file_digest(shipped_weights_path())
 

@@ -63,6 +63,8 @@ def test_act_with_any_number_of_humans(weights, n_humans):
 def test_deterministic_recurrent_and_reset(weights):
     obs = _obs(5)
     a, b = AttnRNNPlanner(AttnRNNPlannerConfig(weights=weights)), AttnRNNPlanner(AttnRNNPlannerConfig(weights=weights))
+    a.reset(seed=3)  # the seed of the Multi-RRT guide (the scene has an obstacle)
+    b.reset(seed=3)
     first = a.act(obs).velocity
     np.testing.assert_array_equal(b.act(obs).velocity, first)  # deterministic
     second = a.act(obs).velocity
@@ -79,8 +81,9 @@ def test_permuting_the_humans_does_not_change_the_action(weights):
         obs, humans=HumanArrays(h.positions[perm], h.velocities[perm], h.radii[perm], h.ids[perm])
     )
     planner = AttnRNNPlanner(AttnRNNPlannerConfig(weights=weights))
+    planner.reset(seed=1)
     first = planner.act(obs).velocity
-    planner.reset()
+    planner.reset(seed=1)
     np.testing.assert_allclose(planner.act(permuted).velocity, first, atol=1e-6)
 
 

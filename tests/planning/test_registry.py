@@ -23,8 +23,11 @@ from lrmpc.planning.registry import (
     PlannerSpec,
     artefact_overrides,
     make_planner,
+    method_config,
     method_names,
     paper_methods,
+    reproduced_methods,
+    spec,
 )
 
 _DEFAULT: dict[str, Path] = {}
@@ -124,8 +127,10 @@ def test_the_demo_takes_the_toy_checkpoint_and_a_flag_no_method_has_is_one_clear
 
 
 def test_specs_order_lists_and_paper_names(toy):
-    assert method_names() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc", "toy", "oracle"]
+    assert method_names() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc", "lr-mpc-outcome", "toy", "oracle"]
     assert paper_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc"]  # the toy is not in the paper
+    # lrmpc reproduce: the paper's methods and their variants
+    assert reproduced_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc", "lr-mpc-outcome"]
     assert artefact_overrides(["orca", "toy", "lr-mpc"], "checkpoint", "x.pt") == {
         "toy": {"checkpoint": "x.pt"},
         "lr-mpc": {"checkpoint": "x.pt"},
@@ -133,3 +138,22 @@ def test_specs_order_lists_and_paper_names(toy):
     assert artefact_overrides(["attn-rnn"], "weights", "w.pt") == {"attn-rnn": {"weights": "w.pt"}}
     assert make_planner("toy").speed == 1.0
     assert toy.artefacts[0].default_path() == default_checkpoint()
+
+
+def test_a_variant_is_its_method_with_its_options():
+    from lrmpc.planning.lr_mpc import shipped_checkpoint
+
+    variant = make_planner("lr-mpc-outcome")
+    assert variant.config.checkpoint == "outcome"
+    assert variant.config == make_planner("lr-mpc", checkpoint="outcome").config
+    assert make_planner("lr-mpc-outcome", filters="none").config.checkpoint == "outcome"
+    assert method_config("lr-mpc-outcome")["checkpoint"] == "outcome"
+    assert spec("lr-mpc-outcome").artefacts[0].default_path() == shipped_checkpoint("outcome")
+
+
+def test_every_paper_set_up_is_a_valid_config_of_its_method():
+    for s in PLANNERS.values():
+        if s.paper_options:
+            planner = make_planner(s.name, **s.paper_options)
+            for option, value in s.paper_options.items():
+                assert getattr(planner.config, option) == value

@@ -41,20 +41,13 @@ WORLDS = {
         crowd=NO_CROWD,
     ),
 }
-#: The shipped AttnRNN policy hits a static obstacle even in its own training arena with no humans
-#: (it learned obstacle avoidance only among its crowds): a limit of the model, not of the world.
-#: There it runs with its Multi-RRT guide option.
-KNOWN_POLICY_LIMITS = {("attn-rnn", "small-12x12-3m-obstacle")}
 
 
 @pytest.mark.parametrize("world", list(WORLDS))
 @pytest.mark.parametrize("method", method_names())
 def test_every_method_reaches_the_goal_in_crowd_free_worlds(method, world):
-    overrides = {}
-    if (method, world) in KNOWN_POLICY_LIMITS:
-        overrides = {"guide": "multi-rrt"}  # the policy follows a path around the obstacle instead
     scenario = WORLDS[world]
-    trace = run_episode(make_planner(method, **overrides), scenario, seed=3, episode=0)
+    trace = run_episode(make_planner(method), scenario, seed=3, episode=0)
     assert trace.outcome == "success", f"{method} in {world}: {trace.outcome} after {trace.time_s:.1f} s"
     assert trace.guard_counts.get("planner_error", 0) == 0
 
@@ -91,6 +84,23 @@ def test_multi_rrt_guide_plans_in_the_known_map_or_around_robot_and_goal():
         # the path goes around the obstacle at the origin
         seg = np.linspace(path[:-1], path[1:], 50).reshape(-1, 2)
         assert np.linalg.norm(seg, axis=1).min() >= 3.0 + 0.3
+
+
+def test_a_robot_off_the_map_still_gets_a_path_and_never_aims_further_off():
+    from lrmpc.planning.hr_mpc import HRMPCPlanner
+    from lrmpc.sim.types import planning_region
+
+    bounds = (-6.0, -6.0, 6.0, 6.0)
+    obs = _obs(3.0, bounds, goal=(4.5, 5.0), position=(-7.3, -5.1))  # 1.3 m beyond the map's left edge
+    # the map grown by the sensing range around the robot; the goal inside it changes nothing
+    assert planning_region(obs) == (-10.3, -8.1, 6.0, 6.0)
+    assert planning_region(_obs(3.0, bounds, goal=(4.5, 5.0), position=(0.0, 0.0))) == bounds
+    planner = HRMPCPlanner.from_overrides(guide="multi-rrt")
+    ex = planner.act(obs, explain=True).explanation
+    np.testing.assert_allclose(ex["global_path"][0], obs.robot.position)
+    c = ex["candidates"]
+    assert c[:, 0].min() >= -6.0 + 0.3 and c[:, 1].min() >= -6.0 + 0.3  # on the map, less the robot radius
+    assert ex["chosen"][0] >= -6.0 + 0.3
 
 
 def test_progress_check_recovers_a_robot_that_does_not_get_closer():

@@ -5,8 +5,10 @@ Stages, each in its own directory of the output ``OUT``::
     collect/    risk.npz                 HR-MPC risk dataset on the training seed (lrmpc.pipelines.collect)
     train/      penn.pt, penn.curve.*    the PENN trained on it, thresholds from its validation split
     rl/         attn_rnn.pt              (only with train_rl) AttnRNN trained with PPO (lrmpc.learning.rl)
-    benchmark/  episodes.jsonl, ...      the paper's methods (registry specs with a paper name) on the
-                                         four scenarios, evaluation seed 0, episodes 0..N-1
+    benchmark/  episodes.jsonl, ...      the paper's methods (registry specs with a paper name, in the
+                                         paper's set-up: ``PlannerSpec.paper_options``) and their
+                                         variants (lr-mpc-outcome) on the four scenarios, evaluation
+                                         seed 0, episodes 0..N-1
                                          (lrmpc.eval.runner); a method whose artefact an earlier stage
                                          trains (``Artefact.produced_by``: lr-mpc's checkpoint, with
                                          train_rl attn-rnn's weights) uses *this run's* file
@@ -71,10 +73,10 @@ CHECKPOINT = "penn.pt"
 RL_WEIGHTS = "attn_rnn.pt"
 
 
-def _paper_methods() -> list[str]:
-    from lrmpc.planning.registry import paper_methods
+def _reproduced_methods() -> list[str]:
+    from lrmpc.planning.registry import reproduced_methods
 
-    return paper_methods()
+    return reproduced_methods()
 
 
 def _scenario_names() -> list[str]:
@@ -102,7 +104,7 @@ class ReproduceConfig:
 
     episodes: int = 100
     seed: int = 0
-    methods: tuple[str, ...] = field(default_factory=lambda: tuple(_paper_methods()))
+    methods: tuple[str, ...] = field(default_factory=lambda: tuple(_reproduced_methods()))
     scenarios: tuple[str, ...] = field(default_factory=lambda: tuple(_scenario_names()))
     scenario_time_limit: float | None = None
     collect_episodes: int = 22
@@ -301,8 +303,15 @@ def _benchmark_plan(ctx: Context):
     from lrmpc.eval.runner import plan_benchmark
 
     c = ctx.config
+    from lrmpc.planning.registry import spec
+
+    arts = _artefacts(ctx)
     overrides = {
-        m: {opt: str(path) for opt, (path, here) in arts.items() if here} for m, arts in _artefacts(ctx).items()
+        m: {
+            **spec(m).paper_options,
+            **{opt: str(path) for opt, (path, here) in arts.get(m, {}).items() if here},
+        }
+        for m in c.methods
     }
     return plan_benchmark(
         list(c.methods),

@@ -29,6 +29,7 @@ from lrmpc.planning.base import Action, ConfiguredPlanner
 from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
 
 SHIPPED_WEIGHTS = "attn_rnn.pt"
+GUIDES = ("auto", "none", "multi-rrt")
 
 
 _CACHE: dict[tuple, tuple] = {}
@@ -59,19 +60,36 @@ class AttnRNNPlannerConfig:
     """``weights``: a weights file of ``lrmpc train-rl`` (``None``: the shipped ones);
     ``torch_threads``: threads torch may use in this process (1 is fastest for this small network
     and keeps parallel benchmark workers from oversubscribing the cores; 0 leaves torch's setting).
-    ``guide``: ``"none"`` (the paper's baseline: the policy is given the goal) or ``"multi-rrt"``
-    (it is given the point one sensing range along a Multi-RRT path that keeps ``guide_clearance``
-    m from the static obstacles, as HR-MPC's guide: for worlds with obstacles the policy never
-    learned to go around)."""
+
+    The policy never learned to go around static obstacles (it collides with them even in its own
+    arena with no humans), so in a world with obstacles it is given a guide and a safety filter:
+
+    - ``guide``: ``"none"`` (the policy is given the goal), ``"multi-rrt"`` (the point one sensing
+      range along a Multi-RRT path that keeps ``guide_clearance`` m from the static obstacles, as
+      HR-MPC's guide) or ``"auto"`` (Multi-RRT when the episode's first observation has static
+      obstacles, else the goal);
+    - ``safety_filter``: the command is made safe against the static obstacles by the one-step DCBF
+      filter of :mod:`lrmpc.planning.safety` (decay ``safety_gamma`` in (0, 1], inflation
+      ``safety_margin`` m).
+
+    The paper's baseline is ``guide="none"``, ``safety_filter=False`` (the registry's ``paper_options``,
+    which ``lrmpc reproduce`` uses)."""
 
     weights: str | None = None
     torch_threads: int = 1
-    guide: str = "none"
+    guide: str = "auto"
     guide_clearance: float = 0.5
+    safety_filter: bool = True
+    safety_gamma: float = 0.5
+    safety_margin: float = 0.05
 
     def __post_init__(self):
-        if self.guide not in ("none", "multi-rrt"):
-            raise ValueError(f"guide must be 'none' or 'multi-rrt', got {self.guide!r}")
+        if self.guide not in GUIDES:
+            raise ValueError(f"guide must be one of {', '.join(GUIDES)}, got {self.guide!r}")
+        if not 0.0 < self.safety_gamma <= 1.0:
+            raise ValueError(f"safety_gamma must be in (0, 1], got {self.safety_gamma}")
+        if self.safety_margin < 0:
+            raise ValueError(f"safety_margin must be >= 0 m, got {self.safety_margin}")
 
 
 def _subset(h: HumanArrays, keep: np.ndarray) -> HumanArrays:
@@ -175,11 +193,6 @@ class AttnRNNPlanner(ConfiguredPlanner):
         self.policy, self.arch, self.meta = _load(path)
         self._initial_state = initial_state
         self.frame = TrainingFrame.from_meta(self.meta)
-        self._guide = None
-        if self.config.guide == "multi-rrt":
-            from lrmpc.planning.risk_mpc import MultiRRTGuide
-
-            self._guide = MultiRRTGuide(self.config.guide_clearance)
         if self.frame is None:
             warnings.warn(
                 f"attn-rnn: {path} does not name one training arena; observations are given to it unchanged",
@@ -194,12 +207,27 @@ class AttnRNNPlanner(ConfiguredPlanner):
         self._start = True
         if self.frame is not None:
             self.frame.reset()
-        if self._guide is not None:
-            self._guide.reset(seed)
+        self._guide = None  # chosen at the first decision (``guide="auto"`` looks at the obstacles)
+        self._guide_seed = seed
+
+    def _make_guide(self, obs: Observation):
+        """The episode's guide (config ``guide``), or None when the policy is given the goal."""
+        want = self.config.guide
+        if want == "auto":
+            want = "multi-rrt" if len(obs.obstacles) else "none"
+        if want == "none":
+            return None
+        from lrmpc.planning.risk_mpc import MultiRRTGuide
+
+        guide = MultiRRTGuide(self.config.guide_clearance)
+        guide.reset(self._guide_seed)
+        return guide
 
     def act(self, obs: Observation, *, explain: bool = False) -> Action:
         from lrmpc.sim.env import observation_arrays
 
+        if self._start:
+            self._guide = self._make_guide(obs)
         if self._guide is not None:
             waypoint, _ = self._guide.waypoint(obs, obs.sensing_range)
             obs = dataclasses.replace(obs, robot=dataclasses.replace(obs.robot, goal=np.asarray(waypoint, float)))
@@ -212,6 +240,11 @@ class AttnRNNPlanner(ConfiguredPlanner):
         velocity = np.asarray(action, dtype=float).reshape(2)
         if self.frame is not None:
             velocity = self.frame.to_world(velocity)
+        filtered = False
+        if self.config.safety_filter:
+            from lrmpc.planning.safety import filter_static
+
+            velocity, filtered = filter_static(velocity, obs, self.config.safety_gamma, self.config.safety_margin)
         explanation = {}
         if explain:
             weights = self.policy.features_extractor.last_attention
@@ -221,6 +254,7 @@ class AttnRNNPlanner(ConfiguredPlanner):
                 order = order[: self.arch.max_humans]
                 world = {int(i): p for i, p in zip(obs.humans.ids, obs.humans.positions)}
                 explanation = {
+                    "safety_filtered": filtered,
                     "attention_positions": np.array([world[int(i)] for i in h.ids[order]]).reshape(-1, 2),
                     "attention_weights": weights[0, : len(order)].copy(),
                 }

@@ -74,6 +74,11 @@ def shipped_checkpoint(variant: str = "heuristic") -> Path:
     return Path(str(resources.files("lrmpc") / "models" / SHIPPED_VARIANTS[variant]))
 
 
+def shipped_outcome_checkpoint() -> Path:
+    """Path of the shipped outcome-learned PENN (``lrmpc/models/penn_outcome.pt``)."""
+    return shipped_checkpoint("outcome")
+
+
 @functools.lru_cache(maxsize=8)
 def _load(path: str, mtime_ns: int):
     """``(NumpyPENN, header)`` of a checkpoint (cached per file version; the schema is checked)."""

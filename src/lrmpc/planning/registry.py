@@ -19,8 +19,10 @@ reach the planner itself. On a robot, wrap it once: ``guard(make_planner("orca")
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from lrmpc.planning.base import Planner
 
@@ -50,14 +52,19 @@ class Artefact:
 class PlannerSpec:
     """One method: ``name`` (registry and record name), ``factory`` (``"module:Class"``),
     ``display`` (human-readable name), ``paper`` (its name in the paper's Tables I-IV, None if the
-    paper has no such row), ``order`` (position in tables and lists, ascending), ``artefacts`` and
-    ``privileged``: it gets what no robot has (the humans' true future, :mod:`lrmpc.planning.oracle`),
+    paper has no such row), ``options`` (config options this method sets over its class's defaults:
+    a variant of another method, named in ``variant_of``), ``paper_options`` (config options that
+    differ from the defaults in the paper's set-up, which ``lrmpc reproduce`` uses), ``order`` (position in tables and lists,
+    ascending), ``artefacts`` and ``privileged``: it gets what no robot has (the humans' true future, :mod:`lrmpc.planning.oracle`),
     so it is a bound, marked in records and reports, and never a default."""
 
     name: str
     factory: str
     display: str
     paper: str | None = None
+    options: Mapping[str, Any] = field(default_factory=dict)
+    variant_of: str | None = None
+    paper_options: Mapping[str, Any] = field(default_factory=dict)
     order: int = 100
     artefacts: tuple[Artefact, ...] = ()
     privileged: bool = False
@@ -91,6 +98,7 @@ for _spec in (
         "lrmpc.planning.attn_rnn:AttnRNNPlanner",
         "AttnRNN",
         paper="AttnRNN",
+        paper_options={"guide": "none", "safety_filter": False},
         order=30,
         artefacts=(
             Artefact(
@@ -116,6 +124,22 @@ for _spec in (
                 "PENN risk checkpoint of lrmpc train-risk",
                 default="lrmpc.planning.lr_mpc:shipped_checkpoint",
                 produced_by=("train", "penn.pt"),
+            ),
+        ),
+    ),
+    PlannerSpec(
+        "lr-mpc-outcome",
+        "lrmpc.planning.lr_mpc:LRMPCPlanner",
+        "LR-MPC, outcome-learned risk",
+        options={"checkpoint": "outcome"},
+        variant_of="lr-mpc",
+        order=55,
+        artefacts=(
+            Artefact(
+                "checkpoint",
+                "checkpoint",
+                "PENN risk checkpoint (outcome labels) of lrmpc train-risk",
+                default="lrmpc.planning.lr_mpc:shipped_outcome_checkpoint",
             ),
         ),
     ),
@@ -152,6 +176,12 @@ def paper_methods() -> list[str]:
     return [n for n in method_names() if PLANNERS[n].paper is not None]
 
 
+def reproduced_methods() -> list[str]:
+    """The paper's methods and the variants of them (rows ``lrmpc reproduce`` shows), in table order."""
+    paper = set(paper_methods())
+    return [n for n in method_names() if n in paper or PLANNERS[n].variant_of in paper]
+
+
 def method_order(name: str) -> tuple[int, str]:
     """Sort key: registered methods by their ``order``, then unknown names alphabetically."""
     s = PLANNERS.get(name)
@@ -182,9 +212,9 @@ def _factory(name: str):
 
 def make_planner(name: str, **overrides) -> Planner:
     """A new planner of method ``name`` with config ``overrides`` (keyword arguments of its config)."""
-    return _factory(name).from_overrides(**overrides)
+    return _factory(name).from_overrides(**{**spec(name).options, **overrides})
 
 
 def method_config(name: str, **overrides) -> dict:
     """The fully resolved config of method ``name`` as plain data (for ``config.json``)."""
-    return _factory(name).config_dict(**overrides)
+    return _factory(name).config_dict(**{**spec(name).options, **overrides})

@@ -225,13 +225,20 @@ class RiskMPCPlanner(ConfiguredPlanner):
     # ------------------------------------------------------------------ decision
     def candidates(self, obs: Observation, guide_point: np.ndarray, view_range: float, n_angles: int | None = None):
         """``(C, 2)``: the rings at ``ring_fractions * view_range`` m (one ray towards ``guide_point``)
-        and ``guide_point`` itself."""
+        and ``guide_point`` itself; with a known map (``obs.bounds``), candidates beyond it are moved
+        onto its edge less the robot radius (the robot never aims off the map)."""
         pos = obs.robot.position
         d = guide_point - pos
         phase = float(np.arctan2(d[1], d[0])) if np.linalg.norm(d) > 1e-9 else 0.0
         radii = [f * view_range for f in self.config.ring_fractions]
         rings = ring_candidates(pos, radii, n_angles or self.config.n_angles, phase)
-        return np.vstack([rings, guide_point[None]])
+        cands = np.vstack([rings, guide_point[None]])
+        if obs.bounds is not None:
+            b, r = obs.bounds, obs.robot.radius
+            lo, hi = np.array([b[0] + r, b[1] + r]), np.array([b[2] - r, b[3] - r])
+            if np.all(lo <= hi):
+                cands = np.clip(cands, lo, hi)
+        return cands
 
     def _check_progress(self, obs: Observation) -> bool:
         """Update the progress check; True while recovering from a stall (module docstring)."""

@@ -122,17 +122,24 @@ class Observation:
 def planning_region(obs: Observation, margin: float | None = None) -> tuple[float, float, float, float]:
     """``(xmin, ymin, xmax, ymax)`` m: where a planner may search for a path.
 
-    The known map (``obs.bounds``) when there is one; otherwise the box around the robot, its goal
-    and the static obstacles, grown by ``margin`` m on every side (default: the sensing range, so a
-    detour around an obstacle next to the straight line stays inside it).
+    The known map (``obs.bounds``) when there is one, grown to hold the robot and its goal if either
+    lies outside it (by ``margin`` m around them); otherwise the box around the robot, its goal and
+    the static obstacles, grown by ``margin`` m on every side. Default ``margin``: the sensing range,
+    so a detour around an obstacle next to the straight line stays inside it.
     """
-    if obs.bounds is not None:
-        return obs.bounds
     pad = obs.sensing_range if margin is None else float(margin)
-    pts = [obs.robot.position, obs.robot.goal]
+    ends = np.vstack([obs.robot.position, obs.robot.goal])
+    if obs.bounds is not None:
+        lo, hi = np.array(obs.bounds[:2], float), np.array(obs.bounds[2:], float)
+        outside = np.any((ends < lo) | (ends > hi), axis=1)
+        if outside.any():
+            lo = np.minimum(lo, ends[outside].min(axis=0) - pad)
+            hi = np.maximum(hi, ends[outside].max(axis=0) + pad)
+        return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+    pts = [ends]
     if len(obs.obstacles):
         c, r = obs.obstacles.centers, obs.obstacles.radii[:, None]
         pts += [c - r, c + r]
-    allp = np.vstack([np.atleast_2d(p) for p in pts])
+    allp = np.vstack(pts)
     lo, hi = allp.min(axis=0) - pad, allp.max(axis=0) + pad
     return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))

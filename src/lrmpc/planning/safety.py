@@ -1,0 +1,71 @@
+"""A one-step safety filter against the static obstacles, for policies that never learned them.
+
+The filter keeps the discrete control barrier condition (the paper's DCBF, Eq. (5), with one step
+and the robot as a single integrator) for every static obstacle ``i``::
+
+    h_i(p) = ||p - c_i|| - (r_i + R + margin)              (m; >= 0 outside the inflated obstacle)
+    h_i(p + v dt) >= (1 - gamma) h_i(p)
+
+``h_i`` is convex in ``p``, so its linearisation at ``p`` lies below it and the linear condition
+``-n_i . v dt <= gamma h_i(p)`` (``n_i`` the unit vector from ``c_i`` to ``p``) implies the exact one.
+The command is the velocity closest to the policy's that meets every linear condition (a 2-D QP
+solved exactly by enumerating its active sets: at most two conditions are active at a 2-D optimum),
+scaled into the speed disk. The zero velocity meets every condition outside the obstacles, and
+scaling a feasible velocity towards zero keeps it feasible, so the result is always safe there.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from lrmpc.sim.types import Observation
+
+
+def barrier_halfplanes(obs: Observation, gamma: float, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """The linear conditions ``A v <= b`` (``A`` (K, 2), ``b`` (K,), v in m/s) of the module docstring
+    for the K static obstacles of ``obs``, with decay rate ``gamma`` in (0, 1] and ``margin`` m."""
+    o, r = obs.obstacles, obs.robot
+    if len(o) == 0:
+        return np.zeros((0, 2)), np.zeros(0)
+    offset = r.position - o.centers
+    dist = np.linalg.norm(offset, axis=1)
+    normal = offset / np.maximum(dist, 1e-12)[:, None]
+    h = dist - (o.radii + r.radius + margin)
+    return -normal * obs.dt, gamma * h
+
+
+def closest_feasible(v_ref: np.ndarray, A: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """``argmin ||v - v_ref||`` subject to ``A v <= b`` (2-D), or the zero velocity when no
+    candidate active set is feasible (the robot is already inside an inflated obstacle)."""
+    v_ref = np.asarray(v_ref, float)
+    if np.all(A @ v_ref <= b + tol):
+        return v_ref
+    candidates = []
+    for i in range(len(b)):  # one active condition: the projection onto its line
+        a = A[i]
+        candidates.append(v_ref - (a @ v_ref - b[i]) / (a @ a) * a)
+    for i, j in itertools.combinations(range(len(b)), 2):  # two active: the lines' intersection
+        M = A[[i, j]]
+        if abs(np.linalg.det(M)) > 1e-12:
+            candidates.append(np.linalg.solve(M, b[[i, j]]))
+    feasible = [v for v in candidates if np.all(A @ v <= b + tol)]
+    if not feasible:
+        return np.zeros(2)
+    return min(feasible, key=lambda v: float(np.sum((v - v_ref) ** 2)))
+
+
+def filter_static(v_ref: np.ndarray, obs: Observation, gamma: float, margin: float) -> tuple[np.ndarray, bool]:
+    """The policy's velocity ``v_ref`` (2,) m/s made safe against ``obs``'s static obstacles (module
+    docstring); returns the command and whether the filter changed it. A command the filter keeps is
+    returned as it is (the simulator applies the speed limit)."""
+    v_ref = np.asarray(v_ref, float)
+    A, b = barrier_halfplanes(obs, gamma, margin)
+    v = closest_feasible(v_ref, A, b)
+    if v is v_ref:
+        return v_ref, False
+    speed = float(np.linalg.norm(v))
+    if speed > obs.robot.v_max:
+        v = v * (obs.robot.v_max / speed)
+    return v, True
