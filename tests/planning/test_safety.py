@@ -15,6 +15,18 @@ from lrmpc.sim.scenario import CrowdConfig, ObstacleConfig, RobotConfig, Scenari
 from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
 
 
+def _slsqp(v_ref, A, b):
+    """The reference: the same QP by scipy's SLSQP."""
+    return minimize(
+        lambda x: np.sum((x - v_ref) ** 2),
+        np.zeros(2),
+        jac=lambda x: 2 * (x - v_ref),
+        constraints=[{"type": "ineq", "fun": lambda x: b - A @ x, "jac": lambda x: -A}],
+        method="SLSQP",
+        options={"ftol": 1e-12, "maxiter": 200},
+    ).x
+
+
 def test_closest_feasible_matches_slsqp_on_random_halfplanes():
     rng = np.random.default_rng(4)
     for _ in range(60):
@@ -23,16 +35,8 @@ def test_closest_feasible_matches_slsqp_on_random_halfplanes():
         b = rng.uniform(0.0, 1.0, size=k)  # the origin is feasible, as outside the obstacles
         v_ref = rng.normal(scale=2.0, size=2)
         v = closest_feasible(v_ref, A, b)
-        ref = minimize(
-            lambda x: np.sum((x - v_ref) ** 2),
-            np.zeros(2),
-            jac=lambda x: 2 * (x - v_ref),
-            constraints=[{"type": "ineq", "fun": lambda x: b - A @ x, "jac": lambda x: -A}],
-            method="SLSQP",
-            options={"ftol": 1e-12, "maxiter": 200},
-        )
         assert np.all(A @ v <= b + 1e-9)
-        np.testing.assert_allclose(v, ref.x, atol=1e-5)
+        np.testing.assert_allclose(v, _slsqp(v_ref, A, b), atol=1e-5)
 
 
 def _obs(position, velocity=(0.0, 0.0), dt=0.25):
