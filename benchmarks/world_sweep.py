@@ -22,7 +22,6 @@ from pathlib import Path
 
 import yaml
 
-METHODS = "orca,sf,attn-rnn,hr-mpc,lr-mpc"
 
 #: name -> scenario fields; every listed value of the issue appears at least once
 WORLDS: dict[str, dict] = {
@@ -132,7 +131,10 @@ def table(summary: Path, names: list[str], methods: list[str]) -> str:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--methods", default=METHODS)
+    from lrmpc.planning.registry import method_names, privileged_methods
+
+    every = ",".join(m for m in method_names() if m not in privileged_methods())
+    p.add_argument("--methods", default=every, help=f"comma-separated (default: every method, {every})")
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--seed", type=int, default=11, help="a training seed (never 0)")
     p.add_argument("--workers", type=int, default=2)

@@ -18,10 +18,12 @@ look-ahead, ``dt`` the MPC's step, the known map (``obs.bounds``, or the region 
 and obstacles when there is none, :func:`~lrmpc.sim.types.planning_region`) the Multi-RRT search.
 
 Progress check (nav2's progress checker): when the distance to the goal has not shrunk by
-``stall_progress_m`` within ``stall_window_s`` seconds, the planner *recovers* for
-``stall_window_s / 2``: the guide re-plans from scratch with a new seed, and the candidates, twice
-as many angles, are scored by the heuristic risk (for LR-MPC: the rule its PENN learned from).
-Each recovery is counted (``risk_stats["stall_recoveries"]``).
+``stall_progress_m`` within ``stall_window_s`` seconds, the planner *recovers*: the guide re-plans
+from scratch with a new seed, and the candidates, twice as many angles, are scored by the
+heuristic risk (for LR-MPC: the rule its PENN learned from). The ``k``-th recovery of an episode
+lasts ``k * stall_window_s / 2``: a learned risk that stalls the robot again and again (a world
+unlike its data) hands over to the heuristic for longer each time. Each recovery is counted
+(``risk_stats["stall_recoveries"]``).
 """
 
 from __future__ import annotations
@@ -250,7 +252,7 @@ class RiskMPCPlanner(ConfiguredPlanner):
             self._best_goal_dist, self._progress_time = dist, obs.time
         elif obs.time - self._progress_time >= window:
             self._recoveries += 1
-            self._recover_until = obs.time + window / 2
+            self._recover_until = obs.time + window / 2 * self._recoveries
             self._best_goal_dist, self._progress_time = dist, obs.time
             if hasattr(self.guide, "restart"):
                 self.guide.restart()
