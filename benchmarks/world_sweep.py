@@ -22,7 +22,6 @@ from pathlib import Path
 
 import yaml
 
-
 #: name -> scenario fields; every listed value of the issue appears at least once
 WORLDS: dict[str, dict] = {
     "empty-12x12-r0.4": {
