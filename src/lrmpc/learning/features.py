@@ -77,8 +77,9 @@ checkpoints carry their schema and are refused when it differs.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
 
+import numba
 import numpy as np
 
 from lrmpc.sim.types import Observation
@@ -93,8 +94,6 @@ _HUMAN_FIELDS = ("px", "py", "vx", "vy", "gap", "mask", "seg_gap", "seg_cos")
 _HEAD = ("robot_vx", "robot_vy", "guide_dist", "goal_dist", "goal_cos", "goal_sin")
 _CAND = ("cand_dx", "cand_dy", "cand_dist", "cand_cos", "cand_sin", "cand_guide_dist", "cand_min_gap", "cand_flow")
 _OBST = ("obst_px", "obst_py", "obst_radius", "obst_gap", "obst_mask", "obst_seg_gap")
-_N_STATIC_HUMAN = 6  # px .. mask: candidate-independent
-_N_STATIC_OBST = 5
 
 
 def feature_names(k_humans: int = DEFAULT_K_HUMANS) -> list[str]:
@@ -137,124 +136,6 @@ def schema_mismatch(found: dict, expected: dict) -> str | None:
     return None
 
 
-def _unit(v: np.ndarray) -> np.ndarray | None:
-    n = float(np.hypot(v[0], v[1]))
-    return v / n if n > 1e-9 else None
-
-
-def guide_frame(obs: Observation, guide) -> np.ndarray:
-    """Rotation ``R`` (2, 2) with rows = the guide frame's x and y axes in world coordinates."""
-    pos = np.asarray(obs.robot.position, float)
-    x = _unit(np.asarray(guide, float) - pos)
-    if x is None:
-        x = _unit(np.asarray(obs.robot.goal, float) - pos)
-    if x is None:
-        x = np.array([1.0, 0.0])
-    return np.array([[x[0], x[1]], [-x[1], x[0]]])
-
-
-@dataclass
-class _Scene:
-    """The candidate-independent part of one observation, in the guide frame."""
-
-    R: np.ndarray  # (2, 2) world -> guide frame
-    head: np.ndarray  # (6,)
-    guide: np.ndarray  # (2,) guide waypoint
-    humans: np.ndarray  # (K, 6) px .. mask of the K nearest
-    near: np.ndarray  # (n,) indices in all_pos of those n <= K humans, nearest first
-    near_vel: np.ndarray  # (n, 2)
-    human_vel: np.ndarray  # (H, 2) every sensed human's velocity (its position: all_pos[:H])
-    all_pos: np.ndarray  # (N, 2) every sensed human (first) and obstacle centre
-    all_reach: np.ndarray  # (N,) its radius + r_robot
-    obst: np.ndarray  # (5,) px .. mask of the nearest obstacle
-    obst_index: int | None  # its index in all_pos (None: no obstacle)
-
-
-def _scene(obs: Observation, guide, k_humans: int, view: float) -> _Scene:
-    r = obs.robot
-    pos = np.asarray(r.position, float)
-    R = guide_frame(obs, guide)
-    vel = R @ np.asarray(r.velocity, float)
-    guide_rel = R @ (np.asarray(guide, float) - pos)
-    goal_rel = R @ (np.asarray(r.goal, float) - pos)
-    goal_dist = float(np.hypot(*goal_rel))
-    goal_dir = goal_rel / goal_dist if goal_dist > 1e-9 else np.array([1.0, 0.0])
-    head = np.array([vel[0], vel[1], float(np.hypot(*guide_rel)), min(goal_dist, view), goal_dir[0], goal_dir[1]])
-
-    humans = np.zeros((k_humans, _N_STATIC_HUMAN))
-    empty = np.zeros((0, 2))
-    near, near_vel, human_vel = np.zeros(0, int), empty, empty
-    all_pos, all_reach = [empty], [np.zeros(0)]
-    h_pos = np.asarray(obs.humans.positions, float).reshape(-1, 2)
-    seen = np.hypot(*(h_pos - pos).T) <= view if len(h_pos) else np.zeros(0, bool)
-    n_seen = int(seen.sum())
-    if n_seen:
-        rel = (h_pos[seen] - pos) @ R.T
-        reach = np.asarray(obs.humans.radii, float)[seen] + r.radius
-        all_pos.append(rel)
-        all_reach.append(reach)
-        human_vel = np.asarray(obs.humans.velocities, float)[seen] @ R.T
-        if k_humans:
-            dist = np.hypot(rel[:, 0], rel[:, 1])
-            order = np.argsort(dist, kind="stable")[:k_humans]
-            n = len(order)
-            near = order
-            near_vel = human_vel[order]
-            humans[:n, 0:2] = rel[order]
-            humans[:n, 2:4] = near_vel
-            humans[:n, 4] = dist[order] - reach[order]
-            humans[:n, 5] = 1.0
-
-    obst, obst_index = np.zeros(_N_STATIC_OBST), None
-    o = obs.obstacles
-    if len(o):
-        rel = (np.asarray(o.centers, float) - pos) @ R.T
-        near_obst = np.hypot(rel[:, 0], rel[:, 1]) - np.asarray(o.radii, float) <= view
-        rel, radii = rel[near_obst], np.asarray(o.radii, float)[near_obst]
-        if len(rel):
-            reach = radii + r.radius
-            all_pos.append(rel)
-            all_reach.append(reach)
-            gap = np.hypot(rel[:, 0], rel[:, 1]) - reach
-            i = int(np.argmin(gap))
-            obst[:] = [rel[i, 0], rel[i, 1], float(radii[i]), gap[i], 1.0]
-            obst_index = n_seen + i
-    return _Scene(
-        R, head, guide_rel, humans, near, near_vel, human_vel,
-        np.concatenate(all_pos), np.concatenate(all_reach), obst, obst_index,
-    )  # fmt: skip
-
-
-def flow_against(moves: np.ndarray, unit: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
-    """``cand_flow`` ``(M,)``: for each move ``0 -> moves[m]`` ``(M, 2)`` with direction ``unit`` ``(M, 2)``
-    (zero for no move), the mean over :data:`FLOW_SAMPLES` points of ``exp(-cos)`` between the
-    direction and the velocity of the human (``positions``, ``velocities`` ``(H, 2)``) nearest to the
-    point; ``cos = 0`` for a standing human, so ``exp(-cos) = 1`` (also without humans)."""
-    m = len(moves)
-    if len(positions) == 0 or m == 0:
-        return np.ones(m)
-    from lrmpc.risk.heuristic import orientation_risk, segment_samples
-
-    pts = segment_samples(np.zeros(2), moves, FLOW_SAMPLES).reshape(-1, 2)  # (M * S, 2)
-    d2 = (positions**2).sum(1)[None, :] - 2.0 * (pts @ positions.T)  # (M * S, H), up to |pts|^2
-    nearest = velocities[np.argmin(d2, axis=1)].reshape(m, FLOW_SAMPLES, 2)
-    return orientation_risk(nearest, unit) / FLOW_SAMPLES  # the heuristic's sum of exp(-cos), averaged
-
-
-def segment_gaps(moves: np.ndarray, centers: np.ndarray, reach: np.ndarray, cap: float) -> np.ndarray:
-    """Surface gaps ``(M, N)``: for each move ``0 -> moves[m]`` ``(M, 2)`` the closest centre distance
-    to ``centers`` ``(N, 2)`` along the segment, minus ``reach`` ``(N,)`` (the two radii), capped at
-    ``cap`` m (the view range). The closest point is ``s* moves[m]`` with ``s* = clip(c . m / |m|^2, 0, 1)``
-    (what :func:`lrmpc.sim.geometry.swept_min_distance` gives for the offsets ``-c`` and ``m - c``),
-    computed from the ``(M, N)`` dot products instead of ``(M, N, 2)`` offsets."""
-    dot = moves @ centers.T  # (M, N)
-    mm = np.einsum("mi,mi->m", moves, moves)[:, None]
-    cc = np.einsum("ni,ni->n", centers, centers)[None, :]
-    s = np.clip(np.where(mm > 1e-18, dot / np.maximum(mm, 1e-18), 0.0), 0.0, 1.0)
-    d = np.sqrt(np.maximum(cc - s * (2.0 * dot - s * mm), 0.0))
-    return np.minimum(d - reach[None, :], cap)
-
-
 def candidate_features(
     obs: Observation, candidates, guide, k_humans: int = DEFAULT_K_HUMANS, view_range: float | None = None
 ) -> np.ndarray:
@@ -263,48 +144,159 @@ def candidate_features(
     ``guide`` ``(2,)`` is the guide waypoint (world frame). ``view_range`` m: the range ``R`` that
     bounds every distance (None: the observation's sensing range; a model trained with a shorter
     range passes its own). Columns as :data:`FEATURE_SCHEMA` (see the module docstring);
-    ``D = 20 + 8 * k_humans``.
+    ``D = 20 + 8 * k_humans``. One compiled pass over all candidates (:func:`_fill_features`).
     """
-    cands = np.asarray(candidates, float).reshape(-1, 2)
+    if k_humans < 0:
+        raise ValueError(f"k_humans must be >= 0, got {k_humans}")
+    cands = _f64(candidates, 2)
     view = float(obs.sensing_range if view_range is None else min(view_range, obs.sensing_range))
-    sc = _scene(obs, guide, k_humans, view)
-    rel = (cands - np.asarray(obs.robot.position, float)) @ sc.R.T  # (M, 2)
-    m = len(cands)
-    dist = np.hypot(rel[:, 0], rel[:, 1])
-    moving = dist > 1e-9
-    safe = np.where(moving, dist, 1.0)
-    unit = np.where(moving[:, None], rel / safe[:, None], 0.0)
-    cos = np.where(moving, unit[:, 0], 1.0)
-    sin = np.where(moving, unit[:, 1], 0.0)
-    guide_dist = np.hypot(*(sc.guide[None, :] - rel).T)
-    gaps = segment_gaps(rel, sc.all_pos, sc.all_reach, view)  # (M, N): every sensed human and obstacle, once
-    min_gap = gaps.min(axis=1) if gaps.shape[1] else np.full(m, view)
-    n_h = len(sc.human_vel)
-    flow = flow_against(rel, unit, sc.all_pos[:n_h], sc.human_vel)
-    cand = np.column_stack([rel[:, 0], rel[:, 1], dist, cos, sin, guide_dist, min_gap, flow])
-
-    humans = np.zeros((m, k_humans, len(_HUMAN_FIELDS)))
-    humans[:, :, :_N_STATIC_HUMAN] = sc.humans
-    humans[:, :, _N_STATIC_HUMAN] = view
-    n = len(sc.near)
-    if n:
-        humans[:, :n, _N_STATIC_HUMAN] = gaps[:, sc.near]
-        speed = np.hypot(sc.near_vel[:, 0], sc.near_vel[:, 1])
-        vdir = np.where(speed[:, None] > 1e-6, sc.near_vel / np.maximum(speed, 1e-6)[:, None], 0.0)
-        humans[:, :n, _N_STATIC_HUMAN + 1] = unit @ vdir.T
-
-    obst = np.zeros((m, len(_OBST)))
-    obst[:, :_N_STATIC_OBST] = sc.obst
-    obst[:, _N_STATIC_OBST] = view
-    if sc.obst_index is not None:
-        obst[:, _N_STATIC_OBST] = gaps[:, sc.obst_index]
-
-    out = np.empty((m, len(sc.head) + len(_CAND) + k_humans * len(_HUMAN_FIELDS) + len(_OBST)), dtype=np.float32)
-    out[:, : len(sc.head)] = sc.head
-    c = len(sc.head)
-    out[:, c : c + len(_CAND)] = cand
-    c += len(_CAND)
-    width = k_humans * len(_HUMAN_FIELDS)
-    out[:, c : c + width] = humans.reshape(m, width)
-    out[:, c + width :] = obst
+    r, h, o = obs.robot, obs.humans, obs.obstacles
+    out = np.empty((len(cands), len(_HEAD) + len(_CAND) + k_humans * len(_HUMAN_FIELDS) + len(_OBST)), np.float32)
+    _fill_features(
+        _f64(r.position), _f64(r.velocity), float(r.radius), _f64(r.goal), _f64(guide),
+        _f64(h.positions, 2), _f64(h.velocities, 2), _f64(h.radii),
+        _f64(o.centers, 2), _f64(o.radii), cands, int(k_humans), view, FLOW_SAMPLES, out,
+    )  # fmt: skip
     return out
+
+
+def _f64(a, width: int | None = None) -> np.ndarray:
+    a = np.asarray(a, np.float64)
+    return np.ascontiguousarray(a.reshape(-1) if width is None else a.reshape(-1, width))
+
+
+@numba.njit(cache=True)
+def _to_frame(ax, ay, x, y):
+    """World vector ``(x, y)`` in the guide frame whose x-axis is the unit vector ``(ax, ay)``."""
+    return ax * x + ay * y, -ay * x + ax * y
+
+
+@numba.njit(cache=True)
+def _fill_features(
+    pos, vel, radius, goal, guide, h_pos, h_vel, h_rad, o_cen, o_rad, cands, k_humans, view, flow_samples, out
+):
+    """Write the features of ``cands`` ``(M, 2)`` into ``out`` ``(M, D)`` (module docstring): world-frame
+    robot position / velocity / goal and guide waypoint ``(2,)``, radius (m); humans ``h_pos``,
+    ``h_vel`` ``(H, 2)``, ``h_rad`` ``(H,)``; obstacles ``o_cen`` ``(O, 2)``, ``o_rad`` ``(O,)``;
+    ``k_humans`` human slots (``D = 20 + 8 k_humans``); ``view``: the range ``R`` (m);
+    ``flow_samples`` points per move for ``cand_flow``."""
+    # the guide frame (guide_frame's rule): x-axis to the guide, else to the goal, else world x
+    ax, ay = guide[0] - pos[0], guide[1] - pos[1]
+    n = math.hypot(ax, ay)
+    if n <= 1e-9:
+        ax, ay = goal[0] - pos[0], goal[1] - pos[1]
+        n = math.hypot(ax, ay)
+    if n > 1e-9:
+        ax, ay = ax / n, ay / n
+    else:
+        ax, ay = 1.0, 0.0
+    vx, vy = _to_frame(ax, ay, vel[0], vel[1])
+    gx, gy = _to_frame(ax, ay, guide[0] - pos[0], guide[1] - pos[1])
+    qx, qy = _to_frame(ax, ay, goal[0] - pos[0], goal[1] - pos[1])
+    goal_dist = math.hypot(qx, qy)
+    if goal_dist > 1e-9:
+        qcos, qsin = qx / goal_dist, qy / goal_dist
+    else:
+        qcos, qsin = 1.0, 0.0
+
+    # every sensed human within R (first), then every obstacle whose surface is within R, in the frame
+    n_h_all, n_o_all = h_pos.shape[0], o_cen.shape[0]
+    all_pos = np.empty((n_h_all + n_o_all, 2))
+    all_reach = np.empty(n_h_all + n_o_all)
+    hv = np.empty((n_h_all, 2))
+    dist = np.empty(n_h_all)
+    n_h = 0
+    for i in range(n_h_all):
+        dx, dy = h_pos[i, 0] - pos[0], h_pos[i, 1] - pos[1]
+        if math.hypot(dx, dy) <= view:
+            all_pos[n_h, 0], all_pos[n_h, 1] = _to_frame(ax, ay, dx, dy)
+            all_reach[n_h] = h_rad[i] + radius
+            hv[n_h, 0], hv[n_h, 1] = _to_frame(ax, ay, h_vel[i, 0], h_vel[i, 1])
+            dist[n_h] = math.hypot(all_pos[n_h, 0], all_pos[n_h, 1])
+            n_h += 1
+    near = np.argsort(dist[:n_h], kind="mergesort")[:k_humans]  # stable: nearest first
+    n_near = near.shape[0]
+    n_all, obst, best, obst_radius = n_h, -1, np.inf, 0.0
+    for i in range(n_o_all):
+        cx, cy = _to_frame(ax, ay, o_cen[i, 0] - pos[0], o_cen[i, 1] - pos[1])
+        d = math.hypot(cx, cy)
+        if d - o_rad[i] <= view:
+            all_pos[n_all, 0], all_pos[n_all, 1] = cx, cy
+            all_reach[n_all] = o_rad[i] + radius
+            if d - all_reach[n_all] < best:
+                best, obst, obst_radius = d - all_reach[n_all], n_all, o_rad[i]
+            n_all += 1
+
+    # the direction of each near human's velocity (0 for a standing one)
+    vdir = np.zeros((n_near, 2))
+    for j in range(n_near):
+        i = near[j]
+        speed = math.hypot(hv[i, 0], hv[i, 1])
+        if speed > 1e-6:
+            vdir[j, 0], vdir[j, 1] = hv[i, 0] / speed, hv[i, 1] / speed
+    # |p_h|^2 of the humans, for the nearest-human search of cand_flow
+    p2 = np.empty(n_h)
+    for i in range(n_h):
+        p2[i] = all_pos[i, 0] ** 2 + all_pos[i, 1] ** 2
+
+    c_cand, c_hum = 6, 14
+    c_obst = c_hum + 8 * k_humans
+    gaps = np.empty(n_all)
+    for m in range(cands.shape[0]):
+        row = out[m]
+        rx, ry = _to_frame(ax, ay, cands[m, 0] - pos[0], cands[m, 1] - pos[1])
+        d = math.hypot(rx, ry)
+        if d > 1e-9:
+            ux, uy = rx / d, ry / d
+            ccos, csin = ux, uy
+        else:
+            ux, uy, ccos, csin = 0.0, 0.0, 1.0, 0.0
+        # segment gaps (segment_gaps' closed form): the closest point s* (rx, ry), s* in [0, 1]
+        mm = rx * rx + ry * ry
+        min_gap = view
+        for i in range(n_all):
+            cx, cy = all_pos[i, 0], all_pos[i, 1]
+            dot = rx * cx + ry * cy
+            s = min(max(dot / max(mm, 1e-18), 0.0), 1.0) if mm > 1e-18 else 0.0
+            g = min(math.sqrt(max(cx * cx + cy * cy - s * (2.0 * dot - s * mm), 0.0)) - all_reach[i], view)
+            gaps[i] = g
+            min_gap = min(min_gap, g)  # each gap is capped at R: R with nothing sensed
+        # cand_flow: mean of exp(-cos) to the velocity of the human nearest to each sampled point
+        flow = 1.0
+        if n_h > 0:
+            acc = 0.0
+            for k in range(1, flow_samples + 1):
+                s = k / flow_samples
+                px, py = s * rx, s * ry
+                j, best_d2 = 0, np.inf
+                for i in range(n_h):
+                    d2 = p2[i] - 2.0 * (px * all_pos[i, 0] + py * all_pos[i, 1])
+                    if d2 < best_d2:
+                        j, best_d2 = i, d2
+                speed = math.sqrt(hv[j, 0] * hv[j, 0] + hv[j, 1] * hv[j, 1])
+                cos = (hv[j, 0] * ux + hv[j, 1] * uy) / max(speed, 1e-9) if speed > 1e-6 else 0.0
+                acc += math.exp(-cos)
+            flow = acc / flow_samples
+
+        row[0], row[1], row[2], row[3] = vx, vy, math.hypot(gx, gy), min(goal_dist, view)
+        row[4], row[5] = qcos, qsin
+        row[c_cand], row[c_cand + 1], row[c_cand + 2], row[c_cand + 3] = rx, ry, d, ccos
+        row[c_cand + 4], row[c_cand + 5] = csin, math.hypot(gx - rx, gy - ry)
+        row[c_cand + 6], row[c_cand + 7] = min_gap, flow
+        for j in range(k_humans):
+            c = c_hum + 8 * j
+            if j < n_near:
+                i = near[j]
+                row[c], row[c + 1], row[c + 2], row[c + 3] = all_pos[i, 0], all_pos[i, 1], hv[i, 0], hv[i, 1]
+                row[c + 4], row[c + 5] = dist[i] - all_reach[i], 1.0
+                row[c + 6], row[c + 7] = gaps[i], ux * vdir[j, 0] + uy * vdir[j, 1]
+            else:
+                row[c : c + 8] = 0.0
+                row[c + 6] = view
+        if obst >= 0:
+            row[c_obst], row[c_obst + 1] = all_pos[obst, 0], all_pos[obst, 1]
+            row[c_obst + 2], row[c_obst + 3], row[c_obst + 4] = obst_radius, best, 1.0
+            row[c_obst + 5] = gaps[obst]
+        else:
+            row[c_obst : c_obst + 5] = 0.0
+            row[c_obst + 5] = view
