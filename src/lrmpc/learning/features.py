@@ -241,7 +241,7 @@ def _fill_features(
 
     c_cand, c_hum = 6, 14
     c_obst = c_hum + 8 * k_humans
-    gaps = np.empty(n_all)
+    gaps, dots = np.empty(n_all), np.empty(n_all)
     for m in range(cands.shape[0]):
         row = out[m]
         rx, ry = _to_frame(ax, ay, cands[m, 0] - pos[0], cands[m, 1] - pos[1])
@@ -257,6 +257,7 @@ def _fill_features(
         for i in range(n_all):
             cx, cy = all_pos[i, 0], all_pos[i, 1]
             dot = rx * cx + ry * cy
+            dots[i] = dot
             s = min(max(dot / max(mm, 1e-18), 0.0), 1.0) if mm > 1e-18 else 0.0
             g = min(math.sqrt(max(cx * cx + cy * cy - s * (2.0 * dot - s * mm), 0.0)) - all_reach[i], view)
             gaps[i] = g
@@ -266,11 +267,10 @@ def _fill_features(
         if n_h > 0:
             acc = 0.0
             for k in range(1, flow_samples + 1):
-                s = k / flow_samples
-                px, py = s * rx, s * ry
+                two_s = 2.0 * (k / flow_samples)  # the point s (rx, ry): |q - p|^2 = |p|^2 - 2 s dot + s^2 mm
                 j, best_d2 = 0, np.inf
                 for i in range(n_h):
-                    d2 = p2[i] - 2.0 * (px * all_pos[i, 0] + py * all_pos[i, 1])
+                    d2 = p2[i] - two_s * dots[i]
                     if d2 < best_d2:
                         j, best_d2 = i, d2
                 speed = math.sqrt(hv[j, 0] * hv[j, 0] + hv[j, 1] * hv[j, 1])
