@@ -1,4 +1,4 @@
-"""Uncertainty-aware filtering of PENN risk predictions (paper Sec. III.D), vectorised numpy.
+"""Uncertainty-aware filtering of PENN risk predictions (paper Sec. III.D), one compiled pass over the candidates.
 
 Inputs everywhere: the ensemble's per-member Gaussian predictions ``mu (E, M)`` and ``var (E, M)``
 for ``M`` candidates (original target units, as :meth:`lrmpc.learning.penn.PENN.predict` gives).
@@ -36,10 +36,12 @@ choice or braking) using the flag; it should count fallbacks.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from statistics import NormalDist
 
+import numba
 import numpy as np
 
 
@@ -57,38 +59,54 @@ def _as_pair(mu, var) -> tuple[np.ndarray, np.ndarray]:
 
 def jensen_renyi_divergence(mu, var) -> np.ndarray:
     """Epistemic uncertainty ``(M,)`` float64 of the ensemble Gaussians ``mu, var (E, M)`` (module docstring)."""
-    return _jrd(*_as_pair(mu, var))
+    return _scores(*_as_pair(mu, var), 0.0)[1]
 
 
-def _jrd(mu: np.ndarray, var: np.ndarray) -> np.ndarray:
-    """:func:`jensen_renyi_divergence` of already checked float64 ``(E, M)`` arrays."""
-    e = mu.shape[0]
-    s = var[:, None, :] + var[None, :, :]  # (E, E, M) = var_j + var_k
-    d = mu[:, None, :] - mu[None, :, :]
-    log_d = -0.5 * np.log(s) - 0.5 * d * d / s  # log D_jk
-    peak = log_d.max(axis=(0, 1))
-    lse = peak + np.log(np.exp(log_d - peak).sum(axis=(0, 1)))
-    self_term = (-0.5 * np.log(2.0 * var)).mean(axis=0)  # mean_j log D_jj
-    return -lse + 2.0 * math.log(e) + self_term
+@functools.lru_cache(maxsize=16)
+def _tail_factor(eps: float) -> float:
+    """``phi(Phi^-1(1 - eps)) / eps``: the upper-tail CVaR at level ``eps`` of N(0, 1)."""
+    if not 0.0 < eps < 1.0:
+        raise ValueError(f"CVaR tail level eps must be in (0, 1), got {eps}")
+    z = NormalDist().inv_cdf(1.0 - eps)
+    return math.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi) / eps
 
 
 def cvar_gaussian(mu, var, eps: float) -> np.ndarray:
     """Upper-tail CVaR at level ``eps`` in (0, 1) of ``N(mu, var)``, elementwise (same shape)."""
-    if not 0.0 < eps < 1.0:
-        raise ValueError(f"CVaR tail level eps must be in (0, 1), got {eps}")
-    z = NormalDist().inv_cdf(1.0 - eps)
-    k = math.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi) / eps  # phi(z) / eps
-    return np.asarray(mu, np.float64) + np.sqrt(np.asarray(var, np.float64)) * k
+    return np.asarray(mu, np.float64) + np.sqrt(np.asarray(var, np.float64)) * _tail_factor(eps)
 
 
 def worst_case_cvar(mu, var, eps: float) -> np.ndarray:
     """Worst case over the ensemble ``(M,)``: the **maximum** over members of each member's CVaR."""
-    return _worst_case_cvar(*_as_pair(mu, var), eps)
+    return _scores(*_as_pair(mu, var), _tail_factor(eps))[2]
 
 
-def _worst_case_cvar(mu: np.ndarray, var: np.ndarray, eps: float) -> np.ndarray:
-    """:func:`worst_case_cvar` of already checked float64 ``(E, M)`` arrays."""
-    return cvar_gaussian(mu, var, eps).max(axis=0)
+@numba.njit(cache=True)
+def _scores(mu, var, k):
+    """Per candidate of already checked float64 ``mu, var`` ``(E, M)``: the mixture mean
+    ``mean_j mu_j``, the JRD (module docstring, ``log D_jk`` with a log-sum-exp) and the worst-case
+    CVaR ``max_j mu_j + k sigma_j`` for the tail factor ``k`` (:func:`_tail_factor`); three ``(M,)``."""
+    e, m = mu.shape
+    risk, jrd, cvar = np.empty(m), np.empty(m), np.empty(m)
+    log_d = np.empty(e * e)
+    two_log_e = 2.0 * math.log(e)
+    for c in range(m):
+        peak, mean, self_term, worst = -np.inf, 0.0, 0.0, -np.inf
+        for j in range(e):
+            mean += mu[j, c]
+            self_term += -0.5 * math.log(2.0 * var[j, c])
+            worst = max(worst, mu[j, c] + math.sqrt(var[j, c]) * k)
+            for i in range(e):
+                s = var[j, c] + var[i, c]
+                d = mu[j, c] - mu[i, c]
+                log_d[j * e + i] = -0.5 * math.log(s) - 0.5 * d * d / s
+                peak = max(peak, log_d[j * e + i])
+        total = 0.0
+        for i in range(e * e):
+            total += math.exp(log_d[i] - peak)
+        risk[c], cvar[c] = mean / e, worst
+        jrd[c] = -(peak + math.log(total)) + two_log_e + self_term / e
+    return risk, jrd, cvar
 
 
 @dataclass(frozen=True)
@@ -135,9 +153,7 @@ def filter_candidates(
     m = mu.shape[1]
     if m == 0:
         raise ValueError("no candidates to filter")
-    risk = mu.mean(axis=0)
-    jrd = _jrd(mu, var)  # mu, var checked once above
-    cvar = _worst_case_cvar(mu, var, cvar_eps)
+    risk, jrd, cvar = _scores(mu, var, _tail_factor(float(cvar_eps)))
     ep_ok = np.ones(m, bool) if jrd_threshold is None else jrd <= jrd_threshold
     al_ok = np.ones(m, bool) if cvar_threshold is None else cvar <= cvar_threshold
     accepted = ep_ok & al_ok
