@@ -15,9 +15,11 @@ times are this machine's, the ratios are what count. Rows:
    of the fallback chain, and how many of them had *no* control satisfying the hard DCBF for the
    executed step: no control on a 1,441-point grid of the speed disk does) and in the episodes of row 2.
 4. LR-MPC / HR-MPC full decision at 30 humans, both on the same sequences of ``lr_mpc_latency.py``
-   (the goal moved 15 m ahead so that the PENN stays in distribution; guide ``goal``).
-5. Features + PENN share of the median LR-MPC decision (``candidate_features`` + the PENN's
-   ``predict``, timed around the calls).
+   (the goal moved 15 m ahead so that the PENN stays in distribution; guide ``goal``), for each
+   shipped PENN (``penn.pt``, ``penn_outcome.pt``) with the progress check off (it would see a
+   stall in the moved goal, see :func:`lr_rows`), and for ``penn.pt`` with it on as well.
+5. Features + PENN share of the median LR-MPC decision (median of ``candidate_features`` + the
+   PENN's ``predict``, timed around the calls, over the median decision), for the same planners.
 6-7. Simulator step at 30 social-force humans vs PySocialForce 1.1.2 on a crowd of the same size
    (``../shared/tools/peer_sim_speed.py``'s set-up; the robot is parked outside the arena so no
    collision ends the run), without and with the central obstacle; skipped without pysocialforce.
@@ -338,58 +340,72 @@ def episode_rows(args):
     return res
 
 
+class _TimedPENN:
+    """A PENN whose ``predict`` adds its time to ``clock[0]``."""
+
+    def __init__(self, penn, clock):
+        self.penn, self.clock = penn, clock
+
+    def predict(self, x):
+        t = _clock()
+        try:
+            return self.penn.predict(x)
+        finally:
+            self.clock[0] += _clock() - t
+
+
 def lr_rows(args):
+    """LR-MPC with each shipped PENN and HR-MPC on the same sequences, interleaved per decision.
+
+    The replay keeps the goal 15 m ahead of the robot, so the distance to it never shrinks and the
+    progress check would call a stall every 10 s and score the candidates of the next 5 s with the
+    heuristic (40 % of the decisions, where LR-MPC does what HR-MPC does): it is off for the main
+    rows (``stall_window_s = 0``, every LR-MPC decision runs the PENN) and on, as the planners ship,
+    for a second pair. Returns ``{planner: [decision ms]}`` and ``{LR planner: [features + PENN ms]}``."""
+    import lrmpc.learning.features as feats
     from lrmpc.planning.hr_mpc import HRMPCPlanner
-    from lrmpc.planning.lr_mpc import LRMPCPlanner
+    from lrmpc.planning.lr_mpc import SHIPPED_VARIANTS, LRMPCPlanner
 
     hr, lr = _sibling("hr_mpc_latency"), _sibling("lr_mpc_latency")
     driver = HRMPCPlanner()
     seqs = [[lr._near_goal(o, 15.0) for o in hr.record(30, args.steps, 3000 + i, driver)] for i in range(args.runs)]
-    lrp = LRMPCPlanner.from_overrides(guide="goal")
-    hrp = HRMPCPlanner()
-    for p in (lrp, hrp):
+    planners = {
+        f"lr-mpc {SHIPPED_VARIANTS[v]}": LRMPCPlanner.from_overrides(guide="goal", checkpoint=v, stall_window_s=0)
+        for v in SHIPPED_VARIANTS
+    }
+    planners["hr-mpc"] = HRMPCPlanner.from_overrides(stall_window_s=0)
+    planners["lr-mpc penn.pt, progress check on"] = LRMPCPlanner.from_overrides(guide="goal")
+    planners["hr-mpc, progress check on"] = HRMPCPlanner()
+    learned = [0.0]  # candidate_features + the PENN, timed where the planner calls them
+    for p in planners.values():
         p._controller_for(0.25)
-    learned = [0.0]
-    try:  # time candidate_features + the PENN where the planner calls them
-        import lrmpc.learning.features as feats
+        if isinstance(p, LRMPCPlanner):
+            p.risk_model.penn = _TimedPENN(p.risk_model.penn, learned)
+    features = feats.candidate_features
 
-        holder = getattr(lrp, "risk_model", lrp)  # the PENN lives in the planner's risk model
-        features, predict = feats.candidate_features, holder.penn.predict
+    def timed_features(*a, **k):
+        t = _clock()
+        try:
+            return features(*a, **k)
+        finally:
+            learned[0] += _clock() - t
 
-        def timed_features(*a, **k):
-            t = _clock()
-            try:
-                return features(*a, **k)
-            finally:
-                learned[0] += _clock() - t
-
-        class TimedPENN:
-            def predict(self, x):
-                t = _clock()
-                try:
-                    return predict(x)
-                finally:
-                    learned[0] += _clock() - t
-
-        feats.candidate_features, holder.penn = timed_features, TimedPENN()
-    except AttributeError:
-        learned = None
-    ms = {"lr-mpc": [], "hr-mpc": []}
-    share = []
-    for seq in seqs:  # interleaved per decision
-        lrp.reset(seed=0)
-        hrp.reset(seed=0)
-        for obs in seq:
-            for name, planner in (("lr-mpc", lrp), ("hr-mpc", hrp)):
-                if learned is not None:
+    ms = {name: [] for name in planners}
+    share = {name: [] for name, p in planners.items() if isinstance(p, LRMPCPlanner)}
+    feats.candidate_features = timed_features
+    try:
+        for seq in seqs:
+            for p in planners.values():
+                p.reset(seed=0)
+            for obs in seq:
+                for name, planner in planners.items():
                     learned[0] = 0.0
-                t0 = _clock()
-                planner.act(obs)
-                dt = _clock() - t0
-                ms[name].append(1e3 * dt)
-                if name == "lr-mpc" and learned is not None:
-                    share.append(learned[0] * 1e3)
-    if learned is not None:
+                    t0 = _clock()
+                    planner.act(obs)
+                    ms[name].append(1e3 * (_clock() - t0))
+                    if name in share:
+                        share[name].append(1e3 * learned[0])
+    finally:
         feats.candidate_features = features
     return ms, share
 
@@ -581,19 +597,21 @@ def main(argv=None):
         rows.append(
             (f"fallback share, {args.episodes} obstacle-unaware episodes, {s}", f"{100 * n_fb / n:.1f} %", "<= 5 %")
         )
-    lm, hm = np.array(lr_ms["lr-mpc"]), np.array(lr_ms["hr-mpc"])
-    rows.append(
-        (
-            "LR-MPC / HR-MPC decision at 30 humans (same sequences)",
-            f"{np.median(lm):.2f} / {np.median(hm):.2f} ms = {np.median(lm) / np.median(hm):.2f} x",
-            "<= 1.25 x",
-        )
-    )
-    if learned:
+    for name in learned:  # the LR-MPC planners, each against the HR-MPC of the same progress check
+        lm = np.median(lr_ms[name])
+        hm = np.median(lr_ms["hr-mpc, progress check on" if name.endswith("check on") else "hr-mpc"])
+        what = name.replace("lr-mpc ", "")
         rows.append(
             (
-                "features + PENN share of the LR-MPC decision",
-                f"{100 * np.median(learned) / np.median(lm):.0f} % ({np.median(learned):.3f} ms of {np.median(lm):.2f})",
+                f"LR-MPC / HR-MPC decision at 30 humans (same sequences), {what}",
+                f"{lm:.2f} / {hm:.2f} ms = {lm / hm:.2f} x",
+                "<= 1.25 x",
+            )
+        )
+        rows.append(
+            (
+                f"features + PENN share of the LR-MPC decision, {what}",
+                f"{100 * np.median(learned[name]) / lm:.1f} % ({np.median(learned[name]):.3f} ms of {lm:.2f})",
                 "<= 15 %",
             )
         )
