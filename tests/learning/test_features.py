@@ -1,4 +1,5 @@
-"""Risk feature schema: shapes, frame, known values, invariances, padding."""
+"""Risk feature schema: shapes, frame, known values, invariances, padding; the compiled features
+against the numpy reference (``features_reference.py``)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from features_reference import reference_features
 
 from lrmpc.learning.features import (
     FEATURE_SCHEMA,
@@ -238,3 +240,52 @@ def test_features_are_bounded_by_the_view_range_in_any_arena():
     f5 = candidate_features(wide, cands, (0.0, 5.0), view_range=5.0)
     assert f8[0, COL["human0_mask"]] == 1.0 and f5[0, COL["human0_mask"]] == 0.0
     assert f5[:, COL["cand_min_gap"]].max() <= 5.0 and f8[:, COL["human0_seg_gap"]].max() > 5.0
+
+
+def _random_scene(rng, trial):
+    """A scene with 0-39 humans (some standing, some beyond the range), 0-3 obstacles, a sensing
+    range of 4, 5 or 8 m; degenerate cases in turn: goal on the robot, guide on the robot."""
+    n, n_obst = int(rng.integers(0, 40)), int(rng.integers(0, 4))
+    pos = rng.uniform(-3, 3, 2)
+    goal = pos + rng.uniform(-12, 12, 2) * (trial % 7 != 0)
+    moving = rng.random((n, 1)) > 0.1
+    obs = Observation(
+        0.0,
+        RobotState(pos, rng.normal(0, 0.5, 2), 0.3, 1.0, goal),
+        HumanArrays(
+            pos + rng.uniform(-7, 7, (n, 2)), rng.normal(0, 1, (n, 2)) * moving, rng.uniform(0.2, 0.4, n), np.arange(n)
+        ),
+        StaticObstacles(pos + rng.uniform(-8, 8, (n_obst, 2)), rng.uniform(0.3, 2.0, n_obst)),
+        0.25,
+        float(rng.choice([4.0, 5.0, 8.0])),
+    )
+    cands = pos + rng.uniform(-5, 5, (int(rng.integers(0, 90)), 2))
+    if len(cands) and trial % 3 == 0:
+        cands[0] = pos  # no move
+    guide = pos + rng.uniform(-5, 5, 2) * (trial % 11 != 0)
+    return obs, cands, guide
+
+
+def test_compiled_features_equal_the_numpy_reference():
+    rng = np.random.default_rng(7)
+    for trial in range(300):
+        obs, cands, guide = _random_scene(rng, trial)
+        k = int(rng.choice([0, 1, 8]))
+        view = rng.choice([None, 3.0, 5.0])
+        got = candidate_features(obs, cands, guide, k, view)
+        ref = reference_features(obs, cands, guide, k, view)
+        assert got.shape == ref.shape == (len(cands), 20 + 8 * k) and got.dtype == np.float32
+        np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-6)
+
+
+def test_compiled_features_equal_the_reference_in_a_planner_decision():
+    """The 81 candidates of an LR-MPC decision among 30 humans (the rings and the guide point)."""
+    from lrmpc.risk.candidates import ring_candidates
+
+    rng = np.random.default_rng(2)
+    pos = np.array([1.0, -2.0])
+    humans = pos + rng.uniform(-4.5, 4.5, (30, 2))
+    obs = make_obs(pos=pos, vel=(0.4, 0.2), goal=(15.0, -2.0), humans=humans, hvel=rng.normal(0, 0.7, (30, 2)))
+    guide = pos + (5.0, 0.0)
+    cands = np.vstack([ring_candidates(pos, [1.0, 2.0, 3.0, 4.0, 5.0], 16), guide[None]])
+    np.testing.assert_allclose(candidate_features(obs, cands, guide), reference_features(obs, cands, guide), atol=1e-6)

@@ -123,6 +123,38 @@ def test_numpy_predictor_gives_the_same_numbers():
     np.testing.assert_allclose(var_n, var_t, rtol=1e-5)
 
 
+@pytest.mark.parametrize("variant", ["heuristic", "outcome"])
+def test_numpy_predictor_of_the_shipped_checkpoints_gives_the_torch_numbers(variant):
+    """``NumpyPENN`` (what LR-MPC runs) against the torch forward of each shipped PENN, on inputs
+    spread over the training scalers' range and on the features of a crowded decision."""
+    from lrmpc.learning.features import candidate_features
+    from lrmpc.planning.lr_mpc import shipped_checkpoint
+    from lrmpc.risk.candidates import ring_candidates
+    from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
+
+    model, _ = load_checkpoint(shipped_checkpoint(variant))
+    rng = np.random.default_rng(3)
+    spread = model.in_mean.numpy() + model.in_std.numpy() * rng.normal(0, 2, (256, D))
+    humans = rng.uniform(-4.5, 4.5, (30, 2))
+    obs = Observation(
+        0.0,
+        RobotState(np.zeros(2), np.array([0.5, 0.1]), 0.3, 1.0, np.array([12.0, 3.0])),
+        HumanArrays(humans, rng.normal(0, 0.7, (30, 2)), np.full(30, 0.3), np.arange(30)),
+        StaticObstacles(np.array([[2.0, 2.0]]), np.array([1.0])),
+        0.25,
+        5.0,
+    )
+    guide = np.array([5.0, 1.25]) * 5.0 / np.hypot(5.0, 1.25)
+    decision = candidate_features(obs, np.vstack([ring_candidates(np.zeros(2), [1, 2, 3, 4, 5], 16), guide]), guide)
+    fast = model.numpy_predictor()
+    for feats in (spread.astype(np.float32), decision):
+        mu_t, var_t = model.predict(feats)
+        mu_n, var_n = fast.predict(feats)
+        assert mu_n.dtype == var_n.dtype == np.float32 and mu_n.shape == mu_t.shape == (3, len(feats))
+        np.testing.assert_allclose(mu_n, mu_t, rtol=1e-5, atol=1e-5 * float(np.abs(mu_t).max()))
+        np.testing.assert_allclose(var_n, var_t, rtol=1e-5)
+
+
 def test_predict_builds_no_graph():
     model = fitted_model()
     model.predict(np.zeros((4, D), np.float32))

@@ -160,3 +160,20 @@ def test_filter_rejects_bad_input():
         filter_candidates(np.zeros((3, 2)), np.zeros((3, 2)), 0.1, 0.1, 1.0)
     with pytest.raises(ValueError):
         jensen_renyi_divergence(np.zeros((3, 2)), np.ones((2, 2)))
+
+
+def test_compiled_scores_equal_the_closed_forms_in_numpy():
+    """The filters' one compiled pass against the module docstring's formulas written with arrays."""
+    rng = np.random.default_rng(4)
+    for e in (1, 3, 5):
+        mu = rng.normal(0, 3, (e, 200))
+        var = np.exp(rng.uniform(-8, 3, (e, 200)))
+        s = var[:, None] + var[None]  # (E, E, M): var_j + var_k
+        log_d = -0.5 * np.log(s) - 0.5 * (mu[:, None] - mu[None]) ** 2 / s
+        jrd = -np.log(np.exp(log_d).sum(axis=(0, 1)) / e**2) + (-0.5 * np.log(2 * var)).mean(axis=0)
+        np.testing.assert_allclose(jensen_renyi_divergence(mu, var), jrd, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(worst_case_cvar(mu, var, 0.1), cvar_gaussian(mu, var, 0.1).max(axis=0), rtol=1e-12)
+        f = filter_candidates(mu, var, 0.5, 0.1, 2.0)
+        np.testing.assert_allclose(f.risk, mu.mean(axis=0), rtol=1e-12, atol=1e-15)
+        ok = (jrd <= 0.5) & (cvar_gaussian(mu, var, 0.1).max(axis=0) <= 2.0)
+        assert ok.any() and f.choice == int(np.argmin(np.where(ok, mu.mean(axis=0), np.inf)))
