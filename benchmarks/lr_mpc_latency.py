@@ -10,7 +10,9 @@ decision's critical path in the same way; its cost is measured by ``benchmarks/m
 The recorded goal is 1000 m away, far outside the PENN's training data (goal distances 0.3-22 m),
 where the epistemic filter rightly rejects every candidate and each decision falls back to the
 heuristic; so the replay moves the goal to ``--goal-distance`` (15 m) ahead of the robot in the same
-direction, keeping the decisions in distribution.
+direction, keeping the decisions in distribution. That goal never comes closer, which the progress
+check would take for a stall (and score the candidates of the next 5 s with the heuristic): it is
+off here (``stall_window_s = 0``).
 Single process, one thread. Prints, in ms: full decision median / p95 / p99 / max, the PENN part
 (feature vectors + NumpyPENN batch) median and its share of the median decision, the filters'
 median, the MPC solve median, and the fallback rate (filter fallbacks and MPC fallbacks).
@@ -64,7 +66,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     hr = _hr_latency_module()
     driver = HRMPCPlanner()
-    planner = LRMPCPlanner.from_overrides(checkpoint=args.checkpoint, guide="goal")
+    planner = LRMPCPlanner.from_overrides(checkpoint=args.checkpoint, guide="goal", stall_window_s=0)
     timers = {"penn": [], "filters": []}
     predict, filt = planner.risk_model.penn.predict, learned_risk.filter_candidates
 
@@ -112,7 +114,7 @@ def main(argv=None):
                 a = planner.act(obs, explain=True)
                 ms.append((time.perf_counter() - t0) * 1e3)
                 mpc_ms.append(a.explanation["mpc_solve_ms"])
-                ffb.append(a.explanation["filter_fallback"] is not None)
+                ffb.append(a.explanation.get("filter_fallback") is not None)
                 mfb.append(a.explanation["mpc_fallback"] is not None)
         ms = np.array(ms)
         penn = 1e3 * np.median(timers["penn"])
