@@ -81,11 +81,12 @@ _DISK = np.vstack(
 def hard_step_possible(position, v_max, p, c) -> bool:
     """Whether some control on a grid of the speed disk satisfies the hard DCBF step condition
     ``psi(x + dt u; o_1) >= (1 - xi) psi(x; o_0)`` for every slot of the parameter vector ``p``."""
-    hp = p[5 : 5 + 5 * c.n_human_slots].reshape(-1, 5)
-    op = p[5 + 5 * c.n_human_slots :].reshape(-1, 3)
+    hs = 2 * (c.horizon + 1) + 1  # per human slot: o_0 .. o_N (2 each), eta (lrmpc.planning.mpc.problem)
+    hp = p[5 : 5 + hs * c.n_human_slots].reshape(-1, hs)
+    op = p[5 + hs * c.n_human_slots :].reshape(-1, 3)
     o0 = np.vstack([hp[:, 0:2], op[:, 0:2]])
-    o1 = np.vstack([hp[:, 0:2] + c.dt * hp[:, 2:4], op[:, 0:2]])
-    eta = np.r_[hp[:, 4], op[:, 2]]
+    o1 = np.vstack([hp[:, 2:4], op[:, 0:2]])
+    eta = np.r_[hp[:, -1], op[:, 2]]
     h0 = np.sum((position - o0) ** 2, axis=1) - eta**2
     nxt = position + c.dt * v_max * _DISK
     h1 = np.sum((nxt[:, None] - o1[None]) ** 2, axis=2) - eta**2
