@@ -94,6 +94,8 @@ _HUMAN_FIELDS = ("px", "py", "vx", "vy", "gap", "mask", "seg_gap", "seg_cos")
 _HEAD = ("robot_vx", "robot_vy", "guide_dist", "goal_dist", "goal_cos", "goal_sin")
 _CAND = ("cand_dx", "cand_dy", "cand_dist", "cand_cos", "cand_sin", "cand_guide_dist", "cand_min_gap", "cand_flow")
 _OBST = ("obst_px", "obst_py", "obst_radius", "obst_gap", "obst_mask", "obst_seg_gap")
+#: the compiled pass's layout: first candidate column, first human column, columns per human
+_LAYOUT = (len(_HEAD), len(_HEAD) + len(_CAND), len(_HUMAN_FIELDS))
 
 
 def feature_names(k_humans: int = DEFAULT_K_HUMANS) -> list[str]:
@@ -180,7 +182,7 @@ def _fill_features(
     ``h_vel`` ``(H, 2)``, ``h_rad`` ``(H,)``; obstacles ``o_cen`` ``(O, 2)``, ``o_rad`` ``(O,)``;
     ``k_humans`` human slots (``D = 20 + 8 k_humans``); ``view``: the range ``R`` (m);
     ``flow_samples`` points per move for ``cand_flow``."""
-    # the guide frame (guide_frame's rule): x-axis to the guide, else to the goal, else world x
+    # the guide frame: x-axis towards the guide waypoint, else towards the goal, else the world's x
     ax, ay = guide[0] - pos[0], guide[1] - pos[1]
     n = math.hypot(ax, ay)
     if n <= 1e-9:
@@ -239,8 +241,8 @@ def _fill_features(
     for i in range(n_h):
         p2[i] = all_pos[i, 0] ** 2 + all_pos[i, 1] ** 2
 
-    c_cand, c_hum = 6, 14
-    c_obst = c_hum + 8 * k_humans
+    c_cand, c_hum = _LAYOUT[0], _LAYOUT[1]  # first column of the candidate and of the human block
+    c_obst = c_hum + _LAYOUT[2] * k_humans
     gaps, dots = np.empty(n_all), np.empty(n_all)
     for m in range(cands.shape[0]):
         row = out[m]
@@ -251,7 +253,8 @@ def _fill_features(
             ccos, csin = ux, uy
         else:
             ux, uy, ccos, csin = 0.0, 0.0, 1.0, 0.0
-        # segment gaps (segment_gaps' closed form): the closest point s* (rx, ry), s* in [0, 1]
+        # segment gaps: the point of the move 0 -> r closest to c is s* r, s* = clip(c.r / |r|^2, 0, 1),
+        # at |s* r - c|^2 = |c|^2 - s* (2 c.r - s* |r|^2)
         mm = rx * rx + ry * ry
         min_gap = view
         for i in range(n_all):
@@ -267,7 +270,8 @@ def _fill_features(
         if n_h > 0:
             acc = 0.0
             for k in range(1, flow_samples + 1):
-                two_s = 2.0 * (k / flow_samples)  # the point s (rx, ry): |q - p|^2 = |p|^2 - 2 s dot + s^2 mm
+                # q = s r, s = k / S: |q - p|^2 = |p|^2 - 2 s p.r + s^2 |r|^2, the last term the same for all
+                two_s = 2.0 * (k / flow_samples)
                 j, best_d2 = 0, np.inf
                 for i in range(n_h):
                     d2 = p2[i] - two_s * dots[i]
@@ -284,7 +288,7 @@ def _fill_features(
         row[c_cand + 4], row[c_cand + 5] = csin, math.hypot(gx - rx, gy - ry)
         row[c_cand + 6], row[c_cand + 7] = min_gap, flow
         for j in range(k_humans):
-            c = c_hum + 8 * j
+            c = c_hum + _LAYOUT[2] * j
             if j < n_near:
                 i = near[j]
                 row[c], row[c + 1], row[c + 2], row[c + 3] = all_pos[i, 0], all_pos[i, 1], hv[i, 0], hv[i, 1]
