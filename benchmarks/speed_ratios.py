@@ -374,6 +374,8 @@ def lr_rows(args):
         f"lr-mpc {SHIPPED_VARIANTS[v]}": LRMPCPlanner.from_overrides(guide="goal", checkpoint=v, stall_window_s=0)
         for v in SHIPPED_VARIANTS
     }
+    for path in args.checkpoint:  # other PENN files (e.g. a narrower network), the same way
+        planners[f"lr-mpc {path}"] = LRMPCPlanner.from_overrides(guide="goal", checkpoint=path, stall_window_s=0)
     planners["hr-mpc"] = HRMPCPlanner.from_overrides(stall_window_s=0)
     planners["lr-mpc penn.pt, progress check on"] = LRMPCPlanner.from_overrides(guide="goal")
     planners["hr-mpc, progress check on"] = HRMPCPlanner()
@@ -523,6 +525,9 @@ def main(argv=None):
     ap.add_argument("--sim-repeats", type=int, default=5)
     ap.add_argument("--jit", action="store_true", help="also fatrop with compiled functions (about 10 s to build)")
     ap.add_argument("--no-nlp-check", action="store_true")
+    ap.add_argument(
+        "--checkpoint", action="append", default=[], metavar="PENN", help="also LR-MPC with this PENN file (repeatable)"
+    )
     ap.add_argument(
         "--clock",
         choices=("cpu", "wall"),

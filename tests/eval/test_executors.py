@@ -315,7 +315,7 @@ def test_a_killed_driver_leaves_no_ray_processes_behind(tmp_path):
     )  # fmt: skip
     started: set[int] = set()
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 180  # Ray's start-up on a loaded 2-core machine can take a minute
         while time.monotonic() < deadline and proc.poll() is None:
             started |= descendants(proc.pid)
             path = out / runner.EPISODES_FILE
