@@ -80,3 +80,20 @@ def test_compare_cli(tmp_path, capsys):
     assert "no episodes of method 'zz'" in capsys.readouterr().err
     assert main(["compare", str(tmp_path / "nope"), f"{run}:b"]) == 2
     assert "has no episodes.jsonl" in capsys.readouterr().err
+
+
+def test_compare_pools_runs_of_several_seeds(tmp_path, capsys):
+    runs = []
+    for seed in (2, 3):  # one run per seed; in each, b fails episodes 0 and 1 of the 4
+        run = tmp_path / f"s{seed}"
+        run.mkdir()
+        recs = [
+            _rec(m, "s", e, "success" if (m == "a" or e > 1) else "collision", 1, 2, seed=seed)
+            for m in "ab"
+            for e in range(4)
+        ]
+        (run / "episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+        runs.append(str(run))
+    assert main(["compare", f"{','.join(runs)}:a", f"{','.join(runs)}:b"]) == 0
+    # 8 pairs (the same episode numbers in both seeds stay distinct), 4 only a: p = 2 / 2^4
+    assert "| s | 8 | 100 / 50 | 4 / 0 | 0.125 |" in capsys.readouterr().out
