@@ -62,10 +62,12 @@ class CheckpointError(ValueError):
 
 @dataclass(frozen=True)
 class PENNConfig:
-    """Architecture. ``n_layers`` counts the linear layers (5: input, 3 hidden-to-hidden, output)."""
+    """Architecture. ``n_layers`` counts the linear layers (5: input, 3 hidden-to-hidden, output);
+    ``hidden``: their width (the paper gives none; 64 fits the validation split better than 128 and
+    costs a third of its arithmetic, ``docs/performance.md``)."""
 
     in_dim: int
-    hidden: int = 128
+    hidden: int = 64
     n_layers: int = 5
     ensemble_size: int = 3
     min_logvar: float = -6.0

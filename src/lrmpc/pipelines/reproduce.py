@@ -73,6 +73,14 @@ CHECKPOINT = "penn.pt"
 RL_WEIGHTS = "attn_rnn.pt"
 
 
+def _penn_default(name: str):
+    import dataclasses
+
+    from lrmpc.learning.penn import PENNConfig
+
+    return next(f.default for f in dataclasses.fields(PENNConfig) if f.name == name)
+
+
 def _reproduced_methods() -> list[str]:
     from lrmpc.planning.registry import reproduced_methods
 
@@ -114,7 +122,7 @@ class ReproduceConfig:
     max_samples: int | None = 40_000
     max_epochs: int = 1000
     train_seed: int = 0
-    hidden: int = 128
+    hidden: int = field(default_factory=lambda: _penn_default("hidden"))
     train_rl: bool = False
     rl_steps: int = 3_000_000
     figure_scenario: str = FIGURE_SCENARIO

@@ -41,7 +41,7 @@ def train_risk(
     out: Path,
     *,
     config,
-    hidden: int = 128,
+    hidden: int | None = None,
     threads: int = 1,
     cvar_eps: float | None = None,
     jrd_threshold: float | None = None,
@@ -51,7 +51,8 @@ def train_risk(
     on_epoch: Callable[[dict], None] | None = None,
 ) -> TrainedRisk:
     """Train on ``data`` (a :class:`lrmpc.learning.dataset.Dataset`) with ``config``
-    (:class:`lrmpc.learning.train.TrainConfig`) and layers ``hidden`` wide, on ``threads`` torch
+    (:class:`lrmpc.learning.train.TrainConfig`) and layers ``hidden`` wide (None: the
+:class:`~lrmpc.learning.penn.PENNConfig` default), on ``threads`` torch
     threads; write the checkpoint ``out`` and its curves. ``cvar_eps`` (None:
     :data:`~lrmpc.learning.thresholds.DEFAULT_CVAR_EPS`), ``jrd_threshold`` and ``cvar_threshold``
     (None: chosen on the validation split) go into the header's thresholds; ``data_path`` is
@@ -74,7 +75,7 @@ def train_risk(
         groups=data.groups,
         label_var=None if std is None else np.square(std.astype(np.float64)),
         config=config,
-        arch={"hidden": hidden},
+        arch={} if hidden is None else {"hidden": hidden},
         on_epoch=on_epoch,
     )
     header = train_header(result, config, data.meta)
