@@ -16,8 +16,8 @@ times are this machine's, the ratios are what count. Rows:
    executed step: no control on a 1,441-point grid of the speed disk does) and in the episodes of row 2.
 4. LR-MPC / HR-MPC full decision at 30 humans, both on the same sequences of ``lr_mpc_latency.py``
    (the goal moved 15 m ahead so that the PENN stays in distribution; guide ``goal``), for each
-   shipped PENN (``penn.pt``, ``penn_outcome.pt``) with the progress check off (it would see a
-   stall in the moved goal, see :func:`lr_rows`), and for ``penn.pt`` with it on as well.
+   shipped PENN (``penn.pt``, ``penn_outcome.pt``) and each ``--checkpoint`` file, with the progress
+   check off (it would see a stall in the moved goal, see :func:`lr_rows`).
 5. Features + PENN share of the median LR-MPC decision (median of ``candidate_features`` + the
    PENN's ``predict``, timed around the calls, over the median decision), for the same planners.
 6-7. Simulator step at 30 social-force humans vs PySocialForce 1.1.2 on a crowd of the same size
@@ -359,10 +359,9 @@ def lr_rows(args):
     """LR-MPC with each shipped PENN and HR-MPC on the same sequences, interleaved per decision.
 
     The replay keeps the goal 15 m ahead of the robot, so the distance to it never shrinks and the
-    progress check would call a stall every 10 s and score the candidates of the next 5 s with the
-    heuristic (40 % of the decisions, where LR-MPC does what HR-MPC does): it is off for the main
-    rows (``stall_window_s = 0``, every LR-MPC decision runs the PENN) and on, as the planners ship,
-    for a second pair. Returns ``{planner: [decision ms]}`` and ``{LR planner: [features + PENN ms]}``."""
+    progress check would call a stall every 10 s and score the candidates of the next, ever longer
+    recoveries with the heuristic (LR-MPC would then do what HR-MPC does): it is off
+    (``stall_window_s = 0``, every LR-MPC decision runs the PENN). Returns ``{planner: [decision ms]}`` and ``{LR planner: [features + PENN ms]}``."""
     import lrmpc.learning.features as feats
     from lrmpc.planning.hr_mpc import HRMPCPlanner
     from lrmpc.planning.lr_mpc import SHIPPED_VARIANTS, LRMPCPlanner
@@ -377,8 +376,6 @@ def lr_rows(args):
     for path in args.checkpoint:  # other PENN files (e.g. a narrower network), the same way
         planners[f"lr-mpc {path}"] = LRMPCPlanner.from_overrides(guide="goal", checkpoint=path, stall_window_s=0)
     planners["hr-mpc"] = HRMPCPlanner.from_overrides(stall_window_s=0)
-    planners["lr-mpc penn.pt, progress check on"] = LRMPCPlanner.from_overrides(guide="goal")
-    planners["hr-mpc, progress check on"] = HRMPCPlanner()
     learned = [0.0]  # candidate_features + the PENN, timed where the planner calls them
     for p in planners.values():
         p._controller_for(0.25)
@@ -605,7 +602,7 @@ def main(argv=None):
         )
     for name in learned:  # the LR-MPC planners, each against the HR-MPC of the same progress check
         lm = np.median(lr_ms[name])
-        hm = np.median(lr_ms["hr-mpc, progress check on" if name.endswith("check on") else "hr-mpc"])
+        hm = np.median(lr_ms["hr-mpc"])
         what = name.replace("lr-mpc ", "")
         rows.append(
             (
