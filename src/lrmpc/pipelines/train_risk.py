@@ -52,14 +52,13 @@ def train_risk(
 ) -> TrainedRisk:
     """Train on ``data`` (a :class:`lrmpc.learning.dataset.Dataset`) with ``config``
     (:class:`lrmpc.learning.train.TrainConfig`) and layers ``hidden`` wide (None: the
-:class:`~lrmpc.learning.penn.PENNConfig` default), on ``threads`` torch
-    threads; write the checkpoint ``out`` and its curves. ``cvar_eps`` (None:
+    :class:`~lrmpc.learning.penn.PENNConfig` default), on ``threads`` torch threads; write the
+    checkpoint ``out`` and its curves. ``cvar_eps`` (None:
     :data:`~lrmpc.learning.thresholds.DEFAULT_CVAR_EPS`), ``jrd_threshold`` and ``cvar_threshold``
     (None: chosen on the validation split) go into the header's thresholds; ``data_path`` is
     recorded as where the data came from. ``spread``: when the data has ``label_std`` (outcome
     labels), train on the NLL's expectation over the rollouts (their variance is a target too).
-    ``on_epoch`` gets each epoch's info (validation NLL per
-    member, members still training)."""
+    ``on_epoch`` gets each epoch's info (validation NLL per member, members still training)."""
     import numpy as np
     import torch
 
