@@ -122,3 +122,24 @@ def test_shipped_weights_load_through_the_registry():
     planner = make_planner("attn-rnn")
     assert planner.name == "attn-rnn" and planner.meta.get("timesteps", 0) > 0
     assert planner.act(_obs(3)).velocity.shape == (2,)
+
+
+def test_auto_guide_only_where_there_are_static_obstacles(weights):
+    from lrmpc.planning.risk_mpc import MultiRRTGuide
+    from lrmpc.sim.types import StaticObstacles
+
+    with_obstacle = _obs(3)
+    free = dataclasses.replace(with_obstacle, obstacles=StaticObstacles())
+    planner = AttnRNNPlanner(AttnRNNPlannerConfig(weights=weights))
+    planner.reset(seed=2)
+    planner.act(free)
+    assert planner._guide is None  # the policy is given the goal, as in the paper
+    planner.reset(seed=2)
+    planner.act(with_obstacle)
+    assert isinstance(planner._guide, MultiRRTGuide)
+    paper = AttnRNNPlanner(AttnRNNPlannerConfig(weights=weights, guide="none", safety_filter=False))
+    paper.reset(seed=2)
+    free_plain = AttnRNNPlanner(AttnRNNPlannerConfig(weights=weights))
+    free_plain.reset(seed=2)
+    # without obstacles the defaults give the paper baseline's command exactly
+    np.testing.assert_array_equal(free_plain.act(free).velocity, paper.act(free).velocity)
