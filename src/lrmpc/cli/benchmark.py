@@ -25,6 +25,7 @@ from lrmpc.cli.common import (
     add_set_argument,
     backend_options,
     method_overrides,
+    stderr_progress,
 )
 
 
@@ -241,29 +242,8 @@ class _Progress:
     """A rich progress display: one task per (method, scenario) and the total, with ETA (on stderr)."""
 
     def __init__(self, plan):
-        from rich.console import Console
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-            TimeRemainingColumn,
-        )
-
         self.plan = plan
-        self.console = Console(stderr=True)
-        self.progress = Progress(
-            TextColumn("{task.description:<32}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            TextColumn("eta"),
-            TimeRemainingColumn(),
-            console=self.console,
-            transient=False,
-            disable=not self.console.is_terminal,
-        )
+        self.console, self.progress = stderr_progress("{task.description:<32}", clock="both", status=False)
         self.tasks: dict[tuple[str, str], int] = {}
         self.total = None
 

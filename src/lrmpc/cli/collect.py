@@ -173,7 +173,7 @@ class _Progress:
     """A rich bar over episodes (stderr); log lines every 10% when stderr is not a terminal."""
 
     def __init__(self):
-        self.console, self.progress = stderr_progress("collect", remaining=True)
+        self.console, self.progress = stderr_progress("collect", clock="remaining")
         self.task = None
         self.total = self.done = self.samples = 0
 

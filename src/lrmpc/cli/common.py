@@ -20,11 +20,12 @@ def make_out_dir(out: Path) -> Path:
     return out
 
 
-def stderr_progress(label: str, *, remaining: bool = False):
+def stderr_progress(label: str, *, clock: str = "elapsed", status: bool = True):
     """``(console, progress)``: a rich display on stderr with a ``label`` column (a rich format
-    string, e.g. ``"{task.description:<38}"``), a bar, done / total, the elapsed (or, with
-    ``remaining``, the remaining) time and each task's ``status`` field; drawn only when stderr is a
-    terminal (commands print log lines otherwise)."""
+    string, e.g. ``"{task.description:<38}"``), a bar, done / total, the time (``clock``:
+    ``"elapsed"``, ``"remaining"`` or ``"both"``, elapsed then "eta" and the remaining time) and,
+    with ``status``, each task's ``status`` field; drawn only when stderr is a terminal (commands
+    print log lines otherwise)."""
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -35,13 +36,18 @@ def stderr_progress(label: str, *, remaining: bool = False):
         TimeRemainingColumn,
     )
 
+    times = {
+        "elapsed": [TimeElapsedColumn()],
+        "remaining": [TimeRemainingColumn()],
+        "both": [TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn()],
+    }[clock]
     console = Console(stderr=True)
     progress = Progress(
         TextColumn(label),
         BarColumn(),
         MofNCompleteColumn(),
-        TimeRemainingColumn() if remaining else TimeElapsedColumn(),
-        TextColumn("{task.fields[status]}"),
+        *times,
+        *([TextColumn("{task.fields[status]}")] if status else []),
         console=console,
         transient=False,
         disable=not console.is_terminal,

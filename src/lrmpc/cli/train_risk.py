@@ -31,7 +31,9 @@ def add_parser(sub) -> None:
     p.add_argument("--max-epochs", type=int, default=1000, help="at most this many epochs (default 1000)")
     p.add_argument("--lr", type=float, default=1e-4, help="Adam learning rate (default 1e-4, the paper's)")
     p.add_argument("--val-fraction", type=float, default=0.1, help="validation share of samples/groups (0.1)")
-    p.add_argument("--hidden", type=int, default=None, help="hidden layer width (default: PENNConfig's, 64)")
+    p.add_argument(
+        "--hidden", type=int, default=None, help="hidden layer width (default: lrmpc.learning.penn.PENNConfig.hidden)"
+    )
     p.add_argument("--batch-size", type=int, default=256, help="minibatch size (default 256, the paper's)")
     p.add_argument(
         "--patience", type=int, default=10, help="early stopping: epochs without a validation gain (default 10)"

@@ -63,8 +63,7 @@ class CheckpointError(ValueError):
 @dataclass(frozen=True)
 class PENNConfig:
     """Architecture. ``n_layers`` counts the linear layers (5: input, 3 hidden-to-hidden, output);
-    ``hidden``: their width (the paper gives none; 64 fits the validation split better than 128 and
-    costs a third of its arithmetic, ``docs/performance.md``)."""
+    ``hidden``: their width (the paper gives none; how 64 was chosen is in ``docs/performance.md``)."""
 
     in_dim: int
     hidden: int = 64

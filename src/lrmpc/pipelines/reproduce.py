@@ -73,12 +73,10 @@ CHECKPOINT = "penn.pt"
 RL_WEIGHTS = "attn_rnn.pt"
 
 
-def _penn_default(name: str):
-    import dataclasses
-
+def _penn_width() -> int:
     from lrmpc.learning.penn import PENNConfig
 
-    return next(f.default for f in dataclasses.fields(PENNConfig) if f.name == name)
+    return PENNConfig.__dataclass_fields__["hidden"].default
 
 
 def _reproduced_methods() -> list[str]:
@@ -122,7 +120,7 @@ class ReproduceConfig:
     max_samples: int | None = 40_000
     max_epochs: int = 1000
     train_seed: int = 0
-    hidden: int = field(default_factory=lambda: _penn_default("hidden"))
+    hidden: int = field(default_factory=_penn_width)
     train_rl: bool = False
     rl_steps: int = 3_000_000
     figure_scenario: str = FIGURE_SCENARIO

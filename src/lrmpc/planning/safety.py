@@ -37,8 +37,9 @@ def barrier_halfplanes(obs: Observation, gamma: float, margin: float) -> tuple[n
 
 
 def closest_feasible(v_ref: np.ndarray, A: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> np.ndarray:
-    """``argmin ||v - v_ref||`` subject to ``A v <= b`` (2-D), or the zero velocity when no
-    candidate active set is feasible (the robot is already inside an inflated obstacle)."""
+    """``argmin ||v - v_ref||`` subject to ``A v <= b`` (2-D): ``v_ref`` itself (the same array)
+    when it meets every condition, else the best feasible active-set solution, or the zero velocity
+    when none is feasible (the robot is already inside an inflated obstacle)."""
     v_ref = np.asarray(v_ref, float)
     if np.all(A @ v_ref <= b + tol):
         return v_ref
