@@ -110,3 +110,16 @@ def test_shipped_variants_by_name():
         assert shipped_checkpoint(name).is_file()
     outcome = load_risk_model("outcome")[1]
     assert outcome["data"]["label_kind"] == "outcome" and outcome["thresholds"]["jrd"] > 0
+
+
+def test_outcome_labels_of_a_recorded_crowd_are_its_one_future(replay_sim):
+    """A replayed crowd has one future: one rollout per candidate, spread 0, whatever K says;
+    heading into a recorded walker is the collision label."""
+    sim = replay_sim
+    walker = sim.human_positions[np.nanargmin(np.linalg.norm(sim.human_positions - sim.robot_position, axis=1))]
+    cands = np.array([walker, sim.robot_position + [0.0, -3.0]])
+    cfg = OutcomeConfig(n_rollouts=6)
+    mean, std, pcol = outcome_labels(sim, cands, sim.robot_goal, cfg, RolloutScore(), 50.0, np.random.default_rng(0))
+    np.testing.assert_array_equal(std, 0.0)
+    assert mean[0] == 50.0 and pcol[0] == 1.0
+    assert 0.0 < mean[1] < 50.0 and pcol[1] == 0.0

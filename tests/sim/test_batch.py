@@ -102,3 +102,31 @@ def test_batch_default_goals_are_the_simulators():
     )  # fmt: skip
     np.testing.assert_array_equal(a.final_position, b.final_position)
     np.testing.assert_array_equal(a.min_clearance, b.min_clearance)
+
+
+def test_batch_replays_a_recording_like_the_simulator(replay_sim):
+    sim = replay_sim
+    rng = np.random.default_rng(2)
+    dist = np.linalg.norm(sim.human_positions - sim.robot_position, axis=1)
+    walkers = sim.human_positions[np.argsort(np.where(np.isnan(dist), np.inf, dist))[:2]]
+    targets = np.concatenate([sim.robot_position + rng.uniform(-4, 4, size=(16, 2)), walkers, walkers + 0.3])
+    guide = sim.robot_goal
+    out = rollout_batch(sim, targets, guide, switch_steps=10, n_steps=20)
+    for b in range(len(targets)):
+        ref = _reference(sim, targets[b], guide, 10, 20)
+        assert out.collided[b] == ref[0]
+        assert out.min_clearance[b] == pytest.approx(ref[1], abs=1e-9)
+        assert (out.intimate_steps[b], out.personal_steps[b], out.steps[b]) == ref[2:5]
+        np.testing.assert_allclose(out.final_position[b], ref[6], atol=1e-12)
+    assert out.collided.any() and not out.collided.all()
+    assert sim.steps == 2  # untouched
+
+
+def test_batch_refuses_crowds_it_cannot_roll_out(replay_sim):
+    sim = replay_sim
+    with pytest.raises(ValueError, match="goals and v_pref must be None"):
+        rollout_batch(sim, sim.robot_position[None], sim.robot_goal, switch_steps=2, n_steps=4, goals=sim.human_goals)
+    sc = sim.scenario.replace(crowd=dataclasses.replace(sim.scenario.crowd, reactive=True, aware=True))
+    reactive = CrowdSim(sc, seed=1, episode=0)
+    with pytest.raises(ValueError, match="reactive"):
+        rollout_batch(reactive, reactive.robot_position[None], reactive.robot_goal, switch_steps=2, n_steps=4)

@@ -9,6 +9,8 @@ tracks ``c`` for ``T_c = track_s / dt`` steps (2 s) (or until it is within 5 cm 
 crowd's intent is what a robot cannot know, so each rollout draws it: every human's goal direction
 is turned by ``delta ~ N(0, intent_noise^2)`` about its position and its preferred speed scaled by
 ``clip(1 + speed_noise z, 0.5, 1.5)``, ``z ~ N(0, 1)`` (``K = 1``: the true intent, no noise).
+A recorded crowd (``crowd.model: replay``, unaware of the robot) has one future, the recording's:
+one rollout per candidate (``K = 1``, spread 0), its humans at their recorded positions.
 
 One rollout's outcome (lower = better; surface distances; ``C`` = ``collision_label``)::
 
@@ -80,10 +82,11 @@ def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, coll
     from lrmpc.sim.batch import rollout_batch
 
     cands = np.asarray(candidates, float).reshape(-1, 2)
-    m, K = len(cands), cfg.n_rollouts
+    recorded = sim.scenario.crowd.model == "replay"
+    m, K = len(cands), 1 if recorded else cfg.n_rollouts
     track = max(1, int(round(cfg.track_s / sim.dt)))
     total = track + int(round(cfg.continue_s / sim.dt))
-    goals, v_pref = perturbed_intents(sim, m * K, cfg, rng)
+    goals, v_pref = (None, None) if recorded else perturbed_intents(sim, m * K, cfg, rng)
     g = np.asarray(guide_point, float)
     out = rollout_batch(
         sim, np.repeat(cands, K, axis=0), g, switch_steps=track, n_steps=total, goals=goals, v_pref=v_pref,

@@ -1,4 +1,4 @@
-"""Many counterfactual copies of one social-force world stepped together in one compiled kernel.
+"""Many counterfactual copies of one world stepped together in one compiled kernel.
 
 From one simulator state (robot, crowd, obstacles, arena walls), ``R`` independent rollouts run
 side by side: rollout ``b`` drives the robot with a cheap tracking controller towards its own
@@ -12,7 +12,12 @@ the simulator's :meth:`~lrmpc.sim.simulator.CrowdSim.step`: the robot's command 
 collisions use the same swept test against every human and obstacle. A rollout ends at the first
 collision, when the robot reaches its goal, or after ``n_steps``.
 
-The one difference from stepping :meth:`CrowdSim.clone` copies: a human who reaches its goal keeps
+A recorded crowd replayed unaware of the robot needs no model: every rollout's humans are at
+their recorded positions (:meth:`~lrmpc.sim.simulator.CrowdSim.true_future`), absent (NaN) ones
+are never collided with, and the step in which a human appears or leaves is not swept, as in the
+simulator.
+
+The one difference of social-force rollouts from stepping :meth:`CrowdSim.clone` copies: a human who reaches its goal keeps
 it (slowing to a stop inside the last 0.5 m) instead of drawing a new random one, since the
 simulator's goal-redraw stream is not part of the state a rollout reproduces. Over a horizon of a
 few seconds this is rare (a human within ``goal_tolerance`` of its goal).
@@ -53,6 +58,49 @@ class RolloutBatch:
 
 
 @numba.njit(cache=True)
+def _robot_move(p0, p1, target, guide, tracking, arrive_tol, v_max, dt):
+    """One step of the tracking controller (module docstring): writes ``p1`` from ``p0`` and returns
+    whether the robot still tracks ``target`` (it switches to ``guide`` within ``arrive_tol``)."""
+    tx, ty = (target[0], target[1]) if tracking else (guide[0], guide[1])
+    dx, dy = tx - p0[0], ty - p0[1]
+    d = math.sqrt(dx * dx + dy * dy)
+    if tracking and d <= arrive_tol:
+        tracking = False
+        dx, dy = guide[0] - p0[0], guide[1] - p0[1]
+        d = math.sqrt(dx * dx + dy * dy)
+    speed = min(v_max, d / dt)
+    p1[0] = p0[0] + dt * dx / max(d, 1e-9) * speed
+    p1[1] = p0[1] + dt * dy / max(d, 1e-9) * speed
+    return tracking
+
+
+@numba.njit(cache=True)
+def _step_contacts(p0, p1, q, q1, radii, robot_radius, obs_c, obs_r):
+    """The robot's step ``p0 -> p1`` against humans ``q -> q1`` ``(N, 2)`` (NaN: absent, ignored, as
+    in the simulator) and static circles: ``(near, clearance, hit)`` with ``near`` the smallest swept
+    surface distance to a human (inf: none), ``clearance`` the smaller of ``near`` and the surface
+    distance to an obstacle at the end of the step, ``hit`` any overlap during the step."""
+    near = np.inf
+    hit = False
+    if q.shape[0]:
+        dh = swept_min_distances(p0, p1, q, q1)
+        for i in range(q.shape[0]):
+            v = dh[i] - radii[i] - robot_radius
+            if v < near:
+                near = v
+        if near < 0.0:
+            hit = True
+    clearance = near
+    do = swept_min_distances(p0, p1, obs_c, obs_c)
+    for k in range(obs_c.shape[0]):
+        if do[k] < robot_radius + obs_r[k]:
+            hit = True
+        ex, ey = p1[0] - obs_c[k, 0], p1[1] - obs_c[k, 1]
+        clearance = min(clearance, math.sqrt(ex * ex + ey * ey) - obs_r[k] - robot_radius)
+    return near, clearance, hit
+
+
+@numba.njit(cache=True)
 def _rollout_kernel(
     robot_pos,
     robot_radius,
@@ -79,9 +127,12 @@ def _rollout_kernel(
     hy,
     intimate,
     personal,
+    hum_future,
 ):
+    """Social-force crowds (``hum_future`` empty) or, with ``hum_future`` ``(n_steps + 1, N, 2)``
+    given, humans that follow those positions whatever the robot does (a recording)."""
     R = targets.shape[0]
-    n = hum_pos.shape[0]
+    scripted = hum_future.shape[0] > 0
     collided = np.zeros(R, np.bool_)
     cmin = np.full(R, np.inf)
     n_int = np.zeros(R, np.int64)
@@ -104,46 +155,28 @@ def _rollout_kernel(
         for t in range(n_steps):
             if tracking and t >= switch_steps:
                 tracking = False
-            tx, ty = (targets[b, 0], targets[b, 1]) if tracking else (guide[0], guide[1])
-            dx, dy = tx - p0[0], ty - p0[1]
-            d = math.sqrt(dx * dx + dy * dy)
-            if tracking and d <= arrive_tol:
-                tracking = False
-                dx, dy = guide[0] - p0[0], guide[1] - p0[1]
-                d = math.sqrt(dx * dx + dy * dy)
-            speed = min(robot_vmax, d / dt)
-            ux = dx / max(d, 1e-9) * speed
-            uy = dy / max(d, 1e-9) * speed
-            p1[0] = p0[0] + dt * ux
-            p1[1] = p0[1] + dt * uy
-            if aware:
-                src[0, 0], src[0, 1] = p0[0], p0[1]
-            q1, w1 = social_force_step(
-                q, w, radii, g, vp, hv_max, dt,
-                sf[0], sf[1], sf[2], sf[3], sf[4], sf[5], sf[6], sf[7], sf[8],
-                src, src_r, obs_c, obs_r, hx, hy, True,
-            )  # fmt: skip
+            tracking = _robot_move(p0, p1, targets[b], guide, tracking, arrive_tol, robot_vmax, dt)
+            if scripted:
+                q1 = hum_future[t + 1]
+            else:
+                if aware:
+                    src[0, 0], src[0, 1] = p0[0], p0[1]
+                q1, w1 = social_force_step(
+                    q, w, radii, g, vp, hv_max, dt,
+                    sf[0], sf[1], sf[2], sf[3], sf[4], sf[5], sf[6], sf[7], sf[8],
+                    src, src_r, obs_c, obs_r, hx, hy, True,
+                )  # fmt: skip
+                w = w1
             steps[b] += 1
-            near = np.inf
-            if n:
-                dh = swept_min_distances(p0, p1, q, q1)
-                for i in range(n):
-                    near = min(near, dh[i] - radii[i] - robot_radius)
-                cmin[b] = min(cmin[b], near)
-                if near < 0.0:
-                    collided[b] = True
-            do = swept_min_distances(p0, p1, obs_c, obs_c)
-            for k in range(obs_c.shape[0]):
-                if do[k] < robot_radius + obs_r[k]:
-                    collided[b] = True
-                ex, ey = p1[0] - obs_c[k, 0], p1[1] - obs_c[k, 1]
-                cmin[b] = min(cmin[b], math.sqrt(ex * ex + ey * ey) - obs_r[k] - robot_radius)
+            near, clearance, hit = _step_contacts(p0, p1, q, q1, radii, robot_radius, obs_c, obs_r)
+            cmin[b] = min(cmin[b], clearance)
+            collided[b] = collided[b] or hit
             if near < intimate:
                 n_int[b] += 1
             elif near < personal:
                 n_pers[b] += 1
             p0[0], p0[1] = p1[0], p1[1]
-            q, w = q1, w1
+            q = q1
             if collided[b]:
                 break
             if swept_min_distances(p0, p1, goal_row, goal_row)[0] <= goal_tol:
@@ -166,22 +199,36 @@ def rollout_batch(
     intimate: float = 0.45,
     personal: float = 1.2,
 ) -> RolloutBatch:
-    """Run ``R = len(targets)`` rollouts from the current state of ``sim`` (a social-force
+    """Run ``R = len(targets)`` rollouts from the current state of ``sim`` (a
     :class:`~lrmpc.sim.simulator.CrowdSim`, not changed) in one kernel call (module docstring).
 
     ``targets`` ``(R, 2)`` m: each rollout's tracking target; ``guide`` ``(2,)`` m: where every robot
     heads after ``switch_steps`` steps; ``n_steps``: the rollout length. ``goals`` ``(R, N, 2)`` and
     ``v_pref`` ``(R, N)``: each rollout's human goals and preferred speeds (default: the simulator's
     own, the same for every rollout). ``intimate`` and ``personal``: zone radii (m, surface).
+
+    Crowds: social force (aware or not), or a recording replayed unaware of the robot
+    (``crowd.model: replay``, ``reactive: false``), whose humans follow the recording exactly
+    (:meth:`CrowdSim.true_future`; every rollout sees the same crowd, so ``goals`` / ``v_pref`` must
+    be None). ORCA and reactive replay crowds raise :class:`ValueError`.
     """
     s = sim.scenario
-    if s.crowd.model != "sf":
-        raise ValueError("rollout_batch needs a social-force crowd")
+    c = s.crowd
+    replay = c.model == "replay"
+    if replay and c.reactive:
+        raise ValueError("rollout_batch cannot replay a reactive recording (crowd.reactive: true)")
+    if not replay and c.model != "sf":
+        raise ValueError(f"rollout_batch needs a social-force or replayed crowd, not {c.model!r}")
+    if replay and (goals is not None or v_pref is not None):
+        raise ValueError("a replayed crowd follows its recording: goals and v_pref must be None")
     targets = np.ascontiguousarray(targets, float).reshape(-1, 2)
     R, n = len(targets), sim.n_humans
     goals = np.broadcast_to(sim.human_goals if goals is None else goals, (R, n, 2))
     v_pref = np.broadcast_to(sim.human_v_pref if v_pref is None else v_pref, (R, n))
-    sf = s.crowd.social_force
+    future = np.zeros((0, n, 2))
+    if replay:
+        future = np.ascontiguousarray(sim.true_future(int(n_steps))[0].transpose(1, 0, 2), float)
+    sf = c.social_force
     params = np.array([sf.tau, sf.A, sf.B, sf.lam, sf.A_obs, sf.B_obs, sf.A_wall, sf.B_wall, sf.cutoff], float)
     out = _rollout_kernel(
         np.asarray(sim.robot_position, float),
@@ -199,16 +246,17 @@ def rollout_batch(
         np.ascontiguousarray(sim.human_radii, float),
         np.ascontiguousarray(goals, float),
         np.ascontiguousarray(v_pref, float),
-        float(s.crowd.v_max),
+        float(c.v_max),
         float(sim.dt),
         params,
-        bool(s.crowd.aware),
+        bool(c.aware),
         np.ascontiguousarray(sim.obstacles.centers, float).reshape(-1, 2),
         np.ascontiguousarray(sim.obstacles.radii, float),
         float(s.arena_size[0] / 2),
         float(s.arena_size[1] / 2),
         float(intimate),
         float(personal),
+        future,
     )
     return RolloutBatch(*out)
 
