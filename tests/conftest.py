@@ -47,7 +47,11 @@ def replay_sim(tmp_path):
         {
             "name": "s",
             "robot": {"start": [-8.0, 0.0], "goal": [8.0, 0.0]},
-            "crowd": {"model": "replay", "file": str(path), "replay": {"start_time": 4.0, "robot_layout": "given", "offset": [-10.0, -6.0]}},
+            "crowd": {
+                "model": "replay",
+                "file": str(path),
+                "replay": {"start_time": 4.0, "robot_layout": "given", "offset": [-10.0, -6.0]},
+            },
         }
     )
     sim = CrowdSim(sc, seed=1, episode=0)

@@ -130,3 +130,61 @@ def test_batch_refuses_crowds_it_cannot_roll_out(replay_sim):
     reactive = CrowdSim(sc, seed=1, episode=0)
     with pytest.raises(ValueError, match="reactive"):
         rollout_batch(reactive, reactive.robot_position[None], reactive.robot_goal, switch_steps=2, n_steps=4)
+
+
+def _slsqp(u_ref, A, b):
+    from scipy.optimize import minimize
+
+    return minimize(
+        lambda x: np.sum((x - u_ref) ** 2),
+        np.zeros(2),
+        jac=lambda x: 2 * (x - u_ref),
+        constraints=[{"type": "ineq", "fun": lambda x: b - A @ x, "jac": lambda x: -A}],
+        method="SLSQP",
+        options={"ftol": 1e-12, "maxiter": 200},
+    ).x
+
+
+def test_safety_filter_is_the_barrier_qp_of_its_docstring():
+    """The kernel's DCBF filter against the QP written from the docstring and solved by SLSQP."""
+    from lrmpc.sim.batch import _safety_filter
+
+    rng = np.random.default_rng(3)
+    dt, gamma, margin, radius, checked = 0.25, 0.3, 0.15, 0.3, 0
+    for _ in range(200):
+        n = int(rng.integers(1, 5))
+        p0 = np.zeros(2)
+        q = rng.uniform(-2.0, 2.0, size=(n, 2))
+        q = q[np.linalg.norm(q, axis=1) > 1.0]
+        if not len(q):
+            continue
+        w = rng.normal(scale=0.7, size=(len(q), 2))
+        radii = np.full(len(q), 0.3)
+        u_ref = rng.normal(size=2)
+        u_ref *= min(1.0, 1.0 / np.linalg.norm(u_ref))
+        p1 = p0 + dt * u_ref
+        _safety_filter(p0, p1, q, w, radii, radius, np.zeros((0, 2)), np.zeros(0), gamma, margin, 1.0, dt,
+                       np.empty((len(q), 2)), np.empty(len(q)))  # fmt: skip
+        d = np.linalg.norm(p0 - q, axis=1)
+        nrm = (p0 - q) / d[:, None]
+        A = -nrm * dt
+        b = gamma * (d - radius - radii - margin) - np.sum(nrm * w, axis=1) * dt
+        ref = _slsqp(u_ref, A, b)
+        if np.all(A @ ref <= b + 1e-7) and np.linalg.norm(ref) <= 1.0:  # feasible, inside the speed disk
+            np.testing.assert_allclose((p1 - p0) / dt, ref, atol=1e-5)
+            checked += 1
+    assert checked > 100
+
+
+@pytest.mark.parametrize("crowd", ["replay", "free-unaware"])
+def test_safety_filtered_rollouts_dodge_the_people_they_would_walk_into(crowd, replay_sim):
+    sim = replay_sim if crowd == "replay" else _busy_state(crowd, seed=5, episode=0, warmup=8)
+    dist = np.linalg.norm(sim.human_positions - sim.robot_position, axis=1)
+    near = sim.human_positions[np.argsort(np.where(np.isnan(dist), np.inf, dist))[:3]]
+    rng = np.random.default_rng(0)
+    targets = np.repeat(near, 8, axis=0) + rng.normal(0, 0.2, size=(24, 2))
+    plain = rollout_batch(sim, targets, sim.robot_goal, switch_steps=12, n_steps=16)
+    safe = rollout_batch(sim, targets, sim.robot_goal, switch_steps=12, n_steps=16, safety=(0.3, 0.15))
+    assert plain.collided.sum() >= 8
+    assert not safe.collided.any()
+    assert (safe.min_clearance > 0).all()

@@ -83,6 +83,13 @@ def add_parser(sub) -> None:
         default=0.15,
         help="outcome labels: relative std of each rollout's human preferred speeds (default 0.15)",
     )
+    p.add_argument(
+        "--rollout-controller",
+        choices=["track", "dcbf"],
+        default=None,
+        help="outcome labels: the rollouts' controller, the plain tracking one or the same with a one-step DCBF "
+        "filter that dodges people (default: lrmpc.pipelines.outcome.OutcomeConfig's)",
+    )
     p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="the driver's guide")
     p.add_argument(
         "--driver",
@@ -123,8 +130,10 @@ def run(args) -> int:
     if not args.rollout_horizon > 0:
         raise CollectError(f"--rollout-horizon must be positive, got {args.rollout_horizon}")
     weight = {} if args.progress_weight is None else {"w_progress": args.progress_weight}
+    controller = {} if args.rollout_controller is None else {"controller": args.rollout_controller}
     outcome = OutcomeConfig(
         **weight,
+        **controller,
         track_s=args.rollout_horizon,
         continue_s=args.outcome_continue,
         n_rollouts=args.rollouts,

@@ -386,8 +386,9 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
             raw, col = rollout_labels(sim, cands[keep], guide_point, rollout_ctrl, horizon, cfg.rollout)
         elif cfg.labels == "outcome":
             raw, std, pcol = outcome_labels(
-                sim, cands[keep], guide_point, cfg.outcome, cfg.rollout, cfg.collision_label, intent_rng
-            )
+                sim, cands[keep], guide_point, cfg.outcome, cfg.rollout, cfg.collision_label, intent_rng,
+                barrier=(planner.config.mpc.xi, planner.config.mpc.margin),
+            )  # fmt: skip
             col = pcol >= 1.0
             spreads.append(std)
             pcols.append(pcol)

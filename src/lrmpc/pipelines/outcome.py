@@ -5,7 +5,9 @@ rollouts start from the simulator's exact state (:func:`lrmpc.sim.batch.rollout_
 candidates x rollouts of the decision in one compiled kernel call). In rollout ``k`` the robot
 tracks ``c`` for ``T_c = track_s / dt`` steps (2 s) (or until it is within 5 cm of it), then heads for
 ``g`` until ``T = (track_s + continue_s) / dt`` steps (3 s), with the tracking controller
-``u = (x - p) / |x - p| min(v_max, |x - p| / dt)``; the crowd is the simulator's social force. The
+``u = (x - p) / |x - p| min(v_max, |x - p| / dt)`` (``controller="dcbf"``: made safe by a one-step
+DCBF filter against every human at constant velocity and every obstacle, with the driver MPC's
+``xi`` and ``margin``, :mod:`lrmpc.sim.batch`); the crowd is the simulator's social force. The
 crowd's intent is what a robot cannot know, so each rollout draws it: every human's goal direction
 is turned by ``delta ~ N(0, intent_noise^2)`` about its position and its preferred speed scaled by
 ``clip(1 + speed_noise z, 0.5, 1.5)``, ``z ~ N(0, 1)`` (``K = 1``: the true intent, no noise).
@@ -44,7 +46,9 @@ import numpy as np
 class OutcomeConfig:
     """Outcome-label rollouts (module docstring): seconds tracking the candidate (``track_s``), then
     heading for the guide (``continue_s``); ``n_rollouts`` K per candidate; the crowd's intent noise
-    (``intent_noise`` rad, ``speed_noise`` relative); ``w_progress``: the weight of missing progress."""
+    (``intent_noise`` rad, ``speed_noise`` relative); ``w_progress``: the weight of missing progress;
+    ``controller``: ``"track"`` (the plain tracking controller) or ``"dcbf"`` (the same, made safe by
+    the one-step DCBF filter of :mod:`lrmpc.sim.batch` with the driver's MPC ``xi`` and ``margin``)."""
 
     track_s: float = 2.0
     continue_s: float = 1.0
@@ -52,6 +56,7 @@ class OutcomeConfig:
     intent_noise: float = 0.35
     speed_noise: float = 0.15
     w_progress: float = 15.0
+    controller: str = "track"
 
     def __post_init__(self):
         if not (self.track_s > 0 and self.continue_s >= 0):
@@ -60,6 +65,8 @@ class OutcomeConfig:
             raise ValueError(f"outcome n_rollouts must be >= 1, got {self.n_rollouts}")
         if self.intent_noise < 0 or self.speed_noise < 0 or self.w_progress < 0:
             raise ValueError("outcome intent_noise, speed_noise and w_progress must be >= 0")
+        if self.controller not in ("track", "dcbf"):
+            raise ValueError(f"outcome controller must be 'track' or 'dcbf', got {self.controller!r}")
 
 
 def perturbed_intents(sim, k: int, cfg: OutcomeConfig, rng) -> tuple[np.ndarray, np.ndarray]:
@@ -75,12 +82,16 @@ def perturbed_intents(sim, k: int, cfg: OutcomeConfig, rng) -> tuple[np.ndarray,
     return goals, sim.human_v_pref * scale
 
 
-def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, collision_label: float, rng):
+def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, collision_label: float, rng, barrier=None):
     """Outcome labels of candidates ``(M, 2)`` from the state of ``sim`` (not changed; module
-    docstring); ``score``: the other weights and the zone radii. Returns ``(mean (M,), std (M,),
-    collision_prob (M,))``."""
+    docstring); ``score``: the other weights and the zone radii; ``barrier``: ``(xi, margin)`` of the
+    ``"dcbf"`` controller (None: :class:`~lrmpc.planning.mpc.config.MPCConfig`'s). Returns ``(mean (M,), std (M,), collision_prob (M,))``."""
     from lrmpc.sim.batch import rollout_batch
 
+    if barrier is None:
+        from lrmpc.planning.mpc.config import MPCConfig
+
+        barrier = (MPCConfig.xi, MPCConfig.margin)
     cands = np.asarray(candidates, float).reshape(-1, 2)
     recorded = sim.scenario.crowd.model == "replay"
     m, K = len(cands), 1 if recorded else cfg.n_rollouts
@@ -90,7 +101,7 @@ def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, coll
     g = np.asarray(guide_point, float)
     out = rollout_batch(
         sim, np.repeat(cands, K, axis=0), g, switch_steps=track, n_steps=total, goals=goals, v_pref=v_pref,
-        intimate=score.intimate, personal=score.personal,
+        intimate=score.intimate, personal=score.personal, safety=tuple(barrier) if cfg.controller == "dcbf" else None,
     )  # fmt: skip
     r = sim.scenario.robot
     d0 = float(np.linalg.norm(g - sim.robot_position))

@@ -26,6 +26,22 @@ Tracking controller, per step (``p`` the robot, ``x`` the current target, ``dt``
 
     u = (x - p) / |x - p| * min(v_max, |x - p| / dt)
 
+optionally (``safety=(gamma, margin)``) made safe by a one-step discrete control barrier filter,
+the paper's DCBF (Eq. (5)) with one step, against every human ``j`` (position ``o_j``, velocity
+``v_j``: the kernel's for a social-force crowd, the last step's displacement / ``dt`` for a
+recording, constant over the step) and every obstacle (``v_j = 0``)::
+
+    h_j = |p - o_j| - (R + r_j + margin),   n_j = (p - o_j) / |p - o_j|
+    -n_j . u dt <= gamma h_j - n_j . v_j dt                  (linearised; h_j is convex, so this
+                                                              implies h_j(next) >= (1 - gamma) h_j)
+
+the command the velocity closest to ``u`` meeting every condition with ``h_j < 2.5`` m (the others
+cannot be active at ``v_max dt <= 0.25`` m per step and humans below 2 m/s), found exactly by
+enumerating active sets (at most two at a 2-D optimum), then clipped to ``v_max``; when no velocity
+meets them all, the one of those candidates with the smallest largest violation. This is the
+cheap stand-in of the planner's DCBF-MPC: a rollout that heads for a candidate dodges the people
+on its way instead of walking into them.
+
 Per rollout the kernel records (all distances surface to surface, metres): ``collided``,
 ``min_clearance`` (the smallest clearance to any human during a step, swept, or to any obstacle at
 the end of a step), the number of steps whose nearest human (swept) is closer than ``intimate``
@@ -72,6 +88,68 @@ def _robot_move(p0, p1, target, guide, tracking, arrive_tol, v_max, dt):
     p1[0] = p0[0] + dt * dx / max(d, 1e-9) * speed
     p1[1] = p0[1] + dt * dy / max(d, 1e-9) * speed
     return tracking
+
+
+@numba.njit(cache=True)
+def _violation(A, b, m, ux, uy):
+    worst = -np.inf
+    for i in range(m):
+        worst = max(worst, A[i, 0] * ux + A[i, 1] * uy - b[i])
+    return worst
+
+
+@numba.njit(cache=True)
+def _safety_filter(p0, p1, q, w, radii, robot_radius, obs_c, obs_r, gamma, margin, v_max, dt, A, b):
+    """The module docstring's DCBF filter of the step ``p0 -> p1`` (``p1`` rewritten); ``A`` ``(M, 2)``
+    and ``b`` ``(M,)`` are scratch rows for at least ``N + K`` conditions."""
+    m = 0
+    for j in range(q.shape[0] + obs_c.shape[0]):
+        if j < q.shape[0]:
+            ox, oy, vx, vy, r = q[j, 0], q[j, 1], w[j, 0], w[j, 1], radii[j]
+        else:
+            k = j - q.shape[0]
+            ox, oy, vx, vy, r = obs_c[k, 0], obs_c[k, 1], 0.0, 0.0, obs_r[k]
+        rx, ry = p0[0] - ox, p0[1] - oy
+        d = math.sqrt(rx * rx + ry * ry)
+        h = d - (robot_radius + r + margin)
+        if not (h < 2.5) or not (vx == vx and vy == vy):  # far, absent (NaN) or no velocity
+            continue
+        nx, ny = rx / max(d, 1e-12), ry / max(d, 1e-12)
+        A[m, 0], A[m, 1] = -nx * dt, -ny * dt
+        b[m] = gamma * h - (nx * vx + ny * vy) * dt
+        m += 1
+    ux, uy = (p1[0] - p0[0]) / dt, (p1[1] - p0[1]) / dt
+    if m == 0 or _violation(A, b, m, ux, uy) <= 1e-9:
+        return
+    best_x, best_y, best_cost, best_viol = 0.0, 0.0, np.inf, _violation(A, b, m, 0.0, 0.0)
+    least_x, least_y, least_viol = 0.0, 0.0, best_viol
+    for i in range(m):
+        for j in range(i, m):
+            if i == j:  # one active condition: the projection onto its line
+                aa = A[i, 0] * A[i, 0] + A[i, 1] * A[i, 1]
+                t = (A[i, 0] * ux + A[i, 1] * uy - b[i]) / aa
+                cx, cy = ux - t * A[i, 0], uy - t * A[i, 1]
+            else:  # two active: the lines' intersection
+                det = A[i, 0] * A[j, 1] - A[i, 1] * A[j, 0]
+                if abs(det) < 1e-12:
+                    continue
+                cx = (b[i] * A[j, 1] - A[i, 1] * b[j]) / det
+                cy = (A[i, 0] * b[j] - b[i] * A[j, 0]) / det
+            viol = _violation(A, b, m, cx, cy)
+            cost = (cx - ux) ** 2 + (cy - uy) ** 2
+            if viol <= 1e-9 and cost < best_cost:
+                best_x, best_y, best_cost = cx, cy, cost
+            if viol < least_viol:
+                least_x, least_y, least_viol = cx, cy, viol
+    if best_cost == np.inf:
+        if best_viol <= 1e-9:  # standing still meets them all
+            best_x, best_y = 0.0, 0.0
+        else:
+            best_x, best_y = least_x, least_y
+    speed = math.sqrt(best_x * best_x + best_y * best_y)
+    if speed > v_max:
+        best_x, best_y = best_x * v_max / speed, best_y * v_max / speed
+    p1[0], p1[1] = p0[0] + dt * best_x, p0[1] + dt * best_y
 
 
 @numba.njit(cache=True)
@@ -128,10 +206,13 @@ def _rollout_kernel(
     intimate,
     personal,
     hum_future,
+    safety,
 ):
     """Social-force crowds (``hum_future`` empty) or, with ``hum_future`` ``(n_steps + 1, N, 2)``
-    given, humans that follow those positions whatever the robot does (a recording)."""
+    given, humans that follow those positions whatever the robot does (a recording); ``safety``
+    ``(gamma, margin)`` the DCBF filter (``gamma = 0``: none)."""
     R = targets.shape[0]
+    n = hum_pos.shape[0]
     scripted = hum_future.shape[0] > 0
     collided = np.zeros(R, np.bool_)
     cmin = np.full(R, np.inf)
@@ -145,6 +226,8 @@ def _rollout_kernel(
     p0 = np.empty(2)
     p1 = np.empty(2)
     src = np.empty((1 if aware else 0, 2))
+    rows_a = np.empty((n + obs_c.shape[0], 2))
+    rows_b = np.empty(n + obs_c.shape[0])
     for b in range(R):
         p0[0], p0[1] = robot_pos[0], robot_pos[1]
         q = hum_pos.copy()
@@ -156,8 +239,26 @@ def _rollout_kernel(
             if tracking and t >= switch_steps:
                 tracking = False
             tracking = _robot_move(p0, p1, targets[b], guide, tracking, arrive_tol, robot_vmax, dt)
+            if safety[0] > 0.0:
+                _safety_filter(
+                    p0,
+                    p1,
+                    q,
+                    w,
+                    radii,
+                    robot_radius,
+                    obs_c,
+                    obs_r,
+                    safety[0],
+                    safety[1],
+                    robot_vmax,
+                    dt,
+                    rows_a,
+                    rows_b,
+                )
             if scripted:
                 q1 = hum_future[t + 1]
+                w = (q1 - q) / dt
             else:
                 if aware:
                     src[0, 0], src[0, 1] = p0[0], p0[1]
@@ -198,6 +299,7 @@ def rollout_batch(
     arrive_tol: float = 0.05,
     intimate: float = 0.45,
     personal: float = 1.2,
+    safety: tuple[float, float] | None = None,
 ) -> RolloutBatch:
     """Run ``R = len(targets)`` rollouts from the current state of ``sim`` (a
     :class:`~lrmpc.sim.simulator.CrowdSim`, not changed) in one kernel call (module docstring).
@@ -206,6 +308,8 @@ def rollout_batch(
     heads after ``switch_steps`` steps; ``n_steps``: the rollout length. ``goals`` ``(R, N, 2)`` and
     ``v_pref`` ``(R, N)``: each rollout's human goals and preferred speeds (default: the simulator's
     own, the same for every rollout). ``intimate`` and ``personal``: zone radii (m, surface).
+    ``safety``: ``(gamma, margin)`` of the tracking controller's DCBF filter (module docstring;
+    None: the plain tracking controller).
 
     Crowds: social force (aware or not), or a recording replayed unaware of the robot
     (``crowd.model: replay``, ``reactive: false``), whose humans follow the recording exactly
@@ -257,6 +361,7 @@ def rollout_batch(
         float(intimate),
         float(personal),
         future,
+        np.array((0.0, 0.0) if safety is None else safety, float),
     )
     return RolloutBatch(*out)
 
