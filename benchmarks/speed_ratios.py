@@ -50,6 +50,7 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from lrmpc.planning.mpc.problem import slot_parameters  # noqa: E402
 from lrmpc.planning.mpc.solver import max_violation  # noqa: E402
 
 
@@ -81,9 +82,7 @@ _DISK = np.vstack(
 def hard_step_possible(position, v_max, p, c) -> bool:
     """Whether some control on a grid of the speed disk satisfies the hard DCBF step condition
     ``psi(x + dt u; o_1) >= (1 - xi) psi(x; o_0)`` for every slot of the parameter vector ``p``."""
-    hs = 2 * (c.horizon + 1) + 1  # per human slot: o_0 .. o_N (2 each), eta (lrmpc.planning.mpc.problem)
-    hp = p[5 : 5 + hs * c.n_human_slots].reshape(-1, hs)
-    op = p[5 + hs * c.n_human_slots :].reshape(-1, 3)
+    hp, op = slot_parameters(p, c)
     o0 = np.vstack([hp[:, 0:2], op[:, 0:2]])
     o1 = np.vstack([hp[:, 2:4], op[:, 0:2]])
     eta = np.r_[hp[:, -1], op[:, 2]]

@@ -205,3 +205,12 @@ def test_hindsight_labels_are_the_heuristic_for_still_humans_and_see_a_crossing(
     # beyond the horizon the future is not looked at
     raw2 = hindsight_labels(cfg, sim, walking, 0, p, cands, guide, ids, col, horizon=2)
     assert raw2[0] < raw[0]
+
+
+def test_the_paper_set_up_drives_with_the_papers_mpc():
+    from lrmpc.pipelines.collect import _driver
+
+    for driver in ("hr-mpc", "lr-mpc"):
+        paper = _driver(CollectConfig(driver=driver, paper_setup=True)).config
+        assert paper.mpc.q_goal_stage == 0.0 and paper.guide == "multi-rrt"
+        assert _driver(CollectConfig(driver=driver)).config.mpc.q_goal_stage > 0

@@ -154,6 +154,18 @@ def test_a_variant_is_its_method_with_its_options():
 def test_every_paper_set_up_is_a_valid_config_of_its_method():
     for s in PLANNERS.values():
         if s.paper_options:
-            planner = make_planner(s.name, **s.paper_options)
+            config = method_config(s.name, **s.paper_options)
             for option, value in s.paper_options.items():
-                assert getattr(planner.config, option) == value
+                if isinstance(value, dict):  # a nested config: the fields given, the others at their defaults
+                    assert {k: config[option][k] for k in value} == value
+                else:
+                    assert config[option] == value
+
+
+def test_the_paper_mpc_cost_is_eq_a():
+    # eq. (a): terminal cost and control effort only; the final-approach stage cost is this library's
+    for name in ("hr-mpc", "lr-mpc", "lr-mpc-outcome"):
+        paper = method_config(name, **spec(name).paper_options)["mpc"]
+        assert paper["q_stage"] == paper["q_goal_stage"] == 0.0
+        default = method_config(name)["mpc"]
+        assert default["q_goal_stage"] > 0 and {**default, "q_goal_stage": 0.0} == paper

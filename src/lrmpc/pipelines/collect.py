@@ -127,7 +127,9 @@ class CollectConfig:
     ``max_steps``: stop an episode after this many decisions (None: run it to its end);
     ``driver``: who drives the robot, ``"hr-mpc"`` (the paper) or ``"lr-mpc"`` with the PENN
     ``driver_checkpoint`` (None: the shipped one), so that the data covers the states the learned
-    planner itself visits (DAgger, Ross et al. 2011); the labels are the same either way."""
+    planner itself visits (DAgger, Ross et al. 2011); the labels are the same either way.
+    ``paper_setup``: the driver in the paper's set-up (its registry ``paper_options``, e.g. the
+    paper's MPC cost), as ``lrmpc reproduce`` collects."""
 
     labels: str = "heuristic"
     candidates_per_step: int = 4
@@ -139,6 +141,7 @@ class CollectConfig:
     driver: str = "hr-mpc"
     driver_checkpoint: str | None = None
     outcome: OutcomeConfig = field(default_factory=OutcomeConfig)
+    paper_setup: bool = False
 
     def __post_init__(self):
         if self.driver not in DRIVERS:
@@ -194,13 +197,16 @@ def heuristic_labels(explanation: dict, keep: np.ndarray, collision_label: float
 
 def _driver(cfg: CollectConfig):
     """The planner that drives the robot while collecting (``cfg.driver``)."""
+    from lrmpc.planning.registry import spec
+
+    options = {**(spec(cfg.driver).paper_options if cfg.paper_setup else {}), "guide": cfg.guide}
     if cfg.driver == "lr-mpc":
         from lrmpc.planning.lr_mpc import LRMPCPlanner
 
-        return LRMPCPlanner.from_overrides(guide=cfg.guide, checkpoint=cfg.driver_checkpoint)
+        return LRMPCPlanner.from_overrides(checkpoint=cfg.driver_checkpoint, **options)
     from lrmpc.planning.hr_mpc import HRMPCPlanner
 
-    return HRMPCPlanner.from_overrides(guide=cfg.guide)
+    return HRMPCPlanner.from_overrides(**options)
 
 
 def _with_heuristic_risk(explanation: dict, obs, risk_config) -> dict:

@@ -2,7 +2,8 @@
 
 Stages, each in its own directory of the output ``OUT``::
 
-    collect/    risk.npz                 HR-MPC risk dataset on the training seed (lrmpc.pipelines.collect)
+    collect/    risk.npz                 HR-MPC risk dataset on the training seed (lrmpc.pipelines.collect),
+                                         HR-MPC in the paper's set-up (``paper_options``) driving
     train/      penn.pt, penn.curve.*    the PENN trained on it, thresholds from its validation split
     rl/         attn_rnn.pt              (only with train_rl) AttnRNN trained with PPO (lrmpc.learning.rl)
     benchmark/  episodes.jsonl, ...      the paper's methods (registry specs with a paper name, in the
@@ -175,14 +176,19 @@ def _scenarios(cfg: ReproduceConfig) -> list:
     return loaded
 
 
-def _collect_config(ctx: Context) -> dict:
-    from lrmpc import __version__
+def _collect_settings(c):
+    """What each collected episode records; the driver is the paper's HR-MPC (its ``paper_options``)."""
     from lrmpc.pipelines.collect import CollectConfig
 
+    return CollectConfig(candidates_per_step=c.candidates_per_step, max_steps=c.collect_max_steps, paper_setup=True)
+
+
+def _collect_config(ctx: Context) -> dict:
+    from lrmpc import __version__
+
     c = ctx.config
-    cc = CollectConfig(candidates_per_step=c.candidates_per_step, max_steps=c.collect_max_steps)
     return {
-        "collect_config": cc.to_dict(),
+        "collect_config": _collect_settings(c).to_dict(),
         "episodes": c.collect_episodes,
         "seed": c.collect_seed,
         "scenarios": list(c.scenarios),
@@ -192,10 +198,10 @@ def _collect_config(ctx: Context) -> dict:
 
 
 def _run_collect(ctx: Context, partial: bool) -> list[Path]:
-    from lrmpc.pipelines.collect import CollectConfig, collect
+    from lrmpc.pipelines.collect import collect
 
     c, p = ctx.config, ctx.progress
-    cc = CollectConfig(candidates_per_step=c.candidates_per_step, max_steps=c.collect_max_steps)
+    cc = _collect_settings(c)
     state = {"samples": 0}
 
     def on_start(todo, reused):

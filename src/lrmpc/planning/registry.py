@@ -54,7 +54,8 @@ class PlannerSpec:
     ``display`` (human-readable name), ``paper`` (its name in the paper's Tables I-IV, None if the
     paper has no such row), ``options`` (config options this method sets over its class's defaults:
     a variant of another method, named in ``variant_of``), ``paper_options`` (config options that
-    differ from the defaults in the paper's set-up, which ``lrmpc reproduce`` uses), ``order`` (position in tables and lists,
+    differ from the defaults in the paper's set-up, which ``lrmpc reproduce`` uses; a nested config such as
+    ``mpc`` is a dict of the fields that differ), ``order`` (position in tables and lists,
     ascending), ``artefacts`` and ``privileged``: it gets what no robot has (the humans' true future, :mod:`lrmpc.planning.oracle`),
     so it is a bound, marked in records and reports, and never a default."""
 
@@ -90,6 +91,9 @@ def unregister(name: str) -> None:
     PLANNERS.pop(name, None)
 
 
+#: the paper's DCBF-MPC cost, eq. (a): terminal cost and control effort only (no final-approach stage cost)
+PAPER_MPC = {"mpc": {"q_goal_stage": 0.0}}
+
 for _spec in (
     PlannerSpec("orca", "lrmpc.planning.orca:OrcaPlanner", "ORCA", paper="ORCA", order=10),
     PlannerSpec("sf", "lrmpc.planning.social_force:SocialForcePlanner", "Social force", paper="SF", order=20),
@@ -110,12 +114,15 @@ for _spec in (
             ),
         ),
     ),
-    PlannerSpec("hr-mpc", "lrmpc.planning.hr_mpc:HRMPCPlanner", "HR-MPC", paper="HR-MPC", order=40),
+    PlannerSpec(
+        "hr-mpc", "lrmpc.planning.hr_mpc:HRMPCPlanner", "HR-MPC", paper="HR-MPC", paper_options=PAPER_MPC, order=40
+    ),
     PlannerSpec(
         "lr-mpc",
         "lrmpc.planning.lr_mpc:LRMPCPlanner",
         "LR-MPC",
         paper="LR-MPC",
+        paper_options=PAPER_MPC,
         order=50,
         artefacts=(
             Artefact(
@@ -133,6 +140,7 @@ for _spec in (
         "LR-MPC, outcome-learned risk",
         options={"checkpoint": "outcome"},
         variant_of="lr-mpc",
+        paper_options=PAPER_MPC,
         order=55,
         artefacts=(
             Artefact(

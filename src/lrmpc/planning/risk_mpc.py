@@ -11,7 +11,8 @@ Each decision:
    odd rings staggered by half a step, one ray towards ``p_g``, plus ``p_g`` itself;
 3. the risk model scores them and picks one (:class:`~lrmpc.risk.model.RiskModel`);
 4. the chosen waypoint is the DCBF-MPC's target (:mod:`lrmpc.planning.mpc`); its first control is
-   the command.
+   the command. When the chosen waypoint is the goal itself (the goal is within the look-ahead and
+   the risk model picked it) the MPC adds its final-approach stage cost (``MPCConfig.q_goal_stage``).
 
 Everything about the world comes from the observation: the sensing range sets the rings and the
 look-ahead, ``dt`` the MPC's step, the known map (``obs.bounds``, or the region around robot, goal
@@ -277,7 +278,8 @@ class RiskMPCPlanner(ConfiguredPlanner):
         a = model.score(obs, cands, guide_point)
         target = cands[a.choice]
         predictions = self.human_predictions(obs, controller)
-        res = controller.solve(r.position, target, r.v_max, r.radius, obs.humans, obs.obstacles, predictions)
+        final = bool(np.linalg.norm(target - r.goal) < 1e-6)  # the goal itself: the final approach
+        res = controller.solve(r.position, target, r.v_max, r.radius, obs.humans, obs.obstacles, predictions, final)
         velocity = np.zeros(2) if a.brake else np.asarray(res.velocity, float)
         reason = a.fallback
         if reason is None and res.fallback is not None:

@@ -13,11 +13,19 @@ class MPCConfig:
     ``horizon`` N steps of ``dt`` s (None: the observation's control period, set by the planner;
     the controller needs it resolved). Cost
     ``q_terminal ||x_N - target||^2 + sum_t r_control ||u_t||^2 + q_stage sum_t ||x_t - target||^2``
-    (the paper's eq. (a) is ``q_stage = 0``; its ``1/2`` in the weighted norm is absorbed in the weights)
+    ``+ q_goal sum_t ||x_t - target||^2`` (sums over ``t = 0 .. N-1``; positions in m, so the weights
+    are per m^2 and per (m/s)^2; the paper's eq. (a) is ``q_stage = q_goal = 0``, its ``1/2`` in the
+    weighted norm absorbed in the weights)
     plus ``slack_linear * s_t + slack_quadratic * s_t^2`` for the DCBF slack of the human rows of each
     stage, and ``obstacle_slack_scale`` times that for the separate slack ``z_t`` of the obstacle rows.
     DCBF ``psi(x_{t+1}) - (1 - xi) psi(x_t) + s_t >= 0`` with ``psi = ||p - o_t||^2 - eta^2`` for every
     human slot (constant-velocity prediction) and obstacle slot; ``eta = r_robot + r_other + margin``.
+    ``q_goal`` is the *final-approach* stage cost: ``q_goal = q_goal_stage`` when the target is the
+    robot's own goal (the caller says so: ``final_approach``), 0 otherwise. It is a parameter of the
+    NLP, so one solver serves both; with ``q_goal_stage = 0`` the term is not built at all (the
+    paper's set-up, ``lrmpc reproduce``: the registry's ``paper_options``). Without it the MPC plans
+    to reach the goal at the end of its horizon and slows down over the last ``v_max N dt`` m; with
+    it the robot drives on and stops at the goal.
     Speed: ``||u_t|| <= v_max`` (the robot's). ``n_human_slots`` / ``n_obstacle_slots``: fixed slot
     counts (the NLP is built once); unused slots hold far-away dummies; with more humans than slots
     the ``n_human_slots`` first by ``slot_priority`` are constrained.
@@ -48,14 +56,15 @@ class MPCConfig:
     :mod:`lrmpc.planning.mpc.controller`): ``"shifted"`` previous plan, ``"relaxed"`` (this solve's
     plan of the penalised relaxation), ``"brake"`` (always last, implied).
 
-    Why the defaults are what they are (horizon, ``xi``, ``margin``, slot count and priority, solver
-    caps and tolerances), with the commands that measured it: ``docs/tuning.md``.
+    Why the defaults are what they are (horizon, ``xi``, ``margin``, the stage costs, slot count and
+    priority, solver caps and tolerances), with the commands that measured it: ``docs/tuning.md``.
     """
 
     horizon: int = 10
     dt: float | None = None
     q_terminal: float = 10.0
     q_stage: float = 0.0
+    q_goal_stage: float = 3.0
     r_control: float = 1.0
     xi: float = 0.3
     margin: float = 0.15
@@ -93,5 +102,7 @@ class MPCConfig:
             raise ValueError(f"time_limit_s must be positive or None, got {self.time_limit_s}")
         if self.slot_priority not in ("approach", "distance"):
             raise ValueError(f"slot_priority must be 'approach' or 'distance', got {self.slot_priority!r}")
+        if not (self.q_stage >= 0 and self.q_goal_stage >= 0):
+            raise ValueError(f"q_stage and q_goal_stage must be >= 0, got {self.q_stage}, {self.q_goal_stage}")
         if self.n_human_slots < 0 or self.n_obstacle_slots < 0:
             raise ValueError("slot counts must be >= 0")

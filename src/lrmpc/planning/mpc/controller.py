@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lrmpc.planning.mpc.config import MPCConfig
-from lrmpc.planning.mpc.problem import build_problem, variable_bounds
+from lrmpc.planning.mpc.problem import HEAD_SIZE, build_problem, slot_parameters, variable_bounds
 from lrmpc.sim.geometry import integrate_single_integrator
 
 
@@ -144,15 +144,26 @@ class DCBFController:
         return slots
 
     def parameters(
-        self, position, target, v_max, robot_radius, humans, obstacles, slots=None, predictions=None
+        self,
+        position,
+        target,
+        v_max,
+        robot_radius,
+        humans,
+        obstacles,
+        slots=None,
+        predictions=None,
+        final_approach=False,
     ) -> np.ndarray:
         """The parameter vector (layout in :mod:`lrmpc.planning.mpc.problem`); far dummies fill free
         slots. ``predictions`` ``(M, N+1, 2)``: the humans' positions at stages ``0..N`` (None:
-        constant velocity, :meth:`predictions`)."""
+        constant velocity, :meth:`predictions`). ``final_approach``: the target is the robot's own
+        goal, so the stage cost weight ``q_goal`` is ``MPCConfig.q_goal_stage`` (else 0)."""
         c = self.config
         position = np.asarray(position, float)
         p = np.zeros(self.problem.n_p)
         p[0:2], p[2:4], p[4] = position, target, v_max
+        p[5] = c.q_goal_stage if final_approach else 0.0
         n_o = c.horizon + 1
         ho = np.zeros((c.n_human_slots, n_o, 2))  # o_t per slot
         eta = np.zeros(c.n_human_slots)
@@ -166,7 +177,9 @@ class DCBFController:
             ho[s] = pred[used]
             eta[s] = robot_radius + humans.radii[used] + c.margin
         hs = 2 * n_o + 1
-        p[5 : 5 + hs * c.n_human_slots] = np.concatenate([ho.reshape(c.n_human_slots, -1), eta[:, None]], 1).ravel()
+        p[HEAD_SIZE : HEAD_SIZE + hs * c.n_human_slots] = np.concatenate(
+            [ho.reshape(c.n_human_slots, -1), eta[:, None]], 1
+        ).ravel()
         op = np.zeros((c.n_obstacle_slots, 3))
         op[:, 0] = position[0] - c.dummy_distance
         op[:, 1] = position[1] - c.dummy_distance * (1 + np.arange(c.n_obstacle_slots))
@@ -175,7 +188,7 @@ class DCBFController:
             near = np.argsort(d)[: c.n_obstacle_slots]
             op[: len(near), 0:2] = obstacles.centers[near]
             op[: len(near), 2] = robot_radius + obstacles.radii[near] + c.margin
-        p[5 + hs * c.n_human_slots :] = op.ravel()
+        p[HEAD_SIZE + hs * c.n_human_slots :] = op.ravel()
         return p
 
     # ------------------------------------------------------------------ warm start
@@ -211,10 +224,13 @@ class DCBFController:
         return w, np.zeros(pr.n_g), np.zeros(pr.n_w)
 
     # ------------------------------------------------------------------ solve
-    def solve(self, position, target, v_max, robot_radius, humans, obstacles, predictions=None) -> MPCResult:
+    def solve(
+        self, position, target, v_max, robot_radius, humans, obstacles, predictions=None, final_approach=False
+    ) -> MPCResult:
         """One decision. ``humans``: :class:`~lrmpc.sim.types.HumanArrays` (sensed); ``obstacles``:
         :class:`~lrmpc.sim.types.StaticObstacles`; ``predictions`` ``(M, N+1, 2)``: the humans'
-        positions at stages ``0..N`` (None: constant velocity). Never raises on solver trouble."""
+        positions at stages ``0..N`` (None: constant velocity); ``final_approach``: ``target`` is
+        the robot's own goal (the stage cost ``q_goal_stage`` applies). Never raises on solver trouble."""
         c, pr = self.config, self.problem
         position = np.asarray(position, float)
         n_h = len(humans) if humans is not None else 0
@@ -226,7 +242,9 @@ class DCBFController:
             slots = self.assign_slots(np.zeros(0, np.int64), np.zeros(0))
         if len(self._changed_slots):  # another human's multipliers are no warm start for these rows
             lam_g0[pr.g_dcbf[:, self._changed_slots].ravel()] = 0.0
-        p = self.parameters(position, target, v_max, robot_radius, humans, obstacles, slots, predictions)
+        p = self.parameters(
+            position, target, v_max, robot_radius, humans, obstacles, slots, predictions, final_approach
+        )
         lbx, ubx = variable_bounds(pr, v_max)
         from lrmpc.planning.mpc.solver import max_violation
 
@@ -316,9 +334,7 @@ class DCBFController:
         c = self.config
         x = np.asarray(position, float)
         nxt = integrate_single_integrator(x, np.asarray(u, float), c.dt)
-        hs = 2 * (c.horizon + 1) + 1
-        hp = p[5 : 5 + hs * c.n_human_slots].reshape(-1, hs)
-        op = p[5 + hs * c.n_human_slots :].reshape(-1, 3)
+        hp, op = slot_parameters(p, c)
         o0 = np.vstack([hp[:, 0:2], op[:, 0:2]])
         o1 = np.vstack([hp[:, 2:4], op[:, 0:2]])
         eta = np.r_[hp[:, -1], op[:, 2]]

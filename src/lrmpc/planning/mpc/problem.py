@@ -17,7 +17,8 @@ use only ``(x_t, u_t, s_t)``::
 then the speed row ``||u_t||^2 - v_max^2 <= 0``. ``f`` is the simulator's
 :func:`~lrmpc.sim.geometry.integrate_single_integrator` (one definition of the kinematics).
 
-Parameter vector ``p``: ``x_init`` (2), ``target`` (2), ``v_max`` (1), then per human slot its
+Parameter vector ``p``: ``x_init`` (2), ``target`` (2), ``v_max`` (1), ``q_goal`` (1, the weight of
+the final-approach stage cost, see :class:`~lrmpc.planning.mpc.config.MPCConfig`), then per human slot its
 predicted positions ``o_0, ..., o_N`` (``2 (N + 1)``) and ``eta`` (1), and per obstacle slot
 ``center (2), eta (1)``. The prediction is the caller's: the controller fills in the
 constant-velocity one, ``o_t = position + t dt velocity``, unless it is given per-stage positions
@@ -73,8 +74,20 @@ def human_slot_size(config: MPCConfig) -> int:
     return 2 * (config.horizon + 1) + 1
 
 
+#: parameters before the slots: ``x_init`` (2), ``target`` (2), ``v_max`` (1), ``q_goal`` (1)
+HEAD_SIZE = 6
+
+
 def parameter_size(config: MPCConfig) -> int:
-    return 5 + human_slot_size(config) * config.n_human_slots + 3 * config.n_obstacle_slots
+    return HEAD_SIZE + human_slot_size(config) * config.n_human_slots + 3 * config.n_obstacle_slots
+
+
+def slot_parameters(p: np.ndarray, config: MPCConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The slot blocks of a parameter vector ``p``: human slots ``(K, 2 (N + 1) + 1)`` (``o_0 .. o_N``,
+    ``eta``) and obstacle slots ``(M, 3)`` (``center``, ``eta``)."""
+    hs, k_h = human_slot_size(config), config.n_human_slots
+    hp = p[HEAD_SIZE : HEAD_SIZE + hs * k_h].reshape(k_h, hs)
+    return hp, p[HEAD_SIZE + hs * k_h :].reshape(-1, 3)
 
 
 @interrupts.unswallowed()  # CasADi's symbolic operations swallow a KeyboardInterrupt
@@ -86,11 +99,11 @@ def build_problem(config: MPCConfig) -> DCBFProblem:
     n, k_h, k_o = c.horizon, c.n_human_slots, c.n_obstacle_slots
     n_p = parameter_size(c)
     p = ca.SX.sym("p", n_p)
-    x_init, target, v_max = p[0:2], p[2:4], p[4]
-    hs = human_slot_size(c)
-    ho = [[p[5 + hs * j + 2 * t : 7 + hs * j + 2 * t] for t in range(n + 1)] for j in range(k_h)]  # o_t of slot j
-    he = [p[5 + hs * j + hs - 1] for j in range(k_h)]
-    base = 5 + hs * k_h
+    x_init, target, v_max, q_goal = p[0:2], p[2:4], p[4], p[5]
+    hs, h0 = human_slot_size(c), HEAD_SIZE
+    ho = [[p[h0 + hs * j + 2 * t : h0 + 2 + hs * j + 2 * t] for t in range(n + 1)] for j in range(k_h)]  # o_t, slot j
+    he = [p[h0 + hs * j + hs - 1] for j in range(k_h)]
+    base = h0 + hs * k_h
     oc = [p[base + 3 * j : base + 3 * j + 2] for j in range(k_o)]
     oe = [p[base + 3 * j + 2] for j in range(k_o)]
 
@@ -143,6 +156,8 @@ def build_problem(config: MPCConfig) -> DCBFProblem:
         cost = cost + c.slack_linear * (s + k * z) + c.slack_quadratic * (s**2 + k * z**2)
         if c.q_stage:
             cost = cost + c.q_stage * ca.sumsqr(x - target)
+        if c.q_goal_stage:  # built only when configured: with 0 the NLP is the paper's eq. (a) exactly
+            cost = cost + q_goal * ca.sumsqr(x - target)
     w_parts.append(xs[n])
     x_idx[n] = [iw, iw + 1]
     cost = cost + c.q_terminal * ca.sumsqr(xs[n] - target)

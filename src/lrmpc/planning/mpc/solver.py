@@ -42,7 +42,7 @@ def solver_options(problem: DCBFProblem) -> dict:
     """The solver options of ``problem``'s config (values in :class:`MPCConfig`, why in ``docs/tuning.md``). fatrop
     (through CasADi 3.7) takes the primal warm start only: it ignores ``lam_g0`` / ``lam_x0``."""
     c = problem.config
-    # calc_lam_p off: the parameter multipliers (an extra Jacobian over the 71 parameters) are never used
+    # calc_lam_p off: the parameter multipliers (an extra Jacobian over every parameter) are never used
     common = {"expand": True, "print_time": False, "error_on_fail": False, "calc_lam_p": False}
     if c.jit:  # compiled objects go to the temporary directory; CasADi writes its C source in the working one
         common.update(
