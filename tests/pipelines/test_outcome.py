@@ -123,3 +123,20 @@ def test_outcome_labels_of_a_recorded_crowd_are_its_one_future(replay_sim):
     np.testing.assert_array_equal(std, 0.0)
     assert mean[0] == 50.0 and pcol[0] == 1.0
     assert 0.0 < mean[1] < 50.0 and pcol[1] == 0.0
+
+
+def test_mixed_rollouts_average_the_plain_and_the_filtered_controller(replay_sim):
+    """On a recording (one future) the mixed label is the mean of the two controllers' labels and
+    its spread half their difference."""
+    sim = replay_sim
+    rng = np.random.default_rng(1)
+    cands = sim.robot_position + rng.uniform(-3.0, 3.0, size=(12, 2))
+    dist = np.linalg.norm(sim.human_positions - sim.robot_position, axis=1)
+    cands[0] = sim.human_positions[np.nanargmin(dist)]  # into a walker: the plain controller collides
+    out = {
+        c: outcome_labels(sim, cands, sim.robot_goal, OutcomeConfig(controller=c), RolloutScore(), 50.0, rng)
+        for c in ("track", "dcbf", "mixed")
+    }
+    np.testing.assert_allclose(out["mixed"][0], (out["track"][0] + out["dcbf"][0]) / 2)
+    np.testing.assert_allclose(out["mixed"][1], np.abs(out["track"][0] - out["dcbf"][0]) / 2)
+    assert out["track"][2][0] == 1.0 and out["dcbf"][2][0] == 0.0 and out["mixed"][2][0] == 0.5

@@ -85,10 +85,11 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--rollout-controller",
-        choices=["track", "dcbf"],
+        choices=["track", "dcbf", "mixed"],
         default=None,
-        help="outcome labels: the rollouts' controller, the plain tracking one or the same with a one-step DCBF "
-        "filter that dodges people (default: lrmpc.pipelines.outcome.OutcomeConfig's)",
+        help="outcome labels: the rollouts' controller, the plain tracking one, the same with a one-step DCBF "
+        "filter that dodges people, or mixed (every second rollout filtered) (default: "
+        "lrmpc.pipelines.outcome.OutcomeConfig's)",
     )
     p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="the driver's guide")
     p.add_argument(

@@ -47,8 +47,10 @@ class OutcomeConfig:
     """Outcome-label rollouts (module docstring): seconds tracking the candidate (``track_s``), then
     heading for the guide (``continue_s``); ``n_rollouts`` K per candidate; the crowd's intent noise
     (``intent_noise`` rad, ``speed_noise`` relative); ``w_progress``: the weight of missing progress;
-    ``controller``: ``"track"`` (the plain tracking controller) or ``"dcbf"`` (the same, made safe by
-    the one-step DCBF filter of :mod:`lrmpc.sim.batch` with the driver's MPC ``xi`` and ``margin``)."""
+    ``controller``: ``"track"`` (the plain tracking controller), ``"dcbf"`` (the same, made safe by
+    the one-step DCBF filter of :mod:`lrmpc.sim.batch` with the driver's MPC ``xi`` and ``margin``) or
+    ``"mixed"`` (every second rollout filtered: a robot that may or may not dodge in time; a
+    recording gets one rollout of each)."""
 
     track_s: float = 2.0
     continue_s: float = 1.0
@@ -65,8 +67,8 @@ class OutcomeConfig:
             raise ValueError(f"outcome n_rollouts must be >= 1, got {self.n_rollouts}")
         if self.intent_noise < 0 or self.speed_noise < 0 or self.w_progress < 0:
             raise ValueError("outcome intent_noise, speed_noise and w_progress must be >= 0")
-        if self.controller not in ("track", "dcbf"):
-            raise ValueError(f"outcome controller must be 'track' or 'dcbf', got {self.controller!r}")
+        if self.controller not in ("track", "dcbf", "mixed"):
+            raise ValueError(f"outcome controller must be 'track', 'dcbf' or 'mixed', got {self.controller!r}")
 
 
 def perturbed_intents(sim, k: int, cfg: OutcomeConfig, rng) -> tuple[np.ndarray, np.ndarray]:
@@ -94,14 +96,16 @@ def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, coll
         barrier = (MPCConfig.xi, MPCConfig.margin)
     cands = np.asarray(candidates, float).reshape(-1, 2)
     recorded = sim.scenario.crowd.model == "replay"
-    m, K = len(cands), 1 if recorded else cfg.n_rollouts
+    mixed = cfg.controller == "mixed"
+    m, K = len(cands), (2 if mixed else 1) if recorded else cfg.n_rollouts
     track = max(1, int(round(cfg.track_s / sim.dt)))
     total = track + int(round(cfg.continue_s / sim.dt))
     goals, v_pref = (None, None) if recorded else perturbed_intents(sim, m * K, cfg, rng)
+    filtered = np.tile(np.arange(K) % 2 == 1, m) if mixed else cfg.controller == "dcbf"
     g = np.asarray(guide_point, float)
     out = rollout_batch(
         sim, np.repeat(cands, K, axis=0), g, switch_steps=track, n_steps=total, goals=goals, v_pref=v_pref,
-        intimate=score.intimate, personal=score.personal, safety=tuple(barrier) if cfg.controller == "dcbf" else None,
+        intimate=score.intimate, personal=score.personal, safety=tuple(barrier), filtered=filtered,
     )  # fmt: skip
     r = sim.scenario.robot
     d0 = float(np.linalg.norm(g - sim.robot_position))

@@ -207,10 +207,11 @@ def _rollout_kernel(
     personal,
     hum_future,
     safety,
+    filtered,
 ):
     """Social-force crowds (``hum_future`` empty) or, with ``hum_future`` ``(n_steps + 1, N, 2)``
     given, humans that follow those positions whatever the robot does (a recording); ``safety``
-    ``(gamma, margin)`` the DCBF filter (``gamma = 0``: none)."""
+    ``(gamma, margin)`` the DCBF filter of the rollouts ``b`` with ``filtered[b]``."""
     R = targets.shape[0]
     n = hum_pos.shape[0]
     scripted = hum_future.shape[0] > 0
@@ -239,7 +240,7 @@ def _rollout_kernel(
             if tracking and t >= switch_steps:
                 tracking = False
             tracking = _robot_move(p0, p1, targets[b], guide, tracking, arrive_tol, robot_vmax, dt)
-            if safety[0] > 0.0:
+            if filtered[b]:
                 _safety_filter(
                     p0,
                     p1,
@@ -300,6 +301,7 @@ def rollout_batch(
     intimate: float = 0.45,
     personal: float = 1.2,
     safety: tuple[float, float] | None = None,
+    filtered=None,
 ) -> RolloutBatch:
     """Run ``R = len(targets)`` rollouts from the current state of ``sim`` (a
     :class:`~lrmpc.sim.simulator.CrowdSim`, not changed) in one kernel call (module docstring).
@@ -309,7 +311,8 @@ def rollout_batch(
     ``v_pref`` ``(R, N)``: each rollout's human goals and preferred speeds (default: the simulator's
     own, the same for every rollout). ``intimate`` and ``personal``: zone radii (m, surface).
     ``safety``: ``(gamma, margin)`` of the tracking controller's DCBF filter (module docstring;
-    None: the plain tracking controller).
+    None: the plain tracking controller), applied in the rollouts where ``filtered`` ``(R,)`` bool
+    is true (default: all).
 
     Crowds: social force (aware or not), or a recording replayed unaware of the robot
     (``crowd.model: replay``, ``reactive: false``), whose humans follow the recording exactly
@@ -362,6 +365,7 @@ def rollout_batch(
         float(personal),
         future,
         np.array((0.0, 0.0) if safety is None else safety, float),
+        np.broadcast_to(np.asarray(safety is not None if filtered is None else filtered, bool), (R,)).copy(),
     )
     return RolloutBatch(*out)
 
