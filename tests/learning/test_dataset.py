@@ -155,9 +155,12 @@ def _saved(tmp_path, name, seed, groups, **meta):
 def test_merged_datasets_keep_each_sources_groups_apart(tmp_path):
     from lrmpc.learning.dataset import merge_datasets
 
-    a = _saved(tmp_path, "a.npz", 1, [0, 0, 1, 1, 1])
-    b = _saved(tmp_path, "b.npz", 8, [0, 1, 1, 7])  # the same group ids: other episodes
+    a = _saved(tmp_path, "a.npz", 1, [0, 0, 1, 1, 1], scenarios=["free-aware", "zara01"])
+    b = _saved(
+        tmp_path, "b.npz", 8, [0, 1, 1, 7], scenarios=["zara01", "students001"]
+    )  # same group ids: other episodes
     m = merge_datasets([a, b], ["a.npz", "b.npz"])
+    assert m.meta["scenarios"] == ["free-aware", "zara01", "students001"]
     np.testing.assert_array_equal(m.features, np.concatenate([a.features, b.features]))
     np.testing.assert_array_equal(m.labels, np.concatenate([a.labels, b.labels]))
     np.testing.assert_array_equal(m.groups, [0, 0, 1, 1, 1, 2, 3, 3, 4])

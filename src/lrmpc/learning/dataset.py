@@ -237,7 +237,7 @@ def merge_datasets(datasets: list[Dataset], names: list[str] | None = None) -> D
     renumbered so that a group of one never merges with a group of another (each source's episodes
     stay apart in the train/validation split); a source without groups gives one group per sample.
     Extra arrays present in every source are kept. ``meta`` is the first source's, with ``seeds``
-    the union and ``sources`` (name, samples, seeds, generator) of each. A single dataset is
+    and ``scenarios`` the unions and ``sources`` (name, samples, seeds, generator) of each. A single dataset is
     returned as it is. Raises :class:`DatasetError` naming the source that does not fit.
     """
     if not datasets:
@@ -269,6 +269,7 @@ def merge_datasets(datasets: list[Dataset], names: list[str] | None = None) -> D
     keys = set.intersection(*(set(d.extra) for d in datasets))
     meta = dict(first.meta)
     meta["seeds"] = sorted({s for d in datasets for s in d.meta.get("seeds", [])})
+    meta["scenarios"] = list(dict.fromkeys(s for d in datasets for s in d.meta.get("scenarios", [])))
     ranges = [d.meta["view_range_m"] for d in datasets if d.meta.get("view_range_m") is not None]
     meta["view_range_m"] = max(ranges) if ranges else None
     meta["sources"] = [
