@@ -68,7 +68,7 @@ def add_parser(sub) -> None:
         type=float,
         default=None,
         help="rollout and outcome labels: weight of the missing progress towards the guide (default 5 for "
-        "rollout, 15 for outcome: see docs/outcome-labels.md)",
+        "rollout, 25 for outcome: see docs/outcome-labels.md)",
     )
     p.add_argument("--rollouts", type=int, default=4, help="outcome labels: rollouts per candidate (default 4)")
     p.add_argument(
