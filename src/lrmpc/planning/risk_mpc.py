@@ -65,6 +65,10 @@ class GoalGuide:
         return lookahead_point(path, obs.robot.position, lookahead), path
 
 
+#: the k-th restart of the Multi-RRT guide in an episode plans a new tree with seed ``seed + k * RESTART_SEED_STRIDE``
+RESTART_SEED_STRIDE = 7919
+
+
 class MultiRRTGuide:
     """The point ``lookahead`` m along a re-planned Multi-RRT path (paper Sec. III.C), through
     :class:`~lrmpc.planning.global_.replanning.Replanner` in its seeded synchronous mode.
@@ -95,7 +99,9 @@ class MultiRRTGuide:
         pos = obs.robot.position
         if not self._ready:
             world = World(planning_region(obs), obs.obstacles, obs.robot.radius + self.clearance_margin)
-            seed = self._seed if self._restarts == 0 or self._seed is None else self._seed + 7919 * self._restarts
+            seed = self._seed
+            if self._restarts and seed is not None:  # a new tree, not the stalled one again
+                seed += RESTART_SEED_STRIDE * self._restarts
             self._replanner.reset(pos, obs.robot.goal, world, seed=seed)
             self._ready = True
         else:
