@@ -59,3 +59,22 @@ def replay_sim(tmp_path):
         sim.step(tracking_command(sim.robot_position, sim.robot_goal, sim.scenario.robot.v_max, sim.dt))
     assert sim.outcome is None and np.isnan(sim.human_positions).any()
     return sim
+
+
+@pytest.fixture
+def slsqp_projection():
+    """The reference for 2-D barrier QPs: ``f(v_ref, A, b) = argmin ||v - v_ref||^2 s.t. A v <= b``
+    solved by scipy's SLSQP."""
+    from scipy.optimize import minimize
+
+    def solve(v_ref, A, b):
+        return minimize(
+            lambda x: np.sum((x - v_ref) ** 2),
+            np.zeros(2),
+            jac=lambda x: 2 * (x - v_ref),
+            constraints=[{"type": "ineq", "fun": lambda x: b - A @ x, "jac": lambda x: -A}],
+            method="SLSQP",
+            options={"ftol": 1e-12, "maxiter": 200},
+        ).x
+
+    return solve

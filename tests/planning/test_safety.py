@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.optimize import minimize
 
 from lrmpc.eval.episode import run_episode
 from lrmpc.planning.base import Action
@@ -15,19 +14,7 @@ from lrmpc.sim.scenario import CrowdConfig, ObstacleConfig, RobotConfig, Scenari
 from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
 
 
-def _slsqp(v_ref, A, b):
-    """The reference: the same QP by scipy's SLSQP."""
-    return minimize(
-        lambda x: np.sum((x - v_ref) ** 2),
-        np.zeros(2),
-        jac=lambda x: 2 * (x - v_ref),
-        constraints=[{"type": "ineq", "fun": lambda x: b - A @ x, "jac": lambda x: -A}],
-        method="SLSQP",
-        options={"ftol": 1e-12, "maxiter": 200},
-    ).x
-
-
-def test_closest_feasible_matches_slsqp_on_random_halfplanes():
+def test_closest_feasible_matches_slsqp_on_random_halfplanes(slsqp_projection):
     rng = np.random.default_rng(4)
     for _ in range(60):
         k = int(rng.integers(1, 5))
@@ -36,7 +23,7 @@ def test_closest_feasible_matches_slsqp_on_random_halfplanes():
         v_ref = rng.normal(scale=2.0, size=2)
         v = closest_feasible(v_ref, A, b)
         assert np.all(A @ v <= b + 1e-9)
-        np.testing.assert_allclose(v, _slsqp(v_ref, A, b), atol=1e-5)
+        np.testing.assert_allclose(v, slsqp_projection(v_ref, A, b), atol=1e-5)
 
 
 def _obs(position, velocity=(0.0, 0.0), dt=0.25):

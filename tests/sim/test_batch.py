@@ -132,20 +132,7 @@ def test_batch_refuses_crowds_it_cannot_roll_out(replay_sim):
         rollout_batch(reactive, reactive.robot_position[None], reactive.robot_goal, switch_steps=2, n_steps=4)
 
 
-def _slsqp(u_ref, A, b):
-    from scipy.optimize import minimize
-
-    return minimize(
-        lambda x: np.sum((x - u_ref) ** 2),
-        np.zeros(2),
-        jac=lambda x: 2 * (x - u_ref),
-        constraints=[{"type": "ineq", "fun": lambda x: b - A @ x, "jac": lambda x: -A}],
-        method="SLSQP",
-        options={"ftol": 1e-12, "maxiter": 200},
-    ).x
-
-
-def test_safety_filter_is_the_barrier_qp_of_its_docstring():
+def test_safety_filter_is_the_barrier_qp_of_its_docstring(slsqp_projection):
     """The kernel's DCBF filter against the QP written from the docstring and solved by SLSQP."""
     from lrmpc.sim.batch import _safety_filter
 
@@ -169,7 +156,7 @@ def test_safety_filter_is_the_barrier_qp_of_its_docstring():
         nrm = (p0 - q) / d[:, None]
         A = -nrm * dt
         b = gamma * (d - radius - radii - margin) - np.sum(nrm * w, axis=1) * dt
-        ref = _slsqp(u_ref, A, b)
+        ref = slsqp_projection(u_ref, A, b)
         if np.all(A @ ref <= b + 1e-7) and np.linalg.norm(ref) <= 1.0:  # feasible, inside the speed disk
             np.testing.assert_allclose((p1 - p0) / dt, ref, atol=1e-5)
             checked += 1
