@@ -35,7 +35,7 @@ recording, constant over the step) and every obstacle (``v_j = 0``)::
     -n_j . u dt <= gamma h_j - n_j . v_j dt                  (linearised; h_j is convex, so this
                                                               implies h_j(next) >= (1 - gamma) h_j)
 
-the command the velocity closest to ``u`` meeting every condition with ``h_j < 2.5`` m (the others
+the command is the velocity closest to ``u`` meeting every condition with ``h_j < 2.5`` m (the others
 cannot be active at ``v_max dt <= 0.25`` m per step and humans below 2 m/s), found exactly by
 enumerating active sets (at most two at a 2-D optimum), then clipped to ``v_max``; when no velocity
 meets them all, the one of those candidates with the smallest largest violation. This is the
