@@ -140,3 +140,43 @@ def test_mixed_rollouts_average_the_plain_and_the_filtered_controller(replay_sim
     np.testing.assert_allclose(out["mixed"][0], (out["track"][0] + out["dcbf"][0]) / 2)
     np.testing.assert_allclose(out["mixed"][1], np.abs(out["track"][0] - out["dcbf"][0]) / 2)
     assert out["track"][2][0] == 1.0 and out["dcbf"][2][0] == 0.0 and out["mixed"][2][0] == 0.5
+
+
+def _scene_file(tmp_path, reactive=False):
+    """A 20 x 12 m recording (walkers along and across the scene) and a replay scenario file for it."""
+    tracks = {p: [(2.0 + 0.4 * k, 2.0 + 2 * p) for k in range(120)] for p in range(4)}
+    tracks[9] = [(10.0, 0.5 + 0.25 * k) for k in range(120)]
+    rows = sorted((10 * k, p, x, y) for p, pts in tracks.items() for k, (x, y) in enumerate(pts))
+    (tmp_path / "scene.txt").write_text("".join(f"{f}\t{p}\t{x:.3f}\t{y:.3f}\n" for f, p, x, y in rows))
+    crowd = (
+        "{model: replay, file: scene.txt, reactive: true, aware: true}"
+        if reactive
+        else "{model: replay, file: scene.txt}"
+    )
+    path = tmp_path / "scene.yaml"
+    path.write_text(f"name: scene\ncrowd: {crowd}\n")
+    return path
+
+
+def test_cli_collects_outcome_labels_among_recorded_people(tmp_path):
+    out = tmp_path / "r.npz"
+    rc = main([
+        "collect", "--labels", "outcome", "--rollout-controller", "dcbf", "--episodes", "2", "--seed", "2",
+        "--scenarios", str(_scene_file(tmp_path)), "--candidates-per-step", "0", "--max-samples", "0",
+        "--workers", "1", "--out", str(out),
+    ])  # fmt: skip
+    assert rc == 0
+    d = load_dataset(out)
+    assert d.meta["scenarios"] == ["scene"] and d.meta["collect_config"]["outcome"]["controller"] == "dcbf"
+    assert len(d) > 81 and len(np.unique(d.groups)) == 2
+    np.testing.assert_array_equal(d.extra["label_std"], 0.0)  # one future: one rollout per candidate
+    assert set(np.unique(d.extra["collision_prob"])) <= {0.0, 1.0}
+
+
+def test_cli_refuses_outcome_labels_it_cannot_roll_out(tmp_path, capsys):
+    out = tmp_path / "r.npz"
+    args = ["collect", "--labels", "outcome", "--episodes", "1", "--seed", "2", "--out", str(out)]
+    assert main([*args, "--scenarios", str(_scene_file(tmp_path, reactive=True))]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "scene" in err[0] and "reactive" in err[0]
+    assert not out.exists()

@@ -520,6 +520,13 @@ def collect(
     if not names:
         raise CollectError("--scenarios is empty")
     loaded = [load_scenario(n) for n in names]
+    if config.labels == "outcome":
+        from lrmpc.sim.batch import unsupported_crowd
+
+        for sc in loaded:
+            why = unsupported_crowd(sc)
+            if why is not None:
+                raise CollectError(f"--labels outcome: scenario {sc.name!r}: the rollouts {why}")
     out = Path(out)
     if out.is_dir():
         raise CollectError(f"--out {out} is a directory; give a file path such as {out / 'risk.npz'}")

@@ -288,6 +288,15 @@ def _rollout_kernel(
     return collided, cmin, n_int, n_pers, steps, reached, final
 
 
+def unsupported_crowd(scenario) -> str | None:
+    """Why :func:`rollout_batch` cannot roll out ``scenario``'s crowd (one line), or None when it can:
+    social-force crowds and recordings replayed unaware of the robot."""
+    c = scenario.crowd
+    if c.model == "replay":
+        return "cannot replay a reactive recording (crowd.reactive: true)" if c.reactive else None
+    return None if c.model == "sf" else f"needs a social-force or replayed crowd, not {c.model!r}"
+
+
 def rollout_batch(
     sim,
     targets,
@@ -322,10 +331,9 @@ def rollout_batch(
     s = sim.scenario
     c = s.crowd
     replay = c.model == "replay"
-    if replay and c.reactive:
-        raise ValueError("rollout_batch cannot replay a reactive recording (crowd.reactive: true)")
-    if not replay and c.model != "sf":
-        raise ValueError(f"rollout_batch needs a social-force or replayed crowd, not {c.model!r}")
+    why = unsupported_crowd(s)
+    if why is not None:
+        raise ValueError(f"rollout_batch {why}")
     if replay and (goals is not None or v_pref is not None):
         raise ValueError("a replayed crowd follows its recording: goals and v_pref must be None")
     targets = np.ascontiguousarray(targets, float).reshape(-1, 2)
