@@ -77,7 +77,7 @@ RL_WEIGHTS = "attn_rnn.pt"
 def _penn_width() -> int:
     from lrmpc.learning.penn import PENNConfig
 
-    return PENNConfig.__dataclass_fields__["hidden"].default
+    return PENNConfig.hidden
 
 
 def _reproduced_methods() -> list[str]:

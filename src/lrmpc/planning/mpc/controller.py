@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lrmpc.planning.mpc.config import MPCConfig
-from lrmpc.planning.mpc.problem import HEAD_SIZE, build_problem, slot_parameters, variable_bounds
+from lrmpc.planning.mpc.problem import HEAD_SIZE, build_problem, human_slot_size, slot_parameters, variable_bounds
 from lrmpc.sim.geometry import integrate_single_integrator
 
 
@@ -176,7 +176,7 @@ class DCBFController:
             pred = self.predictions(humans) if predictions is None else np.asarray(predictions, float)
             ho[s] = pred[used]
             eta[s] = robot_radius + humans.radii[used] + c.margin
-        hs = 2 * n_o + 1
+        hs = human_slot_size(c)
         p[HEAD_SIZE : HEAD_SIZE + hs * c.n_human_slots] = np.concatenate(
             [ho.reshape(c.n_human_slots, -1), eta[:, None]], 1
         ).ravel()
