@@ -132,35 +132,46 @@ def test_batch_refuses_crowds_it_cannot_roll_out(replay_sim):
         rollout_batch(reactive, reactive.robot_position[None], reactive.robot_goal, switch_steps=2, n_steps=4)
 
 
-def test_safety_filter_is_the_barrier_qp_of_its_docstring(slsqp_projection):
-    """The kernel's DCBF filter against the QP written from the docstring and solved by SLSQP."""
+@pytest.mark.parametrize(
+    ("extent", "speed", "v_max"),
+    [(2.0, 0.7, 1.0), (6.0, 2.5, 1.0), (4.0, 0.7, 3.0)],
+    ids=["near", "far-fast-walkers", "fast-robot"],
+)
+def test_safety_filter_is_the_barrier_qp_of_its_docstring(slsqp_projection, extent, speed, v_max):
+    """The kernel's DCBF filter against the QP over *every* condition, written from the docstring and
+    solved by SLSQP: also with people far away walking fast towards the robot, and a fast robot
+    (conditions the filter leaves out must be the ones no command within the speed limit breaks)."""
     from lrmpc.sim.batch import _safety_filter
 
     rng = np.random.default_rng(3)
-    dt, gamma, margin, radius, checked = 0.25, 0.3, 0.15, 0.3, 0
-    for _ in range(200):
+    dt, gamma, margin, radius, checked, active_far = 0.25, 0.3, 0.15, 0.3, 0, 0
+    for _ in range(300):
         n = int(rng.integers(1, 5))
         p0 = np.zeros(2)
-        q = rng.uniform(-2.0, 2.0, size=(n, 2))
+        q = rng.uniform(-extent, extent, size=(n, 2))
         q = q[np.linalg.norm(q, axis=1) > 1.0]
         if not len(q):
             continue
-        w = rng.normal(scale=0.7, size=(len(q), 2))
+        w = rng.normal(scale=speed, size=(len(q), 2))
         radii = np.full(len(q), 0.3)
-        u_ref = rng.normal(size=2)
-        u_ref *= min(1.0, 1.0 / np.linalg.norm(u_ref))
+        u_ref = v_max * rng.normal(size=2)
+        u_ref *= min(1.0, v_max / np.linalg.norm(u_ref))
         p1 = p0 + dt * u_ref
-        _safety_filter(p0, p1, q, w, radii, radius, np.zeros((0, 2)), np.zeros(0), gamma, margin, 1.0, dt,
+        _safety_filter(p0, p1, q, w, radii, radius, np.zeros((0, 2)), np.zeros(0), gamma, margin, v_max, dt,
                        np.empty((len(q), 2)), np.empty(len(q)))  # fmt: skip
         d = np.linalg.norm(p0 - q, axis=1)
+        h = d - radius - radii - margin
         nrm = (p0 - q) / d[:, None]
         A = -nrm * dt
-        b = gamma * (d - radius - radii - margin) - np.sum(nrm * w, axis=1) * dt
+        b = gamma * h - np.sum(nrm * w, axis=1) * dt
         ref = slsqp_projection(u_ref, A, b)
-        if np.all(A @ ref <= b + 1e-7) and np.linalg.norm(ref) <= 1.0:  # feasible, inside the speed disk
+        if np.all(A @ ref <= b + 1e-7) and np.linalg.norm(ref) <= v_max:  # feasible, inside the speed disk
             np.testing.assert_allclose((p1 - p0) / dt, ref, atol=1e-5)
             checked += 1
+            active_far += bool(np.any((A @ ref > b - 1e-6) & (h >= 2.5)))
     assert checked > 100
+    if extent > 3.0:  # conditions of people more than 2.5 m away were binding, and met
+        assert active_far > 0
 
 
 @pytest.mark.parametrize("crowd", ["replay", "free-unaware"])

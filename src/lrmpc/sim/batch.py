@@ -35,10 +35,11 @@ recording, constant over the step) and every obstacle (``v_j = 0``)::
     -n_j . u dt <= gamma h_j - n_j . v_j dt                  (linearised; h_j is convex, so this
                                                               implies h_j(next) >= (1 - gamma) h_j)
 
-the command is the velocity closest to ``u`` meeting every condition with ``h_j < 2.5`` m (the others
-cannot be active at ``v_max dt <= 0.25`` m per step and humans below 2 m/s), found exactly by
+the command is the velocity closest to ``u`` meeting every condition, found exactly by
 enumerating active sets (at most two at a 2-D optimum), then clipped to ``v_max``; when no velocity
-meets them all, the one of those candidates with the smallest largest violation. This is the
+meets them all, the one of those candidates with the smallest largest violation. A condition whose
+right-hand side is at least ``v_max dt`` holds for every command within the speed limit, so it is
+left out (exactly: the projection of ``u`` onto the other conditions, when within ``v_max``, meets it). This is the
 cheap stand-in of the planner's DCBF-MPC: a rollout that heads for a candidate dodges the people
 on its way instead of walking into them.
 
@@ -112,11 +113,14 @@ def _safety_filter(p0, p1, q, w, radii, robot_radius, obs_c, obs_r, gamma, margi
         rx, ry = p0[0] - ox, p0[1] - oy
         d = math.sqrt(rx * rx + ry * ry)
         h = d - (robot_radius + r + margin)
-        if not (h < 2.5) or not (vx == vx and vy == vy):  # far, absent (NaN) or no velocity
+        if not (vx == vx and vy == vy and h == h):  # absent (NaN) or no velocity
             continue
         nx, ny = rx / max(d, 1e-12), ry / max(d, 1e-12)
+        rhs = gamma * h - (nx * vx + ny * vy) * dt
+        if rhs >= v_max * dt:  # met by every command within the speed limit
+            continue
         A[m, 0], A[m, 1] = -nx * dt, -ny * dt
-        b[m] = gamma * h - (nx * vx + ny * vy) * dt
+        b[m] = rhs
         m += 1
     ux, uy = (p1[0] - p0[0]) / dt, (p1[1] - p0[1]) / dt
     if m == 0 or _violation(A, b, m, ux, uy) <= 1e-9:
