@@ -70,3 +70,17 @@ def test_within_range_matches_numpy():
     np.testing.assert_array_equal(within_range(pts, c, 5.0), np.linalg.norm(pts - c, axis=1) <= 5.0)
     assert within_range(pts, c, 5.0)[0]
     assert within_range(np.zeros((0, 2)), c, 5.0).shape == (0,)
+
+
+def test_closest_in_halfplanes_hand_computed():
+    from lrmpc.sim.geometry import closest_in_halfplanes
+
+    A = np.array([[1.0, 0.0], [0.0, 1.0]])  # x <= 0.5, y <= 0.2: the corner is the answer
+    vx, vy, viol = closest_in_halfplanes(A, np.array([0.5, 0.2]), 2, 1.0, 1.0)
+    assert (vx, vy) == pytest.approx((0.5, 0.2)) and viol <= 1e-9
+    vx, vy, viol = closest_in_halfplanes(A, np.array([0.5, 0.2]), 1, 1.0, 1.0)  # only the first row
+    assert (vx, vy) == pytest.approx((0.5, 1.0))
+    assert closest_in_halfplanes(A, np.array([2.0, 2.0]), 2, 1.0, 1.0) == (1.0, 1.0, -1.0)  # u is feasible
+    # x <= -1 and -x <= -1 (x >= 1) cannot both hold: the least violating candidate is v = 0 (1 m/s off each)
+    vx, vy, viol = closest_in_halfplanes(np.array([[1.0, 0.0], [-1.0, 0.0]]), np.array([-1.0, -1.0]), 2, 0.3, 0.4)
+    assert (vx, vy, viol) == pytest.approx((0.0, 0.0, 1.0))

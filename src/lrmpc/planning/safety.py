@@ -16,10 +16,9 @@ scaling a feasible velocity towards zero keeps it feasible, so the result is alw
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 
+from lrmpc.sim.geometry import closest_in_halfplanes
 from lrmpc.sim.types import Observation
 
 
@@ -37,24 +36,18 @@ def barrier_halfplanes(obs: Observation, gamma: float, margin: float) -> tuple[n
 
 
 def closest_feasible(v_ref: np.ndarray, A: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> np.ndarray:
-    """``argmin ||v - v_ref||`` subject to ``A v <= b`` (2-D): ``v_ref`` itself (the same array)
-    when it meets every condition, else the best feasible active-set solution, or the zero velocity
-    when none is feasible (the robot is already inside an inflated obstacle)."""
+    """``argmin ||v - v_ref||`` subject to ``A v <= b`` (2-D, :func:`lrmpc.sim.geometry.closest_in_halfplanes`):
+    ``v_ref`` itself (the same array) when it meets every condition, else the exact solution, or the
+    zero velocity when no velocity meets them all (the robot is already inside an inflated obstacle)."""
     v_ref = np.asarray(v_ref, float)
-    if np.all(A @ v_ref <= b + tol):
-        return v_ref
-    candidates = []
-    for i in range(len(b)):  # one active condition: the projection onto its line
-        a = A[i]
-        candidates.append(v_ref - (a @ v_ref - b[i]) / (a @ a) * a)
-    for i, j in itertools.combinations(range(len(b)), 2):  # two active: the lines' intersection
-        M = A[[i, j]]
-        if abs(np.linalg.det(M)) > 1e-12:
-            candidates.append(np.linalg.solve(M, b[[i, j]]))
-    feasible = [v for v in candidates if np.all(A @ v <= b + tol)]
-    if not feasible:
+    A = np.ascontiguousarray(A, float).reshape(-1, 2)
+    b = np.ascontiguousarray(b, float).reshape(-1)
+    vx, vy, violation = closest_in_halfplanes(A, b, len(b), float(v_ref[0]), float(v_ref[1]), tol)
+    if violation > tol:
         return np.zeros(2)
-    return min(feasible, key=lambda v: float(np.sum((v - v_ref) ** 2)))
+    if (vx, vy) == (v_ref[0], v_ref[1]):
+        return v_ref
+    return np.array([vx, vy])
 
 
 def filter_static(v_ref: np.ndarray, obs: Observation, gamma: float, margin: float) -> tuple[np.ndarray, bool]:

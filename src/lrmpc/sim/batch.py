@@ -58,6 +58,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from lrmpc.sim.geometry import clip_speed_2d, closest_in_halfplanes, max_halfplane_violation
 from lrmpc.sim.humans._sf_kernel import social_force_step, swept_min_distances
 
 
@@ -92,14 +93,6 @@ def _robot_move(p0, p1, target, guide, tracking, arrive_tol, v_max, dt):
 
 
 @numba.njit(cache=True)
-def _violation(A, b, m, ux, uy):
-    worst = -np.inf
-    for i in range(m):
-        worst = max(worst, A[i, 0] * ux + A[i, 1] * uy - b[i])
-    return worst
-
-
-@numba.njit(cache=True)
 def _safety_filter(p0, p1, q, w, radii, robot_radius, obs_c, obs_r, gamma, margin, v_max, dt, A, b):
     """The module docstring's DCBF filter of the step ``p0 -> p1`` (``p1`` rewritten); ``A`` ``(M, 2)``
     and ``b`` ``(M,)`` are scratch rows for at least ``N + K`` conditions."""
@@ -123,37 +116,11 @@ def _safety_filter(p0, p1, q, w, radii, robot_radius, obs_c, obs_r, gamma, margi
         b[m] = rhs
         m += 1
     ux, uy = (p1[0] - p0[0]) / dt, (p1[1] - p0[1]) / dt
-    if m == 0 or _violation(A, b, m, ux, uy) <= 1e-9:
+    if m == 0 or max_halfplane_violation(A, b, m, ux, uy) <= 1e-9:
         return
-    best_x, best_y, best_cost, best_viol = 0.0, 0.0, np.inf, _violation(A, b, m, 0.0, 0.0)
-    least_x, least_y, least_viol = 0.0, 0.0, best_viol
-    for i in range(m):
-        for j in range(i, m):
-            if i == j:  # one active condition: the projection onto its line
-                aa = A[i, 0] * A[i, 0] + A[i, 1] * A[i, 1]
-                t = (A[i, 0] * ux + A[i, 1] * uy - b[i]) / aa
-                cx, cy = ux - t * A[i, 0], uy - t * A[i, 1]
-            else:  # two active: the lines' intersection
-                det = A[i, 0] * A[j, 1] - A[i, 1] * A[j, 0]
-                if abs(det) < 1e-12:
-                    continue
-                cx = (b[i] * A[j, 1] - A[i, 1] * b[j]) / det
-                cy = (A[i, 0] * b[j] - b[i] * A[j, 0]) / det
-            viol = _violation(A, b, m, cx, cy)
-            cost = (cx - ux) ** 2 + (cy - uy) ** 2
-            if viol <= 1e-9 and cost < best_cost:
-                best_x, best_y, best_cost = cx, cy, cost
-            if viol < least_viol:
-                least_x, least_y, least_viol = cx, cy, viol
-    if best_cost == np.inf:
-        if best_viol <= 1e-9:  # standing still meets them all
-            best_x, best_y = 0.0, 0.0
-        else:
-            best_x, best_y = least_x, least_y
-    speed = math.sqrt(best_x * best_x + best_y * best_y)
-    if speed > v_max:
-        best_x, best_y = best_x * v_max / speed, best_y * v_max / speed
-    p1[0], p1[1] = p0[0] + dt * best_x, p0[1] + dt * best_y
+    vx, vy, _ = closest_in_halfplanes(A, b, m, ux, uy)
+    vx, vy = clip_speed_2d(vx, vy, v_max)
+    p1[0], p1[1] = p0[0] + dt * vx, p0[1] + dt * vy
 
 
 @numba.njit(cache=True)

@@ -6,6 +6,9 @@ All positions are metres in the world frame, velocities m/s, times s. Arrays are
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 
@@ -55,3 +58,62 @@ def circle_polygon(center, radius: float, n_vertices: int = 16) -> np.ndarray:
     angles = np.linspace(0.0, 2.0 * np.pi, n_vertices, endpoint=False)
     r_out = radius / np.cos(np.pi / n_vertices)
     return np.asarray(center, dtype=float) + r_out * np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+
+
+@numba.njit(cache=True)
+def max_halfplane_violation(A, b, m, x, y):
+    """``max_i (A_i . (x, y) - b_i)`` over the first ``m`` rows of ``A`` ``(M, 2)``, ``b`` ``(M,)``
+    (-inf when ``m == 0``)."""
+    worst = -np.inf
+    for i in range(m):
+        worst = max(worst, A[i, 0] * x + A[i, 1] * y - b[i])
+    return worst
+
+
+@numba.njit(cache=True)
+def closest_in_halfplanes(A, b, m, ux, uy, tol=1e-9):
+    """The 2-D QP ``argmin |v - u|^2`` s.t. ``A v <= b`` over the first ``m`` rows, solved exactly.
+
+    At a 2-D optimum at most two conditions are active, so the candidates are ``u`` itself, its
+    projection onto each condition's line and each two lines' intersection; the answer is the
+    closest one meeting every condition (within ``tol``). When none does (an empty or degenerate
+    set), the least violating of those candidates and ``v = 0``. Returns ``(vx, vy, violation)``,
+    violation ``<= tol`` when the answer is feasible. Units are those of ``u`` (m/s for velocities).
+    """
+    if m == 0 or max_halfplane_violation(A, b, m, ux, uy) <= tol:
+        return ux, uy, max_halfplane_violation(A, b, m, ux, uy)
+    zero_viol = max_halfplane_violation(A, b, m, 0.0, 0.0)
+    best_x, best_y, best_cost = 0.0, 0.0, np.inf
+    least_x, least_y, least_viol = 0.0, 0.0, zero_viol
+    for i in range(m):
+        for j in range(i, m):
+            if i == j:  # one active condition: the projection onto its line
+                aa = A[i, 0] * A[i, 0] + A[i, 1] * A[i, 1]
+                t = (A[i, 0] * ux + A[i, 1] * uy - b[i]) / aa
+                cx, cy = ux - t * A[i, 0], uy - t * A[i, 1]
+            else:  # two active: the lines' intersection
+                det = A[i, 0] * A[j, 1] - A[i, 1] * A[j, 0]
+                if abs(det) < 1e-12:
+                    continue
+                cx = (b[i] * A[j, 1] - A[i, 1] * b[j]) / det
+                cy = (A[i, 0] * b[j] - b[i] * A[j, 0]) / det
+            viol = max_halfplane_violation(A, b, m, cx, cy)
+            cost = (cx - ux) ** 2 + (cy - uy) ** 2
+            if viol <= tol and cost < best_cost:
+                best_x, best_y, best_cost = cx, cy, cost
+            if viol < least_viol:
+                least_x, least_y, least_viol = cx, cy, viol
+    if best_cost < np.inf:
+        return best_x, best_y, max_halfplane_violation(A, b, m, best_x, best_y)
+    if zero_viol <= tol:  # standing still meets them all
+        return 0.0, 0.0, zero_viol
+    return least_x, least_y, least_viol
+
+
+@numba.njit(cache=True)
+def clip_speed_2d(x, y, v_max):
+    """``(x, y)`` scaled to norm ``v_max`` when longer (the scalar :func:`clip_speed`)."""
+    speed = math.sqrt(x * x + y * y)
+    if speed > v_max:
+        return x * v_max / speed, y * v_max / speed
+    return x, y
