@@ -28,7 +28,7 @@ def test_empty_arena_labels_are_the_progress_term_by_hand():
     e = np.array([1.0, 0.0])
     guide = p + 4 * e
     cands = np.stack([p + 2 * e, p - 2 * e, p + np.array([0.0, 2.0])])
-    cfg = OutcomeConfig(n_rollouts=1, continue_s=2.0, w_progress=5.0)
+    cfg = OutcomeConfig(n_rollouts=1, continue_s=2.0, w_progress=5.0, approach="direct")
     y, std, pcol = outcome_labels(sim, cands, guide, cfg, RolloutScore(), 50.0, np.random.default_rng(0))
     # ahead: 2 m to the candidate and 2 m on to the guide = 4 m of the possible 4 m: no cost at all
     # behind: 2 m back, 2 m forward: no progress, w_progress * 1 = 5
@@ -39,11 +39,35 @@ def test_empty_arena_labels_are_the_progress_term_by_hand():
     assert (std == 0).all() and (pcol == 0).all()
 
 
+def test_the_robot_closes_in_on_a_candidate_as_the_mpc_does_by_hand():
+    """``approach="mpc"``: towards the candidate the robot covers 1 / N of the remaining distance per
+    step (horizon N = 10 of 0.25 s), then drives on at full speed; a candidate at the goal is
+    approached at full speed (the MPC's final-approach cost)."""
+    from lrmpc.planning.mpc.config import MPCConfig
+
+    sim = _empty_sim()
+    p = sim.robot_position
+    e = np.array([1.0, 0.0])
+    cfg = OutcomeConfig(n_rollouts=1, continue_s=2.0, w_progress=5.0)
+    mpc = MPCConfig(horizon=10)
+    y, _, _ = outcome_labels(sim, np.stack([p + 2 * e, p + 0.5 * e]), p + 4 * e, cfg, RolloutScore(), 50.0,
+                             np.random.default_rng(0), mpc=mpc)  # fmt: skip
+    # 8 steps towards c: 2 (1 - 0.9^8) m covered; then 2 s at 1 m/s towards the guide 4 m ahead
+    far = 5 * (1 - (2 * (1 - 0.9**8) + 2.0) / 4)
+    near = 5 * (1 - (0.5 * (1 - 0.9**8) + 2.0) / 4)  # the nearer candidate loses more progress
+    np.testing.assert_allclose(y, [far, near], atol=1e-9)
+    goal = sim.robot_goal
+    at_goal, _, _ = outcome_labels(sim, goal[None], goal, cfg, RolloutScore(), 50.0, np.random.default_rng(0), mpc=mpc)
+    direct, _, _ = outcome_labels(sim, goal[None], goal, dataclasses.replace(cfg, approach="direct"), RolloutScore(),
+                                  50.0, np.random.default_rng(0), mpc=mpc)  # fmt: skip
+    assert at_goal[0] == direct[0]
+
+
 def test_a_candidate_inside_an_obstacle_is_a_sure_collision():
     sim = _empty_sim([ObstacleConfig(center=(-6.0, -8.0), radius=0.5)])
     p = sim.robot_position
     y, std, pcol = outcome_labels(
-        sim, np.array([[-6.0, -8.0], [-8.0, -6.0]]), p + [0, 4], OutcomeConfig(), RolloutScore(), 50.0,
+        sim, np.array([[-6.0, -8.0], [-8.0, -6.0]]), p + [0, 4], OutcomeConfig(approach="direct"), RolloutScore(), 50.0,
         np.random.default_rng(0),
     )  # fmt: skip
     assert y[0] == 50.0 and pcol[0] == 1.0 and std[0] == 0.0

@@ -12,8 +12,8 @@ from lrmpc.sim.scenario import builtin_scenario
 from lrmpc.sim.simulator import CrowdSim
 
 
-def _reference(sim, target, guide, switch, n_steps, goals=None, v_pref=None, intimate=0.45, personal=1.2):
-    """One rollout with the simulator itself: clone, track ``target`` then ``guide``."""
+def _reference(sim, target, guide, switch, n_steps, goals=None, v_pref=None, intimate=0.45, personal=1.2, approach=0.0):
+    """One rollout with the simulator itself: clone, track ``target`` (approaching it over ``approach`` s) then ``guide``."""
     s = sim.clone()
     if goals is not None:
         s.human_goals = goals.copy()
@@ -23,7 +23,9 @@ def _reference(sim, target, guide, switch, n_steps, goals=None, v_pref=None, int
     for t in range(n_steps):
         if tracking and (t >= switch or np.linalg.norm(target - s.robot_position) <= 0.05):
             tracking = False
-        u = tracking_command(s.robot_position, target if tracking else guide, r.v_max, s.dt)
+        u = tracking_command(
+            s.robot_position, target if tracking else guide, r.v_max, s.dt, approach if tracking else 0.0
+        )
         p0 = s.robot_position.copy()
         res = s.step(u)
         steps += 1
@@ -50,8 +52,11 @@ def _busy_state(name, seed, episode, warmup):
     return sim
 
 
-@pytest.mark.parametrize("name", ["free-unaware", "obstacle-unaware", "obstacle-aware"])
-def test_batch_matches_cloned_simulators(name):
+@pytest.mark.parametrize(
+    ("name", "approach"),
+    [("free-unaware", 0.0), ("obstacle-unaware", 0.0), ("obstacle-aware", 0.0), ("free-unaware", 2.5)],
+)
+def test_batch_matches_cloned_simulators(name, approach):
     sim = _busy_state(name, seed=5, episode=0, warmup=8)
     if sim.n_humans == 0:
         pytest.skip("empty crowd")
@@ -67,9 +72,11 @@ def test_batch_matches_cloned_simulators(name):
     goals = sim.human_goals + rng.normal(0, 1.0, size=(24, n, 2))
     v_pref = sim.human_v_pref * rng.uniform(0.8, 1.2, size=(24, n))
     # humans keep their goals in the kernel: the reference disables redraws the same way
-    out = rollout_batch(sim, targets, guide, switch_steps=10, n_steps=14, goals=goals, v_pref=v_pref)
+    out = rollout_batch(
+        sim, targets, guide, switch_steps=10, n_steps=14, goals=goals, v_pref=v_pref, approach_time=approach
+    )
     for b in range(len(targets)):
-        ref = _reference(sim, targets[b], guide, 10, 14, goals[b], v_pref[b])
+        ref = _reference(sim, targets[b], guide, 10, 14, goals[b], v_pref[b], approach=approach)
         assert out.collided[b] == ref[0]
         assert out.min_clearance[b] == pytest.approx(ref[1], abs=1e-9)
         assert (out.intimate_steps[b], out.personal_steps[b], out.steps[b]) == ref[2:5]
@@ -78,6 +85,20 @@ def test_batch_matches_cloned_simulators(name):
     assert out.personal_steps.sum() > 0
     assert out.collided.any() and out.intimate_steps.sum() > 0
     assert sim.steps == 8 and sim.outcome is None  # the source simulator is untouched
+
+
+def test_approach_time_is_the_mpc_like_slowdown_hand_computed():
+    """Empty world, target 0.6 m ahead, T_a = 2.5 s, dt = 0.25 s: each step covers a tenth of the
+    remaining distance (0.6 * 0.9^k left after k steps), far below the full-speed 1 m/s."""
+    sc = builtin_scenario("free-aware")
+    sim = CrowdSim(sc.replace(crowd=dataclasses.replace(sc.crowd, n_humans=(0, 0))), seed=1, episode=0)
+    p = sim.robot_position.copy()
+    heading = (sim.robot_goal - p) / np.linalg.norm(sim.robot_goal - p)
+    target = p + 0.6 * heading
+    out = rollout_batch(sim, target[None], target, switch_steps=8, n_steps=8, approach_time=2.5)
+    np.testing.assert_allclose(out.final_position[0], target - 0.6 * 0.9**8 * heading, atol=1e-12)
+    fast = rollout_batch(sim, target[None], target, switch_steps=8, n_steps=8)
+    np.testing.assert_allclose(fast.final_position[0], target, atol=1e-12)  # 0.6 m: there in 3 steps
 
 
 def test_batch_detects_a_head_on_collision_and_stops_there():

@@ -91,6 +91,14 @@ def add_parser(sub) -> None:
         "filter that dodges people, or mixed (every second rollout filtered) (default: "
         "lrmpc.pipelines.outcome.OutcomeConfig's)",
     )
+    p.add_argument(
+        "--rollout-approach",
+        choices=["mpc", "direct"],
+        default=None,
+        help="outcome labels: how the rollouts' robot closes in on the candidate, as the driver's MPC does "
+        "(reaching it at the end of its horizon) or at full speed (default: "
+        "lrmpc.pipelines.outcome.OutcomeConfig's)",
+    )
     p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="the driver's guide")
     p.add_argument(
         "--driver",
@@ -132,9 +140,11 @@ def run(args) -> int:
         raise CollectError(f"--rollout-horizon must be positive, got {args.rollout_horizon}")
     weight = {} if args.progress_weight is None else {"w_progress": args.progress_weight}
     controller = {} if args.rollout_controller is None else {"controller": args.rollout_controller}
+    approach = {} if args.rollout_approach is None else {"approach": args.rollout_approach}
     outcome = OutcomeConfig(
         **weight,
         **controller,
+        **approach,
         track_s=args.rollout_horizon,
         continue_s=args.outcome_continue,
         n_rollouts=args.rollouts,

@@ -393,7 +393,7 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
         elif cfg.labels == "outcome":
             raw, std, pcol = outcome_labels(
                 sim, cands[keep], guide_point, cfg.outcome, cfg.rollout, cfg.collision_label, intent_rng,
-                barrier=(planner.config.mpc.xi, planner.config.mpc.margin),
+                mpc=planner.config.mpc,
             )  # fmt: skip
             col = pcol >= 1.0
             spreads.append(std)

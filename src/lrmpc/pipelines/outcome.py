@@ -5,9 +5,14 @@ rollouts start from the simulator's exact state (:func:`lrmpc.sim.batch.rollout_
 candidates x rollouts of the decision in one compiled kernel call). In rollout ``k`` the robot
 tracks ``c`` for ``T_c = track_s / dt`` steps (2 s) (or until it is within 5 cm of it), then heads for
 ``g`` until ``T = (track_s + continue_s) / dt`` steps (3 s), with the tracking controller
-``u = (x - p) / |x - p| min(v_max, |x - p| / dt)`` (``controller="dcbf"``: made safe by a one-step
-DCBF filter against every human at constant velocity and every obstacle, with the driver MPC's
-``xi`` and ``margin``, :mod:`lrmpc.sim.batch`); the crowd is the simulator's social force. The
+``u = (x - p) / |x - p| min(v_max, |x - p| / T_x)`` (:mod:`lrmpc.sim.batch`). ``approach="mpc"``
+(default): towards ``c``, ``T_x = N dt``, the driver MPC's horizon, because that is how its MPC
+closes in on a waypoint (it plans to reach it at the end of its horizon, so a near candidate means a
+slow robot); towards ``g``, and towards ``c`` when ``c`` is the robot's goal (where the MPC's
+final-approach cost drives on), or with ``approach="direct"``, ``T_x = dt`` (full speed, stopping
+on it). ``controller="dcbf"``: the command made safe by a one-step DCBF filter against every human
+at constant velocity and every obstacle, with the driver MPC's ``xi`` and ``margin``. The crowd is
+the simulator's social force. The
 crowd's intent is what a robot cannot know, so each rollout draws it: every human's goal direction
 is turned by ``delta ~ N(0, intent_noise^2)`` about its position and its preferred speed scaled by
 ``clip(1 + speed_noise z, 0.5, 1.5)``, ``z ~ N(0, 1)`` (``K = 1``: the true intent, no noise).
@@ -51,7 +56,8 @@ class OutcomeConfig:
     ``controller``: ``"track"`` (the plain tracking controller), ``"dcbf"`` (the same, made safe by
     the one-step DCBF filter of :mod:`lrmpc.sim.batch` with the driver's MPC ``xi`` and ``margin``) or
     ``"mixed"`` (every second rollout filtered: a robot that may or may not dodge in time; a
-    recording gets one rollout of each)."""
+    recording gets one rollout of each); ``approach``: ``"mpc"`` (the robot closes in on the
+    candidate as the driver's MPC does) or ``"direct"`` (at full speed) (module docstring)."""
 
     track_s: float = 2.0
     continue_s: float = 1.0
@@ -60,6 +66,7 @@ class OutcomeConfig:
     speed_noise: float = 0.15
     w_progress: float = 25.0
     controller: str = "track"
+    approach: str = "mpc"
 
     def __post_init__(self):
         if not (self.track_s > 0 and self.continue_s >= 0):
@@ -70,6 +77,8 @@ class OutcomeConfig:
             raise ValueError("outcome intent_noise, speed_noise and w_progress must be >= 0")
         if self.controller not in ("track", "dcbf", "mixed"):
             raise ValueError(f"outcome controller must be 'track', 'dcbf' or 'mixed', got {self.controller!r}")
+        if self.approach not in ("mpc", "direct"):
+            raise ValueError(f"outcome approach must be 'mpc' or 'direct', got {self.approach!r}")
 
 
 def perturbed_intents(sim, k: int, cfg: OutcomeConfig, rng) -> tuple[np.ndarray, np.ndarray]:
@@ -85,16 +94,15 @@ def perturbed_intents(sim, k: int, cfg: OutcomeConfig, rng) -> tuple[np.ndarray,
     return goals, sim.human_v_pref * scale
 
 
-def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, collision_label: float, rng, barrier=None):
+def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, collision_label: float, rng, mpc=None):
     """Outcome labels of candidates ``(M, 2)`` from the state of ``sim`` (not changed; module
-    docstring); ``score``: the other weights and the zone radii; ``barrier``: ``(xi, margin)`` of the
-    ``"dcbf"`` controller (None: :class:`~lrmpc.planning.mpc.config.MPCConfig`'s). Returns ``(mean (M,), std (M,), collision_prob (M,))``."""
+    docstring); ``score``: the other weights and the zone radii; ``mpc``: the driver's
+    :class:`~lrmpc.planning.mpc.config.MPCConfig` (its ``xi``, ``margin`` and ``horizon``; None: the
+    defaults). Returns ``(mean (M,), std (M,), collision_prob (M,))``."""
+    from lrmpc.planning.mpc.config import MPCConfig
     from lrmpc.sim.batch import rollout_batch
 
-    if barrier is None:
-        from lrmpc.planning.mpc.config import MPCConfig
-
-        barrier = (MPCConfig.xi, MPCConfig.margin)
+    mpc = MPCConfig() if mpc is None else mpc
     cands = np.asarray(candidates, float).reshape(-1, 2)
     recorded = sim.scenario.crowd.model == "replay"
     mixed = cfg.controller == "mixed"
@@ -104,9 +112,12 @@ def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, coll
     goals, v_pref = (None, None) if recorded else perturbed_intents(sim, m * K, cfg, rng)
     filtered = np.tile(np.arange(K) % 2 == 1, m) if mixed else cfg.controller == "dcbf"
     g = np.asarray(guide_point, float)
+    at_goal = np.all(cands == np.asarray(sim.robot_goal, float), axis=1)
+    approach = np.where(at_goal | (cfg.approach == "direct"), 0.0, mpc.horizon * sim.dt)
     out = rollout_batch(
         sim, np.repeat(cands, K, axis=0), g, switch_steps=track, n_steps=total, goals=goals, v_pref=v_pref,
-        intimate=score.intimate, personal=score.personal, safety=tuple(barrier), filtered=filtered,
+        intimate=score.intimate, personal=score.personal, safety=(mpc.xi, mpc.margin), filtered=filtered,
+        approach_time=np.repeat(approach, K),
     )  # fmt: skip
     r = sim.scenario.robot
     d0 = float(np.linalg.norm(g - sim.robot_position))

@@ -24,7 +24,12 @@ few seconds this is rare (a human within ``goal_tolerance`` of its goal).
 
 Tracking controller, per step (``p`` the robot, ``x`` the current target, ``dt`` the step)::
 
-    u = (x - p) / |x - p| * min(v_max, |x - p| / dt)
+    u = (x - p) / |x - p| * min(v_max, |x - p| / T_x)
+
+with ``T_x = dt`` (straight at the target, stopping on it) except while tracking the candidate
+with an ``approach_time`` ``T_a > dt``: ``T_x = T_a``, the way a receding-horizon MPC whose only
+target cost is terminal approaches it (it plans to arrive at the end of its ``N dt`` horizon, so
+it moves ``|x - p| / (N dt)`` per second when closer than ``v_max N dt``);
 
 optionally (``safety=(gamma, margin)``) made safe by a one-step discrete control barrier filter,
 the paper's DCBF (Eq. (5)) with one step, against every human ``j`` (position ``o_j``, velocity
@@ -76,9 +81,10 @@ class RolloutBatch:
 
 
 @numba.njit(cache=True)
-def _robot_move(p0, p1, target, guide, tracking, arrive_tol, v_max, dt):
+def _robot_move(p0, p1, target, guide, tracking, arrive_tol, v_max, dt, approach_time):
     """One step of the tracking controller (module docstring): writes ``p1`` from ``p0`` and returns
-    whether the robot still tracks ``target`` (it switches to ``guide`` within ``arrive_tol``)."""
+    whether the robot still tracks ``target`` (it switches to ``guide`` within ``arrive_tol``);
+    ``approach_time`` s: the candidate phase's ``T_a``."""
     tx, ty = (target[0], target[1]) if tracking else (guide[0], guide[1])
     dx, dy = tx - p0[0], ty - p0[1]
     d = math.sqrt(dx * dx + dy * dy)
@@ -86,7 +92,7 @@ def _robot_move(p0, p1, target, guide, tracking, arrive_tol, v_max, dt):
         tracking = False
         dx, dy = guide[0] - p0[0], guide[1] - p0[1]
         d = math.sqrt(dx * dx + dy * dy)
-    speed = min(v_max, d / dt)
+    speed = min(v_max, d / (max(dt, approach_time) if tracking else dt))
     p1[0] = p0[0] + dt * dx / max(d, 1e-9) * speed
     p1[1] = p0[1] + dt * dy / max(d, 1e-9) * speed
     return tracking
@@ -179,10 +185,12 @@ def _rollout_kernel(
     hum_future,
     safety,
     filtered,
+    approach,
 ):
     """Social-force crowds (``hum_future`` empty) or, with ``hum_future`` ``(n_steps + 1, N, 2)``
     given, humans that follow those positions whatever the robot does (a recording); ``safety``
-    ``(gamma, margin)`` the DCBF filter of the rollouts ``b`` with ``filtered[b]``."""
+    ``(gamma, margin)`` the DCBF filter of the rollouts ``b`` with ``filtered[b]``; ``approach[b]``
+    rollout ``b``'s approach time (s)."""
     R = targets.shape[0]
     n = hum_pos.shape[0]
     scripted = hum_future.shape[0] > 0
@@ -210,7 +218,7 @@ def _rollout_kernel(
         for t in range(n_steps):
             if tracking and t >= switch_steps:
                 tracking = False
-            tracking = _robot_move(p0, p1, targets[b], guide, tracking, arrive_tol, robot_vmax, dt)
+            tracking = _robot_move(p0, p1, targets[b], guide, tracking, arrive_tol, robot_vmax, dt, approach[b])
             if filtered[b]:
                 _safety_filter(
                     p0,
@@ -282,6 +290,7 @@ def rollout_batch(
     personal: float = 1.2,
     safety: tuple[float, float] | None = None,
     filtered=None,
+    approach_time=0.0,
 ) -> RolloutBatch:
     """Run ``R = len(targets)`` rollouts from the current state of ``sim`` (a
     :class:`~lrmpc.sim.simulator.CrowdSim`, not changed) in one kernel call (module docstring).
@@ -292,7 +301,8 @@ def rollout_batch(
     own, the same for every rollout). ``intimate`` and ``personal``: zone radii (m, surface).
     ``safety``: ``(gamma, margin)`` of the tracking controller's DCBF filter (module docstring;
     None: the plain tracking controller), applied in the rollouts where ``filtered`` ``(R,)`` bool
-    is true (default: all).
+    is true (default: all). ``approach_time`` s, scalar or ``(R,)``: how the robot approaches its
+    target before ``switch_steps`` (module docstring's ``T_a``; ``<= dt``: straight at it at full speed).
 
     Crowds: social force (aware or not), or a recording replayed unaware of the robot
     (``crowd.model: replay``, ``reactive: false``), whose humans follow the recording exactly
@@ -345,12 +355,14 @@ def rollout_batch(
         future,
         np.array((0.0, 0.0) if safety is None else safety, float),
         np.broadcast_to(np.asarray(safety is not None if filtered is None else filtered, bool), (R,)).copy(),
+        np.broadcast_to(np.asarray(approach_time, float), (R,)).copy(),
     )
     return RolloutBatch(*out)
 
 
-def tracking_command(position, target, v_max: float, dt: float) -> np.ndarray:
-    """The kernel's tracking controller for one step (module docstring): velocity ``(2,)`` m/s."""
+def tracking_command(position, target, v_max: float, dt: float, approach_time: float = 0.0) -> np.ndarray:
+    """The kernel's tracking controller for one step (module docstring; ``approach_time`` its
+    ``T_a``): velocity ``(2,)`` m/s."""
     d = np.asarray(target, float) - np.asarray(position, float)
     dist = float(np.hypot(*d))
-    return d / max(dist, 1e-9) * min(v_max, dist / dt)
+    return d / max(dist, 1e-9) * min(v_max, dist / max(dt, approach_time))
