@@ -44,9 +44,11 @@ def test_train_cli_writes_checkpoint_and_curves(tmp_path, capsys):
 def test_train_cli_takes_several_datasets(tmp_path, capsys):
     a, b = tiny_dataset(tmp_path / "hr.npz"), tiny_dataset(tmp_path / "lr.npz", n=200)
     out = tmp_path / "penn.pt"
-    argv = ["train-risk", "--data", str(a), "--data", str(b), "--out", str(out), "--max-epochs", "2", "--hidden", "8"]
+    argv = ["train-risk", "--data", str(a), "--data", str(b), "--out", str(out), "--max-epochs", "2", "--hidden", "8",
+            "--ensemble-size", "5"]  # fmt: skip
     assert main(argv) == 0
-    _, header = load_checkpoint(out)
+    model, header = load_checkpoint(out)
+    assert model.ensemble_size == 5 and len(header["training"]["summary"]["best_epoch"]) == 5
     assert header["data"]["path"] == [str(a), str(b)]
     assert [s["samples"] for s in header["data"]["sources"]] == [300, 200]
     assert header["data"]["counts"] == {"samples": 500, "features": FEATURE_SCHEMA["dim"], "groups": 50}
@@ -56,6 +58,17 @@ def test_train_cli_takes_several_datasets(tmp_path, capsys):
 def test_train_cli_errors_are_one_line(tmp_path, capsys):
     assert main(["train-risk", "--data", str(tmp_path / "missing.npz"), "--out", str(tmp_path / "m.pt")]) == 2
     assert "no such file" in capsys.readouterr().err
+    bad = [
+        "train-risk",
+        "--data",
+        str(tmp_path / "missing.npz"),
+        "--out",
+        str(tmp_path / "m.pt"),
+        "--ensemble-size",
+        "0",
+    ]
+    assert main(bad) == 2
+    assert capsys.readouterr().err.strip().endswith("--ensemble-size must be >= 1, got 0")
     s4 = feature_schema(4)
     data = tiny_dataset(tmp_path / "k4.npz", schema=s4)
     assert main(["train-risk", "--data", str(data), "--out", str(tmp_path / "m.pt")]) == 2

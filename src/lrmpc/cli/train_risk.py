@@ -34,6 +34,12 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--hidden", type=int, default=None, help="hidden layer width (default: lrmpc.learning.penn.PENNConfig.hidden)"
     )
+    p.add_argument(
+        "--ensemble-size",
+        type=int,
+        default=None,
+        help="ensemble members m (default: lrmpc.learning.penn.PENNConfig.ensemble_size)",
+    )
     p.add_argument("--batch-size", type=int, default=256, help="minibatch size (default 256, the paper's)")
     p.add_argument(
         "--patience", type=int, default=10, help="early stopping: epochs without a validation gain (default 10)"
@@ -71,6 +77,9 @@ def run(args) -> int:
         raise CliError(f"--batch-size and --patience must be >= 1, got {args.batch_size}, {args.patience}")
     if args.threads < 1:
         raise CliError(f"--threads must be >= 1, got {args.threads}")
+    for flag, value in (("--hidden", args.hidden), ("--ensemble-size", args.ensemble_size)):
+        if value is not None and value < 1:
+            raise CliError(f"{flag} must be >= 1, got {value}")
     if not 0 < args.cvar_eps < 1:
         raise CliError(f"--cvar-eps must be in (0, 1), got {args.cvar_eps}")
     if args.out.exists() and args.out.is_dir():
@@ -101,6 +110,7 @@ def run(args) -> int:
             args.out,
             config=config,
             hidden=args.hidden,
+            ensemble_size=args.ensemble_size,
             threads=args.threads,
             cvar_eps=args.cvar_eps,
             jrd_threshold=args.jrd_threshold,

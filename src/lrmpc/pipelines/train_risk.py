@@ -42,6 +42,7 @@ def train_risk(
     *,
     config,
     hidden: int | None = None,
+    ensemble_size: int | None = None,
     threads: int = 1,
     cvar_eps: float | None = None,
     jrd_threshold: float | None = None,
@@ -51,8 +52,8 @@ def train_risk(
     on_epoch: Callable[[dict], None] | None = None,
 ) -> TrainedRisk:
     """Train on ``data`` (a :class:`lrmpc.learning.dataset.Dataset`) with ``config``
-    (:class:`lrmpc.learning.train.TrainConfig`) and layers ``hidden`` wide (None: the
-    :class:`~lrmpc.learning.penn.PENNConfig` default), on ``threads`` torch threads; write the
+    (:class:`lrmpc.learning.train.TrainConfig`) and layers ``hidden`` wide and
+    ``ensemble_size`` members (None: the :class:`~lrmpc.learning.penn.PENNConfig` defaults), on ``threads`` torch threads; write the
     checkpoint ``out`` and its curves. ``cvar_eps`` (None:
     :data:`~lrmpc.learning.thresholds.DEFAULT_CVAR_EPS`), ``jrd_threshold`` and ``cvar_threshold``
     (None: chosen on the validation split) go into the header's thresholds; ``data_path`` is
@@ -74,7 +75,7 @@ def train_risk(
         groups=data.groups,
         label_var=None if std is None else np.square(std.astype(np.float64)),
         config=config,
-        arch={} if hidden is None else {"hidden": hidden},
+        arch={k: v for k, v in (("hidden", hidden), ("ensemble_size", ensemble_size)) if v is not None},
         on_epoch=on_epoch,
     )
     header = train_header(result, config, data.meta)
