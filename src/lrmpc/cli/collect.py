@@ -8,7 +8,8 @@ from pathlib import Path
 
 from lrmpc.cli.common import add_backend_arguments, backend_options, stderr_progress
 from lrmpc.learning.dataset import LABEL_KINDS
-from lrmpc.pipelines.collect import DRIVERS
+from lrmpc.pipelines.collect import DRIVERS, CollectConfig, RolloutScore
+from lrmpc.pipelines.outcome import OutcomeConfig
 
 
 def add_parser(sub) -> None:
@@ -47,41 +48,46 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--collision-label",
         type=float,
-        default=50.0,
-        help="label of a colliding candidate and cap of all labels (default 50, above every non-colliding risk)",
+        default=CollectConfig.collision_label,
+        help="label of a colliding candidate and cap of all labels (default %(default)g, above every non-colliding risk)",
     )
     p.add_argument(
         "--rollout-horizon",
         type=float,
-        default=2.0,
+        default=CollectConfig.rollout_horizon_s,
         help="look-ahead in s of rollout and hindsight labels, and how long outcome rollouts track the candidate "
-        "(default 2)",
+        "(default %(default)g)",
     )
     p.add_argument(
         "--outcome-continue",
         type=float,
-        default=1.0,
-        help="outcome labels: s the rollout then heads for the guide waypoint (default 1)",
+        default=OutcomeConfig.continue_s,
+        help="outcome labels: s the rollout then heads for the guide waypoint (default %(default)g)",
     )
     p.add_argument(
         "--progress-weight",
         type=float,
         default=None,
-        help="rollout and outcome labels: weight of the missing progress towards the guide (default 5 for "
-        "rollout, 25 for outcome: see docs/outcome-labels.md)",
+        help="rollout and outcome labels: weight of the missing progress towards the guide (default "
+        f"{RolloutScore.w_progress:g} for rollout, {OutcomeConfig.w_progress:g} for outcome: see docs/outcome-labels.md)",
     )
-    p.add_argument("--rollouts", type=int, default=4, help="outcome labels: rollouts per candidate (default 4)")
+    p.add_argument(
+        "--rollouts",
+        type=int,
+        default=OutcomeConfig.n_rollouts,
+        help="outcome labels: rollouts per candidate (default %(default)s)",
+    )
     p.add_argument(
         "--intent-noise",
         type=float,
-        default=0.35,
-        help="outcome labels: std in rad of each rollout's turn of every human's goal direction (default 0.35)",
+        default=OutcomeConfig.intent_noise,
+        help="outcome labels: std in rad of each rollout's turn of every human's goal direction (default %(default)g)",
     )
     p.add_argument(
         "--speed-noise",
         type=float,
-        default=0.15,
-        help="outcome labels: relative std of each rollout's human preferred speeds (default 0.15)",
+        default=OutcomeConfig.speed_noise,
+        help="outcome labels: relative std of each rollout's human preferred speeds (default %(default)g)",
     )
     p.add_argument(
         "--rollout-controller",
@@ -123,8 +129,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from lrmpc.pipelines.collect import CollectConfig, CollectError, RolloutScore, check_training_seed, collect
-    from lrmpc.pipelines.outcome import OutcomeConfig
+    from lrmpc.pipelines.collect import CollectError, check_training_seed, collect
 
     check_training_seed(args.seed)  # before anything else
     for flag, value, ok in (
