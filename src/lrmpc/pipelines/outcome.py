@@ -31,10 +31,9 @@ One rollout's outcome (lower = better; surface distances; ``C`` = ``collision_la
 
 with the weights of :class:`lrmpc.pipelines.collect.RolloutScore` (``lambda_dist = 1``, ``eps =
 0.05``, ``w_intimate = 5``, ``w_personal = 2``) and the outcome label's own progress weight
-``w_progress`` = :attr:`OutcomeConfig.w_progress` (25, chosen in closed loop:
+``w_progress`` = :attr:`OutcomeConfig.w_progress` (15, chosen in closed loop on training seeds:
 ``src/lrmpc/models/penn_outcome.md``); at most ``20 + 5 + 2 + 2 w_progress`` without a collision,
-capped at ``C`` (so with 25 a candidate that loses the whole rollout's progress scores as a
-collision).
+capped at ``C``.
 The stored label is the mean ``y = (1/K) sum_k y_k`` (the PENN's mean target); ``label_std`` (the
 spread ``sqrt((1/K) sum_k (y_k - y)^2)``, the aleatoric part) and ``collision_prob`` (the share of
 colliding rollouts) are stored beside it. ``collision`` (the dataset's flag) is set when every
@@ -64,7 +63,7 @@ class OutcomeConfig:
     n_rollouts: int = 4
     intent_noise: float = 0.35
     speed_noise: float = 0.15
-    w_progress: float = 25.0
+    w_progress: float = 15.0
     controller: str = "track"
     approach: str = "mpc"
 
