@@ -133,7 +133,9 @@ def test_unswallowed_raises_a_signal_that_a_library_caught():
 
         def swallowing_library_call():
             try:
-                os.kill(os.getpid(), signal.SIGINT)
+                # to the main thread itself: a process-directed os.kill may land on a worker thread
+                # (torch's, numba's), and then the handler runs only after this call has returned
+                signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
                 time.sleep(0.5)  # the handler raises here
             except KeyboardInterrupt:
                 return "failed solve"
