@@ -128,14 +128,15 @@ def test_a_signal_inside_the_mpc_solve_is_raised_not_absorbed_as_a_solver_failur
 
 
 def test_unswallowed_raises_a_signal_that_a_library_caught():
+    # a plain Python program's SIGINT: under nohup or as a background job the suite inherits it
+    # ignored, and install() keeps an inherited SIG_IGN (on purpose), so the signal would vanish
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
     previous = interrupts.install((signal.SIGINT,))
     try:
 
         def swallowing_library_call():
             try:
-                # to the main thread itself: a process-directed os.kill may land on a worker thread
-                # (torch's, numba's), and then the handler runs only after this call has returned
-                signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
+                os.kill(os.getpid(), signal.SIGINT)
                 time.sleep(0.5)  # the handler raises here
             except KeyboardInterrupt:
                 return "failed solve"
@@ -149,6 +150,7 @@ def test_unswallowed_raises_a_signal_that_a_library_caught():
             pass
     finally:
         interrupts.restore(previous)
+        signal.signal(signal.SIGINT, inherited)
 
 
 # --------------------------------------------------------------------------------------------------
