@@ -35,6 +35,24 @@ def test_demo_writes_gif_png_and_metrics(tmp_path, short_scenario, capsys):
     assert metrics["outcome"] in printed and "path" in printed
 
 
+def test_demo_names_a_variant_by_the_name_asked_for(tmp_path, short_scenario, capsys):
+    out = tmp_path / "demo"
+    argv = [
+        "demo",
+        "--method",
+        "lr-mpc-outcome",
+        "--scenario",
+        str(short_scenario),
+        "--out",
+        str(out),
+        "--max-frames",
+        "5",
+    ]
+    assert main(argv) == 0
+    assert json.loads((out / "metrics.json").read_text())["method"] == "lr-mpc-outcome"
+    assert capsys.readouterr().out.startswith("lr-mpc-outcome in short:")
+
+
 @pytest.mark.parametrize("flag, bad", [("--method", "no-such-method"), ("--scenario", "no-such-scenario")])
 def test_demo_bad_input_exits_2_naming_the_value(tmp_path, capsys, flag, bad):
     out = tmp_path / "demo"
