@@ -92,18 +92,16 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--rollout-controller",
         choices=["track", "dcbf", "mixed"],
-        default=None,
+        default=OutcomeConfig.controller,
         help="outcome labels: the rollouts' controller, the plain tracking one, the same with a one-step DCBF "
-        "filter that dodges people, or mixed (every second rollout filtered) (default: "
-        "lrmpc.pipelines.outcome.OutcomeConfig's)",
+        "filter that dodges people, or mixed (every second rollout filtered) (default %(default)s)",
     )
     p.add_argument(
         "--rollout-approach",
         choices=["mpc", "direct"],
-        default=None,
+        default=OutcomeConfig.approach,
         help="outcome labels: how the rollouts' robot closes in on the candidate, as the driver's MPC does "
-        "(reaching it at the end of its horizon) or at full speed (default: "
-        "lrmpc.pipelines.outcome.OutcomeConfig's)",
+        "(reaching it at the end of its horizon) or at full speed (default %(default)s)",
     )
     p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="the driver's guide")
     p.add_argument(
@@ -144,12 +142,10 @@ def run(args) -> int:
     if not args.rollout_horizon > 0:
         raise CollectError(f"--rollout-horizon must be positive, got {args.rollout_horizon}")
     weight = {} if args.progress_weight is None else {"w_progress": args.progress_weight}
-    controller = {} if args.rollout_controller is None else {"controller": args.rollout_controller}
-    approach = {} if args.rollout_approach is None else {"approach": args.rollout_approach}
     outcome = OutcomeConfig(
         **weight,
-        **controller,
-        **approach,
+        controller=args.rollout_controller,
+        approach=args.rollout_approach,
         track_s=args.rollout_horizon,
         continue_s=args.outcome_continue,
         n_rollouts=args.rollouts,

@@ -98,7 +98,7 @@ def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, coll
     docstring); ``score``: the other weights and the zone radii; ``mpc``: the driver's
     :class:`~lrmpc.planning.mpc.config.MPCConfig` (its ``xi``, ``margin`` and ``horizon``; None: the
     defaults). Returns ``(mean (M,), std (M,), collision_prob (M,))``."""
-    from lrmpc.planning.mpc.config import MPCConfig
+    from lrmpc.planning.mpc.config import MPCConfig, is_final_approach
     from lrmpc.sim.batch import rollout_batch
 
     mpc = MPCConfig() if mpc is None else mpc
@@ -111,7 +111,7 @@ def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, coll
     goals, v_pref = (None, None) if recorded else perturbed_intents(sim, m * K, cfg, rng)
     filtered = np.tile(np.arange(K) % 2 == 1, m) if mixed else cfg.controller == "dcbf"
     g = np.asarray(guide_point, float)
-    at_goal = np.all(cands == np.asarray(sim.robot_goal, float), axis=1)
+    at_goal = is_final_approach(cands, sim.robot_goal)  # the MPC drives on to its goal (final-approach cost)
     approach = np.where(at_goal | (cfg.approach == "direct"), 0.0, mpc.horizon * sim.dt)
     out = rollout_batch(
         sim, np.repeat(cands, K, axis=0), g, switch_steps=track, n_steps=total, goals=goals, v_pref=v_pref,

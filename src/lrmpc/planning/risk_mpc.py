@@ -37,7 +37,7 @@ import numpy as np
 
 from lrmpc.planning.base import Action, ConfiguredPlanner
 from lrmpc.planning.global_.base import lookahead_point
-from lrmpc.planning.mpc.config import MPCConfig
+from lrmpc.planning.mpc.config import MPCConfig, is_final_approach
 from lrmpc.risk.candidates import ring_candidates
 from lrmpc.risk.heuristic import HeuristicRiskConfig
 from lrmpc.risk.model import HeuristicRisk, RiskModel
@@ -284,7 +284,7 @@ class RiskMPCPlanner(ConfiguredPlanner):
         a = model.score(obs, cands, guide_point)
         target = cands[a.choice]
         predictions = self.human_predictions(obs, controller)
-        final = bool(np.linalg.norm(target - r.goal) < 1e-6)  # the goal itself: the final approach
+        final = bool(is_final_approach(target, r.goal))
         res = controller.solve(r.position, target, r.v_max, r.radius, obs.humans, obs.obstacles, predictions, final)
         velocity = np.zeros(2) if a.brake else np.asarray(res.velocity, float)
         reason = a.fallback

@@ -80,10 +80,11 @@ def closest_in_halfplanes(A, b, m, ux, uy, tol=1e-9):
     set), the least violating of those candidates and ``v = 0``. Returns ``(vx, vy, violation)``,
     violation ``<= tol`` when the answer is feasible. Units are those of ``u`` (m/s for velocities).
     """
-    if m == 0 or max_halfplane_violation(A, b, m, ux, uy) <= tol:
-        return ux, uy, max_halfplane_violation(A, b, m, ux, uy)
+    u_viol = max_halfplane_violation(A, b, m, ux, uy)
+    if u_viol <= tol:  # also m == 0 (-inf)
+        return ux, uy, u_viol
     zero_viol = max_halfplane_violation(A, b, m, 0.0, 0.0)
-    best_x, best_y, best_cost = 0.0, 0.0, np.inf
+    best_x, best_y, best_cost, best_viol = 0.0, 0.0, np.inf, 0.0
     least_x, least_y, least_viol = 0.0, 0.0, zero_viol
     for i in range(m):
         for j in range(i, m):
@@ -100,11 +101,11 @@ def closest_in_halfplanes(A, b, m, ux, uy, tol=1e-9):
             viol = max_halfplane_violation(A, b, m, cx, cy)
             cost = (cx - ux) ** 2 + (cy - uy) ** 2
             if viol <= tol and cost < best_cost:
-                best_x, best_y, best_cost = cx, cy, cost
+                best_x, best_y, best_cost, best_viol = cx, cy, cost, viol
             if viol < least_viol:
                 least_x, least_y, least_viol = cx, cy, viol
     if best_cost < np.inf:
-        return best_x, best_y, max_halfplane_violation(A, b, m, best_x, best_y)
+        return best_x, best_y, best_viol
     if zero_viol <= tol:  # standing still meets them all
         return 0.0, 0.0, zero_viol
     return least_x, least_y, least_viol

@@ -106,3 +106,12 @@ def test_the_stage_cost_is_in_the_optimum():
 def test_negative_weight_is_refused():
     with pytest.raises(ValueError, match="q_goal_stage"):
         MPCConfig(q_goal_stage=-1.0)
+
+
+def test_the_final_approach_is_a_target_at_the_goal_for_the_planner_and_the_outcome_labels():
+    from lrmpc.planning.mpc.config import is_final_approach
+
+    goal = np.array([3.0, -2.0])
+    targets = np.array([[3.0, -2.0], [3.0 + 5e-7, -2.0], [3.0, -1.99], [0.0, 0.0]])
+    assert is_final_approach(targets, goal).tolist() == [True, True, False, False]
+    assert is_final_approach(goal, goal).shape == () and bool(is_final_approach(goal, goal))

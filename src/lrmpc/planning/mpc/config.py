@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 
 @dataclass(frozen=True)
 class MPCConfig:
@@ -106,3 +108,9 @@ class MPCConfig:
             raise ValueError(f"q_stage and q_goal_stage must be >= 0, got {self.q_stage}, {self.q_goal_stage}")
         if self.n_human_slots < 0 or self.n_obstacle_slots < 0:
             raise ValueError("slot counts must be >= 0")
+
+
+def is_final_approach(targets, goal) -> np.ndarray:
+    """Whether each target ``(..., 2)`` m is the robot's ``goal`` ``(2,)`` (within 1 um): where the
+    MPC's final-approach stage cost ``q_goal_stage`` applies. Returns a bool array of shape ``(...)``."""
+    return np.linalg.norm(np.asarray(targets, float) - np.asarray(goal, float), axis=-1) < 1e-6
