@@ -39,3 +39,28 @@ def test_spread_alone_teaches_the_variance():
     # without the spread the same labels look noise-free everywhere
     plain = train_penn(x, y, config=cfg, arch={"hidden": 32})
     assert np.median(np.sqrt(plain.model.predict(grid)[1].mean(0))[grid[:, 0] > 0.3]) < 0.2
+
+
+def test_beta_nll_weights_each_sample_by_its_variance_held_constant():
+    """beta-NLL (Seitzer et al. 2022): loss s^(2 beta) NLL with s^2 detached; at beta = 1 the mean's
+    gradient is the squared error's, whatever the predicted variance."""
+    model = PENN(PENNConfig(in_dim=3, hidden=8), seed=1)
+    g = torch.Generator().manual_seed(1)
+    x, y = torch.randn(16, 3, generator=g), torch.randn(16, generator=g)
+    torch.testing.assert_close(model.nll(x, y, beta=0.0), model.nll(x, y))
+    mean, logvar = model(x)
+    by_hand = (torch.exp(0.5 * logvar) * 0.5 * (logvar + (y - mean) ** 2 * torch.exp(-logvar))).mean(-1)
+    torch.testing.assert_close(model.nll(x, y, beta=0.5), by_hand)
+
+    # the mean's output weights (column 0 of the last layer) get the squared error's gradient at beta = 1
+    last = model.layers[-1].weight
+    (grad,) = torch.autograd.grad(model.nll(x, y, beta=1.0).sum(), last)
+    mean, _ = model(x)
+    (grad_sq,) = torch.autograd.grad((0.5 * (y - mean) ** 2).mean(-1).sum(), last)
+    torch.testing.assert_close(grad[..., 0], grad_sq[..., 0])
+    assert not torch.allclose(torch.autograd.grad(model.nll(x, y).sum(), last)[0][..., 0], grad_sq[..., 0])
+
+
+def test_beta_nll_must_lie_in_zero_one():
+    with pytest.raises(ValueError, match="beta_nll"):
+        TrainConfig(beta_nll=1.5)

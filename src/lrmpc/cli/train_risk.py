@@ -49,6 +49,13 @@ def add_parser(sub) -> None:
         action="store_true",
         help="ignore the rollouts' spread (label_std) of outcome data and fit the mean labels only",
     )
+    p.add_argument(
+        "--beta-nll",
+        type=float,
+        default=0.0,
+        help="beta of the beta-NLL loss (Seitzer et al. 2022), in [0, 1]: each sample's NLL weighted by its "
+        "predicted variance^beta, so the mean is fitted where the variance is large too (default 0: the plain NLL)",
+    )
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument(
         "--jrd-threshold",
@@ -80,6 +87,8 @@ def run(args) -> int:
     for flag, value in (("--hidden", args.hidden), ("--ensemble-size", args.ensemble_size)):
         if value is not None and value < 1:
             raise CliError(f"{flag} must be >= 1, got {value}")
+    if not 0 <= args.beta_nll <= 1:
+        raise CliError(f"--beta-nll must be in [0, 1], got {args.beta_nll}")
     if not 0 < args.cvar_eps < 1:
         raise CliError(f"--cvar-eps must be in (0, 1), got {args.cvar_eps}")
     if args.out.exists() and args.out.is_dir():
@@ -97,6 +106,7 @@ def run(args) -> int:
         seed=args.seed,
         batch_size=args.batch_size,
         patience=args.patience,
+        beta_nll=args.beta_nll,
     )
     print(
         f"train: {len(data)} samples x {data.features.shape[1]} features from {data_names} "

@@ -175,20 +175,29 @@ class PENN(nn.Module):
         mean, logvar = h[..., 0], h[..., 1]
         return mean, soft_bound(logvar, self.min_logvar, self.max_logvar)
 
-    def nll(self, x: torch.Tensor, y: torch.Tensor, y_var: torch.Tensor | None = None) -> torch.Tensor:
+    def nll(
+        self, x: torch.Tensor, y: torch.Tensor, y_var: torch.Tensor | None = None, beta: float = 0.0
+    ) -> torch.Tensor:
         """Per-member Gaussian NLL ``(E,)`` (mean over the batch, constant dropped) in normalised units.
 
         ``x`` ``E x B x D`` or ``B x D`` normalised, ``y`` ``E x B`` or ``B`` normalised. ``y_var``
         (same shape as ``y``, normalised units): when each target is the mean of samples with this
         variance (e.g. the outcome label's rollouts), the NLL is its expectation over those samples,
-        ``0.5 (log s^2 + ((y - mu)^2 + y_var) / s^2)``, so the predicted variance learns their spread."""
+        ``0.5 (log s^2 + ((y - mu)^2 + y_var) / s^2)``, so the predicted variance learns their spread.
+        ``beta`` > 0: the beta-NLL of Seitzer et al. (ICLR 2022), each sample's NLL weighted by its
+        predicted variance ``s^(2 beta)`` held constant in the gradient; the plain NLL (``beta = 0``)
+        scales the mean's gradient by ``1 / s^2``, so it neglects the mean where the variance is large
+        (the risky candidates), ``beta = 1`` gives the mean the gradient of the squared error."""
         mean, logvar = self(x)
         if y.ndim == 1:
             y = y.unsqueeze(0)
         sq = (y - mean) ** 2
         if y_var is not None:
             sq = sq + (y_var.unsqueeze(0) if y_var.ndim == 1 else y_var)
-        return (0.5 * (logvar + sq * torch.exp(-logvar))).mean(dim=-1)
+        per_sample = 0.5 * (logvar + sq * torch.exp(-logvar))
+        if beta:
+            per_sample = per_sample * torch.exp(beta * logvar.detach())
+        return per_sample.mean(dim=-1)
 
     def bound_penalty(self) -> torch.Tensor:
         """``0.01 * (max_lv - min_lv)`` per member ``(E,)``; zero unless the bounds are learnable."""

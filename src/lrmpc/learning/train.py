@@ -6,7 +6,8 @@ without a validation-loss improvement; batch size 256; at most 1000 epochs; 5% i
 noise on the inputs, drawn fresh for every batch. The inputs are standardised with scalers fitted
 on the training split only, so "5%" is a noise std of 0.05 training standard deviations per
 feature. Losses and the learning curve are in normalised target units (NLL per sample, the
-constant ``0.5 log 2 pi`` dropped).
+constant ``0.5 log 2 pi`` dropped). ``beta_nll`` > 0 trains (and early-stops) on the beta-NLL
+instead (:meth:`~lrmpc.learning.penn.PENN.nll`; Seitzer et al., ICLR 2022).
 
 How the members stay independent although they share one batched layer
 -----------------------------------------------------------------------
@@ -62,6 +63,7 @@ class TrainConfig:
     input_noise: float = 0.05
     val_fraction: float = 0.1
     bootstrap: bool = False
+    beta_nll: float = 0.0
     seed: int = 0
 
     def __post_init__(self):
@@ -71,6 +73,8 @@ class TrainConfig:
             raise ValueError("batch_size, max_epochs and patience must be >= 1")
         if self.lr <= 0 or self.input_noise < 0:
             raise ValueError("lr must be > 0 and input_noise >= 0")
+        if not 0 <= self.beta_nll <= 1:
+            raise ValueError(f"beta_nll must be in [0, 1], got {self.beta_nll}")
 
 
 class EnsembleAdam:
@@ -152,10 +156,12 @@ def split_indices(n: int, val_fraction: float, seed: int, groups=None) -> tuple[
     return np.flatnonzero(~is_val), np.flatnonzero(is_val)
 
 
-def _chunked_nll(model: PENN, x: torch.Tensor, y: torch.Tensor, y_var=None, chunk: int = 8192) -> torch.Tensor:
+def _chunked_nll(
+    model: PENN, x: torch.Tensor, y: torch.Tensor, y_var=None, beta: float = 0.0, chunk: int = 8192
+) -> torch.Tensor:
     total = torch.zeros(model.ensemble_size, dtype=torch.float64)
     for s in range(0, len(x), chunk):
-        part = model.nll(x[s : s + chunk], y[s : s + chunk], None if y_var is None else y_var[s : s + chunk])
+        part = model.nll(x[s : s + chunk], y[s : s + chunk], None if y_var is None else y_var[s : s + chunk], beta)
         total += part.double() * len(x[s : s + chunk])
     return total / len(x)
 
@@ -234,7 +240,7 @@ def train_penn(
             xb = xt[idx]  # E x B x D
             if cfg.input_noise > 0:
                 xb = xb + cfg.input_noise * torch.randn(xb.shape, generator=gen)
-            losses = model.nll(xb, yt[idx], None if vt is None else vt[idx]) + model.bound_penalty()  # (E,)
+            losses = model.nll(xb, yt[idx], None if vt is None else vt[idx], cfg.beta_nll) + model.bound_penalty()
             opt.zero_grad()
             losses.sum().backward()
             opt.step(active)
@@ -242,7 +248,7 @@ def train_penn(
         train_loss = (sums / n).tolist()
         model.eval()
         with torch.no_grad():
-            val_loss = _chunked_nll(model, xv, yv, vv).tolist()
+            val_loss = _chunked_nll(model, xv, yv, vv, cfg.beta_nll).tolist()
 
         curve["epoch"].append(epoch)
         was_active = active.clone()
