@@ -186,3 +186,41 @@ def reference_features(
     out[:, c : c + width] = humans.reshape(m, width)
     out[:, c + width :] = obst
     return out
+
+
+def reference_cv_columns(
+    obs: Observation, candidates, k_humans: int = DEFAULT_K_HUMANS, view_range: float | None = None, samples=6001
+) -> np.ndarray:
+    """Schema version 5's columns ``(M, 2 + K)`` (``cand_cv_gap``, ``cand_cv_time``, ``human{k}_cv_gap``)
+    by brute force in the world frame: both motions sampled at ``samples`` instants of
+    ``[0, CV_HORIZON_S]``, the robot at ``v_max`` to the candidate then standing, every sensed human
+    within the view range at its velocity; the k-th nearest by centre distance (stable order)."""
+    from lrmpc.learning.features import CV_HORIZON_S
+
+    cands = np.asarray(candidates, float).reshape(-1, 2)
+    view = float(obs.sensing_range if view_range is None else min(view_range, obs.sensing_range))
+    p, r = np.asarray(obs.robot.position, float), obs.robot
+    t = np.linspace(0.0, CV_HORIZON_S, samples)
+    hp, hv, hr = obs.humans.positions, obs.humans.velocities, obs.humans.radii
+    d0 = np.linalg.norm(hp - p, axis=1)
+    seen = np.flatnonzero(d0 <= view)
+    near = seen[np.argsort(d0[seen], kind="stable")][:k_humans]
+    out = np.full((len(cands), 2 + k_humans), view)
+    out[:, 1] = 1.0
+    for m, c in enumerate(cands):
+        move = c - p
+        length = np.linalg.norm(move)
+        unit = move / length if length > 1e-9 else np.zeros(2)
+        robot = p + np.minimum(t * r.v_max, length)[:, None] * unit  # (T, 2)
+        gaps = {}
+        for i in seen:
+            centre = np.linalg.norm(hp[i] + t[:, None] * hv[i] - robot, axis=1)
+            j = int(np.argmin(centre))
+            gaps[i] = (min(centre[j] - hr[i] - r.radius, view), t[j] / CV_HORIZON_S)
+        if gaps:
+            best = min(gaps.values(), key=lambda g: g[0])
+            if best[0] < view:
+                out[m, :2] = best
+        for k, i in enumerate(near):
+            out[m, 2 + k] = gaps[i][0]
+    return out

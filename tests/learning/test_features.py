@@ -7,11 +7,12 @@ import json
 
 import numpy as np
 import pytest
-from features_reference import reference_features
+from features_reference import reference_cv_columns, reference_features
 
 from lrmpc.learning.features import (
     FEATURE_SCHEMA,
     candidate_features,
+    compatible_schema_mismatch,
     feature_schema,
     schema_mismatch,
 )
@@ -40,8 +41,13 @@ def make_obs(
 def test_schema_is_plain_versioned_data():
     s = FEATURE_SCHEMA
     assert json.loads(json.dumps(s)) == s
-    assert s["version"] == 4 and s["dim"] == len(s["names"]) == 20 + 8 * s["k_humans"]
+    assert s["version"] == 5 and s["dim"] == len(s["names"]) == 22 + 9 * s["k_humans"]
     assert len(set(s["names"])) == s["dim"]
+    v4 = feature_schema(version=4)
+    assert v4["dim"] == 20 + 8 * s["k_humans"] and s["names"][: v4["dim"]] == v4["names"]  # v4 is a prefix
+    assert "version" in schema_mismatch(v4, s) and compatible_schema_mismatch(v4, s) is None
+    assert "k_humans" in compatible_schema_mismatch(feature_schema(4, version=4), s)
+    assert "version" in compatible_schema_mismatch({**s, "version": 3}, s)
     assert schema_mismatch(s, feature_schema()) is None
     assert "k_humans" in schema_mismatch(feature_schema(4), s)
     assert "version" in schema_mismatch({**s, "version": 1}, s)
@@ -90,7 +96,7 @@ def test_known_values_in_the_guide_frame():
     assert f[1, COL["obst_seg_gap"]] == pytest.approx(2.0 - 0.8)
     assert a[COL["cand_min_gap"]] == pytest.approx(1.2) and f[1, COL["cand_min_gap"]] == pytest.approx(0.4)
     # only the candidate and segment columns differ between candidates
-    other = [i for n, i in COL.items() if not n.startswith("cand_") and "_seg_" not in n]
+    other = [i for n, i in COL.items() if not n.startswith("cand_") and "_seg_" not in n and "_cv_" not in n]
     np.testing.assert_array_equal(f[0, other], f[1, other])
 
 
@@ -272,10 +278,13 @@ def test_compiled_features_equal_the_numpy_reference():
         obs, cands, guide = _random_scene(rng, trial)
         k = int(rng.choice([0, 1, 8]))
         view = rng.choice([None, 3.0, 5.0])
-        got = candidate_features(obs, cands, guide, k, view)
+        got = candidate_features(obs, cands, guide, k, view, version=4)
         ref = reference_features(obs, cands, guide, k, view)
         assert got.shape == ref.shape == (len(cands), 20 + 8 * k) and got.dtype == np.float32
         np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-6)
+        v5 = candidate_features(obs, cands, guide, k, view)
+        assert v5.shape == (len(cands), 22 + 9 * k)
+        np.testing.assert_array_equal(v5[:, : 20 + 8 * k], got)
 
 
 def test_compiled_features_equal_the_reference_in_a_planner_decision():
@@ -288,4 +297,34 @@ def test_compiled_features_equal_the_reference_in_a_planner_decision():
     obs = make_obs(pos=pos, vel=(0.4, 0.2), goal=(15.0, -2.0), humans=humans, hvel=rng.normal(0, 0.7, (30, 2)))
     guide = pos + (5.0, 0.0)
     cands = np.vstack([ring_candidates(pos, [1.0, 2.0, 3.0, 4.0, 5.0], 16), guide[None]])
-    np.testing.assert_allclose(candidate_features(obs, cands, guide), reference_features(obs, cands, guide), atol=1e-6)
+    f = candidate_features(obs, cands, guide)
+    np.testing.assert_allclose(f[:, :84], reference_features(obs, cands, guide), atol=1e-6)
+    np.testing.assert_allclose(f[:, 84:], reference_cv_columns(obs, cands), atol=1e-3)
+
+
+def test_constant_velocity_closest_approach_equals_brute_force():
+    """Schema version 5's columns against both motions sampled densely (``reference_cv_columns``)."""
+    rng = np.random.default_rng(11)
+    for trial in range(60):
+        obs, cands, guide = _random_scene(rng, trial)
+        k = int(rng.choice([0, 1, 8]))
+        view = rng.choice([None, 3.0, 5.0])
+        got = candidate_features(obs, cands, guide, k, view)[:, 20 + 8 * k :]
+        ref = reference_cv_columns(obs, cands, k, view)
+        # sampled every 0.5 ms: at a relative speed below 4 m/s the sampled minimum is within 1 mm
+        np.testing.assert_allclose(got[:, [0, *range(2, 2 + k)]], ref[:, [0, *range(2, 2 + k)]], atol=1e-3)
+        cap = obs.sensing_range if view is None else min(view, obs.sensing_range)
+        clear = got[:, 0] < cap - 1e-3  # the time of the closest approach, where it is within the range
+        np.testing.assert_allclose(got[clear, 1], ref[clear, 1], atol=2e-3)
+
+
+def test_constant_velocity_closest_approach_by_hand():
+    """A human 4 m ahead walking at 1 m/s towards the robot, which moves 2 m towards it at 1 m/s:
+    they meet after 2 s at 2 m, surface gap 0 - 0.6 = -0.6 (the radii are 0.3 each), time 2 s of 3."""
+    obs = make_obs(humans=[[0.0, 4.0]], hvel=[[0.0, -1.0]])
+    f = candidate_features(obs, [[0.0, 2.0], [0.0, -2.0]], (0.0, 5.0))
+    np.testing.assert_allclose(
+        f[0, [COL["cand_cv_gap"], COL["cand_cv_time"], COL["human0_cv_gap"]]], [-0.6, 2 / 3, -0.6], atol=1e-6
+    )
+    # moving away at 1 m/s for 2 s, then standing at -2: the human reaches 4 - 3 = 1 m at 3 s, 3 m apart
+    np.testing.assert_allclose(f[1, [COL["cand_cv_gap"], COL["cand_cv_time"]]], [3.0 - 0.6, 1.0], atol=1e-6)

@@ -132,9 +132,10 @@ def test_numpy_predictor_of_the_shipped_checkpoints_gives_the_torch_numbers(vari
     from lrmpc.risk.candidates import ring_candidates
     from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
 
-    model, _ = load_checkpoint(shipped_checkpoint(variant))
+    model, header = load_checkpoint(shipped_checkpoint(variant))
+    version, dim = header["feature_schema"]["version"], model.config.in_dim
     rng = np.random.default_rng(3)
-    spread = model.in_mean.numpy() + model.in_std.numpy() * rng.normal(0, 2, (256, D))
+    spread = model.in_mean.numpy() + model.in_std.numpy() * rng.normal(0, 2, (256, dim))
     humans = rng.uniform(-4.5, 4.5, (30, 2))
     obs = Observation(
         0.0,
@@ -145,7 +146,8 @@ def test_numpy_predictor_of_the_shipped_checkpoints_gives_the_torch_numbers(vari
         5.0,
     )
     guide = np.array([5.0, 1.25]) * 5.0 / np.hypot(5.0, 1.25)
-    decision = candidate_features(obs, np.vstack([ring_candidates(np.zeros(2), [1, 2, 3, 4, 5], 16), guide]), guide)
+    cands = np.vstack([ring_candidates(np.zeros(2), [1, 2, 3, 4, 5], 16), guide])
+    decision = candidate_features(obs, cands, guide, version=version)
     fast = model.numpy_predictor()
     for feats in (spread.astype(np.float32), decision):
         mu_t, var_t = model.predict(feats)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from lrmpc.cli.common import add_backend_arguments, backend_options, stderr_progress
 from lrmpc.learning.dataset import LABEL_KINDS
+from lrmpc.learning.features import FEATURE_VERSION, SUPPORTED_VERSIONS
 from lrmpc.pipelines.collect import DRIVERS, CollectConfig, RolloutScore
 from lrmpc.pipelines.outcome import OutcomeConfig
 
@@ -105,6 +106,13 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="the driver's guide")
     p.add_argument(
+        "--feature-version",
+        type=int,
+        choices=SUPPORTED_VERSIONS,
+        default=FEATURE_VERSION,
+        help="feature schema version of the samples (default %(default)s; 4: the shipped penn.pt's)",
+    )
+    p.add_argument(
         "--driver",
         choices=DRIVERS,
         default="hr-mpc",
@@ -162,6 +170,7 @@ def run(args) -> int:
         rollout_horizon_s=args.rollout_horizon,
         driver=args.driver,
         driver_checkpoint=args.driver_checkpoint,
+        feature_version=args.feature_version,
     )
     progress = _Progress()
     with progress:

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from lrmpc.io import write_atomic
-from lrmpc.learning.features import FEATURE_SCHEMA, schema_mismatch
+from lrmpc.learning.features import FEATURE_SCHEMA, compatible_schema_mismatch, schema_mismatch
 
 DATASET_FORMAT = "lrmpc-risk-dataset"
 DATASET_FORMAT_VERSION = 1
@@ -213,7 +213,7 @@ def load_dataset(path, expect_schema: dict | None = FEATURE_SCHEMA) -> Dataset:
     if not isinstance(schema, dict) or not isinstance(schema.get("dim"), int):
         fail("metadata has no valid feature_schema")
     if expect_schema is not None:
-        why = schema_mismatch(schema, expect_schema)
+        why = compatible_schema_mismatch(schema, expect_schema)
         if why is not None:
             fail(f"{why} (the dataset was written with another feature schema; re-collect it)")
     if features.dtype != np.float32 or labels.dtype != np.float32:

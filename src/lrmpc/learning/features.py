@@ -48,8 +48,22 @@ obst_mask                      1  1 when there is an obstacle, 0 otherwise
 obst_seg_gap                   1  segment gap to that obstacle, capped at ``R``
 ==========================  ====  ==========================================================
 
-Padding: a missing human's or obstacle's columns are all 0 except its ``seg_gap``, which is
-``R`` ("nothing near the move"), as is ``cand_min_gap`` with nothing sensed.
+Version 5 appends the move's constant-velocity closest approach (``D = 22 + 9 K`` = 94), so
+version 4's columns are its first ``20 + 8 K``:
+
+==========================  ====  ==========================================================
+cand_cv_gap                    1  the smallest surface gap, over ``t`` in ``[0, CV_HORIZON_S]``,
+                                  between the robot moving to the candidate at ``v_max`` (then
+                                  standing on it) and any sensed human moving at its current
+                                  velocity, capped at ``R``
+cand_cv_time                   1  when that smallest gap occurs, as a share of ``CV_HORIZON_S``
+                                  (1 with no human)
+human{k}_cv_gap                1  the same smallest gap for the k-th nearest human (``R`` for
+                                  padding)
+==========================  ====  ==========================================================
+
+Padding: a missing human's or obstacle's columns are all 0 except its ``seg_gap`` and ``cv_gap``,
+which are ``R`` ("nothing near the move"), as is ``cand_min_gap`` with nothing sensed.
 
 Why version 2 added the candidate-dependent geometry (``cand_guide_dist``, the segment gaps and
 cosines): with version 1 the PENN had to learn "does the segment to this candidate pass a human"
@@ -64,6 +78,10 @@ candidates of one decision; the rest is computed once per observation and broadc
 sees only sensed humans (the simulator filters by range), so "visible" here means "present in
 ``obs.humans``".
 
+Version 5 added the constant-velocity closest approach: with version 4 the outcome-learned PENN's
+choice collided in 23 % of the rollouts of held-out decisions (training seed 12, the unaware
+scenarios) where the best candidate of the decision collided in 0.1 %, because when a moving human
+meets the move is hard to learn from relative positions and velocities; with these columns, 13 %.
 Version 4 bounded every distance by the view range (goal distance capped, far obstacles and
 humans left out), so that arenas unlike the training one give features inside its data.
 Version 3 added ``cand_flow``: with version 2 the PENN's choices carried most of their heuristic
@@ -85,10 +103,15 @@ import numpy as np
 from lrmpc.sim.types import Observation
 
 FEATURE_NAME = "lrmpc-risk-features"
-FEATURE_VERSION = 4
+FEATURE_VERSION = 5
+#: versions this code computes (a checkpoint or dataset of version 4 has the first 20 + 8 K columns)
+SUPPORTED_VERSIONS = (4, 5)
 DEFAULT_K_HUMANS = 8
 #: Points sampled on the move for ``cand_flow`` (the heuristic risk's ``n_samples``).
 FLOW_SAMPLES = 8
+#: s: the look-ahead of the constant-velocity closest approach (``cand_cv_*``, ``human{k}_cv_gap``),
+#: the outcome labels' rollout length (``OutcomeConfig.track_s + continue_s``)
+CV_HORIZON_S = 3.0
 
 _HUMAN_FIELDS = ("px", "py", "vx", "vy", "gap", "mask", "seg_gap", "seg_cos")
 _HEAD = ("robot_vx", "robot_vy", "guide_dist", "goal_dist", "goal_cos", "goal_sin")
@@ -98,20 +121,25 @@ _OBST = ("obst_px", "obst_py", "obst_radius", "obst_gap", "obst_mask", "obst_seg
 _LAYOUT = (len(_HEAD), len(_HEAD) + len(_CAND), len(_HUMAN_FIELDS))
 
 
-def feature_names(k_humans: int = DEFAULT_K_HUMANS) -> list[str]:
-    """The column names, in order, for ``k_humans`` human slots."""
+def feature_names(k_humans: int = DEFAULT_K_HUMANS, version: int = FEATURE_VERSION) -> list[str]:
+    """The column names, in order, for ``k_humans`` human slots and a supported schema ``version``."""
+    if version not in SUPPORTED_VERSIONS:
+        raise ValueError(f"feature schema version must be one of {SUPPORTED_VERSIONS}, got {version!r}")
     humans = [f"human{k}_{f}" for k in range(k_humans) for f in _HUMAN_FIELDS]
-    return [*_HEAD, *_CAND, *humans, *_OBST]
+    names = [*_HEAD, *_CAND, *humans, *_OBST]
+    if version >= 5:
+        names += ["cand_cv_gap", "cand_cv_time", *(f"human{k}_cv_gap" for k in range(k_humans))]
+    return names
 
 
-def feature_schema(k_humans: int = DEFAULT_K_HUMANS) -> dict:
+def feature_schema(k_humans: int = DEFAULT_K_HUMANS, version: int = FEATURE_VERSION) -> dict:
     """The schema as plain data (JSON-serialisable): name, version, ``k_humans``, frame, names, dim."""
     if k_humans < 0:
         raise ValueError(f"k_humans must be >= 0, got {k_humans}")
-    names = feature_names(k_humans)
+    names = feature_names(k_humans, version)
     return {
         "name": FEATURE_NAME,
-        "version": FEATURE_VERSION,
+        "version": int(version),
         "k_humans": int(k_humans),
         "frame": "guide",
         "names": names,
@@ -138,26 +166,43 @@ def schema_mismatch(found: dict, expected: dict) -> str | None:
     return None
 
 
+def compatible_schema_mismatch(found: dict, expected: dict) -> str | None:
+    """Like :func:`schema_mismatch`, but a schema of another supported version (:data:`SUPPORTED_VERSIONS`)
+    with the expected ``k_humans`` is accepted: this code computes its columns too."""
+    version = found.get("version") if isinstance(found, dict) else None
+    if version in SUPPORTED_VERSIONS and version != expected.get("version") and "k_humans" in expected:
+        expected = feature_schema(int(expected["k_humans"]), version)
+    return schema_mismatch(found, expected)
+
+
 def candidate_features(
-    obs: Observation, candidates, guide, k_humans: int = DEFAULT_K_HUMANS, view_range: float | None = None
+    obs: Observation,
+    candidates,
+    guide,
+    k_humans: int = DEFAULT_K_HUMANS,
+    view_range: float | None = None,
+    version: int = FEATURE_VERSION,
 ) -> np.ndarray:
     """Features ``(M, D)`` float32 of ``candidates`` ``(M, 2)`` (world frame) for one observation.
 
     ``guide`` ``(2,)`` is the guide waypoint (world frame). ``view_range`` m: the range ``R`` that
     bounds every distance (None: the observation's sensing range; a model trained with a shorter
-    range passes its own). Columns as :data:`FEATURE_SCHEMA` (see the module docstring);
-    ``D = 20 + 8 * k_humans``. One compiled pass over all candidates (:func:`_fill_features`).
+    range passes its own). Columns as :func:`feature_schema` of ``version`` (see the module
+    docstring); ``D = 22 + 9 * k_humans`` (version 4: ``20 + 8 * k_humans``, the same first
+    columns). One compiled pass over all candidates (:func:`_fill_features`).
     """
     if k_humans < 0:
         raise ValueError(f"k_humans must be >= 0, got {k_humans}")
+    dim = len(feature_names(k_humans, version))
     cands = _f64(candidates, 2)
     view = float(obs.sensing_range if view_range is None else min(view_range, obs.sensing_range))
     r, h, o = obs.robot, obs.humans, obs.obstacles
-    out = np.empty((len(cands), len(_HEAD) + len(_CAND) + k_humans * len(_HUMAN_FIELDS) + len(_OBST)), np.float32)
+    out = np.empty((len(cands), dim), np.float32)
     _fill_features(
         _f64(r.position), _f64(r.velocity), float(r.radius), _f64(r.goal), _f64(guide),
         _f64(h.positions, 2), _f64(h.velocities, 2), _f64(h.radii),
-        _f64(o.centers, 2), _f64(o.radii), cands, int(k_humans), view, FLOW_SAMPLES, out,
+        _f64(o.centers, 2), _f64(o.radii), cands, int(k_humans), view, FLOW_SAMPLES,
+        float(r.v_max), CV_HORIZON_S if version >= 5 else 0.0, out,
     )  # fmt: skip
     return out
 
@@ -174,14 +219,38 @@ def _to_frame(ax, ay, x, y):
 
 
 @numba.njit(cache=True)
+def _cv_closest(px, py, hvx, hvy, ux, uy, t_reach, horizon):
+    """Smallest centre distance (m) and its time (s) over ``[0, horizon]`` between a human at
+    ``(px, py)`` moving at ``(hvx, hvy)`` and the robot at the origin moving at ``(ux, uy)`` until
+    ``t_reach``, then standing: the minimum of two quadratics, each on its interval."""
+    best, when = math.inf, 0.0
+    t1 = min(t_reach, horizon)
+    for phase in range(2):
+        if phase == 0:
+            hx, hy, wx, wy, t0, span = px, py, hvx - ux, hvy - uy, 0.0, t1
+        else:
+            hx, hy = px + (hvx - ux) * t1, py + (hvy - uy) * t1
+            wx, wy, t0, span = hvx, hvy, t1, horizon - t1
+        w2 = wx * wx + wy * wy
+        s = min(max(-(hx * wx + hy * wy) / w2, 0.0), span) if w2 > 1e-12 else 0.0
+        d = math.hypot(hx + wx * s, hy + wy * s)
+        if d < best:
+            best, when = d, t0 + s
+    return best, when
+
+
+@numba.njit(cache=True)
 def _fill_features(
-    pos, vel, radius, goal, guide, h_pos, h_vel, h_rad, o_cen, o_rad, cands, k_humans, view, flow_samples, out
-):
+    pos, vel, radius, goal, guide, h_pos, h_vel, h_rad, o_cen, o_rad, cands, k_humans, view, flow_samples,
+    v_max, cv_horizon, out,
+):  # fmt: skip
     """Write the features of ``cands`` ``(M, 2)`` into ``out`` ``(M, D)`` (module docstring): world-frame
     robot position / velocity / goal and guide waypoint ``(2,)``, radius (m); humans ``h_pos``,
     ``h_vel`` ``(H, 2)``, ``h_rad`` ``(H,)``; obstacles ``o_cen`` ``(O, 2)``, ``o_rad`` ``(O,)``;
-    ``k_humans`` human slots (``D = 20 + 8 k_humans``); ``view``: the range ``R`` (m);
-    ``flow_samples`` points per move for ``cand_flow``."""
+    ``k_humans`` human slots; ``view``: the range ``R`` (m); ``flow_samples`` points per move for
+    ``cand_flow``; ``v_max`` (m/s) and ``cv_horizon`` (s) of the constant-velocity closest approach,
+    whose columns (version 5) are written when ``cv_horizon > 0`` (``D = 22 + 9 k_humans``, else
+    ``20 + 8 k_humans``)."""
     # the guide frame: x-axis towards the guide waypoint, else towards the goal, else the world's x
     ax, ay = guide[0] - pos[0], guide[1] - pos[1]
     n = math.hypot(ax, ay)
@@ -243,7 +312,7 @@ def _fill_features(
 
     c_cand, c_hum = _LAYOUT[0], _LAYOUT[1]  # first column of the candidate and of the human block
     c_obst = c_hum + _LAYOUT[2] * k_humans
-    gaps, dots = np.empty(n_all), np.empty(n_all)
+    gaps, dots, cv_gaps = np.empty(n_all), np.empty(n_all), np.empty(n_h)
     for m in range(cands.shape[0]):
         row = out[m]
         rx, ry = _to_frame(ax, ay, cands[m, 0] - pos[0], cands[m, 1] - pos[1])
@@ -304,3 +373,16 @@ def _fill_features(
         else:
             row[c_obst : c_obst + 5] = 0.0
             row[c_obst + 5] = view
+        if cv_horizon > 0.0:  # version 5: the constant-velocity closest approach of the move
+            c_cv = c_obst + len(_OBST)
+            t_reach = d / v_max if v_max > 0.0 else math.inf
+            mx, my = ux * v_max, uy * v_max
+            cv_min, cv_when = view, cv_horizon
+            for i in range(n_h):
+                dd, when = _cv_closest(all_pos[i, 0], all_pos[i, 1], hv[i, 0], hv[i, 1], mx, my, t_reach, cv_horizon)
+                cv_gaps[i] = min(dd - all_reach[i], view)
+                if cv_gaps[i] < cv_min:
+                    cv_min, cv_when = cv_gaps[i], when
+            row[c_cv], row[c_cv + 1] = cv_min, cv_when / cv_horizon
+            for j in range(k_humans):
+                row[c_cv + 2 + j] = cv_gaps[near[j]] if j < n_near else view

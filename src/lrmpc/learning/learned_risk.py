@@ -67,6 +67,7 @@ class LearnedRisk:
             raise ValueError(f"fallback must be one of {FALLBACKS}, got {fallback!r}")
         self.penn, self.header, self.name = penn, header, name
         self.k_humans = int(header["feature_schema"]["k_humans"])
+        self.feature_version = int(header["feature_schema"]["version"])
         trained = (header.get("data") or {}).get("view_range_m")
         self.trained_range = None if trained is None else float(trained)
         self.jrd_threshold = jrd_threshold if filters in ("both", "epistemic") else None
@@ -104,7 +105,7 @@ class LearnedRisk:
         from lrmpc.learning.features import candidate_features
 
         view = self.view_range(obs)
-        feats = candidate_features(obs, candidates, guide_point, self.k_humans, view)
+        feats = candidate_features(obs, candidates, guide_point, self.k_humans, view, self.feature_version)
         mu, var = self.penn.predict(feats)
         f = filter_candidates(mu, var, self.jrd_threshold, self.cvar_eps, self.cvar_threshold, self.select)
         all_ood = not f.epistemic_ok.any()

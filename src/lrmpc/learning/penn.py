@@ -50,7 +50,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from lrmpc.learning.features import FEATURE_SCHEMA, schema_mismatch
+from lrmpc.learning.features import FEATURE_SCHEMA, compatible_schema_mismatch
 
 CHECKPOINT_FORMAT = "lrmpc-penn"
 CHECKPOINT_FORMAT_VERSION = 1
@@ -329,7 +329,7 @@ def load_checkpoint(path, expect_schema: dict | None = FEATURE_SCHEMA) -> tuple[
             f"checkpoint format version {header.get('format_version')!r}, this lrmpc reads {CHECKPOINT_FORMAT_VERSION}"
         )
     if expect_schema is not None:
-        why = schema_mismatch(header.get("feature_schema"), expect_schema)
+        why = compatible_schema_mismatch(header.get("feature_schema"), expect_schema)
         if why is not None:
             fail(
                 f"{why} (the model was trained on other features: re-collect the data with lrmpc collect "

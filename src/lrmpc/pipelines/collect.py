@@ -89,6 +89,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lrmpc.learning.features import FEATURE_VERSION, SUPPORTED_VERSIONS, feature_schema
 from lrmpc.pipelines.outcome import OutcomeConfig, outcome_labels
 
 #: The benchmark's evaluation seed: never collect training data on it.
@@ -129,7 +130,8 @@ class CollectConfig:
     ``driver_checkpoint`` (None: the shipped one), so that the data covers the states the learned
     planner itself visits (DAgger, Ross et al. 2011); the labels are the same either way.
     ``paper_setup``: the driver in the paper's set-up (its registry ``paper_options``, e.g. the
-    paper's MPC cost), as ``lrmpc reproduce`` collects."""
+    paper's MPC cost), as ``lrmpc reproduce`` collects. ``feature_version``: the feature schema
+    version written (one of :data:`~lrmpc.learning.features.SUPPORTED_VERSIONS`)."""
 
     labels: str = "heuristic"
     candidates_per_step: int = 4
@@ -142,6 +144,7 @@ class CollectConfig:
     driver_checkpoint: str | None = None
     outcome: OutcomeConfig = field(default_factory=OutcomeConfig)
     paper_setup: bool = False
+    feature_version: int = FEATURE_VERSION
 
     def __post_init__(self):
         if self.driver not in DRIVERS:
@@ -152,6 +155,8 @@ class CollectConfig:
             object.__setattr__(self, "driver_checkpoint", os.fspath(self.driver_checkpoint))
             if not Path(self.driver_checkpoint).is_file():
                 raise CollectError(f"--driver-checkpoint {self.driver_checkpoint} does not exist")
+        if self.feature_version not in SUPPORTED_VERSIONS:
+            raise CollectError(f"feature_version must be one of {SUPPORTED_VERSIONS}, got {self.feature_version!r}")
         if isinstance(self.rollout, dict):
             object.__setattr__(self, "rollout", RolloutScore(**self.rollout))
         if isinstance(self.outcome, dict):
@@ -171,6 +176,11 @@ class CollectConfig:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+    @property
+    def schema(self) -> dict:
+        """The feature schema of the samples (:func:`~lrmpc.learning.features.feature_schema`)."""
+        return feature_schema(version=self.feature_version)
 
 
 def check_training_seed(seed: int) -> None:
@@ -385,7 +395,7 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
         k = c if cfg.candidates_per_step == 0 else min(cfg.candidates_per_step, c)
         keep = np.sort(rng.choice(c, size=k, replace=False))
         guide_point = np.asarray(ex["guide_waypoint"], float)
-        feats.append(candidate_features(obs, cands[keep], guide_point))
+        feats.append(candidate_features(obs, cands[keep], guide_point, version=cfg.schema["version"]))
         if cfg.labels == "heuristic":
             raw, col = heuristic_labels(ex, keep, cfg.collision_label)
         elif cfg.labels == "rollout":
@@ -413,12 +423,10 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
             raws[i] = hindsight_labels(planner.config.risk, sim, track, step, p0, cands, guide_point, ids, col, horizon)
     raw = np.concatenate(raws) if raws else np.zeros(0)
     col = np.concatenate(cols) if cols else np.zeros(0, bool)
-    from lrmpc.learning.features import FEATURE_SCHEMA
-
     out = {
         "scenario": scenario.name,
         "episode": episode,
-        "features": np.concatenate(feats) if feats else np.zeros((0, FEATURE_SCHEMA["dim"]), np.float32),
+        "features": np.concatenate(feats) if feats else np.zeros((0, cfg.schema["dim"]), np.float32),
         "labels": final_labels(raw, col, cfg.collision_label),
         "raw_labels": np.where(col, np.nan, raw).astype(np.float32),
         "collision": col,
@@ -503,7 +511,6 @@ def collect(
     from lrmpc import __version__
     from lrmpc.eval.executors import DEFAULT_MAX_RETRIES, make_executor
     from lrmpc.learning.dataset import save_dataset
-    from lrmpc.learning.features import FEATURE_SCHEMA
     from lrmpc.sim.scenario import SCENARIO_NAMES, load_scenario
 
     check_training_seed(seed)
@@ -573,7 +580,7 @@ def collect(
     wall = time.perf_counter() - t0
 
     order = sorted(results)
-    d = FEATURE_SCHEMA["dim"]
+    d = config.schema["dim"]
     cat = {
         k: (np.concatenate([results[o][k] for o in order]) if order else np.zeros((0, d) if k == "features" else 0))
         for k in _SAMPLE_KEYS
@@ -624,6 +631,7 @@ def collect(
         cat["labels"],
         meta,
         groups=groups,
+        schema=config.schema,
         extra={
             "collision": col,
             "raw_labels": np.nan_to_num(cat["raw_labels"], nan=-1.0),

@@ -177,10 +177,13 @@ def _scenarios(cfg: ReproduceConfig) -> list:
 
 
 def _collect_settings(c):
-    """What each collected episode records; the driver is the paper's HR-MPC (its ``paper_options``)."""
+    """What each collected episode records; the driver is the paper's HR-MPC (its ``paper_options``),
+    the features those of the shipped paper PENN (``penn.pt``, schema version 4)."""
     from lrmpc.pipelines.collect import CollectConfig
 
-    return CollectConfig(candidates_per_step=c.candidates_per_step, max_steps=c.collect_max_steps, paper_setup=True)
+    return CollectConfig(
+        candidates_per_step=c.candidates_per_step, max_steps=c.collect_max_steps, paper_setup=True, feature_version=4
+    )
 
 
 def _collect_config(ctx: Context) -> dict:
