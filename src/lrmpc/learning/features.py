@@ -223,20 +223,20 @@ def _cv_closest(px, py, hvx, hvy, ux, uy, t_reach, horizon):
     """Smallest centre distance (m) and its time (s) over ``[0, horizon]`` between a human at
     ``(px, py)`` moving at ``(hvx, hvy)`` and the robot at the origin moving at ``(ux, uy)`` until
     ``t_reach``, then standing: the minimum of two quadratics, each on its interval."""
-    best, when = math.inf, 0.0
     t1 = min(t_reach, horizon)
-    for phase in range(2):
-        if phase == 0:
-            hx, hy, wx, wy, t0, span = px, py, hvx - ux, hvy - uy, 0.0, t1
-        else:
-            hx, hy = px + (hvx - ux) * t1, py + (hvy - uy) * t1
-            wx, wy, t0, span = hvx, hvy, t1, horizon - t1
-        w2 = wx * wx + wy * wy
-        s = min(max(-(hx * wx + hy * wy) / w2, 0.0), span) if w2 > 1e-12 else 0.0
-        d = math.hypot(hx + wx * s, hy + wy * s)
-        if d < best:
-            best, when = d, t0 + s
-    return best, when
+    wx, wy = hvx - ux, hvy - uy  # phase 1: the relative position is p + w t on [0, t1]
+    w2 = wx * wx + wy * wy
+    s = min(max(-(px * wx + py * wy) / w2, 0.0), t1) if w2 > 1e-12 else 0.0
+    ex, ey = px + wx * s, py + wy * s
+    best, when = ex * ex + ey * ey, s
+    hx, hy = px + wx * t1, py + wy * t1  # phase 2: the robot stands, h + v (t - t1) on [t1, horizon]
+    v2 = hvx * hvx + hvy * hvy
+    s = min(max(-(hx * hvx + hy * hvy) / v2, 0.0), horizon - t1) if v2 > 1e-12 else 0.0
+    ex, ey = hx + hvx * s, hy + hvy * s
+    d2 = ex * ex + ey * ey
+    if d2 < best:
+        best, when = d2, t1 + s
+    return math.sqrt(best), when
 
 
 @numba.njit(cache=True)
