@@ -79,9 +79,10 @@ sees only sensed humans (the simulator filters by range), so "visible" here mean
 ``obs.humans``".
 
 Version 5 added the constant-velocity closest approach: with version 4 the outcome-learned PENN's
-choice collided in 23 % of the rollouts of held-out decisions (training seed 12, the unaware
+choice collided in 22 % of the rollouts of held-out decisions (training seed 12, the unaware
 scenarios) where the best candidate of the decision collided in 0.1 %, because when a moving human
-meets the move is hard to learn from relative positions and velocities; with these columns, 13 %.
+meets the move is hard to learn from relative positions and velocities; with these columns, 13 %
+(``benchmarks/decision_quality.py``).
 Version 4 bounded every distance by the view range (goal distance capped, far obstacles and
 humans left out), so that arenas unlike the training one give features inside its data.
 Version 3 added ``cand_flow``: with version 2 the PENN's choices carried most of their heuristic
