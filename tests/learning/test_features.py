@@ -13,6 +13,8 @@ from lrmpc.learning.features import (
     FEATURE_SCHEMA,
     candidate_features,
     compatible_schema_mismatch,
+    feature_dim,
+    feature_names,
     feature_schema,
     schema_mismatch,
 )
@@ -42,6 +44,8 @@ def test_schema_is_plain_versioned_data():
     s = FEATURE_SCHEMA
     assert json.loads(json.dumps(s)) == s
     assert s["version"] == 5 and s["dim"] == len(s["names"]) == 22 + 9 * s["k_humans"]
+    for k in (0, 1, 8):
+        assert [feature_dim(k, v) for v in (4, 5)] == [len(feature_names(k, v)) for v in (4, 5)]
     assert len(set(s["names"])) == s["dim"]
     v4 = feature_schema(version=4)
     assert v4["dim"] == 20 + 8 * s["k_humans"] and s["names"][: v4["dim"]] == v4["names"]  # v4 is a prefix
@@ -272,12 +276,16 @@ def _random_scene(rng, trial):
     return obs, cands, guide
 
 
-def test_compiled_features_equal_the_numpy_reference():
-    rng = np.random.default_rng(7)
-    for trial in range(300):
+def _random_cases(seed: int, n: int):
+    """``n`` random scenes with a human-slot count ``k`` and a view range (None: the sensor's)."""
+    rng = np.random.default_rng(seed)
+    for trial in range(n):
         obs, cands, guide = _random_scene(rng, trial)
-        k = int(rng.choice([0, 1, 8]))
-        view = rng.choice([None, 3.0, 5.0])
+        yield obs, cands, guide, int(rng.choice([0, 1, 8])), rng.choice([None, 3.0, 5.0])
+
+
+def test_compiled_features_equal_the_numpy_reference():
+    for obs, cands, guide, k, view in _random_cases(7, 300):
         got = candidate_features(obs, cands, guide, k, view, version=4)
         ref = reference_features(obs, cands, guide, k, view)
         assert got.shape == ref.shape == (len(cands), 20 + 8 * k) and got.dtype == np.float32
@@ -304,11 +312,7 @@ def test_compiled_features_equal_the_reference_in_a_planner_decision():
 
 def test_constant_velocity_closest_approach_equals_brute_force():
     """Schema version 5's columns against both motions sampled densely (``reference_cv_columns``)."""
-    rng = np.random.default_rng(11)
-    for trial in range(60):
-        obs, cands, guide = _random_scene(rng, trial)
-        k = int(rng.choice([0, 1, 8]))
-        view = rng.choice([None, 3.0, 5.0])
+    for obs, cands, guide, k, view in _random_cases(11, 60):
         got = candidate_features(obs, cands, guide, k, view)[:, 20 + 8 * k :]
         ref = reference_cv_columns(obs, cands, k, view)
         # sampled every 0.5 ms: at a relative speed below 4 m/s the sampled minimum is within 1 mm

@@ -122,10 +122,17 @@ _OBST = ("obst_px", "obst_py", "obst_radius", "obst_gap", "obst_mask", "obst_seg
 _LAYOUT = (len(_HEAD), len(_HEAD) + len(_CAND), len(_HUMAN_FIELDS))
 
 
-def feature_names(k_humans: int = DEFAULT_K_HUMANS, version: int = FEATURE_VERSION) -> list[str]:
-    """The column names, in order, for ``k_humans`` human slots and a supported schema ``version``."""
+def feature_dim(k_humans: int = DEFAULT_K_HUMANS, version: int = FEATURE_VERSION) -> int:
+    """``D``, the number of columns: ``20 + 8 k_humans`` (version 4), ``22 + 9 k_humans`` (version 5)."""
     if version not in SUPPORTED_VERSIONS:
         raise ValueError(f"feature schema version must be one of {SUPPORTED_VERSIONS}, got {version!r}")
+    d = len(_HEAD) + len(_CAND) + k_humans * len(_HUMAN_FIELDS) + len(_OBST)
+    return d + 2 + k_humans if version >= 5 else d
+
+
+def feature_names(k_humans: int = DEFAULT_K_HUMANS, version: int = FEATURE_VERSION) -> list[str]:
+    """The column names, in order, for ``k_humans`` human slots and a supported schema ``version``."""
+    feature_dim(k_humans, version)  # checks the version
     humans = [f"human{k}_{f}" for k in range(k_humans) for f in _HUMAN_FIELDS]
     names = [*_HEAD, *_CAND, *humans, *_OBST]
     if version >= 5:
@@ -194,7 +201,7 @@ def candidate_features(
     """
     if k_humans < 0:
         raise ValueError(f"k_humans must be >= 0, got {k_humans}")
-    dim = len(feature_names(k_humans, version))
+    dim = feature_dim(k_humans, version)
     cands = _f64(candidates, 2)
     view = float(obs.sensing_range if view_range is None else min(view_range, obs.sensing_range))
     r, h, o = obs.robot, obs.humans, obs.obstacles

@@ -395,7 +395,7 @@ def _collect_episode(scenario, scenario_index: int, seed: int, episode: int, cfg
         k = c if cfg.candidates_per_step == 0 else min(cfg.candidates_per_step, c)
         keep = np.sort(rng.choice(c, size=k, replace=False))
         guide_point = np.asarray(ex["guide_waypoint"], float)
-        feats.append(candidate_features(obs, cands[keep], guide_point, version=cfg.schema["version"]))
+        feats.append(candidate_features(obs, cands[keep], guide_point, version=cfg.feature_version))
         if cfg.labels == "heuristic":
             raw, col = heuristic_labels(ex, keep, cfg.collision_label)
         elif cfg.labels == "rollout":
