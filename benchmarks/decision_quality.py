@@ -34,11 +34,11 @@ import numpy as np  # noqa: E402
 
 
 def decisions(features: np.ndarray, groups: np.ndarray) -> list[tuple[int, int]]:
-    """``(start, end)`` row ranges of the decisions: runs of equal group and robot/goal columns."""
-    head = features[:, :6]
-    new = np.ones(len(features), bool)
-    new[1:] = (groups[1:] != groups[:-1]) | np.any(head[1:] != head[:-1], axis=1)
-    starts = np.flatnonzero(new)
+    """``(start, end)`` row ranges of the decisions (:func:`lrmpc.learning.dataset.decision_ids`)."""
+    from lrmpc.learning.dataset import decision_ids
+
+    ids = decision_ids(features, groups)
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
     return list(zip(starts, np.r_[starts[1:], len(features)]))
 
 

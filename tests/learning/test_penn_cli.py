@@ -71,6 +71,8 @@ def test_train_cli_errors_are_one_line(tmp_path, capsys):
     assert capsys.readouterr().err.strip().endswith("--ensemble-size must be >= 1, got 0")
     assert main([*bad[:-2], "--beta-nll", "1.5"]) == 2
     assert capsys.readouterr().err.strip().endswith("--beta-nll must be in [0, 1], got 1.5")
+    assert main([*bad[:-2], "--rank-weight", "-1"]) == 2
+    assert capsys.readouterr().err.strip().endswith("--rank-weight must be >= 0, got -1.0")
     s4 = feature_schema(4)
     data = tiny_dataset(tmp_path / "k4.npz", schema=s4)
     assert main(["train-risk", "--data", str(data), "--out", str(tmp_path / "m.pt")]) == 2

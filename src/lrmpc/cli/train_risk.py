@@ -56,6 +56,20 @@ def add_parser(sub) -> None:
         help="beta of the beta-NLL loss (Seitzer et al. 2022), in [0, 1]: each sample's NLL weighted by its "
         "predicted variance^beta, so the mean is fitted where the variance is large too (default 0: the plain NLL)",
     )
+    p.add_argument(
+        "--rank-weight",
+        type=float,
+        default=0.0,
+        help="weight of a listwise ranking loss over each decision's candidates (ListNet) added to the NLL; "
+        "needs data with every candidate of a decision (collect --candidates-per-step 0) (default 0: off)",
+    )
+    p.add_argument(
+        "--rank-temperature",
+        type=float,
+        default=None,
+        help="temperature of the ranking loss's softmax, label units "
+        "(default: lrmpc.learning.train.TrainConfig.rank_temperature)",
+    )
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument(
         "--jrd-threshold",
@@ -89,6 +103,10 @@ def run(args) -> int:
             raise CliError(f"{flag} must be >= 1, got {value}")
     if not 0 <= args.beta_nll <= 1:
         raise CliError(f"--beta-nll must be in [0, 1], got {args.beta_nll}")
+    if not args.rank_weight >= 0:
+        raise CliError(f"--rank-weight must be >= 0, got {args.rank_weight}")
+    if args.rank_temperature is not None and not args.rank_temperature > 0:
+        raise CliError(f"--rank-temperature must be > 0, got {args.rank_temperature}")
     if not 0 < args.cvar_eps < 1:
         raise CliError(f"--cvar-eps must be in (0, 1), got {args.cvar_eps}")
     if args.out.exists() and args.out.is_dir():
@@ -107,6 +125,8 @@ def run(args) -> int:
         batch_size=args.batch_size,
         patience=args.patience,
         beta_nll=args.beta_nll,
+        rank_weight=args.rank_weight,
+        **({} if args.rank_temperature is None else {"rank_temperature": args.rank_temperature}),
     )
     print(
         f"train: {len(data)} samples x {data.features.shape[1]} features from {data_names} "

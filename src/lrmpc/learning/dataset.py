@@ -297,3 +297,24 @@ __all__ = [
     "merge_datasets",
     "save_dataset",
 ]
+
+
+#: leading feature columns every candidate of one decision shares (robot velocity, guide and goal terms)
+DECISION_COLUMNS = 6
+
+
+def decision_ids(features, groups=None) -> np.ndarray:
+    """``(S,)`` int64: the decision each row belongs to, numbered 0.. in row order.
+
+    A decision is a run of consecutive rows of one group (episode) with equal first
+    :data:`DECISION_COLUMNS` features, which all candidates of a decision share (``lrmpc collect``
+    writes a decision's candidates together). Two decisions in a row with identical robot and goal
+    columns (a robot standing still) become one."""
+    x = np.asarray(features)
+    head = x[:, :DECISION_COLUMNS]
+    new = np.ones(len(x), bool)
+    new[1:] = np.any(head[1:] != head[:-1], axis=1)
+    if groups is not None:
+        g = np.asarray(groups)
+        new[1:] |= g[1:] != g[:-1]
+    return np.cumsum(new) - 1

@@ -105,6 +105,21 @@ class EnsembleLinear(nn.Module):
         return f"ensemble_size={e}, in_features={i}, out_features={o}"
 
 
+def gaussian_nll(
+    mean: torch.Tensor, logvar: torch.Tensor, y: torch.Tensor, y_var: torch.Tensor | None = None, beta: float = 0.0
+) -> torch.Tensor:
+    """Per-member Gaussian NLL ``(E,)`` of predictions ``mean, logvar`` ``E x B`` (:meth:`PENN.nll`)."""
+    if y.ndim == 1:
+        y = y.unsqueeze(0)
+    sq = (y - mean) ** 2
+    if y_var is not None:
+        sq = sq + (y_var.unsqueeze(0) if y_var.ndim == 1 else y_var)
+    per_sample = 0.5 * (logvar + sq * torch.exp(-logvar))
+    if beta:
+        per_sample = per_sample * torch.exp(beta * logvar.detach())
+    return per_sample.mean(dim=-1)
+
+
 def soft_bound(logvar, min_lv, max_lv):
     """The soft log-variance clamp (module docstring); works on tensors."""
     f = nn.functional.softplus
@@ -189,15 +204,7 @@ class PENN(nn.Module):
         scales the mean's gradient by ``1 / s^2``, so it neglects the mean where the variance is large
         (the risky candidates), ``beta = 1`` gives the mean the gradient of the squared error."""
         mean, logvar = self(x)
-        if y.ndim == 1:
-            y = y.unsqueeze(0)
-        sq = (y - mean) ** 2
-        if y_var is not None:
-            sq = sq + (y_var.unsqueeze(0) if y_var.ndim == 1 else y_var)
-        per_sample = 0.5 * (logvar + sq * torch.exp(-logvar))
-        if beta:
-            per_sample = per_sample * torch.exp(beta * logvar.detach())
-        return per_sample.mean(dim=-1)
+        return gaussian_nll(mean, logvar, y, y_var, beta)
 
     def bound_penalty(self) -> torch.Tensor:
         """``0.01 * (max_lv - min_lv)`` per member ``(E,)``; zero unless the bounds are learnable."""

@@ -7,7 +7,9 @@ noise on the inputs, drawn fresh for every batch. The inputs are standardised wi
 on the training split only, so "5%" is a noise std of 0.05 training standard deviations per
 feature. Losses and the learning curve are in normalised target units (NLL per sample, the
 constant ``0.5 log 2 pi`` dropped). ``beta_nll`` > 0 trains (and early-stops) on the beta-NLL
-instead (:meth:`~lrmpc.learning.penn.PENN.nll`; Seitzer et al., ICLR 2022).
+instead (:meth:`~lrmpc.learning.penn.PENN.nll`; Seitzer et al., ICLR 2022). ``rank_weight`` > 0
+adds a listwise ranking term over the candidates of each decision (:func:`listwise_loss`, ListNet,
+Cao et al., ICML 2007) and then batches whole decisions (each member its own order of decisions).
 
 How the members stay independent although they share one batched layer
 -----------------------------------------------------------------------
@@ -47,7 +49,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lrmpc.learning.penn import PENN, PENNConfig
+from lrmpc.learning.penn import PENN, PENNConfig, gaussian_nll
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,8 @@ class TrainConfig:
     val_fraction: float = 0.1
     bootstrap: bool = False
     beta_nll: float = 0.0
+    rank_weight: float = 0.0
+    rank_temperature: float = 5.0
     seed: int = 0
 
     def __post_init__(self):
@@ -75,6 +79,12 @@ class TrainConfig:
             raise ValueError("lr must be > 0 and input_noise >= 0")
         if not 0 <= self.beta_nll <= 1:
             raise ValueError(f"beta_nll must be in [0, 1], got {self.beta_nll}")
+        if not (self.rank_weight >= 0 and self.rank_temperature > 0):
+            raise ValueError(
+                f"rank_weight must be >= 0 and rank_temperature > 0, got {self.rank_weight}, {self.rank_temperature}"
+            )
+        if self.rank_weight > 0 and self.bootstrap:
+            raise ValueError("rank_weight > 0 needs whole decisions in a batch: it cannot be combined with bootstrap")
 
 
 class EnsembleAdam:
@@ -156,13 +166,48 @@ def split_indices(n: int, val_fraction: float, seed: int, groups=None) -> tuple[
     return np.flatnonzero(~is_val), np.flatnonzero(is_val)
 
 
-def _chunked_nll(
-    model: PENN, x: torch.Tensor, y: torch.Tensor, y_var=None, beta: float = 0.0, chunk: int = 8192
+def listwise_loss(mean: torch.Tensor, y: torch.Tensor, decision: torch.Tensor, temperature: float) -> torch.Tensor:
+    """Per-member listwise ranking loss ``(E,)`` (ListNet, Cao et al. ICML 2007) of ``E x B`` predicted
+    means against targets ``y`` (``E x B`` or ``B``), the rows grouped by ``decision`` ids (same shape
+    as ``y``; the rows of one decision need not be adjacent).
+
+    Per decision ``d`` of member ``e``: the cross-entropy ``H(p, q) = -sum_i p_i log q_i`` between the
+    target's and the prediction's softmax of the *negated* risk, ``p = softmax(-y / T)``, ``q =
+    softmax(-mean / T)`` over the decision's rows (so it only scores the ordering within a decision: a
+    shift of all of a decision's predictions leaves it unchanged). Weighted by the decision's share of
+    the member's rows. ``temperature`` ``T`` in the units of ``mean`` and ``y``; the target side gets no
+    gradient."""
+    e, b = mean.shape
+    y = y.expand(e, b) if y.ndim == 1 else y
+    dec = decision.expand(e, b) if decision.ndim == 1 else decision
+    member = torch.arange(e).unsqueeze(1).expand(e, b)
+    _, k = torch.unique(torch.stack([member.reshape(-1), dec.reshape(-1)]), dim=1, return_inverse=True)
+    n_seg = int(k.max()) + 1
+    size = torch.zeros(n_seg, dtype=mean.dtype).index_add_(0, k, torch.ones_like(k, dtype=mean.dtype))
+
+    def segment_logsumexp(v):
+        peak = torch.full((n_seg,), -torch.inf, dtype=v.dtype).scatter_reduce(0, k, v.detach(), "amax")
+        return torch.log(torch.zeros(n_seg, dtype=v.dtype).index_add(0, k, torch.exp(v - peak[k]))) + peak
+
+    pred = -mean.reshape(-1) / temperature
+    target = (-y.reshape(-1) / temperature).detach()
+    p = torch.exp(target - segment_logsumexp(target)[k])
+    per_row = p * (segment_logsumexp(pred)[k] - pred) * size[k]
+    return per_row.reshape(e, b).sum(dim=-1) / b
+
+
+def _chunked_loss(
+    model: PENN, x, y, y_var=None, beta: float = 0.0, decision=None, rank_weight=0.0, tau=1.0, chunk: int = 8192
 ) -> torch.Tensor:
+    """The training objective ``(E,)`` over ``x`` (rows in decision order) in chunks of ``chunk`` rows."""
     total = torch.zeros(model.ensemble_size, dtype=torch.float64)
     for s in range(0, len(x), chunk):
-        part = model.nll(x[s : s + chunk], y[s : s + chunk], None if y_var is None else y_var[s : s + chunk], beta)
-        total += part.double() * len(x[s : s + chunk])
+        sl = slice(s, s + chunk)
+        mean, logvar = model(x[sl])
+        part = gaussian_nll(mean, logvar, y[sl], None if y_var is None else y_var[sl], beta)
+        if rank_weight:
+            part = part + rank_weight * listwise_loss(mean, y[sl], decision[sl], tau)
+        total += part.double() * len(x[sl])
     return total / len(x)
 
 
@@ -210,6 +255,14 @@ def train_penn(
             lv = torch.from_numpy(np.asarray(label_var, np.float32).reshape(-1)) / model.target_std**2
             vt, vv = lv[tr], lv[va]
 
+    ranked = cfg.rank_weight > 0
+    if ranked:
+        from lrmpc.learning.dataset import decision_ids
+
+        dec = torch.from_numpy(decision_ids(x, groups))
+        dec_t, dec_v = dec[tr], dec[va]
+        _, dec_slot = torch.unique(dec_t, return_inverse=True)  # 0..U-1 per training row
+        tau = cfg.rank_temperature / float(model.target_std)  # label units -> normalised units
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     opt = EnsembleAdam(model.parameters(), E, cfg.lr)
     placeholders = [torch.optim.SGD([torch.zeros(1, requires_grad=True)], lr=cfg.lr) for _ in range(E)]
@@ -232,6 +285,11 @@ def train_penn(
         model.train()
         if cfg.bootstrap:
             order = torch.randint(0, n, (E, n), generator=gen)
+        elif ranked:  # each member its own order of whole decisions, a decision's rows kept together
+            n_dec = int(dec_slot.max()) + 1
+            order = torch.stack(
+                [torch.argsort(torch.randperm(n_dec, generator=gen)[dec_slot], stable=True) for _ in range(E)]
+            )
         else:
             order = torch.stack([torch.randperm(n, generator=gen) for _ in range(E)])
         sums = torch.zeros(E, dtype=torch.float64)
@@ -240,7 +298,11 @@ def train_penn(
             xb = xt[idx]  # E x B x D
             if cfg.input_noise > 0:
                 xb = xb + cfg.input_noise * torch.randn(xb.shape, generator=gen)
-            losses = model.nll(xb, yt[idx], None if vt is None else vt[idx], cfg.beta_nll) + model.bound_penalty()
+            mean, logvar = model(xb)
+            losses = gaussian_nll(mean, logvar, yt[idx], None if vt is None else vt[idx], cfg.beta_nll)
+            if ranked:
+                losses = losses + cfg.rank_weight * listwise_loss(mean, yt[idx], dec_t[idx], tau)
+            losses = losses + model.bound_penalty()
             opt.zero_grad()
             losses.sum().backward()
             opt.step(active)
@@ -248,7 +310,9 @@ def train_penn(
         train_loss = (sums / n).tolist()
         model.eval()
         with torch.no_grad():
-            val_loss = _chunked_nll(model, xv, yv, vv, cfg.beta_nll).tolist()
+            val_loss = _chunked_loss(
+                model, xv, yv, vv, cfg.beta_nll, dec_v if ranked else None, cfg.rank_weight, tau if ranked else 1.0
+            ).tolist()
 
         curve["epoch"].append(epoch)
         was_active = active.clone()
@@ -306,7 +370,8 @@ def train_penn(
         "torch_threads": torch.get_num_threads(),
     }
     curve.update(
-        units="Gaussian NLL per sample in normalised target units (0.5 log 2pi dropped)",
+        units="Gaussian NLL per sample in normalised target units (0.5 log 2pi dropped)"
+        + (f", plus {cfg.rank_weight:g} x the listwise ranking loss" if ranked else ""),
         best_epoch=best_epoch,
         stopped_epoch=stopped_epoch,
     )
