@@ -199,3 +199,40 @@ def test_benchmark_passes_checkpoint_to_config_and_workers(tmp_path, tiny_checkp
     assert tasks[0][-1] == {"checkpoint": "x"}
     # --checkpoint without lr-mpc is a one-line error
     assert main(["benchmark", "--methods", "orca", "--checkpoint", "x.pt", "--out", str(tmp_path / "b2")]) == 2
+
+
+def test_evade_fallback_takes_the_move_farthest_from_the_walkers(tiny_checkpoint):
+    """When nothing survives the filters, ``fallback="evade"`` takes the candidate whose
+    constant-velocity closest approach to the humans is largest (by brute force here)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "learning"))
+    from features_reference import reference_cv_columns
+
+    from lrmpc.sim.simulator import CrowdSim
+
+    sim = CrowdSim(builtin_scenario("free-unaware"), seed=3, episode=1)
+
+    def nearest(o):
+        return np.linalg.norm(o.humans.positions - o.robot.position, axis=1).min(initial=np.inf)
+
+    while nearest(sim.observe()) > 2.0:
+        sim.step(np.zeros(2))  # the robot waits until a walker comes near
+    obs = sim.observe()
+    planner = LRMPCPlanner.from_overrides(checkpoint=str(tiny_checkpoint), guide="goal", fallback="evade")
+    gp, _ = planner.guide.waypoint(obs, obs.sensing_range)
+    cands = planner.candidates(obs, gp, obs.sensing_range)
+    c = len(cands)
+    planner.risk_model.penn = _Stub(np.full((3, c), 48.0) + np.arange(c) * 1e-3, np.full((3, c), 4.0))
+    ex = planner.act(obs, explain=True).explanation
+    assert ex["fallback_reason"] == "filter-aleatoric" and ex["rejected"].all()
+    gap = reference_cv_columns(obs, cands, planner.risk_model.k_humans, planner.risk_model.view_range(obs))[:, 0]
+    assert gap[ex["chosen_index"]] >= gap.max() - 1e-3
+    assert gap[0] < gap.max() - 0.1  # the lowest mean (candidate 0) is not the evasive move
+    # a checkpoint without the feature is refused with a clear message
+    other = feature_schema(FEATURE_SCHEMA["k_humans"], 4)
+    model = PENN(PENNConfig(in_dim=other["dim"], hidden=8))
+    path = save_checkpoint(tiny_checkpoint.parent / "v4.pt", model, {"thresholds": THRESHOLDS}, schema=other)
+    with pytest.raises(ValueError, match="evade.*cand_cv_gap"):
+        LRMPCPlanner.from_overrides(checkpoint=str(path), fallback="evade")

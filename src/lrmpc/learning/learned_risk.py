@@ -8,7 +8,10 @@ survivors (:func:`~lrmpc.risk.filters.filter_candidates`).
 
 When no candidate survives (``fallback``): ``"heuristic"`` takes the heuristic risk's choice (the
 rule the PENN learned from), ``"filter"`` the filters' own fallback (lowest worst-case CVaR),
-``"brake"`` stops for this step. Such a decision reports ``fallback = "filter-aleatoric"`` or
+``"brake"`` stops for this step, ``"evade"`` takes the candidate with the largest constant-velocity
+closest approach to the sensed humans (the feature ``cand_cv_gap`` of schema v5: the move that keeps
+farthest from everyone if they walk on as they do; ties go to the lowest mixture mean). Such a
+decision reports ``fallback = "filter-aleatoric"`` or
 ``"filter-epistemic"``.
 
 Other worlds. The model sees the world through its *view range*: the sensing range of the data it
@@ -31,7 +34,7 @@ from lrmpc.risk.filters import filter_candidates
 from lrmpc.risk.model import HeuristicRisk, RiskAssessment
 from lrmpc.sim.types import Observation
 
-FALLBACKS = ("heuristic", "filter", "brake")
+FALLBACKS = ("heuristic", "filter", "brake", "evade")
 FILTER_MODES = ("both", "epistemic", "aleatoric", "none")
 #: consecutive decisions with every candidate out of distribution before the one-time warning
 OOD_WARN_DECISIONS = 20
@@ -74,6 +77,17 @@ class LearnedRisk:
         self.cvar_threshold = cvar_threshold if filters in ("both", "aleatoric") else None
         self.cvar_eps, self.select, self.fallback = cvar_eps, select, fallback
         self.heuristic = heuristic if heuristic is not None else HeuristicRisk()
+        self._cv_gap_column = None
+        if fallback == "evade":
+            from lrmpc.learning.features import feature_names
+
+            names = feature_names(self.k_humans, self.feature_version)
+            if "cand_cv_gap" not in names:
+                raise ValueError(
+                    f"{name}: the 'evade' fallback needs the feature cand_cv_gap (schema >= 5); "
+                    f"this checkpoint has schema v{self.feature_version}"
+                )
+            self._cv_gap_column = names.index("cand_cv_gap")
         self._warned: set[str] = set()
         self._ood_run = 0
 
@@ -122,6 +136,9 @@ class LearnedRisk:
             choice, explanation = h.choice, dict(h.explanation)
         elif f.fallback and self.fallback == "brake":
             brake = True
+        elif f.fallback and self.fallback == "evade":
+            gap = feats[:, self._cv_gap_column]
+            choice = int(np.argmin(np.where(gap >= gap.max(), f.risk, np.inf)))
         explanation.update(
             mu=mu,
             var=var,
