@@ -189,18 +189,25 @@ def reference_features(
 
 
 def reference_cv_columns(
-    obs: Observation, candidates, k_humans: int = DEFAULT_K_HUMANS, view_range: float | None = None, samples=6001
+    obs: Observation,
+    candidates,
+    k_humans: int = DEFAULT_K_HUMANS,
+    view_range: float | None = None,
+    samples=6001,
+    horizon: float | None = None,
 ) -> np.ndarray:
     """Schema version 5's columns ``(M, 2 + K)`` (``cand_cv_gap``, ``cand_cv_time``, ``human{k}_cv_gap``)
     by brute force in the world frame: both motions sampled at ``samples`` instants of
-    ``[0, CV_HORIZON_S]``, the robot at ``v_max`` to the candidate then standing, every sensed human
-    within the view range at its velocity; the k-th nearest by centre distance (stable order)."""
+    ``[0, horizon]``, the robot at ``v_max`` to the candidate then standing, every sensed human
+    within the view range at its velocity; the k-th nearest by centre distance (stable order).
+    ``horizon`` s: None is the schema's ``CV_HORIZON_S``."""
     from lrmpc.learning.features import CV_HORIZON_S
 
+    horizon = CV_HORIZON_S if horizon is None else float(horizon)
     cands = np.asarray(candidates, float).reshape(-1, 2)
     view = float(obs.sensing_range if view_range is None else min(view_range, obs.sensing_range))
     p, r = np.asarray(obs.robot.position, float), obs.robot
-    t = np.linspace(0.0, CV_HORIZON_S, samples)
+    t = np.linspace(0.0, horizon, samples)
     hp, hv, hr = obs.humans.positions, obs.humans.velocities, obs.humans.radii
     d0 = np.linalg.norm(hp - p, axis=1)
     seen = np.flatnonzero(d0 <= view)
@@ -216,7 +223,7 @@ def reference_cv_columns(
         for i in seen:
             centre = np.linalg.norm(hp[i] + t[:, None] * hv[i] - robot, axis=1)
             j = int(np.argmin(centre))
-            gaps[i] = (min(centre[j] - hr[i] - r.radius, view), t[j] / CV_HORIZON_S)
+            gaps[i] = (min(centre[j] - hr[i] - r.radius, view), t[j] / horizon)
         if gaps:
             best = min(gaps.values(), key=lambda g: g[0])
             if best[0] < view:

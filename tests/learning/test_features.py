@@ -332,3 +332,14 @@ def test_constant_velocity_closest_approach_by_hand():
     )
     # moving away at 1 m/s for 2 s, then standing at -2: the human reaches 4 - 3 = 1 m at 3 s, 3 m apart
     np.testing.assert_allclose(f[1, [COL["cand_cv_gap"], COL["cand_cv_time"]]], [3.0 - 0.6, 1.0], atol=1e-6)
+
+
+def test_cv_clearance_matches_dense_sampling_at_any_horizon():
+    from lrmpc.learning.features import cv_clearance
+
+    for obs, cands, _, _, view in _random_cases(4, 20):
+        for horizon in (1.0, 3.0, 7.5):
+            ref = reference_cv_columns(obs, cands, 0, view, horizon=horizon)[:, 0]
+            np.testing.assert_allclose(cv_clearance(obs, cands, horizon, view), ref, atol=2e-3)
+    with pytest.raises(ValueError, match="horizon_s"):
+        cv_clearance(obs, cands, 0.0)

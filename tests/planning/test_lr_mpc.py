@@ -203,7 +203,8 @@ def test_benchmark_passes_checkpoint_to_config_and_workers(tmp_path, tiny_checkp
 
 def test_evade_fallback_takes_the_move_farthest_from_the_walkers(tiny_checkpoint):
     """When nothing survives the filters, ``fallback="evade"`` takes the candidate whose
-    constant-velocity closest approach to the humans is largest (by brute force here)."""
+    constant-velocity closest approach to the humans over ``evade_horizon_s`` is largest (against the
+    brute-force reference of the feature tests)."""
     import sys
     from pathlib import Path
 
@@ -220,19 +221,19 @@ def test_evade_fallback_takes_the_move_farthest_from_the_walkers(tiny_checkpoint
     while nearest(sim.observe()) > 2.0:
         sim.step(np.zeros(2))  # the robot waits until a walker comes near
     obs = sim.observe()
-    planner = LRMPCPlanner.from_overrides(checkpoint=str(tiny_checkpoint), guide="goal", fallback="evade")
-    gp, _ = planner.guide.waypoint(obs, obs.sensing_range)
-    cands = planner.candidates(obs, gp, obs.sensing_range)
-    c = len(cands)
-    planner.risk_model.penn = _Stub(np.full((3, c), 48.0) + np.arange(c) * 1e-3, np.full((3, c), 4.0))
-    ex = planner.act(obs, explain=True).explanation
-    assert ex["fallback_reason"] == "filter-aleatoric" and ex["rejected"].all()
-    gap = reference_cv_columns(obs, cands, planner.risk_model.k_humans, planner.risk_model.view_range(obs))[:, 0]
-    assert gap[ex["chosen_index"]] >= gap.max() - 1e-3
-    assert gap[0] < gap.max() - 0.1  # the lowest mean (candidate 0) is not the evasive move
-    # a checkpoint without the feature is refused with a clear message
-    other = feature_schema(FEATURE_SCHEMA["k_humans"], 4)
-    model = PENN(PENNConfig(in_dim=other["dim"], hidden=8))
-    path = save_checkpoint(tiny_checkpoint.parent / "v4.pt", model, {"thresholds": THRESHOLDS}, schema=other)
-    with pytest.raises(ValueError, match="evade.*cand_cv_gap"):
-        LRMPCPlanner.from_overrides(checkpoint=str(path), fallback="evade")
+    for horizon in (None, 6.0):
+        planner = LRMPCPlanner.from_overrides(
+            checkpoint=str(tiny_checkpoint), guide="goal", fallback="evade", evade_horizon_s=horizon
+        )
+        gp, _ = planner.guide.waypoint(obs, obs.sensing_range)
+        cands = planner.candidates(obs, gp, obs.sensing_range)
+        c = len(cands)
+        planner.risk_model.penn = _Stub(np.full((3, c), 48.0) + np.arange(c) * 1e-3, np.full((3, c), 4.0))
+        ex = planner.act(obs, explain=True).explanation
+        assert ex["fallback_reason"] == "filter-aleatoric" and ex["rejected"].all()
+        view = planner.risk_model.view_range(obs)
+        gap = reference_cv_columns(obs, cands, 0, view, horizon=horizon)[:, 0]
+        assert gap[ex["chosen_index"]] >= gap.max() - 1e-3
+        assert gap[0] < gap.max() - 0.1  # the lowest mean (candidate 0) is not the evasive move
+    with pytest.raises(ValueError, match="evade_horizon_s"):
+        LRMPCPlanner.from_overrides(checkpoint=str(tiny_checkpoint), fallback="evade", evade_horizon_s=0.0)

@@ -394,3 +394,22 @@ def _fill_features(
             row[c_cv], row[c_cv + 1] = cv_min, cv_when / cv_horizon
             for j in range(k_humans):
                 row[c_cv + 2 + j] = cv_gaps[near[j]] if j < n_near else view
+
+
+def cv_clearance(obs: Observation, candidates, horizon_s: float = CV_HORIZON_S, view_range: float | None = None):
+    """``(M,)`` float64: the column ``cand_cv_gap`` of ``candidates`` ``(M, 2)`` (world frame) over
+    ``[0, horizon_s]`` s instead of the schema's ``CV_HORIZON_S``: the smallest surface gap (m, capped
+    at the view range ``R``) between the robot driving to the candidate at ``v_max`` and then
+    standing, and any sensed human within ``R`` walking on at its current velocity."""
+    if not horizon_s > 0:
+        raise ValueError(f"horizon_s must be > 0 s, got {horizon_s}")
+    cands = _f64(candidates, 2)
+    view = float(obs.sensing_range if view_range is None else min(view_range, obs.sensing_range))
+    r, h, o = obs.robot, obs.humans, obs.obstacles
+    out = np.empty((len(cands), feature_dim(0, 5)), np.float32)
+    _fill_features(
+        _f64(r.position), _f64(r.velocity), float(r.radius), _f64(r.goal), _f64(r.goal),
+        _f64(h.positions, 2), _f64(h.velocities, 2), _f64(h.radii),
+        _f64(o.centers, 2), _f64(o.radii), cands, 0, view, FLOW_SAMPLES, float(r.v_max), float(horizon_s), out,
+    )  # fmt: skip
+    return out[:, feature_names(0, 5).index("cand_cv_gap")].astype(np.float64)

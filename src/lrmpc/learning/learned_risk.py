@@ -9,9 +9,9 @@ survivors (:func:`~lrmpc.risk.filters.filter_candidates`).
 When no candidate survives (``fallback``): ``"heuristic"`` takes the heuristic risk's choice (the
 rule the PENN learned from), ``"filter"`` the filters' own fallback (lowest worst-case CVaR),
 ``"brake"`` stops for this step, ``"evade"`` takes the candidate with the largest constant-velocity
-closest approach to the sensed humans (the feature ``cand_cv_gap`` of schema v5: the move that keeps
-farthest from everyone if they walk on as they do; ties go to the lowest mixture mean). Such a
-decision reports ``fallback = "filter-aleatoric"`` or
+closest approach to the sensed humans over ``evade_horizon_s``
+(:func:`~lrmpc.learning.features.cv_clearance`: the move that keeps farthest from everyone if they
+walk on as they do; ties go to the lowest mixture mean). Such a decision reports ``fallback = "filter-aleatoric"`` or
 ``"filter-epistemic"``.
 
 Other worlds. The model sees the world through its *view range*: the sensing range of the data it
@@ -47,7 +47,8 @@ class LearnedRisk:
     checkpoint header (feature schema, data, thresholds); ``jrd_threshold`` / ``cvar_eps`` /
     ``cvar_threshold``: ``E_delta``, ``eps``, ``mu_bar``; ``filters``: which filters run;
     ``select``: ``"mean"`` or ``"cvar"``; ``fallback``: one of :data:`FALLBACKS`; ``heuristic``:
-    the heuristic risk used by the ``"heuristic"`` fallback.
+    the heuristic risk used by the ``"heuristic"`` fallback; ``evade_horizon_s``: the look-ahead (s) of
+    the ``"evade"`` fallback (None: the features' ``CV_HORIZON_S``).
     """
 
     def __init__(
@@ -62,6 +63,7 @@ class LearnedRisk:
         select: str = "mean",
         fallback: str = "heuristic",
         heuristic: HeuristicRisk | None = None,
+        evade_horizon_s: float | None = None,
         name: str = "lr-mpc",
     ):
         if filters not in FILTER_MODES:
@@ -77,17 +79,9 @@ class LearnedRisk:
         self.cvar_threshold = cvar_threshold if filters in ("both", "aleatoric") else None
         self.cvar_eps, self.select, self.fallback = cvar_eps, select, fallback
         self.heuristic = heuristic if heuristic is not None else HeuristicRisk()
-        self._cv_gap_column = None
-        if fallback == "evade":
-            from lrmpc.learning.features import feature_names
-
-            names = feature_names(self.k_humans, self.feature_version)
-            if "cand_cv_gap" not in names:
-                raise ValueError(
-                    f"{name}: the 'evade' fallback needs the feature cand_cv_gap (schema >= 5); "
-                    f"this checkpoint has schema v{self.feature_version}"
-                )
-            self._cv_gap_column = names.index("cand_cv_gap")
+        if evade_horizon_s is not None and not evade_horizon_s > 0:
+            raise ValueError(f"evade_horizon_s must be > 0 s, got {evade_horizon_s}")
+        self.evade_horizon_s = evade_horizon_s
         self._warned: set[str] = set()
         self._ood_run = 0
 
@@ -137,7 +131,10 @@ class LearnedRisk:
         elif f.fallback and self.fallback == "brake":
             brake = True
         elif f.fallback and self.fallback == "evade":
-            gap = feats[:, self._cv_gap_column]
+            from lrmpc.learning.features import CV_HORIZON_S, cv_clearance
+
+            horizon = CV_HORIZON_S if self.evade_horizon_s is None else self.evade_horizon_s
+            gap = cv_clearance(obs, candidates, horizon, view)
             choice = int(np.argmin(np.where(gap >= gap.max(), f.risk, np.inf)))
         explanation.update(
             mu=mu,

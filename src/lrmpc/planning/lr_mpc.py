@@ -39,7 +39,8 @@ class LRMPCConfig(HRMPCConfig):
     ``"heuristic"``, ``"outcome"``); None: ``lrmpc/models/penn.pt``, the paper's heuristic-label PENN.
     ``jrd_threshold`` (``E_delta``), ``cvar_eps`` (``eps``), ``cvar_threshold`` (``mu_bar``): None
     takes the checkpoint's. ``filters``: ``"both"``, ``"epistemic"``, ``"aleatoric"`` or ``"none"``.
-    ``fallback``: what to do when nothing survives (module docstring). ``select``: which survivor is
+    ``fallback``: what to do when nothing survives (module docstring); ``evade_horizon_s``: the
+    look-ahead (s) of the ``"evade"`` fallback (None: the features' ``CV_HORIZON_S``). ``select``: which survivor is
     taken, ``"mean"`` (the paper: the lowest mixture-mean risk) or ``"cvar"`` (the lowest worst-case
     CVaR at ``eps``: risk-averse, it prefers candidates whose risk the ensemble is sure is low).
     ``guide`` defaults to
@@ -53,6 +54,7 @@ class LRMPCConfig(HRMPCConfig):
     cvar_threshold: float | None = None
     filters: str = "both"
     fallback: str = "heuristic"
+    evade_horizon_s: float | None = None
     select: str = "mean"
 
     def __post_init__(self):
@@ -65,6 +67,8 @@ class LRMPCConfig(HRMPCConfig):
             raise ValueError(f"select must be one of {SELECTIONS}, got {self.select!r}")
         if self.fallback not in FALLBACKS:
             raise ValueError(f"fallback must be one of {FALLBACKS}, got {self.fallback!r}")
+        if self.evade_horizon_s is not None and not self.evade_horizon_s > 0:
+            raise ValueError(f"evade_horizon_s must be > 0 s, got {self.evade_horizon_s}")
         if self.cvar_eps is not None and not 0 < self.cvar_eps < 1:
             raise ValueError(f"cvar_eps must be in (0, 1), got {self.cvar_eps}")
 
@@ -142,4 +146,5 @@ class LRMPCPlanner(RiskMPCPlanner):
             select=c.select,
             fallback=c.fallback,
             heuristic=HeuristicRisk(c.risk),
+            evade_horizon_s=c.evade_horizon_s,
         )
