@@ -335,11 +335,21 @@ def test_constant_velocity_closest_approach_by_hand():
 
 
 def test_cv_clearance_matches_dense_sampling_at_any_horizon():
+    """The humans' part against the brute-force feature reference, the obstacles' by sampling the move."""
     from lrmpc.learning.features import cv_clearance
 
     for obs, cands, _, _, view in _random_cases(4, 20):
+        r = obs.robot
+        t = np.linspace(0.0, 1.0, 4001)
+        path = r.position + t[None, :, None] * (np.asarray(cands, float) - r.position)[:, None]  # (M, T, 2)
+        obstacle_gap = np.full(len(cands), np.inf)
+        for c, radius in zip(obs.obstacles.centers, obs.obstacles.radii):
+            obstacle_gap = np.minimum(obstacle_gap, np.linalg.norm(path - c, axis=-1).min(axis=1) - radius - r.radius)
         for horizon in (1.0, 3.0, 7.5):
-            ref = reference_cv_columns(obs, cands, 0, view, horizon=horizon)[:, 0]
+            humans = reference_cv_columns(obs, cands, 0, view, horizon=horizon)[:, 0]
+            cap = obs.sensing_range if view is None else min(view, obs.sensing_range)
+            ref = np.minimum(humans, np.minimum(obstacle_gap, cap))
             np.testing.assert_allclose(cv_clearance(obs, cands, horizon, view), ref, atol=2e-3)
+    assert any(len(obs.obstacles.centers) for obs, *_ in _random_cases(4, 20))  # obstacles were tested
     with pytest.raises(ValueError, match="horizon_s"):
         cv_clearance(obs, cands, 0.0)

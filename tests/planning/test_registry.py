@@ -145,7 +145,7 @@ def test_a_variant_is_its_method_with_its_options():
 
     variant = make_planner("lr-mpc-outcome")
     assert variant.config.checkpoint == "outcome"
-    assert variant.config == make_planner("lr-mpc", checkpoint="outcome").config
+    assert variant.config == make_planner("lr-mpc", checkpoint="outcome", fallback="evade").config
     assert make_planner("lr-mpc-outcome", filters="none").config.checkpoint == "outcome"
     assert method_config("lr-mpc-outcome")["checkpoint"] == "outcome"
     assert spec("lr-mpc-outcome").artefacts[0].default_path() == shipped_checkpoint("outcome")

@@ -397,10 +397,13 @@ def _fill_features(
 
 
 def cv_clearance(obs: Observation, candidates, horizon_s: float = CV_HORIZON_S, view_range: float | None = None):
-    """``(M,)`` float64: the column ``cand_cv_gap`` of ``candidates`` ``(M, 2)`` (world frame) over
-    ``[0, horizon_s]`` s instead of the schema's ``CV_HORIZON_S``: the smallest surface gap (m, capped
-    at the view range ``R``) between the robot driving to the candidate at ``v_max`` and then
-    standing, and any sensed human within ``R`` walking on at its current velocity."""
+    """``(M,)`` float64: the clearance (m) of the move to each of ``candidates`` ``(M, 2)`` (world
+    frame), capped at the view range ``R``: the smaller of
+
+    - the column ``cand_cv_gap`` over ``[0, horizon_s]`` s instead of the schema's ``CV_HORIZON_S``:
+      the smallest surface gap between the robot driving to the candidate at ``v_max`` and then
+      standing, and any sensed human within ``R`` walking on at its current velocity;
+    - the smallest surface gap between the straight move and any static obstacle."""
     if not horizon_s > 0:
         raise ValueError(f"horizon_s must be > 0 s, got {horizon_s}")
     cands = _f64(candidates, 2)
@@ -412,4 +415,13 @@ def cv_clearance(obs: Observation, candidates, horizon_s: float = CV_HORIZON_S, 
         _f64(h.positions, 2), _f64(h.velocities, 2), _f64(h.radii),
         _f64(o.centers, 2), _f64(o.radii), cands, 0, view, FLOW_SAMPLES, float(r.v_max), float(horizon_s), out,
     )  # fmt: skip
-    return out[:, feature_names(0, 5).index("cand_cv_gap")].astype(np.float64)
+    gap = out[:, feature_names(0, 5).index("cand_cv_gap")].astype(np.float64)
+    if len(o.centers):
+        move = cands - r.position  # (M, 2)
+        rel = np.asarray(o.centers, float) - r.position  # (O, 2)
+        length2 = np.maximum(np.einsum("md,md->m", move, move), 1e-18)
+        s = np.clip(rel @ move.T / length2, 0.0, 1.0)  # (O, M): the move's point nearest to each centre
+        nearest = np.linalg.norm(s[..., None] * move[None] - rel[:, None], axis=-1)
+        obstacle_gap = nearest - np.asarray(o.radii, float)[:, None] - r.radius
+        gap = np.minimum(gap, np.minimum(obstacle_gap.min(axis=0), view))
+    return gap

@@ -8,10 +8,10 @@ survivors (:func:`~lrmpc.risk.filters.filter_candidates`).
 
 When no candidate survives (``fallback``): ``"heuristic"`` takes the heuristic risk's choice (the
 rule the PENN learned from), ``"filter"`` the filters' own fallback (lowest worst-case CVaR),
-``"brake"`` stops for this step, ``"evade"`` takes the candidate with the largest constant-velocity
-closest approach to the sensed humans over ``evade_horizon_s``
-(:func:`~lrmpc.learning.features.cv_clearance`: the move that keeps farthest from everyone if they
-walk on as they do; ties go to the lowest mixture mean). Such a decision reports ``fallback = "filter-aleatoric"`` or
+``"brake"`` stops for this step, ``"evade"`` takes the candidate whose move has the largest clearance
+(:func:`~lrmpc.learning.features.cv_clearance` over ``evade_horizon_s``: the sensed humans walking
+on at their current velocities, and the static obstacles; the move that keeps farthest from everyone
+and everything; ties go to the lowest mixture mean). Such a decision reports ``fallback = "filter-aleatoric"`` or
 ``"filter-epistemic"``.
 
 Other worlds. The model sees the world through its *view range*: the sensing range of the data it

@@ -138,7 +138,7 @@ for _spec in (
         "lr-mpc-outcome",
         "lrmpc.planning.lr_mpc:LRMPCPlanner",
         "LR-MPC, outcome-learned risk",
-        options={"checkpoint": "outcome"},
+        options={"checkpoint": "outcome", "fallback": "evade"},
         variant_of="lr-mpc",
         paper_options=PAPER_MPC,
         order=55,
