@@ -235,5 +235,16 @@ def test_evade_fallback_takes_the_move_farthest_from_the_walkers(tiny_checkpoint
         gap = reference_cv_columns(obs, cands, 0, view, horizon=horizon)[:, 0]
         assert gap[ex["chosen_index"]] >= gap.max() - 1e-3
         assert gap[0] < gap.max() - 0.1  # the lowest mean (candidate 0) is not the evasive move
+    # with a clearance deemed enough: the lowest mean (here the lowest index) among those that have it
+    gap = reference_cv_columns(obs, cands, 0, view)[:, 0]  # the default horizon
+    enough = 0.5 * (gap[0] + gap.max())
+    planner = LRMPCPlanner.from_overrides(
+        checkpoint=str(tiny_checkpoint), guide="goal", fallback="evade", evade_clearance_m=float(enough)
+    )
+    planner.risk_model.penn = _Stub(np.full((3, c), 48.0) + np.arange(c) * 1e-3, np.full((3, c), 4.0))
+    chosen = planner.act(obs, explain=True).explanation["chosen_index"]
+    assert chosen == int(np.flatnonzero(gap >= enough - 1e-3)[0]) and chosen != int(np.argmax(gap))
+    with pytest.raises(ValueError, match="evade_clearance_m"):
+        LRMPCPlanner.from_overrides(checkpoint=str(tiny_checkpoint), fallback="evade", evade_clearance_m=-1.0)
     with pytest.raises(ValueError, match="evade_horizon_s"):
         LRMPCPlanner.from_overrides(checkpoint=str(tiny_checkpoint), fallback="evade", evade_horizon_s=0.0)

@@ -11,7 +11,8 @@ rule the PENN learned from), ``"filter"`` the filters' own fallback (lowest wors
 ``"brake"`` stops for this step, ``"evade"`` takes the candidate whose move has the largest clearance
 (:func:`~lrmpc.learning.features.cv_clearance` over ``evade_horizon_s``: the sensed humans walking
 on at their current velocities, and the static obstacles; the move that keeps farthest from everyone
-and everything; ties go to the lowest mixture mean). Such a decision reports ``fallback = "filter-aleatoric"`` or
+and everything; ties, and with ``evade_clearance_m`` every candidate with at least that clearance,
+go to the lowest mixture mean). Such a decision reports ``fallback = "filter-aleatoric"`` or
 ``"filter-epistemic"``.
 
 Other worlds. The model sees the world through its *view range*: the sensing range of the data it
@@ -48,7 +49,9 @@ class LearnedRisk:
     ``cvar_threshold``: ``E_delta``, ``eps``, ``mu_bar``; ``filters``: which filters run;
     ``select``: ``"mean"`` or ``"cvar"``; ``fallback``: one of :data:`FALLBACKS`; ``heuristic``:
     the heuristic risk used by the ``"heuristic"`` fallback; ``evade_horizon_s``: the look-ahead (s) of
-    the ``"evade"`` fallback (None: the features' ``CV_HORIZON_S``).
+    the ``"evade"`` fallback (None: the features' ``CV_HORIZON_S``); ``evade_clearance_m``: the
+    clearance it deems enough: among the candidates with at least that much (or the most there is) it
+    takes the lowest mixture mean (None: only the largest clearance).
     """
 
     def __init__(
@@ -64,6 +67,7 @@ class LearnedRisk:
         fallback: str = "heuristic",
         heuristic: HeuristicRisk | None = None,
         evade_horizon_s: float | None = None,
+        evade_clearance_m: float | None = None,
         name: str = "lr-mpc",
     ):
         if filters not in FILTER_MODES:
@@ -81,7 +85,9 @@ class LearnedRisk:
         self.heuristic = heuristic if heuristic is not None else HeuristicRisk()
         if evade_horizon_s is not None and not evade_horizon_s > 0:
             raise ValueError(f"evade_horizon_s must be > 0 s, got {evade_horizon_s}")
-        self.evade_horizon_s = evade_horizon_s
+        if evade_clearance_m is not None and not evade_clearance_m >= 0:
+            raise ValueError(f"evade_clearance_m must be >= 0 m, got {evade_clearance_m}")
+        self.evade_horizon_s, self.evade_clearance_m = evade_horizon_s, evade_clearance_m
         self._warned: set[str] = set()
         self._ood_run = 0
 
@@ -135,7 +141,8 @@ class LearnedRisk:
 
             horizon = CV_HORIZON_S if self.evade_horizon_s is None else self.evade_horizon_s
             gap = cv_clearance(obs, candidates, horizon, view)
-            choice = int(np.argmin(np.where(gap >= gap.max(), f.risk, np.inf)))
+            enough = gap.max() if self.evade_clearance_m is None else min(gap.max(), self.evade_clearance_m)
+            choice = int(np.argmin(np.where(gap >= enough, f.risk, np.inf)))
         explanation.update(
             mu=mu,
             var=var,

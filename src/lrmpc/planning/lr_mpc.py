@@ -40,7 +40,8 @@ class LRMPCConfig(HRMPCConfig):
     ``jrd_threshold`` (``E_delta``), ``cvar_eps`` (``eps``), ``cvar_threshold`` (``mu_bar``): None
     takes the checkpoint's. ``filters``: ``"both"``, ``"epistemic"``, ``"aleatoric"`` or ``"none"``.
     ``fallback``: what to do when nothing survives (module docstring); ``evade_horizon_s``: the
-    look-ahead (s) of the ``"evade"`` fallback (None: the features' ``CV_HORIZON_S``). ``select``: which survivor is
+    look-ahead (s) of the ``"evade"`` fallback (None: the features' ``CV_HORIZON_S``) and
+    ``evade_clearance_m`` the clearance (m) it deems enough (:class:`~lrmpc.learning.learned_risk.LearnedRisk`). ``select``: which survivor is
     taken, ``"mean"`` (the paper: the lowest mixture-mean risk) or ``"cvar"`` (the lowest worst-case
     CVaR at ``eps``: risk-averse, it prefers candidates whose risk the ensemble is sure is low).
     ``guide`` defaults to
@@ -55,6 +56,7 @@ class LRMPCConfig(HRMPCConfig):
     filters: str = "both"
     fallback: str = "heuristic"
     evade_horizon_s: float | None = None
+    evade_clearance_m: float | None = None
     select: str = "mean"
 
     def __post_init__(self):
@@ -69,6 +71,8 @@ class LRMPCConfig(HRMPCConfig):
             raise ValueError(f"fallback must be one of {FALLBACKS}, got {self.fallback!r}")
         if self.evade_horizon_s is not None and not self.evade_horizon_s > 0:
             raise ValueError(f"evade_horizon_s must be > 0 s, got {self.evade_horizon_s}")
+        if self.evade_clearance_m is not None and not self.evade_clearance_m >= 0:
+            raise ValueError(f"evade_clearance_m must be >= 0 m, got {self.evade_clearance_m}")
         if self.cvar_eps is not None and not 0 < self.cvar_eps < 1:
             raise ValueError(f"cvar_eps must be in (0, 1), got {self.cvar_eps}")
 
@@ -147,4 +151,5 @@ class LRMPCPlanner(RiskMPCPlanner):
             fallback=c.fallback,
             heuristic=HeuristicRisk(c.risk),
             evade_horizon_s=c.evade_horizon_s,
+            evade_clearance_m=c.evade_clearance_m,
         )
