@@ -101,6 +101,7 @@ import math
 import numba
 import numpy as np
 
+from lrmpc.sim.geometry import swept_min_distance
 from lrmpc.sim.types import Observation
 
 FEATURE_NAME = "lrmpc-risk-features"
@@ -417,11 +418,8 @@ def cv_clearance(obs: Observation, candidates, horizon_s: float = CV_HORIZON_S, 
     )  # fmt: skip
     gap = out[:, feature_names(0, 5).index("cand_cv_gap")].astype(np.float64)
     if len(o.centers):
-        move = cands - r.position  # (M, 2)
-        rel = np.asarray(o.centers, float) - r.position  # (O, 2)
-        length2 = np.maximum(np.einsum("md,md->m", move, move), 1e-18)
-        s = np.clip(rel @ move.T / length2, 0.0, 1.0)  # (O, M): the move's point nearest to each centre
-        nearest = np.linalg.norm(s[..., None] * move[None] - rel[:, None], axis=-1)
+        centres = np.asarray(o.centers, float)[:, None]  # (O, 1, 2)
+        nearest = swept_min_distance(r.position - centres, cands[None] - centres)  # (O, M): move to centre
         obstacle_gap = nearest - np.asarray(o.radii, float)[:, None] - r.radius
         gap = np.minimum(gap, np.minimum(obstacle_gap.min(axis=0), view))
     return gap

@@ -256,6 +256,7 @@ def train_penn(
             vt, vv = lv[tr], lv[va]
 
     ranked = cfg.rank_weight > 0
+    dec_v, tau = None, 1.0  # the ranking term's validation decisions and temperature (normalised units)
     if ranked:
         from lrmpc.learning.dataset import decision_ids
 
@@ -310,9 +311,7 @@ def train_penn(
         train_loss = (sums / n).tolist()
         model.eval()
         with torch.no_grad():
-            val_loss = _chunked_loss(
-                model, xv, yv, vv, cfg.beta_nll, dec_v if ranked else None, cfg.rank_weight, tau if ranked else 1.0
-            ).tolist()
+            val_loss = _chunked_loss(model, xv, yv, vv, cfg.beta_nll, dec_v, cfg.rank_weight, tau).tolist()
 
         curve["epoch"].append(epoch)
         was_active = active.clone()
