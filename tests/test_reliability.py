@@ -104,8 +104,10 @@ def test_a_signal_stops_the_run_at_once_and_writes_no_interrupted_episode(tmp_pa
 
 @linux_only
 def test_a_signal_inside_the_mpc_solve_is_raised_not_absorbed_as_a_solver_failure():
-    """CasADi consumes a KeyboardInterrupt raised during a solve or a symbolic operation; the
-    controller's own ``except Exception`` used to turn what was left into a fallback."""
+    """CasADi consumes a KeyboardInterrupt raised during a solve or a symbolic operation, or raises
+    an error of its own in its place (fatrop: a RuntimeError), which the controller's own
+    ``except Exception`` would take for a failed solve. The signal is sent at several delays, so that it
+    lands in different parts of a solve."""
     from lrmpc.planning.registry import make_planner
     from lrmpc.sim.simulator import CrowdSim
 
@@ -116,13 +118,22 @@ def test_a_signal_inside_the_mpc_solve_is_raised_not_absorbed_as_a_solver_failur
         planner = make_planner("hr-mpc")
         planner.reset(seed=0)
         planner.act(obs)  # the CasADi problem is built
-        timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))
-        deadline = time.monotonic() + 5.0
-        timer.start()
-        with pytest.raises(KeyboardInterrupt):
-            while time.monotonic() < deadline:  # ~99% of this loop's time is inside the solver
-                planner.act(obs)
-        timer.cancel()
+
+        def interrupted(delay: float) -> bool:
+            timer = threading.Timer(delay, os.kill, (os.getpid(), signal.SIGINT))
+            deadline = time.monotonic() + delay + 2.0
+            try:
+                timer.start()
+                while time.monotonic() < deadline:  # ~99% of this loop's time is inside the solver
+                    planner.act(obs)
+            except KeyboardInterrupt:
+                return True
+            finally:
+                timer.join()
+            return False
+
+        delays = (0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4)
+        assert [d for d in delays if not interrupted(d)] == []  # the delays whose signal was absorbed
     finally:
         signal.signal(signal.SIGINT, previous)
 
@@ -146,8 +157,22 @@ def test_unswallowed_raises_a_signal_that_a_library_caught():
         with pytest.raises(interrupts.Interrupted) as caught, interrupts.unswallowed():
             swallowing_library_call()
         assert caught.value.exit_code == 130
+
+        def replacing_library_call():  # what CasADi's fatrop interface does: its own error instead
+            swallowing_library_call()
+            raise RuntimeError("Error in Function::call for 'dcbf_mpc' [FatropInterface]")
+
+        with pytest.raises(interrupts.Interrupted) as caught:
+            try:
+                with interrupts.unswallowed():
+                    replacing_library_call()
+            except Exception:  # noqa: BLE001 - a controller's fallback: the signal must not end here
+                pass
+        assert isinstance(caught.value.__cause__, RuntimeError)
         with interrupts.unswallowed():  # nothing arrived: nothing raised
             pass
+        with pytest.raises(ValueError), interrupts.unswallowed():  # nor does an error of the block's own
+            raise ValueError("not a signal")
     finally:
         interrupts.restore(previous)
         signal.signal(signal.SIGINT, inherited)

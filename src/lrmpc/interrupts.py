@@ -15,6 +15,11 @@ exception (any CasADi call: its Python conversions run inside C++ ``try`` blocks
     with interrupts.unswallowed():
         out = solver(...)  # a signal that arrives (and is swallowed) in here is raised at the end
 
+A library may also swallow the signal and raise an error of its own instead (CasADi's fatrop
+interface turns it into a ``RuntimeError`` "Error in Function::call"), which a caller's
+``except Exception`` would absorb: :func:`unswallowed` raises :class:`Interrupted` in its place,
+from that error.
+
 The exit status of an interrupted command is ``128 + signal number``: 130 for SIGINT, 143 for SIGTERM.
 """
 
@@ -95,10 +100,16 @@ def install_if_default() -> None:
 @contextlib.contextmanager
 def unswallowed() -> Iterator[None]:
     """Raise :class:`Interrupted` at the end of the block if a signal arrived during it and the
-    block did not raise it (see the module docstring). Nests; also a decorator."""
+    block did not raise it, whether the block returned or raised an ``Exception`` (the error a
+    library raised in the signal's place; see the module docstring). Nests; also a decorator."""
     install_if_default()
     start = _count
-    yield
+    try:
+        yield
+    except Exception as exc:
+        if _count != start:
+            raise Interrupted(_last) from exc
+        raise
     raise_if_since(start)
 
 
