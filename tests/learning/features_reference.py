@@ -48,7 +48,9 @@ class _Scene:
     obst_index: int | None  # its index in all_pos (None: no obstacle)
 
 
-def _scene(obs: Observation, guide, k_humans: int, view: float) -> _Scene:
+def _scene(obs: Observation, guide, k_humans: int, view: float, within: float) -> _Scene:
+    """The decision's fixed part: distances capped at ``view`` m, obstacles within ``view`` m, humans
+    within ``within`` m."""
     r = obs.robot
     pos = np.asarray(r.position, float)
     R = guide_frame(obs, guide)
@@ -64,7 +66,7 @@ def _scene(obs: Observation, guide, k_humans: int, view: float) -> _Scene:
     near, near_vel, human_vel = np.zeros(0, int), empty, empty
     all_pos, all_reach = [empty], [np.zeros(0)]
     h_pos = np.asarray(obs.humans.positions, float).reshape(-1, 2)
-    seen = np.hypot(*(h_pos - pos).T) <= view if len(h_pos) else np.zeros(0, bool)
+    seen = np.hypot(*(h_pos - pos).T) <= within if len(h_pos) else np.zeros(0, bool)
     n_seen = int(seen.sum())
     if n_seen:
         rel = (h_pos[seen] - pos) @ R.T
@@ -139,13 +141,13 @@ def reference_features(
     """Features ``(M, D)`` float32 of ``candidates`` ``(M, 2)`` (world frame) for one observation.
 
     ``guide`` ``(2,)`` is the guide waypoint (world frame). ``view_range`` m: the range ``R`` that
-    bounds every distance (None: the observation's sensing range; a model trained with a shorter
-    range passes its own). Columns as :data:`FEATURE_SCHEMA` (see the module docstring);
+    bounds every distance and within which obstacles count (None: the observation's sensing range);
+    humans count within ``min(R, obs.sensing_range)``. Columns as :data:`FEATURE_SCHEMA` (see the module docstring);
     ``D = 20 + 8 * k_humans``.
     """
     cands = np.asarray(candidates, float).reshape(-1, 2)
-    view = float(obs.sensing_range if view_range is None else min(view_range, obs.sensing_range))
-    sc = _scene(obs, guide, k_humans, view)
+    view = float(obs.sensing_range if view_range is None else view_range)
+    sc = _scene(obs, guide, k_humans, view, min(view, obs.sensing_range))
     rel = (cands - np.asarray(obs.robot.position, float)) @ sc.R.T  # (M, 2)
     m = len(cands)
     dist = np.hypot(rel[:, 0], rel[:, 1])
@@ -205,12 +207,12 @@ def reference_cv_columns(
 
     horizon = CV_HORIZON_S if horizon is None else float(horizon)
     cands = np.asarray(candidates, float).reshape(-1, 2)
-    view = float(obs.sensing_range if view_range is None else min(view_range, obs.sensing_range))
+    view = float(obs.sensing_range if view_range is None else view_range)
     p, r = np.asarray(obs.robot.position, float), obs.robot
     t = np.linspace(0.0, horizon, samples)
     hp, hv, hr = obs.humans.positions, obs.humans.velocities, obs.humans.radii
     d0 = np.linalg.norm(hp - p, axis=1)
-    seen = np.flatnonzero(d0 <= view)
+    seen = np.flatnonzero(d0 <= min(view, obs.sensing_range))
     near = seen[np.argsort(d0[seen], kind="stable")][:k_humans]
     out = np.full((len(cands), 2 + k_humans), view)
     out[:, 1] = 1.0

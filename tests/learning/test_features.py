@@ -252,6 +252,25 @@ def test_features_are_bounded_by_the_view_range_in_any_arena():
     assert f5[:, COL["cand_min_gap"]].max() <= 5.0 and f8[:, COL["human0_seg_gap"]].max() > 5.0
 
 
+def test_a_shorter_sensor_reads_as_the_training_sensor_with_nothing_beyond_it():
+    """A 3 m sensor seen through a 5 m view: what it senses has the features a 5 m sensor gives when
+    no human lies beyond 3 m (the obstacles are the map: the one 3.2 m away counts); with nothing
+    near, every gap reads 5 m (the data's "nothing"), not 3."""
+    humans, hvel = [[1.0, 1.0], [-2.0, 0.5]], [[0.5, 0.0], [0.0, -1.0]]
+    cands = np.array([[2.0, 0.0], [0.0, 3.0], [-1.0, -1.0], [0.0, 0.0]])
+    kwargs = dict(humans=humans, hvel=hvel, goal=(0.0, 12.0), obstacles=[[2.5, 2.5]], oradii=[0.3])
+    short = candidate_features(make_obs(sensing_range=3.0, **kwargs), cands, (0.0, 5.0), view_range=5.0)
+    full = candidate_features(make_obs(sensing_range=5.0, **kwargs), cands, (0.0, 5.0))
+    np.testing.assert_array_equal(short, full)
+    assert short[0, COL["goal_dist"]] == pytest.approx(5.0)
+    empty = candidate_features(make_obs(sensing_range=3.0), cands, (0.0, 5.0), view_range=5.0)
+    for name in ("cand_min_gap", "human0_seg_gap", "obst_seg_gap", "cand_cv_gap", "human0_cv_gap"):
+        assert np.all(empty[:, COL[name]] == 5.0), name
+    # beyond the 3 m sensor: a human at 4 m is left out even through the 5 m view
+    far = candidate_features(make_obs(humans=[[4.0, 0.0]], sensing_range=3.0), cands, (0.0, 5.0), view_range=5.0)
+    np.testing.assert_array_equal(far, empty)
+
+
 def _random_scene(rng, trial):
     """A scene with 0-39 humans (some standing, some beyond the range), 0-3 obstacles, a sensing
     range of 4, 5 or 8 m; degenerate cases in turn: goal on the robot, guide on the robot."""
@@ -317,7 +336,7 @@ def test_constant_velocity_closest_approach_equals_brute_force():
         ref = reference_cv_columns(obs, cands, k, view)
         # sampled every 0.5 ms: at a relative speed below 4 m/s the sampled minimum is within 1 mm
         np.testing.assert_allclose(got[:, [0, *range(2, 2 + k)]], ref[:, [0, *range(2, 2 + k)]], atol=1e-3)
-        cap = obs.sensing_range if view is None else min(view, obs.sensing_range)
+        cap = obs.sensing_range if view is None else view
         clear = got[:, 0] < cap - 1e-3  # the time of the closest approach, where it is within the range
         np.testing.assert_allclose(got[clear, 1], ref[clear, 1], atol=2e-3)
 
@@ -347,7 +366,7 @@ def test_cv_clearance_matches_dense_sampling_at_any_horizon():
             obstacle_gap = np.minimum(obstacle_gap, np.linalg.norm(path - c, axis=-1).min(axis=1) - radius - r.radius)
         for horizon in (1.0, 3.0, 7.5):
             humans = reference_cv_columns(obs, cands, 0, view, horizon=horizon)[:, 0]
-            cap = obs.sensing_range if view is None else min(view, obs.sensing_range)
+            cap = obs.sensing_range if view is None else view
             ref = np.minimum(humans, np.minimum(obstacle_gap, cap))
             np.testing.assert_allclose(cv_clearance(obs, cands, horizon, view), ref, atol=2e-3)
     assert any(len(obs.obstacles.centers) for obs, *_ in _random_cases(4, 20))  # obstacles were tested

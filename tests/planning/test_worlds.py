@@ -70,6 +70,20 @@ def test_candidates_look_ahead_and_dt_follow_the_observation():
         assert planner._controller.config.dt == pytest.approx(0.1)
 
 
+@pytest.mark.parametrize("method", ["lr-mpc", "lr-mpc-outcome"])
+def test_a_shorter_sensor_than_the_penns_scores_candidates_as_its_training_sensor(method):
+    """With a 3 m sensor (the PENNs learned with 5 m) the candidates stay within the 3 m that is sensed,
+    and with nothing sensed the PENN scores them exactly as through its 5 m training sensor."""
+    planner = make_planner(method)
+    bounds = (-20.0, -20.0, 40.0, 20.0)
+    with pytest.warns(RuntimeWarning, match="sees only 3 m"):
+        ex = planner.act(_obs(3.0, bounds), explain=True).explanation
+    reach = np.linalg.norm(ex["candidates"] - (-15.0, 0.0), axis=1)
+    assert reach.max() == pytest.approx(3.0)
+    trained = planner.risk_model.score(_obs(5.0, bounds), ex["candidates"], ex["guide_waypoint"])
+    np.testing.assert_allclose(ex["mu"], trained.mean, rtol=1e-6)
+
+
 def test_multi_rrt_guide_plans_in_the_known_map_or_around_robot_and_goal():
     from lrmpc.planning.hr_mpc import HRMPCPlanner
 

@@ -6,11 +6,14 @@ world x-axis when that coincides too). Risk does not depend on the world's orien
 makes the features rotation invariant and the data go further; no world heading is stored.
 Angles appear as ``(cos, sin)`` pairs, never raw (no wrap-around at +-pi).
 
-Scale. Every distance is bounded by the *view range* ``R`` (m): the sensing range of the observation,
-or the range the model was trained with when that is shorter (:func:`candidate_features`'s
-``view_range``). Humans and obstacles farther than ``R`` are not in the features, gaps are capped at
-``R`` and the goal is a bearing plus a distance capped at ``R``; so the features of any arena, of
-any size or shape, lie in the range of the training data.
+Scale. Every distance is bounded by the *view range* ``R`` (m): the sensing range the model was
+trained with (:func:`candidate_features`'s ``view_range``; None: the observation's). Obstacles (the
+map) whose surface lies beyond ``R`` and humans beyond ``min(R, sensing range)`` are not in the
+features, gaps are capped at ``R`` and the goal is a bearing plus a distance capped at ``R``; so the
+features of any arena, of any size or shape, lie in the range of the training data. A sensor
+shorter than ``R`` shows fewer humans, but the scene reads as it would to the training sensor with
+nothing beyond: with nothing near, a gap is ``R``, not the shorter range (which the model would
+read as something at that distance).
 
 Schema version 4 (``K = k_humans``, 8 by default, ``D = 20 + 8 K`` = 84):
 
@@ -195,8 +198,8 @@ def candidate_features(
     """Features ``(M, D)`` float32 of ``candidates`` ``(M, 2)`` (world frame) for one observation.
 
     ``guide`` ``(2,)`` is the guide waypoint (world frame). ``view_range`` m: the range ``R`` that
-    bounds every distance (None: the observation's sensing range; a model trained with a shorter
-    range passes its own). Columns as :func:`feature_schema` of ``version`` (see the module
+    bounds every distance, the model's training sensing range (None: the observation's sensing
+    range); obstacles are included within ``R``, humans within ``min(R, obs.sensing_range)``. Columns as :func:`feature_schema` of ``version`` (see the module
     docstring); ``D = 22 + 9 * k_humans`` (version 4: ``20 + 8 * k_humans``, the same first
     columns). One compiled pass over all candidates (:func:`_fill_features`).
     """
@@ -204,16 +207,23 @@ def candidate_features(
         raise ValueError(f"k_humans must be >= 0, got {k_humans}")
     dim = feature_dim(k_humans, version)
     cands = _f64(candidates, 2)
-    view = float(obs.sensing_range if view_range is None else min(view_range, obs.sensing_range))
+    cap, seen = _ranges(obs, view_range)
     r, h, o = obs.robot, obs.humans, obs.obstacles
     out = np.empty((len(cands), dim), np.float32)
     _fill_features(
         _f64(r.position), _f64(r.velocity), float(r.radius), _f64(r.goal), _f64(guide),
         _f64(h.positions, 2), _f64(h.velocities, 2), _f64(h.radii),
-        _f64(o.centers, 2), _f64(o.radii), cands, int(k_humans), view, FLOW_SAMPLES,
+        _f64(o.centers, 2), _f64(o.radii), cands, int(k_humans), cap, seen, FLOW_SAMPLES,
         float(r.v_max), CV_HORIZON_S if version >= 5 else 0.0, out,
     )  # fmt: skip
     return out
+
+
+def _ranges(obs: Observation, view_range: float | None) -> tuple[float, float]:
+    """The cap ``R`` (m) of every distance (``view_range``; None: the sensor's) and the range (m)
+    within which humans are included (the shorter of ``R`` and the sensor's)."""
+    cap = float(obs.sensing_range if view_range is None else view_range)
+    return cap, min(cap, float(obs.sensing_range))
 
 
 def _f64(a, width: int | None = None) -> np.ndarray:
@@ -250,13 +260,14 @@ def _cv_closest(px, py, hvx, hvy, ux, uy, t_reach, horizon):
 
 @numba.njit(cache=True)
 def _fill_features(
-    pos, vel, radius, goal, guide, h_pos, h_vel, h_rad, o_cen, o_rad, cands, k_humans, view, flow_samples,
+    pos, vel, radius, goal, guide, h_pos, h_vel, h_rad, o_cen, o_rad, cands, k_humans, view, seen, flow_samples,
     v_max, cv_horizon, out,
 ):  # fmt: skip
     """Write the features of ``cands`` ``(M, 2)`` into ``out`` ``(M, D)`` (module docstring): world-frame
     robot position / velocity / goal and guide waypoint ``(2,)``, radius (m); humans ``h_pos``,
     ``h_vel`` ``(H, 2)``, ``h_rad`` ``(H,)``; obstacles ``o_cen`` ``(O, 2)``, ``o_rad`` ``(O,)``;
-    ``k_humans`` human slots; ``view``: the range ``R`` (m); ``flow_samples`` points per move for
+    ``k_humans`` human slots; ``view``: the cap ``R`` (m) of every distance and the range within which
+    obstacles are included; ``seen`` (m): the range within which humans are included; ``flow_samples`` points per move for
     ``cand_flow``; ``v_max`` (m/s) and ``cv_horizon`` (s) of the constant-velocity closest approach,
     whose columns (version 5) are written when ``cv_horizon > 0`` (``D = 22 + 9 k_humans``, else
     ``20 + 8 k_humans``)."""
@@ -288,7 +299,7 @@ def _fill_features(
     n_h = 0
     for i in range(n_h_all):
         dx, dy = h_pos[i, 0] - pos[0], h_pos[i, 1] - pos[1]
-        if math.hypot(dx, dy) <= view:
+        if math.hypot(dx, dy) <= seen:
             all_pos[n_h, 0], all_pos[n_h, 1] = _to_frame(ax, ay, dx, dy)
             all_reach[n_h] = h_rad[i] + radius
             hv[n_h, 0], hv[n_h, 1] = _to_frame(ax, ay, h_vel[i, 0], h_vel[i, 1])
@@ -408,13 +419,13 @@ def cv_clearance(obs: Observation, candidates, horizon_s: float = CV_HORIZON_S, 
     if not horizon_s > 0:
         raise ValueError(f"horizon_s must be > 0 s, got {horizon_s}")
     cands = _f64(candidates, 2)
-    view = float(obs.sensing_range if view_range is None else min(view_range, obs.sensing_range))
+    view, seen = _ranges(obs, view_range)
     r, h, o = obs.robot, obs.humans, obs.obstacles
     out = np.empty((len(cands), feature_dim(0, 5)), np.float32)
     _fill_features(
         _f64(r.position), _f64(r.velocity), float(r.radius), _f64(r.goal), _f64(r.goal),
         _f64(h.positions, 2), _f64(h.velocities, 2), _f64(h.radii),
-        _f64(o.centers, 2), _f64(o.radii), cands, 0, view, FLOW_SAMPLES, float(r.v_max), float(horizon_s), out,
+        _f64(o.centers, 2), _f64(o.radii), cands, 0, view, seen, FLOW_SAMPLES, float(r.v_max), float(horizon_s), out,
     )  # fmt: skip
     gap = out[:, feature_names(0, 5).index("cand_cv_gap")].astype(np.float64)
     if len(o.centers):

@@ -16,13 +16,16 @@ go to the lowest mixture mean). Such a decision reports ``fallback = "filter-ale
 ``"filter-epistemic"``.
 
 Other worlds. The model sees the world through its *view range*: the sensing range of the data it
-was trained on (``header["data"]["view_range_m"]``), or the robot's, when that is shorter. With a
-longer sensor than in training it scores candidates and humans within its own range (the MPC keeps
-every sensed human in its constraints) and warns once; with a shorter one it warns once that it
-sees less than it learned with. When every candidate is out of its data (all rejected by the
-epistemic filter) for ``OOD_WARN_DECISIONS`` decisions in a row, it warns once; the fallback keeps
-the robot driving. Every decision records the share of candidates the epistemic filter rejected
-(``stats["epistemic_rejected"]``), so out-of-distribution use shows in the benchmark report.
+was trained on (``header["data"]["view_range_m"]``), or the robot's, when that is shorter; its
+features cap every distance at the training range. With a longer sensor than in training it scores
+candidates and humans within its own range (the MPC keeps every sensed human in its constraints)
+and warns once; with a shorter one it warns once that it sees less than it learned with, and scores
+the candidates within the sensor's range as its training sensor would with nothing beyond (with
+nothing near, a gap reads as the training range, not as something at the sensing edge). When every
+candidate is out of its data (all rejected by the epistemic filter) for ``OOD_WARN_DECISIONS``
+decisions in a row, it warns once; the fallback keeps the robot driving. Every decision records the
+share of candidates the epistemic filter rejected (``stats["epistemic_rejected"]``), so
+out-of-distribution use shows in the benchmark report.
 """
 
 from __future__ import annotations
@@ -97,6 +100,7 @@ class LearnedRisk:
             warnings.warn(message, RuntimeWarning, stacklevel=3)
 
     def view_range(self, obs: Observation) -> float:
+        """The range (m) it scores in: the sensor's, or the training sensor's when that is shorter."""
         sensed = float(obs.sensing_range)
         if self.trained_range is None or abs(sensed - self.trained_range) < 1e-9:
             return sensed
@@ -111,7 +115,7 @@ class LearnedRisk:
         self._warn_once(
             "range",
             f"{self.name}: the PENN was trained with a {self.trained_range:g} m sensing range and sees only "
-            f"{sensed:g} m here: its risk is outside its data near the sensing edge",
+            f"{sensed:g} m here: it does not know what lies beyond",
         )
         return sensed
 
@@ -119,7 +123,8 @@ class LearnedRisk:
         from lrmpc.learning.features import candidate_features
 
         view = self.view_range(obs)
-        feats = candidate_features(obs, candidates, guide_point, self.k_humans, view, self.feature_version)
+        cap = view if self.trained_range is None else self.trained_range  # "nothing near" as in the data
+        feats = candidate_features(obs, candidates, guide_point, self.k_humans, cap, self.feature_version)
         mu, var = self.penn.predict(feats)
         f = filter_candidates(mu, var, self.jrd_threshold, self.cvar_eps, self.cvar_threshold, self.select)
         all_ood = not f.epistemic_ok.any()
@@ -140,7 +145,7 @@ class LearnedRisk:
             from lrmpc.learning.features import CV_HORIZON_S, cv_clearance
 
             horizon = CV_HORIZON_S if self.evade_horizon_s is None else self.evade_horizon_s
-            gap = cv_clearance(obs, candidates, horizon, view)
+            gap = cv_clearance(obs, candidates, horizon, cap)
             enough = gap.max() if self.evade_clearance_m is None else min(gap.max(), self.evade_clearance_m)
             choice = int(np.argmin(np.where(gap >= enough, f.risk, np.inf)))
         explanation.update(

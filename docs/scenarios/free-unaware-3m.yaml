@@ -1,0 +1,6 @@
+# The paper's free-unaware scenario seen through a 3 m sensor (the PENNs learned with 5 m):
+# docs/worlds.md, "A sensor shorter than the PENN's".
+name: free-unaware-3m
+robot: {start: [-8, -8], goal: [8, 8], sensing_range: 3.0}
+crowd:
+  aware: false
