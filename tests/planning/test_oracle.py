@@ -1,5 +1,7 @@
 """The MPC's per-stage human predictions and the privileged oracle."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -10,7 +12,7 @@ from lrmpc.eval.metrics import episode_record  # noqa: E402
 from lrmpc.eval.report import headroom_lines  # noqa: E402
 from lrmpc.planning.mpc import MPCConfig  # noqa: E402
 from lrmpc.planning.mpc.controller import DCBFController  # noqa: E402
-from lrmpc.planning.oracle import HumanFuture, OraclePlanner  # noqa: E402
+from lrmpc.planning.oracle import HumanFuture, OraclePlanner, OutcomeOraclePlanner  # noqa: E402
 from lrmpc.planning.registry import make_planner  # noqa: E402
 from lrmpc.sim.geometry import integrate_single_integrator  # noqa: E402
 from lrmpc.sim.scenario import builtin_scenario  # noqa: E402
@@ -81,17 +83,19 @@ def test_predictions_enter_the_constraints():
     assert np.linalg.norm(cv.trajectory - h.positions[0], axis=1).min() < eta  # CV: it walks away
 
 
-def test_oracle_gets_the_true_future_through_the_runner_and_is_marked_privileged():
+@pytest.mark.parametrize("oracle", ["oracle", "oracle-outcome"])
+def test_oracle_gets_the_true_future_through_the_runner_and_is_marked_privileged(oracle):
     s = builtin_scenario("free-unaware")
-    trace = run_episode(make_planner("oracle"), s, seed=0, episode=1, guard=False)
+    trace = run_episode(make_planner(oracle), s, seed=0, episode=1, guard=False)
     assert trace.privileged and episode_record(trace)["privileged"] is True
     assert "privileged" not in episode_record(run_episode(make_planner("orca"), s, seed=0, episode=1))
 
 
-def test_oracle_predictions_are_the_simulators_real_future():
+@pytest.mark.parametrize("oracle", ["oracle", "oracle-outcome"])
+def test_oracle_predictions_are_the_simulators_real_future(oracle):
     s = builtin_scenario("free-unaware")
     sim = CrowdSim(s, seed=2, episode=0)
-    planner = OraclePlanner()
+    planner = make_planner(oracle)
     obs = sim.observe()
     pos, present = sim.true_future(planner.future_steps)
     planner.observe_future(HumanFuture(sim.time, sim.dt, pos, present))
@@ -105,8 +109,25 @@ def test_oracle_predictions_are_the_simulators_real_future():
 
 def test_oracle_without_its_future_refuses_to_act():
     sim = CrowdSim(builtin_scenario("free-unaware"), seed=0, episode=0)
-    with pytest.raises(RuntimeError, match="privileged"):
-        OraclePlanner().act(sim.observe())
+    for planner in (OraclePlanner(), make_planner("oracle-outcome")):
+        with pytest.raises(RuntimeError, match=f"{planner.name} is privileged"):
+            planner.act(sim.observe())
+
+
+def test_oracle_outcome_is_lr_mpc_outcome_but_for_the_predictions():
+    """The same config as ``lr-mpc-outcome``; with no human sensed the MPC has nothing to predict,
+    so both take the same action."""
+    from lrmpc.planning.registry import method_config
+
+    oracle, plain = method_config("oracle-outcome"), method_config("lr-mpc-outcome")
+    assert oracle == plain and isinstance(make_planner("oracle-outcome"), OutcomeOraclePlanner)
+    free = builtin_scenario("free-unaware")
+    sim = CrowdSim(free.replace(crowd=dataclasses.replace(free.crowd, n_humans=(0, 0))), seed=0, episode=0)
+    obs = sim.observe()
+    a, b = make_planner("oracle-outcome"), make_planner("lr-mpc-outcome")
+    pos, present = sim.true_future(a.future_steps)
+    a.observe_future(HumanFuture(sim.time, sim.dt, pos, present))
+    np.testing.assert_array_equal(a.act(obs).velocity, b.act(obs).velocity)
 
 
 def test_headroom_line():

@@ -26,6 +26,7 @@ from lrmpc.planning.registry import (
     method_config,
     method_names,
     paper_methods,
+    privileged_methods,
     reproduced_methods,
     spec,
 )
@@ -127,7 +128,10 @@ def test_the_demo_takes_the_toy_checkpoint_and_a_flag_no_method_has_is_one_clear
 
 
 def test_specs_order_lists_and_paper_names(toy):
-    assert method_names() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc", "lr-mpc-outcome", "toy", "oracle"]
+    assert method_names() == [
+        "orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc", "lr-mpc-outcome", "toy", "oracle", "oracle-outcome"
+    ]  # fmt: skip
+    assert privileged_methods() == ["oracle", "oracle-outcome"]
     assert paper_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc"]  # the toy is not in the paper
     # lrmpc reproduce: the paper's methods and their variants
     assert reproduced_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc", "lr-mpc-outcome"]

@@ -93,6 +93,14 @@ def unregister(name: str) -> None:
 
 #: the paper's DCBF-MPC cost, eq. (a): terminal cost and control effort only (no final-approach stage cost)
 PAPER_MPC = {"mpc": {"q_goal_stage": 0.0}}
+#: what ``lr-mpc-outcome`` (and its privileged ``oracle-outcome``) set over LR-MPC's defaults
+OUTCOME_OPTIONS = {"checkpoint": "outcome", "fallback": "evade"}
+OUTCOME_CHECKPOINT = Artefact(
+    "checkpoint",
+    "checkpoint",
+    "PENN risk checkpoint (outcome labels) of lrmpc train-risk",
+    default="lrmpc.planning.lr_mpc:shipped_outcome_checkpoint",
+)
 
 for _spec in (
     PlannerSpec("orca", "lrmpc.planning.orca:OrcaPlanner", "ORCA", paper="ORCA", order=10),
@@ -138,20 +146,22 @@ for _spec in (
         "lr-mpc-outcome",
         "lrmpc.planning.lr_mpc:LRMPCPlanner",
         "LR-MPC, outcome-learned risk",
-        options={"checkpoint": "outcome", "fallback": "evade"},
+        options=OUTCOME_OPTIONS,
         variant_of="lr-mpc",
         paper_options=PAPER_MPC,
         order=55,
-        artefacts=(
-            Artefact(
-                "checkpoint",
-                "checkpoint",
-                "PENN risk checkpoint (outcome labels) of lrmpc train-risk",
-                default="lrmpc.planning.lr_mpc:shipped_outcome_checkpoint",
-            ),
-        ),
+        artefacts=(OUTCOME_CHECKPOINT,),
     ),
     PlannerSpec("oracle", "lrmpc.planning.oracle:OraclePlanner", "Oracle (privileged)", order=90, privileged=True),
+    PlannerSpec(
+        "oracle-outcome",
+        "lrmpc.planning.oracle:OutcomeOraclePlanner",
+        "Oracle, outcome-learned risk (privileged)",
+        options=OUTCOME_OPTIONS,
+        order=95,
+        artefacts=(OUTCOME_CHECKPOINT,),
+        privileged=True,
+    ),
 ):
     register(_spec)
 
