@@ -5,8 +5,8 @@ Each step: ``obs = sim.observe()``; the observation faults of the run (``faults`
 (:mod:`lrmpc.planning.guard`, on by default: this is the one place the benchmark applies it) decides;
 the simulator steps with the true state.
 
-The privileged channel: a planner that declares ``privileged = True`` (only ``oracle``,
-:mod:`lrmpc.planning.oracle`) is given, before each decision, the humans' true future
+The privileged channel: a planner that declares ``privileged = True`` (the oracles ``oracle`` and
+``oracle-outcome``, :mod:`lrmpc.planning.oracle`) is given, before each decision, the humans' true future
 (:meth:`~lrmpc.sim.simulator.CrowdSim.true_future` over its ``future_steps``) through
 ``observe_future``; nothing else ever is, and its trace and record say ``privileged``.
 """
