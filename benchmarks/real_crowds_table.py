@@ -5,7 +5,9 @@
         --episodes 100 --seed 0 --workers 2 --out runs/real-crowds
     .venv/bin/python benchmarks/real_crowds_table.py runs/real-crowds
 
-One row per (scene, method): SR, collision and timeout rates with 95 % Wilson intervals, the mean
+One row per (scene, method): SR, collision and timeout rates with 95 % Wilson intervals, the share
+of episodes that ended in an unwarned collision (a pedestrian at most one decision had sensed,
+``collision_unwarned``; "-" for records without the field), the mean
 time to goal of the successful episodes, the intimate and personal zone entry / time ratios
 (:mod:`lrmpc.eval.metrics`), and the headroom ``oracle SR - method SR`` (points) when the privileged
 ``oracle`` ran. Every number comes from :func:`lrmpc.eval.aggregate.summarize` (the report's own).
@@ -38,6 +40,7 @@ def table(rows: list[dict]) -> list[str]:
         "N",
         "SR % [95 %]",
         "Coll. % [95 %]",
+        "unwarned coll. %",
         "Timeout % [95 %]",
         "T_succ s",
         "intimate entry / time",
@@ -60,6 +63,9 @@ def table(rows: list[dict]) -> list[str]:
                         str(r["n_episodes"]),
                         _pct(r, "sr"),
                         _pct(r, "collision_rate"),
+                        _num(
+                            None if r.get("collision_unwarned_mean") is None else 100 * r["collision_unwarned_mean"], 0
+                        ),
                         _pct(r, "timeout_rate"),
                         _num(r.get("time_succ_mean"), 1),
                         f"{_num(r.get('zone_intimate_entry_ratio'), 3)} / {_num(r.get('zone_intimate_time_ratio'), 3)}",

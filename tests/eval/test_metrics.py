@@ -256,6 +256,27 @@ def test_collisions_decisions_fallbacks_and_identity():
     assert (obstacle["collision_human"], obstacle["collision_obstacle"]) == (0, 1)
 
 
+def test_collision_warning_counts_the_decisions_that_sensed_the_human_hit():
+    """A walker closes in 0.6 m per 0.25 s step and hits the standing robot in the last step (T = 5);
+    another human stands 4 m away, always sensed. Sensed from instant 2: the decisions at 2, 3 and 4
+    saw it, 0.75 s. Sensed only at instant 4 (it appeared there): 0.25 s, unwarned; never: 0 s."""
+    walker = np.array([[3.0 - 0.6 * k, 0.0] for k in range(6)])
+    stander = np.tile([0.0, 4.0], (6, 1))
+    for first_seen, warning, unwarned in ((2, 0.75, 0), (4, 0.25, 1), (6, 0.0, 1)):
+        trace = make_trace(
+            np.zeros((6, 2)), np.stack([stander, walker], axis=1), dt=0.25, outcome="collision", collision_kind="human"
+        )
+        trace.visible[:, 1] = np.arange(6) >= first_seen
+        rec = episode_record(trace)
+        assert rec["collision_warning_s"] == pytest.approx(warning)
+        assert rec["collision_unwarned"] == unwarned
+    for outcome, kind in (("success", None), ("collision", "obstacle")):
+        rec = episode_record(
+            make_trace(np.zeros((3, 2)), np.zeros((3, 1, 2)) + 5, outcome=outcome, collision_kind=kind)
+        )
+        assert rec["collision_warning_s"] is None and rec["collision_unwarned"] == 0
+
+
 def test_record_is_flat_json_without_nan():
     for trace in (zone_trace(), make_trace(np.zeros((3, 2)))):
         rec = episode_record(trace)

@@ -44,6 +44,14 @@ Safety and social:
   the minimum over instants and humans, ``None`` if no pair was ever on a collision course.
 * ``collision_human`` / ``collision_obstacle`` -- ``1`` if the episode ended in a collision with a
   human / a static obstacle, else ``0`` (the simulator ends an episode at its first collision).
+* ``collision_warning_s`` -- for a collision with a human: how long the planner had seen that human,
+  ``dt`` times the number of consecutive instants ``k <= T - 1`` (the observations of the last
+  decisions, ending with the last one) at which it was within the sensing range (``visible``). The
+  human is the one with the smallest swept surface distance in the last step. ``0`` when the last
+  decision did not sense it; ``None`` for any other outcome.
+* ``collision_unwarned`` -- ``1`` for a collision with a human that at most
+  :data:`UNWARNED_DECISIONS` decisions had sensed (a pedestrian who appears next to the robot, as a
+  recorded track can; no planner can be asked to avoid it), else ``0``.
 
 Path quality:
 
@@ -111,6 +119,8 @@ STALL_SPEED_MPS = 0.1
 PROGRESS_WINDOW_S = 10.0
 #: Minimum decrease (m) of the goal distance required within every such window.
 PROGRESS_MIN_M = 0.5
+#: A collision with a human sensed by at most this many decisions counts as unwarned.
+UNWARNED_DECISIONS = 1
 #: Percentile reported as ``decision_ms_p95``.
 DECISION_PERCENTILE = 95.0
 
@@ -152,6 +162,8 @@ class Metric:
 METRICS: tuple[Metric, ...] = (
     Metric("collision_human", column="Human coll. (%)", digits=1, scale=100.0),
     Metric("collision_obstacle", column="Obst. coll. (%)", digits=1, scale=100.0),
+    Metric("collision_unwarned", column="Unwarned coll. (%)", digits=1, scale=100.0),
+    Metric("collision_warning_s", optional=True),
     Metric("min_distance_m", column="Min dist (m)", optional=True),
     Metric("min_ttc_s", column="Min TTC (s)", optional=True),
     Metric("path_efficiency", column="Path eff.", digits=3, optional=True),
@@ -213,6 +225,19 @@ def min_surface_distance(trace: EpisodeTrace) -> float | None:
     centre = swept_min_distance(rel[:-1], rel[1:])  # (T, N)
     surface = centre - trace.robot_radius - np.asarray(trace.human_radii, float)[None, :]
     return float(np.fmin.reduce(surface, axis=None, initial=np.inf))  # NaN: an absent (replayed) human
+
+
+def collision_warning(trace: EpisodeTrace) -> float | None:
+    """``collision_warning_s`` (module docstring): seconds the human hit had been sensed before the
+    collision, ``None`` unless the episode ended in a collision with a human."""
+    if trace.outcome != "collision" or trace.collision_kind != "human" or trace.n_steps < 1 or trace.n_humans == 0:
+        return None
+    rel = trace.human_positions[-2:] - trace.robot_positions[-2:, None, :]  # (2, N, 2): the last step
+    surface = swept_min_distance(rel[0], rel[1]) - trace.robot_radius - np.asarray(trace.human_radii, float)
+    hit = int(np.nanargmin(np.where(np.isnan(surface), np.inf, surface)))
+    seen = np.asarray(trace.visible, bool)[: trace.n_steps, hit][::-1]  # instants T-1, T-2, ..., 0
+    run = int(np.argmin(seen)) if not seen.all() else len(seen)
+    return float(run * trace.dt)
 
 
 def time_to_collision(rel_pos: np.ndarray, rel_vel: np.ndarray, radius: np.ndarray) -> np.ndarray:
@@ -337,6 +362,7 @@ def episode_record(trace: EpisodeTrace) -> dict:
     shortest = shortest_path_length(trace)
     success = trace.outcome == "success"
     efficiency = shortest / max(path_length, shortest) if max(path_length, shortest) > 0 else 1.0
+    warning = collision_warning(trace)
     record: dict = {
         "method": str(trace.method),
         "scenario": str(trace.scenario.name),
@@ -354,6 +380,8 @@ def episode_record(trace: EpisodeTrace) -> dict:
         "min_ttc_s": min_ttc(trace),
         "collision_human": int(trace.outcome == "collision" and trace.collision_kind == "human"),
         "collision_obstacle": int(trace.outcome == "collision" and trace.collision_kind == "obstacle"),
+        "collision_warning_s": warning,
+        "collision_unwarned": int(warning is not None and warning <= UNWARNED_DECISIONS * trace.dt + 1e-9),
         "shortest_path_m": shortest,
         "path_efficiency": float(efficiency) if success else None,
         "spl": float(efficiency) if success else 0.0,
