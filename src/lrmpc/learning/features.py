@@ -199,9 +199,10 @@ def candidate_features(
 
     ``guide`` ``(2,)`` is the guide waypoint (world frame). ``view_range`` m: the range ``R`` that
     bounds every distance, the model's training sensing range (None: the observation's sensing
-    range); obstacles are included within ``R``, humans within ``min(R, obs.sensing_range)``. Columns as :func:`feature_schema` of ``version`` (see the module
-    docstring); ``D = 22 + 9 * k_humans`` (version 4: ``20 + 8 * k_humans``, the same first
-    columns). One compiled pass over all candidates (:func:`_fill_features`).
+    range); obstacles are included within ``R``, humans within ``min(R, obs.sensing_range)``.
+    Columns as :func:`feature_schema` of ``version`` (see the module docstring);
+    ``D = 22 + 9 * k_humans`` (version 4: ``20 + 8 * k_humans``, the same first columns). One
+    compiled pass over all candidates (:func:`_fill_features`).
     """
     if k_humans < 0:
         raise ValueError(f"k_humans must be >= 0, got {k_humans}")
@@ -266,11 +267,11 @@ def _fill_features(
     """Write the features of ``cands`` ``(M, 2)`` into ``out`` ``(M, D)`` (module docstring): world-frame
     robot position / velocity / goal and guide waypoint ``(2,)``, radius (m); humans ``h_pos``,
     ``h_vel`` ``(H, 2)``, ``h_rad`` ``(H,)``; obstacles ``o_cen`` ``(O, 2)``, ``o_rad`` ``(O,)``;
-    ``k_humans`` human slots; ``view``: the cap ``R`` (m) of every distance and the range within which
-    obstacles are included; ``seen`` (m): the range within which humans are included; ``flow_samples`` points per move for
-    ``cand_flow``; ``v_max`` (m/s) and ``cv_horizon`` (s) of the constant-velocity closest approach,
-    whose columns (version 5) are written when ``cv_horizon > 0`` (``D = 22 + 9 k_humans``, else
-    ``20 + 8 k_humans``)."""
+    ``k_humans`` human slots; ``view``: the cap ``R`` (m) of every distance and the range within
+    which obstacles are included; ``seen`` (m): the range within which humans are included;
+    ``flow_samples`` points per move for ``cand_flow``; ``v_max`` (m/s) and ``cv_horizon`` (s) of the
+    constant-velocity closest approach, whose columns (version 5) are written when
+    ``cv_horizon > 0`` (``D = 22 + 9 k_humans``, else ``20 + 8 k_humans``)."""
     # the guide frame: x-axis towards the guide waypoint, else towards the goal, else the world's x
     ax, ay = guide[0] - pos[0], guide[1] - pos[1]
     n = math.hypot(ax, ay)
