@@ -260,6 +260,47 @@ def _cv_closest(px, py, hvx, hvy, ux, uy, t_reach, horizon):
 
 
 @numba.njit(cache=True)
+def _move_cv_gaps(rel_pos, vel, reach, n, ux, uy, dist, v_max, horizon, cap, gaps):
+    """The constant-velocity closest approach of one move: the robot drives a distance ``dist`` (m)
+    along the unit vector ``(ux, uy)`` at ``v_max`` (m/s), then stands; the first ``n`` humans, at
+    ``rel_pos`` ``(>= n, 2)`` relative to the robot (any frame) with velocities ``vel`` and ``reach``
+    = their radius + the robot's, walk on. Writes each human's smallest surface gap over
+    ``[0, horizon]`` s, capped at ``cap`` m, into ``gaps[:n]``; returns the smallest (``cap`` with
+    none) and when it occurs (s; ``horizon`` with none)."""
+    t_reach = dist / v_max if v_max > 0.0 else math.inf
+    mx, my = ux * v_max, uy * v_max
+    best, best_when = cap, horizon
+    for i in range(n):
+        dd, when = _cv_closest(rel_pos[i, 0], rel_pos[i, 1], vel[i, 0], vel[i, 1], mx, my, t_reach, horizon)
+        gaps[i] = min(dd - reach[i], cap)
+        if gaps[i] < best:
+            best, best_when = gaps[i], when
+    return best, best_when
+
+
+@numba.njit(cache=True)
+def _fill_cv_clearance(pos, radius, h_pos, h_vel, h_rad, cands, view, seen, v_max, horizon, out):
+    """``out[m]`` (float32, as the feature column): ``cand_cv_gap`` of each of ``cands`` ``(M, 2)``
+    over ``horizon`` s (world frame, see :func:`_fill_features` for the arguments)."""
+    rel = np.empty((h_pos.shape[0], 2))
+    vel = np.empty((h_pos.shape[0], 2))
+    reach = np.empty(h_pos.shape[0])
+    n = 0
+    for i in range(h_pos.shape[0]):
+        dx, dy = h_pos[i, 0] - pos[0], h_pos[i, 1] - pos[1]
+        if math.hypot(dx, dy) <= seen:
+            rel[n, 0], rel[n, 1], vel[n, 0], vel[n, 1] = dx, dy, h_vel[i, 0], h_vel[i, 1]
+            reach[n] = h_rad[i] + radius
+            n += 1
+    gaps = np.empty(n)
+    for m in range(cands.shape[0]):
+        rx, ry = cands[m, 0] - pos[0], cands[m, 1] - pos[1]
+        d = math.hypot(rx, ry)
+        ux, uy = (rx / d, ry / d) if d > 1e-9 else (0.0, 0.0)
+        out[m] = _move_cv_gaps(rel, vel, reach, n, ux, uy, d, v_max, horizon, view, gaps)[0]
+
+
+@numba.njit(cache=True)
 def _fill_features(
     pos, vel, radius, goal, guide, h_pos, h_vel, h_rad, o_cen, o_rad, cands, k_humans, view, seen, flow_samples,
     v_max, cv_horizon, out,
@@ -396,14 +437,7 @@ def _fill_features(
             row[c_obst + 5] = view
         if cv_horizon > 0.0:  # version 5: the constant-velocity closest approach of the move
             c_cv = c_obst + len(_OBST)
-            t_reach = d / v_max if v_max > 0.0 else math.inf
-            mx, my = ux * v_max, uy * v_max
-            cv_min, cv_when = view, cv_horizon
-            for i in range(n_h):
-                dd, when = _cv_closest(all_pos[i, 0], all_pos[i, 1], hv[i, 0], hv[i, 1], mx, my, t_reach, cv_horizon)
-                cv_gaps[i] = min(dd - all_reach[i], view)
-                if cv_gaps[i] < cv_min:
-                    cv_min, cv_when = cv_gaps[i], when
+            cv_min, cv_when = _move_cv_gaps(all_pos, hv, all_reach, n_h, ux, uy, d, v_max, cv_horizon, view, cv_gaps)
             row[c_cv], row[c_cv + 1] = cv_min, cv_when / cv_horizon
             for j in range(k_humans):
                 row[c_cv + 2 + j] = cv_gaps[near[j]] if j < n_near else view
@@ -422,13 +456,12 @@ def cv_clearance(obs: Observation, candidates, horizon_s: float = CV_HORIZON_S, 
     cands = _f64(candidates, 2)
     view, seen = _ranges(obs, view_range)
     r, h, o = obs.robot, obs.humans, obs.obstacles
-    out = np.empty((len(cands), feature_dim(0, 5)), np.float32)
-    _fill_features(
-        _f64(r.position), _f64(r.velocity), float(r.radius), _f64(r.goal), _f64(r.goal),
-        _f64(h.positions, 2), _f64(h.velocities, 2), _f64(h.radii),
-        _f64(o.centers, 2), _f64(o.radii), cands, 0, view, seen, FLOW_SAMPLES, float(r.v_max), float(horizon_s), out,
+    out = np.empty(len(cands), np.float32)
+    _fill_cv_clearance(
+        _f64(r.position), float(r.radius), _f64(h.positions, 2), _f64(h.velocities, 2), _f64(h.radii),
+        cands, view, seen, float(r.v_max), float(horizon_s), out,
     )  # fmt: skip
-    gap = out[:, feature_names(0, 5).index("cand_cv_gap")].astype(np.float64)
+    gap = out.astype(np.float64)
     if len(o.centers):
         centres = np.asarray(o.centers, float)[:, None]  # (O, 1, 2)
         nearest = swept_min_distance(r.position - centres, cands[None] - centres)  # (O, M): move to centre
