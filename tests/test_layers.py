@@ -52,11 +52,13 @@ def _calls(tree, attr: str) -> int:
     )
 
 
-def test_one_function_renames_files_into_place_and_nothing_uses_mkstemp():
+def test_two_functions_rename_into_place_and_nothing_uses_mkstemp():
+    """Files through ``atomic_path``, directories (a memory-mapped dataset) through ``atomic_directory``."""
     io_tree = ast.parse((SRC / "io.py").read_text())
+    renaming = {n.name for n in io_tree.body if isinstance(n, ast.FunctionDef) and _calls(n, "replace")}
+    assert renaming == {"atomic_path", "atomic_directory"}
     atomic = next(n for n in io_tree.body if isinstance(n, ast.FunctionDef) and n.name == "atomic_path")
     assert _calls(atomic, "replace") == 1  # os.replace(tmp, path)
-    assert (SRC / "io.py").read_text().count("os.replace(") == 1
     for path in SRC.rglob("*.py"):
         text = path.read_text(encoding="utf-8")
         assert "os.replace(" not in text or path.name == "io.py", path

@@ -1,7 +1,8 @@
 """Atomic file output and provenance.
 
 :func:`atomic_path` is the one place that writes a file atomically: a file is either absent, its
-old version, or completely written, with the permissions of a normally created file. Every writer
+old version, or completely written, with the permissions of a normally created file
+(:func:`atomic_directory` the same for a directory of files, a memory-mapped dataset). Every writer
 of the project (benchmark config, reports, figures, animations, datasets, checkpoints, weights,
 learning curves) goes through it, directly or through :func:`write_atomic`, so a run killed at any
 moment never leaves a half-written file behind. (``episodes.jsonl`` grows by fsynced appends,
@@ -56,6 +57,34 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
             raise named_os_error(exc, path) from exc
         raise
     _fsync_dir(path.parent)
+
+
+@contextlib.contextmanager
+def atomic_directory(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a new temporary directory next to ``path``; when the block succeeds, move it onto
+    ``path`` (a directory already there is moved aside first and removed after). The caller fsyncs
+    the files it writes. On an exception the temporary directory is removed and ``path`` is left as
+    it was."""
+    import shutil
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:12]}.tmp")
+    old = tmp.with_name(tmp.name + ".old")
+    try:
+        tmp.mkdir()
+        yield tmp
+        if path.exists():
+            os.replace(path, old)
+        os.replace(tmp, path)
+    except BaseException as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old.exists() and not path.exists():
+            os.replace(old, path)
+        if isinstance(exc, OSError) and exc.errno is not None:
+            raise named_os_error(exc, path) from exc
+        raise
+    _fsync_dir(path.parent)
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def named_os_error(exc: OSError, path: str | os.PathLike) -> OSError:

@@ -180,3 +180,53 @@ def test_datasets_that_do_not_fit_are_not_merged(tmp_path):
     other_cap = _saved(tmp_path, "c.npz", 2, [0, 1], collect_config={"collision_label": 20.0})
     with pytest.raises(DatasetError, match="c.npz: collision label 20.0"):
         merge_datasets([a, other_cap], ["a.npz", "c.npz"])
+
+
+def test_a_directory_dataset_is_memory_mapped_and_replaced_whole(tmp_path):
+    x, y = _data()
+    path = save_dataset(tmp_path / "big", x, y, {"label_kind": "outcome"}, groups=np.repeat(np.arange(5), 10))
+    assert sorted(p.name for p in path.iterdir()) == ["features.npy", "groups.npy", "labels.npy", "meta.json"]
+    ds = load_dataset(path)
+    assert ds.mapped and isinstance(ds.features.base, np.memmap)  # on disk, not read into memory
+    np.testing.assert_array_equal(ds.features, x)
+    np.testing.assert_array_equal(ds.labels, y)
+    assert ds.meta["counts"] == {"samples": 50, "features": D, "groups": 5}
+    assert not load_dataset(save_dataset(tmp_path / "risk.npz", x, y, {"label_kind": "outcome"})).mapped
+    save_dataset(path, x[:7], y[:7], {"label_kind": "outcome"})  # an earlier dataset directory is replaced
+    assert len(load_dataset(path)) == 7 and sorted(p.name for p in tmp_path.iterdir()) == ["big", "risk.npz"]
+    (tmp_path / "notes").mkdir()
+    with pytest.raises(DatasetError, match="notes: exists and is not a dataset directory"):
+        save_dataset(tmp_path / "notes", x, y, {"label_kind": "outcome"})
+
+
+def test_a_failed_directory_save_keeps_the_old_dataset(tmp_path, monkeypatch):
+    x, y = _data()
+    path = save_dataset(tmp_path / "big", x, y, {"label_kind": "outcome"})
+    calls = []
+
+    def full_disk(fh, a, **kw):
+        calls.append(1)
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device")
+        return real_save(fh, a, **kw)
+
+    real_save = np.save
+    monkeypatch.setattr(np, "save", full_disk)
+    with pytest.raises(OSError, match="No space left"):
+        save_dataset(path, x[:7], y[:7], {"label_kind": "outcome"})
+    monkeypatch.undo()
+    assert len(load_dataset(path)) == 50 and sorted(p.name for p in tmp_path.iterdir()) == ["big"]
+
+
+def test_a_damaged_directory_dataset_is_one_clear_error(tmp_path):
+    x, y = _data()
+    path = save_dataset(tmp_path / "d", x, y, {"label_kind": "outcome"})
+    np.save(path / "labels.npy", y[:5])
+    with pytest.raises(DatasetError, match=r"labels must have shape \(50,\)"):
+        load_dataset(path)
+    (path / "features.npy").write_bytes((path / "features.npy").read_bytes()[:1000])  # cut off
+    with pytest.raises(DatasetError, match="corrupt or truncated array features.npy"):
+        load_dataset(path)
+    (path / "meta.json").unlink()
+    with pytest.raises(DatasetError, match="not a dataset directory"):
+        load_dataset(path)

@@ -41,6 +41,30 @@ def test_train_cli_writes_checkpoint_and_curves(tmp_path, capsys):
     assert sorted(p.name for p in out.parent.iterdir()) == ["penn.curve.json", "penn.curve.png", "penn.pt"]
 
 
+def test_train_cli_streams_a_dataset_directory(tmp_path, capsys):
+    data = tiny_dataset(tmp_path / "risk")  # no .npz: a memory-mapped directory
+    out = tmp_path / "penn.pt"
+    argv = [
+        "train-risk",
+        "--data",
+        str(data),
+        "--out",
+        str(out),
+        "--max-epochs",
+        "2",
+        "--hidden",
+        "8",
+        "--batch-size",
+        "32",
+    ]
+    assert main([*argv, "--stream-rows", "100"]) == 0
+    assert "read 100 rows at a time" in capsys.readouterr().err
+    _, header = load_checkpoint(out)
+    assert header["training"]["summary"]["stream_rows"] == 100 and header["training"]["config"]["stream_rows"] == 100
+    assert main([*argv, "--stream-rows", "10"]) == 2  # fewer than a batch
+    assert "--stream-rows must be >= --batch-size (32)" in capsys.readouterr().err
+
+
 def test_train_cli_takes_several_datasets(tmp_path, capsys):
     a, b = tiny_dataset(tmp_path / "hr.npz"), tiny_dataset(tmp_path / "lr.npz", n=200)
     out = tmp_path / "penn.pt"

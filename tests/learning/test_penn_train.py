@@ -184,3 +184,65 @@ def test_input_noise_is_drawn_fresh_for_every_batch(monkeypatch):
     assert [tuple(d.shape) for d in draws[:3]] == [(3, 256, 1), (3, 256, 1), (3, 28, 1)]
     flat = [d.flatten()[:28] for d in draws]
     assert all(not torch.equal(a, b) for i, a in enumerate(flat) for b in flat[i + 1 :])
+
+
+def test_block_moments_equal_numpy_on_the_chosen_rows():
+    from lrmpc.learning.train import block_moments
+
+    rng = np.random.default_rng(3)
+    x = (rng.normal(5.0, 3.0, (1001, 4)) * [1, 10, 1e-3, 1]).astype(np.float32)
+    rows = np.sort(rng.choice(1001, 700, replace=False))
+    mean, std = block_moments(x, rows, 64)
+    np.testing.assert_allclose(mean, x[rows].astype(np.float64).mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(std, x[rows].astype(np.float64).std(axis=0), rtol=1e-10)
+
+
+def test_streamed_training_from_a_memory_mapped_dataset_learns_as_in_memory(tmp_path):
+    """The same data trained block by block from a dataset directory and all in memory: the same
+    validation NLL within 0.1; and the streamed training keeps only a block, not the data, in memory
+    (numpy's allocations, traced: 8 x the data adds less than a quarter of it, 0.06 when measured)."""
+    import tracemalloc
+
+    from lrmpc.learning.dataset import load_dataset, save_dataset
+    from lrmpc.learning.features import FEATURE_SCHEMA
+
+    d = FEATURE_SCHEMA["dim"]
+
+    def dataset(n, name):
+        rng = np.random.default_rng(0)
+        x = rng.normal(size=(n, d)).astype(np.float32)
+        y = (np.sin(x[:, 0]) + 0.1 * rng.standard_normal(n)).astype(np.float32)
+        path = save_dataset(tmp_path / name, x, y, {"label_kind": "outcome"}, groups=np.arange(n) // 100)
+        return load_dataset(path)
+
+    small = dataset(6000, "small")
+    cfg = {"lr": 3e-3, "max_epochs": 8, "batch_size": 128, "seed": 0}
+    streamed = train_penn(
+        small.features, small.labels, groups=small.groups, config=TrainConfig(stream_rows=1000, **cfg), arch=ARCH
+    )
+    whole = train_penn(
+        np.array(small.features), small.labels, groups=small.groups, config=TrainConfig(**cfg), arch=ARCH
+    )
+    assert max(streamed.summary["best_val_nll"]) < 0.0
+    assert np.abs(np.array(streamed.summary["best_val_nll"]) - whole.summary["best_val_nll"]).max() < 0.1
+    assert streamed.summary["stream_rows"] == 1000 and whole.summary["stream_rows"] is None
+
+    def peak(ds):
+        tracemalloc.start()
+        train_penn(
+            ds.features,
+            ds.labels,
+            groups=ds.groups,
+            config=TrainConfig(stream_rows=4096, max_epochs=1, batch_size=1024),
+            arch={"hidden": 8},
+        )
+        top = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        return top
+
+    one, eight = dataset(40_000, "one"), dataset(320_000, "eight")
+    peak(one)  # the first call's one-time allocations
+    grown, data = peak(eight) - peak(one), (320_000 - 40_000) * d * 4
+    assert grown < data / 4, f"{grown / 1e6:.1f} MB more for {data / 1e6:.1f} MB more data"  # in memory: 2.75 x
+    with pytest.raises(ValueError, match="stream_rows"):
+        TrainConfig(stream_rows=10, batch_size=256)

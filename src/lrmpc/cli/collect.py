@@ -29,7 +29,13 @@ def add_parser(sub) -> None:
         help="episodes per scenario (default 22: about 40k samples with 4 candidates per step)",
     )
     p.add_argument("--seed", type=int, default=1, help="training seed (default 1; 0 is refused)")
-    p.add_argument("--out", type=Path, default=Path("data/risk.npz"), help="dataset path (default data/risk.npz)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("data/risk.npz"),
+        help="dataset path: an .npz file, or a directory for a memory-mapped dataset larger than the memory "
+        "(any path without .npz; lrmpc.learning.dataset) (default data/risk.npz)",
+    )
     p.add_argument(
         "--labels",
         choices=list(LABEL_KINDS),

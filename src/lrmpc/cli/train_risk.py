@@ -23,8 +23,9 @@ def add_parser(sub) -> None:
         type=Path,
         required=True,
         action="append",
-        help="dataset .npz written by 'lrmpc collect'; repeat it to train on several at once (e.g. "
-        "HR-MPC-driven data plus data collected with --driver lr-mpc), each one's episodes kept apart in the split",
+        help="dataset written by 'lrmpc collect' (an .npz, or a directory: memory-mapped, trained on block by "
+        "block, for data larger than the memory); repeat it to train on several at once (e.g. HR-MPC-driven data "
+        "plus data collected with --driver lr-mpc; merged in memory), each one's episodes kept apart in the split",
     )
     p.add_argument("--out", type=Path, required=True, help="checkpoint path, e.g. models/penn.pt")
     p.add_argument("--seed", type=int, default=0, help="seed for split, initialisation, shuffling, noise (default 0)")
@@ -70,6 +71,13 @@ def add_parser(sub) -> None:
         help="temperature of the ranking loss's softmax, label units "
         "(default: lrmpc.learning.train.TrainConfig.rank_temperature)",
     )
+    p.add_argument(
+        "--stream-rows",
+        type=int,
+        default=None,
+        help="read the training rows from the dataset this many at a time instead of all at once "
+        "(default: lrmpc.learning.dataset.STREAM_ROWS for a single dataset directory, else all in memory)",
+    )
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument(
         "--jrd-threshold",
@@ -90,7 +98,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from lrmpc.cli.common import CliError
-    from lrmpc.learning.dataset import load_dataset, merge_datasets
+    from lrmpc.learning.dataset import STREAM_ROWS, load_dataset, merge_datasets
 
     if args.max_epochs < 1:
         raise CliError(f"--max-epochs must be >= 1, got {args.max_epochs}")
@@ -98,6 +106,8 @@ def run(args) -> int:
         raise CliError(f"--batch-size and --patience must be >= 1, got {args.batch_size}, {args.patience}")
     if args.threads < 1:
         raise CliError(f"--threads must be >= 1, got {args.threads}")
+    if args.stream_rows is not None and args.stream_rows < args.batch_size:
+        raise CliError(f"--stream-rows must be >= --batch-size ({args.batch_size}), got {args.stream_rows}")
     for flag, value in (("--hidden", args.hidden), ("--ensemble-size", args.ensemble_size)):
         if value is not None and value < 1:
             raise CliError(f"{flag} must be >= 1, got {value}")
@@ -113,6 +123,7 @@ def run(args) -> int:
         raise CliError(f"--out {args.out} is a directory; give a file path such as {args.out / 'penn.pt'}")
     data = merge_datasets([load_dataset(p) for p in args.data], [str(p) for p in args.data])  # all checks first
     data_names = ", ".join(str(p) for p in args.data)
+    stream = args.stream_rows if args.stream_rows is not None else (STREAM_ROWS if data.mapped else None)
 
     from lrmpc.learning.train import TrainConfig
     from lrmpc.pipelines.train_risk import train_risk
@@ -126,11 +137,13 @@ def run(args) -> int:
         patience=args.patience,
         beta_nll=args.beta_nll,
         rank_weight=args.rank_weight,
+        stream_rows=stream,
         **({} if args.rank_temperature is None else {"rank_temperature": args.rank_temperature}),
     )
     print(
         f"train: {len(data)} samples x {data.features.shape[1]} features from {data_names} "
-        f"(labels: {data.meta.get('label_kind')}), {args.threads} thread(s)",
+        f"(labels: {data.meta.get('label_kind')}), {args.threads} thread(s)"
+        + (f", read {stream} rows at a time" if stream else ""),
         file=sys.stderr,
     )
     progress = _Progress(config.max_epochs)

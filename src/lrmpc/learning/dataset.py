@@ -1,6 +1,12 @@
-"""The risk dataset: one ``.npz`` with ``features (S, D)``, ``labels (S,)`` and JSON metadata.
+"""The risk dataset: ``features (S, D)``, ``labels (S,)`` and JSON metadata, in one of two layouts.
 
-File layout (``numpy.savez_compressed``, nothing pickled):
+- a ``.npz`` file (``numpy.savez_compressed``, nothing pickled): compact, read whole into memory;
+- a **directory** (any path that does not end in ``.npz``): one ``NAME.npy`` per array and
+  ``meta.json``. Its arrays are memory-mapped when loaded (``Dataset.mapped``), so a dataset larger
+  than the memory can be trained on (``lrmpc train-risk`` reads the training rows block by block:
+  :attr:`lrmpc.learning.train.TrainConfig.stream_rows`).
+
+The arrays (the same names in both):
 
 - ``features``: ``(S, D)`` float32, columns as the feature schema in the metadata;
 - ``labels``: ``(S,)`` float32, the risk label of each sample;
@@ -17,10 +23,10 @@ File layout (``numpy.savez_compressed``, nothing pickled):
        "scenarios": [...], "seeds": [...], "package_version": "0.1.0",
        "counts": {"samples": S, "features": D, "groups": G}, ...any extra keys}
 
-Saving is atomic (a temporary file in the target directory, fsync, ``os.replace``): a reader never
-sees half a file. Loading uses ``np.load(allow_pickle=False)`` and turns every problem (not a
-zip, truncated, missing array, wrong shape or dtype, non-finite values, different feature schema)
-into one :class:`DatasetError` naming the file and the problem.
+Saving is atomic (a temporary file, or directory, next to the target, fsync, ``os.replace``): a
+reader never sees half a dataset. Loading uses ``np.load(allow_pickle=False)`` and turns every
+problem (not a zip, truncated, missing array, wrong shape or dtype, non-finite values, different
+feature schema) into one :class:`DatasetError` naming the file and the problem.
 """
 
 from __future__ import annotations
@@ -39,6 +45,11 @@ from lrmpc.learning.features import FEATURE_SCHEMA, compatible_schema_mismatch, 
 DATASET_FORMAT = "lrmpc-risk-dataset"
 DATASET_FORMAT_VERSION = 1
 LABEL_KINDS = ("heuristic", "rollout", "hindsight", "outcome")
+#: the metadata file of a dataset directory
+META_FILE = "meta.json"
+#: rows read at a time from a dataset directory: checked for finite values, and trained on
+#: (``lrmpc train-risk``'s default; 25 MB of features at D = 94, a few times that while a block is read)
+STREAM_ROWS = 1 << 16
 
 
 class DatasetError(ValueError):
@@ -47,13 +58,15 @@ class DatasetError(ValueError):
 
 @dataclass
 class Dataset:
-    """A loaded dataset: ``features (S, D)`` float32, ``labels (S,)`` float32, ``groups (S,)`` or None."""
+    """A loaded dataset: ``features (S, D)`` float32, ``labels (S,)`` float32, ``groups (S,)`` or None;
+    ``mapped``: the arrays are memory-mapped from a dataset directory (not in memory)."""
 
     features: np.ndarray
     labels: np.ndarray
     meta: dict
     groups: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
+    mapped: bool = False
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -68,7 +81,7 @@ def _check_arrays(features, labels, groups, schema) -> tuple[np.ndarray, np.ndar
         raise DatasetError(f"labels must have shape ({len(f)},), got {y.shape}")
     if f.shape[1] != schema["dim"]:
         raise DatasetError(f"features have {f.shape[1]} columns but the feature schema has {schema['dim']}")
-    if not np.all(np.isfinite(f)):
+    if not all(np.isfinite(f[s : s + STREAM_ROWS]).all() for s in range(0, len(f), STREAM_ROWS)):
         raise DatasetError("features contain NaN or inf")
     if not np.all(np.isfinite(y)):
         raise DatasetError("labels contain NaN or inf")
@@ -127,7 +140,25 @@ def save_dataset(
             raise DatasetError(f"extra array {name!r} must be numeric with {len(y)} rows, got {a.dtype} {a.shape}")
         arrays[name] = a
     Path(path).parent.mkdir(parents=True, exist_ok=True)
+    if Path(path).suffix != ".npz":
+        return _save_directory(Path(path), arrays)
     return write_atomic(path, lambda fh: np.savez_compressed(fh, **arrays))
+
+
+def _save_directory(path: Path, arrays: dict) -> Path:
+    """The directory layout: ``NAME.npy`` per array and ``meta.json``, written into a temporary
+    directory and moved onto ``path`` (:func:`lrmpc.io.atomic_directory`; an earlier dataset
+    directory there is replaced)."""
+    from lrmpc.io import atomic_directory
+
+    if path.exists() and not (path.is_dir() and (path / META_FILE).is_file()):
+        raise DatasetError(f"{path}: exists and is not a dataset directory; give another path")
+    with atomic_directory(path) as tmp:
+        for name, a in arrays.items():
+            if name != "meta":
+                write_atomic(tmp / f"{name}.npy", lambda fh, a=a: np.save(fh, a, allow_pickle=False))
+        write_atomic(tmp / META_FILE, str(arrays["meta"]))
+    return path
 
 
 class DatasetWriter:
@@ -177,28 +208,20 @@ def load_dataset(path, expect_schema: dict | None = FEATURE_SCHEMA) -> Dataset:
     def fail(why: str):
         raise DatasetError(f"{path}: {why}")
 
-    if not path.is_file():
+    mapped = path.is_dir()
+    if mapped:
+        arrays = _read_directory(path, fail)
+    elif not path.is_file():
         fail("no such file")
-    with open(path, "rb") as fh:
-        if fh.read(4) != b"PK\x03\x04":
-            fail("corrupt or truncated dataset file (not an .npz zip archive)")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            names = set(z.files)
-            missing = [k for k in ("features", "labels", "meta") if k not in names]
-            if missing:
-                fail(f"missing array(s) {', '.join(missing)} (has {', '.join(sorted(names)) or 'none'})")
-            features, labels, meta_arr = z["features"], z["labels"], z["meta"]
-            groups = z["groups"] if "groups" in names else None
-            extra = {k: z[k] for k in sorted(names - set(_RESERVED))}
-    except DatasetError:
-        raise
-    except ValueError as exc:
-        if "allow_pickle" in str(exc):
-            fail("refused: the file holds pickled object arrays (a dataset holds only numeric arrays and JSON)")
-        fail(f"corrupt or truncated dataset file ({type(exc).__name__}: {exc})")
-    except (zipfile.BadZipFile, EOFError, OSError, KeyError, zlib.error) as exc:
-        fail(f"corrupt or truncated dataset file ({type(exc).__name__}: {exc})")
+    else:
+        arrays = _read_archive(path, fail)
+    names = set(arrays)
+    missing = [k for k in ("features", "labels", "meta") if k not in names]
+    if missing:
+        fail(f"missing array(s) {', '.join(missing)} (has {', '.join(sorted(names)) or 'none'})")
+    features, labels, meta_arr = arrays["features"], arrays["labels"], arrays["meta"]
+    groups = arrays.get("groups")
+    extra = {k: arrays[k] for k in sorted(names - set(_RESERVED))}
     if meta_arr.shape != () or meta_arr.dtype.kind != "U":
         fail("'meta' is not a JSON string")
     try:
@@ -227,7 +250,40 @@ def load_dataset(path, expect_schema: dict | None = FEATURE_SCHEMA) -> Dataset:
     bad = [k for k, a in extra.items() if a.dtype.kind not in "biuf" or a.shape[:1] != labels.shape]
     if bad:
         fail(f"extra array {bad[0]!r} is not numeric with one row per sample")
-    return Dataset(features=features, labels=labels, meta=meta, groups=groups, extra=extra)
+    return Dataset(features=features, labels=labels, meta=meta, groups=groups, extra=extra, mapped=mapped)
+
+
+def _read_archive(path: Path, fail) -> dict:
+    """Every array of the ``.npz`` at ``path``, read into memory (``fail(why)`` raises)."""
+    with open(path, "rb") as fh:
+        if fh.read(4) != b"PK\x03\x04":
+            fail("corrupt or truncated dataset file (not an .npz zip archive)")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except ValueError as exc:
+        if "allow_pickle" in str(exc):
+            fail("refused: the file holds pickled object arrays (a dataset holds only numeric arrays and JSON)")
+        fail(f"corrupt or truncated dataset file ({type(exc).__name__}: {exc})")
+    except (zipfile.BadZipFile, EOFError, OSError, KeyError, zlib.error) as exc:
+        fail(f"corrupt or truncated dataset file ({type(exc).__name__}: {exc})")
+
+
+def _read_directory(path: Path, fail) -> dict:
+    """Every array of the dataset directory at ``path``, memory-mapped, and its ``meta`` (``fail(why)``
+    raises)."""
+    if not (path / META_FILE).is_file():
+        fail(f"a directory without {META_FILE}: not a dataset directory")
+    try:
+        arrays = {"meta": np.array((path / META_FILE).read_text(encoding="utf-8"))}
+    except (OSError, UnicodeDecodeError) as exc:
+        fail(f"unreadable {META_FILE} ({type(exc).__name__}: {exc})")
+    for npy in sorted(path.glob("*.npy")):
+        try:
+            arrays[npy.stem] = np.load(npy, mmap_mode="r", allow_pickle=False)
+        except (ValueError, OSError, EOFError) as exc:
+            fail(f"corrupt or truncated array {npy.name} ({type(exc).__name__}: {exc})")
+    return arrays
 
 
 def merge_datasets(datasets: list[Dataset], names: list[str] | None = None) -> Dataset:
@@ -293,6 +349,7 @@ __all__ = [
     "Dataset",
     "DatasetError",
     "DatasetWriter",
+    "STREAM_ROWS",
     "load_dataset",
     "merge_datasets",
     "save_dataset",

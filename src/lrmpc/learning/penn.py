@@ -163,11 +163,16 @@ class PENN(nn.Module):
         y = torch.as_tensor(np.asarray(y_train, np.float64)).reshape(-1)
         if x.ndim != 2 or x.shape[1] != self.config.in_dim or len(y) != len(x) or len(x) < 2:
             raise ValueError(f"fit_scalers needs x (S>=2, {self.config.in_dim}) and y (S,), got {tuple(x.shape)}")
-        std = x.std(dim=0, unbiased=False)
-        self.in_mean.copy_(x.mean(dim=0).float())
+        self.set_scalers(x.mean(dim=0), x.std(dim=0, unbiased=False), y.mean(), y.std(unbiased=False))
+
+    def set_scalers(self, in_mean, in_std, target_mean, target_std) -> None:
+        """Set the scalers from the training split's moments: per-feature mean and (population) std
+        ``(D,)``, the target's mean and std (float64); a std below 1e-8 (a constant) counts as 1."""
+        std = torch.as_tensor(np.asarray(in_std, np.float64))
+        self.in_mean.copy_(torch.as_tensor(np.asarray(in_mean, np.float64)).float())
         self.in_std.copy_(torch.where(std < 1e-8, torch.ones_like(std), std).float())
-        ys = y.std(unbiased=False)
-        self.target_mean.copy_(y.mean().float())
+        ys = torch.as_tensor(np.asarray(target_std, np.float64))
+        self.target_mean.copy_(torch.as_tensor(np.asarray(target_mean, np.float64)).float())
         self.target_std.copy_((ys if ys >= 1e-8 else torch.ones_like(ys)).float())
 
     def normalize_inputs(self, x: torch.Tensor) -> torch.Tensor:

@@ -11,6 +11,13 @@ instead (:meth:`~lrmpc.learning.penn.PENN.nll`; Seitzer et al., ICLR 2022). ``ra
 adds a listwise ranking term over the candidates of each decision (:func:`listwise_loss`, ListNet,
 Cao et al., ICML 2007) and then batches whole decisions (each member its own order of decisions).
 
+Data larger than the memory (``stream_rows``, for a memory-mapped dataset directory,
+:mod:`lrmpc.learning.dataset`): the training rows are read in blocks of ``stream_rows`` rows (the
+split's rows in file order, so a block is a near-contiguous read), the blocks in a fresh random order
+every epoch and each member its own permutation within a block; the scalers come from one pass over
+the blocks (Chan et al.'s pairwise update of mean and variance). Only one block, the labels and the
+validation split are in memory.
+
 How the members stay independent although they share one batched layer
 -----------------------------------------------------------------------
 - *Initialisation*: every member's slice of every ``E x in x out`` weight is its own random draw.
@@ -68,6 +75,7 @@ class TrainConfig:
     beta_nll: float = 0.0
     rank_weight: float = 0.0
     rank_temperature: float = 5.0
+    stream_rows: int | None = None
     seed: int = 0
 
     def __post_init__(self):
@@ -85,6 +93,11 @@ class TrainConfig:
             )
         if self.rank_weight > 0 and self.bootstrap:
             raise ValueError("rank_weight > 0 needs whole decisions in a batch: it cannot be combined with bootstrap")
+        if self.stream_rows is not None and (self.stream_rows < self.batch_size or self.bootstrap or self.rank_weight):
+            raise ValueError(
+                f"stream_rows must be >= batch_size ({self.batch_size}) and cannot be combined with bootstrap "
+                f"or the ranking term, got {self.stream_rows}"
+            )
 
 
 class EnsembleAdam:
@@ -148,6 +161,22 @@ class TrainResult:
     model: PENN
     curve: dict
     summary: dict
+
+
+def block_moments(x, rows: np.ndarray, block: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-column mean and population std (float64, ``(D,)``) of ``x[rows]`` (``x`` ``(S, D)``, e.g.
+    memory-mapped), reading ``block`` rows at a time: each block's mean and sum of squared deviations
+    merged into the running ones (Chan, Golub and LeVeque 1979)."""
+    n, mean, m2 = 0, np.zeros(x.shape[1]), np.zeros(x.shape[1])
+    for s in range(0, len(rows), block):
+        xb = np.asarray(x[rows[s : s + block]], np.float64)
+        nb, mb = len(xb), xb.mean(axis=0)
+        delta, total = mb - mean, n + nb
+        mean = mean + delta * (nb / total)
+        xb -= mb  # in place: one float64 copy of the block at a time
+        m2 = m2 + np.square(xb, out=xb).sum(axis=0) + delta**2 * (n * nb / total)
+        n = total
+    return mean, np.sqrt(m2 / max(n, 1))
 
 
 def split_indices(n: int, val_fraction: float, seed: int, groups=None) -> tuple[np.ndarray, np.ndarray]:
@@ -232,7 +261,7 @@ def train_penn(
     ``val``, ``lr``, ``active`` lists and ``best`` validation losses.
     """
     cfg = config if config is not None else TrainConfig()
-    x = np.asarray(features, np.float32)
+    x = np.asarray(features, np.float32)  # a memory-mapped array stays on disk
     y = np.asarray(labels, np.float32).reshape(-1)
     if x.ndim != 2 or len(x) != len(y):
         raise ValueError(f"features (S, D) and labels (S,) required, got {x.shape} and {y.shape}")
@@ -242,11 +271,17 @@ def train_penn(
     tr, va = split_indices(len(x), cfg.val_fraction, cfg.seed, groups)
     pcfg = PENNConfig(in_dim=x.shape[1], **(arch or {}))
     model = PENN(pcfg, seed=cfg.seed)
-    model.fit_scalers(x[tr], y[tr])  # training split only
+    stream = cfg.stream_rows
+    if stream is None:
+        model.fit_scalers(x[tr], y[tr])  # training split only
+    else:
+        model.set_scalers(
+            *block_moments(x, tr, stream), y[tr].astype(np.float64).mean(), y[tr].astype(np.float64).std()
+        )
     E = pcfg.ensemble_size
 
     with torch.no_grad():
-        xt = model.normalize_inputs(torch.from_numpy(x[tr]))
+        xt = None if stream else model.normalize_inputs(torch.from_numpy(x[tr]))
         yt = model.normalize_targets(torch.from_numpy(y[tr]))
         xv = model.normalize_inputs(torch.from_numpy(x[va]))
         yv = model.normalize_targets(torch.from_numpy(y[va]))
@@ -282,8 +317,17 @@ def train_penn(
 
     n = len(tr)
     B = cfg.batch_size
-    for epoch in range(cfg.max_epochs):
-        model.train()
+
+    def batches():
+        """One epoch's ``(inputs E x B x D, positions E x B in the training split)``."""
+        if stream is not None:  # blocks in a random order, each member its own order within a block
+            for lo in (torch.randperm(-(-n // stream), generator=gen) * stream).tolist():
+                with torch.no_grad():
+                    block = model.normalize_inputs(torch.from_numpy(np.asarray(x[tr[lo : lo + stream]])))
+                order = torch.stack([torch.randperm(len(block), generator=gen) for _ in range(E)])
+                for s in range(0, len(block), B):
+                    yield block[order[:, s : s + B]], order[:, s : s + B] + lo
+            return
         if cfg.bootstrap:
             order = torch.randint(0, n, (E, n), generator=gen)
         elif ranked:  # each member its own order of whole decisions, a decision's rows kept together
@@ -293,10 +337,13 @@ def train_penn(
             )
         else:
             order = torch.stack([torch.randperm(n, generator=gen) for _ in range(E)])
-        sums = torch.zeros(E, dtype=torch.float64)
         for s in range(0, n, B):
-            idx = order[:, s : s + B]  # E x B
-            xb = xt[idx]  # E x B x D
+            yield xt[order[:, s : s + B]], order[:, s : s + B]  # E x B x D, E x B
+
+    for epoch in range(cfg.max_epochs):
+        model.train()
+        sums = torch.zeros(E, dtype=torch.float64)
+        for xb, idx in batches():
             if cfg.input_noise > 0:
                 xb = xb + cfg.input_noise * torch.randn(xb.shape, generator=gen)
             mean, logvar = model(xb)
@@ -359,6 +406,7 @@ def train_penn(
         "n_train": int(len(tr)),
         "n_val": int(len(va)),
         "split": "group" if groups is not None else "iid",
+        "stream_rows": stream,
         "target_spread": label_var is not None,
         "epochs_run": len(curve["epoch"]),
         "best_epoch": best_epoch,

@@ -510,7 +510,7 @@ def collect(
     :func:`lrmpc.eval.executors.make_executor`; failed episodes are reported in ``errors`` and left out."""
     from lrmpc import __version__
     from lrmpc.eval.executors import DEFAULT_MAX_RETRIES, make_executor
-    from lrmpc.learning.dataset import save_dataset
+    from lrmpc.learning.dataset import META_FILE, save_dataset
     from lrmpc.sim.scenario import SCENARIO_NAMES, load_scenario
 
     check_training_seed(seed)
@@ -535,8 +535,8 @@ def collect(
             if why is not None:
                 raise CollectError(f"--labels outcome: scenario {sc.name!r}: the rollouts {why}")
     out = Path(out)
-    if out.is_dir():
-        raise CollectError(f"--out {out} is a directory; give a file path such as {out / 'risk.npz'}")
+    if out.is_dir() and not (out / META_FILE).is_file():
+        raise CollectError(f"--out {out} is a directory but not a dataset; give a path such as {out / 'risk.npz'}")
     out.parent.mkdir(parents=True, exist_ok=True)
     identity = {"config": config.to_dict(), "seed": seed, "package_version": __version__}
     if config.driver == "lr-mpc":  # the shards depend on the driver's weights, not only on its path
