@@ -76,7 +76,8 @@ def add_parser(sub) -> None:
         type=int,
         default=None,
         help="read the training rows from the dataset this many at a time instead of all at once "
-        "(default: lrmpc.learning.dataset.STREAM_ROWS for a single dataset directory, else all in memory)",
+        "(default: lrmpc.learning.dataset.STREAM_ROWS for a single dataset directory, else all in memory; "
+        "not with --rank-weight)",
     )
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument(
@@ -123,7 +124,12 @@ def run(args) -> int:
         raise CliError(f"--out {args.out} is a directory; give a file path such as {args.out / 'penn.pt'}")
     data = merge_datasets([load_dataset(p) for p in args.data], [str(p) for p in args.data])  # all checks first
     data_names = ", ".join(str(p) for p in args.data)
-    stream = args.stream_rows if args.stream_rows is not None else (STREAM_ROWS if data.mapped else None)
+    if args.stream_rows is not None and args.rank_weight:
+        raise CliError("--stream-rows cannot be combined with --rank-weight (the ranking term needs whole decisions)")
+    if args.stream_rows is not None:
+        stream = args.stream_rows
+    else:  # a mapped dataset trained with the ranking term is read into memory
+        stream = STREAM_ROWS if data.mapped and not args.rank_weight else None
 
     from lrmpc.learning.train import TrainConfig
     from lrmpc.pipelines.train_risk import train_risk
