@@ -168,6 +168,12 @@ def test_merged_datasets_keep_each_sources_groups_apart(tmp_path):
     assert m.meta["seeds"] == [1, 8] and [s["name"] for s in m.meta["sources"]] == ["a.npz", "b.npz"]
     assert m.meta["counts"] == {"samples": 9, "features": D, "groups": 5}
     assert merge_datasets([a]) is a
+    # the same merge written block by block into a directory: the same arrays and metadata, memory-mapped
+    on_disk = merge_datasets([a, b], ["a.npz", "b.npz"], out=tmp_path / "merged")
+    assert on_disk.mapped and on_disk.meta == m.meta and on_disk.extra.keys() == m.extra.keys()
+    for name in ("features", "labels", "groups"):
+        np.testing.assert_array_equal(getattr(on_disk, name), getattr(m, name))
+    np.testing.assert_array_equal(on_disk.extra["collision"], m.extra["collision"])
 
 
 def test_datasets_that_do_not_fit_are_not_merged(tmp_path):

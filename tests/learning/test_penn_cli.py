@@ -63,6 +63,20 @@ def test_train_cli_streams_a_dataset_directory(tmp_path, capsys):
     assert header["training"]["summary"]["stream_rows"] == 100 and header["training"]["config"]["stream_rows"] == 100
     assert main([*argv, "--stream-rows", "10"]) == 2  # fewer than a batch
     assert "--stream-rows must be >= --batch-size (32)" in capsys.readouterr().err
+    # a directory and an .npz together: merged block by block into a temporary directory, then streamed
+    other = tiny_dataset(tmp_path / "other.npz", n=200)
+    assert main([*argv, "--data", str(other)]) == 0
+    assert "500 samples" in capsys.readouterr().err
+    _, header = load_checkpoint(out)
+    assert [s["name"] for s in header["data"]["sources"]] == [str(data), str(other)]
+    assert header["training"]["summary"]["stream_rows"] is not None
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "other.npz",
+        "penn.curve.json",
+        "penn.curve.png",
+        "penn.pt",
+        "risk",
+    ]
 
 
 def test_train_cli_takes_several_datasets(tmp_path, capsys):

@@ -8,6 +8,7 @@ split. Progress (epochs, each member's validation NLL, members still training) g
 from __future__ import annotations
 
 import sys
+import tempfile
 from pathlib import Path
 
 
@@ -25,7 +26,8 @@ def add_parser(sub) -> None:
         action="append",
         help="dataset written by 'lrmpc collect' (an .npz, or a directory: memory-mapped, trained on block by "
         "block, for data larger than the memory); repeat it to train on several at once (e.g. HR-MPC-driven data "
-        "plus data collected with --driver lr-mpc; merged in memory), each one's episodes kept apart in the split",
+        "plus data collected with --driver lr-mpc; merged in memory, or, when one is a directory, block by block "
+        "into a temporary directory next to --out), each one's episodes kept apart in the split",
     )
     p.add_argument("--out", type=Path, required=True, help="checkpoint path, e.g. models/penn.pt")
     p.add_argument("--seed", type=int, default=0, help="seed for split, initialisation, shuffling, noise (default 0)")
@@ -99,7 +101,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     from lrmpc.cli.common import CliError
-    from lrmpc.learning.dataset import STREAM_ROWS, load_dataset, merge_datasets
+    from lrmpc.learning.dataset import load_dataset, merge_datasets
 
     if args.max_epochs < 1:
         raise CliError(f"--max-epochs must be >= 1, got {args.max_epochs}")
@@ -122,10 +124,22 @@ def run(args) -> int:
         raise CliError(f"--cvar-eps must be in (0, 1), got {args.cvar_eps}")
     if args.out.exists() and args.out.is_dir():
         raise CliError(f"--out {args.out} is a directory; give a file path such as {args.out / 'penn.pt'}")
-    data = merge_datasets([load_dataset(p) for p in args.data], [str(p) for p in args.data])  # all checks first
-    data_names = ", ".join(str(p) for p in args.data)
     if args.stream_rows is not None and args.rank_weight:
         raise CliError("--stream-rows cannot be combined with --rank-weight (the ranking term needs whole decisions)")
+    sources = [load_dataset(p) for p in args.data]  # all checks first
+    names = [str(p) for p in args.data]
+    if len(sources) > 1 and any(d.mapped for d in sources) and not args.rank_weight:
+        # several sources, one of them larger than memory, perhaps: merged block by block on disk next to --out
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=args.out.parent, prefix=f".{args.out.name}.data-") as tmp:
+            return _train(args, merge_datasets(sources, names, out=Path(tmp) / "merged"), names)
+    return _train(args, merge_datasets(sources, names), names)
+
+
+def _train(args, data, names: list[str]) -> int:
+    from lrmpc.learning.dataset import STREAM_ROWS
+
+    data_names = ", ".join(names)
     if args.stream_rows is not None:
         stream = args.stream_rows
     else:  # a mapped dataset trained with the ranking term is read into memory

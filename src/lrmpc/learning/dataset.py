@@ -32,6 +32,7 @@ feature schema) into one :class:`DatasetError` naming the file and the problem.
 from __future__ import annotations
 
 import json
+import os
 import zipfile
 import zlib
 from dataclasses import dataclass, field
@@ -161,6 +162,32 @@ def _save_directory(path: Path, arrays: dict) -> Path:
     return path
 
 
+def _write_directory_by_blocks(path: Path, columns: dict[str, list[np.ndarray]], meta: dict) -> Dataset:
+    """Write a dataset directory whose array ``NAME`` is the concatenation of ``columns[NAME]``,
+    :data:`STREAM_ROWS` rows at a time into a memory-mapped ``.npy``; returns it loaded."""
+    from lrmpc.io import atomic_directory
+
+    if path.exists() and not (path.is_dir() and (path / META_FILE).is_file()):
+        raise DatasetError(f"{path}: exists and is not a dataset directory; give another path")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_directory(path) as tmp:
+        for name, parts in columns.items():
+            shape = (sum(len(p) for p in parts), *parts[0].shape[1:])
+            target = np.lib.format.open_memmap(tmp / f"{name}.npy", mode="w+", dtype=parts[0].dtype, shape=shape)
+            row = 0
+            for part in parts:
+                for s in range(0, len(part), STREAM_ROWS):
+                    chunk = np.asarray(part[s : s + STREAM_ROWS])
+                    target[row : row + len(chunk)] = chunk
+                    row += len(chunk)
+            target.flush()
+            del target
+            with open(tmp / f"{name}.npy", "rb") as fh:
+                os.fsync(fh.fileno())
+        write_atomic(tmp / META_FILE, json.dumps(meta))
+    return load_dataset(path, expect_schema=None)
+
+
 class DatasetWriter:
     """Accumulates chunks of samples, then writes one dataset with :func:`save_dataset`.
 
@@ -286,7 +313,7 @@ def _read_directory(path: Path, fail) -> dict:
     return arrays
 
 
-def merge_datasets(datasets: list[Dataset], names: list[str] | None = None) -> Dataset:
+def merge_datasets(datasets: list[Dataset], names: list[str] | None = None, out=None) -> Dataset:
     """One dataset of several (e.g. HR-MPC-driven data plus data the learned planner drove: DAgger).
 
     They must share the feature schema, the label kind and the collision label; groups are
@@ -294,7 +321,9 @@ def merge_datasets(datasets: list[Dataset], names: list[str] | None = None) -> D
     stay apart in the train/validation split); a source without groups gives one group per sample.
     Extra arrays present in every source are kept. ``meta`` is the first source's, with ``seeds``
     and ``scenarios`` the unions and ``sources`` (name, samples, seeds, generator) of each. A single dataset is
-    returned as it is. Raises :class:`DatasetError` naming the source that does not fit.
+    returned as it is. ``out`` (a directory path): the merged dataset is written there instead, the
+    sources copied :data:`STREAM_ROWS` rows at a time (only the groups are held in memory), and
+    returned memory-mapped. Raises :class:`DatasetError` naming the source that does not fit.
     """
     if not datasets:
         raise DatasetError("no datasets to merge")
@@ -333,6 +362,14 @@ def merge_datasets(datasets: list[Dataset], names: list[str] | None = None) -> D
         for n, d in zip(names, datasets)
     ]
     meta["counts"] = {"samples": sum(len(d) for d in datasets), "features": first.features.shape[1], "groups": offset}
+    if out is not None:
+        columns = {
+            "features": [d.features for d in datasets],
+            "labels": [d.labels for d in datasets],
+            "groups": groups,
+            **{k: [d.extra[k] for d in datasets] for k in sorted(keys)},
+        }
+        return _write_directory_by_blocks(Path(out), columns, meta)
     return Dataset(
         features=np.concatenate([d.features for d in datasets]),
         labels=np.concatenate([d.labels for d in datasets]),
