@@ -44,6 +44,28 @@ def test_collect_tiny_dataset_of_each_label_kind(tmp_path, labels):
     assert not any(p.name.startswith(".risk.npz.parts") for p in out.parent.iterdir())  # shards removed
 
 
+@pytest.mark.parametrize("max_samples", [None, 9])
+def test_collect_into_a_directory_writes_the_same_dataset_from_its_shards(tmp_path, max_samples):
+    """A directory output (memory-mapped, assembled shard by shard) holds exactly the .npz's dataset:
+    the same rows (also when --max-samples keeps a subset), extra arrays and metadata."""
+    cfg = CollectConfig(labels="outcome", candidates_per_step=2, max_steps=4)
+    kw = {
+        "scenarios": "free-unaware,obstacle-aware",
+        "episodes": 2,
+        "seed": 3,
+        "config": cfg,
+        "max_samples": max_samples,
+    }
+    a = load_dataset(collect(tmp_path / "risk.npz", **kw).path)
+    b = load_dataset(collect(tmp_path / "risk", **kw).path)
+    assert b.mapped and not a.mapped and len(a) == (max_samples or len(a)) and len(a) > 0
+    for name in ("features", "labels", "groups"):
+        np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
+    assert b.extra.keys() == a.extra.keys() and all(np.array_equal(b.extra[k], a.extra[k]) for k in a.extra)
+    assert b.meta == a.meta
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["risk", "risk.npz"]  # shards removed
+
+
 def test_collect_reuses_finished_episode_shards(tmp_path, monkeypatch):
     import lrmpc.pipelines.collect as mod
 

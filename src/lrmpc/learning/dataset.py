@@ -105,27 +105,9 @@ def save_dataset(
     ``package_version``, ``format`` and ``counts`` are filled in (``schema`` defaults to
     :data:`~lrmpc.learning.features.FEATURE_SCHEMA`). ``extra``: more per-sample numeric arrays
     ``{name: (S, ...)}`` (e.g. ``collision``), stored under their names."""
-    from lrmpc import __version__
-
     schema = dict(schema if schema is not None else (meta or {}).get("feature_schema", FEATURE_SCHEMA))
     f, y, g = _check_arrays(features, labels, groups, schema)
-    meta = dict(meta or {})
-    kind = meta.get("label_kind")
-    if kind not in LABEL_KINDS:
-        raise DatasetError(f"meta['label_kind'] must be one of {LABEL_KINDS}, got {kind!r}")
-    meta.update(
-        format=DATASET_FORMAT,
-        format_version=DATASET_FORMAT_VERSION,
-        feature_schema=schema,
-        package_version=meta.get("package_version", __version__),
-        counts={
-            "samples": int(len(y)),
-            "features": int(f.shape[1]),
-            "groups": int(len(np.unique(g))) if g is not None else None,
-        },
-    )
-    meta.setdefault("scenarios", [])
-    meta.setdefault("seeds", [])
+    meta = _completed_meta(meta, schema, len(y), int(len(np.unique(g))) if g is not None else None)
     try:
         text = json.dumps(meta)
     except TypeError as exc:
@@ -144,6 +126,39 @@ def save_dataset(
     if Path(path).suffix != ".npz":
         return _save_directory(Path(path), arrays)
     return write_atomic(path, lambda fh: np.savez_compressed(fh, **arrays))
+
+
+def _completed_meta(meta: dict | None, schema: dict, samples: int, groups: int | None) -> dict:
+    """``meta`` with the format, feature schema, package version and counts filled in."""
+    from lrmpc import __version__
+
+    meta = dict(meta or {})
+    kind = meta.get("label_kind")
+    if kind not in LABEL_KINDS:
+        raise DatasetError(f"meta['label_kind'] must be one of {LABEL_KINDS}, got {kind!r}")
+    meta.update(
+        format=DATASET_FORMAT,
+        format_version=DATASET_FORMAT_VERSION,
+        feature_schema=schema,
+        package_version=meta.get("package_version", __version__),
+        counts={"samples": int(samples), "features": int(schema["dim"]), "groups": groups},
+    )
+    meta.setdefault("scenarios", [])
+    meta.setdefault("seeds", [])
+    return meta
+
+
+def save_dataset_by_blocks(path, columns: dict, meta: dict, *, schema: dict | None = None) -> Dataset:
+    """Write the dataset directory ``path`` whose array ``NAME`` is the concatenation of the parts
+    ``columns[NAME]`` (``features``, ``labels``, ``groups`` and any extra arrays), :data:`STREAM_ROWS`
+    rows at a time, so that the whole never has to be in memory: a part is an array or anything with
+    ``len``, ``shape``, ``dtype`` and row slicing (e.g. one collection shard read on demand). ``meta``
+    as :func:`save_dataset`'s. Returns the dataset loaded (memory-mapped), which checks every array."""
+    schema = dict(schema if schema is not None else meta.get("feature_schema", FEATURE_SCHEMA))
+    groups = columns.get("groups")
+    n_groups = len(np.unique(np.concatenate([np.asarray(g) for g in groups]))) if groups else None
+    meta = _completed_meta(meta, schema, sum(len(p) for p in columns["labels"]), n_groups)
+    return _write_directory_by_blocks(Path(path), columns, meta)
 
 
 def _save_directory(path: Path, arrays: dict) -> Path:
@@ -369,7 +384,7 @@ def merge_datasets(datasets: list[Dataset], names: list[str] | None = None, out=
             "groups": groups,
             **{k: [d.extra[k] for d in datasets] for k in sorted(keys)},
         }
-        return _write_directory_by_blocks(Path(out), columns, meta)
+        return save_dataset_by_blocks(out, columns, meta)
     return Dataset(
         features=np.concatenate([d.features for d in datasets]),
         labels=np.concatenate([d.labels for d in datasets]),
@@ -390,6 +405,7 @@ __all__ = [
     "load_dataset",
     "merge_datasets",
     "save_dataset",
+    "save_dataset_by_blocks",
 ]
 
 

@@ -72,7 +72,9 @@ equation is in :mod:`lrmpc.pipelines.outcome`.
 Partial results are safe: each finished episode is written (atomically) as one shard
 ``<out-dir>/.<out-name>.parts-<config hash>/<scenario>-<episode>.npz``; a rerun of the same command
 reuses the shards it finds, and the final dataset is written atomically at the end, after which
-the shards are removed.
+the shards are removed. An ``.npz`` output is assembled in memory; a directory output (any other
+path: a memory-mapped dataset, :mod:`lrmpc.learning.dataset`) keeps only a summary of each episode
+in memory and is written from the shards, one at a time, so it may be larger than the memory.
 """
 
 from __future__ import annotations
@@ -489,6 +491,69 @@ def _load_shard(path: Path) -> dict | None:
         return None
 
 
+def _summary(result: dict) -> dict:
+    """What a directory collection keeps of an episode in memory (its rows stay in the shard)."""
+    return {"n": len(result["labels"]), "group": result["group"], "outcome": result["outcome"]}
+
+
+class _ShardRows:
+    """One shard's rows as a part of :func:`lrmpc.learning.dataset.save_dataset_by_blocks`: the arrays
+    are read from the shard when asked for (``column(name)``), one at a time."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        with np.load(path, allow_pickle=False) as z:
+            self.keys = set(z.files)
+
+    def column(self, name: str, rows: np.ndarray | None = None) -> np.ndarray:
+        with np.load(self.path, allow_pickle=False) as z:
+            a = z[name]
+        return a if rows is None else a[rows]
+
+
+class _LazyColumn:
+    """Rows ``rows`` (None: all) of one shard's array ``name``, loaded on the first slice."""
+
+    def __init__(self, shard: _ShardRows, name: str, rows, n: int, dtype, tail: tuple):
+        self.shard, self.name, self.rows, self.n, self.dtype, self.tail = shard, name, rows, n, dtype, tail
+        self._data = None
+
+    def __len__(self) -> int:
+        return self.n
+
+    @property
+    def shape(self) -> tuple:
+        return (self.n, *self.tail)
+
+    def __getitem__(self, sl):
+        if self._data is None:
+            self._data = self.shard.column(self.name, self.rows)
+            if self.name == "raw_labels":  # as the .npz path stores them
+                self._data = np.nan_to_num(self._data, nan=-1.0)
+        return self._data[sl]
+
+
+def _save_from_shards(out: Path, parts: list[_ShardRows], sizes, pick, groups, meta: dict, schema: dict) -> Path:
+    """Write the dataset directory ``out`` from the episodes' shards (``sizes`` rows each), a shard at
+    a time; ``pick``: the kept rows of their concatenation (None: all)."""
+    from lrmpc.learning.dataset import save_dataset_by_blocks
+
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    rows = [None if pick is None else pick[(pick >= a) & (pick < b)] - a for a, b in zip(starts[:-1], starts[1:])]
+    names = ["features", "labels", "collision", "raw_labels"]
+    names += [k for k in _OPTIONAL_KEYS if all(k in p.keys for p in parts)]
+    columns = {}
+    for name in names:
+        probe = parts[0].column(name)
+        columns[name] = [
+            _LazyColumn(p, name, r, n if r is None else len(r), probe.dtype, probe.shape[1:])
+            for p, r, n in zip(parts, rows, sizes)
+        ]
+    columns["groups"] = [groups]
+    save_dataset_by_blocks(out, columns, meta, schema=schema)
+    return out
+
+
 def collect(
     out,
     *,
@@ -546,6 +611,7 @@ def collect(
         identity["driver_sha256"] = hashlib.sha256(ckpt.read_bytes()).hexdigest()
     shards = _shard_dir(out, identity)
     shards.mkdir(exist_ok=True)
+    streamed = out.suffix != ".npz"  # a dataset directory: written from the shards, never whole in memory
 
     results: dict[tuple[int, int], dict] = {}
     tasks = []
@@ -554,7 +620,7 @@ def collect(
             shard = shards / f"{si}-{sc.name}-{e}.npz"
             old = _load_shard(shard) if shard.is_file() else None
             if old is not None:
-                results[(si, e)] = old
+                results[(si, e)] = _summary(old) if streamed else old
             else:
                 tasks.append((sc, si, seed, e, config.to_dict()))
     reused = len(results)
@@ -574,26 +640,36 @@ def collect(
                 errors.append(res)
             else:
                 _save_shard(shards / f"{si}-{sc.name}-{e}.npz", res)
-                results[(si, e)] = res
+                results[(si, e)] = _summary(res) if streamed else res
             if on_episode is not None:
                 on_episode(res)
     wall = time.perf_counter() - t0
 
     order = sorted(results)
+    if streamed:  # every episode's rows as a part read from its shard on demand
+        parts = {o: _ShardRows(shards / f"{o[0]}-{loaded[o[0]].name}-{o[1]}.npz") for o in order}
+        results = {o: {**results[o], **{k: parts[o].column(k) for k in ("collision", "raw_labels")}} for o in order}
     d = config.schema["dim"]
+    small = _SAMPLE_KEYS if not streamed else ("collision", "raw_labels")
     cat = {
         k: (np.concatenate([results[o][k] for o in order]) if order else np.zeros((0, d) if k == "features" else 0))
-        for k in _SAMPLE_KEYS
+        for k in small
     }
     for k in _OPTIONAL_KEYS:
-        if order and all(k in results[o] for o in order):
+        if order and all(k in results[o] for o in order) and not streamed:
             cat[k] = np.concatenate([results[o][k] for o in order])
     groups = (
-        np.concatenate([np.full(len(results[o]["labels"]), results[o]["group"], np.int64) for o in order])
+        np.concatenate(
+            [
+                np.full(results[o]["n"] if streamed else len(results[o]["labels"]), results[o]["group"], np.int64)
+                for o in order
+            ]
+        )
         if order
         else np.zeros(0, np.int64)
     )
     n_collected = len(groups)
+    pick = None
     if max_samples is not None and n_collected > max_samples:
         pick = np.sort(np.random.default_rng([seed, 11]).choice(n_collected, size=max_samples, replace=False))
         cat = {k: v[pick] for k, v in cat.items()}
@@ -625,6 +701,13 @@ def collect(
         meta["driver_sha256"] = identity["driver_sha256"]
     if len(groups) == 0:
         raise CollectError("no samples collected (every episode failed?): " + "; ".join(r["error"] for r in errors))
+    if streamed:
+        path = _save_from_shards(
+            out, [parts[o] for o in order], [results[o]["n"] for o in order], pick, groups, meta, config.schema
+        )
+        if not errors:
+            shutil.rmtree(shards, ignore_errors=True)
+        return CollectResult(path, len(groups), len(order), errors, wall, reused, meta)
     path = save_dataset(
         out,
         cat["features"],
