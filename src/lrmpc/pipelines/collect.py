@@ -646,28 +646,20 @@ def collect(
     wall = time.perf_counter() - t0
 
     order = sorted(results)
-    if streamed:  # every episode's rows as a part read from its shard on demand
-        parts = {o: _ShardRows(shards / f"{o[0]}-{loaded[o[0]].name}-{o[1]}.npz") for o in order}
-        results = {o: {**results[o], **{k: parts[o].column(k) for k in ("collision", "raw_labels")}} for o in order}
+    sizes = [results[o]["n"] if streamed else len(results[o]["labels"]) for o in order]
+    if streamed:  # every episode's rows stay in its shard; the metadata needs two small arrays of them
+        parts = [_ShardRows(shards / f"{si}-{loaded[si].name}-{e}.npz") for si, e in order]
+        for o, part in zip(order, parts):
+            results[o].update(collision=part.column("collision"), raw_labels=part.column("raw_labels"))
+        keys = ("collision", "raw_labels")
+    else:
+        keys = _SAMPLE_KEYS + tuple(k for k in _OPTIONAL_KEYS if order and all(k in results[o] for o in order))
     d = config.schema["dim"]
-    small = _SAMPLE_KEYS if not streamed else ("collision", "raw_labels")
     cat = {
         k: (np.concatenate([results[o][k] for o in order]) if order else np.zeros((0, d) if k == "features" else 0))
-        for k in small
+        for k in keys
     }
-    for k in _OPTIONAL_KEYS:
-        if order and all(k in results[o] for o in order) and not streamed:
-            cat[k] = np.concatenate([results[o][k] for o in order])
-    groups = (
-        np.concatenate(
-            [
-                np.full(results[o]["n"] if streamed else len(results[o]["labels"]), results[o]["group"], np.int64)
-                for o in order
-            ]
-        )
-        if order
-        else np.zeros(0, np.int64)
-    )
+    groups = np.repeat(np.asarray([results[o]["group"] for o in order], np.int64), sizes)
     n_collected = len(groups)
     pick = None
     if max_samples is not None and n_collected > max_samples:
@@ -702,9 +694,7 @@ def collect(
     if len(groups) == 0:
         raise CollectError("no samples collected (every episode failed?): " + "; ".join(r["error"] for r in errors))
     if streamed:
-        path = _save_from_shards(
-            out, [parts[o] for o in order], [results[o]["n"] for o in order], pick, groups, meta, config.schema
-        )
+        path = _save_from_shards(out, parts, sizes, pick, groups, meta, config.schema)
         if not errors:
             shutil.rmtree(shards, ignore_errors=True)
         return CollectResult(path, len(groups), len(order), errors, wall, reused, meta)
