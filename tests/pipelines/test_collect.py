@@ -236,3 +236,28 @@ def test_the_paper_set_up_drives_with_the_papers_mpc():
         paper = _driver(CollectConfig(driver=driver, paper_setup=True)).config
         assert paper.mpc.q_goal_stage == 0.0 and paper.guide == "multi-rrt"
         assert _driver(CollectConfig(driver=driver)).config.mpc.q_goal_stage > 0
+
+
+def test_a_directory_is_written_from_the_shards_without_holding_them(tmp_path):
+    """20 episode shards of 10,000 candidates (75 MB of features) become one dataset directory while
+    numpy's traced memory stays below a quarter of that (one shard's column at a time)."""
+    import tracemalloc
+
+    from lrmpc.pipelines.collect import _save_from_shards, _save_shard, _ShardRows
+
+    rng, d, n = np.random.default_rng(0), FEATURE_SCHEMA["dim"], 10_000
+    parts = []
+    for i in range(20):
+        episode = {"features": rng.normal(size=(n, d)).astype(np.float32), "labels": rng.random(n).astype(np.float32)}
+        episode.update(raw_labels=episode["labels"], collision=episode["labels"] > 0.9, group=i)
+        _save_shard(tmp_path / f"{i}.npz", {**episode, "steps": 1, "outcome": "success", "wall_s": 0.0})
+        parts.append(_ShardRows(tmp_path / f"{i}.npz"))
+    tracemalloc.start()
+    out = _save_from_shards(
+        tmp_path / "out", parts, [n] * 20, None, np.repeat(np.arange(20), n), {"label_kind": "outcome"}, FEATURE_SCHEMA
+    )
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    ds = load_dataset(out)
+    assert ds.mapped and len(ds) == 20 * n and peak < 20 * n * d * 4 / 4
+    np.testing.assert_array_equal(ds.features[-n:], np.load(tmp_path / "19.npz")["features"])

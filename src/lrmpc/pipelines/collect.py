@@ -512,11 +512,11 @@ class _ShardRows:
 
 
 class _LazyColumn:
-    """Rows ``rows`` (None: all) of one shard's array ``name``, loaded on the first slice."""
+    """Rows ``rows`` (None: all) of one shard's array ``name``, read from the shard at every slice
+    (not kept: the writer holds one shard's column at a time)."""
 
     def __init__(self, shard: _ShardRows, name: str, rows, n: int, dtype, tail: tuple):
         self.shard, self.name, self.rows, self.n, self.dtype, self.tail = shard, name, rows, n, dtype, tail
-        self._data = None
 
     def __len__(self) -> int:
         return self.n
@@ -526,11 +526,8 @@ class _LazyColumn:
         return (self.n, *self.tail)
 
     def __getitem__(self, sl):
-        if self._data is None:
-            self._data = self.shard.column(self.name, self.rows)
-            if self.name == "raw_labels":  # as the .npz path stores them
-                self._data = np.nan_to_num(self._data, nan=-1.0)
-        return self._data[sl]
+        data = self.shard.column(self.name, self.rows)
+        return (np.nan_to_num(data, nan=-1.0) if self.name == "raw_labels" else data)[sl]  # as in the .npz
 
 
 def _save_from_shards(out: Path, parts: list[_ShardRows], sizes, pick, groups, meta: dict, schema: dict) -> Path:
