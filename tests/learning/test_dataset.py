@@ -210,14 +210,14 @@ def test_a_failed_directory_save_keeps_the_old_dataset(tmp_path, monkeypatch):
     path = save_dataset(tmp_path / "big", x, y, {"label_kind": "outcome"})
     calls = []
 
-    def full_disk(fh, a, **kw):
+    def full_disk(*args, **kw):  # the second array's file cannot be written
         calls.append(1)
         if len(calls) == 2:
             raise OSError(28, "No space left on device")
-        return real_save(fh, a, **kw)
+        return real_open(*args, **kw)
 
-    real_save = np.save
-    monkeypatch.setattr(np, "save", full_disk)
+    real_open = np.lib.format.open_memmap
+    monkeypatch.setattr(np.lib.format, "open_memmap", full_disk)
     with pytest.raises(OSError, match="No space left"):
         save_dataset(path, x[:7], y[:7], {"label_kind": "outcome"})
     monkeypatch.undo()

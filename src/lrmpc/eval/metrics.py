@@ -234,7 +234,7 @@ def collision_warning(trace: EpisodeTrace) -> float | None:
         return None
     rel = trace.human_positions[-2:] - trace.robot_positions[-2:, None, :]  # (2, N, 2): the last step
     surface = swept_min_distance(rel[0], rel[1]) - trace.robot_radius - np.asarray(trace.human_radii, float)
-    hit = int(np.nanargmin(np.where(np.isnan(surface), np.inf, surface)))
+    hit = int(np.argmin(np.where(np.isnan(surface), np.inf, surface)))  # NaN: absent (replayed) humans
     seen = np.asarray(trace.visible, bool)[: trace.n_steps, hit][::-1]  # instants T-1, T-2, ..., 0
     run = int(np.argmin(seen)) if not seen.all() else len(seen)
     return float(run * trace.dt)

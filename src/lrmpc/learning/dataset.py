@@ -124,7 +124,7 @@ def save_dataset(
         arrays[name] = a
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     if Path(path).suffix != ".npz":
-        return _save_directory(Path(path), arrays)
+        return _write_directory_by_blocks(Path(path), {k: [a] for k, a in arrays.items() if k != "meta"}, meta)
     return write_atomic(path, lambda fh: np.savez_compressed(fh, **arrays))
 
 
@@ -158,28 +158,14 @@ def save_dataset_by_blocks(path, columns: dict, meta: dict, *, schema: dict | No
     groups = columns.get("groups")
     n_groups = len(np.unique(np.concatenate([np.asarray(g) for g in groups]))) if groups else None
     meta = _completed_meta(meta, schema, sum(len(p) for p in columns["labels"]), n_groups)
-    return _write_directory_by_blocks(Path(path), columns, meta)
+    return load_dataset(_write_directory_by_blocks(Path(path), columns, meta), expect_schema=None)
 
 
-def _save_directory(path: Path, arrays: dict) -> Path:
-    """The directory layout: ``NAME.npy`` per array and ``meta.json``, written into a temporary
-    directory and moved onto ``path`` (:func:`lrmpc.io.atomic_directory`; an earlier dataset
-    directory there is replaced)."""
-    from lrmpc.io import atomic_directory
-
-    if path.exists() and not (path.is_dir() and (path / META_FILE).is_file()):
-        raise DatasetError(f"{path}: exists and is not a dataset directory; give another path")
-    with atomic_directory(path) as tmp:
-        for name, a in arrays.items():
-            if name != "meta":
-                write_atomic(tmp / f"{name}.npy", lambda fh, a=a: np.save(fh, a, allow_pickle=False))
-        write_atomic(tmp / META_FILE, str(arrays["meta"]))
-    return path
-
-
-def _write_directory_by_blocks(path: Path, columns: dict[str, list[np.ndarray]], meta: dict) -> Dataset:
-    """Write a dataset directory whose array ``NAME`` is the concatenation of ``columns[NAME]``,
-    :data:`STREAM_ROWS` rows at a time into a memory-mapped ``.npy``; returns it loaded."""
+def _write_directory_by_blocks(path: Path, columns: dict[str, list[np.ndarray]], meta: dict) -> Path:
+    """The directory layout: ``NAME.npy`` per array, the concatenation of ``columns[NAME]`` copied
+    :data:`STREAM_ROWS` rows at a time into a memory-mapped ``.npy``, and ``meta.json``; written
+    into a temporary directory and moved onto ``path`` (:func:`lrmpc.io.atomic_directory`: an
+    earlier dataset directory there is replaced)."""
     from lrmpc.io import atomic_directory
 
     if path.exists() and not (path.is_dir() and (path / META_FILE).is_file()):
@@ -200,7 +186,7 @@ def _write_directory_by_blocks(path: Path, columns: dict[str, list[np.ndarray]],
             with open(tmp / f"{name}.npy", "rb") as fh:
                 os.fsync(fh.fileno())
         write_atomic(tmp / META_FILE, json.dumps(meta))
-    return load_dataset(path, expect_schema=None)
+    return path
 
 
 class DatasetWriter:

@@ -449,7 +449,8 @@ def cv_clearance(obs: Observation, candidates, horizon_s: float = CV_HORIZON_S, 
 
     - the column ``cand_cv_gap`` over ``[0, horizon_s]`` s instead of the schema's ``CV_HORIZON_S``:
       the smallest surface gap between the robot driving to the candidate at ``v_max`` and then
-      standing, and any sensed human within ``R`` walking on at its current velocity;
+      standing, and any sensed human within ``min(R, sensing range)`` walking on at its current
+      velocity;
     - the smallest surface gap between the straight move and any static obstacle."""
     if not horizon_s > 0:
         raise ValueError(f"horizon_s must be > 0 s, got {horizon_s}")

@@ -44,6 +44,15 @@ FILTER_MODES = ("both", "epistemic", "aleatoric", "none")
 OOD_WARN_DECISIONS = 20
 
 
+def check_evade(horizon_s: float | None, clearance_m: float | None) -> None:
+    """Raise ``ValueError`` unless the ``"evade"`` fallback's look-ahead (s) is None or positive and its
+    clearance (m) None or non-negative."""
+    if horizon_s is not None and not horizon_s > 0:
+        raise ValueError(f"evade_horizon_s must be > 0 s, got {horizon_s}")
+    if clearance_m is not None and not clearance_m >= 0:
+        raise ValueError(f"evade_clearance_m must be >= 0 m, got {clearance_m}")
+
+
 class LearnedRisk:
     """PENN + uncertainty filters (module docstring).
 
@@ -86,10 +95,7 @@ class LearnedRisk:
         self.cvar_threshold = cvar_threshold if filters in ("both", "aleatoric") else None
         self.cvar_eps, self.select, self.fallback = cvar_eps, select, fallback
         self.heuristic = heuristic if heuristic is not None else HeuristicRisk()
-        if evade_horizon_s is not None and not evade_horizon_s > 0:
-            raise ValueError(f"evade_horizon_s must be > 0 s, got {evade_horizon_s}")
-        if evade_clearance_m is not None and not evade_clearance_m >= 0:
-            raise ValueError(f"evade_clearance_m must be >= 0 m, got {evade_clearance_m}")
+        check_evade(evade_horizon_s, evade_clearance_m)
         self.evade_horizon_s, self.evade_clearance_m = evade_horizon_s, evade_clearance_m
         self._warned: set[str] = set()
         self._ood_run = 0

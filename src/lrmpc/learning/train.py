@@ -275,9 +275,8 @@ def train_penn(
     if stream is None:
         model.fit_scalers(x[tr], y[tr])  # training split only
     else:
-        model.set_scalers(
-            *block_moments(x, tr, stream), y[tr].astype(np.float64).mean(), y[tr].astype(np.float64).std()
-        )
+        y_tr = y[tr].astype(np.float64)
+        model.set_scalers(*block_moments(x, tr, stream), y_tr.mean(), y_tr.std())
     E = pcfg.ensemble_size
 
     with torch.no_grad():

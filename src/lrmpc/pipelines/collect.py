@@ -610,11 +610,14 @@ def collect(
     shards.mkdir(exist_ok=True)
     streamed = out.suffix != ".npz"  # a dataset directory: written from the shards, never whole in memory
 
+    def shard_path(si: int, e: int) -> Path:
+        return shards / f"{si}-{loaded[si].name}-{e}.npz"
+
     results: dict[tuple[int, int], dict] = {}
     tasks = []
     for si, sc in enumerate(loaded):
         for e in range(episodes):
-            shard = shards / f"{si}-{sc.name}-{e}.npz"
+            shard = shard_path(si, e)
             old = _load_shard(shard) if shard.is_file() else None
             if old is not None:
                 results[(si, e)] = _summary(old) if streamed else old
@@ -632,11 +635,11 @@ def collect(
     retries = DEFAULT_MAX_RETRIES if max_retries is None else max_retries
     with make_executor(backend, workers=workers, address=address, max_retries=retries) as ex:
         for i, res in ex.imap_unordered(collect_episode, tasks, on_lost=lost):
-            sc, si, _, e, _ = tasks[i]
+            _, si, _, e, _ = tasks[i]
             if "error" in res:
                 errors.append(res)
             else:
-                _save_shard(shards / f"{si}-{sc.name}-{e}.npz", res)
+                _save_shard(shard_path(si, e), res)
                 results[(si, e)] = _summary(res) if streamed else res
             if on_episode is not None:
                 on_episode(res)
@@ -645,7 +648,7 @@ def collect(
     order = sorted(results)
     sizes = [results[o]["n"] if streamed else len(results[o]["labels"]) for o in order]
     if streamed:  # every episode's rows stay in its shard; the metadata needs two small arrays of them
-        parts = [_ShardRows(shards / f"{si}-{loaded[si].name}-{e}.npz") for si, e in order]
+        parts = [_ShardRows(shard_path(*o)) for o in order]
         for o, part in zip(order, parts):
             results[o].update(collision=part.column("collision"), raw_labels=part.column("raw_labels"))
         keys = ("collision", "raw_labels")
@@ -692,22 +695,20 @@ def collect(
         raise CollectError("no samples collected (every episode failed?): " + "; ".join(r["error"] for r in errors))
     if streamed:
         path = _save_from_shards(out, parts, sizes, pick, groups, meta, config.schema)
-        if not errors:
-            shutil.rmtree(shards, ignore_errors=True)
-        return CollectResult(path, len(groups), len(order), errors, wall, reused, meta)
-    path = save_dataset(
-        out,
-        cat["features"],
-        cat["labels"],
-        meta,
-        groups=groups,
-        schema=config.schema,
-        extra={
-            "collision": col,
-            "raw_labels": np.nan_to_num(cat["raw_labels"], nan=-1.0),
-            **{k: cat[k] for k in _OPTIONAL_KEYS if k in cat},
-        },
-    )
+    else:
+        path = save_dataset(
+            out,
+            cat["features"],
+            cat["labels"],
+            meta,
+            groups=groups,
+            schema=config.schema,
+            extra={
+                "collision": col,
+                "raw_labels": np.nan_to_num(cat["raw_labels"], nan=-1.0),
+                **{k: cat[k] for k in _OPTIONAL_KEYS if k in cat},
+            },
+        )
     if not errors:
         shutil.rmtree(shards, ignore_errors=True)
     return CollectResult(path, len(groups), len(order), errors, wall, reused, meta)

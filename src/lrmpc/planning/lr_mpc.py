@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from lrmpc.learning.learned_risk import FALLBACKS, FILTER_MODES, LearnedRisk
+from lrmpc.learning.learned_risk import FALLBACKS, FILTER_MODES, LearnedRisk, check_evade
 from lrmpc.planning.hr_mpc import HRMPCConfig
 from lrmpc.planning.risk_mpc import RiskMPCPlanner
 from lrmpc.risk.filters import SELECTIONS
@@ -69,10 +69,7 @@ class LRMPCConfig(HRMPCConfig):
             raise ValueError(f"select must be one of {SELECTIONS}, got {self.select!r}")
         if self.fallback not in FALLBACKS:
             raise ValueError(f"fallback must be one of {FALLBACKS}, got {self.fallback!r}")
-        if self.evade_horizon_s is not None and not self.evade_horizon_s > 0:
-            raise ValueError(f"evade_horizon_s must be > 0 s, got {self.evade_horizon_s}")
-        if self.evade_clearance_m is not None and not self.evade_clearance_m >= 0:
-            raise ValueError(f"evade_clearance_m must be >= 0 m, got {self.evade_clearance_m}")
+        check_evade(self.evade_horizon_s, self.evade_clearance_m)
         if self.cvar_eps is not None and not 0 < self.cvar_eps < 1:
             raise ValueError(f"cvar_eps must be in (0, 1), got {self.cvar_eps}")
 
