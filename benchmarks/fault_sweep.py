@@ -22,12 +22,13 @@ import argparse
 import json
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 from lrmpc.eval.aggregate import summarize_cell
 from lrmpc.eval.runner import plan_benchmark, read_records, run_benchmark
 from lrmpc.io import write_atomic
-from lrmpc.planning.registry import make_planner, method_names
+from lrmpc.planning.registry import buildable_methods
 from lrmpc.sim.faults import ObservationFaults
 
 LEVELS: dict[str, ObservationFaults] = {
@@ -70,19 +71,6 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def working_methods() -> list[str]:
-    """Registry methods whose planner can be built and reset here (e.g. not one whose model file is missing)."""
-    ok = []
-    for name in method_names():
-        try:
-            make_planner(name).reset(seed=0)
-        except Exception as exc:  # noqa: BLE001
-            print(f"skipping method {name}: {type(exc).__name__}: {exc}", file=sys.stderr)
-        else:
-            ok.append(name)
-    return ok
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--methods", default=None, help="default: every registry method that can be built")
@@ -94,7 +82,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("runs/fault_sweep"))
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args(argv)
-    methods = ",".join(working_methods()) if args.methods is None else args.methods
+    methods = (
+        ",".join(buildable_methods(warn=partial(print, file=sys.stderr))) if args.methods is None else args.methods
+    )
     levels = [x.strip() for x in args.levels.split(",") if x.strip()]
     unknown = [x for x in levels if x not in LEVELS]
     if unknown:

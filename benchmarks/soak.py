@@ -28,13 +28,14 @@ import resource
 import sys
 import time
 import traceback
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from lrmpc.eval.episode import run_episode
 from lrmpc.io import write_atomic
-from lrmpc.planning.registry import make_planner, method_names
+from lrmpc.planning.registry import buildable_methods, make_planner
 from lrmpc.sim.faults import ObservationFaults
 from lrmpc.sim.scenario import SCENARIO_NAMES, load_scenario
 
@@ -58,19 +59,6 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def working_methods() -> list[str]:
-    """Registry methods whose planner can be built and reset here (e.g. not one whose model file is missing)."""
-    ok = []
-    for name in method_names():
-        try:
-            make_planner(name).reset(seed=0)
-        except Exception as exc:  # noqa: BLE001
-            print(f"skipping method {name}: {type(exc).__name__}: {exc}", file=sys.stderr)
-        else:
-            ok.append(name)
-    return ok
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=2000)
@@ -79,7 +67,11 @@ def main(argv=None) -> int:
     parser.add_argument("--sample-every", type=int, default=50)
     parser.add_argument("--out", type=Path, default=Path("runs/soak"))
     args = parser.parse_args(argv)
-    methods = working_methods() if args.methods is None else [m.strip() for m in args.methods.split(",") if m.strip()]
+    methods = (
+        buildable_methods(warn=partial(print, file=sys.stderr))
+        if args.methods is None
+        else [m.strip() for m in args.methods.split(",") if m.strip()]
+    )
     for m in methods:
         make_planner(m)  # unknown method: fail before the first episode
     scenarios = [load_scenario(s) for s in SCENARIO_NAMES]

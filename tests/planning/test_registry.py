@@ -22,6 +22,7 @@ from lrmpc.planning.registry import (
     Artefact,
     PlannerSpec,
     artefact_overrides,
+    buildable_methods,
     make_planner,
     method_config,
     method_names,
@@ -125,6 +126,15 @@ def test_the_demo_takes_the_toy_checkpoint_and_a_flag_no_method_has_is_one_clear
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--checkpoint" in err[0] and "toy" in err[0] and "lr-mpc" in err[0]
     assert not (tmp_path / "bad").exists()
+
+
+def test_a_method_that_cannot_be_built_here_is_left_out_of_the_buildable_ones_with_one_line(toy):
+    assert "toy" in buildable_methods()
+    default_checkpoint().unlink()  # its shipped model is missing
+    lines = []
+    methods = buildable_methods(warn=lines.append)
+    assert "toy" not in methods and methods == [m for m in method_names() if m != "toy"]
+    assert len(lines) == 1 and "toy" in lines[0] and "FileNotFoundError" in lines[0]
 
 
 def test_specs_order_lists_and_paper_names(toy):

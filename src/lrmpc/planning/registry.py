@@ -233,6 +233,21 @@ def make_planner(name: str, **overrides) -> Planner:
     return _factory(name).from_overrides(**{**spec(name).options, **overrides})
 
 
+def buildable_methods(warn=None) -> list[str]:
+    """The registered methods whose planner can be built and reset here, in table order (not, e.g., one
+    whose model file is missing). ``warn``: called with one line per method left out, naming why."""
+    ok = []
+    for name in method_names():
+        try:
+            make_planner(name).reset(seed=0)
+        except Exception as exc:  # noqa: BLE001 -- any failure to build means "not here"
+            if warn is not None:
+                warn(f"skipping method {name}: {type(exc).__name__}: {exc}")
+        else:
+            ok.append(name)
+    return ok
+
+
 def method_config(name: str, **overrides) -> dict:
     """The fully resolved config of method ``name`` as plain data (for ``config.json``)."""
     return _factory(name).config_dict(**{**spec(name).options, **overrides})
