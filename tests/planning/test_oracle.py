@@ -29,12 +29,14 @@ def scene(rng, n=4):
     return HumanArrays(pos, rng.uniform(-1, 1, (n, 2)), np.full(n, 0.3), np.arange(n))
 
 
-def test_constant_velocity_constraints_are_the_hand_computed_dcbf_rows():
-    """The NLP's human rows equal psi(x_{t+1}; p + (t+1) dt v) - (1 - xi) psi(x_t; p + t dt v) + s_t
-    computed here, at arbitrary points: the constant-velocity prediction is unchanged."""
+@pytest.mark.parametrize("growth", [0.0, 0.2])
+def test_constant_velocity_constraints_are_the_hand_computed_dcbf_rows(growth):
+    """The NLP's human rows equal psi(x_{t+1}; p + (t+1) dt v, eta_{t+1}) - (1 - xi) psi(x_t; p + t dt v,
+    eta_t) + s_t computed here, at arbitrary points, with eta_t = r + r_h + margin + growth t dt (the
+    paper's constant eta at growth 0); the hard first-step check uses the same eta_0 and eta_1."""
     import casadi as ca
 
-    ctl = DCBFController(CFG)
+    ctl = DCBFController(dataclasses.replace(CFG, margin_growth=growth))
     pr, c = ctl.problem, ctl.config
     g_fn = ca.Function("g", [pr.w, pr.p], [pr.g])
     rng = np.random.default_rng(1)
@@ -52,8 +54,20 @@ def test_constant_velocity_constraints_are_the_hand_computed_dcbf_rows():
                     continue
                 o0 = h.positions[j] + t * c.dt * h.velocities[j]
                 o1 = h.positions[j] + (t + 1) * c.dt * h.velocities[j]
-                expect = (np.sum((x1 - o1) ** 2) - eta**2) - (1 - c.xi) * (np.sum((x - o0) ** 2) - eta**2) + s
+                e0, e1 = eta + growth * t * c.dt, eta + growth * (t + 1) * c.dt
+                expect = (np.sum((x1 - o1) ** 2) - e1**2) - (1 - c.xi) * (np.sum((x - o0) ** 2) - e0**2) + s
                 assert g[pr.g_dcbf[t, slot]] == pytest.approx(expect, abs=1e-9)
+        # the hard step check: a step that ends exactly on the grown disc of human 0 passes, 1 cm inside fails
+        x0 = np.zeros(2)
+        h0 = np.sum((x0 - h.positions[0]) ** 2) - eta**2
+        o1 = h.positions[0] + c.dt * h.velocities[0]
+        radius1 = np.sqrt((1 - c.xi) * max(h0, 0.0) + (eta + growth * c.dt) ** 2)
+        for inside, ok in ((0.0, True), (0.01, False)):
+            direction = (x0 - o1) / np.linalg.norm(x0 - o1)
+            u = (o1 + (radius1 - inside) * direction - x0) / c.dt
+            lone = HumanArrays(h.positions[:1], h.velocities[:1], h.radii[:1], h.ids[:1])
+            p1 = ctl.parameters(x0, np.array([4.0, 1.0]), 10.0, R, lone, StaticObstacles(), np.array([0]))
+            assert ctl.dcbf_step_ok(x0, u, p1) is ok
 
 
 def test_explicit_constant_velocity_predictions_give_identical_solutions():

@@ -22,6 +22,9 @@ class MPCConfig:
     stage, and ``obstacle_slack_scale`` times that for the separate slack ``z_t`` of the obstacle rows.
     DCBF ``psi(x_{t+1}) - (1 - xi) psi(x_t) + s_t >= 0`` with ``psi = ||p - o_t||^2 - eta^2`` for every
     human slot (constant-velocity prediction) and obstacle slot; ``eta = r_robot + r_other + margin``.
+    ``margin_growth`` m/s widens a human's disc with the lead time of the prediction: at stage ``t``
+    its ``eta_t = eta + margin_growth t dt`` (a prediction's error grows with how far ahead it looks;
+    0, the default and the paper's, keeps ``eta`` and builds exactly the paper's rows).
     ``q_goal`` is the *final-approach* stage cost: ``q_goal = q_goal_stage`` when the target is the
     robot's own goal (the caller says so: ``final_approach``), 0 otherwise. It is a parameter of the
     NLP, so one solver serves both; with ``q_goal_stage = 0`` the term is not built at all (the
@@ -70,6 +73,7 @@ class MPCConfig:
     r_control: float = 1.0
     xi: float = 0.3
     margin: float = 0.15
+    margin_growth: float = 0.0
     slack_linear: float = 100.0
     slack_quadratic: float = 1000.0
     obstacle_slack_scale: float = 100.0
@@ -104,6 +108,8 @@ class MPCConfig:
             raise ValueError(f"time_limit_s must be positive or None, got {self.time_limit_s}")
         if self.slot_priority not in ("approach", "distance"):
             raise ValueError(f"slot_priority must be 'approach' or 'distance', got {self.slot_priority!r}")
+        if not self.margin_growth >= 0:
+            raise ValueError(f"margin_growth must be >= 0 m/s, got {self.margin_growth!r}")
         if not (self.q_stage >= 0 and self.q_goal_stage >= 0):
             raise ValueError(f"q_stage and q_goal_stage must be >= 0, got {self.q_stage}, {self.q_goal_stage}")
         if self.n_human_slots < 0 or self.n_obstacle_slots < 0:

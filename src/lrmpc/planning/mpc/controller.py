@@ -20,7 +20,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lrmpc.planning.mpc.config import MPCConfig
-from lrmpc.planning.mpc.problem import HEAD_SIZE, build_problem, human_slot_size, slot_parameters, variable_bounds
+from lrmpc.planning.mpc.problem import (
+    HEAD_SIZE,
+    build_problem,
+    human_eta,
+    human_slot_size,
+    slot_parameters,
+    variable_bounds,
+)
 from lrmpc.sim.geometry import integrate_single_integrator
 
 
@@ -330,14 +337,16 @@ class DCBFController:
         return bool(np.all(g[rows] - slack >= -self.config.violation_tol))
 
     def dcbf_step_ok(self, position, u, p) -> bool:
-        """The hard DCBF step condition ``psi(x + dt u; o_1) >= (1 - xi) psi(x; o_0)`` for every slot."""
+        """The hard DCBF step condition ``psi(x + dt u; o_1, eta_1) >= (1 - xi) psi(x; o_0, eta_0)`` for every
+        slot (a human's ``eta_t`` from :func:`~lrmpc.planning.mpc.problem.human_eta`)."""
         c = self.config
         x = np.asarray(position, float)
         nxt = integrate_single_integrator(x, np.asarray(u, float), c.dt)
         hp, op = slot_parameters(p, c)
         o0 = np.vstack([hp[:, 0:2], op[:, 0:2]])
         o1 = np.vstack([hp[:, 2:4], op[:, 0:2]])
-        eta = np.r_[hp[:, -1], op[:, 2]]
-        h0 = np.sum((x - o0) ** 2, axis=1) - eta**2
-        h1 = np.sum((nxt - o1) ** 2, axis=1) - eta**2
+        eta0 = np.r_[hp[:, -1], op[:, 2]]
+        eta1 = np.r_[human_eta(hp[:, -1], 1, c), op[:, 2]]
+        h0 = np.sum((x - o0) ** 2, axis=1) - eta0**2
+        h1 = np.sum((nxt - o1) ** 2, axis=1) - eta1**2
         return bool(np.all(h1 - (1 - c.xi) * h0 >= -c.violation_tol))

@@ -14,8 +14,10 @@ use only ``(x_t, u_t, s_t)``::
 
     psi(f(x_t, u_t); o_{t+1}) - (1 - xi) psi(x_t; o_t) + s_t >= 0     (one row per slot; z_t for obstacles)
 
-then the speed row ``||u_t||^2 - v_max^2 <= 0``. ``f`` is the simulator's
-:func:`~lrmpc.sim.geometry.integrate_single_integrator` (one definition of the kinematics).
+then the speed row ``||u_t||^2 - v_max^2 <= 0``. A human row's ``psi`` uses the stage's safety
+distance (:func:`human_eta`: ``eta`` unless ``MPCConfig.margin_growth`` widens it with the stage).
+``f`` is the simulator's :func:`~lrmpc.sim.geometry.integrate_single_integrator` (one definition of
+the kinematics).
 
 Parameter vector ``p``: ``x_init`` (2), ``target`` (2), ``v_max`` (1), ``q_goal`` (1, the weight of
 the final-approach stage cost, see :class:`~lrmpc.planning.mpc.config.MPCConfig`), then per human slot its
@@ -72,6 +74,13 @@ class DCBFProblem:
 def human_slot_size(config: MPCConfig) -> int:
     """Parameters per human slot: ``o_0 .. o_N`` (2 each) and ``eta``."""
     return 2 * (config.horizon + 1) + 1
+
+
+def human_eta(eta, stage: int, config: MPCConfig):
+    """A human slot's safety distance at ``stage`` (m): ``eta + margin_growth stage dt`` (the
+    parameter ``eta`` itself when ``margin_growth`` is 0, so the paper's rows are built unchanged).
+    Works on CasADi symbols and on numpy arrays."""
+    return eta + config.margin_growth * stage * config.dt if config.margin_growth else eta
 
 
 #: parameters before the slots: ``x_init`` (2), ``target`` (2), ``v_max`` (1), ``q_goal`` (1)
@@ -142,7 +151,8 @@ def build_problem(config: MPCConfig) -> DCBFProblem:
             g_init[:] = add_rows(x - x_init, 0.0, 0.0, True)
         dcbf = []
         for j in range(k_h):
-            dcbf.append(dcbf_residual(barrier.h(x, ho[j][t], he[j]), barrier.h(x_next, ho[j][t + 1], he[j]), c.xi, s))
+            h_now = barrier.h(x, ho[j][t], human_eta(he[j], t, c))
+            dcbf.append(dcbf_residual(h_now, barrier.h(x_next, ho[j][t + 1], human_eta(he[j], t + 1, c)), c.xi, s))
         for j in range(k_o):
             dcbf.append(dcbf_residual(barrier.h(x, oc[j], oe[j]), barrier.h(x_next, oc[j], oe[j]), c.xi, z))
         if dcbf:
