@@ -4,6 +4,7 @@
         --scenarios docs/scenarios/eth-ucy-biwi_eth.yaml,...,docs/scenarios/eth-ucy-students001.yaml \\
         --episodes 100 --seed 0 --workers 2 --out runs/real-crowds
     .venv/bin/python benchmarks/real_crowds_table.py runs/real-crowds
+    .venv/bin/python benchmarks/real_crowds_table.py runs/real-s2 runs/real-s3 --methods hr-mpc,lr-mpc   # pooled
 
 One row per (scene, method): SR, collision and timeout rates with 95 % Wilson intervals, the share
 of episodes that ended in an unwarned collision (a pedestrian at most one decision had sensed,
@@ -80,9 +81,14 @@ def table(rows: list[dict]) -> list[str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("run", type=Path, help="benchmark run directory (with episodes.jsonl)")
+    ap.add_argument("runs", type=Path, nargs="+", help="benchmark run directories (with episodes.jsonl), pooled")
+    ap.add_argument("--methods", default=None, help="comma-separated methods to keep (default: all)")
     args = ap.parse_args()
-    print("\n".join(table(summarize(read_episodes(args.run / "episodes.jsonl")))))
+    keep = None if args.methods is None else set(args.methods.split(","))
+    records = [
+        r for run in args.runs for r in read_episodes(run / "episodes.jsonl") if keep is None or r["method"] in keep
+    ]
+    print("\n".join(table(summarize(records))))
 
 
 if __name__ == "__main__":
