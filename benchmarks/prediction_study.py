@@ -40,6 +40,7 @@ import numpy as np
 
 from lrmpc.eval.episode import run_episode
 from lrmpc.eval.paired import mcnemar_exact
+from lrmpc.planning.mpc.controller import constant_velocity
 from lrmpc.planning.registry import make_planner
 from lrmpc.sim.humans.social_force import SocialForceConfig, social_force_accelerations
 from lrmpc.sim.scenario import load_scenario
@@ -68,7 +69,6 @@ class Predictor:
     def predict(self, obs, horizon: int, dt: float) -> np.ndarray:
         h = obs.humans
         pos, vel = np.asarray(h.positions, float), np.asarray(h.velocities, float)
-        steps = np.arange(horizon + 1) * dt
         if self.name == "sf":
             return self._social_force(obs, pos, vel, horizon, dt)
         if self.name in ("cv-1s", "cv-2s"):
@@ -78,7 +78,7 @@ class Predictor:
                 past = [x for x in self._tracks.get(int(i), ()) if x[0] >= obs.time - window - 1e-9]
                 if len(past) > 1 and obs.time > past[0][0]:
                     vel[k] = (pos[k] - past[0][1]) / (obs.time - past[0][0])
-        return pos[:, None, :] + steps[None, :, None] * vel[:, None, :]
+        return constant_velocity(pos, vel, horizon, dt)
 
     @staticmethod
     def _social_force(obs, pos, vel, horizon, dt) -> np.ndarray:

@@ -31,6 +31,14 @@ from lrmpc.planning.mpc.problem import (
 from lrmpc.sim.geometry import integrate_single_integrator
 
 
+def constant_velocity(positions, velocities, horizon: int, dt: float) -> np.ndarray:
+    """Positions ``(M, horizon + 1, 2)`` m of ``M`` humans at ``positions`` ``(M, 2)`` m moving at
+    ``velocities`` ``(M, 2)`` m/s, at ``t = 0..horizon`` steps of ``dt`` s: ``o_t = p + t dt v``."""
+    pos, vel = np.asarray(positions, float), np.asarray(velocities, float)
+    t = np.arange(horizon + 1) * dt
+    return pos[:, None, :] + t[None, :, None] * vel[:, None, :]
+
+
 @dataclass
 class MPCResult:
     """One control decision: ``velocity`` (2,), ``fallback`` (None, ``"shifted"`` or ``"brake"``),
@@ -92,12 +100,9 @@ class DCBFController:
 
     # ------------------------------------------------------------------ parameters
     def predictions(self, humans) -> np.ndarray:
-        """Constant-velocity predicted positions ``(M, N+1, 2)`` of the sensed humans,
-        ``o_t = position + t dt velocity`` (what the MPC assumes unless given a prediction)."""
-        c = self.config
-        pos, vel = np.asarray(humans.positions, float), np.asarray(humans.velocities, float)
-        t = np.arange(c.horizon + 1) * c.dt
-        return pos[:, None, :] + t[None, :, None] * vel[:, None, :]
+        """Constant-velocity predicted positions ``(M, N+1, 2)`` of the sensed humans (what the MPC
+        assumes unless given a prediction; :func:`constant_velocity`)."""
+        return constant_velocity(humans.positions, humans.velocities, self.config.horizon, self.config.dt)
 
     def slot_priority(self, position, humans, trajectory=None, predictions=None) -> np.ndarray:
         """Priority ``(M,)`` of each sensed human for a slot (smaller first), by ``slot_priority``:
