@@ -86,10 +86,10 @@ class Predictor:
         goals = pos + SF_GOAL_AHEAD_S * vel
         radii = np.asarray(obs.humans.radii, float)
         centers, orad = np.asarray(obs.obstacles.centers, float), np.asarray(obs.obstacles.radii, float)
-        out = [pos]
+        forces, out = SocialForceConfig(), [pos]
         for _ in range(horizon):
             acc = social_force_accelerations(
-                pos, vel, radii, goals, speed, SocialForceConfig(), obstacle_centers=centers, obstacle_radii=orad
+                pos, vel, radii, goals, speed, forces, obstacle_centers=centers, obstacle_radii=orad
             )
             vel = vel + dt * acc
             norm = np.linalg.norm(vel, axis=1)

@@ -129,8 +129,10 @@ class LearnedRisk:
         from lrmpc.learning.features import candidate_features
 
         view = self.view_range(obs)
-        cap = view if self.trained_range is None else self.trained_range  # "nothing near" as in the data
-        feats = candidate_features(obs, candidates, guide_point, self.k_humans, cap, self.feature_version)
+        # distances capped at the training range ("nothing near" as in the data; None: the sensor's)
+        feats = candidate_features(
+            obs, candidates, guide_point, self.k_humans, self.trained_range, self.feature_version
+        )
         mu, var = self.penn.predict(feats)
         f = filter_candidates(mu, var, self.jrd_threshold, self.cvar_eps, self.cvar_threshold, self.select)
         all_ood = not f.epistemic_ok.any()
@@ -151,7 +153,7 @@ class LearnedRisk:
             from lrmpc.learning.features import CV_HORIZON_S, cv_clearance
 
             horizon = CV_HORIZON_S if self.evade_horizon_s is None else self.evade_horizon_s
-            gap = cv_clearance(obs, candidates, horizon, cap)
+            gap = cv_clearance(obs, candidates, horizon, self.trained_range)
             enough = gap.max() if self.evade_clearance_m is None else min(gap.max(), self.evade_clearance_m)
             choice = int(np.argmin(np.where(gap >= enough, f.risk, np.inf)))
         explanation.update(

@@ -491,6 +491,12 @@ def _load_shard(path: Path) -> dict | None:
         return None
 
 
+def _stored(name: str, column: np.ndarray) -> np.ndarray:
+    """A collected column as the dataset stores it: ``raw_labels`` with its NaNs (colliding samples)
+    as -1 (both outputs, the ``.npz`` and the directory, go through here)."""
+    return np.nan_to_num(column, nan=-1.0) if name == "raw_labels" else column
+
+
 def _summary(result: dict) -> dict:
     """What a directory collection keeps of an episode in memory (its rows stay in the shard)."""
     return {"n": len(result["labels"]), "group": result["group"], "outcome": result["outcome"]}
@@ -527,7 +533,7 @@ class _LazyColumn:
 
     def __getitem__(self, sl):
         data = self.shard.column(self.name, self.rows)
-        return (np.nan_to_num(data, nan=-1.0) if self.name == "raw_labels" else data)[sl]  # as in the .npz
+        return _stored(self.name, data)[sl]
 
 
 def _save_from_shards(out: Path, parts: list[_ShardRows], sizes, pick, groups, meta: dict, schema: dict) -> Path:
@@ -705,7 +711,7 @@ def collect(
             schema=config.schema,
             extra={
                 "collision": col,
-                "raw_labels": np.nan_to_num(cat["raw_labels"], nan=-1.0),
+                "raw_labels": _stored("raw_labels", cat["raw_labels"]),
                 **{k: cat[k] for k in _OPTIONAL_KEYS if k in cat},
             },
         )
