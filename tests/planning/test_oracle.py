@@ -7,7 +7,7 @@ import pytest
 
 pytest.importorskip("casadi")
 
-from lrmpc.eval.episode import run_episode  # noqa: E402
+from lrmpc.eval.episode import outcome_labeller, run_episode  # noqa: E402
 from lrmpc.eval.metrics import episode_record  # noqa: E402
 from lrmpc.eval.report import headroom_lines  # noqa: E402
 from lrmpc.planning.mpc import MPCConfig  # noqa: E402
@@ -97,7 +97,7 @@ def test_predictions_enter_the_constraints():
     assert np.linalg.norm(cv.trajectory - h.positions[0], axis=1).min() < eta  # CV: it walks away
 
 
-@pytest.mark.parametrize("oracle", ["oracle", "oracle-outcome"])
+@pytest.mark.parametrize("oracle", ["oracle", "oracle-outcome", "oracle-label"])
 def test_oracle_gets_the_true_future_through_the_runner_and_is_marked_privileged(oracle):
     s = builtin_scenario("free-unaware")
     trace = run_episode(make_planner(oracle), s, seed=0, episode=1, guard=False)
@@ -123,7 +123,7 @@ def test_oracle_predictions_are_the_simulators_real_future(oracle):
 
 def test_oracle_without_its_future_refuses_to_act():
     sim = CrowdSim(builtin_scenario("free-unaware"), seed=0, episode=0)
-    for planner in (OraclePlanner(), make_planner("oracle-outcome")):
+    for planner in (OraclePlanner(), make_planner("oracle-outcome"), make_planner("oracle-label")):
         with pytest.raises(RuntimeError, match=f"{planner.name} is privileged"):
             planner.act(sim.observe())
 
@@ -149,3 +149,52 @@ def test_headroom_line():
     (line,) = headroom_lines(rows)
     assert "hr-mpc +13.0" in line and "orca -2.0" in line and "privileged" in line
     assert headroom_lines(rows[:1]) == []
+
+
+def _labelled_decision(sim, seed=0, episode=0):
+    planner = make_planner("oracle-label")
+    planner.observe_outcomes(outcome_labeller(sim, seed, episode))
+    return planner.act(sim.observe(), explain=True).explanation
+
+
+def test_oracle_label_in_an_empty_arena_heads_for_the_guide_waypoint_by_hand():
+    """No humans: every label is the progress term ``15 (1 - progress / 3 m)``. Only a candidate
+    5 m straight towards the guide waypoint gives the rollout its full 3 m (8 steps at 1 m/s while
+    more than ``N dt`` = 2.5 m away, then 4 towards the guide): label 0, every other one more."""
+    free = builtin_scenario("free-unaware")
+    sim = CrowdSim(free.replace(crowd=dataclasses.replace(free.crowd, n_humans=(0, 0))), seed=0, episode=0)
+    ex = _labelled_decision(sim)
+    np.testing.assert_allclose(ex["chosen"], ex["guide_waypoint"], atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(ex["guide_waypoint"] - sim.robot_position), 5.0)
+    assert ex["risk"].min() == pytest.approx(0.0, abs=1e-9)
+    ahead = np.linalg.norm(ex["candidates"] - ex["guide_waypoint"], axis=1) < 1e-9
+    assert (ex["risk"][~ahead] > 1e-6).all()
+
+
+def test_oracle_label_turns_away_from_a_walker_coming_head_on():
+    """A walker 2 m ahead on the guide line, walking at the robot at 1 m/s (unaware): the tracking
+    robot heading straight on meets it within a second in every rollout (collision label 50); the
+    oracle's choice is a candidate none of whose rollouts collide."""
+    free = builtin_scenario("free-unaware")
+    sim = CrowdSim(free.replace(crowd=dataclasses.replace(free.crowd, n_humans=(1, 1))), seed=0, episode=0)
+    p = sim.robot_position
+    e = (sim.robot_goal - p) / np.linalg.norm(sim.robot_goal - p)
+    sim.human_positions[:] = p + 2.6 * e
+    sim.human_velocities[:] = -e
+    sim.human_goals[:] = p - 10 * e
+    ex = _labelled_decision(sim)
+    straight = int(np.argmin(np.linalg.norm(ex["candidates"] - ex["guide_waypoint"], axis=1)))
+    assert ex["collision_prob"][straight] == 1.0 and ex["risk"][straight] == 50.0
+    assert ex["collision_prob"][ex["chosen_index"]] == 0.0
+    assert ex["risk"][ex["chosen_index"]] == ex["risk"].min() < 50.0
+
+
+def test_oracle_label_refuses_crowds_it_cannot_roll_out_and_bad_options():
+    from lrmpc.planning.oracle import LabelOracleConfig
+
+    orca = builtin_scenario("free-aware")
+    orca = orca.replace(crowd=dataclasses.replace(orca.crowd, model="orca"))
+    with pytest.raises(ValueError, match="oracle-label needs a social-force or replayed crowd"):
+        run_episode(make_planner("oracle-label"), orca, seed=0, episode=0)
+    with pytest.raises(ValueError, match="label_controller"):
+        LabelOracleConfig(label_controller="mpc")

@@ -8,7 +8,9 @@ the simulator steps with the true state.
 The privileged channel: a planner that declares ``privileged = True`` (the oracles ``oracle`` and
 ``oracle-outcome``, :mod:`lrmpc.planning.oracle`) is given, before each decision, the humans' true future
 (:meth:`~lrmpc.sim.simulator.CrowdSim.true_future` over its ``future_steps``) through
-``observe_future``; nothing else ever is, and its trace and record say ``privileged``.
+``observe_future``; ``oracle-label`` is given instead, through ``observe_outcomes``, a function
+that labels its candidates from the simulator's state (:func:`outcome_labeller`). Nothing else ever
+is, and its trace and record say ``privileged``.
 """
 
 from __future__ import annotations
@@ -99,6 +101,34 @@ def explanation_points(explanation: Mapping, key: str) -> np.ndarray:
     return arr.reshape(-1, 2) if arr.size else np.empty((0, 2))
 
 
+def outcome_labeller(sim: CrowdSim, seed: int, episode: int):
+    """PRIVILEGED (``oracle-label`` only): the :data:`~lrmpc.planning.oracle.OutcomeLabeller` of
+    ``sim``'s current state at every call: the outcome labels of :mod:`lrmpc.pipelines.outcome` with
+    the collection's defaults (:class:`~lrmpc.pipelines.collect.CollectConfig`: its score weights and
+    collision label), the rollouts' intent noise drawn from the ``(seed, episode)`` stream. Raises
+    :class:`ValueError` for a crowd the rollouts cannot copy (ORCA, a reactive recording)."""
+    import dataclasses
+
+    from lrmpc.pipelines.collect import CollectConfig
+    from lrmpc.pipelines.outcome import outcome_labels
+    from lrmpc.sim.batch import unsupported_crowd
+
+    why = unsupported_crowd(sim.scenario)
+    if why is not None:
+        raise ValueError(f"oracle-label {why}")
+    collect = CollectConfig()
+    recorded = sim.scenario.crowd.model == "replay"
+    rng = np.random.default_rng(np.random.SeedSequence([seed, episode, 2]))
+
+    def labeller(candidates, guide_point, controller, mpc):
+        if controller == "auto":
+            controller = "dcbf" if recorded else "track"
+        cfg = dataclasses.replace(collect.outcome, controller=controller)
+        return outcome_labels(sim, candidates, guide_point, cfg, collect.rollout, collect.collision_label, rng, mpc=mpc)
+
+    return labeller
+
+
 def run_episode(
     planner: Planner,
     scenario: ScenarioConfig,
@@ -126,6 +156,7 @@ def run_episode(
     privileged = bool(getattr(planner, "privileged", False))
     if privileged:
         from lrmpc.planning.oracle import HumanFuture
+    labeller = outcome_labeller(sim, seed, episode) if hasattr(planner, "observe_outcomes") else None
     injector = FaultInjector(faults, seed=seed, episode=episode)
     planner.reset(seed=int(np.random.SeedSequence([seed, episode, 1]).generate_state(1)[0]))
     rp, rv, hp, hv, vis = (
@@ -140,8 +171,11 @@ def run_episode(
     while sim.outcome is None:
         obs = injector(sim.observe())
         if privileged:  # PRIVILEGED: what no robot has, for the oracle bound only
-            future, present = sim.true_future(planner.future_steps)
-            planner.observe_future(HumanFuture(sim.time, sim.dt, future, present))
+            if labeller is not None:
+                planner.observe_outcomes(labeller)
+            else:
+                future, present = sim.true_future(planner.future_steps)
+                planner.observe_future(HumanFuture(sim.time, sim.dt, future, present))
         t0 = time.perf_counter()
         action = planner.act(obs, explain=explain)
         ms.append((time.perf_counter() - t0) * 1e3)

@@ -8,12 +8,18 @@ better prediction alone could give HR-MPC's risk (``oracle SR - method SR`` in t
 ``oracle-outcome`` is ``lr-mpc-outcome`` with the same change (:class:`TrueFutureMPC` mixed into
 either planner): the headroom that better prediction would give the outcome-learned risk, which
 with constant-velocity prediction already reaches ``oracle``'s success rate in some scenes.
+``oracle-label`` keeps the constant-velocity MPC and replaces the risk model instead: every candidate
+gets its *true* outcome label (the quantity the outcome-learned PENN is trained to predict, computed
+at the decision from the simulator's state) and the lowest one is chosen (:class:`TrueOutcomeRisk`).
+It is the bound of a perfect risk model for those labels: what no learning of that label can exceed.
 
 **The privileged channel.** A planner never touches the simulator. An oracle declares
 ``privileged = True``; before each decision the episode runner (:func:`lrmpc.eval.episode.run_episode`,
 the only caller that does) asks the simulator for the true future
 (:meth:`lrmpc.sim.simulator.CrowdSim.true_future`) and hands it over with :meth:`observe_future` as a
-:class:`HumanFuture`. Without it :meth:`act` raises (the guard then brakes). What "true future" is:
+:class:`HumanFuture`; to ``oracle-label`` it hands, with :meth:`~LabelOraclePlanner.observe_outcomes`,
+a function that labels candidates from the simulator's current state (:data:`OutcomeLabeller`).
+Without them :meth:`act` raises (the guard then brakes). What "true future" is:
 
 - replayed crowds: the recording (exact when unaware; for ``reactive`` replay the recorded path
   without the deviation the robot will cause);
@@ -29,12 +35,16 @@ recording within the horizon is placed far away for the remaining stages.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from lrmpc.planning.hr_mpc import HRMPCConfig, HRMPCPlanner
 from lrmpc.planning.lr_mpc import LRMPCConfig, LRMPCPlanner
+from lrmpc.planning.mpc.config import MPCConfig
+from lrmpc.planning.risk_mpc import RiskMPCConfig, RiskMPCPlanner
+from lrmpc.risk.model import RiskAssessment
 from lrmpc.sim.types import Observation
 
 
@@ -109,3 +119,74 @@ class OutcomeOraclePlanner(TrueFutureMPC, LRMPCPlanner):
 
     Config = LRMPCConfig
     name = "oracle-outcome"
+
+
+#: PRIVILEGED. ``labeller(candidates (C, 2) m, guide_point (2,) m, controller, mpc) -> (mean (C,),
+#: std (C,), collision_prob (C,))``: the outcome labels of ``docs/outcome-labels.md`` for the
+#: candidates of this decision, from the simulator's exact state (its rollouts' ``controller``:
+#: ``"track"``, ``"dcbf"`` or ``"mixed"``; ``mpc``: the driver MPC's ``xi``, ``margin`` and horizon).
+#: Built by the episode runner for one decision (:func:`lrmpc.eval.episode.run_episode`).
+OutcomeLabeller = Callable[[np.ndarray, np.ndarray, str, MPCConfig], tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+#: the rollouts' controllers of the outcome labels; ``"auto"``: as the shipped outcome-learned PENN's
+#: data (``src/lrmpc/models/penn_outcome.md``), ``"dcbf"`` for a recorded crowd, ``"track"`` otherwise
+LABEL_CONTROLLERS = ("auto", "track", "dcbf", "mixed")
+
+
+class TrueOutcomeRisk:
+    """PRIVILEGED risk model: the candidates' true outcome labels (lower is better), the lowest chosen;
+    ties go to the lower collision share, then to the candidate nearest the guide waypoint. It sees
+    what the simulator knows, so its view range is the sensor's (the candidates are the heuristic's)."""
+
+    def __init__(self, controller: str, mpc: MPCConfig):
+        self.controller, self.mpc = controller, mpc
+        self.labeller: OutcomeLabeller | None = None
+
+    def view_range(self, obs: Observation) -> float:
+        return float(obs.sensing_range)
+
+    def score(self, obs: Observation, candidates: np.ndarray, guide_point: np.ndarray) -> RiskAssessment:
+        labeller, self.labeller = self.labeller, None  # one labeller per decision
+        if labeller is None:
+            raise RuntimeError(
+                "oracle-label is privileged: it needs the outcome labeller before each decision "
+                "(lrmpc.eval.episode.run_episode gives it; a robot cannot)"
+            )
+        cands = np.asarray(candidates, float)
+        mean, std, p_coll = (np.asarray(a, float) for a in labeller(cands, guide_point, self.controller, self.mpc))
+        near = np.linalg.norm(cands - np.asarray(guide_point, float), axis=1)
+        choice = int(np.lexsort((near, p_coll, mean))[0])
+        stats = {"label_min": float(mean[choice]), "label_collision_share": float(np.mean(p_coll >= 1.0))}
+        return RiskAssessment(
+            mean, mean[None], (std**2)[None], choice, explanation={"label_std": std, "collision_prob": p_coll},
+            stats=stats,
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class LabelOracleConfig(RiskMPCConfig):
+    """``oracle-label``: the risk-guided MPC's fields and defaults (LR-MPC's MPC, constant-velocity
+    prediction), and ``label_controller``: the labels' rollout controller (:data:`LABEL_CONTROLLERS`)."""
+
+    label_controller: str = "auto"
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.label_controller not in LABEL_CONTROLLERS:
+            raise ValueError(f"label_controller must be one of {LABEL_CONTROLLERS}, got {self.label_controller!r}")
+
+
+class LabelOraclePlanner(RiskMPCPlanner):
+    """The risk-guided MPC with the true outcome labels as its risk (``oracle-label``, privileged):
+    the bound of a perfect outcome-learned risk model (module docstring)."""
+
+    Config = LabelOracleConfig
+    name = "oracle-label"
+    privileged = True
+
+    def make_risk_model(self) -> TrueOutcomeRisk:
+        return TrueOutcomeRisk(self.config.label_controller, self.config.mpc)
+
+    def observe_outcomes(self, labeller: OutcomeLabeller) -> None:
+        """PRIVILEGED channel: the outcome labeller of the next decision (the runner calls it)."""
+        self.risk_model.labeller = labeller

@@ -162,6 +162,13 @@ for _spec in (
         artefacts=(OUTCOME_CHECKPOINT,),
         privileged=True,
     ),
+    PlannerSpec(
+        "oracle-label",
+        "lrmpc.planning.oracle:LabelOraclePlanner",
+        "Oracle, true outcome labels (privileged)",
+        order=97,
+        privileged=True,
+    ),
 ):
     register(_spec)
 
