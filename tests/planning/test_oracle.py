@@ -198,3 +198,33 @@ def test_oracle_label_refuses_crowds_it_cannot_roll_out_and_bad_options():
         run_episode(make_planner("oracle-label"), orca, seed=0, episode=0)
     with pytest.raises(ValueError, match="label_controller"):
         LabelOracleConfig(label_controller="mpc")
+
+
+def test_oracle_label_from_the_present_rolls_out_against_the_sensed_humans_at_constant_velocity():
+    """``label_future="constant-velocity"``: the labels are those of rollouts against the sensed humans
+    walking on at their observed velocities (built here by hand), and it needs nothing the rollouts
+    cannot copy: an ORCA crowd is fine."""
+    from lrmpc.pipelines.collect import CollectConfig
+    from lrmpc.pipelines.outcome import outcome_labels
+
+    s = builtin_scenario("free-unaware")
+    sim = CrowdSim(s, seed=4, episode=0)
+    for _ in range(8):
+        sim.step(np.array([0.5, 0.5]))
+    planner = make_planner("oracle-label", label_future="constant-velocity")
+    planner.observe_outcomes(outcome_labeller(sim, 4, 0, predicted=True))
+    obs = sim.observe()
+    ex = planner.act(obs, explain=True).explanation
+    h = obs.humans
+    assert len(h.ids) > 0
+    future = np.full((13, sim.n_humans, 2), np.nan)
+    for k, i in enumerate(h.ids):
+        future[:, i] = h.positions[k] + np.arange(13)[:, None] * sim.dt * h.velocities[k]
+    c = CollectConfig()
+    cfg = dataclasses.replace(c.outcome, controller="track")
+    ref = outcome_labels(sim, ex["candidates"], ex["guide_waypoint"], cfg, c.rollout, c.collision_label, None,
+                         mpc=planner.config.mpc, future=future)[0]  # fmt: skip
+    np.testing.assert_allclose(ex["risk"], ref, atol=1e-12)
+    orca = s.replace(crowd=dataclasses.replace(s.crowd, model="orca"))
+    trace = run_episode(make_planner("oracle-label", label_future="constant-velocity"), orca, seed=0, episode=0)
+    assert trace.planner_error is None and trace.privileged

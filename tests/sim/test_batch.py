@@ -143,6 +143,29 @@ def test_batch_replays_a_recording_like_the_simulator(replay_sim):
     assert sim.steps == 2  # untouched
 
 
+def test_a_given_future_is_the_recordings_own_and_overrides_any_crowd(replay_sim):
+    """``future=`` the recording's true future gives the replay's rollouts bit for bit; on a
+    social-force crowd it replaces the crowd: a walker held still 2 m ahead on the robot's line is met
+    at the step computed by hand, and nothing else is there."""
+    sim = replay_sim
+    targets = sim.robot_position + np.array([[3.0, 0.0], [0.0, 3.0], [-2.0, 2.0]])
+    future = sim.true_future(12)[0].transpose(1, 0, 2)
+    a = rollout_batch(sim, targets, sim.robot_goal, switch_steps=8, n_steps=12)
+    b = rollout_batch(sim, targets, sim.robot_goal, switch_steps=8, n_steps=12, future=future)
+    for field in dataclasses.fields(a):
+        np.testing.assert_array_equal(getattr(a, field.name), getattr(b, field.name))
+    free = _busy_state("free-unaware", seed=3, episode=0, warmup=0)
+    p = free.robot_position
+    hold = np.full((13, free.n_humans, 2), np.nan)
+    hold[:, 0] = p + np.array([2.0, 0.0])  # centre 2 m ahead: surfaces 2 - 0.6 = 1.4 m apart
+    out = rollout_batch(free, (p + np.array([[4.0, 0.0], [0.0, 4.0]])), p + np.array([0.0, 4.0]),
+                        switch_steps=12, n_steps=12, future=hold)  # fmt: skip
+    # 0.25 m per step at 1 m/s: the swept gap closes within step 6 (1.4 / 0.25 = 5.6)
+    assert out.collided[0] and out.steps[0] == 6 and not out.collided[1]
+    with pytest.raises(ValueError, match="future must have shape"):
+        rollout_batch(free, p[None], p, switch_steps=2, n_steps=4, future=hold)
+
+
 def test_batch_refuses_crowds_it_cannot_roll_out(replay_sim):
     sim = replay_sim
     with pytest.raises(ValueError, match="goals and v_pref must be None"):

@@ -101,30 +101,42 @@ def explanation_points(explanation: Mapping, key: str) -> np.ndarray:
     return arr.reshape(-1, 2) if arr.size else np.empty((0, 2))
 
 
-def outcome_labeller(sim: CrowdSim, seed: int, episode: int):
+def outcome_labeller(sim: CrowdSim, seed: int, episode: int, predicted: bool = False):
     """PRIVILEGED (``oracle-label`` only): the :data:`~lrmpc.planning.oracle.OutcomeLabeller` of
     ``sim``'s current state at every call: the outcome labels of :mod:`lrmpc.pipelines.outcome` with
     the collection's defaults (:class:`~lrmpc.pipelines.collect.CollectConfig`: its score weights and
-    collision label), the rollouts' intent noise drawn from the ``(seed, episode)`` stream. Raises
-    :class:`ValueError` for a crowd the rollouts cannot copy (ORCA, a reactive recording)."""
+    collision label), the rollouts' intent noise drawn from the ``(seed, episode)`` stream; given the
+    ``sensed`` humans, against them at constant velocity instead of the crowd. ``predicted``: the
+    planner will always give them. Otherwise raises :class:`ValueError` for a crowd the rollouts
+    cannot copy (ORCA, a reactive recording)."""
     import dataclasses
 
     from lrmpc.pipelines.collect import CollectConfig
-    from lrmpc.pipelines.outcome import outcome_labels
+    from lrmpc.pipelines.outcome import outcome_labels, rollout_steps
+    from lrmpc.planning.mpc.controller import constant_velocity
     from lrmpc.sim.batch import unsupported_crowd
 
-    why = unsupported_crowd(sim.scenario)
-    if why is not None:
-        raise ValueError(f"oracle-label {why}")
     collect = CollectConfig()
     recorded = sim.scenario.crowd.model == "replay"
     rng = np.random.default_rng(np.random.SeedSequence([seed, episode, 2]))
 
-    def labeller(candidates, guide_point, controller, mpc):
+    def labeller(candidates, guide_point, controller, mpc, sensed=None):
         if controller == "auto":
             controller = "dcbf" if recorded else "track"
         cfg = dataclasses.replace(collect.outcome, controller=controller)
-        return outcome_labels(sim, candidates, guide_point, cfg, collect.rollout, collect.collision_label, rng, mpc=mpc)
+        future = None
+        if sensed is not None:  # the sensed humans at constant velocity, the others absent
+            steps = rollout_steps(cfg, sim.dt)[1]
+            future = np.full((steps + 1, sim.n_humans, 2), np.nan)
+            ids = np.asarray(sensed.ids, dtype=np.int64)
+            future[:, ids] = constant_velocity(sensed.positions, sensed.velocities, steps, sim.dt).transpose(1, 0, 2)
+        return outcome_labels(
+            sim, candidates, guide_point, cfg, collect.rollout, collect.collision_label, rng, mpc=mpc, future=future
+        )
+
+    why = None if predicted else unsupported_crowd(sim.scenario)
+    if why is not None:
+        raise ValueError(f"oracle-label {why}")
 
     return labeller
 
@@ -156,7 +168,9 @@ def run_episode(
     privileged = bool(getattr(planner, "privileged", False))
     if privileged:
         from lrmpc.planning.oracle import HumanFuture
-    labeller = outcome_labeller(sim, seed, episode) if hasattr(planner, "observe_outcomes") else None
+    labeller = None
+    if hasattr(planner, "observe_outcomes"):
+        labeller = outcome_labeller(sim, seed, episode, predicted=planner.label_future == "constant-velocity")
     injector = FaultInjector(faults, seed=seed, episode=episode)
     planner.reset(seed=int(np.random.SeedSequence([seed, episode, 1]).generate_state(1)[0]))
     rp, rv, hp, hv, vis = (

@@ -80,6 +80,12 @@ class OutcomeConfig:
             raise ValueError(f"outcome approach must be 'mpc' or 'direct', got {self.approach!r}")
 
 
+def rollout_steps(cfg: OutcomeConfig, dt: float) -> tuple[int, int]:
+    """``(T_c, T)``: the steps tracking the candidate and the rollout's whole length at step ``dt`` s."""
+    track = max(1, int(round(cfg.track_s / dt)))
+    return track, track + int(round(cfg.continue_s / dt))
+
+
 def perturbed_intents(sim, k: int, cfg: OutcomeConfig, rng) -> tuple[np.ndarray, np.ndarray]:
     """``k`` draws of the crowd's intent: goals ``(k, N, 2)`` and preferred speeds ``(k, N)``."""
     n = sim.n_humans
@@ -93,21 +99,25 @@ def perturbed_intents(sim, k: int, cfg: OutcomeConfig, rng) -> tuple[np.ndarray,
     return goals, sim.human_v_pref * scale
 
 
-def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, collision_label: float, rng, mpc=None):
+def outcome_labels(
+    sim, candidates, guide_point, cfg: OutcomeConfig, score, collision_label: float, rng, mpc=None, future=None
+):
     """Outcome labels of candidates ``(M, 2)`` from the state of ``sim`` (not changed; module
     docstring); ``score``: the other weights and the zone radii; ``mpc``: the driver's
     :class:`~lrmpc.planning.mpc.config.MPCConfig` (its ``xi``, ``margin`` and ``horizon``; None: the
-    defaults). Returns ``(mean (M,), std (M,), collision_prob (M,))``."""
+    defaults); ``future``: the humans' positions ``(T + 1, N, 2)`` over the rollouts' ``T`` steps
+    (NaN where absent) to roll out against instead of the crowd (one future: one rollout per
+    candidate, as for a recording; :func:`lrmpc.sim.batch.rollout_batch`).
+    Returns ``(mean (M,), std (M,), collision_prob (M,))``."""
     from lrmpc.planning.mpc.config import MPCConfig, is_final_approach
     from lrmpc.sim.batch import rollout_batch
 
     mpc = MPCConfig() if mpc is None else mpc
     cands = np.asarray(candidates, float).reshape(-1, 2)
-    recorded = sim.scenario.crowd.model == "replay"
+    recorded = sim.scenario.crowd.model == "replay" or future is not None
     mixed = cfg.controller == "mixed"
     m, K = len(cands), (2 if mixed else 1) if recorded else cfg.n_rollouts
-    track = max(1, int(round(cfg.track_s / sim.dt)))
-    total = track + int(round(cfg.continue_s / sim.dt))
+    track, total = rollout_steps(cfg, sim.dt)
     goals, v_pref = (None, None) if recorded else perturbed_intents(sim, m * K, cfg, rng)
     filtered = np.tile(np.arange(K) % 2 == 1, m) if mixed else cfg.controller == "dcbf"
     g = np.asarray(guide_point, float)
@@ -116,7 +126,7 @@ def outcome_labels(sim, candidates, guide_point, cfg: OutcomeConfig, score, coll
     out = rollout_batch(
         sim, np.repeat(cands, K, axis=0), g, switch_steps=track, n_steps=total, goals=goals, v_pref=v_pref,
         intimate=score.intimate, personal=score.personal, safety=(mpc.xi, mpc.margin), filtered=filtered,
-        approach_time=np.repeat(approach, K),
+        approach_time=np.repeat(approach, K), future=future,
     )  # fmt: skip
     r = sim.scenario.robot
     d0 = float(np.linalg.norm(g - sim.robot_position))

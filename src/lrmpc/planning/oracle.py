@@ -121,16 +121,22 @@ class OutcomeOraclePlanner(TrueFutureMPC, LRMPCPlanner):
     name = "oracle-outcome"
 
 
-#: PRIVILEGED. ``labeller(candidates (C, 2) m, guide_point (2,) m, controller, mpc) -> (mean (C,),
-#: std (C,), collision_prob (C,))``: the outcome labels of ``docs/outcome-labels.md`` for the
-#: candidates of this decision, from the simulator's exact state (its rollouts' ``controller``:
-#: ``"track"``, ``"dcbf"`` or ``"mixed"``; ``mpc``: the driver MPC's ``xi``, ``margin`` and horizon).
-#: Built by the episode runner for one decision (:func:`lrmpc.eval.episode.run_episode`).
-OutcomeLabeller = Callable[[np.ndarray, np.ndarray, str, MPCConfig], tuple[np.ndarray, np.ndarray, np.ndarray]]
+#: PRIVILEGED. ``labeller(candidates (C, 2) m, guide_point (2,) m, controller, mpc, sensed=None) ->
+#: (mean (C,), std (C,), collision_prob (C,))``: the outcome labels of ``docs/outcome-labels.md`` for
+#: the candidates of this decision, from the simulator's exact state (its rollouts' ``controller``:
+#: ``"auto"``, ``"track"``, ``"dcbf"`` or ``"mixed"``; ``mpc``: the driver MPC's ``xi``, ``margin``
+#: and horizon); with ``sensed`` (:class:`~lrmpc.sim.types.HumanArrays`) the rollouts meet those
+#: humans at constant velocity instead of the crowd. Built by the episode runner
+#: (:func:`lrmpc.eval.episode.outcome_labeller`).
+OutcomeLabeller = Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 #: the rollouts' controllers of the outcome labels; ``"auto"``: as the shipped outcome-learned PENN's
 #: data (``src/lrmpc/models/penn_outcome.md``), ``"dcbf"`` for a recorded crowd, ``"track"`` otherwise
 LABEL_CONTROLLERS = ("auto", "track", "dcbf", "mixed")
+#: what the labels' rollouts meet: ``"true"``, the crowd itself (the recording, or the social-force
+#: crowd stepped from its exact state); ``"constant-velocity"``, the sensed humans walking on at their
+#: observed velocities (what the robot could compute itself: the label without the future)
+LABEL_FUTURES = ("true", "constant-velocity")
 
 
 class TrueOutcomeRisk:
@@ -138,8 +144,8 @@ class TrueOutcomeRisk:
     ties go to the lower collision share, then to the candidate nearest the guide waypoint. It sees
     what the simulator knows, so its view range is the sensor's (the candidates are the heuristic's)."""
 
-    def __init__(self, controller: str, mpc: MPCConfig):
-        self.controller, self.mpc = controller, mpc
+    def __init__(self, controller: str, mpc: MPCConfig, predicted: bool = False):
+        self.controller, self.mpc, self.predicted = controller, mpc, predicted
         self.labeller: OutcomeLabeller | None = None
 
     def view_range(self, obs: Observation) -> float:
@@ -153,7 +159,9 @@ class TrueOutcomeRisk:
                 "(lrmpc.eval.episode.run_episode gives it; a robot cannot)"
             )
         cands = np.asarray(candidates, float)
-        mean, std, p_coll = (np.asarray(a, float) for a in labeller(cands, guide_point, self.controller, self.mpc))
+        sensed = obs.humans if self.predicted else None
+        labels = labeller(cands, guide_point, self.controller, self.mpc, sensed=sensed)
+        mean, std, p_coll = (np.asarray(a, float) for a in labels)
         near = np.linalg.norm(cands - np.asarray(guide_point, float), axis=1)
         choice = int(np.lexsort((near, p_coll, mean))[0])
         stats = {"label_min": float(mean[choice]), "label_collision_share": float(np.mean(p_coll >= 1.0))}
@@ -166,14 +174,18 @@ class TrueOutcomeRisk:
 @dataclass(frozen=True)
 class LabelOracleConfig(RiskMPCConfig):
     """``oracle-label``: the risk-guided MPC's fields and defaults (LR-MPC's MPC, constant-velocity
-    prediction), and ``label_controller``: the labels' rollout controller (:data:`LABEL_CONTROLLERS`)."""
+    prediction); ``label_controller``: the labels' rollout controller (:data:`LABEL_CONTROLLERS`);
+    ``label_future``: what the rollouts meet (:data:`LABEL_FUTURES`)."""
 
     label_controller: str = "auto"
+    label_future: str = "true"
 
     def __post_init__(self):
         super().__post_init__()
         if self.label_controller not in LABEL_CONTROLLERS:
             raise ValueError(f"label_controller must be one of {LABEL_CONTROLLERS}, got {self.label_controller!r}")
+        if self.label_future not in LABEL_FUTURES:
+            raise ValueError(f"label_future must be one of {LABEL_FUTURES}, got {self.label_future!r}")
 
 
 class LabelOraclePlanner(RiskMPCPlanner):
@@ -185,7 +197,12 @@ class LabelOraclePlanner(RiskMPCPlanner):
     privileged = True
 
     def make_risk_model(self) -> TrueOutcomeRisk:
-        return TrueOutcomeRisk(self.config.label_controller, self.config.mpc)
+        c = self.config
+        return TrueOutcomeRisk(c.label_controller, c.mpc, predicted=c.label_future == "constant-velocity")
+
+    @property
+    def label_future(self) -> str:
+        return self.config.label_future
 
     def observe_outcomes(self, labeller: OutcomeLabeller) -> None:
         """PRIVILEGED channel: the outcome labeller of the next decision (the runner calls it)."""

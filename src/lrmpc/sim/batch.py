@@ -291,6 +291,7 @@ def rollout_batch(
     safety: tuple[float, float] | None = None,
     filtered=None,
     approach_time=0.0,
+    future=None,
 ) -> RolloutBatch:
     """Run ``R = len(targets)`` rollouts from the current state of ``sim`` (a
     :class:`~lrmpc.sim.simulator.CrowdSim`, not changed) in one kernel call (module docstring).
@@ -307,23 +308,32 @@ def rollout_batch(
     Crowds: social force (aware or not), or a recording replayed unaware of the robot
     (``crowd.model: replay``, ``reactive: false``), whose humans follow the recording exactly
     (:meth:`CrowdSim.true_future`; every rollout sees the same crowd, so ``goals`` / ``v_pref`` must
-    be None). ORCA and reactive replay crowds raise :class:`ValueError`.
+    be None). ORCA and reactive replay crowds raise :class:`ValueError`. ``future``
+    ``(n_steps + 1, N, 2)`` m, NaN where a human is absent: humans that follow these positions instead,
+    whatever the crowd model (e.g. a prediction of the sensed humans); ``goals`` / ``v_pref`` must
+    then be None.
     """
     s = sim.scenario
     c = s.crowd
     replay = c.model == "replay"
-    why = unsupported_crowd(s)
+    why = None if future is not None else unsupported_crowd(s)
     if why is not None:
         raise ValueError(f"rollout_batch {why}")
-    if replay and (goals is not None or v_pref is not None):
-        raise ValueError("a replayed crowd follows its recording: goals and v_pref must be None")
+    if (replay or future is not None) and (goals is not None or v_pref is not None):
+        raise ValueError("a scripted crowd (a recording, a given future) follows it: goals and v_pref must be None")
     targets = np.ascontiguousarray(targets, float).reshape(-1, 2)
     R, n = len(targets), sim.n_humans
     goals = np.broadcast_to(sim.human_goals if goals is None else goals, (R, n, 2))
     v_pref = np.broadcast_to(sim.human_v_pref if v_pref is None else v_pref, (R, n))
-    future = np.zeros((0, n, 2))
-    if replay:
+    if future is not None:
+        future = np.ascontiguousarray(future, float)
+        if future.shape != (int(n_steps) + 1, n, 2):
+            raise ValueError(f"future must have shape {(int(n_steps) + 1, n, 2)}, got {future.shape}")
+    elif replay:
         future = np.ascontiguousarray(sim.true_future(int(n_steps))[0].transpose(1, 0, 2), float)
+    else:
+        future = np.zeros((0, n, 2))
+    start = future[0] if len(future) else sim.human_positions
     sf = c.social_force
     params = np.array([sf.tau, sf.A, sf.B, sf.lam, sf.A_obs, sf.B_obs, sf.A_wall, sf.B_wall, sf.cutoff], float)
     out = _rollout_kernel(
@@ -337,7 +347,7 @@ def rollout_batch(
         float(arrive_tol),
         np.asarray(guide, float).reshape(2),
         int(n_steps),
-        np.ascontiguousarray(sim.human_positions, float).reshape(n, 2),
+        np.ascontiguousarray(start, float).reshape(n, 2),
         np.ascontiguousarray(sim.human_velocities, float).reshape(n, 2),
         np.ascontiguousarray(sim.human_radii, float),
         np.ascontiguousarray(goals, float),
