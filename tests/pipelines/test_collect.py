@@ -16,12 +16,12 @@ from lrmpc.pipelines.collect import (
     CollectConfig,
     CollectError,
     HumanTrack,
-    RolloutScore,
     collect,
     final_labels,
     hindsight_labels,
     rollout_labels,
 )
+from lrmpc.planning.outcome_labels import RolloutScore
 from lrmpc.sim.scenario import builtin_scenario
 from lrmpc.sim.simulator import CrowdSim, SimulationError
 

@@ -10,8 +10,7 @@ import pytest
 
 from lrmpc.cli.main import main
 from lrmpc.learning.dataset import load_dataset
-from lrmpc.pipelines.collect import RolloutScore
-from lrmpc.pipelines.outcome import OutcomeConfig, outcome_labels
+from lrmpc.planning.outcome_labels import OutcomeConfig, RolloutScore, outcome_labels
 from lrmpc.sim.scenario import ObstacleConfig, builtin_scenario
 from lrmpc.sim.simulator import CrowdSim
 

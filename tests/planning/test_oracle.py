@@ -7,12 +7,12 @@ import pytest
 
 pytest.importorskip("casadi")
 
-from lrmpc.eval.episode import outcome_labeller, run_episode  # noqa: E402
+from lrmpc.eval.episode import run_episode  # noqa: E402
 from lrmpc.eval.metrics import episode_record  # noqa: E402
 from lrmpc.eval.report import headroom_lines  # noqa: E402
 from lrmpc.planning.mpc import MPCConfig  # noqa: E402
 from lrmpc.planning.mpc.controller import DCBFController  # noqa: E402
-from lrmpc.planning.oracle import HumanFuture, OraclePlanner, OutcomeOraclePlanner  # noqa: E402
+from lrmpc.planning.oracle import HumanFuture, OraclePlanner, OutcomeOraclePlanner, outcome_labeller  # noqa: E402
 from lrmpc.planning.registry import make_planner  # noqa: E402
 from lrmpc.sim.geometry import integrate_single_integrator  # noqa: E402
 from lrmpc.sim.scenario import builtin_scenario  # noqa: E402
@@ -204,8 +204,7 @@ def test_oracle_label_from_the_present_rolls_out_against_the_sensed_humans_at_co
     """``label_future="constant-velocity"``: the labels are those of rollouts against the sensed humans
     walking on at their observed velocities (built here by hand), and it needs nothing the rollouts
     cannot copy: an ORCA crowd is fine."""
-    from lrmpc.pipelines.collect import CollectConfig
-    from lrmpc.pipelines.outcome import outcome_labels
+    from lrmpc.planning.outcome_labels import COLLISION_LABEL, OutcomeConfig, RolloutScore, outcome_labels
 
     s = builtin_scenario("free-unaware")
     sim = CrowdSim(s, seed=4, episode=0)
@@ -220,9 +219,8 @@ def test_oracle_label_from_the_present_rolls_out_against_the_sensed_humans_at_co
     future = np.full((13, sim.n_humans, 2), np.nan)
     for k, i in enumerate(h.ids):
         future[:, i] = h.positions[k] + np.arange(13)[:, None] * sim.dt * h.velocities[k]
-    c = CollectConfig()
-    cfg = dataclasses.replace(c.outcome, controller="track")
-    ref = outcome_labels(sim, ex["candidates"], ex["guide_waypoint"], cfg, c.rollout, c.collision_label, None,
+    cfg = OutcomeConfig(controller="track")
+    ref = outcome_labels(sim, ex["candidates"], ex["guide_waypoint"], cfg, RolloutScore(), COLLISION_LABEL, None,
                          mpc=planner.config.mpc, future=future)[0]  # fmt: skip
     np.testing.assert_allclose(ex["risk"], ref, atol=1e-12)
     orca = s.replace(crowd=dataclasses.replace(s.crowd, model="orca"))

@@ -9,8 +9,8 @@ from pathlib import Path
 from lrmpc.cli.common import add_backend_arguments, backend_options, stderr_progress
 from lrmpc.learning.dataset import LABEL_KINDS
 from lrmpc.learning.features import FEATURE_VERSION, SUPPORTED_VERSIONS
-from lrmpc.pipelines.collect import DRIVERS, CollectConfig, RolloutScore
-from lrmpc.pipelines.outcome import OutcomeConfig
+from lrmpc.pipelines.collect import DRIVERS, CollectConfig
+from lrmpc.planning.outcome_labels import OutcomeConfig, RolloutScore
 
 
 def add_parser(sub) -> None:

@@ -9,7 +9,8 @@ The privileged channel: a planner that declares ``privileged = True`` (the oracl
 ``oracle-outcome``, :mod:`lrmpc.planning.oracle`) is given, before each decision, the humans' true future
 (:meth:`~lrmpc.sim.simulator.CrowdSim.true_future` over its ``future_steps``) through
 ``observe_future``; ``oracle-label`` is given instead, through ``observe_outcomes``, a function
-that labels its candidates from the simulator's state (:func:`outcome_labeller`). Nothing else ever
+that labels its candidates from the simulator's state
+(:func:`~lrmpc.planning.oracle.outcome_labeller`). Nothing else ever
 is, and its trace and record say ``privileged``.
 """
 
@@ -101,46 +102,6 @@ def explanation_points(explanation: Mapping, key: str) -> np.ndarray:
     return arr.reshape(-1, 2) if arr.size else np.empty((0, 2))
 
 
-def outcome_labeller(sim: CrowdSim, seed: int, episode: int, predicted: bool = False):
-    """PRIVILEGED (``oracle-label`` only): the :data:`~lrmpc.planning.oracle.OutcomeLabeller` of
-    ``sim``'s current state at every call: the outcome labels of :mod:`lrmpc.pipelines.outcome` with
-    the collection's defaults (:class:`~lrmpc.pipelines.collect.CollectConfig`: its score weights and
-    collision label), the rollouts' intent noise drawn from the ``(seed, episode)`` stream; given the
-    ``sensed`` humans, against them at constant velocity instead of the crowd. ``predicted``: the
-    planner will always give them. Otherwise raises :class:`ValueError` for a crowd the rollouts
-    cannot copy (ORCA, a reactive recording)."""
-    import dataclasses
-
-    from lrmpc.pipelines.collect import CollectConfig
-    from lrmpc.pipelines.outcome import outcome_labels, rollout_steps
-    from lrmpc.planning.mpc.controller import constant_velocity
-    from lrmpc.sim.batch import unsupported_crowd
-
-    collect = CollectConfig()
-    recorded = sim.scenario.crowd.model == "replay"
-    rng = np.random.default_rng(np.random.SeedSequence([seed, episode, 2]))
-
-    def labeller(candidates, guide_point, controller, mpc, sensed=None):
-        if controller == "auto":
-            controller = "dcbf" if recorded else "track"
-        cfg = dataclasses.replace(collect.outcome, controller=controller)
-        future = None
-        if sensed is not None:  # the sensed humans at constant velocity, the others absent
-            steps = rollout_steps(cfg, sim.dt)[1]
-            future = np.full((steps + 1, sim.n_humans, 2), np.nan)
-            ids = np.asarray(sensed.ids, dtype=np.int64)
-            future[:, ids] = constant_velocity(sensed.positions, sensed.velocities, steps, sim.dt).transpose(1, 0, 2)
-        return outcome_labels(
-            sim, candidates, guide_point, cfg, collect.rollout, collect.collision_label, rng, mpc=mpc, future=future
-        )
-
-    why = None if predicted else unsupported_crowd(sim.scenario)
-    if why is not None:
-        raise ValueError(f"oracle-label {why}")
-
-    return labeller
-
-
 def run_episode(
     planner: Planner,
     scenario: ScenarioConfig,
@@ -170,6 +131,8 @@ def run_episode(
         from lrmpc.planning.oracle import HumanFuture
     labeller = None
     if hasattr(planner, "observe_outcomes"):
+        from lrmpc.planning.oracle import outcome_labeller
+
         labeller = outcome_labeller(sim, seed, episode, predicted=planner.label_future == "constant-velocity")
     injector = FaultInjector(faults, seed=seed, episode=episode)
     planner.reset(seed=int(np.random.SeedSequence([seed, episode, 1]).generate_state(1)[0]))

@@ -34,7 +34,7 @@ filter's ``mu_bar`` can sit between the two populations.
 ``rollout`` (beyond the paper): from a copy of the simulator (:meth:`CrowdSim.clone`), an MPC of
 the same configuration (its own instance, cold start) drives towards the candidate for
 ``rollout_horizon_s`` (2 s = 8 steps), the crowd reacting as in the episode; then (one formula,
-:class:`RolloutScore`, all distances surface to surface)::
+:class:`~lrmpc.planning.outcome_labels.RolloutScore`, all distances surface to surface)::
 
     label = lambda_dist / (max(c_min, 0) + eps)          # closest approach to a human or obstacle
           + w_intimate * f_intimate + w_personal * f_personal   # fraction of steps with the nearest
@@ -67,7 +67,7 @@ measured in ``src/lrmpc/models/penn.md``.
 simulator state, the robot tracking the candidate with a cheap controller and then heading for the
 guide, all candidates of a decision in one compiled kernel call; the label is the mean outcome
 (collision, closest approach, zone time, progress) and its spread is stored as ``label_std``: the
-equation is in :mod:`lrmpc.pipelines.outcome`.
+equation is in :mod:`lrmpc.planning.outcome_labels`.
 
 Partial results are safe: each finished episode is written (atomically) as one shard
 ``<out-dir>/.<out-name>.parts-<config hash>/<scenario>-<episode>.npz``; a rerun of the same command
@@ -92,7 +92,7 @@ from pathlib import Path
 import numpy as np
 
 from lrmpc.learning.features import FEATURE_VERSION, SUPPORTED_VERSIONS, feature_schema
-from lrmpc.pipelines.outcome import OutcomeConfig, outcome_labels
+from lrmpc.planning.outcome_labels import COLLISION_LABEL, OutcomeConfig, RolloutScore, outcome_labels
 
 #: The benchmark's evaluation seed: never collect training data on it.
 EVALUATION_SEED = 0
@@ -102,19 +102,6 @@ GROUP_STRIDE = 1_000_000
 
 class CollectError(ValueError):
     """Bad collection options (one line)."""
-
-
-@dataclass(frozen=True)
-class RolloutScore:
-    """Weights of the rollout label (module docstring)."""
-
-    lambda_dist: float = 1.0
-    eps: float = 0.05
-    w_intimate: float = 5.0
-    w_personal: float = 2.0
-    w_progress: float = 5.0
-    intimate: float = 0.45
-    personal: float = 1.2
 
 
 #: Who can drive the robot while collecting (``CollectConfig.driver``).
@@ -137,7 +124,7 @@ class CollectConfig:
 
     labels: str = "heuristic"
     candidates_per_step: int = 4
-    collision_label: float = 50.0
+    collision_label: float = COLLISION_LABEL
     guide: str = "multi-rrt"
     rollout_horizon_s: float = 2.0
     rollout: RolloutScore = field(default_factory=RolloutScore)

@@ -43,6 +43,7 @@ import numpy as np
 from lrmpc.planning.hr_mpc import HRMPCConfig, HRMPCPlanner
 from lrmpc.planning.lr_mpc import LRMPCConfig, LRMPCPlanner
 from lrmpc.planning.mpc.config import MPCConfig
+from lrmpc.planning.outcome_labels import COLLISION_LABEL, OutcomeConfig, RolloutScore, outcome_labels, rollout_steps
 from lrmpc.planning.risk_mpc import RiskMPCConfig, RiskMPCPlanner
 from lrmpc.risk.model import RiskAssessment
 from lrmpc.sim.types import Observation
@@ -126,8 +127,8 @@ class OutcomeOraclePlanner(TrueFutureMPC, LRMPCPlanner):
 #: the candidates of this decision, from the simulator's exact state (its rollouts' ``controller``:
 #: ``"auto"``, ``"track"``, ``"dcbf"`` or ``"mixed"``; ``mpc``: the driver MPC's ``xi``, ``margin``
 #: and horizon); with ``sensed`` (:class:`~lrmpc.sim.types.HumanArrays`) the rollouts meet those
-#: humans at constant velocity instead of the crowd. Built by the episode runner
-#: (:func:`lrmpc.eval.episode.outcome_labeller`).
+#: humans at constant velocity instead of the crowd. Built by the episode runner with
+#: :func:`outcome_labeller`.
 OutcomeLabeller = Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 #: the rollouts' controllers of the outcome labels; ``"auto"``: as the shipped outcome-learned PENN's
@@ -207,3 +208,38 @@ class LabelOraclePlanner(RiskMPCPlanner):
     def observe_outcomes(self, labeller: OutcomeLabeller) -> None:
         """PRIVILEGED channel: the outcome labeller of the next decision (the runner calls it)."""
         self.risk_model.labeller = labeller
+
+
+def outcome_labeller(sim, seed: int, episode: int, predicted: bool = False) -> OutcomeLabeller:
+    """PRIVILEGED (``oracle-label`` only; the episode runner calls it, planners never do): the
+    :data:`OutcomeLabeller` of ``sim``'s current state at every call: the outcome labels of
+    :mod:`lrmpc.planning.outcome_labels` with the collection's defaults (:class:`OutcomeConfig`,
+    :class:`RolloutScore`, :data:`COLLISION_LABEL`), the rollouts' intent noise drawn from the
+    ``(seed, episode)`` stream; given the ``sensed`` humans, against them at constant velocity
+    instead of the crowd. ``predicted``: the planner will always give them; otherwise a crowd the
+    rollouts cannot copy (ORCA, a reactive recording) raises :class:`ValueError` here."""
+    from lrmpc.planning.mpc.controller import constant_velocity
+    from lrmpc.sim.batch import unsupported_crowd
+
+    recorded = sim.scenario.crowd.model == "replay"
+    rng = np.random.default_rng(np.random.SeedSequence([seed, episode, 2]))
+
+    def labeller(candidates, guide_point, controller, mpc, sensed=None):
+        if controller == "auto":
+            controller = "dcbf" if recorded else "track"
+        cfg = OutcomeConfig(controller=controller)
+        future = None
+        if sensed is not None:  # the sensed humans at constant velocity, the others absent
+            steps = rollout_steps(cfg, sim.dt)[1]
+            future = np.full((steps + 1, sim.n_humans, 2), np.nan)
+            ids = np.asarray(sensed.ids, dtype=np.int64)
+            future[:, ids] = constant_velocity(sensed.positions, sensed.velocities, steps, sim.dt).transpose(1, 0, 2)
+        return outcome_labels(
+            sim, candidates, guide_point, cfg, RolloutScore(), COLLISION_LABEL, rng, mpc=mpc, future=future
+        )
+
+    why = None if predicted else unsupported_crowd(sim.scenario)
+    if why is not None:
+        raise ValueError(f"oracle-label {why}")
+
+    return labeller

@@ -1,4 +1,5 @@
-"""Outcome labels (``lrmpc collect --labels outcome``): what happens if the robot heads for a candidate.
+"""Outcome labels (``lrmpc collect --labels outcome``, and the privileged ``oracle-label``'s risk): what happens if
+the robot heads for a candidate.
 
 At a decision with robot position ``p``, guide waypoint ``g`` and candidate ``c``, ``K`` counterfactual
 rollouts start from the simulator's exact state (:func:`lrmpc.sim.batch.rollout_batch`, all
@@ -29,7 +30,7 @@ One rollout's outcome (lower = better; surface distances; ``C`` = ``collision_la
         + w_progress * (1 - clip((|g - p| - |g - p_k,end|) / (v_max T dt), -1, 1))   progress to the guide
                                                                           (1 if it reached the goal)
 
-with the weights of :class:`lrmpc.pipelines.collect.RolloutScore` (``lambda_dist = 1``, ``eps =
+with the weights of :class:`RolloutScore` (``lambda_dist = 1``, ``eps =
 0.05``, ``w_intimate = 5``, ``w_personal = 2``) and the outcome label's own progress weight
 ``w_progress`` = :attr:`OutcomeConfig.w_progress` (15, chosen in closed loop on training seeds:
 ``src/lrmpc/models/penn_outcome.md``); at most ``20 + 5 + 2 + 2 w_progress`` without a collision,
@@ -45,6 +46,26 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+#: the label of a colliding candidate and the cap of every label (``lrmpc collect --collision-label``)
+COLLISION_LABEL = 50.0
+
+
+@dataclass(frozen=True)
+class RolloutScore:
+    """Weights of the rollout labels (this module's and :mod:`lrmpc.pipelines.collect`'s ``rollout``
+    and ``hindsight`` labels): ``lambda_dist`` / (closest approach m + ``eps``), ``w_intimate`` /
+    ``w_personal`` times the share of steps with the nearest human within ``intimate`` / ``personal``
+    m (surface), ``w_progress`` times the missing progress (the outcome label uses
+    :attr:`OutcomeConfig.w_progress` instead)."""
+
+    lambda_dist: float = 1.0
+    eps: float = 0.05
+    w_intimate: float = 5.0
+    w_personal: float = 2.0
+    w_progress: float = 5.0
+    intimate: float = 0.45
+    personal: float = 1.2
 
 
 @dataclass(frozen=True)
