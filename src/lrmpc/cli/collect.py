@@ -10,7 +10,7 @@ from lrmpc.cli.common import add_backend_arguments, backend_options, stderr_prog
 from lrmpc.learning.dataset import LABEL_KINDS
 from lrmpc.learning.features import FEATURE_VERSION, SUPPORTED_VERSIONS
 from lrmpc.pipelines.collect import DRIVERS, CollectConfig
-from lrmpc.planning.outcome_labels import OutcomeConfig, RolloutScore
+from lrmpc.planning.outcome_labels import ROLLOUT_CONTROLLERS, OutcomeConfig, RolloutScore
 
 
 def add_parser(sub) -> None:
@@ -98,7 +98,7 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--rollout-controller",
-        choices=["track", "dcbf", "mixed"],
+        choices=list(ROLLOUT_CONTROLLERS),
         default=OutcomeConfig.controller,
         help="outcome labels: the rollouts' controller, the plain tracking one, the same with a one-step DCBF "
         "filter that dodges people, or mixed (every second rollout filtered) (default %(default)s)",

@@ -43,7 +43,14 @@ import numpy as np
 from lrmpc.planning.hr_mpc import HRMPCConfig, HRMPCPlanner
 from lrmpc.planning.lr_mpc import LRMPCConfig, LRMPCPlanner
 from lrmpc.planning.mpc.config import MPCConfig
-from lrmpc.planning.outcome_labels import COLLISION_LABEL, OutcomeConfig, RolloutScore, outcome_labels, rollout_steps
+from lrmpc.planning.outcome_labels import (
+    COLLISION_LABEL,
+    ROLLOUT_CONTROLLERS,
+    OutcomeConfig,
+    RolloutScore,
+    outcome_labels,
+    rollout_steps,
+)
 from lrmpc.planning.risk_mpc import RiskMPCConfig, RiskMPCPlanner
 from lrmpc.risk.model import RiskAssessment
 from lrmpc.sim.types import Observation
@@ -133,7 +140,7 @@ OutcomeLabeller = Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 #: the rollouts' controllers of the outcome labels; ``"auto"``: as the shipped outcome-learned PENN's
 #: data (``src/lrmpc/models/penn_outcome.md``), ``"dcbf"`` for a recorded crowd, ``"track"`` otherwise
-LABEL_CONTROLLERS = ("auto", "track", "dcbf", "mixed")
+LABEL_CONTROLLERS = ("auto", *ROLLOUT_CONTROLLERS)
 #: what the labels' rollouts meet: ``"true"``, the crowd itself (the recording, or the social-force
 #: crowd stepped from its exact state); ``"constant-velocity"``, the sensed humans walking on at their
 #: observed velocities (what the robot could compute itself: the label without the future)

@@ -47,6 +47,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: the rollouts' controllers (:attr:`OutcomeConfig.controller`)
+ROLLOUT_CONTROLLERS = ("track", "dcbf", "mixed")
+
 #: the label of a colliding candidate and the cap of every label (``lrmpc collect --collision-label``)
 COLLISION_LABEL = 50.0
 
@@ -95,7 +98,7 @@ class OutcomeConfig:
             raise ValueError(f"outcome n_rollouts must be >= 1, got {self.n_rollouts}")
         if self.intent_noise < 0 or self.speed_noise < 0 or self.w_progress < 0:
             raise ValueError("outcome intent_noise, speed_noise and w_progress must be >= 0")
-        if self.controller not in ("track", "dcbf", "mixed"):
+        if self.controller not in ROLLOUT_CONTROLLERS:
             raise ValueError(f"outcome controller must be 'track', 'dcbf' or 'mixed', got {self.controller!r}")
         if self.approach not in ("mpc", "direct"):
             raise ValueError(f"outcome approach must be 'mpc' or 'direct', got {self.approach!r}")
