@@ -40,7 +40,7 @@ def test_demo_names_a_variant_by_the_name_asked_for(tmp_path, short_scenario, ca
     argv = [
         "demo",
         "--method",
-        "lr-mpc-outcome",
+        "lr-mpc-paper",
         "--scenario",
         str(short_scenario),
         "--out",
@@ -49,8 +49,8 @@ def test_demo_names_a_variant_by_the_name_asked_for(tmp_path, short_scenario, ca
         "5",
     ]
     assert main(argv) == 0
-    assert json.loads((out / "metrics.json").read_text())["method"] == "lr-mpc-outcome"
-    assert capsys.readouterr().out.startswith("lr-mpc-outcome in short:")
+    assert json.loads((out / "metrics.json").read_text())["method"] == "lr-mpc-paper"
+    assert capsys.readouterr().out.startswith("lr-mpc-paper in short:")
 
 
 @pytest.mark.parametrize("flag, bad", [("--method", "no-such-method"), ("--scenario", "no-such-scenario")])

@@ -142,7 +142,8 @@ def test_cli_report_and_errors(run_dir, tmp_path, capsys):
 
 def test_paper_values_table():
     assert set(PAPER_TABLE) == {"free-aware", "obstacle-aware", "free-unaware", "obstacle-unaware"}
-    assert paper_method_name("lr_mpc") == "LR-MPC" and paper_method_name("attnrnn") == "AttnRNN"
+    assert paper_method_name("lr_mpc_paper") == "LR-MPC" and paper_method_name("attnrnn") == "AttnRNN"
+    assert paper_method_name("lr-mpc") is None  # the flagship has no paper row
     assert paper_method_name("mine") is None
     assert paper_row("obstacle-unaware", "sf") == {
         "sr": 0.48,

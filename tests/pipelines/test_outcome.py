@@ -128,7 +128,7 @@ def test_cli_bad_outcome_options_exit_2(tmp_path, capsys, flag, value):
 def test_shipped_variants_by_name():
     from lrmpc.planning.lr_mpc import SHIPPED_VARIANTS, load_risk_model, shipped_checkpoint
 
-    assert load_risk_model("heuristic")[1] == load_risk_model(None)[1]
+    assert load_risk_model("outcome")[1] == load_risk_model(None)[1]  # None: the flagship's
     for name in SHIPPED_VARIANTS:
         assert shipped_checkpoint(name).is_file()
     outcome = load_risk_model("outcome")[1]

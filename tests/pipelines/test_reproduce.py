@@ -86,13 +86,13 @@ def test_miniature_reproduce_end_to_end_and_resume(tmp_path, monkeypatch, capsys
     for s in SCENARIO_NAMES:
         assert (bench / f"zones_{s}.png").stat().st_size > 1000
     figures = json.loads((out / "report" / "figures.json").read_text())
-    assert set(figures["outcomes"]) == {"orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc", "lr-mpc-outcome"}
+    assert set(figures["outcomes"]) == {"orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc-paper", "lr-mpc"}
     assert (out / "report" / figures["fig9"]).read_bytes()[:4] == b"\x89PNG"
     assert (out / "report" / figures["gif"]).read_bytes()[:3] == b"GIF"
     assert (out / "train" / "penn.curve.png").is_file() and (out / "train" / "penn.pt").is_file()
     report = (out / "report.md").read_text()
     # both LR-MPC rows: the paper's PENN (trained here) and the outcome-learned one beside it
-    assert "| lr-mpc |" in report and "| lr-mpc-outcome |" in report
+    assert "| lr-mpc-paper |" in report and "| lr-mpc |" in report
     for number in PAPER_TABLE_NUMBER.values():
         assert f"(paper Table {number})" in report
     for section in ("Decision latency", "Fallbacks", "PENN learning curve", "Fig. 9", "Stages: wall time"):
@@ -101,7 +101,7 @@ def test_miniature_reproduce_end_to_end_and_resume(tmp_path, monkeypatch, capsys
     for link in ("benchmark/zones_obstacle-unaware.png", "train/penn.curve.png", f"report/{figures['gif']}"):
         assert out / link in files
     config = json.loads((bench / "config.json").read_text())
-    assert config["methods"]["lr-mpc"]["checkpoint"] == str((out / "train" / "penn.pt").resolve())
+    assert config["methods"]["lr-mpc-paper"]["checkpoint"] == str((out / "train" / "penn.pt").resolve())
     records = [json.loads(line) for line in (bench / "episodes.jsonl").read_text().splitlines()]
     assert len(records) == 6 * 4 * 2 and {r["seed"] for r in records} == {0}
 

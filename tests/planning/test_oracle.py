@@ -129,16 +129,16 @@ def test_oracle_without_its_future_refuses_to_act():
 
 
 def test_oracle_outcome_is_lr_mpc_outcome_but_for_the_predictions():
-    """The same config as ``lr-mpc-outcome``; with no human sensed the MPC has nothing to predict,
+    """The same config as the flagship ``lr-mpc``; with no human sensed the MPC has nothing to predict,
     so both take the same action."""
     from lrmpc.planning.registry import method_config
 
-    oracle, plain = method_config("oracle-outcome"), method_config("lr-mpc-outcome")
+    oracle, plain = method_config("oracle-outcome"), method_config("lr-mpc")
     assert oracle == plain and isinstance(make_planner("oracle-outcome"), OutcomeOraclePlanner)
     free = builtin_scenario("free-unaware")
     sim = CrowdSim(free.replace(crowd=dataclasses.replace(free.crowd, n_humans=(0, 0))), seed=0, episode=0)
     obs = sim.observe()
-    a, b = make_planner("oracle-outcome"), make_planner("lr-mpc-outcome")
+    a, b = make_planner("oracle-outcome"), make_planner("lr-mpc")
     pos, present = sim.true_future(a.future_steps)
     a.observe_future(HumanFuture(sim.time, sim.dt, pos, present))
     np.testing.assert_array_equal(a.act(obs).velocity, b.act(obs).velocity)

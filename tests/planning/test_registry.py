@@ -15,14 +15,17 @@ import numpy as np
 import pytest
 
 from lrmpc.cli.main import main
+from lrmpc.eval.paper_values import paper_method_name
 from lrmpc.eval.runner import CONFIG_FILE, EPISODES_FILE, read_records
 from lrmpc.planning.base import Action, ConfiguredPlanner
 from lrmpc.planning.registry import (
     PLANNERS,
     Artefact,
     PlannerSpec,
+    UnknownMethodError,
     artefact_overrides,
     buildable_methods,
+    listed_methods,
     make_planner,
     method_config,
     method_names,
@@ -139,13 +142,18 @@ def test_a_method_that_cannot_be_built_here_is_left_out_of_the_buildable_ones_wi
 
 def test_specs_order_lists_and_paper_names(toy):
     assert method_names() == [
-        "orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc", "lr-mpc-outcome", "toy", "oracle", "oracle-outcome",
+        "orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc-paper", "lr-mpc", "toy", "oracle", "oracle-outcome",
         "oracle-label",
     ]  # fmt: skip
+    # what --help and the README list: the paper's five, the flagship, added baselines, one oracle
+    assert listed_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc-paper", "lr-mpc", "toy", "oracle"]
     assert privileged_methods() == ["oracle", "oracle-outcome", "oracle-label"]
-    assert paper_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc"]  # the toy is not in the paper
-    # lrmpc reproduce: the paper's methods and their variants
-    assert reproduced_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc", "lr-mpc-outcome"]
+    assert paper_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc-paper"]  # the toy is not in the paper
+    # lrmpc reproduce: the paper's methods and their variants (the flagship beside the paper's LR-MPC)
+    assert reproduced_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc-paper", "lr-mpc"]
+    # the flagship is spelt like the paper's LR-MPC but is not the paper's row
+    assert paper_method_name("lr-mpc") is None and paper_method_name("lr_mpc_paper") == "LR-MPC"
+    assert paper_method_name("LR-MPC") == "LR-MPC"
     assert artefact_overrides(["orca", "toy", "lr-mpc"], "checkpoint", "x.pt") == {
         "toy": {"checkpoint": "x.pt"},
         "lr-mpc": {"checkpoint": "x.pt"},
@@ -155,15 +163,25 @@ def test_specs_order_lists_and_paper_names(toy):
     assert toy.artefacts[0].default_path() == default_checkpoint()
 
 
-def test_a_variant_is_its_method_with_its_options():
-    from lrmpc.planning.lr_mpc import shipped_checkpoint
+def test_the_flagship_is_lr_mpc_defaults_and_the_paper_recipe_its_options():
+    from lrmpc.planning.lr_mpc import LRMPCPlanner, shipped_checkpoint
 
-    variant = make_planner("lr-mpc-outcome")
-    assert variant.config.checkpoint == "outcome"
-    assert variant.config == make_planner("lr-mpc", checkpoint="outcome", fallback="evade").config
-    assert make_planner("lr-mpc-outcome", filters="none").config.checkpoint == "outcome"
-    assert method_config("lr-mpc-outcome")["checkpoint"] == "outcome"
-    assert spec("lr-mpc-outcome").artefacts[0].default_path() == shipped_checkpoint("outcome")
+    flagship, paper = make_planner("lr-mpc"), make_planner("lr-mpc-paper")
+    assert flagship.config == LRMPCPlanner.from_overrides().config  # the class's defaults
+    assert flagship.config.checkpoint is None and flagship.config.fallback == "evade"
+    assert paper.config == make_planner("lr-mpc", checkpoint="heuristic", fallback="heuristic").config
+    assert make_planner("lr-mpc-paper", filters="none").config.checkpoint == "heuristic"
+    assert spec("lr-mpc").artefacts[0].default_path() == shipped_checkpoint("outcome")
+    assert spec("lr-mpc-paper").artefacts[0].default_path() == shipped_checkpoint("heuristic")
+    # the two PENNs really are the two shipped files
+    assert flagship.risk_model.penn is not paper.risk_model.penn
+
+
+def test_a_retired_method_name_fails_naming_its_replacement():
+    with pytest.raises(UnknownMethodError, match="renamed: use lr-mpc"):
+        make_planner("lr-mpc-outcome")
+    with pytest.raises(UnknownMethodError, match="unknown method 'nope'"):
+        spec("nope")
 
 
 def test_every_paper_set_up_is_a_valid_config_of_its_method():
@@ -179,7 +197,7 @@ def test_every_paper_set_up_is_a_valid_config_of_its_method():
 
 def test_the_paper_mpc_cost_is_eq_a():
     # eq. (a): terminal cost and control effort only; the final-approach stage cost is this library's
-    for name in ("hr-mpc", "lr-mpc", "lr-mpc-outcome"):
+    for name in ("hr-mpc", "lr-mpc-paper", "lr-mpc"):
         paper = method_config(name, **spec(name).paper_options)["mpc"]
         assert paper["q_stage"] == paper["q_goal_stage"] == 0.0
         default = method_config(name)["mpc"]

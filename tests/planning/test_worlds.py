@@ -70,7 +70,7 @@ def test_candidates_look_ahead_and_dt_follow_the_observation():
         assert planner._controller.config.dt == pytest.approx(0.1)
 
 
-@pytest.mark.parametrize("method", ["lr-mpc", "lr-mpc-outcome"])
+@pytest.mark.parametrize("method", ["lr-mpc-paper", "lr-mpc"])
 def test_a_shorter_sensor_than_the_penns_scores_candidates_as_its_training_sensor(method):
     """With a 3 m sensor (the PENNs learned with 5 m) the candidates stay within the 3 m that is sensed,
     and with nothing sensed the PENN scores them exactly as through its 5 m training sensor."""

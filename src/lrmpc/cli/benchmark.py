@@ -36,10 +36,14 @@ def add_parser(sub) -> None:
         description="Run every (method, scenario, episode) once, in parallel worker processes; "
         "each finished episode is saved at once, so a killed run can be --resume'd.",
     )
-    from lrmpc.planning.registry import method_names
+    from lrmpc.planning.registry import listed_methods
 
-    names = ", ".join(method_names())
-    p.add_argument("--methods", default="orca,sf", help=f"comma-separated method names ({names}; default: orca,sf)")
+    names = ", ".join(listed_methods())
+    p.add_argument(
+        "--methods",
+        default="orca,sf",
+        help=f"comma-separated method names ({names}; research variants: docs/methods.md; default: orca,sf)",
+    )
     p.add_argument(
         "--scenarios",
         default="all",

@@ -128,7 +128,7 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--driver-checkpoint",
         default=None,
-        help="PENN checkpoint of the lr-mpc driver (default: the shipped one)",
+        help="PENN checkpoint of the lr-mpc driver (default: the flagship's shipped one)",
     )
     p.add_argument(
         "--max-samples",

@@ -13,7 +13,13 @@ from lrmpc.planning.registry import DEFAULT_METHOD
 
 def add_parser(sub) -> None:
     p = sub.add_parser("demo", help="run one episode and write episode.gif, trajectory.png and metrics.json")
-    p.add_argument("--method", default=DEFAULT_METHOD, help=f"method name (default: {DEFAULT_METHOD})")
+    from lrmpc.planning.registry import listed_methods
+
+    p.add_argument(
+        "--method",
+        default=DEFAULT_METHOD,
+        help=f"method name ({', '.join(listed_methods())}; default: {DEFAULT_METHOD})",
+    )
     p.add_argument("--scenario", default="obstacle-unaware", help="scenario name or .yaml/.json file")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     p.add_argument("--episode", type=int, default=0, help="episode index (default 0)")

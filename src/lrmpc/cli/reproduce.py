@@ -31,7 +31,8 @@ def add_parser(sub) -> None:
         "reproduce",
         help="reproduce the paper's evaluation end to end (collect, train, benchmark, report)",
         description="Collect the PENN's data with HR-MPC on a training seed, train the PENN, benchmark orca, sf, "
-        "attn-rnn, hr-mpc and lr-mpc (with the PENN trained here) on the four scenarios with evaluation seed 0, "
+        "attn-rnn, hr-mpc and lr-mpc-paper (with the PENN trained here) and the flagship lr-mpc on the four "
+        "scenarios with evaluation seed 0, "
         "and write OUT/report.md (Tables I-IV vs the paper, zone figures, Fig. 9, latency, fallbacks, the "
         "learning curve, an animation, each stage's wall time). Each stage keeps a manifest with a config hash "
         "next to its outputs: with --resume, valid stages are skipped and an interrupted one continues.",

@@ -57,14 +57,16 @@ def _normalise(name: str) -> str:
 
 
 def paper_method_name(method: str) -> str | None:
-    """The paper's name of one of our methods (``"lr-mpc"``, ``"lr_mpc"`` -> ``"LR-MPC"``; from the
-    registry's specs, spelling of dashes, underscores and case aside), or None."""
+    """The paper's name of one of our methods (``"lr-mpc-paper"``, ``"lr_mpc_paper"`` -> ``"LR-MPC"``;
+    from the registry's specs, spelling of dashes, underscores and case aside), or None. A registered
+    paper name spelt exactly (``"LR-MPC"``) maps to itself; otherwise the registered method's own name
+    decides (the flagship ``lr-mpc`` has no paper row, although it is spelt like the paper's ``LR-MPC``)."""
     from lrmpc.planning.registry import PLANNERS
 
+    if any(s.paper == method for s in PLANNERS.values()):
+        return method
     key = _normalise(method)
-    return next(
-        (s.paper for s in PLANNERS.values() if s.paper and key in (_normalise(s.name), _normalise(s.paper))), None
-    )
+    return next((s.paper for s in PLANNERS.values() if _normalise(s.name) == key), None)
 
 
 def paper_method_names() -> list[str]:

@@ -8,10 +8,10 @@ Stages, each in its own directory of the output ``OUT``::
     rl/         attn_rnn.pt              (only with train_rl) AttnRNN trained with PPO (lrmpc.learning.rl)
     benchmark/  episodes.jsonl, ...      the paper's methods (registry specs with a paper name, in the
                                          paper's set-up: ``PlannerSpec.paper_options``) and their
-                                         variants (lr-mpc-outcome) on the four scenarios, evaluation
+                                         variants (the flagship lr-mpc) on the four scenarios, evaluation
                                          seed 0, episodes 0..N-1
                                          (lrmpc.eval.runner); a method whose artefact an earlier stage
-                                         trains (``Artefact.produced_by``: lr-mpc's checkpoint, with
+                                         trains (``Artefact.produced_by``: lr-mpc-paper's checkpoint, with
                                          train_rl attn-rnn's weights) uses *this run's* file
     report/     fig9_*.png, *.gif        Fig. 9 and the LR-MPC animation; the benchmark's report.md,
                                          summary.csv and zone figures (lrmpc.eval.report.write_report)
@@ -340,7 +340,7 @@ def _benchmark_plan(ctx: Context):
 
 def _validate(ctx: Context) -> None:
     """Methods, scenarios and backend checked before anything is written (a method with artefacts, such
-    as ``lr-mpc``, is checked once they exist: resolving its config loads them)."""
+    as ``lr-mpc-paper``, is checked once they exist: resolving its config loads them)."""
     from lrmpc.eval.runner import plan_benchmark
     from lrmpc.planning.registry import PLANNERS, method_names
 

@@ -125,7 +125,7 @@ def write_report_md(ctx: Context, *, invocation_wall: float) -> Path:
         + (f"; scenario time limit {c.scenario_time_limit:g} s" if c.scenario_time_limit else ""),
         f"- data: {c.collect_episodes} HR-MPC episodes per scenario on training seed {c.collect_seed}, "
         f"{c.candidates_per_step} candidates per step, at most {c.max_samples} samples; PENN at most "
-        f"{c.max_epochs} epochs; lr-mpc uses the checkpoint trained in this run (`train/penn.pt`); attn-rnn "
+        f"{c.max_epochs} epochs; lr-mpc-paper uses the checkpoint trained in this run (`train/penn.pt`); attn-rnn "
         + ("weights trained in this run (`rl/attn_rnn.pt`)" if c.train_rl else "the shipped weights"),
         f"- worker processes: {ctx.backend.get('workers')} ({ctx.backend.get('backend', 'local')}), with "
         + ", ".join(f"{k}={os.environ.get(k)}" for k in SINGLE_THREAD_ENV),
@@ -166,7 +166,7 @@ def write_report_md(ctx: Context, *, invocation_wall: float) -> Path:
         "## Fallbacks",
         "",
         "Decisions where the planner could not make its normal decision (count and share of all decisions): "
-        "MPC fallbacks (shifted plan or brake) for the MPC methods; for lr-mpc also the filter fallbacks "
+        "MPC fallbacks (shifted plan or brake) for the MPC methods; for lr-mpc-paper and lr-mpc also the filter fallbacks "
         "(no candidate passed both uncertainty filters); guard fallbacks for every method. "
         "`planner exceptions`: decisions where the planner raised (caught by the guard).",
         "",

@@ -1,10 +1,14 @@
-"""``lr-mpc``: Learned-Risk MPC (paper Sec. III, the project's headline method): the risk-guided MPC
-planner (:mod:`lrmpc.planning.risk_mpc`) with the learned risk
-(:class:`~lrmpc.learning.learned_risk.LearnedRisk`: PENN + Jensen-Renyi and CVaR filters) and the
-Multi-RRT guide.
+"""Learned-Risk MPC (paper Sec. III): the risk-guided MPC planner (:mod:`lrmpc.planning.risk_mpc`) with
+the learned risk (:class:`~lrmpc.learning.learned_risk.LearnedRisk`: PENN + Jensen-Renyi and CVaR
+filters) and the Multi-RRT guide.
+
+Two methods share this class (:mod:`lrmpc.planning.registry`): ``lr-mpc``, the flagship, with the
+config's defaults (the PENN learned from outcome labels, ``src/lrmpc/models/penn_outcome.md``, and the
+``"evade"`` fallback), and ``lr-mpc-paper``, the paper's recipe (the PENN learned from HR-MPC's
+heuristic labels, ``src/lrmpc/models/penn.md``, and the heuristic fallback).
 
 Thresholds ``E_delta``, ``eps``, ``mu_bar`` come from the checkpoint header (``"thresholds"``,
-chosen on training seeds, see ``src/lrmpc/models/penn.md``) unless the config overrides them;
+chosen on training seeds, see the model cards) unless the config overrides them;
 ``filters`` switches filters off for ablations; ``fallback`` says what happens when no candidate
 survives them (see :mod:`lrmpc.learning.learned_risk`). A filter fallback counts as a fallback
 (``Action.fallback``, reason ``"filter-aleatoric"`` / ``"filter-epistemic"``), as does an MPC
@@ -25,10 +29,12 @@ from lrmpc.planning.risk_mpc import RiskMPCPlanner
 from lrmpc.risk.filters import SELECTIONS
 from lrmpc.risk.model import HeuristicRisk
 
-SHIPPED_CHECKPOINT = "penn.pt"
-#: shipped PENNs by name (``checkpoint="outcome"``): ``heuristic`` is the paper's (the default),
-#: ``outcome`` the one learned from counterfactual rollouts (``src/lrmpc/models/penn_outcome.md``)
-SHIPPED_VARIANTS = {"heuristic": SHIPPED_CHECKPOINT, "outcome": "penn_outcome.pt"}
+#: shipped PENNs by name (``checkpoint="heuristic"``): ``outcome`` is the flagship's, learned from
+#: counterfactual rollouts (``src/lrmpc/models/penn_outcome.md``), ``heuristic`` the paper's
+#: (``src/lrmpc/models/penn.md``)
+SHIPPED_VARIANTS = {"outcome": "penn_outcome.pt", "heuristic": "penn.pt"}
+#: the shipped PENN that ``checkpoint=None`` means
+DEFAULT_VARIANT = "outcome"
 
 
 @dataclass(frozen=True)
@@ -36,10 +42,11 @@ class LRMPCConfig(HRMPCConfig):
     """LR-MPC: HR-MPC's guide, candidates and MPC (inherited fields) plus the learned risk.
 
     ``checkpoint``: a PENN checkpoint path, or the name of a shipped one (:data:`SHIPPED_VARIANTS`:
-    ``"heuristic"``, ``"outcome"``); None: ``lrmpc/models/penn.pt``, the paper's heuristic-label PENN.
+    ``"outcome"``, ``"heuristic"``); None: the flagship's ``lrmpc/models/penn_outcome.pt``.
     ``jrd_threshold`` (``E_delta``), ``cvar_eps`` (``eps``), ``cvar_threshold`` (``mu_bar``): None
     takes the checkpoint's. ``filters``: ``"both"``, ``"epistemic"``, ``"aleatoric"`` or ``"none"``.
-    ``fallback``: what to do when nothing survives (module docstring); ``evade_horizon_s``: the
+    ``fallback``: what to do when nothing survives (``"evade"``: the move with the most clearance;
+    ``"heuristic"``: the paper's, see :mod:`lrmpc.learning.learned_risk`); ``evade_horizon_s``: the
     look-ahead (s) of the ``"evade"`` fallback (None: the features' ``CV_HORIZON_S``) and
     ``evade_clearance_m`` the clearance (m) it deems enough (:class:`~lrmpc.learning.learned_risk.LearnedRisk`). ``select``: which survivor is
     taken, ``"mean"`` (the paper: the lowest mixture-mean risk) or ``"cvar"`` (the lowest worst-case
@@ -54,7 +61,7 @@ class LRMPCConfig(HRMPCConfig):
     cvar_eps: float | None = None
     cvar_threshold: float | None = None
     filters: str = "both"
-    fallback: str = "heuristic"
+    fallback: str = "evade"
     evade_horizon_s: float | None = None
     evade_clearance_m: float | None = None
     select: str = "mean"
@@ -74,14 +81,20 @@ class LRMPCConfig(HRMPCConfig):
             raise ValueError(f"cvar_eps must be in (0, 1), got {self.cvar_eps}")
 
 
-def shipped_checkpoint(variant: str = "heuristic") -> Path:
-    """Path of a PENN checkpoint shipped with the package (default ``lrmpc/models/penn.pt``)."""
+def shipped_checkpoint(variant: str = DEFAULT_VARIANT) -> Path:
+    """Path of a PENN checkpoint shipped with the package (default: the flagship's
+    ``lrmpc/models/penn_outcome.pt``)."""
     return Path(str(resources.files("lrmpc") / "models" / SHIPPED_VARIANTS[variant]))
 
 
 def shipped_outcome_checkpoint() -> Path:
-    """Path of the shipped outcome-learned PENN (``lrmpc/models/penn_outcome.pt``)."""
+    """Path of the flagship's shipped outcome-learned PENN (``lrmpc/models/penn_outcome.pt``)."""
     return shipped_checkpoint("outcome")
+
+
+def shipped_paper_checkpoint() -> Path:
+    """Path of the paper recipe's shipped heuristic-label PENN (``lrmpc/models/penn.pt``)."""
+    return shipped_checkpoint("heuristic")
 
 
 @functools.lru_cache(maxsize=8)
@@ -100,7 +113,7 @@ def load_risk_model(path=None):
     from lrmpc.learning.penn import CheckpointError
 
     if path is None or str(path) in SHIPPED_VARIANTS:
-        p = shipped_checkpoint("heuristic" if path is None else str(path))
+        p = shipped_checkpoint(DEFAULT_VARIANT if path is None else str(path))
     else:
         p = Path(path)
     if not p.is_file():
@@ -113,7 +126,7 @@ def load_risk_model(path=None):
 
 
 class LRMPCPlanner(RiskMPCPlanner):
-    """Learned-Risk MPC (``lr-mpc``); see the module docstring."""
+    """Learned-Risk MPC (``lr-mpc``, ``lr-mpc-paper``); see the module docstring."""
 
     Config = LRMPCConfig
     name = "lr-mpc"

@@ -5,7 +5,7 @@ rings, heuristic risk and DCBF-MPC with the same config), except that the MPC's 
 use the sensed humans' *true* positions at stages ``0..N`` instead of the constant-velocity
 prediction ``o_t = position + t dt velocity``. Its success rate minus a method's is the headroom that
 better prediction alone could give HR-MPC's risk (``oracle SR - method SR`` in the reports).
-``oracle-outcome`` is ``lr-mpc-outcome`` with the same change (:class:`TrueFutureMPC` mixed into
+``oracle-outcome`` is the flagship ``lr-mpc`` with the same change (:class:`TrueFutureMPC` mixed into
 either planner): the headroom that better prediction would give the outcome-learned risk, which
 with constant-velocity prediction already reaches ``oracle``'s success rate in some scenes.
 ``oracle-label`` keeps the constant-velocity MPC and replaces the risk model instead: every candidate
@@ -121,9 +121,9 @@ class OraclePlanner(TrueFutureMPC, HRMPCPlanner):
 
 
 class OutcomeOraclePlanner(TrueFutureMPC, LRMPCPlanner):
-    """LR-MPC with the outcome-learned PENN and the true future of the humans in the MPC constraints
-    (``oracle-outcome``, privileged): the bound for what better prediction would add to
-    ``lr-mpc-outcome``, whose learned risk already beats HR-MPC's heuristic."""
+    """The flagship ``lr-mpc`` (outcome-learned PENN) with the true future of the humans in the MPC
+    constraints (``oracle-outcome``, privileged): the bound for what better prediction would add to
+    the flagship."""
 
     Config = LRMPCConfig
     name = "oracle-outcome"

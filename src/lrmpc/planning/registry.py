@@ -57,7 +57,9 @@ class PlannerSpec:
     differ from the defaults in the paper's set-up, which ``lrmpc reproduce`` uses; a nested config such as
     ``mpc`` is a dict of the fields that differ), ``order`` (position in tables and lists,
     ascending), ``artefacts`` and ``privileged``: it gets what no robot has (the humans' true future, :mod:`lrmpc.planning.oracle`),
-    so it is a bound, marked in records and reports, and never a default."""
+    so it is a bound, marked in records and reports, and never a default; ``research``: a research
+    variant, runnable by name but left out of the short lists (``--help``, the README), which
+    :func:`listed_methods` gives; docs/methods.md lists every method."""
 
     name: str
     factory: str
@@ -69,6 +71,7 @@ class PlannerSpec:
     order: int = 100
     artefacts: tuple[Artefact, ...] = ()
     privileged: bool = False
+    research: bool = False
 
     def artefact(self, flag: str) -> Artefact | None:
         """The artefact set by CLI option ``--flag``, or None."""
@@ -93,13 +96,14 @@ def unregister(name: str) -> None:
 
 #: the paper's DCBF-MPC cost, eq. (a): terminal cost and control effort only (no final-approach stage cost)
 PAPER_MPC = {"mpc": {"q_goal_stage": 0.0}}
-#: what ``lr-mpc-outcome`` (and its privileged ``oracle-outcome``) set over LR-MPC's defaults
-OUTCOME_OPTIONS = {"checkpoint": "outcome", "fallback": "evade"}
-OUTCOME_CHECKPOINT = Artefact(
+#: what ``lr-mpc-paper`` sets over LR-MPC's defaults: the paper's PENN (heuristic labels) and its fallback
+PAPER_RECIPE = {"checkpoint": "heuristic", "fallback": "heuristic"}
+FLAGSHIP_CHECKPOINT = Artefact(
     "checkpoint",
     "checkpoint",
     "PENN risk checkpoint (outcome labels) of lrmpc train-risk",
     default="lrmpc.planning.lr_mpc:shipped_outcome_checkpoint",
+    produced_by=("flagship", "penn_outcome.pt"),
 )
 
 for _spec in (
@@ -126,41 +130,41 @@ for _spec in (
         "hr-mpc", "lrmpc.planning.hr_mpc:HRMPCPlanner", "HR-MPC", paper="HR-MPC", paper_options=PAPER_MPC, order=40
     ),
     PlannerSpec(
-        "lr-mpc",
+        "lr-mpc-paper",
         "lrmpc.planning.lr_mpc:LRMPCPlanner",
-        "LR-MPC",
+        "LR-MPC (paper recipe)",
         paper="LR-MPC",
+        options=PAPER_RECIPE,
         paper_options=PAPER_MPC,
         order=50,
         artefacts=(
             Artefact(
                 "checkpoint",
                 "checkpoint",
-                "PENN risk checkpoint of lrmpc train-risk",
-                default="lrmpc.planning.lr_mpc:shipped_checkpoint",
+                "PENN risk checkpoint (heuristic labels) of lrmpc train-risk",
+                default="lrmpc.planning.lr_mpc:shipped_paper_checkpoint",
                 produced_by=("train", "penn.pt"),
             ),
         ),
     ),
     PlannerSpec(
-        "lr-mpc-outcome",
+        "lr-mpc",
         "lrmpc.planning.lr_mpc:LRMPCPlanner",
-        "LR-MPC, outcome-learned risk",
-        options=OUTCOME_OPTIONS,
-        variant_of="lr-mpc",
+        "LR-MPC",
+        variant_of="lr-mpc-paper",
         paper_options=PAPER_MPC,
         order=55,
-        artefacts=(OUTCOME_CHECKPOINT,),
+        artefacts=(FLAGSHIP_CHECKPOINT,),
     ),
     PlannerSpec("oracle", "lrmpc.planning.oracle:OraclePlanner", "Oracle (privileged)", order=90, privileged=True),
     PlannerSpec(
         "oracle-outcome",
         "lrmpc.planning.oracle:OutcomeOraclePlanner",
-        "Oracle, outcome-learned risk (privileged)",
-        options=OUTCOME_OPTIONS,
+        "Oracle, flagship's learned risk (privileged)",
         order=95,
-        artefacts=(OUTCOME_CHECKPOINT,),
+        artefacts=(FLAGSHIP_CHECKPOINT,),
         privileged=True,
+        research=True,
     ),
     PlannerSpec(
         "oracle-label",
@@ -168,9 +172,16 @@ for _spec in (
         "Oracle, true outcome labels (privileged)",
         order=97,
         privileged=True,
+        research=True,
     ),
 ):
     register(_spec)
+
+#: names that went away, with the method that replaced each (asking for one fails naming it)
+RETIRED = {
+    "lr-mpc-outcome": "lr-mpc (the outcome-learned PENN with the evade fallback is now the flagship; "
+    "the paper's recipe is lr-mpc-paper)",
+}
 
 DEFAULT_METHOD = "lr-mpc"
 
@@ -180,10 +191,18 @@ class UnknownMethodError(ValueError):
 
 
 def spec(name: str) -> PlannerSpec:
-    """The spec of method ``name`` (:class:`UnknownMethodError` if there is none)."""
+    """The spec of method ``name`` (:class:`UnknownMethodError` if there is none, naming the
+    replacement of a retired name)."""
     if name not in PLANNERS:
+        if name in RETIRED:
+            raise UnknownMethodError(f"method {name!r} was renamed: use {RETIRED[name]}")
         raise UnknownMethodError(f"unknown method {name!r}; known: {', '.join(method_names())}")
     return PLANNERS[name]
+
+
+def listed_methods() -> list[str]:
+    """The methods a user is shown first (``--help``, the README): all but the research variants."""
+    return [n for n in method_names() if not PLANNERS[n].research]
 
 
 def method_names() -> list[str]:
