@@ -1,4 +1,4 @@
-"""``lrmpc reproduce --out runs/paper [--episodes 100] [--workers N] [--resume] [--fresh] [--train-rl]``:
+"""``lrmpc reproduce --out runs/paper [--episodes 100] [--workers N] [--resume] [--fresh] [--train-rl] [--train-flagship]``:
 the paper's evaluation end to end (collect -> train-risk -> benchmark -> report), see
 :mod:`lrmpc.pipelines.reproduce` for the stages and the rules by which they are skipped or continued."""
 
@@ -50,6 +50,12 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--train-rl", action="store_true", help="train AttnRNN with PPO here instead of using the shipped weights"
     )
+    p.add_argument(
+        "--train-flagship",
+        action="store_true",
+        help="rebuild the flagship lr-mpc's PENN by its recipe (lrmpc.pipelines.flagship; run from the "
+        "repository root: it reads the recorded scenes of docs/scenarios/) instead of using the shipped one",
+    )
     add_backend_arguments(p, default_workers=2)
     h = argparse.SUPPRESS  # smaller runs (tests, quick looks); they enter the stages' config hashes
     for name, kind in HIDDEN_OPTIONS.items():  # default None: ReproduceConfig's own default
@@ -75,7 +81,13 @@ def config_from_args(args):
     kwargs.update({k: getattr(args, k) for k in HIDDEN_OPTIONS if getattr(args, k) is not None})
     if args.methods is not None:
         kwargs["methods"] = tuple(_csv(args.methods))
-    return ReproduceConfig(episodes=args.episodes, scenarios=tuple(scenarios), train_rl=args.train_rl, **kwargs)
+    return ReproduceConfig(
+        episodes=args.episodes,
+        scenarios=tuple(scenarios),
+        train_rl=args.train_rl,
+        train_flagship=args.train_flagship,
+        **kwargs,
+    )
 
 
 def command_line(argv: list[str] | None = None) -> str:

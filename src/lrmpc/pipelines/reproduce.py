@@ -6,6 +6,8 @@ Stages, each in its own directory of the output ``OUT``::
                                          HR-MPC in the paper's set-up (``paper_options``) driving
     train/      penn.pt, penn.curve.*    the PENN trained on it, thresholds from its validation split
     rl/         attn_rnn.pt              (only with train_rl) AttnRNN trained with PPO (lrmpc.learning.rl)
+    flagship/   penn_outcome.pt, ...     (only with train_flagship) the flagship lr-mpc's PENN by its recipe
+                                         (lrmpc.pipelines.flagship: outcome labels, training seed 1)
     benchmark/  episodes.jsonl, ...      the paper's methods (registry specs with a paper name, in the
                                          paper's set-up: ``PlannerSpec.paper_options``) and their
                                          variants (the flagship lr-mpc) on the four scenarios, evaluation
@@ -67,7 +69,8 @@ from lrmpc.planning.registry import DEFAULT_METHOD  # the GIF's method and the F
 
 STATE_FILE = "reproduce.json"
 REPORT_FILE = "report.md"
-STAGES = ("collect", "train", "rl", "benchmark", "report")
+STAGES = ("collect", "train", "rl", "flagship", "benchmark", "report")
+FLAGSHIP_CHECKPOINT = "penn_outcome.pt"
 FIGURE_SCENARIO = "obstacle-unaware"
 DATASET = "risk.npz"
 CHECKPOINT = "penn.pt"
@@ -105,7 +108,8 @@ class ReproduceConfig:
     ``collect_episodes`` per scenario on ``collect_seed``, ``candidates_per_step``,
     ``collect_max_steps`` (decisions per episode; None: whole episodes), ``max_samples``. PENN:
     ``max_epochs``, ``train_seed``, ``hidden``. AttnRNN: the shipped weights unless ``train_rl``
-    (then ``rl_steps`` PPO timesteps). Report: ``figure_scenario`` (Fig. 9 and the GIF),
+    (then ``rl_steps`` PPO timesteps). The flagship's PENN: the shipped one unless ``train_flagship``
+    (then by :class:`~lrmpc.pipelines.flagship.FlagshipRecipe`). Report: ``figure_scenario`` (Fig. 9 and the GIF),
     ``gif_max_frames``, ``figure_dpi`` (the GIF has the demo's size).
     """
 
@@ -124,6 +128,7 @@ class ReproduceConfig:
     hidden: int = field(default_factory=_penn_width)
     train_rl: bool = False
     rl_steps: int = 3_000_000
+    train_flagship: bool = False
     figure_scenario: str = FIGURE_SCENARIO
     gif_max_frames: int = 50
     figure_dpi: int = 80
@@ -314,6 +319,24 @@ def _artefacts(ctx: Context) -> dict[str, dict[str, tuple[Path, bool]]]:
     return out
 
 
+def _flagship_config(ctx: Context) -> dict:
+    from lrmpc import __version__
+    from lrmpc.pipelines.flagship import FlagshipRecipe
+
+    return {"recipe": FlagshipRecipe().to_dict(), "package_version": __version__}
+
+
+def _run_flagship(ctx: Context, partial: bool) -> list[Path]:
+    from lrmpc.pipelines.flagship import build_flagship
+
+    p = ctx.progress
+    p.stage_start("flagship", None, "outcome labels, then the PENN")
+    trained = build_flagship(
+        ctx.path("flagship", FLAGSHIP_CHECKPOINT), workers=ctx.backend.get("workers") or 1, log=p.log
+    )
+    return [trained.paths[k] for k in ("checkpoint", "curve_json", "curve_png")]
+
+
 def _benchmark_plan(ctx: Context):
     from lrmpc.eval.runner import plan_benchmark
 
@@ -369,7 +392,7 @@ def _benchmark_config(ctx: Context) -> dict:
     }
     return {
         "identity": json.loads(canonical_json(plan.identity())),
-        "upstream": ctx.upstream("train", "rl"),
+        "upstream": ctx.upstream("train", "rl", "flagship"),
         "weights": weights,
     }
 
@@ -529,6 +552,7 @@ STAGE_LIST = (
     Stage("collect", _collect_config, _run_collect, "collect (HR-MPC, training seed)"),
     Stage("train", _train_config, _run_train, "train-risk (PENN)"),
     Stage("rl", _rl_config, _run_rl, "train-rl (AttnRNN, PPO)"),
+    Stage("flagship", _flagship_config, _run_flagship, "the flagship's PENN (outcome labels)"),
     Stage(
         "benchmark",
         _benchmark_config,
@@ -542,7 +566,8 @@ STAGE_LIST = (
 
 
 def active_stages(config: ReproduceConfig) -> list[Stage]:
-    return [s for s in STAGE_LIST if s.name != "rl" or config.train_rl]
+    optional = {"rl": config.train_rl, "flagship": config.train_flagship}
+    return [s for s in STAGE_LIST if optional.get(s.name, True)]
 
 
 # --------------------------------------------------------------------------------------------------

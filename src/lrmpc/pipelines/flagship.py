@@ -1,0 +1,147 @@
+"""The recipe of the flagship's PENN (``lr-mpc``'s ``penn_outcome.pt``): two outcome-label collections
+and one training, the three commands of ``src/lrmpc/models/penn_outcome.md`` as one function.
+
+1. the paper's four scenarios: HR-MPC driving on training seed ``seed``, every candidate of every
+   decision, ``rollouts`` tracking-controller rollouts each (``lrmpc collect --labels outcome``);
+2. recorded crowds (``recorded_scenes``: scenario files of ``crowd.model: replay``): one
+   DCBF-filtered rollout per candidate (a recording has one future);
+3. ``lrmpc train-risk`` on both together (Adam ``lr``, ``batch_size``, early stopping after
+   ``patience`` epochs without a validation gain, at most ``max_epochs``).
+
+``lrmpc reproduce --train-flagship`` runs it as the stage ``flagship`` (the artefact's ``produced_by``),
+so that the benchmark's ``lr-mpc`` row uses the PENN trained in that run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+#: the recorded scenes of the shipped model, relative to the repository root
+RECORDED_SCENES = tuple(
+    f"docs/scenarios/eth-ucy-{name}.yaml"
+    for name in ("biwi_eth", "biwi_hotel", "crowds_zara01", "crowds_zara02", "students001")
+)
+
+
+class FlagshipError(ValueError):
+    """The recipe cannot run (a recorded scene is missing, a collection failed): one line."""
+
+
+@dataclass(frozen=True)
+class FlagshipRecipe:
+    """The flagship PENN's data and training (module docstring). ``paper_episodes`` and
+    ``recorded_episodes`` per scenario on training ``seed`` (never the evaluation seed 0);
+    ``recorded_scenes``: scenario files, relative to the working directory (empty: the paper's
+    scenarios only, a different model); ``paper_scenarios``: the simulated scenarios (``"all"``: the
+    paper's four); ``max_steps``: decisions per episode (None: whole episodes; for quick checks);
+    ``train_seed`` seeds the split, initialisation and noise."""
+
+    seed: int = 1
+    paper_scenarios: str = "all"
+    paper_episodes: int = 12
+    rollouts: int = 4
+    recorded_scenes: tuple[str, ...] = RECORDED_SCENES
+    recorded_episodes: int = 24
+    lr: float = 1e-3
+    batch_size: int = 1024
+    max_epochs: int = 40
+    patience: int = 4
+    max_steps: int | None = None
+    train_seed: int = 0
+
+    def __post_init__(self):
+        object.__setattr__(self, "recorded_scenes", tuple(self.recorded_scenes))
+        if self.seed == 0:
+            raise FlagshipError("the flagship's data must not come from the evaluation seed 0")
+        for name in ("paper_episodes", "rollouts", "recorded_episodes", "batch_size", "max_epochs", "patience"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise FlagshipError(f"{name} must be an integer >= 1, got {value!r}")
+        if not self.lr > 0:
+            raise FlagshipError(f"lr must be positive, got {self.lr}")
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["recorded_scenes"] = list(self.recorded_scenes)
+        return d
+
+    def check_scenes(self) -> None:
+        """A missing recorded scene file is a :class:`FlagshipError` naming it."""
+        for scene in self.recorded_scenes:
+            if not Path(scene).is_file():
+                raise FlagshipError(
+                    f"recorded scene {scene} not found (run from the repository root, or give other scenes)"
+                )
+
+
+def _collect_config(controller: str, rollouts: int, max_steps: int | None):
+    from lrmpc.pipelines.collect import CollectConfig
+    from lrmpc.planning.outcome_labels import OutcomeConfig
+
+    return CollectConfig(
+        labels="outcome",
+        candidates_per_step=0,
+        max_steps=max_steps,
+        outcome=OutcomeConfig(controller=controller, n_rollouts=rollouts),
+    )
+
+
+def build_flagship(
+    out: Path,
+    recipe: FlagshipRecipe | None = None,
+    *,
+    workers: int = 1,
+    backend: str = "local",
+    log: Callable[[str], None] = lambda _: None,
+    on_epoch: Callable[[dict], None] | None = None,
+):
+    """Collect both datasets into ``out.parent`` and train the PENN ``out`` (its curves beside it);
+    returns the :class:`~lrmpc.pipelines.train_risk.TrainedRisk`. Finished collection episodes are
+    reused when it is run again (``lrmpc collect``'s shards)."""
+    from lrmpc.learning.dataset import load_dataset, merge_datasets
+    from lrmpc.learning.train import TrainConfig
+    from lrmpc.pipelines.collect import collect
+    from lrmpc.pipelines.train_risk import train_risk
+
+    recipe = recipe or FlagshipRecipe()
+    recipe.check_scenes()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    r = recipe
+    parts = [("paper", r.paper_scenarios, r.paper_episodes, _collect_config("track", r.rollouts, r.max_steps))]
+    if r.recorded_scenes:
+        recorded = _collect_config("dcbf", 1, r.max_steps)
+        parts.append(("recorded", ",".join(r.recorded_scenes), r.recorded_episodes, recorded))
+    paths = []
+    for name, scenarios, episodes, config in parts:
+        res = collect(
+            out.parent / f"outcome-{name}.npz",
+            scenarios=scenarios,
+            episodes=episodes,
+            seed=recipe.seed,
+            config=config,
+            max_samples=None,
+            backend=backend,
+            workers=workers,
+        )
+        if res.errors:
+            first = res.errors[0]
+            raise FlagshipError(
+                f"collect ({name}): {len(res.errors)} episode(s) failed, e.g. "
+                f"{first['scenario']}/{first['episode']}: {first['error']}"
+            )
+        log(f"flagship: {res.samples} {name} candidates from {res.episodes} episode(s) in {res.wall_s:.0f} s")
+        paths.append(res.path)
+    sources = [load_dataset(p) for p in paths]
+    data = merge_datasets(sources, [p.name for p in paths]) if len(sources) > 1 else sources[0]
+    config = TrainConfig(
+        lr=recipe.lr,
+        batch_size=recipe.batch_size,
+        max_epochs=recipe.max_epochs,
+        patience=recipe.patience,
+        seed=recipe.train_seed,
+    )
+    return train_risk(data, out, config=config, threads=1, data_path=[str(p) for p in paths], on_epoch=on_epoch)
