@@ -82,3 +82,34 @@ def test_multi_rrt_guide_keeps_its_clearance_from_obstacles(clearance):
 def test_negative_guide_clearance_is_refused():
     with pytest.raises(ValueError, match="guide_clearance"):
         HRMPCPlanner.from_overrides(guide_clearance=-0.1)
+
+
+def test_prepare_builds_the_mpc_before_the_first_decision_and_changes_no_decision():
+    """``prepare`` (called by the episode runner before the decision clock) builds the controller the
+    first decision would; planners of one MPC config share one CasADi problem and solver; the
+    decisions are those of a planner that builds lazily."""
+    from lrmpc.planning.registry import make_planner
+    from lrmpc.sim.scenario import load_scenario
+    from lrmpc.sim.simulator import CrowdSim
+
+    def decisions(prepare: bool):
+        planner = make_planner("hr-mpc")
+        planner.reset(seed=3)
+        sim = CrowdSim(load_scenario("free-unaware"), seed=5, episode=0)
+        if prepare:
+            planner.prepare(sim.observe())
+            built = planner._controller
+            assert built is not None and built.config.dt == sim.dt
+        out = []
+        for _ in range(4):
+            v = planner.act(sim.observe()).velocity
+            out.append(v)
+            sim.step(v)
+        if prepare:
+            assert planner._controller is built  # the first decision built nothing
+        return planner, np.array(out)
+
+    a, lazy = decisions(False)
+    b, prepared = decisions(True)
+    np.testing.assert_array_equal(lazy, prepared)
+    assert a._controller.solver is b._controller.solver and a._controller is not b._controller

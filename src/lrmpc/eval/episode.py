@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lrmpc import interrupts
-from lrmpc.planning.base import Planner
+from lrmpc.planning.base import PREPARE, Planner
 from lrmpc.planning.guard import GuardedPlanner
 from lrmpc.sim.faults import FaultInjector, ObservationFaults
 from lrmpc.sim.scenario import ScenarioConfig
@@ -136,6 +136,9 @@ def run_episode(
         labeller = outcome_labeller(sim, seed, episode, predicted=planner.label_future == "constant-velocity")
     injector = FaultInjector(faults, seed=seed, episode=episode)
     planner.reset(seed=int(np.random.SeedSequence([seed, episode, 1]).generate_state(1)[0]))
+    prepare = getattr(planner, PREPARE, None)
+    if prepare is not None:  # one-off work before the decision clock starts (lrmpc.planning.base.PREPARE)
+        prepare(sim.observe())
     rp, rv, hp, hv, vis = (
         [sim.robot_position.copy()],
         [np.zeros(2)],

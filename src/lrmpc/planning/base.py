@@ -40,6 +40,12 @@ class Planner(Protocol):
         """Decide the desired velocity for this step."""
 
 
+#: Optional, beside :class:`Planner`: ``prepare(obs)``, called by the episode runner once after
+#: :meth:`Planner.reset` with the episode's first observation, before the decision clock starts, so
+#: that one-off work (building a solver for ``obs.dt``) does not land in the first decision.
+PREPARE = "prepare"
+
+
 class ConfiguredPlanner:
     """Base for planners configured by one frozen ``Config`` dataclass (defaults live there)."""
 

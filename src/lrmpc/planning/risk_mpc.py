@@ -30,6 +30,7 @@ unlike its data) hands over to the heuristic for longer each time. Each recovery
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -193,6 +194,11 @@ class RiskMPCPlanner(ConfiguredPlanner):
         """The risk model of this planner (the heuristic of Sec. III.A here)."""
         return HeuristicRisk(self.config.risk)
 
+    def prepare(self, obs: Observation) -> None:
+        """Build, before the episode's first decision, what that decision would otherwise build: the
+        MPC for the control period ``obs.dt`` (its CasADi problem is shared process-wide)."""
+        self._controller_for(obs.dt)
+
     # ------------------------------------------------------------------ MPC
     def _controller_for(self, dt: float):
         from lrmpc.planning.mpc.controller import DCBFController
@@ -281,16 +287,21 @@ class RiskMPCPlanner(ConfiguredPlanner):
         guide_point = np.asarray(guide_point, float)
         n_angles = 2 * self.config.n_angles if recovering else None
         cands = self.candidates(obs, guide_point, view, n_angles)
+        t_risk = time.perf_counter()
         a = model.score(obs, cands, guide_point)
+        t_mpc = time.perf_counter()
         target = cands[a.choice]
         predictions = self.human_predictions(obs, controller)
         final = bool(is_final_approach(target, r.goal))
         res = controller.solve(r.position, target, r.v_max, r.radius, obs.humans, obs.obstacles, predictions, final)
+        t_end = time.perf_counter()
         velocity = np.zeros(2) if a.brake else np.asarray(res.velocity, float)
         reason = a.fallback
         if reason is None and res.fallback is not None:
             reason = f"mpc-{res.fallback}"
         stats = {**a.stats, "recovering": bool(recovering), "stall_recoveries": self._recoveries}
+        # wall time (ms) of the decision's stages: scoring the candidates, and prediction + MPC solve
+        stats["stage_ms"] = {"risk": 1e3 * (t_mpc - t_risk), "mpc": 1e3 * (t_end - t_mpc)}
         expl = {"risk_stats": stats}
         if reason is not None:
             expl["fallback_reason"] = reason

@@ -101,7 +101,7 @@ def test_planner_reports_fallback_in_boxed_in_scene():
     assert action.explanation["mpc_fallback"] in ("relaxed", "brake", "shifted")
 
 
-def test_fallback_uses_shifted_plan_then_brakes():
+def test_fallback_uses_shifted_plan_then_brakes(monkeypatch):
     ctl = DCBFController(MPCConfig(**SMALL))
     ok = ctl.solve(np.zeros(2), np.array([5.0, 0.0]), 1.0, R, HumanArrays.empty(), StaticObstacles())
     assert ok.fallback is None and ok.velocity[0] > 0.5
@@ -109,7 +109,7 @@ def test_fallback_uses_shifted_plan_then_brakes():
     def broken(*a, **k):
         raise RuntimeError("solver crashed")
 
-    ctl.solver.solve = broken
+    monkeypatch.setattr(ctl.solver, "solve", broken)  # the solver is shared process-wide: restored after
     pos = integrate_single_integrator(np.zeros(2), ok.velocity, ctl.config.dt)
     res = ctl.solve(pos, np.array([5.0, 0.0]), 1.0, R, HumanArrays.empty(), StaticObstacles())
     assert res.fallback == "shifted"
@@ -184,7 +184,7 @@ def test_humans_beyond_the_slots_do_not_break_the_solve():
         p = integrate_single_integrator(p, res.velocity, ctl.config.dt)
 
 
-def test_reassigned_slot_starts_without_the_previous_humans_duals():
+def test_reassigned_slot_starts_without_the_previous_humans_duals(monkeypatch):
     ctl = DCBFController(MPCConfig(**SMALL, solver="ipopt"))
     seen = []
     real = ctl.solver.solve
@@ -193,7 +193,7 @@ def test_reassigned_slot_starts_without_the_previous_humans_duals():
         seen.append(lam_g0.copy())
         return real(p, lbx, ubx, x0, lam_g0, lam_x0)
 
-    ctl.solver.solve = spy
+    monkeypatch.setattr(ctl.solver, "solve", spy)
     goal = np.array([5.0, 0.0])
     # one human right ahead: its DCBF rows are active, their multipliers non-zero
     h1 = HumanArrays(np.array([[1.2, 0.05]]), np.zeros((1, 2)), np.array([0.3]), np.array([1]))

@@ -15,6 +15,7 @@ here). Otherwise the fallback chain of ``MPCConfig.fallback_chain`` runs, in ord
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,17 +58,26 @@ class MPCResult:
     cost: float = float("nan")
 
 
+@functools.lru_cache(maxsize=16)
+def _built(config: MPCConfig):
+    """``(DCBFProblem, NlpSolver)`` of ``config``, built once per process: the symbolic problem and
+    its ``nlpsol`` hold no state of a decision (the warm start lives in the controller), so every
+    controller of the same config shares them and a new planner's first decision builds nothing."""
+    from lrmpc.planning.mpc.solver import NlpSolver
+
+    problem = build_problem(config)
+    return problem, NlpSolver(problem)
+
+
 class DCBFController:
-    """DCBF-MPC of ``config``, built once. Call :meth:`reset` between episodes."""
+    """DCBF-MPC of ``config`` (its problem and solver shared by every controller of that config in
+    the process). Call :meth:`reset` between episodes."""
 
     def __init__(self, config: MPCConfig | None = None):
-        from lrmpc.planning.mpc.solver import NlpSolver
-
         self.config = config if config is not None else MPCConfig()
         if self.config.dt is None:
             raise ValueError("MPCConfig.dt is None: give the control period (the observation's dt, s)")
-        self.problem = build_problem(self.config)
-        self.solver = NlpSolver(self.problem)
+        self.problem, self.solver = _built(self.config)
         self._stage_w = self._stage_blocks_w()
         self._shift_maps: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
         self.reset()
