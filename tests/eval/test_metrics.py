@@ -300,3 +300,14 @@ def test_record_is_flat_json_without_nan():
         assert {f"zone_{z}_{s}" for z in metrics.ZONE_NAMES for s in ("entered", "time")} <= set(rec)
     empty = episode_record(make_trace(np.zeros((3, 2))))
     assert empty["n_humans"] == 0 and empty["min_distance_m"] is None and empty["zone_public_time"] == 0.0
+
+
+def test_fallbacks_are_counted_by_the_planners_reason():
+    import dataclasses
+
+    robot = [[float(k), 0.0] for k in range(7)]
+    reasons = [None, "mpc-shifted", "filter-epistemic", "mpc-brake", "guard-nonfinite", "filter-aleatoric"]
+    trace = make_trace(robot, fallbacks=[r is not None for r in reasons])
+    trace = dataclasses.replace(trace, fallback_reasons=reasons)
+    rec = episode_record(trace)
+    assert (rec["n_fallbacks"], rec["n_fallbacks_mpc"], rec["n_fallbacks_filter"]) == (5, 2, 2)

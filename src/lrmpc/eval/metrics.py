@@ -91,7 +91,11 @@ Planner:
 * ``decision_ms_median`` / ``decision_ms_p95`` / ``decision_ms_max`` -- median, 95th percentile
   (linear interpolation) and maximum of the per-step wall time of ``act`` in ms (wall-time
   dependent: see :data:`TIMING_FIELDS`).
-* ``n_fallbacks`` -- the number of steps at which the planner reported a fallback decision.
+* ``n_fallbacks`` -- the number of steps at which the planner reported a fallback decision, and
+  by the reason the planner gave: ``n_fallbacks_mpc`` (the MPC fell back on its shifted plan or
+  braked: reasons ``mpc-shifted``, ``mpc-brake``), ``n_fallbacks_filter`` (no candidate passed the
+  learned risk's uncertainty filters: reasons ``filter-*``); the rest (the guard's, a planner's own)
+  is the difference.
 """
 
 from __future__ import annotations
@@ -174,7 +178,9 @@ METRICS: tuple[Metric, ...] = (
     Metric("jerk_max_mps3", optional=True, joins=True),
     Metric("stalled_time_s", column="Stalled (s)"),
     Metric("failure_to_progress", column="No progress (%)", digits=1, scale=100.0),
-    Metric("n_fallbacks", column="Fallbacks"),
+    Metric("n_fallbacks", column="Fallbacks all/MPC/filter"),
+    Metric("n_fallbacks_mpc", joins=True),
+    Metric("n_fallbacks_filter", joins=True),
     Metric("epistemic_rejection", column="Epist. rejected (%)", digits=1, scale=100.0, optional=True),
     Metric("stall_recoveries", column="Stall recoveries", optional=True),
     Metric("decision_ms_median", reduce="median", column="Decision ms med/p95"),
@@ -342,6 +348,16 @@ def decision_stats(trace: EpisodeTrace) -> dict[str, float | None]:
     }
 
 
+def fallback_counts(trace: EpisodeTrace) -> dict[str, int]:
+    """Fallback steps by the planner's reason (module docstring: ``n_fallbacks_mpc``,
+    ``n_fallbacks_filter``)."""
+    reasons = [r for r in trace.fallback_reasons if r]
+    return {
+        "n_fallbacks_mpc": sum(r.startswith("mpc-") for r in reasons),
+        "n_fallbacks_filter": sum(r.startswith("filter-") for r in reasons),
+    }
+
+
 def risk_stats(trace: EpisodeTrace) -> dict[str, float | int | None]:
     """What the risk-guided planners report per decision, over the episode: the mean share of
     candidates the epistemic filter rejected (``epistemic_rejection``, None for planners without
@@ -390,6 +406,7 @@ def episode_record(trace: EpisodeTrace) -> dict:
         "failure_to_progress": failure_to_progress(trace),
         **decision_stats(trace),
         "n_fallbacks": int(np.count_nonzero(trace.fallbacks)),
+        **fallback_counts(trace),
         **risk_stats(trace),
     }
     if trace.privileged:  # the planner knew the humans' true future (lrmpc.planning.oracle)
