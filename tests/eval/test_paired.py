@@ -97,3 +97,22 @@ def test_compare_pools_runs_of_several_seeds(tmp_path, capsys):
     assert main(["compare", f"{','.join(runs)}:a", f"{','.join(runs)}:b"]) == 0
     # 8 pairs (the same episode numbers in both seeds stay distinct), 4 only a: p = 2 / 2^4
     assert "| s | 8 | 100 / 50 | 4 / 0 | 0.125 |" in capsys.readouterr().out
+
+
+def test_paired_behaviour_fields_by_hand():
+    def rec(method, episode, outcome, eff, stalls, mpc, filt, ms):
+        r = _rec(method, "s", episode, outcome, 0, 0)
+        r.update(path_efficiency=eff, stall_recoveries=stalls, n_fallbacks_mpc=mpc, n_fallbacks_filter=filt)
+        r["decision_ms_median"] = ms
+        return r
+
+    a = [rec("a", 0, "success", 0.8, 1, 2, 6, 3.0), rec("a", 1, "success", 0.6, 0, 0, 2, 5.0),
+         rec("a", 2, "collision", None, 3, 4, 1, 4.0)]  # fmt: skip
+    b = [rec("b", 0, "success", 0.9, 0, 1, None, 2.0), rec("b", 1, "timeout", None, 2, 3, None, 2.5),
+         rec("b", 2, "success", 0.7, None, 2, None, 9.0)]  # fmt: skip
+    (row,) = paired_rows(a, "a", b, "b")
+    assert row["efficiency_both_a"] == pytest.approx(0.8) and row["efficiency_both_b"] == pytest.approx(0.9)
+    assert row["stalls_a"] == pytest.approx(4 / 3) and row["stalls_b"] == pytest.approx(2 / 3)
+    assert row["fallbacks_mpc_a"] == pytest.approx(2.0) and row["fallbacks_mpc_b"] == pytest.approx(2.0)
+    assert row["fallbacks_filter_a"] == pytest.approx(3.0) and row["fallbacks_filter_b"] is None
+    assert (row["decision_ms_a"], row["decision_ms_b"]) == (4.0, 2.5)

@@ -15,11 +15,17 @@ same crowd. Per scenario (``n`` = matched episodes; a crashed ``error`` episode 
 * the same over the episodes *both* solved (``*_both``) and ``time_both_a`` / ``_b``: the mean time
   to goal there. A method that collides early stops meeting humans, which lowers its entry ratio
   over all episodes; on the episodes both solved the two robots crossed the whole crowd.
+  ``efficiency_both_a`` / ``_b``: the mean path efficiency there.
+* per episode that ran: ``stalls_a`` / ``_b`` the mean stall recoveries, ``fallbacks_mpc_a`` /
+  ``_b`` and ``fallbacks_filter_a`` / ``_b`` the mean fallbacks by reason (None where the records
+  do not carry the field); ``decision_ms_a`` / ``_b`` the median over episodes of their median
+  decision time.
 """
 
 from __future__ import annotations
 
 import math
+import statistics
 from collections.abc import Iterable
 
 from lrmpc.eval.aggregate import ERROR_OUTCOME, zone_ratio
@@ -46,6 +52,15 @@ def _by_key(records: Iterable[dict], method: str) -> dict[tuple, dict]:
 
 def _ran(records: list[dict]) -> list[dict]:
     return [r for r in records if r.get("outcome") != ERROR_OUTCOME]
+
+
+def _mean(records: list[dict], field: str) -> float | None:
+    """Mean of ``field`` over the records that carry it (None counts as 0 where other records have
+    the field: a planner without stall recoveries has none), None when no record has it."""
+    values = [r.get(field) for r in records]
+    if not records or all(v is None for v in values):
+        return None
+    return sum(v or 0 for v in values) / len(values)
 
 
 def paired_rows(records_a: Iterable[dict], method_a: str, records_b: Iterable[dict], method_b: str) -> list[dict]:
@@ -87,6 +102,14 @@ def paired_rows(records_a: Iterable[dict], method_a: str, records_b: Iterable[di
             row[f"{z}_both_b"] = zone_ratio([rb[i] for i in both], z, "entered")
         row["time_both_a"] = sum(ra[i]["time_s"] for i in both) / len(both) if both else None
         row["time_both_b"] = sum(rb[i]["time_s"] for i in both) / len(both) if both else None
+        for side, recs in (("a", ra), ("b", rb)):
+            ran = _ran(recs)
+            row[f"efficiency_both_{side}"] = _mean([recs[i] for i in both], "path_efficiency")
+            row[f"stalls_{side}"] = _mean(ran, "stall_recoveries")
+            row[f"fallbacks_mpc_{side}"] = _mean(ran, "n_fallbacks_mpc")
+            row[f"fallbacks_filter_{side}"] = _mean(ran, "n_fallbacks_filter")
+            ms = [r["decision_ms_median"] for r in ran if r.get("decision_ms_median") is not None]
+            row[f"decision_ms_{side}"] = statistics.median(ms) if ms else None
         rows.append(row)
     return rows
 
@@ -116,4 +139,19 @@ def format_rows(rows: list[dict], name_a: str, name_b: str) -> str:
             f"{f(r['personal_both_a'])} / {f(r['personal_both_b'])} | "
             f"{f(r['time_both_a'], '{:.1f}')} / {f(r['time_both_b'], '{:.1f}')} |"
         )
+    lines += [
+        "",
+        "| scenario | path eff. A / B (both) | stall recoveries / ep. A / B | MPC fallbacks / ep. A / B "
+        "| filter fallbacks / ep. A / B | decision ms (median) A / B |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        cells = [
+            f"{f(r['efficiency_both_a'])} / {f(r['efficiency_both_b'])}",
+            *(
+                f"{f(r[k + '_a'], '{:.2f}')} / {f(r[k + '_b'], '{:.2f}')}"
+                for k in ("stalls", "fallbacks_mpc", "fallbacks_filter", "decision_ms")
+            ),
+        ]
+        lines.append(f"| {r['scenario']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
