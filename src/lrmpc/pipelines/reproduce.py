@@ -43,11 +43,10 @@ backend) is not part of any configuration: it does not change the records.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from lrmpc.eval.executors import single_thread_blas
@@ -56,115 +55,27 @@ from lrmpc.pipelines.engine import (
     MANIFEST,
     Progress,
     Stage,
-    StageContext,
     canonical_json,
     clear_stage,
     file_digest,
     now,
     run_stages,
 )
-from lrmpc.planning.registry import DEFAULT_METHOD  # the GIF's method and the Fig. 9 episode rule's
-
-STATE_FILE = "reproduce.json"
-REPORT_FILE = "report.md"
-STAGES = ("collect", "train", "rl", "benchmark", "report")
-FIGURE_SCENARIO = "obstacle-unaware"
-DATASET = "risk.npz"
-CHECKPOINT = "penn.pt"
-RL_WEIGHTS = "attn_rnn.pt"
-
-
-def _penn_width() -> int:
-    from lrmpc.learning.penn import PENNConfig
-
-    return PENNConfig.hidden
-
-
-def _reproduced_methods() -> list[str]:
-    from lrmpc.planning.registry import reproduced_methods
-
-    return reproduced_methods()
-
-
-def _scenario_names() -> list[str]:
-    from lrmpc.sim.scenario import SCENARIO_NAMES
-
-    return list(SCENARIO_NAMES)
-
-
-class ReproduceError(ValueError):
-    """A reproduction that cannot start or continue as asked (one line, says what to do)."""
-
-
-@dataclass(frozen=True)
-class ReproduceConfig:
-    """What the reproduction computes (every field enters some stage's config hash).
-
-    Benchmark: ``episodes`` per (method, scenario), evaluation ``seed``, ``methods``, ``scenarios``,
-    ``scenario_time_limit`` (s; None: the scenarios' own 200 s; a test option). Collection:
-    ``collect_episodes`` per scenario on ``collect_seed``, ``candidates_per_step``,
-    ``collect_max_steps`` (decisions per episode; None: whole episodes), ``max_samples``. PENN:
-    ``max_epochs``, ``train_seed``, ``hidden``. AttnRNN: the shipped weights unless ``train_rl``
-    (then ``rl_steps`` PPO timesteps). Report: ``figure_scenario`` (Fig. 9 and the GIF),
-    ``gif_max_frames``, ``figure_dpi`` (the GIF has the demo's size).
-    """
-
-    episodes: int = 100
-    seed: int = 0
-    methods: tuple[str, ...] = field(default_factory=lambda: tuple(_reproduced_methods()))
-    scenarios: tuple[str, ...] = field(default_factory=lambda: tuple(_scenario_names()))
-    scenario_time_limit: float | None = None
-    collect_episodes: int = 22
-    collect_seed: int = 1
-    candidates_per_step: int = 4
-    collect_max_steps: int | None = None
-    max_samples: int | None = 40_000
-    max_epochs: int = 1000
-    train_seed: int = 0
-    hidden: int = field(default_factory=_penn_width)
-    train_rl: bool = False
-    rl_steps: int = 3_000_000
-    figure_scenario: str = FIGURE_SCENARIO
-    gif_max_frames: int = 50
-    figure_dpi: int = 80
-
-    def __post_init__(self):
-        object.__setattr__(self, "methods", tuple(self.methods))
-        object.__setattr__(self, "scenarios", tuple(self.scenarios))
-        for name in ("episodes", "collect_episodes", "max_epochs", "rl_steps", "gif_max_frames"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ReproduceError(f"--{name.replace('_', '-')} must be an integer >= 1, got {v!r}")
-        if self.collect_seed == self.seed:
-            raise ReproduceError(f"the collection seed must differ from the evaluation seed {self.seed}")
-        if self.scenario_time_limit is not None and not self.scenario_time_limit > 0:
-            raise ReproduceError(f"--scenario-time-limit must be positive, got {self.scenario_time_limit}")
-        if not self.methods or not self.scenarios:
-            raise ReproduceError("methods and scenarios must not be empty")
-        if self.figure_scenario not in self.scenarios:
-            raise ReproduceError(f"figure scenario {self.figure_scenario!r} is not among the scenarios")
-
-    def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["methods"], d["scenarios"] = list(self.methods), list(self.scenarios)
-        return d
-
-
-# --------------------------------------------------------------------------------------------------
-# stages
-
-
-@dataclass
-class Context(StageContext):
-    """The stages' shared state: :class:`~lrmpc.pipelines.engine.StageContext` plus the configuration,
-    the backend options, and for ``report.md`` the command, the earlier invocations (``state``) and
-    when this invocation started (``t_start``, ``perf_counter``)."""
-
-    config: ReproduceConfig = field(default_factory=lambda: ReproduceConfig())
-    backend: dict = field(default_factory=lambda: {"workers": 1})
-    command: str | None = None
-    state: dict = field(default_factory=dict)
-    t_start: float = field(default_factory=time.perf_counter)
+from lrmpc.pipelines.reproduce_config import (  # noqa: F401  (re-exported: the reproduction's names)
+    CHECKPOINT,
+    DATASET,
+    FIGURE_SCENARIO,
+    REPORT_FILE,
+    RL_WEIGHTS,
+    STAGES,
+    STATE_FILE,
+    Context,
+    ReproduceConfig,
+    ReproduceError,
+    figure_episode,
+    figure_times,
+    records,
+)
 
 
 def _scenarios(cfg: ReproduceConfig) -> list:
@@ -418,14 +329,14 @@ def _report_config(ctx: Context) -> dict:
 
 def _run_report(ctx: Context, partial: bool) -> list[Path]:
     from lrmpc.eval.report import write_report
-    from lrmpc.pipelines.reproduce_report import write_report_md
+    from lrmpc.pipelines.reproduce_report import write_figures, write_report_md
 
     p = ctx.progress
     p.stage_start("report", 3, "tables and zone figures")
     bench = ctx.out / "benchmark"
     written = [Path(w) for w in write_report(bench, paper=True)]
     p.stage_advance("report", 1, "Fig. 9 (one episode per method)")
-    figs = _figures(ctx)
+    figs = write_figures(ctx, _benchmark_plan(ctx))
     p.stage_advance("report", 1, "report.md")
     written += figs
     # report.md shows every stage's time, this one's up to now
@@ -433,86 +344,6 @@ def _run_report(ctx: Context, partial: bool) -> list[Path]:
     ctx.timings["report"] = {"status": "ran", "wall_s": wall, "total_wall_s": wall}
     written.append(write_report_md(ctx, invocation_wall=time.perf_counter() - ctx.t_start))
     return written
-
-
-def records(ctx: Context) -> list[dict]:
-    """The benchmark stage's episode records."""
-    from lrmpc.eval.records import EPISODES_FILE, read_records
-
-    return read_records(ctx.out / "benchmark" / EPISODES_FILE)[0]
-
-
-def figure_episode(records: list[dict], scenario: str, method: str = DEFAULT_METHOD) -> int:
-    """The Fig. 9 episode: the lowest-index episode of ``scenario`` that ``method`` finished successfully
-    (an episode where the comparison is informative), else 0."""
-    ok = sorted(
-        int(r["episode"])
-        for r in records
-        if r.get("scenario") == scenario and r.get("method") == method and r.get("outcome") == "success"
-    )
-    return ok[0] if ok else 0
-
-
-def figure_times(n_steps: list[int], dt: float) -> list[float]:
-    """Fig. 9's three time points: a third, two thirds and all of the *median* episode length of the
-    methods (on the ``dt`` grid), so that most methods are still under way in the first panels."""
-    import numpy as np
-
-    n = float(np.median(n_steps))
-    return [round(k * n / 3) * dt for k in (1, 2, 3)]
-
-
-def _figures(ctx: Context) -> list[Path]:
-    """Fig. 9 (every method on one episode of the figure scenario at three time points) and the GIF of
-    LR-MPC (or the last method) in that episode, with its explanations. The episodes run in worker
-    processes like the benchmark's (same thread settings)."""
-    from lrmpc.eval.render import animate_episode, compare_figure
-    from lrmpc.pipelines.figures import FigureEpisodeError, episode_traces
-
-    c = ctx.config
-    plan = _benchmark_plan(ctx)
-    scenario = next(s for s in plan.scenarios if s.name == c.figure_scenario)
-    gif_method = DEFAULT_METHOD if DEFAULT_METHOD in c.methods else c.methods[-1]
-    episode = figure_episode(records(ctx), scenario.name, gif_method)
-    try:
-        traces = episode_traces(
-            c.methods,
-            scenario,
-            seed=c.seed,
-            episode=episode,
-            overrides=plan.method_overrides,
-            explain=[gif_method],
-            backend=ctx.backend,
-            on_trace=lambda m, t: ctx.progress.stage_advance("report", 0, f"Fig. 9: {m} {t.outcome}"),
-        )
-    except FigureEpisodeError as exc:
-        raise ReproduceError(f"report: {exc}") from exc
-    ref = traces[gif_method]
-    times = figure_times([t.n_steps for t in traces.values()], ref.dt)
-    fig_dir = ctx.out / "report"
-    fig_dir.mkdir(parents=True, exist_ok=True)
-    fig9 = compare_figure(
-        traces, fig_dir / f"fig9_{scenario.name}_ep{episode}.png", times=times, panel_in=1.9, dpi=c.figure_dpi
-    )
-    gif = animate_episode(
-        ref,
-        fig_dir / f"{gif_method}_{scenario.name}_ep{episode}.gif",
-        fps=6.0,
-        max_frames=c.gif_max_frames,
-    )
-    info = {
-        "scenario": scenario.name,
-        "seed": c.seed,
-        "episode": episode,
-        "times_s": times,
-        "outcomes": {m: {"outcome": t.outcome, "time_s": t.time_s} for m, t in traces.items()},
-        "gif_method": gif_method,
-        "fig9": fig9.name,
-        "gif": gif.name,
-        "rule": f"lowest-index episode of {scenario.name} that {gif_method} finished successfully in the benchmark",
-    }
-    meta = write_atomic(fig_dir / "figures.json", json.dumps(info, indent=1) + "\n")
-    return [fig9, gif, meta]
 
 
 def _benchmark_episodes(state: str, old: dict, ctx: Context) -> str:

@@ -13,8 +13,18 @@ from lrmpc.eval.executors import SINGLE_THREAD_ENV
 from lrmpc.eval.report import _fmt, _md_table  # the benchmark report's cell and table format
 from lrmpc.io import git_commit, write_atomic
 from lrmpc.pipelines.engine import MANIFEST, canonical_json, now, read_manifest
-from lrmpc.pipelines.reproduce import CHECKPOINT, REPORT_FILE, STAGES, STATE_FILE, Context
-from lrmpc.pipelines.reproduce import records as benchmark_records
+from lrmpc.pipelines.reproduce_config import (
+    CHECKPOINT,
+    REPORT_FILE,
+    STAGES,
+    STATE_FILE,
+    Context,
+    ReproduceError,
+    figure_episode,
+    figure_times,
+)
+from lrmpc.pipelines.reproduce_config import records as benchmark_records
+from lrmpc.planning.registry import DEFAULT_METHOD
 
 
 def sr_comparison(rows: list[dict], methods, scenarios) -> list[str]:
@@ -267,3 +277,56 @@ def export_report(out: Path, dest: Path, *, records_gz: bool = True) -> list[Pat
                 if f.is_file() and f.resolve() not in keep:
                     f.unlink()
     return written
+
+
+def write_figures(ctx: Context, plan) -> list[Path]:
+    """Fig. 9 (every method on one episode of the figure scenario at three time points) and the GIF of
+    LR-MPC (or the last method) in that episode, with its explanations. The episodes run in worker
+    processes like the benchmark's (same thread settings); ``plan``: the benchmark's
+    :class:`~lrmpc.eval.runner.BenchmarkPlan` (scenarios and method overrides)."""
+    from lrmpc.eval.render import animate_episode, compare_figure
+    from lrmpc.pipelines.figures import FigureEpisodeError, episode_traces
+
+    c = ctx.config
+    scenario = next(s for s in plan.scenarios if s.name == c.figure_scenario)
+    gif_method = DEFAULT_METHOD if DEFAULT_METHOD in c.methods else c.methods[-1]
+    episode = figure_episode(benchmark_records(ctx), scenario.name, gif_method)
+    try:
+        traces = episode_traces(
+            c.methods,
+            scenario,
+            seed=c.seed,
+            episode=episode,
+            overrides=plan.method_overrides,
+            explain=[gif_method],
+            backend=ctx.backend,
+            on_trace=lambda m, t: ctx.progress.stage_advance("report", 0, f"Fig. 9: {m} {t.outcome}"),
+        )
+    except FigureEpisodeError as exc:
+        raise ReproduceError(f"report: {exc}") from exc
+    ref = traces[gif_method]
+    times = figure_times([t.n_steps for t in traces.values()], ref.dt)
+    fig_dir = ctx.out / "report"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    fig9 = compare_figure(
+        traces, fig_dir / f"fig9_{scenario.name}_ep{episode}.png", times=times, panel_in=1.9, dpi=c.figure_dpi
+    )
+    gif = animate_episode(
+        ref,
+        fig_dir / f"{gif_method}_{scenario.name}_ep{episode}.gif",
+        fps=6.0,
+        max_frames=c.gif_max_frames,
+    )
+    info = {
+        "scenario": scenario.name,
+        "seed": c.seed,
+        "episode": episode,
+        "times_s": times,
+        "outcomes": {m: {"outcome": t.outcome, "time_s": t.time_s} for m, t in traces.items()},
+        "gif_method": gif_method,
+        "fig9": fig9.name,
+        "gif": gif.name,
+        "rule": f"lowest-index episode of {scenario.name} that {gif_method} finished successfully in the benchmark",
+    }
+    meta = write_atomic(fig_dir / "figures.json", json.dumps(info, indent=1) + "\n")
+    return [fig9, gif, meta]
