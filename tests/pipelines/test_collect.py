@@ -19,9 +19,8 @@ from lrmpc.pipelines.collect import (
     collect,
     final_labels,
     hindsight_labels,
-    rollout_labels,
 )
-from lrmpc.planning.outcome_labels import RolloutScore
+from lrmpc.planning.outcome_labels import RolloutScore, rollout_labels
 from lrmpc.sim.scenario import builtin_scenario
 from lrmpc.sim.simulator import CrowdSim, SimulationError
 

@@ -184,3 +184,31 @@ def test_the_paper_mpc_cost_is_eq_a():
         assert paper["q_stage"] == paper["q_goal_stage"] == 0.0
         default = method_config(name)["mpc"]
         assert default["q_goal_stage"] > 0 and {**default, "q_goal_stage": 0.0} == paper
+
+
+def test_a_planner_is_built_under_its_registry_name(toy, monkeypatch):
+    """A variant (another method's class) is built under its own name, already inside ``__init__``."""
+    seen = []
+    real_init = ToyPlanner.__init__
+    monkeypatch.setattr(
+        ToyPlanner, "__init__", lambda self, config=None: (seen.append(self.name), real_init(self, config))[1]
+    )
+    monkeypatch.setitem(
+        PLANNERS, "toy-variant", PlannerSpec("toy-variant", toy.factory, "Toy variant", variant_of="toy")
+    )
+    assert make_planner("toy").name == "toy" and make_planner("toy-variant").name == "toy-variant"
+    assert seen == ["toy", "toy-variant"]
+    assert ToyPlanner().name == "toy"  # built by hand: the class's name
+
+
+def test_a_spec_is_privileged_exactly_when_its_planner_has_the_privileged_channel():
+    """The flag lives on the spec only; the runner feeds a planner by its channel (observe_future /
+    observe_outcomes), so the two must agree for every registered method."""
+    import importlib
+
+    for name, s in PLANNERS.items():
+        module, attr = s.factory.split(":")
+        cls = getattr(importlib.import_module(module), attr)
+        channel = hasattr(cls, "observe_future") or hasattr(cls, "observe_outcomes")
+        assert channel == s.privileged, name
+        assert not hasattr(cls, "privileged"), name

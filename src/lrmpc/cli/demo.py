@@ -66,7 +66,6 @@ def run(args) -> int:
         with _writable(out, out):  # checked before the episode runs
             files = stack.enter_context(staged_files(out, names))  # all of them or none
         trace = run_episode(planner, scenario, seed=args.seed, episode=args.episode, explain=True)
-        trace.method = args.method  # the name asked for (a variant such as lr-mpc-outcome, not its class's)
 
         from lrmpc.eval import render  # matplotlib only once there is something to draw
 

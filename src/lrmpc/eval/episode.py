@@ -5,7 +5,7 @@ Each step: ``obs = sim.observe()``; the observation faults of the run (``faults`
 (:mod:`lrmpc.planning.guard`, on by default: this is the one place the benchmark applies it) decides;
 the simulator steps with the true state.
 
-The privileged channel: a planner that declares ``privileged = True`` (the oracles ``oracle`` and
+The privileged channel: a planner that has ``observe_future`` (the oracles ``oracle`` and
 ``oracle-outcome``, :mod:`lrmpc.planning.oracle`) is given, before each decision, the humans' true future
 (:meth:`~lrmpc.sim.simulator.CrowdSim.true_future` over its ``future_steps``) through
 ``observe_future``; ``oracle-label`` is given instead, through ``observe_outcomes``, a function
@@ -126,7 +126,7 @@ def run_episode(
     elif not guard and decision_budget_ms is not None:
         raise ValueError("decision_budget_ms needs the guard (guard=True)")
     sim = CrowdSim(scenario, seed=seed, episode=episode)
-    privileged = bool(getattr(planner, "privileged", False))
+    privileged = hasattr(planner, "observe_future") or hasattr(planner, "observe_outcomes")
     if privileged:
         from lrmpc.planning.oracle import HumanFuture
     labeller = None

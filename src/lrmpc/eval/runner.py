@@ -285,8 +285,8 @@ def run_one(
         record.update(reliability_fields(trace))
     except Exception as exc:
         return error_record(method, scenario.name, episode, seed, exc)
-    # the run's key is the registry name and the scenario name asked for
-    record.update(method=method, scenario=scenario.name, episode=episode, seed=seed)
+    # the run's key: the registry name (the planner's own, given at construction), the scenario asked for
+    record.update(scenario=scenario.name, episode=episode, seed=seed)
     return record
 
 

@@ -92,7 +92,7 @@ from pathlib import Path
 import numpy as np
 
 from lrmpc.learning.features import FEATURE_VERSION, SUPPORTED_VERSIONS, feature_schema
-from lrmpc.planning.outcome_labels import COLLISION_LABEL, OutcomeConfig, RolloutScore, outcome_labels
+from lrmpc.planning.outcome_labels import COLLISION_LABEL, OutcomeConfig, RolloutScore, outcome_labels, rollout_labels
 
 #: The benchmark's evaluation seed: never collect training data on it.
 EVALUATION_SEED = 0
@@ -223,17 +223,6 @@ def _with_heuristic_risk(explanation: dict, obs, risk_config) -> dict:
     return {**explanation, "risk": t.total, "risk_terms": {"collision": t.collision}}
 
 
-def _clearance(sim) -> tuple[float, float]:
-    """Surface clearance of the robot to the nearest human (inf without humans) and to anything."""
-    r = sim.scenario.robot.radius
-    p = sim.robot_position
-    h = np.linalg.norm(sim.human_positions - p, axis=1) - sim.human_radii - r if sim.n_humans else np.zeros(0)
-    o = np.linalg.norm(sim.obstacles.centers - p, axis=1) - sim.obstacles.radii - r
-    ch = float(h.min()) if len(h) else float("inf")
-    co = float(o.min()) if len(o) else float("inf")
-    return ch, min(ch, co)
-
-
 class HumanTrack:
     """The crowd's recorded positions and velocities ``(T, N, 2)``, one row per step from the start."""
 
@@ -291,44 +280,6 @@ def hindsight_labels(
     return np.where(
         collision, risk_config.collision_risk, terms.path + terms.orientation + terms.goal + terms.direction
     )
-
-
-def rollout_label(sim, candidate, guide_point, controller, steps: int, score: RolloutScore) -> tuple[float, bool]:
-    """Drive a clone of ``sim`` towards ``candidate`` with ``controller`` for ``steps`` steps; returns
-    ``(label without the collision cap, collided)`` (module docstring). ``sim`` is not changed."""
-    s = sim.clone()
-    controller.reset()
-    r = s.scenario.robot
-    g = np.asarray(guide_point, float)
-    d0 = float(np.linalg.norm(g - s.robot_position))
-    c_min, n_int, n_pers, n = float("inf"), 0, 0, 0
-    for _ in range(steps):
-        obs = s.observe()
-        res = controller.solve(obs.robot.position, candidate, r.v_max, r.radius, obs.humans, obs.obstacles)
-        s.step(np.asarray(res.velocity, float))
-        n += 1
-        ch, c = _clearance(s)
-        c_min = min(c_min, c)
-        n_int += ch < score.intimate
-        n_pers += score.intimate <= ch < score.personal
-        if s.outcome is not None:
-            break
-    if s.outcome == "collision":
-        return float("inf"), True
-    progress = (d0 - float(np.linalg.norm(g - s.robot_position))) / (r.v_max * steps * s.dt)
-    value = (
-        score.lambda_dist / (max(c_min, 0.0) + score.eps)
-        + score.w_intimate * n_int / n
-        + score.w_personal * n_pers / n
-        + score.w_progress * (1.0 - float(np.clip(progress, -1.0, 1.0)))
-    )
-    return value, False
-
-
-def rollout_labels(sim, candidates, guide_point, controller, steps: int, score: RolloutScore):
-    """:func:`rollout_label` of every candidate ``(M, 2)``: ``(raw (M,), collision (M,))``."""
-    out = [rollout_label(sim, c, guide_point, controller, steps, score) for c in np.asarray(candidates, float)]
-    return np.array([o[0] for o in out], float), np.array([o[1] for o in out], bool)
 
 
 def final_labels(raw: np.ndarray, collision: np.ndarray, collision_label: float) -> np.ndarray:

@@ -41,7 +41,10 @@ class Planner(Protocol):
 
 
 class ConfiguredPlanner:
-    """Base for planners configured by one frozen ``Config`` dataclass (defaults live there)."""
+    """Base for planners configured by one frozen ``Config`` dataclass (defaults live there).
+
+    ``name``: the class's method name, unless :meth:`from_overrides` is given another (the registry
+    gives its own: a variant such as ``lr-mpc-outcome`` is an ``LRMPCPlanner`` named after the variant)."""
 
     Config: type
     name: str
@@ -50,7 +53,9 @@ class ConfiguredPlanner:
         self.config = config if config is not None else self.Config()
 
     @classmethod
-    def from_overrides(cls, **overrides):
+    def from_overrides(cls, *, name: str | None = None, **overrides):
+        """A planner of config ``Config(**overrides)`` named ``name`` (None: the class's ``name``); the
+        name is set before ``__init__`` runs, so a subclass's ``__init__`` needs no extra argument."""
         import dataclasses
 
         allowed = {f.name for f in dataclasses.fields(cls.Config)}
@@ -59,7 +64,12 @@ class ConfiguredPlanner:
             raise ValueError(
                 f"{cls.name}: unknown option {sorted(unknown)[0]!r}; allowed: {', '.join(sorted(allowed))}"
             )
-        return cls(cls.Config(**overrides))
+        config = cls.Config(**overrides)
+        planner = cls.__new__(cls)
+        if name is not None:
+            planner.name = name
+        planner.__init__(config)
+        return planner
 
     @classmethod
     def config_dict(cls, **overrides) -> dict:

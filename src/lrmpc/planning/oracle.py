@@ -13,8 +13,8 @@ gets its *true* outcome label (the quantity the outcome-learned PENN is trained 
 at the decision from the simulator's state) and the lowest one is chosen (:class:`TrueOutcomeRisk`).
 It is the bound of a perfect risk model for those labels: what no learning of that label can exceed.
 
-**The privileged channel.** A planner never touches the simulator. An oracle declares
-``privileged = True``; before each decision the episode runner (:func:`lrmpc.eval.episode.run_episode`,
+**The privileged channel.** A planner never touches the simulator. An oracle has
+:meth:`observe_future` (or ``observe_outcomes``), and its registry spec says ``privileged``; before each decision the episode runner (:func:`lrmpc.eval.episode.run_episode`,
 the only caller that does) asks the simulator for the true future
 (:meth:`lrmpc.sim.simulator.CrowdSim.true_future`) and hands it over with :meth:`observe_future` as a
 :class:`HumanFuture`; to ``oracle-label`` it hands, with :meth:`~LabelOraclePlanner.observe_outcomes`,
@@ -75,8 +75,6 @@ class HumanFuture:
 class TrueFutureMPC:
     """PRIVILEGED. Mixed into a risk-guided MPC planner (before it in the bases), it puts the sensed
     humans' true future into the MPC's constraints: nothing else of the planner changes."""
-
-    privileged = True
 
     def __init__(self, config=None):
         super().__init__(config)
@@ -202,7 +200,6 @@ class LabelOraclePlanner(RiskMPCPlanner):
 
     Config = LabelOracleConfig
     name = "oracle-label"
-    privileged = True
 
     def make_risk_model(self) -> TrueOutcomeRisk:
         c = self.config

@@ -104,6 +104,19 @@ class OutcomeConfig:
             raise ValueError(f"outcome approach must be 'mpc' or 'direct', got {self.approach!r}")
 
 
+def rollout_value(score: RolloutScore, w_progress: float, min_clearance, n_intimate, n_personal, n_steps, progress):
+    """One rollout's label without the collision cap (module docstring; scalars or arrays alike):
+    ``lambda_dist / (max(min_clearance, 0) + eps) + w_intimate n_intimate / n_steps + w_personal
+    n_personal / n_steps + w_progress (1 - progress)``, ``min_clearance`` in m (surface), ``progress``
+    already clipped to [-1, 1] (1 at the goal)."""
+    return (
+        score.lambda_dist / (np.maximum(min_clearance, 0.0) + score.eps)
+        + score.w_intimate * n_intimate / n_steps
+        + score.w_personal * n_personal / n_steps
+        + w_progress * (1.0 - progress)
+    )
+
+
 def rollout_steps(cfg: OutcomeConfig, dt: float) -> tuple[int, int]:
     """``(T_c, T)``: the steps tracking the candidate and the rollout's whole length at step ``dt`` s."""
     track = max(1, int(round(cfg.track_s / dt)))
@@ -157,11 +170,50 @@ def outcome_labels(
     progress = (d0 - np.linalg.norm(g - out.final_position, axis=1)) / (r.v_max * total * sim.dt)
     progress = np.where(out.reached_goal, 1.0, np.clip(progress, -1.0, 1.0))
     steps = np.maximum(out.steps, 1)
-    y = (
-        score.lambda_dist / (np.maximum(out.min_clearance, 0.0) + score.eps)
-        + score.w_intimate * out.intimate_steps / steps
-        + score.w_personal * out.personal_steps / steps
-        + cfg.w_progress * (1.0 - progress)
-    )
+    y = rollout_value(score, cfg.w_progress, out.min_clearance, out.intimate_steps, out.personal_steps, steps, progress)
     y = np.where(out.collided, collision_label, np.minimum(y, collision_label)).reshape(m, K)
     return y.mean(axis=1), y.std(axis=1), out.collided.reshape(m, K).mean(axis=1)
+
+
+def _clearance(sim) -> tuple[float, float]:
+    """Surface clearance of the robot to the nearest human (inf without humans) and to anything."""
+    r = sim.scenario.robot.radius
+    p = sim.robot_position
+    h = np.linalg.norm(sim.human_positions - p, axis=1) - sim.human_radii - r if sim.n_humans else np.zeros(0)
+    o = np.linalg.norm(sim.obstacles.centers - p, axis=1) - sim.obstacles.radii - r
+    ch = float(h.min()) if len(h) else float("inf")
+    co = float(o.min()) if len(o) else float("inf")
+    return ch, min(ch, co)
+
+
+def rollout_label(sim, candidate, guide_point, controller, steps: int, score: RolloutScore) -> tuple[float, bool]:
+    """Drive a clone of ``sim`` towards ``candidate`` with ``controller`` for ``steps`` steps; returns
+    ``(label without the collision cap, collided)`` (:class:`RolloutScore`, the ``rollout`` label of ``lrmpc collect``). ``sim`` is not changed."""
+    s = sim.clone()
+    controller.reset()
+    r = s.scenario.robot
+    g = np.asarray(guide_point, float)
+    d0 = float(np.linalg.norm(g - s.robot_position))
+    c_min, n_int, n_pers, n = float("inf"), 0, 0, 0
+    for _ in range(steps):
+        obs = s.observe()
+        res = controller.solve(obs.robot.position, candidate, r.v_max, r.radius, obs.humans, obs.obstacles)
+        s.step(np.asarray(res.velocity, float))
+        n += 1
+        ch, c = _clearance(s)
+        c_min = min(c_min, c)
+        n_int += ch < score.intimate
+        n_pers += score.intimate <= ch < score.personal
+        if s.outcome is not None:
+            break
+    if s.outcome == "collision":
+        return float("inf"), True
+    progress = (d0 - float(np.linalg.norm(g - s.robot_position))) / (r.v_max * steps * s.dt)
+    value = rollout_value(score, score.w_progress, c_min, n_int, n_pers, n, float(np.clip(progress, -1.0, 1.0)))
+    return float(value), False
+
+
+def rollout_labels(sim, candidates, guide_point, controller, steps: int, score: RolloutScore):
+    """:func:`rollout_label` of every candidate ``(M, 2)``: ``(raw (M,), collision (M,))``."""
+    out = [rollout_label(sim, c, guide_point, controller, steps, score) for c in np.asarray(candidates, float)]
+    return np.array([o[0] for o in out], float), np.array([o[1] for o in out], bool)

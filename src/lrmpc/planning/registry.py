@@ -237,7 +237,7 @@ def _factory(name: str):
 
 def make_planner(name: str, **overrides) -> Planner:
     """A new planner of method ``name`` with config ``overrides`` (keyword arguments of its config)."""
-    return _factory(name).from_overrides(**{**spec(name).options, **overrides})
+    return _factory(name).from_overrides(name=name, **{**spec(name).options, **overrides})
 
 
 def buildable_methods(warn=None) -> list[str]:

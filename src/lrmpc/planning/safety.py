@@ -1,13 +1,10 @@
 """A one-step safety filter against the static obstacles, for policies that never learned them.
 
 The filter keeps the discrete control barrier condition (the paper's DCBF, Eq. (5), with one step
-and the robot as a single integrator) for every static obstacle ``i``::
-
-    h_i(p) = ||p - c_i|| - (r_i + R + margin)              (m; >= 0 outside the inflated obstacle)
-    h_i(p + v dt) >= (1 - gamma) h_i(p)
-
-``h_i`` is convex in ``p``, so its linearisation at ``p`` lies below it and the linear condition
-``-n_i . v dt <= gamma h_i(p)`` (``n_i`` the unit vector from ``c_i`` to ``p``) implies the exact one.
+and the robot as a single integrator) for every static obstacle ``i``, ``h_i(p + v dt) >= (1 - gamma)
+h_i(p)`` with ``h_i(p) = ||p - c_i|| - (r_i + R + margin)`` (m), through its linearisation
+``-n_i . v dt <= gamma h_i(p)``: the conditions of :func:`lrmpc.sim.geometry.dcbf_halfplanes`, which
+the simulator's batched rollouts use too (there against moving humans as well).
 The command is the velocity closest to the policy's that meets every linear condition (a 2-D QP
 solved exactly by enumerating its active sets: at most two conditions are active at a 2-D optimum),
 scaled into the speed disk. The zero velocity meets every condition outside the obstacles, and
@@ -18,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lrmpc.sim.geometry import closest_in_halfplanes
+from lrmpc.sim.geometry import closest_in_halfplanes, dcbf_halfplanes
 from lrmpc.sim.types import Observation
 
 
@@ -26,13 +23,12 @@ def barrier_halfplanes(obs: Observation, gamma: float, margin: float) -> tuple[n
     """The linear conditions ``A v <= b`` (``A`` (K, 2), ``b`` (K,), v in m/s) of the module docstring
     for the K static obstacles of ``obs``, with decay rate ``gamma`` in (0, 1] and ``margin`` m."""
     o, r = obs.obstacles, obs.robot
-    if len(o) == 0:
-        return np.zeros((0, 2)), np.zeros(0)
-    offset = r.position - o.centers
-    dist = np.linalg.norm(offset, axis=1)
-    normal = offset / np.maximum(dist, 1e-12)[:, None]
-    h = dist - (o.radii + r.radius + margin)
-    return -normal * obs.dt, gamma * h
+    centers = np.ascontiguousarray(o.centers, float).reshape(-1, 2)
+    A, b = np.zeros((len(centers), 2)), np.zeros(len(centers))
+    px, py = float(r.position[0]), float(r.position[1])
+    radii = np.ascontiguousarray(o.radii, float)
+    m = dcbf_halfplanes(px, py, float(r.radius), centers, centers, radii, False, gamma, margin, obs.dt, np.inf, A, b, 0)
+    return A[:m], b[:m]
 
 
 def closest_feasible(v_ref: np.ndarray, A: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> np.ndarray:

@@ -34,17 +34,11 @@ it moves ``|x - p| / (N dt)`` per second when closer than ``v_max N dt``);
 optionally (``safety=(gamma, margin)``) made safe by a one-step discrete control barrier filter,
 the paper's DCBF (Eq. (5)) with one step, against every human ``j`` (position ``o_j``, velocity
 ``v_j``: the kernel's for a social-force crowd, the last step's displacement / ``dt`` for a
-recording, constant over the step) and every obstacle (``v_j = 0``)::
-
-    h_j = |p - o_j| - (R + r_j + margin),   n_j = (p - o_j) / |p - o_j|
-    -n_j . u dt <= gamma h_j - n_j . v_j dt                  (linearised; h_j is convex, so this
-                                                              implies h_j(next) >= (1 - gamma) h_j)
-
+recording, constant over the step) and every obstacle (``v_j = 0``): the conditions that
+:func:`lrmpc.sim.geometry.dcbf_halfplanes` writes (shared with :mod:`lrmpc.planning.safety`);
 the command is the velocity closest to ``u`` meeting every condition, found exactly by
 enumerating active sets (at most two at a 2-D optimum), then clipped to ``v_max``; when no velocity
-meets them all, the one of those candidates with the smallest largest violation. A condition whose
-right-hand side is at least ``v_max dt`` holds for every command within the speed limit, so it is
-left out (exactly: the projection of ``u`` onto the other conditions, when within ``v_max``, meets it). This is the
+meets them all, the one of those candidates with the smallest largest violation. This is the
 cheap stand-in of the planner's DCBF-MPC: a rollout that heads for a candidate dodges the people
 on its way instead of walking into them.
 
@@ -63,7 +57,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from lrmpc.sim.geometry import clip_speed_2d, closest_in_halfplanes, max_halfplane_violation
+from lrmpc.sim.geometry import clip_speed_2d, closest_in_halfplanes, dcbf_halfplanes, max_halfplane_violation
 from lrmpc.sim.humans._sf_kernel import social_force_step, swept_min_distances
 
 
@@ -102,25 +96,8 @@ def _robot_move(p0, p1, target, guide, tracking, arrive_tol, v_max, dt, approach
 def _safety_filter(p0, p1, q, w, radii, robot_radius, obs_c, obs_r, gamma, margin, v_max, dt, A, b):
     """The module docstring's DCBF filter of the step ``p0 -> p1`` (``p1`` rewritten); ``A`` ``(M, 2)``
     and ``b`` ``(M,)`` are scratch rows for at least ``N + K`` conditions."""
-    m = 0
-    for j in range(q.shape[0] + obs_c.shape[0]):
-        if j < q.shape[0]:
-            ox, oy, vx, vy, r = q[j, 0], q[j, 1], w[j, 0], w[j, 1], radii[j]
-        else:
-            k = j - q.shape[0]
-            ox, oy, vx, vy, r = obs_c[k, 0], obs_c[k, 1], 0.0, 0.0, obs_r[k]
-        rx, ry = p0[0] - ox, p0[1] - oy
-        d = math.sqrt(rx * rx + ry * ry)
-        h = d - (robot_radius + r + margin)
-        if not (vx == vx and vy == vy and h == h):  # absent (NaN) or no velocity
-            continue
-        nx, ny = rx / max(d, 1e-12), ry / max(d, 1e-12)
-        rhs = gamma * h - (nx * vx + ny * vy) * dt
-        if rhs >= v_max * dt:  # met by every command within the speed limit
-            continue
-        A[m, 0], A[m, 1] = -nx * dt, -ny * dt
-        b[m] = rhs
-        m += 1
+    m = dcbf_halfplanes(p0[0], p0[1], robot_radius, q, w, radii, True, gamma, margin, dt, v_max, A, b, 0)
+    m = dcbf_halfplanes(p0[0], p0[1], robot_radius, obs_c, obs_c, obs_r, False, gamma, margin, dt, v_max, A, b, m)
     ux, uy = (p1[0] - p0[0]) / dt, (p1[1] - p0[1]) / dt
     if m == 0 or max_halfplane_violation(A, b, m, ux, uy) <= 1e-9:
         return

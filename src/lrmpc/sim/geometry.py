@@ -118,3 +118,35 @@ def clip_speed_2d(x, y, v_max):
     if speed > v_max:
         return x * v_max / speed, y * v_max / speed
     return x, y
+
+
+@numba.njit(cache=True)
+def dcbf_halfplanes(px, py, robot_radius, centers, velocities, radii, moving, gamma, margin, dt, v_max, A, b, m):
+    """Append the one-step DCBF conditions of a single-integrator robot at ``(px, py)`` (radius
+    ``robot_radius`` m) against discs ``centers`` ``(K, 2)`` of ``radii`` ``(K,)`` to rows ``m..`` of
+    ``A`` ``(M, 2)`` and ``b`` ``(M,)``; returns the new row count. The paper's DCBF (Eq. (5)) with one
+    step, for disc ``j`` (velocity ``v_j``: ``velocities[j]`` m/s when ``moving``, else 0)::
+
+        h_j = |p - o_j| - (R + r_j + margin),   n_j = (p - o_j) / |p - o_j|
+        -n_j . u dt <= gamma h_j - n_j . v_j dt      (u the robot's velocity, m/s)
+
+    ``h_j`` is convex in ``p``, so this linearisation implies ``h_j(next) >= (1 - gamma) h_j``. A
+    disc with a NaN position or velocity (absent) is left out, and so is a condition whose
+    right-hand side is at least ``v_max dt`` (met by every command within the speed limit; pass
+    ``v_max = inf`` to keep every condition)."""
+    for j in range(centers.shape[0]):
+        ox, oy, r = centers[j, 0], centers[j, 1], radii[j]
+        vx, vy = (velocities[j, 0], velocities[j, 1]) if moving else (0.0, 0.0)
+        rx, ry = px - ox, py - oy
+        d = math.sqrt(rx * rx + ry * ry)
+        h = d - (robot_radius + r + margin)
+        if not (vx == vx and vy == vy and h == h):  # absent (NaN) or no velocity
+            continue
+        nx, ny = rx / max(d, 1e-12), ry / max(d, 1e-12)
+        rhs = gamma * h - (nx * vx + ny * vy) * dt
+        if rhs >= v_max * dt:
+            continue
+        A[m, 0], A[m, 1] = -nx * dt, -ny * dt
+        b[m] = rhs
+        m += 1
+    return m
