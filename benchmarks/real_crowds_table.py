@@ -20,13 +20,13 @@ import argparse
 from pathlib import Path
 
 from lrmpc.eval.aggregate import summarize
-from lrmpc.eval.report import read_episodes
+from lrmpc.eval.report import MISSING, _with_ci, read_episodes
 from lrmpc.planning.registry import privileged_methods
 
 
 def _pct(row: dict, name: str) -> str:
-    v, lo, hi = row.get(name), row.get(f"{name}_ci_low"), row.get(f"{name}_ci_high")
-    return "-" if v is None else f"{100 * v:.0f} [{100 * lo:.0f}, {100 * hi:.0f}]"
+    text = _with_ci(row, name, 0, 100.0)
+    return "-" if text == MISSING else text
 
 
 def _num(v, digits: int = 2) -> str:

@@ -17,6 +17,7 @@ FORBIDDEN = {
     "eval": {"pipelines", "cli"},
     "pipelines": {"cli"},
     "io": {"sim", "risk", "learning", "planning", "pipelines", "eval", "cli"},
+    "checks": {"io", "sim", "risk", "learning", "planning", "pipelines", "eval", "cli"},
 }
 
 

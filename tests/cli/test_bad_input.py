@@ -236,8 +236,11 @@ def test_no_loader_executes_a_malicious_pickle(tmp_path):
 @pytest.mark.parametrize(
     ("extra", "needle"),
     [
-        (["--driver-checkpoint", "penn.pt"], "--driver-checkpoint needs --driver lr-mpc"),
-        (["--driver", "lr-mpc", "--driver-checkpoint", "missing.pt"], "missing.pt does not exist"),
+        (["--driver-checkpoint", "penn.pt"], "--driver-checkpoint must be given only with driver 'lr-mpc'"),
+        (
+            ["--driver", "lr-mpc", "--driver-checkpoint", "missing.pt"],
+            "--driver-checkpoint must be an existing file, got 'missing.pt'",
+        ),
     ],
 )
 def test_collect_driver_options_are_one_line_errors(tmp_path, capsys, extra, needle):

@@ -8,6 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from lrmpc.checks import ConfigError
 from lrmpc.cli.main import main
 from lrmpc.learning.dataset import load_dataset
 from lrmpc.learning.features import FEATURE_SCHEMA
@@ -122,11 +123,11 @@ def test_lr_mpc_driver_labels_its_own_states_with_the_heuristic(tmp_path):
 
 
 def test_driver_options_are_checked(tmp_path):
-    with pytest.raises(CollectError, match="--driver must be one of"):
+    with pytest.raises(ConfigError, match="CollectConfig.driver must be one of hr-mpc, lr-mpc, got 'orca'"):
         CollectConfig(driver="orca")
-    with pytest.raises(CollectError, match="needs --driver lr-mpc"):
+    with pytest.raises(ConfigError, match="driver_checkpoint must be given only with driver 'lr-mpc'"):
         CollectConfig(driver_checkpoint=tmp_path / "penn.pt")
-    with pytest.raises(CollectError, match="does not exist"):
+    with pytest.raises(ConfigError, match="driver_checkpoint must be an existing file"):
         CollectConfig(driver="lr-mpc", driver_checkpoint=tmp_path / "missing.pt")
 
 
@@ -229,12 +230,12 @@ def test_hindsight_labels_are_the_heuristic_for_still_humans_and_see_a_crossing(
 
 
 def test_the_paper_set_up_drives_with_the_papers_mpc():
-    from lrmpc.pipelines.collect import _driver
+    from lrmpc.pipelines.collect import make_driver
 
     for driver in ("hr-mpc", "lr-mpc"):
-        paper = _driver(CollectConfig(driver=driver, paper_setup=True)).config
+        paper = make_driver(CollectConfig(driver=driver, paper_setup=True)).config
         assert paper.mpc.q_goal_stage == 0.0 and paper.guide == "multi-rrt"
-        assert _driver(CollectConfig(driver=driver)).config.mpc.q_goal_stage > 0
+        assert make_driver(CollectConfig(driver=driver)).config.mpc.q_goal_stage > 0
 
 
 def test_a_directory_is_written_from_the_shards_without_holding_them(tmp_path):
@@ -242,17 +243,17 @@ def test_a_directory_is_written_from_the_shards_without_holding_them(tmp_path):
     numpy's traced memory stays below a quarter of that (one shard's column at a time)."""
     import tracemalloc
 
-    from lrmpc.pipelines.collect import _save_from_shards, _save_shard, _ShardRows
+    from lrmpc.pipelines.collect import ShardRows, save_from_shards, save_shard
 
     rng, d, n = np.random.default_rng(0), FEATURE_SCHEMA["dim"], 10_000
     parts = []
     for i in range(20):
         episode = {"features": rng.normal(size=(n, d)).astype(np.float32), "labels": rng.random(n).astype(np.float32)}
         episode.update(raw_labels=episode["labels"], collision=episode["labels"] > 0.9, group=i)
-        _save_shard(tmp_path / f"{i}.npz", {**episode, "steps": 1, "outcome": "success", "wall_s": 0.0})
-        parts.append(_ShardRows(tmp_path / f"{i}.npz"))
+        save_shard(tmp_path / f"{i}.npz", {**episode, "steps": 1, "outcome": "success", "wall_s": 0.0})
+        parts.append(ShardRows(tmp_path / f"{i}.npz"))
     tracemalloc.start()
-    out = _save_from_shards(
+    out = save_from_shards(
         tmp_path / "out", parts, [n] * 20, None, np.repeat(np.arange(20), n), {"label_kind": "outcome"}, FEATURE_SCHEMA
     )
     peak = tracemalloc.get_traced_memory()[1]

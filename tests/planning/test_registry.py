@@ -212,3 +212,71 @@ def test_a_spec_is_privileged_exactly_when_its_planner_has_the_privileged_channe
         channel = hasattr(cls, "observe_future") or hasattr(cls, "observe_outcomes")
         assert channel == s.privileged, name
         assert not hasattr(cls, "privileged"), name
+
+
+@dataclass(frozen=True)
+class StraightConfig:
+    """``speed`` m/s straight at the goal."""
+
+    speed: float = 0.8
+
+
+class StraightPlanner(ConfiguredPlanner):
+    """A user's planner defined outside lrmpc (here: in this test module)."""
+
+    Config = StraightConfig
+    name = "straight"
+
+    def act(self, obs, *, explain=False):
+        to_goal = np.asarray(obs.robot.goal, float) - np.asarray(obs.robot.position, float)
+        dist = float(np.linalg.norm(to_goal))
+        return Action(velocity=to_goal / dist * self.config.speed if dist > 1e-9 else np.zeros(2))
+
+
+def _spawned_records(tasks):
+    """``run_one`` of each task in a fresh ``spawn`` worker process (which imports only what the task
+    names: the user's planner reaches it through the task, not through this process's registry)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from lrmpc.eval.runner import run_one
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return list(pool.map(run_one, *zip(*tasks)))
+
+
+def test_a_planner_registered_at_run_time_runs_in_a_spawned_worker(monkeypatch, empty_arena):
+    from lrmpc.eval.runner import episode_tasks
+    from lrmpc.planning.registry import shipped_spec
+    from lrmpc.sim.scenario import load_scenario
+
+    user = PlannerSpec("straight", f"{__name__}:StraightPlanner", "Straight", order=70)
+    monkeypatch.setitem(PLANNERS, "straight", user)
+    assert shipped_spec("straight") == user and shipped_spec("orca") is None
+    scenario = load_scenario(empty_arena)
+    tasks = episode_tasks(
+        [("straight", scenario.name, 0)], {scenario.name: scenario}, 0, overrides={"straight": {"speed": 0.5}}
+    )
+    (rec,) = _spawned_records(tasks)
+    assert rec["method"] == "straight" and rec["outcome"] == "success", rec.get("error")
+    assert mean_speed(rec) == pytest.approx(0.5, rel=0.05)  # the override reached the worker too
+
+
+def test_a_planner_named_by_module_path_runs_in_spawned_workers(tmp_path, empty_arena):
+    """``--methods module:Class`` with two worker processes: no registration anywhere."""
+    method = f"{__name__}:StraightPlanner"
+    args = ["benchmark", "--methods", f"{method},orca", "--scenarios", str(empty_arena), "--episodes", "1"]
+    assert main([*args, "--workers", "2", "--out", str(tmp_path / "run")]) == 0
+    records, _ = read_records(tmp_path / "run" / EPISODES_FILE)
+    (rec,) = [r for r in records if r["method"] == method]
+    assert rec["outcome"] == "success" and mean_speed(rec) == pytest.approx(0.8, rel=0.05)
+
+
+def test_installed_entry_points_become_specs_without_importing_them():
+    from types import SimpleNamespace
+
+    from lrmpc.planning.registry import entry_point_specs
+
+    eps = [SimpleNamespace(name="mine", value="no_such_package.planners:Mine")]
+    (s,) = entry_point_specs(eps)
+    assert (s.name, s.factory) == ("mine", "no_such_package.planners:Mine")

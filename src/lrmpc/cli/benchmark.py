@@ -211,28 +211,25 @@ def _where(plan, result) -> str:
 
 def sr_table(records: list[dict], methods, scenarios) -> str:
     """Success rate (%) per method (rows) and scenario (columns); ``n`` episodes and errors noted."""
-    counts: dict[tuple[str, str], list[int]] = {}
-    for r in records:
-        c = counts.setdefault((r["method"], r["scenario"]), [0, 0, 0])  # n, successes, errors
-        c[0] += 1
-        c[1] += r.get("outcome") == "success"
-        c[2] += r.get("outcome") == "error"
+    from lrmpc.eval.aggregate import summarize
+    from lrmpc.eval.report import method_scenario_grid
 
-    def cell(m, s):
-        n, succ, err = counts.get((m, s), (0, 0, 0))
-        if n == 0:
+    rows = [r for r in summarize(records) if r["n_episodes"] > 0]
+
+    def cell(method, scenario, row):
+        if row is None:
             return "-"
-        text = f"{100.0 * succ / n:.0f}"
-        return text + (f" ({err} err)" if err else "")
+        text = f"{100.0 * row['n_success'] / row['n_episodes']:.0f}"
+        return text + (f" ({row['n_errors']} err)" if row["n_errors"] else "")
 
     header = ["SR %"] + list(scenarios)
-    rows = [[m] + [cell(m, s) for s in scenarios] for m in methods]
-    widths = [max(len(row[i]) for row in [header] + rows) for i in range(len(header))]
+    body = method_scenario_grid(rows, methods, scenarios, cell)
+    widths = [max(len(row[i]) for row in [header] + body) for i in range(len(header))]
     lines = [
         "  ".join(v.ljust(w) if i == 0 else v.rjust(w) for i, (v, w) in enumerate(zip(row, widths)))
-        for row in [header] + rows
+        for row in [header] + body
     ]
-    n_per = {n for n, _, _ in counts.values()}
+    n_per = {r["n_episodes"] for r in rows}
     if len(n_per) == 1:
         lines.append(f"({n_per.pop()} episodes per cell)")
     return "\n".join(lines)

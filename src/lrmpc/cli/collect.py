@@ -8,8 +8,8 @@ from pathlib import Path
 
 from lrmpc.cli.common import add_backend_arguments, backend_options, stderr_progress
 from lrmpc.learning.dataset import LABEL_KINDS
-from lrmpc.learning.features import FEATURE_VERSION, SUPPORTED_VERSIONS
-from lrmpc.pipelines.collect import DRIVERS, CollectConfig
+from lrmpc.learning.features import SUPPORTED_VERSIONS
+from lrmpc.pipelines.collect import DEFAULT_EPISODES, DEFAULT_MAX_SAMPLES, DEFAULT_TRAINING_SEED, DRIVERS, CollectConfig
 from lrmpc.planning.outcome_labels import ROLLOUT_CONTROLLERS, OutcomeConfig, RolloutScore
 
 
@@ -25,10 +25,12 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--episodes",
         type=int,
-        default=22,
-        help="episodes per scenario (default 22: about 40k samples with 4 candidates per step)",
+        default=DEFAULT_EPISODES,
+        help="episodes per scenario (default %(default)s: about 40k samples with 4 candidates per step)",
     )
-    p.add_argument("--seed", type=int, default=1, help="training seed (default 1; 0 is refused)")
+    p.add_argument(
+        "--seed", type=int, default=DEFAULT_TRAINING_SEED, help="training seed (default %(default)s; 0 is refused)"
+    )
     p.add_argument(
         "--out",
         type=Path,
@@ -39,7 +41,7 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--labels",
         choices=list(LABEL_KINDS),
-        default="heuristic",
+        default=CollectConfig.labels,
         help="label kind: heuristic (HR-MPC's risk, the paper), rollout (drive the MPC towards the candidate "
         "on a copy of the simulator) hindsight (the heuristic risk against where the humans actually went) or outcome (several batched "
         "counterfactual rollouts per candidate with a tracking controller: mean outcome, spread stored too)",
@@ -48,8 +50,8 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--candidates-per-step",
         type=int,
-        default=4,
-        help="candidates sampled per decision (0 = all 81; default 4; use <= 4 for rollout labels, "
+        default=CollectConfig.candidates_per_step,
+        help="candidates sampled per decision (0 = all 81; default %(default)s; use <= 4 for rollout labels, "
         "each rollout costs about 8 MPC solves)",
     )
     p.add_argument(
@@ -110,18 +112,23 @@ def add_parser(sub) -> None:
         help="outcome labels: how the rollouts' robot closes in on the candidate, as the driver's MPC does "
         "(reaching it at the end of its horizon) or at full speed (default %(default)s)",
     )
-    p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="the driver's guide")
+    p.add_argument(
+        "--guide",
+        choices=["goal", "multi-rrt"],
+        default=CollectConfig.guide,
+        help="the driver's guide (default %(default)s)",
+    )
     p.add_argument(
         "--feature-version",
         type=int,
         choices=SUPPORTED_VERSIONS,
-        default=FEATURE_VERSION,
+        default=CollectConfig.feature_version,
         help="feature schema version of the samples (default %(default)s; 4: the shipped penn.pt's)",
     )
     p.add_argument(
         "--driver",
         choices=DRIVERS,
-        default="hr-mpc",
+        default=CollectConfig.driver,
         help="who drives the robot: hr-mpc (the paper) or lr-mpc, so that the data covers the states the "
         "learned planner visits (DAgger); the labels are the same",
     )
@@ -133,28 +140,33 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--max-samples",
         type=int,
-        default=40000,
-        help="keep a random subset of at most this many (default 40000; 0 = keep all)",
+        default=DEFAULT_MAX_SAMPLES,
+        help="keep a random subset of at most this many (default %(default)s; 0 = keep all)",
     )
     add_backend_arguments(p, default_workers=2)
-    p.set_defaults(run=run, interrupt_hint="finished episodes are kept: run the same command again to continue")
+    p.set_defaults(
+        run=run,
+        interrupt_hint="finished episodes are kept: run the same command again to continue",
+        config_flags=CONFIG_FLAGS,
+    )
+
+
+#: the flags that set config fields of another name (lrmpc.cli.common.config_error_message)
+CONFIG_FLAGS = {
+    "rollout_horizon_s": "--rollout-horizon",
+    "track_s": "--rollout-horizon",
+    "continue_s": "--outcome-continue",
+    "n_rollouts": "--rollouts",
+    "w_progress": "--progress-weight",
+    "controller": "--rollout-controller",
+    "approach": "--rollout-approach",
+}
 
 
 def run(args) -> int:
-    from lrmpc.pipelines.collect import CollectError, check_training_seed, collect
+    from lrmpc.pipelines.collect import check_training_seed, collect
 
     check_training_seed(args.seed)  # before anything else
-    for flag, value, ok in (
-        ("--rollouts", args.rollouts, args.rollouts >= 1),
-        ("--progress-weight", args.progress_weight, args.progress_weight is None or args.progress_weight >= 0),
-        ("--outcome-continue", args.outcome_continue, args.outcome_continue >= 0),
-        ("--intent-noise", args.intent_noise, args.intent_noise >= 0),
-        ("--speed-noise", args.speed_noise, args.speed_noise >= 0),
-    ):
-        if not ok:
-            raise CollectError(f"{flag} must be {'>= 1' if flag == '--rollouts' else '>= 0'}, got {value}")
-    if not args.rollout_horizon > 0:
-        raise CollectError(f"--rollout-horizon must be positive, got {args.rollout_horizon}")
     weight = {} if args.progress_weight is None else {"w_progress": args.progress_weight}
     outcome = OutcomeConfig(
         **weight,

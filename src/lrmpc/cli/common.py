@@ -11,6 +11,17 @@ class CliError(Exception):
     """A user error: printed as one line, exit code 2."""
 
 
+def config_error_message(exc, parser, aliases: dict | None = None) -> str:
+    """A library's :class:`~lrmpc.checks.ConfigError` said in the command's terms: the field becomes the
+    flag that sets it (``aliases`` ``{field: "--flag"}`` first, else the option of ``parser`` whose
+    ``dest`` is the field), e.g. ``--candidates-per-step must be an integer >= 0, got -1``; a field no
+    flag sets keeps the library's words (``orca.time_horizon must be > 0, got -1.0``)."""
+    flag = (aliases or {}).get(exc.field)
+    if flag is None and parser is not None:
+        flag = next((a.option_strings[-1] for a in parser._actions if a.dest == exc.field and a.option_strings), None)
+    return str(exc) if flag is None else f"{flag} must be {exc.requirement}, got {exc.value!r}"
+
+
 def make_out_dir(out: Path) -> Path:
     """Create the output directory; a path that cannot be one is a user error (``ValueError``)."""
     try:

@@ -14,7 +14,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 from lrmpc import __version__  # noqa: E402 (cheap: no numpy)
-from lrmpc.cli.common import CliError  # noqa: E402 (stdlib only)
+from lrmpc.cli.common import CliError, config_error_message  # noqa: E402 (stdlib only)
 
 # sub-command name -> module with ``add_parser(subparsers)`` and ``run(args) -> int``
 COMMANDS = {
@@ -53,6 +53,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.run(args) or 0)
     except (CliError, ValueError, OSError, ImportError) as exc:
+        from lrmpc.checks import ConfigError
+
+        if isinstance(exc, ConfigError):  # a config's own check, said with the command's flag
+            sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+            exc = config_error_message(exc, sub.choices[args.command], getattr(args, "config_flags", None))
         message = " ".join(str(exc).split())  # always one line, whatever the message
         print(f"lrmpc {args.command}: error: {message}", file=sys.stderr)
         return 2

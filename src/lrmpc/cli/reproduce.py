@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from lrmpc.cli.common import add_backend_arguments, backend_options, stderr_progress
-from lrmpc.pipelines.reproduce import STAGES
+from lrmpc.pipelines.reproduce import STAGES, ReproduceConfig
 
 #: ReproduceConfig fields settable by hidden options (``--collect-episodes`` ...) and their types.
 HIDDEN_OPTIONS = {
@@ -37,7 +37,12 @@ def add_parser(sub) -> None:
         "next to its outputs: with --resume, valid stages are skipped and an interrupted one continues.",
     )
     p.add_argument("--out", type=Path, default=Path("runs/paper"), help="output directory (default runs/paper)")
-    p.add_argument("--episodes", type=int, default=100, help="benchmark episodes per method and scenario (100)")
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=ReproduceConfig.episodes,
+        help="benchmark episodes per method and scenario (default %(default)s)",
+    )
     p.add_argument("--resume", action="store_true", help="continue the reproduction in --out (skip valid stages)")
     p.add_argument("--fresh", action="store_true", help="remove every stage's outputs in --out and redo all")
     p.add_argument(

@@ -11,6 +11,9 @@ import sys
 import tempfile
 from pathlib import Path
 
+from lrmpc.learning.thresholds import DEFAULT_CVAR_EPS
+from lrmpc.learning.train_config import TrainConfig
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser(
@@ -30,10 +33,24 @@ def add_parser(sub) -> None:
         "into a temporary directory next to --out), each one's episodes kept apart in the split",
     )
     p.add_argument("--out", type=Path, required=True, help="checkpoint path, e.g. models/penn.pt")
-    p.add_argument("--seed", type=int, default=0, help="seed for split, initialisation, shuffling, noise (default 0)")
-    p.add_argument("--max-epochs", type=int, default=1000, help="at most this many epochs (default 1000)")
-    p.add_argument("--lr", type=float, default=1e-4, help="Adam learning rate (default 1e-4, the paper's)")
-    p.add_argument("--val-fraction", type=float, default=0.1, help="validation share of samples/groups (0.1)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=TrainConfig.seed,
+        help="seed for split, initialisation, shuffling, noise (default %(default)s)",
+    )
+    p.add_argument(
+        "--max-epochs", type=int, default=TrainConfig.max_epochs, help="at most this many epochs (default %(default)s)"
+    )
+    p.add_argument(
+        "--lr", type=float, default=TrainConfig.lr, help="Adam learning rate (default %(default)g, the paper's)"
+    )
+    p.add_argument(
+        "--val-fraction",
+        type=float,
+        default=TrainConfig.val_fraction,
+        help="validation share of samples/groups (default %(default)g)",
+    )
     p.add_argument(
         "--hidden", type=int, default=None, help="hidden layer width (default: lrmpc.learning.penn.PENNConfig.hidden)"
     )
@@ -43,9 +60,17 @@ def add_parser(sub) -> None:
         default=None,
         help="ensemble members m (default: lrmpc.learning.penn.PENNConfig.ensemble_size)",
     )
-    p.add_argument("--batch-size", type=int, default=256, help="minibatch size (default 256, the paper's)")
     p.add_argument(
-        "--patience", type=int, default=10, help="early stopping: epochs without a validation gain (default 10)"
+        "--batch-size",
+        type=int,
+        default=TrainConfig.batch_size,
+        help="minibatch size (default %(default)s, the paper's)",
+    )
+    p.add_argument(
+        "--patience",
+        type=int,
+        default=TrainConfig.patience,
+        help="early stopping: epochs without a validation gain (default %(default)s)",
     )
     p.add_argument(
         "--no-spread",
@@ -55,23 +80,22 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--beta-nll",
         type=float,
-        default=0.0,
+        default=TrainConfig.beta_nll,
         help="beta of the beta-NLL loss (Seitzer et al. 2022), in [0, 1]: each sample's NLL weighted by its "
         "predicted variance^beta, so the mean is fitted where the variance is large too (default 0: the plain NLL)",
     )
     p.add_argument(
         "--rank-weight",
         type=float,
-        default=0.0,
+        default=TrainConfig.rank_weight,
         help="weight of a listwise ranking loss over each decision's candidates (ListNet) added to the NLL; "
         "needs data with every candidate of a decision (collect --candidates-per-step 0) (default 0: off)",
     )
     p.add_argument(
         "--rank-temperature",
         type=float,
-        default=None,
-        help="temperature of the ranking loss's softmax, label units "
-        "(default: lrmpc.learning.train.TrainConfig.rank_temperature)",
+        default=TrainConfig.rank_temperature,
+        help="temperature of the ranking loss's softmax, label units (default %(default)g)",
     )
     p.add_argument(
         "--stream-rows",
@@ -88,7 +112,9 @@ def add_parser(sub) -> None:
         default=None,
         help="epistemic threshold E_delta stored in the checkpoint (default: p99.5 of the validation JRD)",
     )
-    p.add_argument("--cvar-eps", type=float, default=0.1, help="CVaR tail level eps stored (default 0.1)")
+    p.add_argument(
+        "--cvar-eps", type=float, default=DEFAULT_CVAR_EPS, help="CVaR tail level eps stored (default %(default)g)"
+    )
     p.add_argument(
         "--cvar-threshold",
         type=float,
@@ -103,10 +129,7 @@ def run(args) -> int:
     from lrmpc.cli.common import CliError
     from lrmpc.learning.dataset import load_dataset, merge_datasets
 
-    if args.max_epochs < 1:
-        raise CliError(f"--max-epochs must be >= 1, got {args.max_epochs}")
-    if args.batch_size < 1 or args.patience < 1:
-        raise CliError(f"--batch-size and --patience must be >= 1, got {args.batch_size}, {args.patience}")
+    _train_config(args, None)  # its checks first (the stream is checked below, against --batch-size)
     if args.threads < 1:
         raise CliError(f"--threads must be >= 1, got {args.threads}")
     if args.stream_rows is not None and args.stream_rows < args.batch_size:
@@ -114,12 +137,6 @@ def run(args) -> int:
     for flag, value in (("--hidden", args.hidden), ("--ensemble-size", args.ensemble_size)):
         if value is not None and value < 1:
             raise CliError(f"{flag} must be >= 1, got {value}")
-    if not 0 <= args.beta_nll <= 1:
-        raise CliError(f"--beta-nll must be in [0, 1], got {args.beta_nll}")
-    if not args.rank_weight >= 0:
-        raise CliError(f"--rank-weight must be >= 0, got {args.rank_weight}")
-    if args.rank_temperature is not None and not args.rank_temperature > 0:
-        raise CliError(f"--rank-temperature must be > 0, got {args.rank_temperature}")
     if not 0 < args.cvar_eps < 1:
         raise CliError(f"--cvar-eps must be in (0, 1), got {args.cvar_eps}")
     if args.out.exists() and args.out.is_dir():
@@ -136,6 +153,22 @@ def run(args) -> int:
     return _train(args, merge_datasets(sources, names), names)
 
 
+def _train_config(args, stream: int | None) -> TrainConfig:
+    """The recipe of the options (its own checks refuse a bad value; the CLI names the flag)."""
+    return TrainConfig(
+        lr=args.lr,
+        max_epochs=args.max_epochs,
+        val_fraction=args.val_fraction,
+        seed=args.seed,
+        batch_size=args.batch_size,
+        patience=args.patience,
+        beta_nll=args.beta_nll,
+        rank_weight=args.rank_weight,
+        rank_temperature=args.rank_temperature,
+        stream_rows=stream,
+    )
+
+
 def _train(args, data, names: list[str]) -> int:
     from lrmpc.learning.dataset import STREAM_ROWS
 
@@ -145,21 +178,9 @@ def _train(args, data, names: list[str]) -> int:
     else:  # a mapped dataset trained with the ranking term is read into memory
         stream = STREAM_ROWS if data.mapped and not args.rank_weight else None
 
-    from lrmpc.learning.train import TrainConfig
     from lrmpc.pipelines.train_risk import train_risk
 
-    config = TrainConfig(
-        lr=args.lr,
-        max_epochs=args.max_epochs,
-        val_fraction=args.val_fraction,
-        seed=args.seed,
-        batch_size=args.batch_size,
-        patience=args.patience,
-        beta_nll=args.beta_nll,
-        rank_weight=args.rank_weight,
-        stream_rows=stream,
-        **({} if args.rank_temperature is None else {"rank_temperature": args.rank_temperature}),
-    )
+    config = _train_config(args, stream)
     print(
         f"train: {len(data)} samples x {data.features.shape[1]} features from {data_names} "
         f"(labels: {data.meta.get('label_kind')}), {args.threads} thread(s)"

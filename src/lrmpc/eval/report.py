@@ -94,6 +94,18 @@ def _with_ci(row: dict, name: str, digits: int = 2, scale: float = 1.0) -> str:
     return text
 
 
+def sr_with_ci(row: dict | None) -> str:
+    """A row's success rate in percent with its 95% interval, ``"94 [88, 97]"`` (``MISSING`` without one)."""
+    return MISSING if row is None else _with_ci(row, "sr", 0, 100.0)
+
+
+def method_scenario_grid(rows: list[dict], methods, scenarios, cell) -> list[list[str]]:
+    """The SR-style table body: one line per method, ``[method] + [cell(method, s, row) for s in scenarios]``
+    with ``row`` the summary row of (method, s) or None; rows of :func:`lrmpc.eval.aggregate.summarize`."""
+    by = {(r["method"], r["scenario"]): r for r in rows}
+    return [[m] + [cell(m, s, by.get((m, s))) for s in scenarios] for m in methods]
+
+
 def _md_table(header: list[str], body: list[list[str]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     return lines + ["| " + " | ".join(cells) + " |" for cells in body]

@@ -262,15 +262,20 @@ def run_one(
     faults: dict | None = None,
     decision_budget_ms: float | None = None,
     overrides: dict | None = None,
+    spec=None,
 ) -> dict:
     """The record of episode ``episode`` of ``method`` in ``scenario`` (with observation ``faults``, a dict
     of :class:`~lrmpc.sim.faults.ObservationFaults`, and the guard's ``decision_budget_ms``); an
     ``outcome: "error"`` record (with ``error`` and ``traceback``) if anything raises outside the
-    planner's decisions (which the guard turns into fallbacks). Never raises an ``Exception``."""
+    planner's decisions (which the guard turns into fallbacks). ``spec``: the method's
+    :class:`~lrmpc.planning.registry.PlannerSpec` when it was registered at run time in the parent
+    process (:func:`~lrmpc.planning.registry.shipped_spec`). Never raises an ``Exception``."""
     try:
         from lrmpc.eval.episode import run_episode
         from lrmpc.eval.metrics import episode_record
-        from lrmpc.planning.registry import make_planner
+        from lrmpc.planning.registry import adopt, make_planner
+
+        adopt(spec)
 
         obs_faults = ObservationFaults.from_dict(faults)
         trace = run_episode(
@@ -572,14 +577,22 @@ def episode_tasks(
     overrides: dict | None = None,
 ) -> list[tuple]:
     """The :func:`run_one` argument tuples of ``todo`` (``scenarios``: name -> ``ScenarioConfig``;
-    ``overrides``: ``{method: config overrides}``, a seventh element only for methods that have some)."""
+    ``overrides``: ``{method: config overrides}``, a seventh element only for methods that have some or
+    that a worker must be given, :func:`~lrmpc.planning.registry.shipped_spec`, the eighth)."""
+    from lrmpc.planning.registry import shipped_spec
+
     f = faults.to_dict()
     overrides = overrides or {}
-    return [
-        (method, scenarios[scenario], seed, episode, f, budget_ms)
-        + ((overrides[method],) if overrides.get(method) else ())
-        for method, scenario, episode in todo
-    ]
+    shipped = {m: shipped_spec(m) for m in {k[0] for k in todo}}
+    tasks = []
+    for method, scenario, episode in todo:
+        task = (method, scenarios[scenario], seed, episode, f, budget_ms)
+        if shipped[method] is not None:
+            task += (overrides.get(method) or None, shipped[method])
+        elif overrides.get(method):
+            task += (overrides[method],)
+        tasks.append(task)
+    return tasks
 
 
 def lost_record(task: tuple, exc: BaseException) -> dict:

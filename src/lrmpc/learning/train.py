@@ -57,47 +57,7 @@ import numpy as np
 import torch
 
 from lrmpc.learning.penn import PENN, PENNConfig, gaussian_nll
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Training recipe (module docstring); ``val_fraction`` of the samples (or groups) validate."""
-
-    lr: float = 1e-4
-    batch_size: int = 256
-    max_epochs: int = 1000
-    patience: int = 10
-    lr_factor: float = 0.5
-    lr_patience: int = 5
-    input_noise: float = 0.05
-    val_fraction: float = 0.1
-    bootstrap: bool = False
-    beta_nll: float = 0.0
-    rank_weight: float = 0.0
-    rank_temperature: float = 5.0
-    stream_rows: int | None = None
-    seed: int = 0
-
-    def __post_init__(self):
-        if not 0 < self.val_fraction < 1:
-            raise ValueError(f"val_fraction must be in (0, 1), got {self.val_fraction}")
-        if self.batch_size < 1 or self.max_epochs < 1 or self.patience < 1:
-            raise ValueError("batch_size, max_epochs and patience must be >= 1")
-        if self.lr <= 0 or self.input_noise < 0:
-            raise ValueError("lr must be > 0 and input_noise >= 0")
-        if not 0 <= self.beta_nll <= 1:
-            raise ValueError(f"beta_nll must be in [0, 1], got {self.beta_nll}")
-        if not (self.rank_weight >= 0 and self.rank_temperature > 0):
-            raise ValueError(
-                f"rank_weight must be >= 0 and rank_temperature > 0, got {self.rank_weight}, {self.rank_temperature}"
-            )
-        if self.rank_weight > 0 and self.bootstrap:
-            raise ValueError("rank_weight > 0 needs whole decisions in a batch: it cannot be combined with bootstrap")
-        if self.stream_rows is not None and (self.stream_rows < self.batch_size or self.bootstrap or self.rank_weight):
-            raise ValueError(
-                f"stream_rows must be >= batch_size ({self.batch_size}) and cannot be combined with bootstrap "
-                f"or the ranking term, got {self.stream_rows}"
-            )
+from lrmpc.learning.train_config import TrainConfig  # noqa: F401  (re-exported: the recipe's home)
 
 
 class EnsembleAdam:

@@ -13,11 +13,14 @@ class FigureEpisodeError(ValueError):
     """An episode of a figure failed (the message names the method and the error)."""
 
 
-def figure_trace(method: str, scenario, seed: int, episode: int, overrides: dict, explain: bool):
-    """One episode's full trace (an executor task); ``{"error": ...}`` instead of raising."""
+def figure_trace(method: str, scenario, seed: int, episode: int, overrides: dict, explain: bool, spec=None):
+    """One episode's full trace (an executor task; ``spec``: as :func:`lrmpc.eval.runner.run_one`'s);
+    ``{"error": ...}`` instead of raising."""
     try:
         from lrmpc.eval.episode import run_episode
-        from lrmpc.planning.registry import make_planner
+        from lrmpc.planning.registry import adopt, make_planner
+
+        adopt(spec)
 
         return run_episode(make_planner(method, **overrides), scenario, seed=seed, episode=episode, explain=explain)
     except Exception as exc:  # a task turns its errors into a result (lrmpc.eval.executors)
@@ -42,9 +45,10 @@ def episode_traces(
     ``max_retries``; default: in this process). ``on_trace(method, trace)`` as each finishes.
     A failed episode raises :class:`FigureEpisodeError`."""
     from lrmpc.eval.executors import make_executor
+    from lrmpc.planning.registry import shipped_spec
 
     overrides, backend = overrides or {}, dict(backend or {})
-    tasks = [(m, scenario, seed, episode, overrides.get(m, {}), m in explain) for m in methods]
+    tasks = [(m, scenario, seed, episode, overrides.get(m, {}), m in explain, shipped_spec(m)) for m in methods]
     opts = {k: v for k, v in backend.items() if k in ("workers", "address", "max_retries")}
     results = {}
     with make_executor(backend.get("backend", "local"), **opts) as ex:

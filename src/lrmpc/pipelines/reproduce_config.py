@@ -8,6 +8,7 @@ import dataclasses
 import time
 from dataclasses import dataclass, field
 
+from lrmpc.checks import integer_at_least, positive
 from lrmpc.pipelines.engine import StageContext
 from lrmpc.planning.registry import DEFAULT_METHOD  # the GIF's method and the Fig. 9 episode rule's
 
@@ -38,6 +39,13 @@ def _scenario_names() -> list[str]:
     return list(SCENARIO_NAMES)
 
 
+def _collect_default(name: str):
+    """A default of ``lrmpc collect`` (its module constant, or a :class:`CollectConfig` field)."""
+    from lrmpc.pipelines import collect
+
+    return getattr(collect, name) if name.isupper() else getattr(collect.CollectConfig, name)
+
+
 class ReproduceError(ValueError):
     """A reproduction that cannot start or continue as asked (one line, says what to do)."""
 
@@ -60,11 +68,11 @@ class ReproduceConfig:
     methods: tuple[str, ...] = field(default_factory=lambda: tuple(_reproduced_methods()))
     scenarios: tuple[str, ...] = field(default_factory=lambda: tuple(_scenario_names()))
     scenario_time_limit: float | None = None
-    collect_episodes: int = 22
+    collect_episodes: int = field(default_factory=lambda: _collect_default("DEFAULT_EPISODES"))
     collect_seed: int = 1
-    candidates_per_step: int = 4
+    candidates_per_step: int = field(default_factory=lambda: _collect_default("candidates_per_step"))
     collect_max_steps: int | None = None
-    max_samples: int | None = 40_000
+    max_samples: int | None = field(default_factory=lambda: _collect_default("DEFAULT_MAX_SAMPLES"))
     max_epochs: int = 1000
     train_seed: int = 0
     hidden: int = field(default_factory=_penn_width)
@@ -77,14 +85,10 @@ class ReproduceConfig:
     def __post_init__(self):
         object.__setattr__(self, "methods", tuple(self.methods))
         object.__setattr__(self, "scenarios", tuple(self.scenarios))
-        for name in ("episodes", "collect_episodes", "max_epochs", "rl_steps", "gif_max_frames"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ReproduceError(f"--{name.replace('_', '-')} must be an integer >= 1, got {v!r}")
+        integer_at_least(self, 1, "episodes", "collect_episodes", "max_epochs", "rl_steps", "gif_max_frames")
         if self.collect_seed == self.seed:
             raise ReproduceError(f"the collection seed must differ from the evaluation seed {self.seed}")
-        if self.scenario_time_limit is not None and not self.scenario_time_limit > 0:
-            raise ReproduceError(f"--scenario-time-limit must be positive, got {self.scenario_time_limit}")
+        positive(self, "scenario_time_limit", optional=True)
         if not self.methods or not self.scenarios:
             raise ReproduceError("methods and scenarios must not be empty")
         if self.figure_scenario not in self.scenarios:

@@ -10,7 +10,7 @@ import platform
 from pathlib import Path
 
 from lrmpc.eval.executors import SINGLE_THREAD_ENV
-from lrmpc.eval.report import _fmt, _md_table  # the benchmark report's cell and table format
+from lrmpc.eval.report import MISSING, _fmt, _md_table, method_scenario_grid, sr_with_ci
 from lrmpc.io import git_commit, write_atomic
 from lrmpc.pipelines.engine import MANIFEST, canonical_json, now, read_manifest
 from lrmpc.pipelines.reproduce_config import (
@@ -31,21 +31,13 @@ def sr_comparison(rows: list[dict], methods, scenarios) -> list[str]:
     """Markdown: SR (%) with 95% interval per method and scenario, the paper's SR next to it."""
     from lrmpc.eval.paper_values import paper_row
 
-    by = {(r["method"], r["scenario"]): r for r in rows}
-    body = []
-    for m in methods:
-        cells = [m]
-        for s in scenarios:
-            r = by.get((m, s))
-            ref = paper_row(s, m)
-            ours = (
-                "—"
-                if r is None or r.get("sr") is None
-                else f"{100 * r['sr']:.0f} [{100 * r['sr_ci_low']:.0f}, {100 * r['sr_ci_high']:.0f}]"
-            )
-            cells.append(f"{ours} / {_fmt(ref['sr'], 0, 100) if ref else '—'}")
-        body.append(cells)
-    return _md_table(["SR % ours [95% CI] / paper"] + list(scenarios), body)
+    def cell(method, scenario, row):
+        ref = paper_row(scenario, method)
+        return f"{sr_with_ci(row)} / {_fmt(ref['sr'], 0, 100) if ref else MISSING}"
+
+    return _md_table(
+        ["SR % ours [95% CI] / paper"] + list(scenarios), method_scenario_grid(rows, methods, scenarios, cell)
+    )
 
 
 def latency_table(records: list[dict], methods) -> list[str]:

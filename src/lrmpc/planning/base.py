@@ -12,6 +12,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from lrmpc.checks import ConfigError
 from lrmpc.sim.types import Observation
 
 
@@ -64,7 +65,10 @@ class ConfiguredPlanner:
             raise ValueError(
                 f"{cls.name}: unknown option {sorted(unknown)[0]!r}; allowed: {', '.join(sorted(allowed))}"
             )
-        config = cls.Config(**overrides)
+        try:
+            config = cls.Config(**overrides)
+        except ConfigError as exc:  # named after the method: "orca.time_horizon must be > 0, got -1.0"
+            raise (exc.renamed(name or cls.name) if exc.owner == cls.Config.__name__ else exc) from None
         planner = cls.__new__(cls)
         if name is not None:
             planner.name = name

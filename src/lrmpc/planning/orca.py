@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lrmpc.checks import integer_at_least, non_negative, positive
 from lrmpc.planning.base import Action, ConfiguredPlanner
 from lrmpc.sim.humans.orca_crowd import add_circle_obstacles, require_pyrvo
 from lrmpc.sim.types import Observation
@@ -30,6 +31,12 @@ class OrcaPlannerConfig:
     time_horizon_obst: float = 1.0
     safety_margin: float = 0.05
     pref_noise: float = 0.01
+
+    def __post_init__(self):
+        positive(self, "neighbor_dist", optional=True)
+        positive(self, "time_horizon", "time_horizon_obst")
+        non_negative(self, "safety_margin", "pref_noise")
+        integer_at_least(self, 1, "max_neighbors")
 
 
 class OrcaPlanner(ConfiguredPlanner):

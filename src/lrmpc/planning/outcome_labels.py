@@ -47,6 +47,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lrmpc.checks import integer_at_least, non_negative, one_of, positive, require
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 #: the rollouts' controllers (:attr:`OutcomeConfig.controller`)
 ROLLOUT_CONTROLLERS = ("track", "dcbf", "mixed")
 
@@ -70,6 +77,11 @@ class RolloutScore:
     intimate: float = 0.45
     personal: float = 1.2
 
+    def __post_init__(self):
+        positive(self, "eps", "intimate")
+        non_negative(self, "lambda_dist", "w_intimate", "w_personal", "w_progress")
+        require(self, "personal", _is_number(self.personal) and self.personal > self.intimate, "> intimate")
+
 
 @dataclass(frozen=True)
 class OutcomeConfig:
@@ -92,16 +104,11 @@ class OutcomeConfig:
     approach: str = "mpc"
 
     def __post_init__(self):
-        if not (self.track_s > 0 and self.continue_s >= 0):
-            raise ValueError(f"outcome track_s must be > 0 and continue_s >= 0, got {self.track_s}, {self.continue_s}")
-        if self.n_rollouts < 1:
-            raise ValueError(f"outcome n_rollouts must be >= 1, got {self.n_rollouts}")
-        if self.intent_noise < 0 or self.speed_noise < 0 or self.w_progress < 0:
-            raise ValueError("outcome intent_noise, speed_noise and w_progress must be >= 0")
-        if self.controller not in ROLLOUT_CONTROLLERS:
-            raise ValueError(f"outcome controller must be 'track', 'dcbf' or 'mixed', got {self.controller!r}")
-        if self.approach not in ("mpc", "direct"):
-            raise ValueError(f"outcome approach must be 'mpc' or 'direct', got {self.approach!r}")
+        positive(self, "track_s")
+        non_negative(self, "continue_s", "intent_noise", "speed_noise", "w_progress")
+        integer_at_least(self, 1, "n_rollouts")
+        one_of(self, "controller", ROLLOUT_CONTROLLERS)
+        one_of(self, "approach", ("mpc", "direct"))
 
 
 def rollout_value(score: RolloutScore, w_progress: float, min_clearance, n_intimate, n_personal, n_steps, progress):

@@ -9,6 +9,16 @@ or feeds methods (the benchmark, its report, the paper's tables, ``lrmpc reprodu
 ``--checkpoint``/``--weights``) reads these specs; nothing else names a method. A new planner is one
 :func:`register` call (or one entry in :data:`PLANNERS`) and its module.
 
+A user's planner reaches every worker process (``spawn`` pools, Ray) in any of three ways:
+
+- an installed package declares it in the entry-point group :data:`ENTRY_POINT_GROUP`
+  (``[project.entry-points."lrmpc.planners"] my-planner = "my_pkg.module:MyPlanner"``): every process
+  registers those at import, without importing them until the method is built;
+- the method is named by its module path, ``--methods my_pkg.module:MyPlanner`` (any importable
+  :class:`~lrmpc.planning.base.ConfiguredPlanner`): every process resolves the name by itself;
+- a spec given to :func:`register` at run time is shipped with each task (:func:`shipped_spec`) and
+  registered in the worker before the episode (:func:`adopt`); its module must be importable there.
+
 :func:`make_planner` returns the plain planner, not guarded: the planner guard
 (:mod:`lrmpc.planning.guard`: non-finite observations, exceptions, invalid velocities, time budget)
 is applied in exactly one place, :func:`lrmpc.eval.episode.run_episode` (``guard=True`` by default),
@@ -91,6 +101,34 @@ def unregister(name: str) -> None:
     PLANNERS.pop(name, None)
 
 
+#: the entry-point group of installed planners: ``name = "module:Class"``
+ENTRY_POINT_GROUP = "lrmpc.planners"
+
+
+def entry_point_specs(entry_points=None) -> list[PlannerSpec]:
+    """A spec per installed entry point of :data:`ENTRY_POINT_GROUP` (``entry_points``: the
+    ``importlib.metadata`` ones by default); nothing is imported until the method is built."""
+    if entry_points is None:
+        from importlib.metadata import entry_points as installed
+
+        entry_points = installed(group=ENTRY_POINT_GROUP)
+    return [PlannerSpec(ep.name, ep.value, ep.name) for ep in entry_points]
+
+
+def _module_path_spec(name: str) -> PlannerSpec | None:
+    """The spec of a method named by module path (``"pkg.module:Class"``), or None if ``name`` is none."""
+    module, colon, attr = name.partition(":")
+    if not colon or not module or not attr.isidentifier():
+        return None
+    try:
+        cls = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError) as exc:
+        raise UnknownMethodError(f"method {name!r}: cannot import {attr} from {module}: {exc}") from None
+    if not callable(getattr(cls, "from_overrides", None)):
+        raise UnknownMethodError(f"method {name!r}: {attr} is not a planner class (no from_overrides)")
+    return PlannerSpec(name, name, getattr(cls, "name", attr))
+
+
 #: the paper's DCBF-MPC cost, eq. (a): terminal cost and control effort only (no final-approach stage cost)
 PAPER_MPC = {"mpc": {"q_goal_stage": 0.0}}
 #: what ``lr-mpc-outcome`` (and its privileged ``oracle-outcome``) set over LR-MPC's defaults
@@ -171,6 +209,12 @@ for _spec in (
     ),
 ):
     register(_spec)
+for _spec in entry_point_specs():
+    if _spec.name not in PLANNERS:
+        register(_spec)
+
+#: methods every process registers by itself (built in or installed): no worker needs to be given them
+_SELF_REGISTERED = frozenset(PLANNERS)
 
 DEFAULT_METHOD = "lr-mpc"
 
@@ -180,10 +224,31 @@ class UnknownMethodError(ValueError):
 
 
 def spec(name: str) -> PlannerSpec:
-    """The spec of method ``name`` (:class:`UnknownMethodError` if there is none)."""
+    """The spec of method ``name``, a registered name or a module path ``"pkg.module:Class"``
+    (:class:`UnknownMethodError` if it is neither)."""
     if name not in PLANNERS:
-        raise UnknownMethodError(f"unknown method {name!r}; known: {', '.join(method_names())}")
+        found = _module_path_spec(name)
+        if found is None:
+            raise UnknownMethodError(
+                f"unknown method {name!r}; known: {', '.join(method_names())}, or a planner class as module:Class"
+            )
+        return found
     return PLANNERS[name]
+
+
+def shipped_spec(name: str) -> PlannerSpec | None:
+    """What a worker process must be given to build method ``name``: its spec when it was registered at
+    run time in this process, None when every process finds it by itself (built in, installed, or
+    named by module path)."""
+    if name in _SELF_REGISTERED or name not in PLANNERS:
+        return None
+    return PLANNERS[name]
+
+
+def adopt(shipped: PlannerSpec | None) -> None:
+    """A worker's side of :func:`shipped_spec`: register the parent's spec here (replacing a stale one)."""
+    if shipped is not None and PLANNERS.get(shipped.name) != shipped:
+        PLANNERS[shipped.name] = shipped
 
 
 def method_names() -> list[str]:

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lrmpc.checks import non_negative, require
 from lrmpc.planning.base import Action, ConfiguredPlanner
 from lrmpc.sim.geometry import clip_speed
 from lrmpc.sim.humans import SocialForceConfig, social_force_accelerations
@@ -29,6 +30,12 @@ class SocialForcePlannerConfig:
     forces: SocialForceConfig = field(default_factory=SocialForceConfig)
     noise: float = 0.02
     velocity_horizon: float = 2.0
+
+    def __post_init__(self):
+        if isinstance(self.forces, dict):  # from --set sf.forces.A=... or a config file
+            object.__setattr__(self, "forces", SocialForceConfig(**self.forces))
+        non_negative(self, "noise", "velocity_horizon")
+        require(self, "forces", isinstance(self.forces, SocialForceConfig), "a SocialForceConfig")
 
 
 class SocialForcePlanner(ConfiguredPlanner):

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lrmpc.checks import integer_at_least, non_negative, positive
+
 
 @dataclass(frozen=True)
 class HeuristicRiskConfig:
@@ -41,6 +43,11 @@ class HeuristicRiskConfig:
     lambda_dir: float = 2.0
     n_samples: int = 8
     collision_risk: float = 1e3
+
+    def __post_init__(self):
+        positive(self, "eps", "collision_risk")
+        non_negative(self, "lambda_dist", "lambda_ori", "lambda_goal", "lambda_dir")
+        integer_at_least(self, 1, "n_samples")
 
 
 @dataclass

@@ -49,6 +49,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from lrmpc.checks import finite, non_negative
 from lrmpc.gym_registration import ENV_ID as ENV_ID  # re-exported: the id lives with the registration
 from lrmpc.gym_registration import register_envs
 from lrmpc.sim.scenario import ScenarioConfig, load_scenario
@@ -86,6 +87,10 @@ class RewardConfig:
     discomfort_dist: float = 0.25
     discomfort_factor: float = 10.0
     potential_factor: float = 2.0
+
+    def __post_init__(self):
+        finite(self, "success_reward", "collision_penalty", "timeout_reward")
+        non_negative(self, "discomfort_dist", "discomfort_factor", "potential_factor")
 
 
 def compute_reward(

@@ -15,6 +15,7 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lrmpc.checks import ConfigError
 from lrmpc.sim.humans import OrcaCrowdConfig, ReplayConfig, SocialForceConfig
 
 
@@ -213,6 +214,10 @@ def _build(cls, data, prefix: str):
         return cls(**kwargs)
     except ScenarioError:
         raise
+    except ConfigError as exc:  # a nested config's own check: named by its path in the file
+        if exc.owner == cls.__name__:
+            raise ScenarioError(f"{prefix}{exc.field} must be {exc.requirement}, got {exc.value!r}") from exc
+        raise ScenarioError(f"{prefix.rstrip('.') or 'scenario'}: {exc}") from exc
     except (TypeError, ValueError) as exc:
         raise ScenarioError(f"{prefix.rstrip('.') or 'scenario'}: {exc}") from exc
 

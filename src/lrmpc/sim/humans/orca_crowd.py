@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lrmpc.checks import integer_at_least, non_negative, positive
 from lrmpc.sim.geometry import circle_polygon
 
 
@@ -26,6 +27,11 @@ class OrcaCrowdConfig:
     time_horizon_obst: float = 1.0
     pref_noise: float = 0.01
     robot_margin: float = 0.15
+
+    def __post_init__(self):
+        positive(self, "neighbor_dist", "time_horizon", "time_horizon_obst")
+        non_negative(self, "pref_noise", "robot_margin")
+        integer_at_least(self, 1, "max_neighbors")
 
 
 def require_pyrvo():

@@ -170,7 +170,9 @@ def _load_cached(path: str, mtime_ns: int, frame_period: float) -> Recording:
     data = _parse(Path(path))
     frames = data[:, 0]
     unique = np.unique(frames)
-    step = float(np.diff(unique).min()) if len(unique) > 1 else 1.0
+    if len(unique) < 2:
+        raise RecordingError(f"{path}: {len(data)} row(s) in one frame; a replayed crowd needs at least two frames")
+    step = float(np.diff(unique).min())
     t = (frames - unique[0]) / step * frame_period
     ids, times, points, vel = [], [], [], []
     for pid in np.unique(data[:, 1]):

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lrmpc.checks import in_interval, non_negative, positive
+
 
 @dataclass(frozen=True)
 class SocialForceConfig:
@@ -48,6 +50,11 @@ class SocialForceConfig:
     A_wall: float = 4.0
     B_wall: float = 0.25
     cutoff: float = 3.0
+
+    def __post_init__(self):
+        positive(self, "tau", "B", "B_obs", "B_wall", "cutoff")
+        non_negative(self, "A", "A_obs", "A_wall")
+        in_interval(self, "lam", 0.0, 1.0)
 
 
 def social_force_accelerations(
