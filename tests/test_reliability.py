@@ -1,4 +1,4 @@
-"""The reliability promises of docs/reliability.md, each on the case that once broke it (issue 18):
+"""The reliability promises of docs/reliability.md, each on the case that would break it:
 signals through a subprocess, a signal inside the MPC solver, order-shuffled records, damaged and
 empty runs, bad worlds, a demo that cannot finish, and the small CLI checks."""
 

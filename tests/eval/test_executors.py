@@ -260,11 +260,21 @@ def test_auto_finds_a_running_cluster_only_if_it_answers(tmp_path, ray_head, mon
     assert executors.find_running_cluster() == "10.1.2.3:6379"  # RAY_ADDRESS wins, as in ray.init
 
 
-def test_a_wrong_address_fails_fast_with_one_line(tmp_path, short, capsys):
-    t0 = time.monotonic()
+def test_a_wrong_address_fails_fast_with_one_line(tmp_path, short, capsys, monkeypatch):
+    """Fast by construction, not by a wall-time bound: one probe of the port (with its own timeout)
+    and no ``ray.init``, whose connection retries are what would take long."""
+    ray = executors.import_ray()
+    probes = []
+    real_answers = executors._answers
+    monkeypatch.setattr(
+        executors, "_answers", lambda address, timeout=2.0: probes.append(timeout) or real_answers(address, timeout)
+    )
+    monkeypatch.setattr(
+        ray, "init", lambda *a, **k: pytest.fail("ray.init was called for an address that does not answer")
+    )
     args = ["--methods", "orca", "--scenarios", short, "--episodes", 1, "--backend", "ray"]
     assert bench(*args, "--address", f"127.0.0.1:{_free_port()}", "--out", tmp_path / "run") == 2
-    assert time.monotonic() - t0 < 15
+    assert probes == [2.0]
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no Ray cluster answers" in err[0]
     assert not (tmp_path / "run" / runner.EPISODES_FILE).exists()

@@ -26,7 +26,7 @@ crowd: {n_humans: [10, 30], model: sf, aware: false}
 
 @pytest.fixture
 def wide_file(tmp_path):
-    """The 30 m x 12 m arena of issue 21 as a scenario file."""
+    """A 30 m x 12 m arena as a scenario file."""
     path = tmp_path / "wide.yaml"
     path.write_text(WIDE_ARENA)
     return path
@@ -37,7 +37,7 @@ def wide_file(tmp_path):
     ["import gymnasium as gym, lrmpc", "import lrmpc, gymnasium as gym", "import lrmpc; import gymnasium as gym"],
 )
 def test_import_lrmpc_registers_the_id_in_either_order_and_check_env_passes(imports):
-    code = (  # the snippet of issue 20, literally
+    code = (  # a user's snippet, literally
         f"{imports}\n"
         "env = gym.make('lrmpc/CrowdNav-v0')\n"
         "gym.utils.env_checker.check_env(env.unwrapped)\n"

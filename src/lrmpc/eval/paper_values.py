@@ -1,7 +1,7 @@
 """The paper's own results (Tables I-IV of the LR-MPC paper), as one data table.
 
 ``PAPER_TABLE[scenario][method]`` is ``(SR %, mean T s, mean L m, mean T_succ s, mean L_succ m)``
-in the order of :data:`PAPER_COLUMNS`, copied from the paper (and issue 3); ``method`` is the
+in the order of :data:`PAPER_COLUMNS`, copied from the paper; ``method`` is the
 paper's name of a method, the ``paper`` field of its spec in :mod:`lrmpc.planning.registry`.
 """
 

@@ -26,7 +26,7 @@ so identical in every worker and backend) and the per-decision budget of the pla
 (:mod:`lrmpc.planning.guard`; every episode runs guarded) are part of the run's identity: they are
 written to ``config.json`` (``faults``, ``decision_budget_ms``), checked on ``--resume`` (a run stored
 without them had none), and copied into every record (:data:`RELIABILITY_FIELDS`). A planner
-exception no longer makes an error record: it is a guarded fallback, counted in ``n_planner_errors``
+exception makes no error record: it is a guarded fallback, counted in ``n_planner_errors``
 with the first message in ``planner_error``. ``n_over_budget`` depends on wall time, like
 :data:`lrmpc.eval.metrics.TIMING_FIELDS` (it is always 0 without a budget).
 
@@ -391,7 +391,7 @@ def check_resume_config(stored: dict, plan: BenchmarkPlan) -> list[str]:
         problems += [f"scenario definition {d}" for d in _differences(stored["scenarios"], current["scenarios"])]
     if stored.get("seed") != current["seed"]:
         problems.append(f"seed: stored {stored.get('seed')}, now {current['seed']}")
-    stored_faults = stored.get("faults", NO_FAULTS.to_dict())  # a run stored before faults existed had none
+    stored_faults = stored.get("faults", NO_FAULTS.to_dict())  # a run stored without faults had none
     problems += [f"fault setting {d}" for d in _differences(stored_faults, current["faults"])]
     if not _json_equal(stored.get("decision_budget_ms"), current["decision_budget_ms"]):
         problems.append(

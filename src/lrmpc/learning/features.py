@@ -68,24 +68,19 @@ human{k}_cv_gap                1  the same smallest gap for the k-th nearest hum
 Padding: a missing human's or obstacle's columns are all 0 except its ``seg_gap`` and ``cv_gap``,
 which are ``R`` ("nothing near the move"), as is ``cand_min_gap`` with nothing sensed.
 
-Why version 2 added the candidate-dependent geometry (``cand_guide_dist``, the segment gaps and
-cosines): with version 1 the PENN had to learn "does the segment to this candidate pass a human"
-and ``||p_g - p_i||`` from raw coordinates. On 40k samples it did not: its mean risk ranked the
-1 m ring lowest in nearly every decision (chosen distance 1.0 m vs 3.4-3.7 m for the heuristic),
-so LR-MPC crept to the goal in short hops (mean 88 s per episode against HR-MPC's 32 s). The added
-columns are plain geometry of the observation and the candidate, the same quantities any risk of a
-move depends on (the heuristic's path and goal terms, and the rollout labels' closest approach).
+The candidate-dependent geometry (``cand_guide_dist``, the segment gaps and cosines) is plain
+geometry of the observation and the candidate, the same quantities any risk of a move depends on
+(the heuristic's path and goal terms, and the rollout labels' closest approach), so the PENN need
+not learn them from raw coordinates (why, measured: ``src/lrmpc/models/penn.md``).
 
 The ``cand_*`` columns and the humans' and obstacle's ``seg_*`` columns differ between the
 candidates of one decision; the rest is computed once per observation and broadcast. Every planner
 sees only sensed humans (the simulator filters by range), so "visible" here means "present in
 ``obs.humans``".
 
-Version 5 added the constant-velocity closest approach: with version 4 the outcome-learned PENN's
-choice collided in 22 % of the rollouts of held-out decisions (training seed 12, the unaware
-scenarios) where the best candidate of the decision collided in 0.1 %, because when a moving human
-meets the move is hard to learn from relative positions and velocities; with these columns, 13 %
-(``benchmarks/decision_quality.py``).
+Version 5 adds the constant-velocity closest approach of each move to the sensed humans (when a
+moving human meets the move is hard to learn from relative positions and velocities; measured by
+``benchmarks/decision_quality.py``).
 Version 4 bounded every distance by the view range (goal distance capped, far obstacles and
 humans left out), so that arenas unlike the training one give features inside its data.
 Version 3 added ``cand_flow``: with version 2 the PENN's choices carried most of their heuristic

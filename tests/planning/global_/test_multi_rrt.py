@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from rrt_maps import assert_path_valid, cluttered_world, paper_world, wall_world
@@ -73,25 +71,31 @@ def test_same_seed_same_path_and_seed_override():
     assert not np.array_equal(ra.nodes, rb.nodes)
 
 
-def test_no_path_within_budget_is_a_result_not_an_exception():
+@pytest.fixture
+def tick_clock(monkeypatch):
+    """The planner's clock advances 1 ms at every reading (a machine of any speed): a time budget
+    ends the search after a number of clock readings, never after a wall time."""
+    import lrmpc.planning.global_.multi_rrt as mrt
+
+    ticks = iter(range(10**9))
+    monkeypatch.setattr(mrt.time, "perf_counter", lambda: 1e-3 * next(ticks))
+
+
+def test_no_path_within_budget_is_a_result_not_an_exception(tick_clock):
     world = wall_world(closed=True)
     start, goal = np.array([-6.0, -8.0]), np.array([-6.0, 8.0])
-    t0 = time.perf_counter()
     path = MultiRRT(seed=0).plan(start, goal, world, budget_s=0.05)
-    elapsed = time.perf_counter() - t0
     assert not path.found
-    assert elapsed < 1.0  # 50 ms budget; generous bound for a noisy machine
-    assert 40.0 <= path.plan_ms < 1000.0
+    assert 50.0 <= path.plan_ms < 1000.0  # the 50 ms budget of the injected clock ended it
     np.testing.assert_allclose(path.waypoints[0], start)
     assert CollisionChecker(world).path_free(path.waypoints)  # partial guidance is still collision-free
 
 
-def test_budget_caps_a_hard_search():
+def test_budget_caps_a_hard_search(tick_clock):
     world = wall_world(free_width=0.05)  # a passage that is very unlikely to be found quickly
     cfg = MultiRRTConfig(max_iterations=10**9)
-    t0 = time.perf_counter()
-    MultiRRT(cfg, seed=0).plan((-6.0, -8.0), (-6.0, 8.0), world, budget_s=0.1)
-    assert time.perf_counter() - t0 < 1.5
+    res = MultiRRT(cfg, seed=0).plan_detailed((-6.0, -8.0), (-6.0, 8.0), world, budget_s=0.1)
+    assert res.iterations < 10**5  # the budget stopped it (after about 100 clock readings), not the cap
 
 
 @pytest.mark.parametrize(

@@ -52,10 +52,9 @@ class MPCConfig:
     a solve stopped by either returns its current point, which the acceptance check then judges.
 
     ``jit``: compile the NLP's functions (cost, constraints and their derivatives) to C with the
-    system's ``gcc`` when the solver is built (CasADi's ``jit``, ``-O2``). Off by default: it costs
-    about 6 s per build (every controller, i.e. every planner instance) for about 1.3x on a fatrop
-    solve at 30 humans (same iterates); worth it only for a long-lived controller (see
-    ``docs/performance.md``). CasADi writes the generated C source in the working directory.
+    system's ``gcc`` when the solver is built (CasADi's ``jit``, ``-O2``). Off by default: compiling
+    costs time at every build (every controller, i.e. every planner instance) and pays off only for a
+    long-lived controller (measured in ``docs/performance.md``). CasADi writes the generated C source in the working directory.
 
     ``fallback_chain``: what runs, in order, when the plan is not accepted (see
     :mod:`lrmpc.planning.mpc.controller`): ``"shifted"`` previous plan, ``"relaxed"`` (this solve's

@@ -3,7 +3,7 @@
 It computes exactly the same accelerations as the readable numpy reference
 :func:`lrmpc.sim.humans.social_force.social_force_accelerations` (a test checks they agree to
 1e-12), then integrates the velocity, clips it to ``v_max`` and integrates the position. It runs
-in O(N^2) compiled loops (about 10 us for 30 humans instead of about 100 us with numpy).
+in O(N^2) compiled loops.
 """
 
 from __future__ import annotations
