@@ -26,7 +26,7 @@ so identical in every worker and backend) and the per-decision budget of the pla
 (:mod:`lrmpc.planning.guard`; every episode runs guarded) are part of the run's identity: they are
 written to ``config.json`` (``faults``, ``decision_budget_ms``), checked on ``--resume`` (a run stored
 without them had none), and copied into every record (:data:`RELIABILITY_FIELDS`). A planner
-exception no longer makes an error record: it is a guarded fallback, counted in ``n_planner_errors``
+exception makes no error record: it is a guarded fallback, counted in ``n_planner_errors``
 with the first message in ``planner_error``. ``n_over_budget`` depends on wall time, like
 :data:`lrmpc.eval.metrics.TIMING_FIELDS` (it is always 0 without a budget).
 
@@ -262,15 +262,20 @@ def run_one(
     faults: dict | None = None,
     decision_budget_ms: float | None = None,
     overrides: dict | None = None,
+    spec=None,
 ) -> dict:
     """The record of episode ``episode`` of ``method`` in ``scenario`` (with observation ``faults``, a dict
     of :class:`~lrmpc.sim.faults.ObservationFaults`, and the guard's ``decision_budget_ms``); an
     ``outcome: "error"`` record (with ``error`` and ``traceback``) if anything raises outside the
-    planner's decisions (which the guard turns into fallbacks). Never raises an ``Exception``."""
+    planner's decisions (which the guard turns into fallbacks). ``spec``: the method's
+    :class:`~lrmpc.planning.registry.PlannerSpec` when it was registered at run time in the parent
+    process (:func:`~lrmpc.planning.registry.shipped_spec`). Never raises an ``Exception``."""
     try:
         from lrmpc.eval.episode import run_episode
         from lrmpc.eval.metrics import episode_record
-        from lrmpc.planning.registry import make_planner
+        from lrmpc.planning.registry import adopt, make_planner
+
+        adopt(spec)
 
         obs_faults = ObservationFaults.from_dict(faults)
         trace = run_episode(
@@ -285,8 +290,8 @@ def run_one(
         record.update(reliability_fields(trace))
     except Exception as exc:
         return error_record(method, scenario.name, episode, seed, exc)
-    # the run's key is the registry name and the scenario name asked for
-    record.update(method=method, scenario=scenario.name, episode=episode, seed=seed)
+    # the run's key: the registry name (the planner's own, given at construction), the scenario asked for
+    record.update(scenario=scenario.name, episode=episode, seed=seed)
     return record
 
 
@@ -386,7 +391,7 @@ def check_resume_config(stored: dict, plan: BenchmarkPlan) -> list[str]:
         problems += [f"scenario definition {d}" for d in _differences(stored["scenarios"], current["scenarios"])]
     if stored.get("seed") != current["seed"]:
         problems.append(f"seed: stored {stored.get('seed')}, now {current['seed']}")
-    stored_faults = stored.get("faults", NO_FAULTS.to_dict())  # a run stored before faults existed had none
+    stored_faults = stored.get("faults", NO_FAULTS.to_dict())  # a run stored without faults had none
     problems += [f"fault setting {d}" for d in _differences(stored_faults, current["faults"])]
     if not _json_equal(stored.get("decision_budget_ms"), current["decision_budget_ms"]):
         problems.append(
@@ -572,14 +577,22 @@ def episode_tasks(
     overrides: dict | None = None,
 ) -> list[tuple]:
     """The :func:`run_one` argument tuples of ``todo`` (``scenarios``: name -> ``ScenarioConfig``;
-    ``overrides``: ``{method: config overrides}``, a seventh element only for methods that have some)."""
+    ``overrides``: ``{method: config overrides}``, a seventh element only for methods that have some or
+    that a worker must be given, :func:`~lrmpc.planning.registry.shipped_spec`, the eighth)."""
+    from lrmpc.planning.registry import shipped_spec
+
     f = faults.to_dict()
     overrides = overrides or {}
-    return [
-        (method, scenarios[scenario], seed, episode, f, budget_ms)
-        + ((overrides[method],) if overrides.get(method) else ())
-        for method, scenario, episode in todo
-    ]
+    shipped = {m: shipped_spec(m) for m in {k[0] for k in todo}}
+    tasks = []
+    for method, scenario, episode in todo:
+        task = (method, scenarios[scenario], seed, episode, f, budget_ms)
+        if shipped[method] is not None:
+            task += (overrides.get(method) or None, shipped[method])
+        elif overrides.get(method):
+            task += (overrides[method],)
+        tasks.append(task)
+    return tasks
 
 
 def lost_record(task: tuple, exc: BaseException) -> dict:

@@ -12,6 +12,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from lrmpc.checks import ConfigError
 from lrmpc.sim.types import Observation
 
 
@@ -47,7 +48,10 @@ PREPARE = "prepare"
 
 
 class ConfiguredPlanner:
-    """Base for planners configured by one frozen ``Config`` dataclass (defaults live there)."""
+    """Base for planners configured by one frozen ``Config`` dataclass (defaults live there).
+
+    ``name``: the class's method name, unless :meth:`from_overrides` is given another (the registry
+    gives its own: a variant such as ``lr-mpc-outcome`` is an ``LRMPCPlanner`` named after the variant)."""
 
     Config: type
     name: str
@@ -56,7 +60,9 @@ class ConfiguredPlanner:
         self.config = config if config is not None else self.Config()
 
     @classmethod
-    def from_overrides(cls, **overrides):
+    def from_overrides(cls, *, name: str | None = None, **overrides):
+        """A planner of config ``Config(**overrides)`` named ``name`` (None: the class's ``name``); the
+        name is set before ``__init__`` runs, so a subclass's ``__init__`` needs no extra argument."""
         import dataclasses
 
         allowed = {f.name for f in dataclasses.fields(cls.Config)}
@@ -65,7 +71,15 @@ class ConfiguredPlanner:
             raise ValueError(
                 f"{cls.name}: unknown option {sorted(unknown)[0]!r}; allowed: {', '.join(sorted(allowed))}"
             )
-        return cls(cls.Config(**overrides))
+        try:
+            config = cls.Config(**overrides)
+        except ConfigError as exc:  # named after the method: "orca.time_horizon must be > 0, got -1.0"
+            raise (exc.renamed(name or cls.name) if exc.owner == cls.Config.__name__ else exc) from None
+        planner = cls.__new__(cls)
+        if name is not None:
+            planner.name = name
+        planner.__init__(config)
+        return planner
 
     @classmethod
     def config_dict(cls, **overrides) -> dict:
