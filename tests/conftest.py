@@ -50,7 +50,7 @@ def replay_sim(tmp_path):
             "crowd": {
                 "model": "replay",
                 "file": str(path),
-                "replay": {"start_time": 4.0, "robot_layout": "given", "offset": [-10.0, -6.0]},
+                "replay": {"start_time": 4.0, "robot_layout": "given", "offset": [-10.0, -6.0], "entry": "as-recorded"},
             },
         }
     )

@@ -258,11 +258,13 @@ def test_collisions_decisions_fallbacks_and_identity():
 
 def test_collision_warning_counts_the_decisions_that_sensed_the_human_hit():
     """A walker closes in 0.6 m per 0.25 s step and hits the standing robot in the last step (T = 5);
-    another human stands 4 m away, always sensed. Sensed from instant 2: the decisions at 2, 3 and 4
-    saw it, 0.75 s. Sensed only at instant 4 (it appeared there): 0.25 s, unwarned; never: 0 s."""
+    another human stands 4 m away, always sensed. Sensed from instant 0 (3 m away): the decisions at
+    0..4 saw it, 1.25 s, warned. Sensed from instant 2 (it appeared 1.8 m away, inside the 5 m sensor
+    less 1 m): 0.75 s, but it popped in: unwarned. Only at instant 4: 0.25 s, unwarned; never: 0 s,
+    unwarned."""
     walker = np.array([[3.0 - 0.6 * k, 0.0] for k in range(6)])
     stander = np.tile([0.0, 4.0], (6, 1))
-    for first_seen, warning, unwarned in ((2, 0.75, 0), (4, 0.25, 1), (6, 0.0, 1)):
+    for first_seen, warning, unwarned in ((0, 1.25, 0), (2, 0.75, 1), (4, 0.25, 1), (6, 0.0, 1)):
         trace = make_trace(
             np.zeros((6, 2)), np.stack([stander, walker], axis=1), dt=0.25, outcome="collision", collision_kind="human"
         )
@@ -275,6 +277,35 @@ def test_collision_warning_counts_the_decisions_that_sensed_the_human_hit():
             make_trace(np.zeros((3, 2)), np.zeros((3, 1, 2)) + 5, outcome=outcome, collision_kind=kind)
         )
         assert rec["collision_warning_s"] is None and rec["collision_unwarned"] == 0
+
+
+def test_pop_ins_count_the_humans_first_sensed_well_inside_the_sensor():
+    """Robot parked at the origin, 5 m sensor (pop-in: first sensed at an instant k >= 1 closer than
+    4 m), dt 0.25, T = 4. Distances by hand: A 4.5 m from instant 0 (sensed at 0: no); B walks in
+    6.0, 5.2, 4.4, ... (first sensed at 2, 4.4 m: no); C absent (NaN) until instant 3, then 2 m
+    away (yes); D 7 m away (never sensed: no); E 5.3 then 3.9 m, closing 1.4 m in one step (yes);
+    F absent until 2, then 4.2 m (no). A robot that drives 1 m per step along +x towards a standing
+    human 6.5 m ahead senses it first at instant 2, 4.5 m away (no)."""
+    nan = np.nan
+    xs = {
+        "A": [4.5] * 5,
+        "B": [6.0, 5.2, 4.4, 3.6, 2.8],
+        "C": [nan, nan, nan, 2.0, 2.0],
+        "D": [7.0] * 5,
+        "E": [5.3, 3.9, 3.9, 3.9, 3.9],
+        "F": [nan, nan, 4.2, 4.2, 4.2],
+    }
+    humans = np.stack([np.stack([np.array(x), np.zeros(5)], axis=1) for x in xs.values()], axis=1)
+    trace = make_trace(np.zeros((5, 2)), humans, dt=0.25)
+    gap = humans - trace.robot_positions[:, None]
+    trace.visible[:] = np.hypot(gap[..., 0], gap[..., 1]) <= trace.scenario.robot.sensing_range  # NaN: False
+    np.testing.assert_array_equal(metrics.popped_in(trace), [False, False, True, False, True, False])
+    assert episode_record(trace)["pop_ins"] == 2
+    robot = np.stack([np.arange(5.0), np.zeros(5)], axis=1)
+    moving = make_trace(robot, np.tile([[[6.5, 0.0]]], (5, 1, 1)), dt=0.25)
+    moving.visible[:] = np.abs(6.5 - robot[:, :1]) <= 5.0
+    assert moving.visible[:, 0].tolist() == [False, False, True, True, True]
+    assert episode_record(moving)["pop_ins"] == 0
 
 
 def test_record_is_flat_json_without_nan():
@@ -295,6 +326,7 @@ def test_record_is_flat_json_without_nan():
             "n_humans",
             "min_distance_m",
             "n_fallbacks",
+            "pop_ins",
         }
         assert required <= set(rec)
         assert {f"zone_{z}_{s}" for z in metrics.ZONE_NAMES for s in ("entered", "time")} <= set(rec)

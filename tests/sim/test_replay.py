@@ -137,7 +137,7 @@ def test_episodes_follow_the_rules_and_are_reproducible(tmp_path):
 
 
 def test_simulator_replays_the_recording_on_its_time_grid(tmp_path):
-    s = replay_scenario(crossing_scene(tmp_path), replay={"start_time": 10.0})
+    s = replay_scenario(crossing_scene(tmp_path), replay={"start_time": 10.0, "entry": "as-recorded"})
     sim = CrowdSim(s, seed=0, episode=0)
     rec = load_recording(s.crowd.file)
     j = list(sim._replay.ids).index(2)  # pedestrian 2 appears at frame 30 (12 s)

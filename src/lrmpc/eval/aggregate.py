@@ -17,7 +17,8 @@ crashes on its hardest episodes does not look better for it. ``e`` runs over the
   number of humans of episode ``e``: the denominator sums the humans of *all* episodes of the cell,
   the numerator sums over all humans of all episodes (``None`` when the cell has no humans at all).
 * each metric ``m`` of :data:`lrmpc.eval.metrics.METRICS`, reduced as it declares over the episodes
-  where it is defined (not ``None``): ``<m>_mean`` for a mean, ``<m>`` for a median or maximum;
+  where it is defined (not ``None``): ``<m>_mean`` for a mean, ``<m>`` for a median, maximum or sum
+  (``pop_ins``: the cell's total);
   ``<m>_n`` says how many episodes that was for an optional one (e.g. ``path_efficiency`` is defined on
   successful episodes only). ``collision_human`` / ``collision_obstacle`` / ``failure_to_progress``
   means are rates. ``decision_ms_median`` = median over episodes of the per-episode median;
@@ -95,7 +96,7 @@ def bootstrap_ci(
     return float(low), float(high)
 
 
-_REDUCE = {"mean": np.mean, "median": np.median, "max": np.max}
+_REDUCE = {"mean": np.mean, "median": np.median, "max": np.max, "sum": np.sum}
 
 
 def _mean(values: list[float]) -> float | None:

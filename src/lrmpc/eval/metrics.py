@@ -49,9 +49,17 @@ Safety and social:
   decisions, ending with the last one) at which it was within the sensing range (``visible``). The
   human is the one with the smallest swept surface distance in the last step. ``0`` when the last
   decision did not sense it; ``None`` for any other outcome.
-* ``collision_unwarned`` -- ``1`` for a collision with a human that at most
-  :data:`UNWARNED_DECISIONS` decisions had sensed (a pedestrian who appears next to the robot, as a
-  recorded track can; no planner can be asked to avoid it), else ``0``.
+* ``pop_ins`` -- the number of humans that *popped in*: first sensed (``visible``) at a post-step
+  instant ``k >= 1`` at a centre distance below ``sensing_range -`` :data:`POP_IN_MARGIN_M` from
+  the robot. A human that walks into the sensing circle is first sensed at most its closing
+  distance of one step inside it; one sensed well inside appeared there (a recorded track that
+  begins next to the robot, ``crowd.replay.entry: as-recorded``): a validity count of the crowd,
+  not of the planner (any crowd model; ``0`` for crowds present from the start that close less
+  than :data:`POP_IN_MARGIN_M` per step). The trace's ``visible`` is the simulator's, before any
+  observation fault.
+* ``collision_unwarned`` -- the collision-side view of the same event: ``1`` for a collision with a
+  human who popped in or whom no decision sensed (the human of ``collision_warning_s``; no planner
+  can be asked to have seen it coming from beyond its sensor), else ``0``.
 
 Path quality:
 
@@ -119,8 +127,8 @@ STALL_SPEED_MPS = 0.1
 PROGRESS_WINDOW_S = 10.0
 #: Minimum decrease (m) of the goal distance required within every such window.
 PROGRESS_MIN_M = 0.5
-#: A collision with a human sensed by at most this many decisions counts as unwarned.
-UNWARNED_DECISIONS = 1
+#: A human first sensed after the first step more than this (m) inside the sensing range popped in.
+POP_IN_MARGIN_M = 1.0
 #: Percentile reported as ``decision_ms_p95``.
 DECISION_PERCENTILE = 95.0
 
@@ -139,7 +147,7 @@ class Metric:
     shows it.
 
     ``reduce``: ``"mean"`` (summary field ``<field>_mean``, the mean over the episodes where the
-    value is defined), ``"median"`` or ``"max"`` (summary field ``<field>``). ``optional``: the
+    value is defined), ``"median"``, ``"max"`` or ``"sum"`` (summary field ``<field>``). ``optional``: the
     value can be ``None`` in a record; the summary also carries ``<field>_n``, the number of
     episodes where it was defined. ``column``: the report column's title (None: no column of its
     own); ``joins``: shown in the previous metric's column as ``a / b``. ``digits`` and ``scale``
@@ -163,6 +171,7 @@ METRICS: tuple[Metric, ...] = (
     Metric("collision_human", column="Human coll. (%)", digits=1, scale=100.0),
     Metric("collision_obstacle", column="Obst. coll. (%)", digits=1, scale=100.0),
     Metric("collision_unwarned", column="Unwarned coll. (%)", digits=1, scale=100.0),
+    Metric("pop_ins", reduce="sum", column="Pop-ins", digits=0),
     Metric("collision_warning_s", optional=True),
     Metric("min_distance_m", column="Min dist (m)", optional=True),
     Metric("min_ttc_s", column="Min TTC (s)", optional=True),
@@ -227,14 +236,35 @@ def min_surface_distance(trace: EpisodeTrace) -> float | None:
     return float(np.fmin.reduce(surface, axis=None, initial=np.inf))  # NaN: an absent (replayed) human
 
 
-def collision_warning(trace: EpisodeTrace) -> float | None:
-    """``collision_warning_s`` (module docstring): seconds the human hit had been sensed before the
-    collision, ``None`` unless the episode ended in a collision with a human."""
+def human_hit(trace: EpisodeTrace) -> int | None:
+    """The index of the human of a collision with a human (the smallest swept surface distance in
+    the last step), ``None`` unless the episode ended in one."""
     if trace.outcome != "collision" or trace.collision_kind != "human" or trace.n_steps < 1 or trace.n_humans == 0:
         return None
     rel = trace.human_positions[-2:] - trace.robot_positions[-2:, None, :]  # (2, N, 2): the last step
     surface = swept_min_distance(rel[0], rel[1]) - trace.robot_radius - np.asarray(trace.human_radii, float)
-    hit = int(np.argmin(np.where(np.isnan(surface), np.inf, surface)))  # NaN: absent (replayed) humans
+    return int(np.argmin(np.where(np.isnan(surface), np.inf, surface)))  # NaN: absent (replayed) humans
+
+
+def popped_in(trace: EpisodeTrace) -> np.ndarray:
+    """``(N,)`` bool: the humans that popped in (``pop_ins``, module docstring)."""
+    visible = np.asarray(trace.visible, bool)
+    if visible.size == 0:
+        return np.zeros(visible.shape[1] if visible.ndim == 2 else 0, bool)
+    first = np.argmax(visible, axis=0)  # (N,) the first sensed instant (0 if never: masked below)
+    columns = np.arange(visible.shape[1])
+    gap = trace.human_positions[first, columns] - trace.robot_positions[first]
+    distance = np.hypot(gap[:, 0], gap[:, 1])
+    limit = trace.scenario.robot.sensing_range - POP_IN_MARGIN_M
+    return visible.any(axis=0) & (first >= 1) & (distance < limit)
+
+
+def collision_warning(trace: EpisodeTrace) -> float | None:
+    """``collision_warning_s`` (module docstring): seconds the human hit had been sensed before the
+    collision, ``None`` unless the episode ended in a collision with a human."""
+    hit = human_hit(trace)
+    if hit is None:
+        return None
     seen = np.asarray(trace.visible, bool)[: trace.n_steps, hit][::-1]  # instants T-1, T-2, ..., 0
     run = int(np.argmin(seen)) if not seen.all() else len(seen)
     return float(run * trace.dt)
@@ -363,6 +393,8 @@ def episode_record(trace: EpisodeTrace) -> dict:
     success = trace.outcome == "success"
     efficiency = shortest / max(path_length, shortest) if max(path_length, shortest) > 0 else 1.0
     warning = collision_warning(trace)
+    pop_in = popped_in(trace)
+    hit = human_hit(trace)
     record: dict = {
         "method": str(trace.method),
         "scenario": str(trace.scenario.name),
@@ -381,7 +413,8 @@ def episode_record(trace: EpisodeTrace) -> dict:
         "collision_human": int(trace.outcome == "collision" and trace.collision_kind == "human"),
         "collision_obstacle": int(trace.outcome == "collision" and trace.collision_kind == "obstacle"),
         "collision_warning_s": warning,
-        "collision_unwarned": int(warning is not None and warning <= UNWARNED_DECISIONS * trace.dt + 1e-9),
+        "collision_unwarned": int(hit is not None and (bool(pop_in[hit]) or warning == 0.0)),
+        "pop_ins": int(np.count_nonzero(pop_in)),
         "shortest_path_m": shortest,
         "path_efficiency": float(efficiency) if success else None,
         "spl": float(efficiency) if success else 0.0,

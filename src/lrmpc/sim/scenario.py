@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lrmpc.sim.humans import OrcaCrowdConfig, ReplayConfig, SocialForceConfig
+from lrmpc.sim.humans.walk_in import ENTRY_RULES
 
 
 class ScenarioError(ValueError):
@@ -356,6 +357,10 @@ def _validate_replay(rc: ReplayConfig) -> None:
     _require(
         _finite(rc.return_time) and rc.return_time > 0,
         f"crowd.replay.return_time must be positive, got {rc.return_time}",
+    )
+    _require(
+        rc.entry in ENTRY_RULES,
+        f"crowd.replay.entry must be {' or '.join(repr(r) for r in ENTRY_RULES)}, got {rc.entry!r}",
     )
 
 

@@ -15,11 +15,14 @@ linear walk is reproduced exactly; between four equally spaced points the midpoi
 interval is ``(-p_0 + 9 p_1 + 9 p_2 - p_3) / 16``.
 
 **In the simulator** (:class:`ReplayCrowd`, built by :class:`~lrmpc.sim.simulator.CrowdSim` for
-``crowd.model: replay``): every pedestrian whose track overlaps the episode's window is one human;
-before its first and after its last frame its position and velocity are NaN (it is absent: never
-sensed, never collided with; the step in which it appears or leaves is not swept). The scene is
-translated by ``crowd.replay.offset`` (by default the centre of the recording's extent, so that
-the arena ``arena_size`` centred at the origin is the scene's extent).
+``crowd.model: replay``): every pedestrian whose recorded track overlaps the episode's window is
+one human. Before its first and after its last frame (``crowd.replay.entry``,
+:mod:`lrmpc.sim.humans.walk_in`): ``walk-in`` (default) walks it in and out at its end
+velocities, or keeps it standing at its end position, over the whole episode grid;
+``as-recorded`` leaves its position and velocity NaN (it is absent: never sensed, never collided
+with; the step in which it appears or leaves is not swept). The scene is translated by
+``crowd.replay.offset`` (by default the centre of the recording's extent, so that the arena
+``arena_size`` centred at the origin is the scene's extent).
 
 **Unaware** (``crowd.reactive: false``, default): humans follow the recording exactly, whatever
 the robot does. **Reactive** (``crowd.reactive: true``): human ``i`` at ``x_i = r_i(t) + e_i`` keeps
@@ -46,8 +49,10 @@ across its flow, e.g. biwi_hotel), any angle is allowed. The time limit is
 ``time_factor * |goal - start| / v_max`` (the scenario's ``time_limit`` when ``time_factor`` is
 None); the start time is drawn uniformly in ``[0, duration - time limit]`` (0 when the recording is
 shorter) unless ``crowd.replay.start_time`` is given. A draw is rejected when a human is within
-``crowd.clearance`` m of the robot's start at the start time (unless both the start time and the
-robot's start and goal are given: nothing is drawn then). 200 draws at most.
+``crowd.clearance`` m of the robot's start at the start time under either entry rule (recorded, or
+walked in or standing by ``walk-in``: the same draws whatever ``crowd.replay.entry`` says, so the
+two rules give paired episodes), unless both the start time and the robot's start and goal are
+given (nothing is drawn then). 200 draws at most.
 """
 
 from __future__ import annotations
@@ -59,6 +64,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from lrmpc.sim.humans.walk_in import extend_track
 
 #: attempts with the across-the-flow angle before any angle is allowed, and in all
 _ACROSS_ATTEMPTS, _MAX_ATTEMPTS = 100, 200
@@ -80,6 +87,8 @@ class ReplayConfig:
     simulator's frame, i.e. after the offset). ``min_distance``, ``edge_margin``,
     ``flow_spread_deg``, ``time_factor``: the episode rules of the module docstring.
     ``return_time``: how fast a reactive human returns to its recorded path (``w = 2 / return_time``).
+    ``entry``: ``"walk-in"`` or ``"as-recorded"``, how pedestrians enter and leave
+    (:mod:`lrmpc.sim.humans.walk_in`).
     """
 
     frame_period: float = 0.4
@@ -91,6 +100,7 @@ class ReplayConfig:
     flow_spread_deg: float = 30.0
     time_factor: float | None = 3.0
     return_time: float = 1.0
+    entry: str = "walk-in"
 
     def __post_init__(self):
         if self.offset is not None:
@@ -278,15 +288,6 @@ def _chord(center, direction, box) -> tuple[np.ndarray, np.ndarray] | None:
     return center + lo * direction, center + hi * direction
 
 
-def _positions_at(rec: Recording, t: float, offset) -> np.ndarray:
-    """``(P, 2)`` positions of the pedestrians present at time ``t`` (simulator frame)."""
-    out = []
-    for ti, pi in zip(rec.times, rec.points):
-        if ti[0] - 1e-9 <= t <= ti[-1] + 1e-9:
-            out.append(resample_track(ti, pi, np.array([t]))[0][0])
-    return np.array(out).reshape(-1, 2) + np.asarray(offset, float)
-
-
 def sample_episode(rec: Recording, scenario, rng: np.random.Generator) -> ReplayEpisode:
     """Episode rules of the module docstring; ``scenario`` a replay ``ScenarioConfig`` (resolved offset)."""
     cfg = scenario.crowd.replay
@@ -318,7 +319,10 @@ def sample_episode(rec: Recording, scenario, rng: np.random.Generator) -> Replay
         episode = ReplayEpisode(t0, (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1])), float(limit))
         if cfg.robot_layout == "given" and cfg.start_time is not None:
             return episode  # nothing is drawn: the scenario's own episode, as given
-        humans = _positions_at(rec, t0, offset)
+        steps = int(round(limit / scenario.dt))
+        # walk-in's humans at t0: those recorded then (as-recorded's) and those walked in or standing;
+        # the same test under both entry rules, so that their episodes are paired
+        humans = episode_tracks(rec, scenario, t0, steps, steps + 1, "walk-in", offset)[1][0]
         if len(humans) and np.min(np.linalg.norm(humans - start, axis=1)) < scenario.crowd.clearance:
             continue
         return episode
@@ -329,13 +333,39 @@ def sample_episode(rec: Recording, scenario, rng: np.random.Generator) -> Replay
 
 
 # ---------------------------------------------------------------------- the crowd
+def episode_tracks(
+    rec: Recording, scenario, start_time: float, window_steps: int, k_total: int, entry: str, offset
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pedestrians of an episode on the grid ``start_time + k dt``, ``k = 0 .. k_total - 1``:
+    ``ids`` ``(N,)`` and positions / velocities ``(k_total, N, 2)`` in the simulator's frame (the
+    recording plus ``offset``). The pedestrians are those recorded at some time of the window
+    ``[start_time, start_time + window_steps dt]``; outside their recording they follow ``entry``
+    (:mod:`lrmpc.sim.humans.walk_in`; ``as-recorded``: NaN)."""
+    grid = start_time + scenario.dt * np.arange(k_total)
+    end = start_time + scenario.dt * window_steps
+    keep = [i for i, ti in enumerate(rec.times) if ti[-1] >= grid[0] - 1e-9 and ti[0] <= end + 1e-9]
+    positions = np.full((k_total, len(keep), 2), np.nan)
+    velocities = np.full((k_total, len(keep), 2), np.nan)
+    for j, i in enumerate(keep):
+        positions[:, j], velocities[:, j] = resample_track(rec.times[i], rec.points[i], grid)
+    offset = np.asarray(offset, float)
+    if entry == "walk-in":
+        centers = np.array([o.center for o in scenario.obstacles], float).reshape(-1, 2) - offset
+        radii = np.array([o.radius for o in scenario.obstacles], float) + scenario.crowd.radius
+        for j, i in enumerate(keep):
+            extend_track(rec.times[i], rec.points[i], grid, positions[:, j], velocities[:, j], centers, radii)
+    ids = np.array([rec.ids[i] for i in keep], dtype=np.int64)
+    return ids, positions + offset, velocities
+
+
 class ReplayCrowd:
     """The recorded humans of one episode, resampled on the simulator's time grid.
 
     The humans are the pedestrians recorded at some time of the episode's window
     ``[start_time, start_time + time_limit]``. ``positions`` / ``velocities`` ``(K, N, 2)`` on the grid
     ``start_time + k dt`` for ``k = 0 .. K-1`` (``K = max_steps + 1 + future_steps``, the extra steps
-    for the oracle's look-ahead at the end), NaN where the human is absent;
+    for the oracle's look-ahead at the end), NaN where the human is absent (``as-recorded`` only:
+    ``walk-in`` extends every track over the grid, :mod:`lrmpc.sim.humans.walk_in`);
     ``present`` ``(K, N)``; ``ids`` ``(N,)`` the pedestrians' ids in the file.
     """
 
@@ -348,16 +378,9 @@ class ReplayCrowd:
         self.reactive = bool(scenario.crowd.reactive)
         offset = np.asarray(cfg.offset if cfg.offset is not None else (-rec.center[0], -rec.center[1]), float)
         k_total = scenario.max_steps + 1 + int(future_steps)
-        grid = episode.start_time + self.dt * np.arange(k_total)
-        end = grid[scenario.max_steps]  # the humans of the episode's window (the future beyond it is theirs only)
-        keep = [i for i, ti in enumerate(rec.times) if ti[-1] >= grid[0] - 1e-9 and ti[0] <= end + 1e-9]
-        self.ids = np.array([rec.ids[i] for i in keep], dtype=np.int64)
-        n = len(keep)
-        self.positions = np.full((k_total, n, 2), np.nan)
-        self.velocities = np.full((k_total, n, 2), np.nan)
-        for j, i in enumerate(keep):
-            self.positions[:, j], self.velocities[:, j] = resample_track(rec.times[i], rec.points[i], grid)
-        self.positions += offset
+        self.ids, self.positions, self.velocities = episode_tracks(
+            rec, scenario, episode.start_time, scenario.max_steps, k_total, cfg.entry, offset
+        )
         self.present = ~np.isnan(self.positions[..., 0])
         self.omega = 2.0 / cfg.return_time
 
