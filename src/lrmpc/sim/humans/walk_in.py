@@ -23,13 +23,15 @@ inside it), and walks on when its recording ends.
    Position is continuous where it meets the recording; velocity is not (the recording's own end
    tangent is a single difference).
 4. *Static obstacles* (the scenario's circles, inflated by the human's radius): when the straight
-   extension would cross one, it is marched on the grid from the recorded end outwards, and a step
-   that would end inside an inflated circle slides along its edge instead (the step's component
-   tangent to the circle at the previous position, counter-clockwise when the step points straight
-   at the centre, put back on the circle), then goes on straight once clear. The velocity is then
-   the finite difference towards the recorded end. A circle that contains the recorded end itself
-   is ignored for that track (the recording does not know the scenario's obstacles); overlapping
-   circles are handled one after the other.
+   extension would cross one, it is marched from the recorded end outwards in :data:`SUBSTEPS`
+   moves of ``v_e dt / SUBSTEPS`` per grid step. A move that would enter an inflated circle goes
+   to its edge and on along it (an arc about the centre, turning the way the move points,
+   counter-clockwise when it points straight at the centre) for the rest of its length; once the
+   walking direction points away from the circle it goes straight again. So the pedestrian walks
+   around the obstacle at its speed, along the edge, and on parallel to its line. The velocity is
+   then the finite difference towards the recorded end. A circle that contains the recorded end
+   itself is ignored for that track (the recording does not know the scenario's obstacles); of
+   overlapping circles, each move meets the first one it enters.
 
 The humans of an episode, and the episode's robot start, goal and start time, are the same under
 both rules (:func:`lrmpc.sim.humans.replay.sample_episode` reads the recording as recorded), so the
@@ -46,6 +48,8 @@ ENTRY_RULES: tuple[str, ...] = ("walk-in", "as-recorded")
 END_SAMPLES = 5
 #: An end velocity (m/s) below this stands instead of walking in or out.
 STANDING_SPEED = 0.2
+#: Moves per grid step of an extension marched around static obstacles.
+SUBSTEPS = 8
 
 
 def end_velocity(times: np.ndarray, points: np.ndarray, end: str) -> np.ndarray:
@@ -70,25 +74,43 @@ def _crosses(a: np.ndarray, b: np.ndarray, centers: np.ndarray, radii: np.ndarra
     return bool(np.any(np.linalg.norm(closest - centers, axis=1) < radii))
 
 
+def _slide(q: np.ndarray, h: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """``q + h``, or, when that straight move enters one of the circles, to its edge and on along
+    it (an arc, turning the way ``h`` points, counter-clockwise when straight at the centre) for
+    the rest of the length ``||h||``."""
+    a = float(h @ h)
+    best, hit = 2.0, -1
+    for m, (c, r) in enumerate(zip(centers, radii)):
+        rel = q - c
+        b, cc = float(rel @ h), float(rel @ rel) - r * r
+        disc = b * b - a * cc
+        if a == 0.0 or disc <= 0.0:
+            continue
+        s = (-b - np.sqrt(disc)) / a  # where the straight move enters the circle (fraction of h)
+        if -1e-9 <= s <= 1.0 and s < best:
+            best, hit = max(s, 0.0), m
+    if hit < 0:
+        return q + h
+    c, r = centers[hit], radii[hit]
+    contact = q + best * h
+    n = (contact - c) / r
+    turn = 1.0 if n[0] * h[1] - n[1] * h[0] >= 0 else -1.0
+    angle = turn * (1.0 - best) * np.sqrt(a) / r
+    cos, sin = np.cos(angle), np.sin(angle)
+    rel = contact - c
+    return c + np.array([cos * rel[0] - sin * rel[1], sin * rel[0] + cos * rel[1]])
+
+
 def _march(anchor: np.ndarray, steps: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
     """Positions ``(J, 2)`` reached from ``anchor`` by the displacements ``steps`` ``(J, 2)``, each
-    step sliding along the edge of a circle it would end inside (rule 4 of the module docstring)."""
+    in :data:`SUBSTEPS` straight or sliding moves (rule 4 of the module docstring)."""
     out = np.empty_like(steps)
     q = np.asarray(anchor, float).copy()
     for k, d in enumerate(steps):
-        new = q + d
-        for c, r in zip(centers, radii):
-            if np.hypot(*(new - c)) >= r:
-                continue
-            n = (q - c) / max(np.hypot(*(q - c)), 1e-12)
-            tangent = d - (d @ n) * n
-            if np.hypot(*tangent) < 1e-9 * max(np.hypot(*d), 1e-12):
-                tangent = np.hypot(*d) * np.array([-n[1], n[0]])
-            new = q + tangent
-            offset = new - c
-            new = c + r * offset / max(np.hypot(*offset), 1e-12)
-        out[k] = new
-        q = new
+        h = d / SUBSTEPS
+        for _ in range(SUBSTEPS):
+            q = _slide(q, h, centers, radii)
+        out[k] = q
     return out
 
 
