@@ -7,8 +7,9 @@
     .venv/bin/python benchmarks/real_crowds_table.py runs/real-s2 runs/real-s3 --methods hr-mpc,lr-mpc   # pooled
 
 One row per (scene, method): SR, collision and timeout rates with 95 % Wilson intervals, the share
-of episodes that ended in an unwarned collision (a pedestrian at most one decision had sensed,
-``collision_unwarned``; "-" for records without the field), the mean
+of episodes that ended in an unwarned collision (with a pedestrian who popped in, ``collision_unwarned``),
+the cell's pop-ins (pedestrians first sensed after the first step more than 1 m inside the sensing
+range, ``pop_ins``: 0 with ``crowd.replay.entry: walk-in``; "-" for records without the field), the mean
 time to goal of the successful episodes, the intimate and personal zone entry / time ratios
 (:mod:`lrmpc.eval.metrics`), and the headroom ``oracle SR - method SR`` (points) when the privileged
 ``oracle`` ran. Every number comes from :func:`lrmpc.eval.aggregate.summarize` (the report's own).
@@ -42,6 +43,7 @@ def table(rows: list[dict]) -> list[str]:
         "SR % [95 %]",
         "Coll. % [95 %]",
         "unwarned coll. %",
+        "pop-ins",
         "Timeout % [95 %]",
         "T_succ s",
         "intimate entry / time",
@@ -67,6 +69,7 @@ def table(rows: list[dict]) -> list[str]:
                         _num(
                             None if r.get("collision_unwarned_mean") is None else 100 * r["collision_unwarned_mean"], 0
                         ),
+                        _num(r.get("pop_ins"), 0),
                         _pct(r, "timeout_rate"),
                         _num(r.get("time_succ_mean"), 1),
                         f"{_num(r.get('zone_intimate_entry_ratio'), 3)} / {_num(r.get('zone_intimate_time_ratio'), 3)}",
