@@ -183,3 +183,16 @@ def test_bootstrap_ci_is_seeded_and_brackets_the_mean():
     assert min(values) <= low and high <= max(values)
     assert bootstrap_ci([3.0]) == (3.0, 3.0) and bootstrap_ci([]) == (None, None)
     assert BOOTSTRAP_RESAMPLES == 2000
+
+
+def test_pop_ins_are_summed_over_a_cell_and_shown_in_its_report_column():
+    """pop_ins 0, 2 and 1 over three episodes: the cell has 3; records without the field are left
+    out (a cell of old records has none: undefined, shown as a dash)."""
+    from lrmpc.eval.report import scenario_table
+
+    rows = summarize([record(episode=k, pop_ins=n) for k, n in enumerate((0, 2, 1))] + [record(episode=3)])
+    assert rows[0]["pop_ins"] == 3
+    header, _, cells = scenario_table("free-aware", rows)[:3]
+    titles = [t.strip() for t in header.strip("|").split("|")]
+    assert [c.strip() for c in cells.strip("|").split("|")][titles.index("Pop-ins")] == "3"
+    assert summarize([record()])[0]["pop_ins"] is None
