@@ -58,8 +58,9 @@ Safety and social:
   than :data:`POP_IN_MARGIN_M` per step). The trace's ``visible`` is the simulator's, before any
   observation fault.
 * ``collision_unwarned`` -- the collision-side view of the same event: ``1`` for a collision with a
-  human who popped in or whom no decision sensed (the human of ``collision_warning_s``; no planner
-  can be asked to have seen it coming from beyond its sensor), else ``0``.
+  human who popped in (however long before: ``collision_warning_s`` says how long it was sensed)
+  or whom no decision sensed (the human of ``collision_warning_s``; no planner can be asked to
+  have seen it coming from beyond its sensor), else ``0``.
 
 Path quality:
 
