@@ -11,6 +11,7 @@ import pytest
 from lrmpc.eval.episode import run_episode
 from lrmpc.eval.metrics import episode_record, popped_in
 from lrmpc.planning.base import Action
+from lrmpc.sim.humans.replay import load_recording, start_positions
 from lrmpc.sim.humans.walk_in import end_velocity
 from lrmpc.sim.scenario import ScenarioError, scenario_from_dict
 from lrmpc.sim.simulator import CrowdSim
@@ -124,6 +125,10 @@ def test_the_extension_slides_around_a_static_obstacle(tmp_path, aim_y):
     np.testing.assert_allclose(vel[before][far], np.tile([1.0, 0.0], (far.sum(), 1)), atol=1e-9)
     pos2, _ = track(sim, 2)
     np.testing.assert_allclose(pos2[t < 20.0], np.stack([t[t < 20.0] - 25.8, np.zeros((t < 20.0).sum())], 1), atol=1e-9)
+    # the draw's clearance test reads the same start positions, from only the steps it needs
+    rec = load_recording(s.crowd.file)
+    at_start = start_positions(rec, sim.scenario, 10.0, sim.scenario.max_steps, sim.scenario.crowd.replay.offset)
+    np.testing.assert_array_equal(at_start, sim._replay.positions[0])
 
 
 def test_start_goal_and_start_time_are_drawn_the_same_under_both_rules(tmp_path):

@@ -65,7 +65,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lrmpc.sim.humans.walk_in import extend_track
+from lrmpc.sim.humans.walk_in import end_velocity, extend_track
 
 #: attempts with the across-the-flow angle before any angle is allowed, and in all
 _ACROSS_ATTEMPTS, _MAX_ATTEMPTS = 100, 200
@@ -112,7 +112,9 @@ class Recording:
     """A loaded recording in its own frame: per pedestrian ``ids[i]``, ``times[i]`` ``(n_i,)`` s
     (from the file's first frame) and ``points[i]`` ``(n_i, 2)`` m. ``duration`` s; ``extent``
     ``(xmin, ymin, xmax, ymax)``; ``flow_axis`` (2,) unit principal axis of the recorded velocities;
-    ``all_points`` ``(R, 2)`` every row's position."""
+    ``all_points`` ``(R, 2)`` every row's position; ``end_velocities[i]`` ``(2, 2)`` m/s the
+    velocity at the first and at the last samples of track ``i``
+    (:func:`lrmpc.sim.humans.walk_in.end_velocity`)."""
 
     path: str
     ids: tuple
@@ -122,6 +124,7 @@ class Recording:
     extent: tuple[float, float, float, float]
     flow_axis: np.ndarray
     all_points: np.ndarray
+    end_velocities: tuple = ()
 
     @property
     def center(self) -> tuple[float, float]:
@@ -209,6 +212,9 @@ def _load_cached(path: str, mtime_ns: int, frame_period: float) -> Recording:
         extent=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
         flow_axis=axis,
         all_points=xy.copy(),
+        end_velocities=tuple(
+            np.stack([end_velocity(ti, pi, "first"), end_velocity(ti, pi, "last")]) for ti, pi in zip(times, points)
+        ),
     )
 
 
@@ -322,7 +328,7 @@ def sample_episode(rec: Recording, scenario, rng: np.random.Generator) -> Replay
         steps = int(round(limit / scenario.dt))
         # walk-in's humans at t0: those recorded then (as-recorded's) and those walked in or standing;
         # the same test under both entry rules, so that their episodes are paired
-        humans = episode_tracks(rec, scenario, t0, steps, steps + 1, "walk-in", offset)[1][0]
+        humans = start_positions(rec, scenario, t0, steps, offset)
         if len(humans) and np.min(np.linalg.norm(humans - start, axis=1)) < scenario.crowd.clearance:
             continue
         return episode
@@ -342,20 +348,58 @@ def episode_tracks(
     ``[start_time, start_time + window_steps dt]``; outside their recording they follow ``entry``
     (:mod:`lrmpc.sim.humans.walk_in`; ``as-recorded``: NaN)."""
     grid = start_time + scenario.dt * np.arange(k_total)
-    end = start_time + scenario.dt * window_steps
-    keep = [i for i, ti in enumerate(rec.times) if ti[-1] >= grid[0] - 1e-9 and ti[0] <= end + 1e-9]
+    keep = _window_tracks(rec, start_time, start_time + scenario.dt * window_steps)
     positions = np.full((k_total, len(keep), 2), np.nan)
     velocities = np.full((k_total, len(keep), 2), np.nan)
     for j, i in enumerate(keep):
         positions[:, j], velocities[:, j] = resample_track(rec.times[i], rec.points[i], grid)
     offset = np.asarray(offset, float)
     if entry == "walk-in":
-        centers = np.array([o.center for o in scenario.obstacles], float).reshape(-1, 2) - offset
-        radii = np.array([o.radius for o in scenario.obstacles], float) + scenario.crowd.radius
+        centers, radii = _inflated_obstacles(scenario, offset)
         for j, i in enumerate(keep):
-            extend_track(rec.times[i], rec.points[i], grid, positions[:, j], velocities[:, j], centers, radii)
+            extend_track(
+                rec.times[i],
+                rec.points[i],
+                rec.end_velocities[i],
+                grid,
+                positions[:, j],
+                velocities[:, j],
+                centers,
+                radii,
+            )
     ids = np.array([rec.ids[i] for i in keep], dtype=np.int64)
     return ids, positions + offset, velocities
+
+
+def _window_tracks(rec: Recording, start: float, end: float) -> list[int]:
+    """Indices of the tracks recorded at some time of ``[start, end]`` s."""
+    return [i for i, ti in enumerate(rec.times) if ti[-1] >= start - 1e-9 and ti[0] <= end + 1e-9]
+
+
+def _inflated_obstacles(scenario, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The static obstacles in the recording's frame, inflated by the humans' radius: ``(M, 2)``, ``(M,)`` m."""
+    centers = np.array([o.center for o in scenario.obstacles], float).reshape(-1, 2) - offset
+    return centers, np.array([o.radius for o in scenario.obstacles], float) + scenario.crowd.radius
+
+
+def start_positions(rec: Recording, scenario, start_time: float, window_steps: int, offset) -> np.ndarray:
+    """Walk-in's humans at ``start_time`` ``(N, 2)`` (simulator frame): step 0 of
+    :func:`episode_tracks` with ``entry="walk-in"``, from only the grid steps it needs (a walked-in
+    extension is marched from its first sample back to the start time)."""
+    offset = np.asarray(offset, float)
+    centers, radii = _inflated_obstacles(scenario, offset)
+    grid = start_time + scenario.dt * np.arange(window_steps + 1)
+    out = np.empty((0, 2))
+    for i in _window_tracks(rec, start_time, grid[-1]):
+        times, points = rec.times[i], rec.points[i]
+        before = grid[grid < times[0] - 1e-9]
+        if len(before) == 0:
+            out = np.vstack([out, resample_track(times, points, grid[:1])[0]])
+            continue
+        pos, vel = np.full((len(before), 2), np.nan), np.full((len(before), 2), np.nan)
+        extend_track(times, points, rec.end_velocities[i], before, pos, vel, centers, radii)
+        out = np.vstack([out, pos[:1]])
+    return out + offset
 
 
 class ReplayCrowd:

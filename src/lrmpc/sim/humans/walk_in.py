@@ -50,6 +50,8 @@ END_SAMPLES = 5
 STANDING_SPEED = 0.2
 #: Moves per grid step of an extension marched around static obstacles.
 SUBSTEPS = 8
+#: The index pairs ``i < j`` of ``n`` samples, ``n = 2 .. END_SAMPLES``.
+_PAIRS = {n: np.triu_indices(n, k=1) for n in range(2, END_SAMPLES + 1)}
 
 
 def end_velocity(times: np.ndarray, points: np.ndarray, end: str) -> np.ndarray:
@@ -60,9 +62,10 @@ def end_velocity(times: np.ndarray, points: np.ndarray, end: str) -> np.ndarray:
     t, p = times[sl], points[sl]
     if len(t) < 2:
         return np.zeros(2)
-    i, j = np.triu_indices(len(t), k=1)
-    slopes = (p[j] - p[i]) / (t[j] - t[i])[:, None]
-    return np.median(slopes, axis=0)
+    i, j = _PAIRS[len(t)]
+    slopes = np.sort((p[j] - p[i]) / (t[j] - t[i])[:, None], axis=0)
+    m = len(slopes)
+    return 0.5 * (slopes[(m - 1) // 2] + slopes[m // 2])  # the median
 
 
 def _crosses(a: np.ndarray, b: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> bool:
@@ -117,6 +120,7 @@ def _march(anchor: np.ndarray, steps: np.ndarray, centers: np.ndarray, radii: np
 def extend_track(
     times: np.ndarray,
     points: np.ndarray,
+    end_velocities: np.ndarray,
     grid: np.ndarray,
     pos: np.ndarray,
     vel: np.ndarray,
@@ -125,17 +129,16 @@ def extend_track(
 ) -> None:
     """Fill the grid steps before the first and after the last sample of one track (NaN in ``pos``
     / ``vel`` ``(K, 2)``, the track resampled on ``grid`` ``(K,)`` s) by the module's rule, in
-    place. ``centers`` ``(M, 2)`` / ``radii`` ``(M,)`` m: the static obstacles already inflated by
+    place. ``end_velocities`` ``(2, 2)`` m/s: :func:`end_velocity` at its first and last samples. ``centers`` ``(M, 2)`` / ``radii`` ``(M,)`` m: the static obstacles already inflated by
     the human's radius."""
     times, points = np.asarray(times, float), np.asarray(points, float)
-    for end, anchor_t, anchor_p, mask in (
-        ("first", times[0], points[0], grid < times[0] - 1e-9),
-        ("last", times[-1], points[-1], grid > times[-1] + 1e-9),
+    for end, v, anchor_t, anchor_p, mask in (
+        ("first", end_velocities[0], times[0], points[0], grid < times[0] - 1e-9),
+        ("last", end_velocities[1], times[-1], points[-1], grid > times[-1] + 1e-9),
     ):
         idx = np.flatnonzero(mask)
         if len(idx) == 0:
             continue
-        v = end_velocity(times, points, end)
         if np.hypot(*v) < STANDING_SPEED:
             pos[idx], vel[idx] = anchor_p, 0.0
             continue
