@@ -15,11 +15,14 @@ linear walk is reproduced exactly; between four equally spaced points the midpoi
 interval is ``(-p_0 + 9 p_1 + 9 p_2 - p_3) / 16``.
 
 **In the simulator** (:class:`ReplayCrowd`, built by :class:`~lrmpc.sim.simulator.CrowdSim` for
-``crowd.model: replay``): every pedestrian whose track overlaps the episode's window is one human;
-before its first and after its last frame its position and velocity are NaN (it is absent: never
-sensed, never collided with; the step in which it appears or leaves is not swept). The scene is
-translated by ``crowd.replay.offset`` (by default the centre of the recording's extent, so that
-the arena ``arena_size`` centred at the origin is the scene's extent).
+``crowd.model: replay``): every pedestrian whose recorded track overlaps the episode's window is
+one human. Before its first and after its last frame (``crowd.replay.entry``,
+:mod:`lrmpc.sim.humans.walk_in`): ``walk-in`` (default) walks it in and out at its end
+velocities, or keeps it standing at its end position, over the whole episode grid;
+``as-recorded`` leaves its position and velocity NaN (it is absent: never sensed, never collided
+with; the step in which it appears or leaves is not swept). The scene is translated by
+``crowd.replay.offset`` (by default the centre of the recording's extent, so that the arena
+``arena_size`` centred at the origin is the scene's extent).
 
 **Unaware** (``crowd.reactive: false``, default): humans follow the recording exactly, whatever
 the robot does. **Reactive** (``crowd.reactive: true``): human ``i`` at ``x_i = r_i(t) + e_i`` keeps
@@ -46,8 +49,10 @@ across its flow, e.g. biwi_hotel), any angle is allowed. The time limit is
 ``time_factor * |goal - start| / v_max`` (the scenario's ``time_limit`` when ``time_factor`` is
 None); the start time is drawn uniformly in ``[0, duration - time limit]`` (0 when the recording is
 shorter) unless ``crowd.replay.start_time`` is given. A draw is rejected when a human is within
-``crowd.clearance`` m of the robot's start at the start time (unless both the start time and the
-robot's start and goal are given: nothing is drawn then). 200 draws at most.
+``crowd.clearance`` m of the robot's start at the start time under either entry rule (recorded, or
+walked in or standing by ``walk-in``: the same draws whatever ``crowd.replay.entry`` says, so the
+two rules give paired episodes), unless both the start time and the robot's start and goal are
+given (nothing is drawn then). 200 draws at most.
 """
 
 from __future__ import annotations
@@ -59,6 +64,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from lrmpc.sim.humans.walk_in import end_velocity, extend_track
 
 #: attempts with the across-the-flow angle before any angle is allowed, and in all
 _ACROSS_ATTEMPTS, _MAX_ATTEMPTS = 100, 200
@@ -80,6 +87,8 @@ class ReplayConfig:
     simulator's frame, i.e. after the offset). ``min_distance``, ``edge_margin``,
     ``flow_spread_deg``, ``time_factor``: the episode rules of the module docstring.
     ``return_time``: how fast a reactive human returns to its recorded path (``w = 2 / return_time``).
+    ``entry``: ``"walk-in"`` or ``"as-recorded"``, how pedestrians enter and leave
+    (:mod:`lrmpc.sim.humans.walk_in`).
     """
 
     frame_period: float = 0.4
@@ -91,6 +100,7 @@ class ReplayConfig:
     flow_spread_deg: float = 30.0
     time_factor: float | None = 3.0
     return_time: float = 1.0
+    entry: str = "walk-in"
 
     def __post_init__(self):
         if self.offset is not None:
@@ -102,7 +112,9 @@ class Recording:
     """A loaded recording in its own frame: per pedestrian ``ids[i]``, ``times[i]`` ``(n_i,)`` s
     (from the file's first frame) and ``points[i]`` ``(n_i, 2)`` m. ``duration`` s; ``extent``
     ``(xmin, ymin, xmax, ymax)``; ``flow_axis`` (2,) unit principal axis of the recorded velocities;
-    ``all_points`` ``(R, 2)`` every row's position."""
+    ``all_points`` ``(R, 2)`` every row's position; ``end_velocities[i]`` ``(2, 2)`` m/s the
+    velocity at the first and at the last samples of track ``i``
+    (:func:`lrmpc.sim.humans.walk_in.end_velocity`)."""
 
     path: str
     ids: tuple
@@ -112,6 +124,7 @@ class Recording:
     extent: tuple[float, float, float, float]
     flow_axis: np.ndarray
     all_points: np.ndarray
+    end_velocities: tuple = ()
 
     @property
     def center(self) -> tuple[float, float]:
@@ -201,6 +214,9 @@ def _load_cached(path: str, mtime_ns: int, frame_period: float) -> Recording:
         extent=(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])),
         flow_axis=axis,
         all_points=xy.copy(),
+        end_velocities=tuple(
+            np.stack([end_velocity(ti, pi, "first"), end_velocity(ti, pi, "last")]) for ti, pi in zip(times, points)
+        ),
     )
 
 
@@ -280,15 +296,6 @@ def _chord(center, direction, box) -> tuple[np.ndarray, np.ndarray] | None:
     return center + lo * direction, center + hi * direction
 
 
-def _positions_at(rec: Recording, t: float, offset) -> np.ndarray:
-    """``(P, 2)`` positions of the pedestrians present at time ``t`` (simulator frame)."""
-    out = []
-    for ti, pi in zip(rec.times, rec.points):
-        if ti[0] - 1e-9 <= t <= ti[-1] + 1e-9:
-            out.append(resample_track(ti, pi, np.array([t]))[0][0])
-    return np.array(out).reshape(-1, 2) + np.asarray(offset, float)
-
-
 def sample_episode(rec: Recording, scenario, rng: np.random.Generator) -> ReplayEpisode:
     """Episode rules of the module docstring; ``scenario`` a replay ``ScenarioConfig`` (resolved offset)."""
     cfg = scenario.crowd.replay
@@ -320,7 +327,10 @@ def sample_episode(rec: Recording, scenario, rng: np.random.Generator) -> Replay
         episode = ReplayEpisode(t0, (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1])), float(limit))
         if cfg.robot_layout == "given" and cfg.start_time is not None:
             return episode  # nothing is drawn: the scenario's own episode, as given
-        humans = _positions_at(rec, t0, offset)
+        steps = int(round(limit / scenario.dt))
+        # walk-in's humans at t0: those recorded then (as-recorded's) and those walked in or standing;
+        # the same test under both entry rules, so that their episodes are paired
+        humans = start_positions(rec, scenario, t0, steps, offset)
         if len(humans) and np.min(np.linalg.norm(humans - start, axis=1)) < scenario.crowd.clearance:
             continue
         return episode
@@ -331,13 +341,77 @@ def sample_episode(rec: Recording, scenario, rng: np.random.Generator) -> Replay
 
 
 # ---------------------------------------------------------------------- the crowd
+def episode_tracks(
+    rec: Recording, scenario, start_time: float, window_steps: int, k_total: int, entry: str, offset
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pedestrians of an episode on the grid ``start_time + k dt``, ``k = 0 .. k_total - 1``:
+    ``ids`` ``(N,)`` and positions / velocities ``(k_total, N, 2)`` in the simulator's frame (the
+    recording plus ``offset``). The pedestrians are those recorded at some time of the window
+    ``[start_time, start_time + window_steps dt]``; outside their recording they follow ``entry``
+    (:mod:`lrmpc.sim.humans.walk_in`; ``as-recorded``: NaN)."""
+    grid = start_time + scenario.dt * np.arange(k_total)
+    keep = _window_tracks(rec, start_time, start_time + scenario.dt * window_steps)
+    positions = np.full((k_total, len(keep), 2), np.nan)
+    velocities = np.full((k_total, len(keep), 2), np.nan)
+    for j, i in enumerate(keep):
+        positions[:, j], velocities[:, j] = resample_track(rec.times[i], rec.points[i], grid)
+    offset = np.asarray(offset, float)
+    if entry == "walk-in":
+        centers, radii = _inflated_obstacles(scenario, offset)
+        for j, i in enumerate(keep):
+            extend_track(
+                rec.times[i],
+                rec.points[i],
+                rec.end_velocities[i],
+                grid,
+                positions[:, j],
+                velocities[:, j],
+                centers,
+                radii,
+            )
+    ids = np.array([rec.ids[i] for i in keep], dtype=np.int64)
+    return ids, positions + offset, velocities
+
+
+def _window_tracks(rec: Recording, start: float, end: float) -> list[int]:
+    """Indices of the tracks recorded at some time of ``[start, end]`` s."""
+    return [i for i, ti in enumerate(rec.times) if ti[-1] >= start - 1e-9 and ti[0] <= end + 1e-9]
+
+
+def _inflated_obstacles(scenario, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The static obstacles in the recording's frame, inflated by the humans' radius: ``(M, 2)``, ``(M,)`` m."""
+    centers = np.array([o.center for o in scenario.obstacles], float).reshape(-1, 2) - offset
+    return centers, np.array([o.radius for o in scenario.obstacles], float) + scenario.crowd.radius
+
+
+def start_positions(rec: Recording, scenario, start_time: float, window_steps: int, offset) -> np.ndarray:
+    """Walk-in's humans at ``start_time`` ``(N, 2)`` (simulator frame): step 0 of
+    :func:`episode_tracks` with ``entry="walk-in"``, from only the grid steps it needs (a walked-in
+    extension is marched from its first sample back to the start time)."""
+    offset = np.asarray(offset, float)
+    centers, radii = _inflated_obstacles(scenario, offset)
+    grid = start_time + scenario.dt * np.arange(window_steps + 1)
+    out = np.empty((0, 2))
+    for i in _window_tracks(rec, start_time, grid[-1]):
+        times, points = rec.times[i], rec.points[i]
+        before = grid[grid < times[0] - 1e-9]
+        if len(before) == 0:
+            out = np.vstack([out, resample_track(times, points, grid[:1])[0]])
+            continue
+        pos, vel = np.full((len(before), 2), np.nan), np.full((len(before), 2), np.nan)
+        extend_track(times, points, rec.end_velocities[i], before, pos, vel, centers, radii)
+        out = np.vstack([out, pos[:1]])
+    return out + offset
+
+
 class ReplayCrowd:
     """The recorded humans of one episode, resampled on the simulator's time grid.
 
     The humans are the pedestrians recorded at some time of the episode's window
     ``[start_time, start_time + time_limit]``. ``positions`` / ``velocities`` ``(K, N, 2)`` on the grid
     ``start_time + k dt`` for ``k = 0 .. K-1`` (``K = max_steps + 1 + future_steps``, the extra steps
-    for the oracle's look-ahead at the end), NaN where the human is absent;
+    for the oracle's look-ahead at the end), NaN where the human is absent (``as-recorded`` only:
+    ``walk-in`` extends every track over the grid, :mod:`lrmpc.sim.humans.walk_in`);
     ``present`` ``(K, N)``; ``ids`` ``(N,)`` the pedestrians' ids in the file.
     """
 
@@ -350,16 +424,9 @@ class ReplayCrowd:
         self.reactive = bool(scenario.crowd.reactive)
         offset = np.asarray(cfg.offset if cfg.offset is not None else (-rec.center[0], -rec.center[1]), float)
         k_total = scenario.max_steps + 1 + int(future_steps)
-        grid = episode.start_time + self.dt * np.arange(k_total)
-        end = grid[scenario.max_steps]  # the humans of the episode's window (the future beyond it is theirs only)
-        keep = [i for i, ti in enumerate(rec.times) if ti[-1] >= grid[0] - 1e-9 and ti[0] <= end + 1e-9]
-        self.ids = np.array([rec.ids[i] for i in keep], dtype=np.int64)
-        n = len(keep)
-        self.positions = np.full((k_total, n, 2), np.nan)
-        self.velocities = np.full((k_total, n, 2), np.nan)
-        for j, i in enumerate(keep):
-            self.positions[:, j], self.velocities[:, j] = resample_track(rec.times[i], rec.points[i], grid)
-        self.positions += offset
+        self.ids, self.positions, self.velocities = episode_tracks(
+            rec, scenario, episode.start_time, scenario.max_steps, k_total, cfg.entry, offset
+        )
         self.present = ~np.isnan(self.positions[..., 0])
         self.omega = 2.0 / cfg.return_time
 
