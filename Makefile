@@ -6,13 +6,13 @@ STAMP   = $(VENV)/.installed
 # CPU build, found on local disk here; a plain `torch` requirement would pull a multi-GB CUDA build.
 TORCH_VERSION ?= 2.13.0
 
-.PHONY: install demo test lint format bench check-extras wheel-check
+.PHONY: install demo test lint format bench check-extras wheel-check docs docs-check docs-site
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q torch==$(TORCH_VERSION)
-	$(BIN)/python -m pip install -q -e '.[learn,ray,dev,bench,mcap,video]'
+	$(BIN)/python -m pip install -q -e '.[learn,ray,dev,bench,mcap,video,docs]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -46,3 +46,16 @@ wheel-check: install
 
 bench: install
 	$(BIN)/python benchmarks/sim_step_speed.py
+
+# Every results block of the README, docs/ and the model cards (`<!-- results: ... -->`) rendered from the
+# committed records under docs/results/; docs-check renders in memory and fails naming any block that
+# differs, then builds the site in strict mode (a broken link or a page missing from the nav fails).
+docs: install
+	$(BIN)/lrmpc docs render
+
+docs-check: install
+	$(BIN)/lrmpc docs render --check
+	$(BIN)/mkdocs build --strict --quiet --site-dir build/site
+
+docs-site: install
+	$(BIN)/mkdocs serve

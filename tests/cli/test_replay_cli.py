@@ -1,5 +1,6 @@
 """A recorded scene end to end through the CLI: benchmark (with the privileged oracle), report, figure."""
 
+import hashlib
 import json
 
 import pytest
@@ -33,7 +34,8 @@ def test_benchmark_report_and_figure_of_a_recorded_scene(tmp_path, capsys):
     report = (out / "report.md").read_text()
     assert "oracle (privileged)" in report and "Headroom (oracle SR - method SR" in report
     config = json.loads((out / "config.json").read_text())
-    assert config["scenarios"]["scene"]["crowd"]["file"] == str((tmp_path / "rec.txt").resolve())
+    sha = hashlib.sha256((tmp_path / "rec.txt").read_bytes()).hexdigest()
+    assert config["scenarios"]["scene"]["crowd"]["file"] == f"rec.txt@sha256:{sha}"  # no machine path
     figs = tmp_path / "figs"
     assert main(["figure", "paths", "--methods", "orca", "--scenario", spec, "--out", str(figs)]) == 0
     assert (figs / "paths_scene_seed0_ep0.png").stat().st_size > 1000

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gzip
 import json
+from pathlib import Path
 
 import pytest
 
@@ -56,3 +57,27 @@ def test_only_the_last_line_may_be_damaged(tmp_path):
     with pytest.raises(RecordFileError, match=r":2: not an episode record \(needs method, scenario, episode\)"):
         read_records(path)
     assert read_records(tmp_path / "missing.jsonl") == ([], False)
+
+
+def test_portable_paths_name_no_machine_path(tmp_path):
+    import hashlib
+
+    import lrmpc
+    from lrmpc.eval.records import portable_paths
+
+    shipped = Path(lrmpc.__file__).parent / "models" / "penn.pt"
+    repo = tmp_path / "repo"
+    (repo / ".git").mkdir(parents=True)
+    (repo / "data").mkdir()
+    inside = repo / "data" / "scene.txt"
+    inside.write_text("1 2 3 4\n")
+    outside = tmp_path / "penn.pt"
+    outside.write_bytes(b"weights")
+    digest = hashlib.sha256(b"weights").hexdigest()
+    config = {"a": {"checkpoint": str(outside), "name": "outcome", "n": 3}, "files": [str(inside), None]}
+    assert portable_paths(config) == {
+        "a": {"checkpoint": f"penn.pt@sha256:{digest}", "name": "outcome", "n": 3},
+        "files": [f"data/scene.txt@sha256:{hashlib.sha256(inside.read_bytes()).hexdigest()}", None],
+    }
+    assert portable_paths(str(shipped)).startswith("lrmpc/models/penn.pt@sha256:")
+    assert portable_paths(str(tmp_path / "gone.pt")) == "gone.pt"  # not a file: the name alone

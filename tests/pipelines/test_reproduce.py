@@ -3,6 +3,7 @@ table and figure file present, stages skipped or redone by their manifests' conf
 
 from __future__ import annotations
 
+import hashlib
 import json
 
 import pytest
@@ -101,7 +102,8 @@ def test_miniature_reproduce_end_to_end_and_resume(tmp_path, monkeypatch, capsys
     for link in ("benchmark/zones_obstacle-unaware.png", "train/penn.curve.png", f"report/{figures['gif']}"):
         assert out / link in files
     config = json.loads((bench / "config.json").read_text())
-    assert config["methods"]["lr-mpc-paper"]["checkpoint"] == str((out / "train" / "penn.pt").resolve())
+    penn_sha = hashlib.sha256((out / "train" / "penn.pt").read_bytes()).hexdigest()
+    assert config["methods"]["lr-mpc-paper"]["checkpoint"] == f"penn.pt@sha256:{penn_sha}"  # no machine path
     records = [json.loads(line) for line in (bench / "episodes.jsonl").read_text().splitlines()]
     assert len(records) == 6 * 4 * 2 and {r["seed"] for r in records} == {0}
 

@@ -29,6 +29,7 @@ COMMANDS = {
     "collect": "lrmpc.cli.collect",
     "reproduce": "lrmpc.cli.reproduce",
     "compare": "lrmpc.cli.compare",
+    "docs": "lrmpc.cli.docs",
 }
 
 

@@ -160,3 +160,38 @@ def comparable(records) -> list[str]:
 
     rows = [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in records]
     return sorted(dump_json(r, sort_keys=True) for r in rows)
+
+
+def portable_name(path: str) -> str:
+    """How ``config.json`` names the file at absolute ``path``, the same on every machine.
+
+    A packaged resource is ``lrmpc/<path inside the package>`` (e.g. ``lrmpc/models/penn.pt``), a file
+    inside a git repository is its path relative to that repository's root, anything else is its
+    file name; an existing file gets ``@sha256:<hex digest of its bytes>`` appended, so that a file
+    outside the repository (a trained checkpoint, a recording) is still identified by its content.
+    """
+    import hashlib
+
+    import lrmpc
+
+    p = Path(path).resolve()
+    package = Path(lrmpc.__file__).resolve().parent
+    if p.is_relative_to(package):
+        name = f"lrmpc/{p.relative_to(package).as_posix()}"
+    else:
+        repo = next((d for d in p.parents if (d / ".git").exists()), None)
+        name = p.relative_to(repo).as_posix() if repo is not None else p.name
+    if p.is_file():
+        name += f"@sha256:{hashlib.sha256(p.read_bytes()).hexdigest()}"
+    return name
+
+
+def portable_paths(value):
+    """``value`` (JSON-like) with every absolute path string replaced by its :func:`portable_name`."""
+    if isinstance(value, dict):
+        return {k: portable_paths(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [portable_paths(v) for v in value]
+    if isinstance(value, str) and os.path.isabs(value) and "\n" not in value:
+        return portable_name(value)
+    return value

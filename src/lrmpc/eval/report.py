@@ -168,6 +168,28 @@ def scenario_table(scenario: str, rows: list[dict], *, paper: bool = False) -> l
     return _md_table(header, body)
 
 
+def sr_table(rows: list[dict], methods, scenarios, *, paper: bool = True) -> list[str]:
+    """Markdown: SR (%) with its 95% Wilson interval per method (rows) and scenario (columns) from the
+    summary rows of :func:`lrmpc.eval.aggregate.summarize`; ``paper``: the paper's SR beside each cell."""
+    by = {(r["method"], r["scenario"]): r for r in rows}
+    body = []
+    for m in methods:
+        cells = [m]
+        for s in scenarios:
+            r = by.get((m, s))
+            ours = (
+                MISSING
+                if r is None or r.get("sr") is None
+                else f"{100 * r['sr']:.0f} [{100 * r['sr_ci_low']:.0f}, {100 * r['sr_ci_high']:.0f}]"
+            )
+            if paper:
+                ref = paper_row(s, m)
+                ours += f" / {_fmt(ref['sr'], 0, 100) if ref else MISSING}"
+            cells.append(ours)
+        body.append(cells)
+    return _md_table(["SR % ours [95% CI] / paper" if paper else "SR % [95% CI]"] + list(scenarios), body)
+
+
 def headroom_lines(rows: list[dict]) -> list[str]:
     """``oracle SR - method SR`` (percentage points) for every method of one scenario's rows, when a
     privileged oracle ran there: what knowing the humans' true future would add (empty otherwise)."""

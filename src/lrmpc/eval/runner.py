@@ -132,10 +132,14 @@ class BenchmarkPlan:
         return [(m, s, i) for i in range(self.episodes) for s in self.scenario_names for m in self.methods]
 
     def identity(self) -> dict:
-        """The part of the configuration that determines the records (compared on resume)."""
+        """The part of the configuration that determines the records (compared on resume); files
+        (checkpoints, recordings) by their portable name and content hash
+        (:func:`lrmpc.eval.records.portable_paths`), never by this machine's absolute path."""
+        from lrmpc.eval.records import portable_paths
+
         return {
-            "methods": {m: self.method_configs[m] for m in self.methods},
-            "scenarios": {s.name: s.to_dict() for s in self.scenarios},
+            "methods": portable_paths({m: self.method_configs[m] for m in self.methods}),
+            "scenarios": portable_paths({s.name: s.to_dict() for s in self.scenarios}),
             "seed": self.seed,
             "faults": self.faults.to_dict(),
             "decision_budget_ms": self.decision_budget_ms,

@@ -10,32 +10,11 @@ import platform
 from pathlib import Path
 
 from lrmpc.eval.executors import SINGLE_THREAD_ENV
-from lrmpc.eval.report import _fmt, _md_table  # the benchmark report's cell and table format
+from lrmpc.eval.report import _fmt, _md_table, sr_table  # the benchmark report's cell and table format
 from lrmpc.io import git_commit, write_atomic
 from lrmpc.pipelines.engine import MANIFEST, canonical_json, now, read_manifest
 from lrmpc.pipelines.reproduce import CHECKPOINT, REPORT_FILE, STAGES, STATE_FILE, Context
 from lrmpc.pipelines.reproduce import records as benchmark_records
-
-
-def sr_comparison(rows: list[dict], methods, scenarios) -> list[str]:
-    """Markdown: SR (%) with 95% interval per method and scenario, the paper's SR next to it."""
-    from lrmpc.eval.paper_values import paper_row
-
-    by = {(r["method"], r["scenario"]): r for r in rows}
-    body = []
-    for m in methods:
-        cells = [m]
-        for s in scenarios:
-            r = by.get((m, s))
-            ref = paper_row(s, m)
-            ours = (
-                "—"
-                if r is None or r.get("sr") is None
-                else f"{100 * r['sr']:.0f} [{100 * r['sr_ci_low']:.0f}, {100 * r['sr_ci_high']:.0f}]"
-            )
-            cells.append(f"{ours} / {_fmt(ref['sr'], 0, 100) if ref else '—'}")
-        body.append(cells)
-    return _md_table(["SR % ours [95% CI] / paper"] + list(scenarios), body)
 
 
 def latency_table(records: list[dict], methods) -> list[str]:
@@ -148,7 +127,7 @@ def write_report_md(ctx: Context, *, invocation_wall: float) -> Path:
         "## Success rate vs the paper",
         "",
     ]
-    lines += sr_comparison(rows, methods, scenarios)
+    lines += sr_table(rows, methods, scenarios)
     lines += ["", "## Tables I-IV and zone ratios (Figs. 5-8)", ""]
     lines += _bench_report_body(ctx)
     lines += [

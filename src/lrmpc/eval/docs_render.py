@@ -1,0 +1,256 @@
+"""Figures and tables of the documentation rendered from committed benchmark records (``lrmpc docs``).
+
+A Markdown file marks each generated block with an opening and a closing comment::
+
+    <!-- results: sr runs=docs/results/benchmark paper=1 -->
+    ...generated text, replaced on every render...
+    <!-- /results -->
+
+The opening comment names a renderer (:data:`RENDERERS`) and its ``key=value`` arguments (no spaces
+inside a value). Run directories are given relative to the repository root (the ``root`` argument)
+and read with :func:`lrmpc.eval.records.read_records` (``episodes.jsonl`` or ``episodes.jsonl.gz``).
+A run can be narrowed to some methods as ``DIR:M1+M2``; several runs, comma-separated, are pooled.
+
+Renderers (every number comes from the library's own aggregates, nothing is computed here twice):
+
+* ``sr runs=... [paper=1] [methods=a,b] [scenarios=s1,s2]``: success rate in % with its 95 % Wilson
+  interval per method and scenario (:func:`lrmpc.eval.aggregate.summarize` through
+  :func:`lrmpc.eval.report.sr_table`, the reproduction's table), with ``paper=1`` the paper's beside it.
+* ``metric runs=... field=F [digits=D] [scale=S] [title=T] [methods=...] [scenarios=...]``: one field
+  of the summary rows (e.g. ``time_succ_mean``, ``zone_intimate_entry_ratio``, ``decision_ms_median``)
+  times ``scale``, ``D`` decimals; ``title`` uses ``_`` for spaces.
+* ``paired a=DIR:M b=DIR:M``: the table of ``lrmpc compare`` (:mod:`lrmpc.eval.paired`).
+* ``headroom ref=DIR:M methods=DIR:M,DIR:M [scenarios=...]``: ``SR(ref) - SR(method)`` in points on
+  the paired episodes, with the exact McNemar p-value (:func:`lrmpc.eval.paired.paired_rows`).
+
+:func:`render_text` replaces every block of one text; :func:`check_files` renders in memory and
+names each block whose committed text differs.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lrmpc.eval.records import EPISODES_FILE, read_records
+
+BLOCK = re.compile(r"<!-- results: (?P<spec>[^\n]*?) -->\n(?P<body>.*?)<!-- /results -->", re.S)
+OPEN = re.compile(r"<!-- results:")
+#: The files ``lrmpc docs render`` looks at by default (relative to the root, globs).
+DEFAULT_FILES = ("README.md", "docs/**/*.md", "src/lrmpc/models/*.md")
+
+
+class DocsError(ValueError):
+    """A block that cannot be rendered (one line naming the file, block and reason)."""
+
+
+@dataclass
+class Records:
+    """Records of run directories under ``root``, each run read once."""
+
+    root: Path
+    _cache: dict = field(default_factory=dict)
+
+    def run(self, rel: str) -> list[dict]:
+        if rel not in self._cache:
+            run_dir = self.root / rel
+            path = next(
+                (p for p in (run_dir / EPISODES_FILE, run_dir / f"{EPISODES_FILE}.gz") if p.is_file()),
+                None,
+            )
+            if path is None:
+                raise DocsError(f"{rel} holds no {EPISODES_FILE} or {EPISODES_FILE}.gz")
+            self._cache[rel] = read_records(path)[0]
+        return self._cache[rel]
+
+    def side(self, spec: str) -> list[dict]:
+        """The records of ``DIR[:M1+M2]`` (only those methods when given)."""
+        rel, _, methods = spec.partition(":")
+        records = self.run(rel)
+        if not methods:
+            return records
+        keep = set(methods.split("+"))
+        missing = keep - {r["method"] for r in records}
+        if missing:
+            raise DocsError(f"{rel} has no episodes of {', '.join(sorted(missing))}")
+        return [r for r in records if r["method"] in keep]
+
+    def pooled(self, specs: str) -> list[dict]:
+        """The records of comma-separated ``DIR[:M+M]`` specs; a record key met twice is an error."""
+        from lrmpc.eval.metrics import RECORD_KEY
+
+        records, seen = [], set()
+        for spec in (s for s in specs.split(",") if s):
+            for r in self.side(spec):
+                key = tuple(r[k] for k in RECORD_KEY)
+                if key in seen:
+                    raise DocsError(f"episode {key} is in more than one of the runs {specs}: narrow them as DIR:METHOD")
+                seen.add(key)
+                records.append(r)
+        return records
+
+
+def _list(args: dict, name: str) -> list[str] | None:
+    return [x for x in args[name].split(",") if x] if args.get(name) else None
+
+
+def _summary(records: Records, args: dict) -> tuple[list[dict], list[str], list[str]]:
+    from lrmpc.eval.aggregate import summarize
+
+    rows = summarize(records.pooled(_need(args, "runs")))
+    methods = _list(args, "methods") or list(dict.fromkeys(r["method"] for r in rows))
+    scenarios = _list(args, "scenarios") or list(dict.fromkeys(r["scenario"] for r in rows))
+    return rows, methods, scenarios
+
+
+def _need(args: dict, name: str) -> str:
+    if not args.get(name):
+        raise DocsError(f"needs {name}=...")
+    return args[name]
+
+
+def render_sr(records: Records, args: dict) -> list[str]:
+    from lrmpc.eval.report import sr_table
+
+    rows, methods, scenarios = _summary(records, args)
+    return sr_table(rows, methods, scenarios, paper=args.get("paper") == "1")
+
+
+def render_metric(records: Records, args: dict) -> list[str]:
+    from lrmpc.eval.report import _fmt, _md_table
+
+    rows, methods, scenarios = _summary(records, args)
+    name = _need(args, "field")
+    digits, scale = int(args.get("digits", 2)), float(args.get("scale", 1))
+    by = {(r["method"], r["scenario"]): r for r in rows}
+    if rows and name not in rows[0]:
+        raise DocsError(f"field {name!r} is not a summary field (lrmpc.eval.aggregate)")
+    body = [
+        [m] + [_fmt(by[(m, s)].get(name) if (m, s) in by else None, digits, scale) for s in scenarios] for m in methods
+    ]
+    return _md_table([args.get("title", name).replace("_", " ")] + scenarios, body)
+
+
+def render_paired(records: Records, args: dict) -> list[str]:
+    from lrmpc.eval.paired import format_rows, paired_rows
+
+    a, b = _need(args, "a"), _need(args, "b")
+    rows = paired_rows(records.side(a), a.partition(":")[2], records.side(b), b.partition(":")[2])
+    return format_rows(rows, a, b).splitlines()
+
+
+def render_headroom(records: Records, args: dict) -> list[str]:
+    from lrmpc.eval.paired import paired_rows
+    from lrmpc.eval.report import _md_table
+
+    ref = _need(args, "ref")
+    ref_method = ref.partition(":")[2]
+    body, scenarios = [], _list(args, "scenarios")
+    for spec in _need(args, "methods").split(","):
+        method = spec.partition(":")[2]
+        rows = {r["scenario"]: r for r in paired_rows(records.side(ref), ref_method, records.side(spec), method)}
+        scenarios = scenarios or list(rows)
+        cells = []
+        for s in scenarios:
+            r = rows.get(s)
+            if r is None:
+                cells.append("—")
+                continue
+            points = round(100 * (r["sr_a"] - r["sr_b"]))
+            cells.append(f"{points:+d} (p = {r['mcnemar_p']:.2g})" if points else "0")
+        body.append([f"{ref_method} - {method}"] + cells)
+    return _md_table(["SR points, paired (McNemar p)"] + (scenarios or []), body)
+
+
+RENDERERS: dict[str, Callable[[Records, dict], list[str]]] = {
+    "sr": render_sr,
+    "metric": render_metric,
+    "paired": render_paired,
+    "headroom": render_headroom,
+}
+
+
+def _parse(spec: str) -> tuple[str, dict]:
+    name, *rest = spec.split()
+    args = {}
+    for item in rest:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise DocsError(f"argument {item!r} is not key=value")
+        args[key] = value
+    if name not in RENDERERS:
+        raise DocsError(f"unknown renderer {name!r} (known: {', '.join(RENDERERS)})")
+    return name, args
+
+
+@dataclass(frozen=True)
+class Block:
+    """One generated block of a file: its opening spec, its line and its text as committed / rendered."""
+
+    spec: str
+    line: int
+    committed: str
+    rendered: str
+
+
+def render_blocks(text: str, records: Records, where: str = "<text>") -> list[Block]:
+    """Every block of ``text``, rendered; :class:`DocsError` names ``where``, the line and the reason."""
+    blocks = []
+    if len(OPEN.findall(text)) != len(BLOCK.findall(text)):
+        raise DocsError(f"{where}: a '<!-- results: ... -->' comment without its '<!-- /results -->'")
+    for m in BLOCK.finditer(text):
+        line = text.count("\n", 0, m.start()) + 1
+        try:
+            name, args = _parse(m.group("spec"))
+            body = "\n".join(RENDERERS[name](records, args)) + "\n"
+        except (DocsError, ValueError, KeyError) as exc:
+            raise DocsError(f"{where}:{line}: block '{m.group('spec')}': {exc}") from exc
+        blocks.append(Block(m.group("spec"), line, m.group("body"), body))
+    return blocks
+
+
+def render_text(text: str, records: Records, where: str = "<text>") -> str:
+    """``text`` with every block's body replaced by its rendering."""
+    bodies = iter(b.rendered for b in render_blocks(text, records, where))
+    return BLOCK.sub(lambda m: f"<!-- results: {m.group('spec')} -->\n{next(bodies)}<!-- /results -->", text)
+
+
+def doc_files(root: Path, patterns: Iterable[str] = DEFAULT_FILES) -> list[Path]:
+    """The Markdown files under ``root`` matching ``patterns``, sorted, each once."""
+    return sorted({p for pat in patterns for p in Path(root).glob(pat) if p.is_file()})
+
+
+def render_files(root: Path, files: Iterable[Path]) -> list[Path]:
+    """Render every block of ``files`` in place; the files whose text changed."""
+    records, changed = Records(Path(root)), []
+    for path in files:
+        text = path.read_text(encoding="utf-8")
+        new = render_text(text, records, _rel(path, root))
+        if new != text:
+            from lrmpc.io import write_atomic
+
+            write_atomic(path, new.encode("utf-8"))
+            changed.append(path)
+    return changed
+
+
+def check_files(root: Path, files: Iterable[Path]) -> list[str]:
+    """One line per block of ``files`` whose committed text differs from its rendering (empty: all agree)."""
+    records, problems = Records(Path(root)), []
+    for path in files:
+        for block in render_blocks(path.read_text(encoding="utf-8"), records, _rel(path, root)):
+            if block.committed != block.rendered:
+                problems.append(
+                    f"{_rel(path, root)}:{block.line}: block '{block.spec}' differs from its records "
+                    "(run `lrmpc docs render`)"
+                )
+    return problems
+
+
+def _rel(path: Path, root: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(Path(root).resolve()))
+    except ValueError:
+        return str(path)
