@@ -55,7 +55,7 @@ docs: install
 
 docs-check: install
 	$(BIN)/lrmpc docs render --check
-	$(BIN)/mkdocs build --strict --quiet --site-dir build/site
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
 docs-site: install
 	$(BIN)/mkdocs serve

@@ -1,5 +1,5 @@
 """``lrmpc/CrowdNav-v0`` as Gymnasium and Stable-Baselines3 users use it: registration by
-``import lrmpc``, ``gym.make_vec`` (async) replaying ``CrowdSim`` episodes, and the README's PPO
+``import lrmpc``, ``gym.make_vec`` (async) replaying ``CrowdSim`` episodes, and the Gymnasium page's PPO
 quick start."""
 
 from __future__ import annotations
@@ -107,7 +107,7 @@ def test_render_rgb_array_keeps_the_arena_aspect(wide_file):
 
 
 def _readme_block(marker: str) -> str:
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "gymnasium.md").read_text()
     after = text[text.index(marker) :]
     match = re.search(r"```python\n(.*?)```", after, re.S)
     assert match is not None, f"no python block after {marker}"
@@ -120,7 +120,7 @@ def test_readme_ppo_quick_start_runs_a_few_hundred_steps(tmp_path, monkeypatch):
     assert "total_timesteps=200_000" in code
     monkeypatch.chdir(tmp_path)
     namespace: dict = {}
-    exec(compile(code.replace("total_timesteps=200_000", "total_timesteps=256"), "README.md", "exec"), namespace)
+    exec(compile(code.replace("total_timesteps=200_000", "total_timesteps=256"), "docs/gymnasium.md", "exec"), namespace)
     model = namespace["model"]
     assert model.num_timesteps >= 256
     assert (tmp_path / "ppo_crowdnav.zip").is_file()

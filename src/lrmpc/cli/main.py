@@ -9,7 +9,7 @@ import sys
 
 # One BLAS thread per process, set before numpy is first imported (and inherited by every worker
 # process): parallelism comes from worker processes, and BLAS threads on the PENN's small matrices
-# oversubscribe the cores (docs/tuning.md). An explicit setting in the environment wins.
+# oversubscribe the cores (docs/studies/tuning.md). An explicit setting in the environment wins.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 

@@ -159,7 +159,8 @@ def render_headroom(records: Records, args: dict) -> list[str]:
                 cells.append("—")
                 continue
             points = round(100 * (r["sr_a"] - r["sr_b"]))
-            cells.append(f"{points:+d} (p = {r['mcnemar_p']:.2g})" if points else "0")
+            p = r["mcnemar_p"]
+            cells.append(f"{points:+d} ({'p < 0.001' if p < 0.001 else f'p = {p:.2g}'})" if points else "0")
         body.append([f"{ref_method} - {method}"] + cells)
     return _md_table(["SR points, paired (McNemar p)"] + (scenarios or []), body)
 

@@ -193,7 +193,7 @@ def _tracked(task_fn: Callable, i: int, *task):
 
 
 #: BLAS thread-count variables set to 1 (unless already set) for local worker processes: N workers
-#: with a multi-threaded BLAS each oversubscribe N cores (docs/tuning.md). (Ray already gives each
+#: with a multi-threaded BLAS each oversubscribe N cores (docs/studies/tuning.md). (Ray already gives each
 #: 1-CPU task one OpenMP thread.)
 SINGLE_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 

@@ -28,7 +28,7 @@ Scalers: the input mean/std ``(D,)`` and target mean/std are buffers of the mode
 :meth:`PENN.predict` maps raw features ``(M, D)`` to ``mu (E, M)`` and ``var (E, M)`` in original
 target units, without autograd, in float32. :meth:`PENN.numpy_predictor` gives a torch-free copy
 (:class:`NumpyPENN`) with the same numbers, for control loops where torch's per-call overhead
-matters (``benchmarks/penn_latency.py`` times both).
+matters (``benchmarks/studies/penn_latency.py`` times both).
 
 Checkpoints (:func:`save_checkpoint` / :func:`load_checkpoint`): ``torch.save`` of a plain dict
 ``{"header": <JSON string>, "state_dict": {name: tensor}}`` written atomically, read back with

@@ -28,7 +28,7 @@ at most ``lambda_dist / eps`` = 20, orientation at most 0.3 x 22, goal distance 
 direction at most 4). Regressing 1e3 next to that would make the target standard deviation (and
 the NLL) be about the collision flag only, and the PENN would not rank safe candidates. So the
 label is ``min(raw, collision_label)`` with colliding candidates set to ``collision_label`` (50 by
-default: above the largest non-colliding risk of the shipped dataset, ``docs/tuning.md``). A candidate is then "as bad as a collision" at 50, and the CVaR
+default: above the largest non-colliding risk of the shipped dataset, ``docs/studies/tuning.md``). A candidate is then "as bad as a collision" at 50, and the CVaR
 filter's ``mu_bar`` can sit between the two populations.
 
 ``rollout`` (beyond the paper): from a copy of the simulator (:meth:`CrowdSim.clone`), an MPC of

@@ -137,7 +137,7 @@ class RiskMPCConfig:
     ``n_angles``: angles per ring. ``stall_window_s`` s and ``stall_progress_m`` m: the progress
     check (module docstring; ``stall_window_s = 0`` switches it off). ``risk`` / ``mpc``: nested
     configs (plain dicts are accepted, e.g. from the CLI). The values chosen and how they were
-    measured: ``docs/tuning.md``.
+    measured: ``docs/studies/tuning.md``.
     """
 
     guide: str = "goal"

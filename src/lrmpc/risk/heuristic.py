@@ -31,7 +31,7 @@ class HeuristicRiskConfig:
 
     ``lambda_ori`` weights the orientation sum (8 samples x ``exp(-cos)`` in [0.37, 2.72], i.e.
     3-22) against the goal terms (at most about 10 + 4); how the values were chosen:
-    ``docs/tuning.md``.
+    ``docs/studies/tuning.md``.
     """
 
     lambda_dist: float = 1.0

@@ -104,7 +104,7 @@ class MultiRRTConfig:
     """Time cap (s) of every plan in the synchronous mode, the benchmark's: a safety cap only, far
     above what a plan takes, so that the iteration counts (the first solution +
     ``refine_iterations``, at most ``max_iterations``) end each plan and an episode's seed fixes its
-    paths on any machine (the plan times behind it: ``docs/tuning.md``)."""
+    paths on any machine (the plan times behind it: ``docs/studies/tuning.md``)."""
     lookahead_m: float = 3.0
     """Arc length (m) ahead of the robot's closest path point at which the global waypoint is taken;
     kept inside the 5 m sensing range so that the waypoint is a point the local planner can see."""

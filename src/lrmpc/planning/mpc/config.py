@@ -62,7 +62,7 @@ class MPCConfig:
     plan of the penalised relaxation), ``"brake"`` (always last, implied).
 
     Why the defaults are what they are (horizon, ``xi``, ``margin``, the stage costs, slot count and
-    priority, solver caps and tolerances), with the commands that measured it: ``docs/tuning.md``.
+    priority, solver caps and tolerances), with the commands that measured it: ``docs/studies/tuning.md``.
     """
 
     horizon: int = 10

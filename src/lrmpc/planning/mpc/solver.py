@@ -39,7 +39,7 @@ class RawSolution:
 
 
 def solver_options(problem: DCBFProblem) -> dict:
-    """The solver options of ``problem``'s config (values in :class:`MPCConfig`, why in ``docs/tuning.md``). fatrop
+    """The solver options of ``problem``'s config (values in :class:`MPCConfig`, why in ``docs/studies/tuning.md``). fatrop
     (through CasADi 3.7) takes the primal warm start only: it ignores ``lam_g0`` / ``lam_x0``."""
     c = problem.config
     # calc_lam_p off: the parameter multipliers (an extra Jacobian over every parameter) are never used

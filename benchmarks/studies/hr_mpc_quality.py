@@ -1,6 +1,6 @@
 """Success rate of ``hr-mpc`` on the paper's four scenarios (own loop over ``run_episode``).
 
-    .venv/bin/python benchmarks/hr_mpc_quality.py --seed 1 --episodes 0:25 --workers 2 \
+    .venv/bin/python benchmarks/studies/hr_mpc_quality.py --seed 1 --episodes 0:25 --workers 2 \
         --set '{"mpc": {"horizon": 8}}'
 
 Tune on training seeds (1, 2, ...); the evaluation is ``--seed 0 --episodes 0:100``. Prints one

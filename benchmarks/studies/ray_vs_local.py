@@ -1,6 +1,6 @@
 """Throughput of the local process pool vs Ray for the same small benchmark, and per-task overhead.
 
-    .venv/bin/python benchmarks/ray_vs_local.py [--methods orca,sf] [--scenarios free-aware]
+    .venv/bin/python benchmarks/studies/ray_vs_local.py [--methods orca,sf] [--scenarios free-aware]
         [--episodes 10] [--workers 2] [--noop 2000] [--address local]
 
 For each backend it runs ``lrmpc.eval.runner.run_benchmark`` into a temporary directory and reports

@@ -1,6 +1,6 @@
 """PENN share of an LR-MPC decision: features + ensemble prediction + uncertainty filters, 64 candidates.
 
-    .venv/bin/python benchmarks/penn_latency.py --repeats 2000
+    .venv/bin/python benchmarks/studies/penn_latency.py --repeats 2000
 
 An untrained PENN of the default architecture (3 members x 5 layers, width 128; the latency does not
 depend on the weights) on 64 candidates for an observation with 30 sensed humans and one obstacle.

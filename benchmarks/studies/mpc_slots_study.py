@@ -1,6 +1,6 @@
 """How many human slots the DCBF-MPC needs: ``hr-mpc`` with K slots, outcomes and latency per K.
 
-    .venv/bin/python benchmarks/mpc_slots_study.py --slots 8,12,16,30 --seed 5 --episodes 40
+    .venv/bin/python benchmarks/studies/mpc_slots_study.py --slots 8,12,16,30 --seed 5 --episodes 40
 
 Runs ``hr-mpc`` with ``mpc.n_human_slots = K`` for each K on the same episodes (TRAINING seed:
 never 0, the evaluation seed) of the four paper scenarios, in this one process (one core), through
@@ -40,11 +40,11 @@ BOOT = 2000
 
 
 def _boot_mean(x, rng):
-    x = np.asarray(x, float)
-    if len(x) == 0:
-        return float("nan"), float("nan")
-    m = x[rng.integers(0, len(x), (BOOT, len(x)))].mean(1)
-    return tuple(float(v) for v in np.quantile(m, [0.025, 0.975]))
+    """95 % percentile-bootstrap interval of the mean (the library's :func:`lrmpc.eval.aggregate.bootstrap_ci`)."""
+    from lrmpc.eval.aggregate import bootstrap_ci
+
+    low, high = bootstrap_ci(x, n_resamples=BOOT)
+    return (float("nan"), float("nan")) if low is None else (low, high)
 
 
 def summary(recs, rng):
@@ -105,7 +105,7 @@ def paired(recs, ref, rng):
 
 
 def latency(k, mpc_set, steps, runs, seqs):
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: hr_mpc_latency
     from hr_mpc_latency import replay
 
     from lrmpc.planning.hr_mpc import HRMPCPlanner
@@ -253,7 +253,7 @@ def report(ks, names, records, args, mpc_set, wall, rng):
 
 
 def latency_report(ks, mpc_set, args, rng):
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/: hr_mpc_latency
     from hr_mpc_latency import record
 
     from lrmpc.planning.hr_mpc import HRMPCPlanner

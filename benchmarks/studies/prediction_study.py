@@ -1,6 +1,6 @@
 """Would a better prediction of the sensed humans help the MPC? Open-loop error and closed-loop success.
 
-Usage: python benchmarks/prediction_study.py [--scenarios free-unaware,obstacle-unaware] [--seed 9]
+Usage: python benchmarks/studies/prediction_study.py [--scenarios free-unaware,obstacle-unaware] [--seed 9]
        [--episodes 6] [--near 2.5] [--closed-loop 0] [--methods hr-mpc,lr-mpc-outcome] [--workers 2]
 
 The MPC constrains the sensed humans at constant velocity over its horizon ``N dt`` (2.5 s):

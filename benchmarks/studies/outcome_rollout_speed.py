@@ -2,7 +2,7 @@
 stepping :meth:`CrowdSim.clone` copies one by one with the same tracking controller, on the same
 decisions, in one run. Prints rollouts per second of both and their ratio. Usage::
 
-    .venv/bin/python benchmarks/outcome_rollout_speed.py [--decisions 10] [--rollouts 4]
+    .venv/bin/python benchmarks/studies/outcome_rollout_speed.py [--decisions 10] [--rollouts 4]
 """
 
 from __future__ import annotations
