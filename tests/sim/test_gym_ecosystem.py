@@ -120,7 +120,9 @@ def test_readme_ppo_quick_start_runs_a_few_hundred_steps(tmp_path, monkeypatch):
     assert "total_timesteps=200_000" in code
     monkeypatch.chdir(tmp_path)
     namespace: dict = {}
-    exec(compile(code.replace("total_timesteps=200_000", "total_timesteps=256"), "docs/gymnasium.md", "exec"), namespace)
+    exec(
+        compile(code.replace("total_timesteps=200_000", "total_timesteps=256"), "docs/gymnasium.md", "exec"), namespace
+    )
     model = namespace["model"]
     assert model.num_timesteps >= 256
     assert (tmp_path / "ppo_crowdnav.zip").is_file()
