@@ -55,7 +55,7 @@ docs: install
 
 docs-check: install
 	$(BIN)/lrmpc docs render --check
-	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict  # not --quiet: it hides the warnings that --strict fails on
 
 docs-site: install
 	$(BIN)/mkdocs serve
