@@ -61,4 +61,5 @@ nav:
       - studies/obstacle-dawdling.md
       - studies/outcome-rollout-speed.md
       - studies/ray-overhead.md
+      - studies/fault-sweep-and-soak.md
   - API reference: api.md
