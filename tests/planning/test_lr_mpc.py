@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -189,7 +191,8 @@ def test_benchmark_passes_checkpoint_to_config_and_workers(tmp_path, tiny_checkp
     argv = ["benchmark", "--methods", "lr-mpc", "--scenarios", str(scen), "--episodes", "1", "--workers", "1"]
     assert main([*argv, "--checkpoint", str(tiny_checkpoint), "--out", str(out)]) == 0
     config = json.loads((out / "config.json").read_text())
-    assert json.dumps(config).count(str(tiny_checkpoint)) >= 1
+    digest = hashlib.sha256(Path(tiny_checkpoint).read_bytes()).hexdigest()
+    assert config["methods"]["lr-mpc"]["checkpoint"] == f"{Path(tiny_checkpoint).name}@sha256:{digest}"
     rec = json.loads((out / "episodes.jsonl").read_text().splitlines()[0])
     assert rec["method"] == "lr-mpc" and rec["outcome"] != "error"
     # the episode task carries the override to the worker

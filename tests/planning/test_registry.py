@@ -7,6 +7,7 @@ speed (a hand-computed reference for which file was used).
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -102,7 +103,8 @@ def test_a_registered_toy_runs_in_the_benchmark_with_its_default_and_an_overridd
     slow = _speed_file(tmp_path / "slow.json", 0.5)
     assert main([*base, "--workers", "1", "--checkpoint", str(slow), "--out", str(tmp_path / "slow")]) == 0
 
-    for run, speed, checkpoint in (("default", 1.0, None), ("slow", 0.5, str(slow))):
+    slow_name = f"slow.json@sha256:{hashlib.sha256(slow.read_bytes()).hexdigest()}"  # no machine path
+    for run, speed, checkpoint in (("default", 1.0, None), ("slow", 0.5, slow_name)):
         config = json.loads((tmp_path / run / CONFIG_FILE).read_text())
         assert config["methods"]["toy"] == {"checkpoint": checkpoint}  # orca has no checkpoint: untouched
         assert "checkpoint" not in config["methods"]["orca"]
