@@ -180,6 +180,20 @@ def scenario_table(scenario: str, rows: list[dict], *, paper: bool = False) -> l
     return _md_table(header, body)
 
 
+def sr_table(rows: list[dict], methods, scenarios, *, paper: bool = True) -> list[str]:
+    """Markdown: SR (%) with its 95% Wilson interval per method (rows) and scenario (columns) from the
+    summary rows of :func:`lrmpc.eval.aggregate.summarize`; ``paper``: the paper's SR beside each cell."""
+
+    def cell(method, scenario, row):
+        if not paper:
+            return sr_with_ci(row)
+        ref = paper_row(scenario, method)
+        return f"{sr_with_ci(row)} / {_fmt(ref['sr'], 0, 100) if ref else MISSING}"
+
+    header = "SR % ours [95% CI] / paper" if paper else "SR % [95% CI]"
+    return _md_table([header] + list(scenarios), method_scenario_grid(rows, methods, scenarios, cell))
+
+
 def headroom_lines(rows: list[dict]) -> list[str]:
     """``oracle SR - method SR`` (percentage points) for every method of one scenario's rows, when a
     privileged oracle ran there: what knowing the humans' true future would add (empty otherwise)."""

@@ -10,7 +10,7 @@ import platform
 from pathlib import Path
 
 from lrmpc.eval.executors import SINGLE_THREAD_ENV
-from lrmpc.eval.report import MISSING, _fmt, _md_table, method_scenario_grid, sr_with_ci
+from lrmpc.eval.report import _fmt, _md_table, sr_table  # the benchmark report's cell and table format
 from lrmpc.io import git_commit, write_atomic
 from lrmpc.pipelines.engine import MANIFEST, canonical_json, now, read_manifest
 from lrmpc.pipelines.reproduce_config import (
@@ -25,19 +25,6 @@ from lrmpc.pipelines.reproduce_config import (
 )
 from lrmpc.pipelines.reproduce_config import records as benchmark_records
 from lrmpc.planning.registry import DEFAULT_METHOD
-
-
-def sr_comparison(rows: list[dict], methods, scenarios) -> list[str]:
-    """Markdown: SR (%) with 95% interval per method and scenario, the paper's SR next to it."""
-    from lrmpc.eval.paper_values import paper_row
-
-    def cell(method, scenario, row):
-        ref = paper_row(scenario, method)
-        return f"{sr_with_ci(row)} / {_fmt(ref['sr'], 0, 100) if ref else MISSING}"
-
-    return _md_table(
-        ["SR % ours [95% CI] / paper"] + list(scenarios), method_scenario_grid(rows, methods, scenarios, cell)
-    )
 
 
 def latency_table(records: list[dict], methods) -> list[str]:
@@ -150,7 +137,7 @@ def write_report_md(ctx: Context, *, invocation_wall: float) -> Path:
         "## Success rate vs the paper",
         "",
     ]
-    lines += sr_comparison(rows, methods, scenarios)
+    lines += sr_table(rows, methods, scenarios)
     lines += ["", "## Tables I-IV and zone ratios (Figs. 5-8)", ""]
     lines += _bench_report_body(ctx)
     lines += [
