@@ -139,6 +139,18 @@ def test_min_distance_uses_swept_minimum():
     assert episode_record(zone_trace())["min_distance_m"] == pytest.approx(0.3)  # A at centre 0.8
 
 
+def test_discomfort_frequency_counts_swept_close_steps():
+    # robot still at the origin (radius 0.3), a human (radius 0.2) passing at x = 0.65 then 0.9:
+    # surface distances 0.15 (< 0.2) in steps 1-2, 0.4 in step 3; the swept step 1 starts at 1.0 m away
+    robot = np.zeros((4, 2))
+    human = np.array([[[0.65, 1.0]], [[0.65, 0.0]], [[0.65, -1.0]], [[0.9, -1.0]]])
+    trace = make_trace(robot, human)
+    # step 1: the closest approach is at the end (0.65 m centre, 0.15 surface) -> discomfort; step 2: the
+    # same at its start; step 3: from (0.65, -1) to (0.9, -1), surface >= 1.2 - 0.5
+    assert episode_record(trace)["discomfort_frequency"] == pytest.approx(2 / 3)
+    assert metrics.discomfort_frequency(make_trace(robot)) == 0.0
+
+
 def test_head_on_ttc_by_hand():
     # Robot (0,0)->(1,0)->(2,0) at +1 m/s, human (10,0)->(9,0)->(8,0) at -1 m/s, radii 0.3 + 0.3.
     # At k=1 the gap is 8 - 0.6 = 7.4 m closing at 2 m/s: 3.7 s; at k=2 (6 - 0.6) / 2 = 2.7 s.

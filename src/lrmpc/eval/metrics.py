@@ -38,6 +38,10 @@ Safety and social:
   swept per-step minimum: for each step and human, the closest approach of the two centres with
   both moving linearly from instant ``k-1`` to ``k`` (the simulator's own collision test), minus
   both radii. ``None`` without humans.
+* ``discomfort_frequency`` -- the share of the ``T`` steps whose swept surface distance (as for
+  ``min_distance_m``) to some human is below :data:`DISCOMFORT_DIST_M`: CrowdNav's "frequency of
+  being in danger" for one episode (CrowdNav pools the steps of all episodes; the summary here is
+  the mean over episodes). ``0`` without humans or steps.
 * ``min_ttc_s`` -- the minimum constant-velocity time to collision: at each post-step instant ``k``
   and for each human, the smallest ``t >= 0`` with ``||(q_k - p_k) + (u_k - v_k) t|| = r_robot + r_i``
   (``0`` if the bodies already overlap; no value if they never touch under constant velocities);
@@ -121,6 +125,8 @@ PROGRESS_WINDOW_S = 10.0
 PROGRESS_MIN_M = 0.5
 #: A collision with a human sensed by at most this many decisions counts as unwarned.
 UNWARNED_DECISIONS = 1
+#: Surface distance (m) below which a step counts as discomfort (CrowdNav's ``discomfort_dist``).
+DISCOMFORT_DIST_M = 0.2
 #: Percentile reported as ``decision_ms_p95``.
 DECISION_PERCENTILE = 95.0
 
@@ -166,6 +172,7 @@ METRICS: tuple[Metric, ...] = (
     Metric("collision_warning_s", optional=True),
     Metric("min_distance_m", column="Min dist (m)", optional=True),
     Metric("min_ttc_s", column="Min TTC (s)", optional=True),
+    Metric("discomfort_frequency", digits=3),
     Metric("path_efficiency", column="Path eff.", digits=3, optional=True),
     Metric("spl", column="SPL", digits=3),
     Metric("accel_mean_mps2", column="Acc. mean/max (m/s²)"),
@@ -217,14 +224,27 @@ def zone_stats(trace: EpisodeTrace) -> dict[str, float | int]:
     return out
 
 
+def swept_surface_distances(trace: EpisodeTrace) -> np.ndarray:
+    """Swept surface distance ``(T, N)`` robot-human per step (NaN for an absent replayed human)."""
+    rel = trace.human_positions - trace.robot_positions[:, None, :]  # (T+1, N, 2)
+    centre = swept_min_distance(rel[:-1], rel[1:])  # (T, N)
+    return centre - trace.robot_radius - np.asarray(trace.human_radii, float)[None, :]
+
+
 def min_surface_distance(trace: EpisodeTrace) -> float | None:
     """Minimum swept surface distance to any human over all steps (``None`` without humans or steps)."""
     if trace.n_humans == 0 or len(trace.robot_positions) < 2:
         return None
-    rel = trace.human_positions - trace.robot_positions[:, None, :]  # (T+1, N, 2)
-    centre = swept_min_distance(rel[:-1], rel[1:])  # (T, N)
-    surface = centre - trace.robot_radius - np.asarray(trace.human_radii, float)[None, :]
+    surface = swept_surface_distances(trace)
     return float(np.fmin.reduce(surface, axis=None, initial=np.inf))  # NaN: an absent (replayed) human
+
+
+def discomfort_frequency(trace: EpisodeTrace) -> float:
+    """Share of the steps with a swept surface distance below :data:`DISCOMFORT_DIST_M` to some human."""
+    if trace.n_humans == 0 or len(trace.robot_positions) < 2:
+        return 0.0
+    surface = np.nan_to_num(swept_surface_distances(trace), nan=np.inf)
+    return float(np.mean(surface.min(axis=1) < DISCOMFORT_DIST_M))
 
 
 def collision_warning(trace: EpisodeTrace) -> float | None:
@@ -378,6 +398,7 @@ def episode_record(trace: EpisodeTrace) -> dict:
         **zone_stats(trace),
         "min_distance_m": _num(min_surface_distance(trace)),
         "min_ttc_s": min_ttc(trace),
+        "discomfort_frequency": discomfort_frequency(trace),
         "collision_human": int(trace.outcome == "collision" and trace.collision_kind == "human"),
         "collision_obstacle": int(trace.outcome == "collision" and trace.collision_kind == "obstacle"),
         "collision_warning_s": warning,

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from lrmpc.sim.humans import OrcaCrowdConfig, ReplayConfig, SocialForceConfig
+from lrmpc.sim.layouts import CrowdLayoutConfig, layout_problem
 
 
 class ScenarioError(ValueError):
@@ -53,7 +54,10 @@ class CrowdConfig:
     ``aware``: humans treat the robot as one more agent and avoid it; otherwise they ignore it.
     ``clearance``: min distance (m, centre to centre) of every human start and goal at t=0 from the
     robot's start and goal (replay: of every human from the robot's start at the start time).
-    ``goal_tolerance``: a human within it of its goal draws a new goal.
+    ``goal_tolerance``: a human within it of its goal draws a new goal (``at_goal: redraw``, the
+    paper's) or keeps heading for it, staying there (``at_goal: stay``, CrowdNav's).
+    ``layout``: where the humans start and head (:mod:`lrmpc.sim.layouts`: ``uniform`` in the arena,
+    or CrowdNav's ``circle`` / ``square`` crossing).
     """
 
     n_humans: tuple[int, int] = (5, 30)
@@ -69,11 +73,19 @@ class CrowdConfig:
     file: str | None = None
     reactive: bool = False
     replay: ReplayConfig = field(default_factory=ReplayConfig)
+    layout: CrowdLayoutConfig = field(default_factory=CrowdLayoutConfig)
+    at_goal: str = "redraw"
 
 
 @dataclass(frozen=True)
 class ScenarioConfig:
-    """A complete scenario. ``arena_size`` (width, height) m, centred at the origin; ``dt`` s; ``time_limit`` s."""
+    """A complete scenario. ``arena_size`` (width, height) m, centred at the origin; ``dt`` s; ``time_limit`` s.
+
+    ``walls``: the arena is walled (social-force humans are pushed off its walls) and the robot knows
+    it as its map (``Observation.bounds``). False: open space, no walls and no known map
+    (``Observation.bounds`` is None); ``arena_size`` then only bounds where uniform layouts place
+    people and frames the drawings.
+    """
 
     name: str = "custom"
     arena_size: tuple[float, float] = (20.0, 20.0)
@@ -82,6 +94,7 @@ class ScenarioConfig:
     robot: RobotConfig = field(default_factory=RobotConfig)
     crowd: CrowdConfig = field(default_factory=CrowdConfig)
     obstacles: tuple[ObstacleConfig, ...] = ()
+    walls: bool = True
 
     def __post_init__(self):
         validate_scenario(self)
@@ -105,13 +118,73 @@ class ScenarioConfig:
 
 PAPER_OBSTACLE = ObstacleConfig(center=(0.0, 0.0), radius=1.0)
 
+#: the paper's four scenarios (what ``--scenarios all`` runs)
 SCENARIO_NAMES = ("free-aware", "obstacle-aware", "free-unaware", "obstacle-unaware")
+#: CrowdNav's test scenarios (Chen et al., ICRA 2019), see :func:`crowdnav_scenario` and docs/crowdnav.md
+CROWDNAV_NAMES = ("crowdnav-circle", "crowdnav-square")
+#: every built-in scenario name
+BUILTIN_NAMES = SCENARIO_NAMES + CROWDNAV_NAMES
+#: the sensing range (m) of the CrowdNav presets: every human is inside it while the robot is within
+#: 5 m of the centre (CrowdNav's robot observes every human; the planners here scale their look-ahead by it)
+CROWDNAV_SENSING_RANGE = 10.0
+
+
+def crowdnav_scenario(kind: str) -> ScenarioConfig:
+    """CrowdNav's test protocol (``crowd_nav/configs/env.config`` and ``crowd_sim`` of
+    vita-epfl/CrowdNav) with the ``"circle"`` or ``"square"`` crossing layout: 5 ORCA humans
+    (radius 0.3 m, preferred speed 1 m/s) that do not see the robot and stay at their goals, each
+    placed ``discomfort_dist`` 0.2 m clear; circle radius 4 m with 1 m position noise, square width
+    10 m; robot radius 0.3 m, 1 m/s, from (0, -4) to (0, 4), done within its radius of the goal;
+    ``time_step`` 0.25 s; 24 s (their ``time_limit`` 25 ends an episode at ``global_time >= 24``);
+    their ORCA (neighbour distance 10 m, 10 neighbours, time horizons 5 s, radius + 0.01 m, no
+    noise, a unit preferred velocity shortened inside 1 m of the goal); open space. Every value and
+    what differs: docs/crowdnav.md."""
+    orca = OrcaCrowdConfig(
+        neighbor_dist=10.0,
+        max_neighbors=10,
+        time_horizon=5.0,
+        time_horizon_obst=5.0,
+        pref_noise=0.0,
+        radius_margin=0.01,
+        arrival_time=1.0,
+    )
+    crowd = CrowdConfig(
+        n_humans=(5, 5),
+        radius=0.3,
+        v_max=1.0,
+        v_pref=1.0,
+        model="orca",
+        aware=False,
+        orca=orca,
+        layout=CrowdLayoutConfig(kind=kind, radius=4.0, noise=1.0, width=10.0, gap=0.2),
+        at_goal="stay",
+    )
+    robot = RobotConfig(
+        start=(0.0, -4.0),
+        goal=(0.0, 4.0),
+        radius=0.3,
+        v_max=1.0,
+        sensing_range=CROWDNAV_SENSING_RANGE,
+        goal_tolerance=0.3,
+    )
+    return ScenarioConfig(
+        name=f"crowdnav-{kind}",
+        arena_size=(12.0, 12.0),
+        dt=0.25,
+        time_limit=24.0,
+        robot=robot,
+        crowd=crowd,
+        walls=False,
+    )
 
 
 def builtin_scenario(name: str) -> ScenarioConfig:
-    """One of the paper's four scenarios (Tables I-IV): ``{free,obstacle}-{aware,unaware}``."""
+    """A built-in scenario: one of the paper's four (Tables I-IV), ``{free,obstacle}-{aware,unaware}``,
+    or CrowdNav's ``crowdnav-circle`` / ``crowdnav-square`` (:func:`crowdnav_scenario`)."""
+    if name in CROWDNAV_NAMES:
+        return crowdnav_scenario(name.split("-")[1])
     if name not in SCENARIO_NAMES:
-        raise ScenarioError(f"unknown scenario {name!r}; known: {', '.join(SCENARIO_NAMES)} or a .yaml/.json file")
+        raise ScenarioError(f"unknown scenario {name!r}; known: {', '.join(BUILTIN_NAMES)} or a .yaml/.json file")
     layout, awareness = name.split("-")
     obstacles = (PAPER_OBSTACLE,) if layout == "obstacle" else ()
     return ScenarioConfig(name=name, obstacles=obstacles, crowd=CrowdConfig(aware=awareness == "aware"))
@@ -120,7 +193,7 @@ def builtin_scenario(name: str) -> ScenarioConfig:
 def load_scenario(spec: str | Path) -> ScenarioConfig:
     """A built-in scenario by name, or a scenario from a YAML/JSON file (missing fields take defaults)."""
     text_spec = str(spec)
-    if text_spec in SCENARIO_NAMES:
+    if text_spec in BUILTIN_NAMES:
         return builtin_scenario(text_spec)
     path = Path(text_spec)
     if path.suffix.lower() not in (".yaml", ".yml", ".json"):
@@ -289,6 +362,14 @@ def validate_scenario(s: ScenarioConfig) -> None:
     )
     _require(c.model in ("sf", "orca", "replay"), f"crowd.model must be 'sf', 'orca' or 'replay', got {c.model!r}")
     _require(isinstance(c.reactive, bool), f"crowd.reactive must be true/false, got {c.reactive!r}")
+    _require(isinstance(s.walls, bool), f"walls must be true/false, got {s.walls!r}")
+    _require(c.at_goal in ("redraw", "stay"), f"crowd.at_goal must be 'redraw' or 'stay', got {c.at_goal!r}")
+    at = c.orca.arrival_time
+    _require(at is None or (_finite(at) and at > 0), f"crowd.orca.arrival_time must be positive or null, got {at!r}")
+    _require(
+        _finite(c.orca.radius_margin) and c.orca.radius_margin >= 0,
+        f"crowd.orca.radius_margin must be >= 0, got {c.orca.radius_margin!r}",
+    )
     if replay:
         _require(isinstance(c.file, str) and bool(c.file), "crowd.file: a replay crowd needs the path of its recording")
         _validate_replay(c.replay)
@@ -308,7 +389,15 @@ def validate_scenario(s: ScenarioConfig) -> None:
         if not (replay and c.replay.robot_layout == "sampled"):  # a sampled replay layout is drawn per episode
             _check_robot_point(s, label, point)
     if replay:
+        _require(
+            c.layout.kind == "uniform",
+            f"crowd.layout.kind {c.layout.kind!r}: a replay crowd's layout is its recording (leave it uniform)",
+        )
         return  # the recording decides how many humans there are
+    problem = layout_problem(c.layout, hi, c.radius)
+    _require(problem is None, problem or "")
+    if c.layout.kind != "uniform":
+        return  # the layout places them (and says when it cannot)
     # The crowd must fit: a loose packing bound on the free area (discs at 2x their area).
     covered = obstacle_area_in_arena(s)
     free_area = max(w * h - covered - 2 * math.pi * (c.clearance + c.radius) ** 2, 0.0)

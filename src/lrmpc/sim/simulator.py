@@ -16,6 +16,7 @@ import numpy as np
 from lrmpc.sim.geometry import integrate_single_integrator
 from lrmpc.sim.humans import OrcaCrowd
 from lrmpc.sim.humans._sf_kernel import social_force_step, step_contacts, within_range
+from lrmpc.sim.layouts import crossing_layout
 from lrmpc.sim.scenario import ScenarioConfig
 from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
 
@@ -114,11 +115,7 @@ class CrowdSim:
             self.human_goals = np.full((n, 2), np.nan)  # no goals: the recording decides
         else:
             n = int(layout_rng.integers(c.n_humans[0], c.n_humans[1] + 1))
-            anchors = np.stack([self.robot_position, self.robot_goal])
-            self.human_positions = _sample_points(
-                layout_rng, n, scenario, anchors, c.clearance, 2 * c.radius + 0.1, "start"
-            )
-            self.human_goals = _sample_points(layout_rng, n, scenario, anchors, c.clearance, 2 * c.radius + 0.1, "goal")
+            self.human_positions, self.human_goals = self._place_humans(n, layout_rng)
             self.human_velocities = np.zeros((n, 2))
         self.human_radii = np.full(n, c.radius)
         self.human_v_pref = np.full(n, c.v_pref)
@@ -141,6 +138,20 @@ class CrowdSim:
                 self.obstacles.radii,
                 r.radius if c.aware else None,
             )
+
+    def _place_humans(self, n: int, layout_rng) -> tuple[np.ndarray, np.ndarray]:
+        """Starts and goals ``(n, 2)`` of the scenario's layout (:mod:`lrmpc.sim.layouts`)."""
+        s, c = self.scenario, self.scenario.crowd
+        if c.layout.kind != "uniform":
+            try:
+                return crossing_layout(
+                    c.layout, n, c.radius, self.robot_position, self.robot_goal, s.robot.radius, layout_rng
+                )
+            except ValueError as exc:
+                raise SimulationError(f"scenario {s.name!r}: {exc}") from exc
+        anchors = np.stack([self.robot_position, self.robot_goal])
+        starts = _sample_points(layout_rng, n, s, anchors, c.clearance, 2 * c.radius + 0.1, "start")
+        return starts, _sample_points(layout_rng, n, s, anchors, c.clearance, 2 * c.radius + 0.1, "goal")
 
     def _init_replay(self, scenario: ScenarioConfig, layout_rng) -> ScenarioConfig:
         """Draw the replay episode and make ``self.scenario`` the episode's own (its robot start,
@@ -171,7 +182,8 @@ class CrowdSim:
         return within_range(self.human_positions, self.robot_position, self.scenario.robot.sensing_range)
 
     def observe(self) -> Observation:
-        """What the robot senses now (humans beyond the sensing range are removed)."""
+        """What the robot senses now (humans beyond the sensing range are removed; the arena is the
+        known map unless the scenario is open space, ``walls: false``)."""
         r = self.scenario.robot
         vis = np.flatnonzero(self.visible_mask())
         # fancy indexing copies: the planner's arrays are its own
@@ -179,7 +191,8 @@ class CrowdSim:
         robot = RobotState(
             self.robot_position.copy(), self.robot_velocity.copy(), r.radius, r.v_max, self.robot_goal.copy()
         )
-        return Observation(self.time, robot, humans, self.obstacles, self.dt, r.sensing_range, self.scenario.bounds)
+        bounds = self.scenario.bounds if self.scenario.walls else None
+        return Observation(self.time, robot, humans, self.obstacles, self.dt, r.sensing_range, bounds)
 
     def clone(self) -> CrowdSim:
         """An independent copy of the whole state (arrays and random streams): stepping it never
@@ -229,7 +242,8 @@ class CrowdSim:
         if self._orca is not None:
             to_goal = self.human_goals - self.human_positions
             dist = np.linalg.norm(to_goal, axis=1, keepdims=True)
-            pref = to_goal / np.maximum(dist, 1e-9) * np.minimum(self.human_v_pref[:, None], dist / self.dt)
+            arrive = self.dt if c.orca.arrival_time is None else c.orca.arrival_time
+            pref = to_goal / np.maximum(dist, 1e-9) * np.minimum(self.human_v_pref[:, None], dist / arrive)
             return self._orca.step(
                 self.human_positions,
                 self.human_velocities,
@@ -266,12 +280,13 @@ class CrowdSim:
             self.obstacles.radii,
             s.arena_size[0] / 2,
             s.arena_size[1] / 2,
-            True,
+            s.walls,
         )
 
     def _redraw_goals(self, reached: np.ndarray) -> None:
-        """New uniform goals for the humans ``reached`` (indices) that came within the goal tolerance."""
-        if len(reached):
+        """New uniform goals for the humans ``reached`` (indices) that came within the goal tolerance
+        (none with ``crowd.at_goal: stay``: they keep their goals)."""
+        if len(reached) and self.scenario.crowd.at_goal == "redraw":
             self.human_goals[reached] = _sample_points(
                 self._goal_rng, len(reached), self.scenario, np.zeros((0, 2)), 0.0, 0.0, "goal"
             )

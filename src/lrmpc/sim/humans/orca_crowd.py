@@ -18,7 +18,11 @@ class OrcaCrowdConfig:
     added to preferred velocities to break symmetric deadlocks. ``time_horizon`` 2 s (a symmetric
     crowd jams with 5 s). ``robot_margin``: aware humans see the robot's radius enlarged by this
     much; ORCA expects every agent to take half of the avoidance, and a robot that does not
-    reciprocate (e.g. stands still) would otherwise be grazed into by humans."""
+    reciprocate (e.g. stands still) would otherwise be grazed into by humans. ``radius_margin`` m:
+    added to each human's radius inside RVO2 only (its body keeps ``crowd.radius``; CrowdNav's
+    ORCA adds 0.01). ``arrival_time`` s: a human heads for its goal at ``min(v_pref, d / arrival_time)``
+    (``d`` its distance to the goal; None: the step ``dt``, arriving in one step; CrowdNav: 1 s,
+    a unit vector shortened to ``d`` inside 1 m)."""
 
     neighbor_dist: float = 5.0
     max_neighbors: int = 10
@@ -26,6 +30,8 @@ class OrcaCrowdConfig:
     time_horizon_obst: float = 1.0
     pref_noise: float = 0.01
     robot_margin: float = 0.15
+    radius_margin: float = 0.0
+    arrival_time: float | None = None
 
 
 def require_pyrvo():
@@ -68,13 +74,13 @@ class OrcaCrowd:
             cfg.max_neighbors,
             cfg.time_horizon,
             cfg.time_horizon_obst,
-            float(radii[0]) if len(radii) else 0.3,
+            (float(radii[0]) if len(radii) else 0.3) + cfg.radius_margin,
             v_max,
         )
         add_circle_obstacles(self.sim, obstacle_centers, obstacle_radii)
         for p, r in zip(positions, radii):
             i = self.sim.add_agent((float(p[0]), float(p[1])))
-            self.sim.set_agent_radius(i, float(r))
+            self.sim.set_agent_radius(i, float(r) + cfg.radius_margin)
             self.sim.set_agent_max_speed(i, v_max)
         self.n = len(positions)
         self.robot_index = None
