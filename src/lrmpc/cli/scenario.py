@@ -25,15 +25,15 @@ def _plain(value):
 def run(args) -> int:
     import yaml
 
-    from lrmpc.sim.scenario import SCENARIO_NAMES, builtin_scenario, load_scenario
+    from lrmpc.sim.scenario import BUILTIN_NAMES, builtin_scenario, load_scenario
 
     if args.spec is None:
-        for name in SCENARIO_NAMES:
+        for name in BUILTIN_NAMES:
             s = builtin_scenario(name)
             lo, hi = s.crowd.n_humans
             print(
                 f"{name:18s} {len(s.obstacles)} obstacle(s), {lo}-{hi} {s.crowd.model} humans, "
-                f"{'aware' if s.crowd.aware else 'unaware'} of the robot"
+                f"{'aware' if s.crowd.aware else 'unaware'} of the robot, {s.crowd.layout.kind} layout"
             )
         return 0
     scenario = load_scenario(args.spec)

@@ -152,6 +152,7 @@ for _spec in (
         order=55,
         artefacts=(OUTCOME_CHECKPOINT,),
     ),
+    PlannerSpec("mppi", "lrmpc.planning.mppi:MPPIPlanner", "MPPI (nav2-style sampling MPC)", order=45),
     PlannerSpec("oracle", "lrmpc.planning.oracle:OraclePlanner", "Oracle (privileged)", order=90, privileged=True),
     PlannerSpec(
         "oracle-outcome",
