@@ -139,7 +139,7 @@ def test_a_method_that_cannot_be_built_here_is_left_out_of_the_buildable_ones_wi
 
 def test_specs_order_lists_and_paper_names(toy):
     assert method_names() == [
-        "orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc", "lr-mpc-outcome", "toy", "oracle", "oracle-outcome",
+        "orca", "sf", "attn-rnn", "hr-mpc", "mppi", "lr-mpc", "lr-mpc-outcome", "toy", "oracle", "oracle-outcome",
         "oracle-label",
     ]  # fmt: skip
     assert privileged_methods() == ["oracle", "oracle-outcome", "oracle-label"]
