@@ -61,10 +61,10 @@ class MPPIConfig:
     ``goal_activation`` m or None; ``follow_ratio``) and the critics' weights and distances (m) of the module
     docstring. The values chosen and how: docs/crowdnav.md."""
 
-    samples: int = 400
+    samples: int = 500
     horizon_s: float = 3.0
     iterations: int = 1
-    noise_std: float = 0.6
+    noise_std: float = 0.8
     temperature: float = 0.1
     gamma: float = 0.015
     include_nominal: bool = True
@@ -72,7 +72,7 @@ class MPPIConfig:
     guide_clearance: float = 0.5
     goal_activation: float | None = None
     follow_ratio: float = 2.0
-    w_goal: float = 2.0
+    w_goal: float = 5.0
     w_path_follow: float = 2.0
     w_path_align: float = 0.5
     w_obstacle: float = 10.0
