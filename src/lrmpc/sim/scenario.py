@@ -124,8 +124,9 @@ SCENARIO_NAMES = ("free-aware", "obstacle-aware", "free-unaware", "obstacle-unaw
 CROWDNAV_NAMES = ("crowdnav-circle", "crowdnav-square")
 #: every built-in scenario name
 BUILTIN_NAMES = SCENARIO_NAMES + CROWDNAV_NAMES
-#: the sensing range (m) of the CrowdNav presets: every human is inside it while the robot is within
-#: 5 m of the centre (CrowdNav's robot observes every human; the planners here scale their look-ahead by it)
+#: the sensing range (m) of the CrowdNav presets: every circle-crossing human (within 4.71 m of the centre)
+#: is inside it while the robot is within 5.29 m of the centre, every square-crossing one (7.07 m) within
+#: 2.93 m (CrowdNav's robot observes every human; the planners here scale their look-ahead by it)
 CROWDNAV_SENSING_RANGE = 10.0
 
 
