@@ -144,11 +144,11 @@ def test_a_method_that_cannot_be_built_here_is_left_out_of_the_buildable_ones_wi
 
 def test_specs_order_lists_and_paper_names(toy):
     assert method_names() == [
-        "orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc-paper", "lr-mpc", "toy", "oracle", "oracle-outcome",
+        "orca", "sf", "attn-rnn", "hr-mpc", "mppi", "lr-mpc-paper", "lr-mpc", "toy", "oracle", "oracle-outcome",
         "oracle-label",
     ]  # fmt: skip
     # what --help and the README list: the paper's five, the flagship, added baselines, one oracle
-    assert listed_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc-paper", "lr-mpc", "toy", "oracle"]
+    assert listed_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "mppi", "lr-mpc-paper", "lr-mpc", "toy", "oracle"]
     assert privileged_methods() == ["oracle", "oracle-outcome", "oracle-label"]
     assert paper_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc-paper"]  # the toy is not in the paper
     # lrmpc reproduce: the paper's methods and their variants (the flagship beside the paper's LR-MPC)
