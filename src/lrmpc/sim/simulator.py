@@ -9,13 +9,19 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from lrmpc.sim.geometry import integrate_single_integrator
 from lrmpc.sim.humans import OrcaCrowd
-from lrmpc.sim.humans._sf_kernel import social_force_step, step_contacts, within_range
+from lrmpc.sim.humans._sf_kernel import (
+    accept_points,
+    crowd_step,
+    crowd_step_params,
+    social_force_step,
+    within_range,
+)
 from lrmpc.sim.scenario import ScenarioConfig
 from lrmpc.sim.types import HumanArrays, Observation, RobotState, StaticObstacles
 
@@ -26,11 +32,11 @@ class SimulationError(RuntimeError):
     """The simulator cannot set up or continue an episode (e.g. no room for the crowd)."""
 
 
-@dataclass(frozen=True)
-class StepResult:
-    """What one step produced. ``outcome`` is None while the episode runs.
+class StepResult(NamedTuple):
+    """What one step produced (immutable). ``outcome`` is None while the episode runs.
     ``collision_kind`` is ``"human"`` or ``"obstacle"`` on a collision; ``min_human_distance``
-    is the smallest centre distance to any human reached during the step (swept), inf if none."""
+    is the smallest centre distance to any human reached during the step (swept), inf if none.
+    A named tuple rather than a dataclass: it is built once per step, and that is cheaper."""
 
     outcome: str | None
     collision_kind: str | None
@@ -45,39 +51,34 @@ def episode_rngs(seed: int, episode: int) -> tuple[np.random.Generator, ...]:
     return tuple(np.random.default_rng(c) for c in children)
 
 
-def _sample_points(rng, n, scenario: ScenarioConfig, avoid_points, avoid_dist, min_sep, what: str):
-    """``n`` uniform points in the arena that keep ``min_sep`` apart, clear of obstacles (by the human
-    radius + 0.1 m) and of ``avoid_points`` by ``avoid_dist``. Rejection sampling in vectorised
-    batches; candidates are accepted in the order drawn, so the result depends only on ``rng``."""
+def _sampling_geometry(scenario: ScenarioConfig) -> tuple[np.ndarray, ...]:
+    """``(low, span, obs_c, obs_thr)`` of :func:`_sample_points`: the box ``low + span * U[0, 1)^2``
+    that keeps a human's body inside the arena, the obstacle centres ``(K, 2)`` and the centre
+    distances ``(K,)`` a point must keep from them (obstacle radius + human radius + 0.1 m)."""
     c = scenario.crowd
     hx, hy = scenario.arena_size[0] / 2 - c.radius, scenario.arena_size[1] / 2 - c.radius
-    low, span = np.array([-hx, -hy]), np.array([2 * hx, 2 * hy])
     obs_c = np.array([o.center for o in scenario.obstacles], float).reshape(-1, 2)
     obs_r = np.array([o.radius for o in scenario.obstacles], float)
+    return np.array([-hx, -hy]), np.array([2 * hx, 2 * hy]), obs_c, obs_r + c.radius + 0.1
+
+
+def _sample_points(rng, n, scenario: ScenarioConfig, avoid_points, avoid_dist, min_sep, what: str, geometry=None):
+    """``n`` uniform points in the arena that keep ``min_sep`` apart, clear of obstacles (by the human
+    radius + 0.1 m) and of ``avoid_points`` by ``avoid_dist``. Rejection sampling in batches of
+    uniform draws; candidates are accepted in the order drawn, so the result depends only on ``rng``.
+    ``geometry``: :func:`_sampling_geometry` of ``scenario`` if the caller keeps it."""
+    low, span, obs_c, obs_thr = _sampling_geometry(scenario) if geometry is None else geometry
+    avoid = np.asarray(avoid_points, float).reshape(-1, 2)
     points = np.empty((n, 2))
     k = 0
     for _ in range(200):
         if k == n:
             return points
         # low + span * U[0, 1): the same numbers as rng.uniform((-hx, -hy), (hx, hy)), without its argument checks
-        cand = low + span * rng.random((max(16, 4 * (n - k)), 2))
-        ok = np.ones(len(cand), bool)
-        if len(obs_r):
-            ok &= (np.linalg.norm(cand[:, None] - obs_c[None], axis=2) >= obs_r + c.radius + 0.1).all(axis=1)
-        if len(avoid_points):
-            ok &= (np.linalg.norm(cand[:, None] - avoid_points[None], axis=2) >= avoid_dist).all(axis=1)
-        if min_sep <= 0:  # no spacing rule: the first accepted candidates, in order
-            take = cand[ok][: n - k]
-            points[k : k + len(take)] = take
-            k += len(take)
-            continue
-        for p in cand[ok]:
-            if k == n:
-                break
-            if k and np.min(np.sum((points[:k] - p) ** 2, axis=1)) < min_sep**2:
-                continue
-            points[k] = p
-            k += 1
+        u = rng.random((max(16, 4 * (n - k)), 2))
+        k = accept_points(
+            u, low, span, obs_c, obs_thr, avoid, float(avoid_dist), float(min_sep) ** 2, min_sep > 0, points, k
+        )
     if k < n:
         raise SimulationError(f"could not place {n} human {what}s in scenario {scenario.name!r}; the arena is too full")
     return points
@@ -130,6 +131,13 @@ class CrowdSim:
         self._robot_radius_row = np.array([r.radius])
         self._human_tol2 = c.goal_tolerance**2
         self._orca = None
+        # the compiled step's inputs that stay fixed for the episode (see _sf_kernel.crowd_step)
+        self._step_params = crowd_step_params(scenario)
+        self._step_mode = 2 if c.model in ("orca", "replay") else int(bool(c.aware))
+        self._redraw_buf = np.empty(n, np.int64)
+        self._max_steps = scenario.max_steps
+        self._geometry = _sampling_geometry(scenario)
+        self._robot_v_max = r.v_max
         if c.model == "orca":
             self._orca = OrcaCrowd(
                 c.orca,
@@ -273,7 +281,7 @@ class CrowdSim:
         """New uniform goals for the humans ``reached`` (indices) that came within the goal tolerance."""
         if len(reached):
             self.human_goals[reached] = _sample_points(
-                self._goal_rng, len(reached), self.scenario, np.zeros((0, 2)), 0.0, 0.0, "goal"
+                self._goal_rng, len(reached), self.scenario, self._no_sources[0], 0.0, 0.0, "goal", self._geometry
             )
 
     def step(self, velocity) -> StepResult:
@@ -288,39 +296,49 @@ class CrowdSim:
         v = np.asarray(velocity, dtype=float)
         if v.shape != (2,):
             raise ValueError(f"robot action must be a velocity of shape (2,), got shape {v.shape}")
-        vx, vy = float(v[0]), float(v[1])
+        vx, vy = v.tolist()
         if not (math.isfinite(vx) and math.isfinite(vy)):
             raise ValueError(f"robot action must be finite, got {v.tolist()}")
-        r = self.scenario.robot
+        v_max = self._robot_v_max
         speed = math.hypot(vx, vy)
-        if speed > r.v_max:
-            v = v * (r.v_max / speed)
-        p0, p1 = self.robot_position, integrate_single_integrator(self.robot_position, v, self.dt)
-        q0 = self.human_positions
-        q1, human_vel = self._human_step()
-        min_h, hit_human, hit_obs, reached, redraw = step_contacts(
+        if speed > v_max:
+            v = v * (v_max / speed)
+        p0, n = self.robot_position, len(self.human_positions)
+        p1 = np.empty(2)
+        if self._step_mode == 2:  # replay or ORCA: the crowd model moves the humans, the kernel checks contacts
+            q1, human_vel = self._human_step()
+        else:  # social force: the kernel moves the humans too
+            q1, human_vel = np.empty((n, 2)), np.empty((n, 2))
+        if len(self._redraw_buf) < n:
+            self._redraw_buf = np.empty(n, np.int64)
+        min_h, hit_human, hit_obs, reached, m = crowd_step(
             p0,
-            p1,
-            q0,
-            q1,
+            v,
+            self._step_params,
+            self.human_positions,
+            self.human_velocities,
             self.human_radii,
-            r.radius,
+            self.human_goals,
+            self.human_v_pref,
             self.obstacles.centers,
             self.obstacles.radii,
             self.robot_goal,
-            r.goal_tolerance,
-            self.human_goals,
-            self._human_tol2,
+            self._step_mode,
+            p1,
+            q1,
+            human_vel,
+            self._redraw_buf,
         )
         self.robot_position, self.robot_velocity = p1, v
         self.human_positions, self.human_velocities = q1, human_vel
-        self._redraw_goals(redraw)
+        if m:
+            self._redraw_goals(self._redraw_buf[:m])
         self.steps += 1
         self.time = self.steps * self.dt
         if hit_human or hit_obs:
             self.outcome, self.collision_kind = "collision", "human" if hit_human else "obstacle"
         elif reached:
             self.outcome = "success"
-        elif self.steps >= self.scenario.max_steps:
+        elif self.steps >= self._max_steps:
             self.outcome = "timeout"
         return StepResult(self.outcome, self.collision_kind, min_h)

@@ -2,8 +2,11 @@
 
 It computes exactly the same accelerations as the readable numpy reference
 :func:`lrmpc.sim.humans.social_force.social_force_accelerations` (a test checks they agree to
-1e-12), then integrates the velocity, clips it to ``v_max`` and integrates the position. It runs
-in O(N^2) compiled loops (about 10 us for 30 humans instead of about 100 us with numpy).
+1e-12), then integrates the velocity, clips it to ``v_max`` and integrates the position, in O(N^2)
+compiled loops. :func:`crowd_step` is the simulator's whole step (robot, humans, contacts) in one
+call that writes into arrays the caller allocates: a compiled function that returns a new array
+pays for building a Python array object per result, which costs more than the arithmetic at a
+few humans.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import numpy as np
 
 
 @numba.njit(cache=True, fastmath=False)
-def social_force_step(
+def social_force_into(
     pos,
     vel,
     radii,
@@ -39,12 +42,12 @@ def social_force_step(
     hx,
     hy,
     walls,
+    new_pos,
+    new_vel,
 ):
-    """One explicit step of ``N`` agents; ``src_*`` ``(M, ...)`` are extra agents that repel them
-    (e.g. the robot for aware humans). Returns new positions and velocities ``(N, 2)``."""
+    """:func:`social_force_step` writing into the given ``new_pos``, ``new_vel`` ``(N, 2)`` (which
+    must not alias ``pos``/``vel``). Returns nothing."""
     n = pos.shape[0]
-    new_pos = np.empty_like(pos)
-    new_vel = np.empty_like(vel)
     for i in range(n):
         gx = goals[i, 0] - pos[i, 0]
         gy = goals[i, 1] - pos[i, 1]
@@ -97,6 +100,65 @@ def social_force_step(
         new_vel[i, 1] = vy
         new_pos[i, 0] = pos[i, 0] + dt * vx
         new_pos[i, 1] = pos[i, 1] + dt * vy
+
+
+@numba.njit(cache=True, fastmath=False)
+def social_force_step(
+    pos,
+    vel,
+    radii,
+    goals,
+    v_pref,
+    v_max,
+    dt,
+    tau,
+    A,
+    B,
+    lam,
+    A_obs,
+    B_obs,
+    A_wall,
+    B_wall,
+    cutoff,
+    src_pos,
+    src_radii,
+    obs_c,
+    obs_r,
+    hx,
+    hy,
+    walls,
+):
+    """One explicit step of ``N`` agents; ``src_*`` ``(M, ...)`` are extra agents that repel them
+    (e.g. the robot for aware humans). Returns new positions and velocities ``(N, 2)``."""
+    new_pos = np.empty_like(pos)
+    new_vel = np.empty_like(vel)
+    social_force_into(
+        pos,
+        vel,
+        radii,
+        goals,
+        v_pref,
+        v_max,
+        dt,
+        tau,
+        A,
+        B,
+        lam,
+        A_obs,
+        B_obs,
+        A_wall,
+        B_wall,
+        cutoff,
+        src_pos,
+        src_radii,
+        obs_c,
+        obs_r,
+        hx,
+        hy,
+        walls,
+        new_pos,
+        new_vel,
+    )
     return new_pos, new_vel
 
 
@@ -123,19 +185,11 @@ def swept_min_distances(p0, p1, q0, q1):
 
 
 @numba.njit(cache=True)
-def step_contacts(
-    p0, p1, q0, q1, human_radii, robot_radius, obs_c, obs_r, goal, goal_tolerance, human_goals, human_tol2
+def contacts_into(
+    p0, p1, q0, q1, human_radii, robot_radius, obs_c, obs_r, goal, goal_tolerance, human_goals, human_tol2, redraw
 ):
-    """Everything :meth:`~lrmpc.sim.simulator.CrowdSim.step` checks after a move, in one compiled call.
-
-    The robot moves ``p0 -> p1`` ``(2,)``, the humans ``q0 -> q1`` ``(N, 2)``, linearly (the swept
-    distances of :func:`swept_min_distances`). Returns ``(min_h, hit_human, hit_obstacle, reached,
-    redraw)``: the smallest robot-human centre distance during the step (inf without humans);
-    whether the robot's body (``robot_radius``) overlapped a human's (``human_radii`` ``(N,)``) or a
-    static circle's (``obs_c`` ``(K, 2)``, ``obs_r`` ``(K,)``) at any moment; whether its centre came
-    within ``goal_tolerance`` m of ``goal`` ``(2,)``; and the indices of the humans whose new position
-    is closer than ``sqrt(human_tol2)`` m to their goal ``human_goals`` ``(N, 2)`` (they draw a new one).
-    """
+    """:func:`step_contacts` writing the redraw indices into ``redraw`` ``(>= N,)`` int64; returns
+    ``(min_h, hit_human, hit_obstacle, reached, m)`` with ``redraw[:m]`` the indices."""
     d_h = swept_min_distances(p0, p1, q0, q1)
     min_h = np.inf
     hit_human = False
@@ -151,16 +205,107 @@ def step_contacts(
             hit_obstacle = True
     g = goal.reshape(1, 2)
     reached = swept_min_distances(p0, p1, g, g)[0] <= goal_tolerance
-    n = q1.shape[0]
-    redraw = np.empty(n, np.int64)
     m = 0
-    for i in range(n):
+    for i in range(q1.shape[0]):
         gx = human_goals[i, 0] - q1[i, 0]
         gy = human_goals[i, 1] - q1[i, 1]
         if gx * gx + gy * gy < human_tol2:
             redraw[m] = i
             m += 1
+    return min_h, hit_human, hit_obstacle, reached, m
+
+
+@numba.njit(cache=True)
+def step_contacts(
+    p0, p1, q0, q1, human_radii, robot_radius, obs_c, obs_r, goal, goal_tolerance, human_goals, human_tol2
+):
+    """Everything :meth:`~lrmpc.sim.simulator.CrowdSim.step` checks after a move, in one compiled call.
+
+    The robot moves ``p0 -> p1`` ``(2,)``, the humans ``q0 -> q1`` ``(N, 2)``, linearly (the swept
+    distances of :func:`swept_min_distances`). Returns ``(min_h, hit_human, hit_obstacle, reached,
+    redraw)``: the smallest robot-human centre distance during the step (inf without humans);
+    whether the robot's body (``robot_radius``) overlapped a human's (``human_radii`` ``(N,)``) or a
+    static circle's (``obs_c`` ``(K, 2)``, ``obs_r`` ``(K,)``) at any moment; whether its centre came
+    within ``goal_tolerance`` m of ``goal`` ``(2,)``; and the indices of the humans whose new position
+    is closer than ``sqrt(human_tol2)`` m to their goal ``human_goals`` ``(N, 2)`` (they draw a new one).
+    """
+    redraw = np.empty(q1.shape[0], np.int64)
+    min_h, hit_human, hit_obstacle, reached, m = contacts_into(
+        p0, p1, q0, q1, human_radii, robot_radius, obs_c, obs_r, goal, goal_tolerance, human_goals, human_tol2, redraw
+    )
     return min_h, hit_human, hit_obstacle, reached, redraw[:m]
+
+
+# Layout of the ``params`` row of :func:`crowd_step` (see :func:`crowd_step_params`).
+N_PARAMS = 16
+
+
+def crowd_step_params(scenario) -> np.ndarray:
+    """The scalars of :func:`crowd_step` for ``scenario`` as one ``(N_PARAMS,)`` float64 row:
+    ``[v_max, dt, tau, A, B, lam, A_obs, B_obs, A_wall, B_wall, cutoff, hx, hy, robot_radius,
+    goal_tolerance, human_tol2]`` (the crowd's speed limit m/s, the step s, the social-force
+    parameters, the arena's half extents m, the robot's radius and goal tolerance m, the humans'
+    squared goal tolerance m^2)."""
+    c, sf, r = scenario.crowd, scenario.crowd.social_force, scenario.robot
+    row = [c.v_max, scenario.dt, sf.tau, sf.A, sf.B, sf.lam, sf.A_obs, sf.B_obs, sf.A_wall, sf.B_wall, sf.cutoff]
+    row += [scenario.arena_size[0] / 2, scenario.arena_size[1] / 2, r.radius, r.goal_tolerance, c.goal_tolerance**2]
+    return np.array(row, float)
+
+
+@numba.njit(cache=True, fastmath=False)
+def crowd_step(
+    p0, v, params, pos, vel, radii, goals, v_pref, obs_c, obs_r, robot_goal, mode, p1, new_pos, new_vel, redraw
+):
+    """One whole simulator step in a single compiled call, writing into preallocated outputs.
+
+    The robot moves ``p1 = p0 + dt v`` (``(2,)`` m, m/s; the single integrator of
+    :func:`lrmpc.sim.geometry.integrate_single_integrator`). ``mode`` 0: the humans ``pos``/``vel``
+    ``(N, 2)`` take the step of :func:`social_force_step` into ``new_pos``/``new_vel`` (unaware of
+    the robot); 1: the same with the robot at ``p0`` as an extra repelling agent (aware humans);
+    2: ``new_pos`` already holds the humans' next positions (a replay or ORCA crowd) and is only
+    read. Then the checks of :func:`step_contacts`, with the redraw indices written into
+    ``redraw`` ``(>= N,)``. ``params``: :func:`crowd_step_params`. Returns ``(min_h, hit_human,
+    hit_obstacle, reached, m)``, ``redraw[:m]`` the humans that draw a new goal."""
+    dt = params[1]
+    p1[0] = p0[0] + dt * v[0]
+    p1[1] = p0[1] + dt * v[1]
+    if mode != 2:
+        if mode == 1:
+            src_pos = p0.reshape(1, 2)
+            src_radii = np.full(1, params[13])
+        else:
+            src_pos = np.empty((0, 2))
+            src_radii = np.empty(0)
+        social_force_into(
+            pos,
+            vel,
+            radii,
+            goals,
+            v_pref,
+            params[0],
+            dt,
+            params[2],
+            params[3],
+            params[4],
+            params[5],
+            params[6],
+            params[7],
+            params[8],
+            params[9],
+            params[10],
+            src_pos,
+            src_radii,
+            obs_c,
+            obs_r,
+            params[11],
+            params[12],
+            True,
+            new_pos,
+            new_vel,
+        )
+    return contacts_into(
+        p0, p1, pos, new_pos, radii, params[13], obs_c, obs_r, robot_goal, params[14], goals, params[15], redraw
+    )
 
 
 @numba.njit(cache=True)
@@ -174,3 +319,45 @@ def within_range(points, center, radius):
         dy = points[i, 1] - center[1]
         out[i] = math.sqrt(dx * dx + dy * dy) <= radius
     return out
+
+
+@numba.njit(cache=True)
+def accept_points(u, low, span, obs_c, obs_thr, avoid, avoid_dist, min_sep2, spaced, points, k):
+    """Rejection step of the simulator's point sampler: the candidates ``low + span * u_i``
+    (``u`` ``(C, 2)`` uniform draws, ``low``/``span`` ``(2,)`` m), in order, are written into
+    ``points[k:]`` ``(n, 2)`` while there is room if their centre distance is ``>= obs_thr``
+    ``(K,)`` from every obstacle centre ``obs_c`` ``(K, 2)`` and ``>= avoid_dist`` from every
+    ``avoid`` ``(A, 2)`` point, and (``spaced``) their squared distance to every accepted point is
+    not below ``min_sep2``. Returns the new count ``k``."""
+    n = points.shape[0]
+    for i in range(u.shape[0]):
+        if k == n:
+            break
+        x = low[0] + span[0] * u[i, 0]
+        y = low[1] + span[1] * u[i, 1]
+        ok = True
+        for j in range(obs_c.shape[0]):
+            dx = x - obs_c[j, 0]
+            dy = y - obs_c[j, 1]
+            if not math.sqrt(dx * dx + dy * dy) >= obs_thr[j]:
+                ok = False
+                break
+        if ok:
+            for j in range(avoid.shape[0]):
+                dx = x - avoid[j, 0]
+                dy = y - avoid[j, 1]
+                if not math.sqrt(dx * dx + dy * dy) >= avoid_dist:
+                    ok = False
+                    break
+        if ok and spaced:
+            for j in range(k):
+                dx = points[j, 0] - x
+                dy = points[j, 1] - y
+                if dx * dx + dy * dy < min_sep2:
+                    ok = False
+                    break
+        if ok:
+            points[k, 0] = x
+            points[k, 1] = y
+            k += 1
+    return k
