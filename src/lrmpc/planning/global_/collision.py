@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lrmpc.planning.global_ import _rrt_kernels as _k
 from lrmpc.planning.global_.base import World
 
 
@@ -28,6 +29,7 @@ class CollisionChecker:
         self.centers = np.asarray(world.obstacles.centers, float).reshape(-1, 2)
         self.radii = np.asarray(world.obstacles.radii, float) + float(world.clearance) + float(margin)
         self._r2 = self.radii**2
+        self.centers = np.ascontiguousarray(self.centers)
 
     def in_bounds(self, points) -> np.ndarray:
         """``(M,)`` bool: rows of ``points`` ``(M, 2)`` inside the bounds (edges included)."""
@@ -45,43 +47,28 @@ class CollisionChecker:
 
     def point_free(self, point) -> bool:
         """Whether one point ``(2,)`` is free (a fast path of :meth:`points_free`)."""
-        x, y = float(point[0]), float(point[1])
-        if not (self.lo[0] <= x <= self.hi[0] and self.lo[1] <= y <= self.hi[1]):
-            return False
-        if not len(self.radii):
-            return True
-        dx = self.centers[:, 0] - x
-        dy = self.centers[:, 1] - y
-        return bool(np.all(dx * dx + dy * dy >= self._r2))
+        return _k.point_free(float(point[0]), float(point[1]), self.lo, self.hi, self.centers, self._r2)
 
     def segments_free(self, a, b) -> np.ndarray:
-        """``(M,)`` bool: segments ``a[i] -> b[i]`` (``(M, 2)`` each, or one side ``(2,)`` broadcast) free."""
-        a = np.asarray(a, float).reshape(-1, 2)
-        b = np.asarray(b, float).reshape(-1, 2)
-        ok = self.in_bounds(a) & self.in_bounds(b)
-        if len(self.radii):
-            d = b - a  # (M, 2)
-            ac = self.centers[None, :, :] - a[:, None, :]  # (M, K, 2)
-            dd = np.maximum(np.einsum("mj,mj->m", d, d), 1e-18)
-            t = np.clip(np.einsum("mkj,mj->mk", ac, d) / dd[:, None], 0.0, 1.0)
-            e = ac - t[:, :, None] * d[:, None, :]  # centre minus closest point of the segment
-            ok &= np.all(np.einsum("mkj,mkj->mk", e, e) >= self._r2, axis=1)
-        return ok
+        """``(M,)`` bool: segments ``a[i] -> b[i]`` (``(M, 2)`` each, or one side ``(2,)`` broadcast) free.
+
+        The closest point of a segment to a centre ``c`` is ``a + t d``, ``d = b - a``,
+        ``t = clip((c - a) . d / max(|d|^2, 1e-18), 0, 1)``; free when ``|c - a - t d|^2 >= r^2``."""
+        a = np.ascontiguousarray(a, dtype=float).reshape(-1, 2)
+        b = np.ascontiguousarray(b, dtype=float).reshape(-1, 2)
+        if len(a) != len(b) and 1 not in (len(a), len(b)):
+            raise ValueError(f"segments_free needs as many start as end points (or one), got {len(a)} and {len(b)}")
+        out = np.empty(0 if min(len(a), len(b)) == 0 else max(len(a), len(b)), bool)
+        if len(out):
+            _k.segments_free_into(a, b, self.lo, self.hi, self.centers, self._r2, out)
+        return out
 
     def segment_free(self, a, b) -> bool:
-        """Whether one segment ``a -> b`` (``(2,)`` each) is free (a fast path of :meth:`segments_free`)."""
-        if not (self.point_in_bounds(a) and self.point_in_bounds(b)):
-            return False
-        if not len(self.radii):
-            return True
-        ax, ay = float(a[0]), float(a[1])
-        dx, dy = float(b[0]) - ax, float(b[1]) - ay
-        cx = self.centers[:, 0] - ax
-        cy = self.centers[:, 1] - ay
-        dd = dx * dx + dy * dy
-        t = np.clip((cx * dx + cy * dy) / dd, 0.0, 1.0) if dd > 1e-18 else np.zeros(len(cx))
-        ex, ey = cx - t * dx, cy - t * dy
-        return bool(np.all(ex * ex + ey * ey >= self._r2))
+        """Whether one segment ``a -> b`` (``(2,)`` each) is free (a fast path of :meth:`segments_free`;
+        a segment shorter than 1e-9 m is checked as its start point)."""
+        return _k.segment_free(
+            float(a[0]), float(a[1]), float(b[0]), float(b[1]), self.lo, self.hi, self.centers, self._r2
+        )
 
     def point_in_bounds(self, point) -> bool:
         x, y = float(point[0]), float(point[1])

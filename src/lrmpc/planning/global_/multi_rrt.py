@@ -22,11 +22,14 @@ the kinematic constraints removed (holonomic 2-D points, straight edges):
   given by the caller (re-planning), the merged sub-tree branch above. With the defaults
   (``goal_bias`` 0.1, ``heuristic_ratio`` 0.5) the split is 10% goal-directed, 45% Gaussian around
   the heuristic and 45% uniform when a heuristic exists, and 10% / 90% uniform otherwise.
-* **Extension** is RRT-Connect-like: from the nearest node (over all trees, by a vectorised distance
-  scan over the node array; cheaper than rebuilding a k-d tree for a growing tree of a few hundred
+* **Extension** is RRT-Connect-like: from the nearest node (over all trees, by a scan over the node
+  array in a compiled loop; cheaper than keeping a k-d tree for a growing tree of a few hundred
   nodes) up to ``max_extend_steps`` steps of ``step_size`` m towards the sample, stopping at the
-  first blocked edge. Every edge is checked exactly against the inflated circles (vectorised
-  segment-to-centre distances, :mod:`lrmpc.planning.global_.collision`).
+  first blocked edge. Every edge is checked exactly against the inflated circles (segment-to-centre
+  distances, :mod:`lrmpc.planning.global_.collision`). With ``connect_trees`` (the default), after
+  each extension of the start or the goal tree the other of the two grows from its node nearest the
+  new node straight towards it, edge by edge until one is blocked (RRT-Connect's greedy connect,
+  Kuffner & LaValle 2000); reaching it is a start-goal connection.
 * **After the first solution** the search goes on for ``refine_iterations`` more iterations (a count,
   not a time, so that a seed fixes the result); every start-goal connection is a candidate. The
   ``candidates_smoothed`` shortest raw candidates are shortcut (greedy farthest-visible pulling,
@@ -52,8 +55,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lrmpc.planning.global_ import _rrt_kernels as _k
 from lrmpc.planning.global_.base import GlobalPath, World, path_length
 from lrmpc.planning.global_.collision import CollisionChecker
+from lrmpc.planning.global_.shortcut import as_polyline as _as_polyline
+from lrmpc.planning.global_.shortcut import shortcut_path
+
+__all__ = ["MultiRRT", "MultiRRTConfig", "MultiRRTResult", "shortcut_path"]
 
 START_TREE = 0
 GOAL_TREE = 1
@@ -82,6 +90,9 @@ class MultiRRTConfig:
     """Most sub-trees alive at once (the start and goal trees not counted)."""
     max_iterations: int = 20_000
     """Hard cap on iterations per ``plan`` call (the time budget usually ends it first)."""
+    connect_trees: bool = True
+    """After every extension of the start or the goal tree, the other one grows straight towards
+    the new node until blocked (RRT-Connect's greedy connect)."""
     refine_iterations: int = 50
     """Iterations run after the first start-goal connection to collect more candidate paths."""
     candidates_smoothed: int = 3
@@ -130,6 +141,8 @@ class MultiRRTConfig:
                 raise ValueError(f"MultiRRTConfig.{name} must be an integer >= {low}, got {value!r}")
         if not (isinstance(self.collision_margin, (int, float)) and 0.0 <= self.collision_margin < 0.1):
             raise ValueError(f"MultiRRTConfig.collision_margin must be in [0, 0.1), got {self.collision_margin!r}")
+        if not isinstance(self.connect_trees, bool):
+            raise ValueError(f"MultiRRTConfig.connect_trees must be true or false, got {self.connect_trees!r}")
         if not (isinstance(self.async_min_period_s, (int, float)) and self.async_min_period_s >= 0):
             raise ValueError(f"MultiRRTConfig.async_min_period_s must be >= 0, got {self.async_min_period_s!r}")
 
@@ -177,12 +190,13 @@ class _Forest:
                 new = np.empty((cap, *old.shape[1:]), dtype=old.dtype)
                 new[: self.n] = old[: self.n]
                 setattr(self, name, new)
-        idx = np.arange(self.n, self.n + m)
-        self.xy[idx] = points
-        self.parent[idx] = np.concatenate([[parent], idx[:-1]])
-        self.label[idx] = label
+        n = self.n
+        self.xy[n : n + m] = points
+        self.parent[n] = parent
+        self.parent[n + 1 : n + m] = np.arange(n, n + m - 1)
+        self.label[n : n + m] = label
         self.n += m
-        return int(idx[-1])
+        return n + m - 1
 
     def d2(self, q: np.ndarray) -> np.ndarray:
         diff = self.xy[: self.n] - q
@@ -228,6 +242,7 @@ class MultiRRT:
         return self.plan_detailed(start, goal, world, budget_s, seed=seed, heuristic=heuristic).path
 
     def plan_detailed(self, start, goal, world: World, budget_s: float, *, seed=None, heuristic=None) -> MultiRRTResult:
+        """:meth:`plan` with the whole forest and the search's counts (:class:`MultiRRTResult`)."""
         t0 = time.perf_counter()
         cfg = self.config
         rng = self.rng if seed is None else np.random.default_rng(seed)
@@ -240,155 +255,33 @@ class MultiRRT:
                 raise ValueError(why)
         if not (isinstance(budget_s, (int, float)) and budget_s > 0):
             raise ValueError(f"budget_s must be a positive number of seconds, got {budget_s!r}")
-        deadline = t0 + float(budget_s)
-
-        forest = _Forest()
-        forest.add(start[None], -1, START_TREE)
-        forest.add(goal[None], -1, GOAL_TREE)
-
+        search = _Search(cfg, rng, checker, start, goal, heuristic, t0)
         if checker.segment_free(start, goal):
             wp = np.array([start, goal])
-            ms = (time.perf_counter() - t0) * 1e3
-            return self._finish(wp, wp, forest, ms, True, 0, 0, 0, 0.0, 1)
-
-        lo, hi = checker.lo, checker.hi
-        guide = None if heuristic is None else _as_polyline(heuristic)
-        guide_cum = None if guide is None else _cumlen(guide)
-        guide_from_merge = False
-        candidates: list[tuple[float, int, int]] = []  # (raw length, start-tree node, goal-tree node)
-        guided_by = 0  # number of candidates when the heuristic was last taken from them
-        next_label = GOAL_TREE + 1
-        n_subtrees = subtrees_started = merges = 0
-        first_ms = None
-        iterations = 0
-        stop_at = cfg.max_iterations
-        step, conn2 = cfg.step_size, cfg.connect_distance**2
-
-        def try_connect(first: int) -> None:
-            """Join the tree of the new nodes ``first..n-1`` (one chain, one tree) to each other tree
-            within ``connect_distance``: the closest (new node, other node) pairs are tried in order,
-            up to ``_TRIES_PER_TREE`` per other tree, with a collision-checked edge."""
-            nonlocal n_subtrees, merges, first_ms, stop_at, guide, guide_cum, guide_from_merge
-            n = forest.n
-            diff = forest.xy[first:n, None, :] - forest.xy[None, :n, :]
-            d2 = np.einsum("mnj,mnj->mn", diff, diff)
-            d2[:, forest.label[:n] == forest.label[first]] = np.inf
-            flat = np.flatnonzero(d2 <= conn2)
-            if not len(flat):
-                return
-            flat = flat[np.argsort(d2.ravel()[flat], kind="stable")]
-            tries: dict[int, int] = {}
-            for f in flat.tolist():
-                i, j = first + f // n, f % n
-                li, lj = int(forest.label[i]), int(forest.label[j])
-                if li == lj or tries.get(lj, 0) >= _TRIES_PER_TREE:
-                    continue
-                tries[lj] = tries.get(lj, 0) + 1
-                if not checker.segment_free(forest.xy[i], forest.xy[j]):
-                    continue
-                tries[lj] = _TRIES_PER_TREE  # joined: no more edges to that tree from this chain
-                if {li, lj} == {START_TREE, GOAL_TREE}:
-                    sg = (i, j) if li == START_TREE else (j, i)
-                    candidates.append((_raw_len(forest, sg), *sg))
-                    if first_ms is None:
-                        first_ms = (time.perf_counter() - t0) * 1e3
-                        stop_at = min(stop_at, iterations + cfg.refine_iterations)
-                    continue
-                # merge: the sub-tree side (the smaller one if both are sub-trees) is re-rooted
-                if li <= GOAL_TREE or (lj > GOAL_TREE and _count(forest, li) >= _count(forest, lj)):
-                    keep, gone, a, b = li, lj, i, j
-                else:
-                    keep, gone, a, b = lj, li, j, i
-                forest.reroot_under(b, a)
-                forest.label[: forest.n][forest.label[: forest.n] == gone] = keep
-                n_subtrees -= 1
-                merges += 1
-                if keep <= GOAL_TREE and not candidates and (guide is None or guide_from_merge):
-                    # the merged sub-tree becomes heuristic guidance: root -> its node nearest the other root
-                    other = goal if keep == START_TREE else start
-                    members = np.flatnonzero(forest.label[: forest.n] == keep)
-                    tip = int(members[np.argmin(forest.d2(other)[members])])
-                    guide = forest.xy[forest.branch(tip)]
-                    guide_cum, guide_from_merge = _cumlen(guide), True
-
-        while iterations < stop_at and time.perf_counter() < deadline:
-            iterations += 1
-            r = rng.random()
-            if r < cfg.goal_bias:
-                tree = START_TREE if iterations % 2 else GOAL_TREE
-                q = goal if tree == START_TREE else start
-                members = np.flatnonzero(forest.label[: forest.n] == tree)
-                nearest = int(members[np.argmin(forest.d2(q)[members])])
-            else:
-                if guide is not None and rng.random() < cfg.heuristic_ratio:
-                    q = _point_at(guide, guide_cum, rng.random() * guide_cum[-1]) + rng.normal(
-                        0.0, cfg.heuristic_std, 2
-                    )
-                    q = np.clip(q, lo, hi)
-                else:
-                    q = lo + rng.random(2) * (hi - lo)
-                if not checker.point_free(q):
-                    continue
-                d2 = forest.d2(q)
-                nearest = int(np.argmin(d2))
-            # extend towards q: up to max_extend_steps edges, stopping before the first blocked one
-            base = forest.xy[nearest]
-            delta = q - base
-            dist = float(np.hypot(delta[0], delta[1]))
-            if dist < 1e-9:
-                continue
-            n_steps = min(cfg.max_extend_steps, math.ceil(dist / step))
-            s = np.minimum(np.arange(1, n_steps + 1) * step, dist) / dist
-            pts = base + s[:, None] * delta
-            ok = checker.segments_free(np.vstack([base[None], pts[:-1]]), pts)
-            n_ok = len(ok) if ok.all() else int(np.argmin(ok))
-            if n_ok:
-                first_new = forest.n
-                forest.add(pts[:n_ok], nearest, int(forest.label[nearest]))
-                try_connect(first_new)
-            elif r >= cfg.goal_bias and n_subtrees < cfg.max_subtrees and float(d2[nearest]) > conn2:
-                forest.add(q[None], -1, next_label)  # a sample no tree reaches starts a sub-tree
-                next_label += 1
-                n_subtrees += 1
-                subtrees_started += 1
-                try_connect(forest.n - 1)
-            if len(candidates) != guided_by:  # the best start-goal path found so far becomes the heuristic
-                guided_by, guide_from_merge = len(candidates), False
-                guide = self._raw_path(forest, *min(candidates)[1:])
-                guide_cum = _cumlen(guide)
-
-        if not candidates:
-            members = np.flatnonzero(forest.label[: forest.n] == START_TREE)
-            tip = int(members[np.argmin(forest.d2(goal)[members])])
-            wp = forest.xy[forest.branch(tip)[::-1]]
-            ms = (time.perf_counter() - t0) * 1e3
-            return self._finish(wp, wp, forest, ms, False, iterations, subtrees_started, merges, None, 0)
-
-        best_raw = best = None
-        for _, s_node, g_node in sorted(set(candidates))[: cfg.candidates_smoothed]:
-            raw = self._raw_path(forest, s_node, g_node)
-            smooth = shortcut_path(raw, checker, cfg.smoothing_rounds)
-            if best is None or path_length(smooth) < path_length(best):
-                best_raw, best = raw, smooth
-        ms = (time.perf_counter() - t0) * 1e3
-        return self._finish(best, best_raw, forest, ms, True, iterations, subtrees_started, merges, first_ms,
-                            len(candidates))  # fmt: skip
+            return self._finish(wp, wp, search, True, 0.0, 1)
+        search.run(t0 + float(budget_s))
+        if not search.candidates:
+            wp = search.branch_towards_goal()
+            return self._finish(wp, wp, search, False, None, 0)
+        best_raw, best = search.best_smoothed()
+        return self._finish(best, best_raw, search, True, search.first_ms, len(search.candidates))
 
     @staticmethod
     def _raw_path(forest: _Forest, s: int, g: int) -> np.ndarray:
         return forest.xy[forest.branch(s)[::-1] + forest.branch(g)]
 
-    def _finish(self, wp, raw, forest, ms, found, iterations, started, merges, first_ms, n_cand) -> MultiRRTResult:
-        n = forest.n
+    def _finish(self, wp, raw, search: _Search, found: bool, first_ms, n_cand: int) -> MultiRRTResult:
+        forest, n = search.forest, search.forest.n
+        ms = (time.perf_counter() - search.t0) * 1e3
         result = MultiRRTResult(
             path=GlobalPath(np.array(wp, float), path_length(wp), ms, found),
             raw_path=np.array(raw, float),
             nodes=forest.xy[:n].copy(),
             parents=forest.parent[:n].copy(),
             labels=forest.label[:n].copy(),
-            iterations=iterations,
-            subtrees_started=started,
-            merges=merges,
+            iterations=search.iterations,
+            subtrees_started=search.subtrees_started,
+            merges=search.merges,
             first_solution_ms=first_ms,
             candidates=n_cand,
         )
@@ -396,61 +289,165 @@ class MultiRRT:
         return result
 
 
-def shortcut_path(waypoints, checker: CollisionChecker, rounds: int = 4) -> np.ndarray:
-    """Shorten a collision-free polyline ``(P, 2)`` while keeping it collision-free and its end points.
+class _Search:
+    """The state of one :meth:`MultiRRT.plan_detailed` search: the forest, the candidates, the
+    heuristic guide and the counts. :meth:`run` iterates until the iteration count or the deadline."""
 
-    Greedy farthest-visible pulling (from each kept vertex jump to the farthest later vertex whose
-    straight segment is free; all later vertices are checked at once), then ``rounds`` times: cut
-    every corner as deeply as is free (the corner ``v`` between ``p`` and ``n`` is replaced by
-    ``v + t (p - v)`` and ``v + t (n - v)`` for the largest free ``t`` of a few fractions, all tested
-    at once) and pull again. The vertices slide towards the taut (locally shortest) path, which
-    wraps the inflated circles as a fine polygon. Never longer than the input.
-    """
-    wp = _as_polyline(waypoints)
-    out = _greedy_pull(wp, checker)
-    for _ in range(rounds):
-        if len(out) <= 2:
-            break
-        out = _greedy_pull(_cut_corners(out, checker), checker)
-    return out if path_length(out) <= path_length(wp) else wp
+    def __init__(self, cfg: MultiRRTConfig, rng, checker: CollisionChecker, start, goal, heuristic, t0: float):
+        self.cfg, self.rng, self.checker, self.start, self.goal, self.t0 = cfg, rng, checker, start, goal, t0
+        self.forest = _Forest()
+        self.forest.add(start[None], -1, START_TREE)
+        self.forest.add(goal[None], -1, GOAL_TREE)
+        self.geom = (checker.lo, checker.hi, checker.centers, checker._r2)
+        self.pts = np.empty((cfg.max_extend_steps, 2))
+        diag = float(np.hypot(*(checker.hi - checker.lo)))
+        self.long_pts = np.empty((math.ceil(diag / cfg.step_size) + 1, 2))
+        self.guide = None if heuristic is None else _as_polyline(heuristic)
+        self.guide_cum = None if self.guide is None else _cumlen(self.guide)
+        self.guide_from_merge = False
+        self.candidates: list[tuple[float, int, int]] = []  # (raw length, start-tree node, goal-tree node)
+        self.guided_by = 0  # number of candidates when the heuristic was last taken from them
+        self.next_label = GOAL_TREE + 1
+        self.n_subtrees = self.subtrees_started = self.merges = 0
+        self.first_ms: float | None = None
+        self.iterations = 0
+        self.stop_at = cfg.max_iterations
+        self.conn2 = cfg.connect_distance**2
 
+    def run(self, deadline: float) -> None:
+        while self.iterations < self.stop_at and time.perf_counter() < deadline:
+            self.iterations += 1
+            self.iterate()
 
-_CUT_FRACTIONS = np.array([0.95, 0.8, 0.6, 0.4, 0.25, 0.12, 0.05, 0.02])
-
-
-def _cut_corners(wp: np.ndarray, checker: CollisionChecker) -> np.ndarray:
-    out = [wp[0]]
-    for i in range(1, len(wp) - 1):
-        p, v, n = out[-1], wp[i], wp[i + 1]
-        t = _CUT_FRACTIONS[:, None]
-        a, b = v + t * (p - v), v + t * (n - v)
-        free = checker.segments_free(a, b)
-        if free.any():
-            k = int(np.argmax(free))
-            out.extend([a[k], b[k]])
+    def sample(self) -> tuple[float, np.ndarray | None, int]:
+        """``(r, q, tree)``: the draw ``r`` that chose the kind of iteration, the target ``q`` (None
+        when the sample is not free) and the tree to extend (``-1``: the nearest node of any tree)."""
+        cfg, rng = self.cfg, self.rng
+        r = rng.random()
+        if r < cfg.goal_bias:
+            tree = START_TREE if self.iterations % 2 else GOAL_TREE
+            return r, (self.goal if tree == START_TREE else self.start), tree
+        lo, hi = self.checker.lo, self.checker.hi
+        if self.guide is not None and rng.random() < cfg.heuristic_ratio:
+            q = _point_at(self.guide, self.guide_cum, rng.random() * self.guide_cum[-1])
+            q = np.clip(q + rng.normal(0.0, cfg.heuristic_std, 2), lo, hi)
         else:
-            out.append(v)
-    out.append(wp[-1])
-    return np.array(out)
+            q = lo + rng.random(2) * (hi - lo)
+        return r, (q if self.checker.point_free(q) else None), -1
 
+    def iterate(self) -> None:
+        """One sample, one extension (up to ``max_extend_steps`` edges towards it, stopping before
+        the first blocked one), the connections it makes, and the guide's update."""
+        cfg, forest = self.cfg, self.forest
+        r, q, tree = self.sample()
+        if q is None:
+            return
+        qx, qy = float(q[0]), float(q[1])
+        nearest, d2 = _k.nearest_node(forest.xy, forest.label, forest.n, qx, qy, tree)
+        base = forest.xy[nearest]
+        n_ok = _k.extend_chain(base[0], base[1], qx, qy, cfg.step_size, cfg.max_extend_steps, *self.geom, self.pts)
+        if n_ok < 0:
+            return
+        if n_ok:
+            first_new = forest.n
+            forest.add(self.pts[:n_ok], nearest, int(forest.label[nearest]))
+            self.try_connect(first_new)
+            if cfg.connect_trees:
+                self.connect_other_root(forest.n - 1)
+        elif r >= cfg.goal_bias and self.n_subtrees < cfg.max_subtrees and d2 > self.conn2:
+            forest.add(q[None], -1, self.next_label)  # a sample no tree reaches starts a sub-tree
+            self.next_label += 1
+            self.n_subtrees += 1
+            self.subtrees_started += 1
+            self.try_connect(forest.n - 1)
+        if len(self.candidates) != self.guided_by:  # the best start-goal path found so far becomes the heuristic
+            self.guided_by, self.guide_from_merge = len(self.candidates), False
+            self.guide = MultiRRT._raw_path(forest, *min(self.candidates)[1:])
+            self.guide_cum = _cumlen(self.guide)
 
-def _greedy_pull(wp: np.ndarray, checker: CollisionChecker) -> np.ndarray:
-    keep = [0]
-    i, last = 0, len(wp) - 1
-    while i < last:
-        later = wp[i + 1 :]
-        free = checker.segments_free(wp[i], later)
-        free[0] = True  # an edge of a valid path (guards against round-off on the margin)
-        i = i + 1 + int(np.flatnonzero(free)[-1])
-        keep.append(i)
-    return wp[keep]
+    def connect_other_root(self, target: int) -> None:
+        """RRT-Connect's greedy step: when ``target`` belongs to the start or the goal tree, the other
+        rooted tree grows from its node nearest ``target`` straight towards it, in ``step_size``
+        edges until one is blocked; the chain then goes through :meth:`try_connect` (which records
+        the start-goal connection when the chain reached ``target``)."""
+        forest, cfg = self.forest, self.cfg
+        own = int(forest.label[target])
+        if own > GOAL_TREE:
+            return
+        tx, ty = float(forest.xy[target, 0]), float(forest.xy[target, 1])
+        nearest, _ = _k.nearest_node(forest.xy, forest.label, forest.n, tx, ty, 1 - own)
+        base = forest.xy[nearest]
+        n_ok = _k.extend_chain(base[0], base[1], tx, ty, cfg.step_size, len(self.long_pts), *self.geom, self.long_pts)
+        if n_ok >= 2 and n_ok == math.ceil(math.hypot(tx - base[0], ty - base[1]) / cfg.step_size):
+            n_ok -= 1  # reached: the last point is ``target`` itself, joined by try_connect's edge
+        if n_ok > 0:
+            first_new = forest.n
+            forest.add(self.long_pts[:n_ok], nearest, 1 - own)
+            self.try_connect(first_new)
 
+    def try_connect(self, first: int) -> None:
+        """Join the tree of the new nodes ``first..n-1`` (one chain, one tree) to each other tree
+        within ``connect_distance``: the closest (new node, other node) pairs are tried in order,
+        up to ``_TRIES_PER_TREE`` per other tree, with a collision-checked edge."""
+        forest, n = self.forest, self.forest.n
+        flat = np.empty((n - first) * n, np.int64)
+        k = _k.connect_pairs(forest.xy, forest.label, first, n, self.conn2, flat)
+        tries: dict[int, int] = {}
+        for f in flat[:k].tolist():
+            i, j = first + f // n, f % n
+            li, lj = int(forest.label[i]), int(forest.label[j])
+            if li == lj or tries.get(lj, 0) >= _TRIES_PER_TREE:
+                continue
+            tries[lj] = tries.get(lj, 0) + 1
+            if not self.checker.segment_free(forest.xy[i], forest.xy[j]):
+                continue
+            tries[lj] = _TRIES_PER_TREE  # joined: no more edges to that tree from this chain
+            if {li, lj} == {START_TREE, GOAL_TREE}:
+                sg = (i, j) if li == START_TREE else (j, i)
+                self.candidates.append((_raw_len(forest, sg), *sg))
+                if self.first_ms is None:
+                    self.first_ms = (time.perf_counter() - self.t0) * 1e3
+                    self.stop_at = min(self.stop_at, self.iterations + self.cfg.refine_iterations)
+                continue
+            self.merge(i, j, li, lj)
 
-def _as_polyline(points) -> np.ndarray:
-    wp = np.asarray(points, float).reshape(-1, 2)
-    if len(wp) == 0:
-        raise ValueError("a path needs at least one point")
-    return wp
+    def merge(self, i: int, j: int, li: int, lj: int) -> None:
+        """Merge the trees ``li`` and ``lj`` joined by the edge ``i - j``: the sub-tree side (the
+        smaller one if both are sub-trees) is re-rooted and relabelled."""
+        forest = self.forest
+        if li <= GOAL_TREE or (lj > GOAL_TREE and _count(forest, li) >= _count(forest, lj)):
+            keep, gone, a, b = li, lj, i, j
+        else:
+            keep, gone, a, b = lj, li, j, i
+        forest.reroot_under(b, a)
+        forest.label[: forest.n][forest.label[: forest.n] == gone] = keep
+        self.n_subtrees -= 1
+        self.merges += 1
+        if keep <= GOAL_TREE and not self.candidates and (self.guide is None or self.guide_from_merge):
+            # the merged sub-tree becomes heuristic guidance: root -> its node nearest the other root
+            other = self.goal if keep == START_TREE else self.start
+            members = np.flatnonzero(forest.label[: forest.n] == keep)
+            tip = int(members[np.argmin(forest.d2(other)[members])])
+            self.guide = forest.xy[forest.branch(tip)]
+            self.guide_cum, self.guide_from_merge = _cumlen(self.guide), True
+
+    def branch_towards_goal(self) -> np.ndarray:
+        """Without a solution: the start tree's branch from the start to its node nearest the goal."""
+        forest = self.forest
+        members = np.flatnonzero(forest.label[: forest.n] == START_TREE)
+        tip = int(members[np.argmin(forest.d2(self.goal)[members])])
+        return forest.xy[forest.branch(tip)[::-1]]
+
+    def best_smoothed(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(raw, smoothed)`` of the shortest result among the ``candidates_smoothed`` shortest raw
+        candidates, each shortcut by :func:`shortcut_path`."""
+        best_raw = best = None
+        for _, s_node, g_node in sorted(set(self.candidates))[: self.cfg.candidates_smoothed]:
+            raw = MultiRRT._raw_path(self.forest, s_node, g_node)
+            smooth = shortcut_path(raw, self.checker, self.cfg.smoothing_rounds)
+            if best is None or path_length(smooth) < path_length(best):
+                best_raw, best = raw, smooth
+        return best_raw, best
 
 
 def _cumlen(wp: np.ndarray) -> np.ndarray:
