@@ -162,6 +162,22 @@ def social_force_step(
     return new_pos, new_vel
 
 
+@numba.njit(cache=True, inline="always")
+def _swept(p0x, p0y, p1x, p1y, q0x, q0y, q1x, q1y):
+    """Closest centre distance during a step of two bodies moving ``p0 -> p1`` and ``q0 -> q1``."""
+    rx = p0x - q0x
+    ry = p0y - q0y
+    ex = (p1x - q1x) - rx
+    ey = (p1y - q1y) - ry
+    dd = ex * ex + ey * ey
+    s = 0.0
+    if dd > 1e-18:
+        s = min(1.0, max(0.0, -(rx * ex + ry * ey) / dd))
+    cx = rx + s * ex
+    cy = ry + s * ey
+    return math.sqrt(cx * cx + cy * cy)
+
+
 @numba.njit(cache=True)
 def swept_min_distances(p0, p1, q0, q1):
     """Closest centre distance ``(N,)`` during a step between a body moving ``p0 -> p1`` ``(2,)``
@@ -170,17 +186,7 @@ def swept_min_distances(p0, p1, q0, q1):
     n = q0.shape[0]
     out = np.empty(n)
     for i in range(n):
-        rx = p0[0] - q0[i, 0]
-        ry = p0[1] - q0[i, 1]
-        ex = (p1[0] - q1[i, 0]) - rx
-        ey = (p1[1] - q1[i, 1]) - ry
-        dd = ex * ex + ey * ey
-        s = 0.0
-        if dd > 1e-18:
-            s = min(1.0, max(0.0, -(rx * ex + ry * ey) / dd))
-        cx = rx + s * ex
-        cy = ry + s * ey
-        out[i] = math.sqrt(cx * cx + cy * cy)
+        out[i] = _swept(p0[0], p0[1], p1[0], p1[1], q0[i, 0], q0[i, 1], q1[i, 0], q1[i, 1])
     return out
 
 
@@ -190,21 +196,20 @@ def contacts_into(
 ):
     """:func:`step_contacts` writing the redraw indices into ``redraw`` ``(>= N,)`` int64; returns
     ``(min_h, hit_human, hit_obstacle, reached, m)`` with ``redraw[:m]`` the indices."""
-    d_h = swept_min_distances(p0, p1, q0, q1)
+    p0x, p0y, p1x, p1y = p0[0], p0[1], p1[0], p1[1]
     min_h = np.inf
     hit_human = False
-    for i in range(d_h.shape[0]):
-        if d_h[i] < min_h:
-            min_h = d_h[i]
-        if d_h[i] < robot_radius + human_radii[i]:
+    for i in range(q0.shape[0]):
+        d = _swept(p0x, p0y, p1x, p1y, q0[i, 0], q0[i, 1], q1[i, 0], q1[i, 1])
+        if d < min_h:
+            min_h = d
+        if d < robot_radius + human_radii[i]:
             hit_human = True
-    d_o = swept_min_distances(p0, p1, obs_c, obs_c)
     hit_obstacle = False
-    for k in range(d_o.shape[0]):
-        if d_o[k] < robot_radius + obs_r[k]:
+    for k in range(obs_c.shape[0]):
+        if _swept(p0x, p0y, p1x, p1y, obs_c[k, 0], obs_c[k, 1], obs_c[k, 0], obs_c[k, 1]) < robot_radius + obs_r[k]:
             hit_obstacle = True
-    g = goal.reshape(1, 2)
-    reached = swept_min_distances(p0, p1, g, g)[0] <= goal_tolerance
+    reached = _swept(p0x, p0y, p1x, p1y, goal[0], goal[1], goal[0], goal[1]) <= goal_tolerance
     m = 0
     for i in range(q1.shape[0]):
         gx = human_goals[i, 0] - q1[i, 0]
@@ -270,12 +275,9 @@ def crowd_step(
     p1[0] = p0[0] + dt * v[0]
     p1[1] = p0[1] + dt * v[1]
     if mode != 2:
-        if mode == 1:
-            src_pos = p0.reshape(1, 2)
-            src_radii = np.full(1, params[13])
-        else:
-            src_pos = np.empty((0, 2))
-            src_radii = np.empty(0)
+        m_src = 1 if mode == 1 else 0  # the robot, or no extra agent (views, nothing allocated)
+        src_pos = p0.reshape(1, 2)[:m_src]
+        src_radii = params[13 : 13 + m_src]
         social_force_into(
             pos,
             vel,
