@@ -96,6 +96,10 @@ def test_connect_pairs_matches_sorted_numpy_pairs():
     flat = np.flatnonzero(d2 <= 6.25)
     flat = flat[np.argsort(d2.ravel()[flat], kind="stable")]
     out = np.empty((n - first) * n, np.int64)
-    k = K.connect_pairs(xy, label, first, n, 6.25, out)
+    k = K.connect_pairs(xy, label, first, n, 6.25, 1000, out)
     assert k > 10
     np.testing.assert_array_equal(out[:k], flat)
+    k = K.connect_pairs(xy, label, first, n, 6.25, 3, out)  # the 3 closest pairs per other tree
+    capped = [f for f in flat if sum(label[g % n] == label[f % n] for g in flat[: list(flat).index(f)]) < 3]
+    assert k == len(capped) < len(flat)
+    np.testing.assert_array_equal(out[:k], capped)

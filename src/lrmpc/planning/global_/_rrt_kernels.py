@@ -128,14 +128,15 @@ def extend_chain(bx, by, qx, qy, step, max_steps, lo, hi, centers, r2, pts):
 
 
 @numba.njit(cache=True)
-def connect_pairs(xy, label, first, n, conn2, out):
+def connect_pairs(xy, label, first, n, conn2, per_tree, out):
     """Flat indices ``f`` (new node ``first + f // n``, other node ``f % n``) of the pairs between
     the new nodes ``first..n-1`` and every node of another tree whose squared distance is
-    ``<= conn2``, in increasing distance (stable), written into ``out`` ``(>= (n - first) n,)``;
-    returns their count."""
+    ``<= conn2``, in increasing distance (stable), at most ``per_tree`` of them per other tree
+    (the closest), written into ``out`` ``(>= (n - first) n,)``; returns their count."""
     own = label[first]
     m = n - first
     d2 = np.empty(m * n)
+    idx = np.empty(m * n, np.int64)
     k = 0
     for a in range(m):
         i = first + a
@@ -146,11 +147,66 @@ def connect_pairs(xy, label, first, n, conn2, out):
             dy = xy[i, 1] - xy[j, 1]
             d = dx * dx + dy * dy
             if d <= conn2:
-                out[k] = a * n + j
+                idx[k] = a * n + j
                 d2[k] = d
                 k += 1
+    if k == 0:
+        return 0
     order = np.argsort(d2[:k], kind="mergesort")
-    tmp = out[:k].copy()
+    seen = np.zeros(label[:n].max() + 1, np.int64)
+    kept = 0
     for t in range(k):
-        out[t] = tmp[order[t]]
+        f = idx[order[t]]
+        lj = label[f % n]
+        if seen[lj] < per_tree:
+            seen[lj] += 1
+            out[kept] = f
+            kept += 1
+    return kept
+
+
+@numba.njit(cache=True)
+def branch_into(parent, i, out):
+    """Node indices from ``i`` up to its root (``parent`` -1), written into ``out``; returns their count."""
+    k = 0
+    while i != -1:
+        out[k] = i
+        k += 1
+        i = parent[i]
     return k
+
+
+@numba.njit(cache=True)
+def raw_length(xy, parent, s, g):
+    """Length (m) of the tree path root -> ``s`` -> ``g`` -> root (the branches of ``s`` and ``g``
+    joined by the edge ``s - g``)."""
+    total = math.hypot(xy[s, 0] - xy[g, 0], xy[s, 1] - xy[g, 1])
+    for i in (s, g):
+        while parent[i] != -1:
+            j = parent[i]
+            total += math.hypot(xy[i, 0] - xy[j, 0], xy[i, 1] - xy[j, 1])
+            i = j
+    return total
+
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel once per process, on a tiny scene, so that
+    no plan's time budget pays for it. Cheap after the first call."""
+    global _warm
+    if _warm:
+        return
+    lo, hi = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+    c, r2 = np.zeros((1, 2)), np.full(1, 0.01)
+    xy, label, parent = np.array([[0.5, 0.5], [-0.5, -0.5]]), np.array([0, 1]), np.array([-1, -1])
+    point_free(0.5, 0.5, lo, hi, c, r2)
+    segments_free_into(xy, xy[::-1].copy(), lo, hi, c, r2, np.empty(2, np.bool_))
+    segment_free(0.5, 0.5, -0.5, -0.5, lo, hi, c, r2)
+    nearest_node(xy, label, 2, 0.0, 0.0, -1)
+    extend_chain(0.5, 0.5, -0.5, -0.5, 0.5, 3, lo, hi, c, r2, np.empty((3, 2)))
+    connect_pairs(xy, label, 1, 2, 4.0, 3, np.empty(2, np.int64))
+    branch_into(parent, 0, np.empty(2, np.int64))
+    raw_length(xy, parent, 0, 1)
+    _warm = True

@@ -29,7 +29,7 @@ class CollisionChecker:
         self.centers = np.asarray(world.obstacles.centers, float).reshape(-1, 2)
         self.radii = np.asarray(world.obstacles.radii, float) + float(world.clearance) + float(margin)
         self._r2 = self.radii**2
-        self.centers = np.ascontiguousarray(self.centers)
+        self.centers = np.array(self.centers, float, order="C")  # own, writable: one compiled type for the kernels
 
     def in_bounds(self, points) -> np.ndarray:
         """``(M,)`` bool: rows of ``points`` ``(M, 2)`` inside the bounds (edges included)."""

@@ -202,13 +202,10 @@ class _Forest:
         diff = self.xy[: self.n] - q
         return np.einsum("ij,ij->i", diff, diff)
 
-    def branch(self, i: int) -> list[int]:
+    def branch(self, i: int) -> np.ndarray:
         """Node indices from ``i`` up to its root."""
-        out = []
-        while i != -1:
-            out.append(i)
-            i = int(self.parent[i])
-        return out
+        out = np.empty(self.n, np.int64)
+        return out[: _k.branch_into(self.parent, i, out)]
 
     def reroot_under(self, b: int, a: int) -> None:
         """Make ``b`` the root of its tree (reversing the parent links on its branch), then hang it from ``a``."""
@@ -231,6 +228,7 @@ class MultiRRT:
     def __init__(self, config: MultiRRTConfig | None = None, seed: int | None = None):
         self.config = config or MultiRRTConfig()
         self.rng = np.random.default_rng(seed)
+        _k.warm_up()  # compiled before any plan's clock starts
         self.last_result: MultiRRTResult | None = None
 
     def plan(self, start, goal, world: World, budget_s: float, *, seed=None, heuristic=None) -> GlobalPath:
@@ -268,7 +266,7 @@ class MultiRRT:
 
     @staticmethod
     def _raw_path(forest: _Forest, s: int, g: int) -> np.ndarray:
-        return forest.xy[forest.branch(s)[::-1] + forest.branch(g)]
+        return forest.xy[np.concatenate([forest.branch(s)[::-1], forest.branch(g)])]
 
     def _finish(self, wp, raw, search: _Search, found: bool, first_ms, n_cand: int) -> MultiRRTResult:
         forest, n = search.forest, search.forest.n
@@ -307,6 +305,7 @@ class _Search:
         self.guide_from_merge = False
         self.candidates: list[tuple[float, int, int]] = []  # (raw length, start-tree node, goal-tree node)
         self.guided_by = 0  # number of candidates when the heuristic was last taken from them
+        self.guide_key = None  # the candidate the heuristic was last taken from
         self.next_label = GOAL_TREE + 1
         self.n_subtrees = self.subtrees_started = self.merges = 0
         self.first_ms: float | None = None
@@ -362,8 +361,11 @@ class _Search:
             self.try_connect(forest.n - 1)
         if len(self.candidates) != self.guided_by:  # the best start-goal path found so far becomes the heuristic
             self.guided_by, self.guide_from_merge = len(self.candidates), False
-            self.guide = MultiRRT._raw_path(forest, *min(self.candidates)[1:])
-            self.guide_cum = _cumlen(self.guide)
+            best = min(self.candidates)
+            if best != self.guide_key:  # (the rooted trees' branches never change, so neither does its path)
+                self.guide_key = best
+                self.guide = MultiRRT._raw_path(forest, *best[1:])
+                self.guide_cum = _cumlen(self.guide)
 
     def connect_other_root(self, target: int) -> None:
         """RRT-Connect's greedy step: when ``target`` belongs to the start or the goal tree, the other
@@ -388,10 +390,11 @@ class _Search:
     def try_connect(self, first: int) -> None:
         """Join the tree of the new nodes ``first..n-1`` (one chain, one tree) to each other tree
         within ``connect_distance``: the closest (new node, other node) pairs are tried in order,
-        up to ``_TRIES_PER_TREE`` per other tree, with a collision-checked edge."""
+        up to ``_TRIES_PER_TREE`` per other tree (by the trees when the chain was added), with a
+        collision-checked edge."""
         forest, n = self.forest, self.forest.n
         flat = np.empty((n - first) * n, np.int64)
-        k = _k.connect_pairs(forest.xy, forest.label, first, n, self.conn2, flat)
+        k = _k.connect_pairs(forest.xy, forest.label, first, n, self.conn2, _TRIES_PER_TREE, flat)
         tries: dict[int, int] = {}
         for f in flat[:k].tolist():
             i, j = first + f // n, f % n
@@ -467,4 +470,4 @@ def _count(forest: _Forest, label: int) -> int:
 
 
 def _raw_len(forest: _Forest, c: tuple[int, int]) -> float:
-    return path_length(MultiRRT._raw_path(forest, *c))
+    return _k.raw_length(forest.xy, forest.parent, *c)
