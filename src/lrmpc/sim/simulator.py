@@ -43,6 +43,9 @@ class StepResult(NamedTuple):
     min_human_distance: float
 
 
+_new_tuple = tuple.__new__
+
+
 def episode_rngs(seed: int, episode: int) -> tuple[np.random.Generator, ...]:
     """Independent generators (layout, goal redraws, model noise) for one episode."""
     if seed < 0 or episode < 0:
@@ -341,4 +344,4 @@ class CrowdSim:
             self.outcome = "success"
         elif self.steps >= self._max_steps:
             self.outcome = "timeout"
-        return StepResult(self.outcome, self.collision_kind, min_h)
+        return _new_tuple(StepResult, (self.outcome, self.collision_kind, min_h))  # StepResult(...) without its wrapper
