@@ -306,16 +306,16 @@ class CrowdSim:
         speed = math.hypot(vx, vy)
         if speed > v_max:
             v = v * (v_max / speed)
-        p0, n = self.robot_position, len(self.human_positions)
-        p1 = np.empty(2)
+        n = len(self.human_positions)
+        # one fresh array per step holds the new state (views below): the kernel writes it in place
+        out = np.empty((2 * n + 1, 2))
+        q1, human_vel, p1 = out[:n], out[n : 2 * n], out[2 * n]
         if self._step_mode == 2:  # replay or ORCA: the crowd model moves the humans, the kernel checks contacts
-            q1, human_vel = self._human_step()
-        else:  # social force: the kernel moves the humans too
-            q1, human_vel = np.empty((n, 2)), np.empty((n, 2))
+            q1[...], human_vel[...] = self._human_step()
         if len(self._redraw_buf) < n:
             self._redraw_buf = np.empty(n, np.int64)
         min_h, hit_human, hit_obs, reached, m = crowd_step(
-            p0,
+            self.robot_position,
             v,
             self._step_params,
             self.human_positions,
@@ -327,9 +327,7 @@ class CrowdSim:
             self.obstacles.radii,
             self.robot_goal,
             self._step_mode,
-            p1,
-            q1,
-            human_vel,
+            out,
             self._redraw_buf,
         )
         self.robot_position, self.robot_velocity = p1, v

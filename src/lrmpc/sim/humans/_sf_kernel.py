@@ -258,19 +258,20 @@ def crowd_step_params(scenario) -> np.ndarray:
 
 
 @numba.njit(cache=True, fastmath=False)
-def crowd_step(
-    p0, v, params, pos, vel, radii, goals, v_pref, obs_c, obs_r, robot_goal, mode, p1, new_pos, new_vel, redraw
-):
-    """One whole simulator step in a single compiled call, writing into preallocated outputs.
+def crowd_step(p0, v, params, pos, vel, radii, goals, v_pref, obs_c, obs_r, robot_goal, mode, out, redraw):
+    """One whole simulator step in a single compiled call, writing into one preallocated array.
 
-    The robot moves ``p1 = p0 + dt v`` (``(2,)`` m, m/s; the single integrator of
-    :func:`lrmpc.sim.geometry.integrate_single_integrator`). ``mode`` 0: the humans ``pos``/``vel``
-    ``(N, 2)`` take the step of :func:`social_force_step` into ``new_pos``/``new_vel`` (unaware of
-    the robot); 1: the same with the robot at ``p0`` as an extra repelling agent (aware humans);
-    2: ``new_pos`` already holds the humans' next positions (a replay or ORCA crowd) and is only
-    read. Then the checks of :func:`step_contacts`, with the redraw indices written into
-    ``redraw`` ``(>= N,)``. ``params``: :func:`crowd_step_params`. Returns ``(min_h, hit_human,
-    hit_obstacle, reached, m)``, ``redraw[:m]`` the humans that draw a new goal."""
+    ``out`` ``(2 N + 1, 2)``: rows ``0..N-1`` the humans' new positions, ``N..2N-1`` their new
+    velocities, ``2N`` the robot's new position ``p1 = p0 + dt v`` (``(2,)`` m, m/s; the single
+    integrator of :func:`lrmpc.sim.geometry.integrate_single_integrator`). ``mode`` 0: the humans
+    ``pos``/``vel`` ``(N, 2)`` take the step of :func:`social_force_step` (unaware of the robot);
+    1: the same with the robot at ``p0`` as an extra repelling agent (aware humans); 2: the first
+    ``2 N`` rows already hold the humans' next state (a replay or ORCA crowd) and are only read.
+    Then the checks of :func:`step_contacts`, with the redraw indices written into ``redraw``
+    ``(>= N,)``. ``params``: :func:`crowd_step_params`. Returns ``(min_h, hit_human, hit_obstacle,
+    reached, m)``, ``redraw[:m]`` the humans that draw a new goal."""
+    n = pos.shape[0]
+    new_pos, new_vel, p1 = out[:n], out[n : 2 * n], out[2 * n]
     dt = params[1]
     p1[0] = p0[0] + dt * v[0]
     p1[1] = p0[1] + dt * v[1]
