@@ -313,3 +313,22 @@ def test_shipped_example_scenario_file_runs():
     for _ in range(20):
         sim.step(np.array([1.0, 0.0]))
     assert np.all(np.isfinite(sim.human_positions))
+
+
+@pytest.mark.parametrize("walls", [True, False])
+def test_social_force_humans_feel_the_arena_walls_only_when_there_are_walls(walls):
+    """A walker along the right wall, 0.35 m from it, heading straight for its goal: the wall pushes
+    it inward when the arena has walls; in open space (``walls: false``) nothing deflects it."""
+    from lrmpc.sim.scenario import scenario_from_dict
+
+    sc = scenario_from_dict({"name": "w", "walls": walls, "crowd": {"n_humans": [1, 1], "model": "sf", "aware": False}})
+    sim = CrowdSim(sc, seed=1, episode=0)
+    x = sc.arena_size[0] / 2 - 0.35
+    sim.human_positions = np.array([[x, 0.0]])
+    sim.human_velocities = np.array([[0.0, 1.0]])
+    sim.human_goals = np.array([[x, 5.0]])
+    sim.step(np.zeros(2))
+    if walls:
+        assert sim.human_positions[0, 0] < x - 1e-4
+    else:
+        assert sim.human_positions[0, 0] == pytest.approx(x, abs=1e-12)
