@@ -54,6 +54,30 @@ def add_parser(sub) -> None:
         help="candidates sampled per decision (0 = all 81; default %(default)s; use <= 4 for rollout labels, "
         "each rollout costs about 8 MPC solves)",
     )
+    _label_arguments(p)
+    _driver_arguments(p)
+    add_backend_arguments(p, default_workers=2)
+    p.set_defaults(
+        run=run,
+        interrupt_hint="finished episodes are kept: run the same command again to continue",
+        config_flags=CONFIG_FLAGS,
+    )
+
+
+#: the flags that set config fields of another name (lrmpc.cli.common.config_error_message)
+CONFIG_FLAGS = {
+    "rollout_horizon_s": "--rollout-horizon",
+    "track_s": "--rollout-horizon",
+    "continue_s": "--outcome-continue",
+    "n_rollouts": "--rollouts",
+    "w_progress": "--progress-weight",
+    "controller": "--rollout-controller",
+    "approach": "--rollout-approach",
+}
+
+
+def _label_arguments(p) -> None:
+    """The labels' options (rollout, hindsight and outcome labels)."""
     p.add_argument(
         "--collision-label",
         type=float,
@@ -112,6 +136,10 @@ def add_parser(sub) -> None:
         help="outcome labels: how the rollouts' robot closes in on the candidate, as the driver's MPC does "
         "(reaching it at the end of its horizon) or at full speed (default %(default)s)",
     )
+
+
+def _driver_arguments(p) -> None:
+    """Who drives while collecting, the features written and the sample cap."""
     p.add_argument(
         "--guide",
         choices=["goal", "multi-rrt"],
@@ -143,24 +171,6 @@ def add_parser(sub) -> None:
         default=DEFAULT_MAX_SAMPLES,
         help="keep a random subset of at most this many (default %(default)s; 0 = keep all)",
     )
-    add_backend_arguments(p, default_workers=2)
-    p.set_defaults(
-        run=run,
-        interrupt_hint="finished episodes are kept: run the same command again to continue",
-        config_flags=CONFIG_FLAGS,
-    )
-
-
-#: the flags that set config fields of another name (lrmpc.cli.common.config_error_message)
-CONFIG_FLAGS = {
-    "rollout_horizon_s": "--rollout-horizon",
-    "track_s": "--rollout-horizon",
-    "continue_s": "--outcome-continue",
-    "n_rollouts": "--rollouts",
-    "w_progress": "--progress-weight",
-    "controller": "--rollout-controller",
-    "approach": "--rollout-approach",
-}
 
 
 def run(args) -> int:

@@ -72,6 +72,13 @@ def add_parser(sub) -> None:
         default=TrainConfig.patience,
         help="early stopping: epochs without a validation gain (default %(default)s)",
     )
+    _loss_arguments(p)
+    _threshold_arguments(p)
+    p.set_defaults(run=run)
+
+
+def _loss_arguments(p) -> None:
+    """The loss's options (spread, beta-NLL, ranking) and how the rows are read."""
     p.add_argument(
         "--no-spread",
         action="store_true",
@@ -106,6 +113,10 @@ def add_parser(sub) -> None:
         "not with --rank-weight)",
     )
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+
+
+def _threshold_arguments(p) -> None:
+    """The uncertainty filters' thresholds stored in the checkpoint."""
     p.add_argument(
         "--jrd-threshold",
         type=float,
@@ -122,7 +133,6 @@ def add_parser(sub) -> None:
         help="aleatoric threshold mu_bar stored (default: p95 of the validation worst-case CVaR of "
         "non-colliding candidates)",
     )
-    p.set_defaults(run=run)
 
 
 def run(args) -> int:

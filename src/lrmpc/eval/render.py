@@ -19,74 +19,42 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.collections import EllipseCollection, LineCollection
+from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Circle, Rectangle
+from matplotlib.patches import Circle
 
-from lrmpc.eval.episode import EpisodeTrace, explanation_points
-from lrmpc.io import atomic_path
-
-ROBOT_COLOR = "#f2c14e"  # yellow, as in the paper's Fig. 9
-GOAL_COLOR = "#d62728"
-VISIBLE_COLOR = "#2ca02c"  # humans inside the sensing range (green in Fig. 9)
-HIDDEN_COLOR = "#d62728"  # humans outside it (red in Fig. 9)
-OBSTACLE_COLOR = "#9e9e9e"
-CANDIDATE_COLOR = "#ff7f0e"
-REJECTED_COLOR = "#8c8c8c"
-CHOSEN_COLOR = "#00a651"
-GLOBAL_PATH_COLOR = "#1f77b4"
-PREDICTED_COLOR = "#00a651"
-
-# explanation entries the animation draws (others, such as ORCA's "preferred_velocity", are ignored)
-EXPLANATION_KEYS = ("candidates", "rejected", "chosen", "global_path", "predicted_trajectory")
-
-
-def _new_figure(figsize: tuple[float, float], dpi: float, layout: str | None = None) -> Figure:
-    fig = Figure(figsize=figsize, dpi=dpi, layout=layout)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig: Figure, path: str | os.PathLike, **kwargs) -> Path:
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", **kwargs)
-    return path
-
-
-def _draw_world(ax, trace: EpisodeTrace, *, goal_size: float = 14.0) -> None:
-    """Arena bounds, static obstacles and the goal; equal aspect, limits at the arena."""
-    w, h = trace.scenario.arena_size
-    ax.add_patch(Rectangle((-w / 2, -h / 2), w, h, fill=False, lw=0.8, ec="0.3"))
-    for c, r in zip(trace.obstacle_centers, trace.obstacle_radii):
-        ax.add_patch(Circle(tuple(c), float(r), fc=OBSTACLE_COLOR, ec="0.35", lw=0.6, zorder=2))
-    ax.plot(*trace.robot_goal, marker="*", ms=goal_size, color=GOAL_COLOR, mec="k", mew=0.4, ls="none", zorder=6)
-    margin = 0.5
-    ax.set_xlim(-w / 2 - margin, w / 2 + margin)
-    ax.set_ylim(-h / 2 - margin, h / 2 + margin)
-    ax.set_aspect("equal")
-
-
-def _bare(ax) -> None:
-    """No ticks and no axes frame (the arena rectangle is the frame)."""
-    ax.set_xticks([])
-    ax.set_yticks([])
-    for spine in ax.spines.values():
-        spine.set_visible(False)
-
-
-def _outcome_text(trace: EpisodeTrace) -> str:
-    text = f"{trace.outcome} after {trace.time_s:.1f} s"
-    if trace.outcome == "collision" and trace.collision_kind:
-        text = f"{trace.outcome} ({trace.collision_kind}) after {trace.time_s:.1f} s"
-    return text
-
-
-def path_length(trace: EpisodeTrace) -> float:
-    """Length (m) of the robot's path."""
-    return float(np.linalg.norm(np.diff(trace.robot_positions, axis=0), axis=1).sum())
+from lrmpc.eval.animation import (  # noqa: F401  (re-exported)
+    LONG_SIDE_PX,
+    VIDEO_FORMATS,
+    animate_episode,
+    animation_layout,
+    frame_indices,
+    require_ffmpeg,
+)
+from lrmpc.eval.drawing import (  # noqa: F401  (re-exported)
+    CANDIDATE_COLOR,
+    CHOSEN_COLOR,
+    EXPLANATION_KEYS,
+    GLOBAL_PATH_COLOR,
+    GOAL_COLOR,
+    HIDDEN_COLOR,
+    OBSTACLE_COLOR,
+    PREDICTED_COLOR,
+    REJECTED_COLOR,
+    ROBOT_COLOR,
+    VISIBLE_COLOR,
+    _bare,
+    _discs,
+    _draw_world,
+    _fit,
+    _new_figure,
+    _outcome_text,
+    _save,
+    arena_extent,
+    path_length,
+)
+from lrmpc.eval.episode import EpisodeTrace
 
 
 def draw_trajectory(
@@ -162,258 +130,6 @@ def trajectory_figure(trace: EpisodeTrace, *, long_side_in: float = 7.0, dpi: fl
         fontsize=10,
     )
     return fig
-
-
-def _discs(centers, radii, ax, colors, **kwargs) -> EllipseCollection:
-    """Circles with radii in data units (one collection: cheap to move every frame)."""
-    d = 2.0 * np.broadcast_to(np.asarray(radii, float), (len(centers),))
-    return EllipseCollection(
-        d,
-        d,
-        np.zeros(len(d)),
-        units="xy",
-        offsets=np.asarray(centers, float).reshape(-1, 2),
-        offset_transform=ax.transData,
-        facecolors=colors,
-        edgecolors="k",
-        linewidths=0.4,
-        **kwargs,
-    )
-
-
-def frame_indices(n_states: int, max_frames: int) -> np.ndarray:
-    """At most ``max_frames`` state indices spread evenly over ``0 .. n_states - 1``, both ends included."""
-    if n_states <= 0:
-        return np.zeros(0, dtype=int)
-    n = int(max(2, min(n_states, max_frames)))
-    return np.unique(np.linspace(0, n_states - 1, n).round().astype(int))
-
-
-def _split_candidates(expl: Mapping) -> tuple[np.ndarray, np.ndarray]:
-    """(kept, rejected) candidate waypoints of one explanation."""
-    cand = explanation_points(expl, "candidates")
-    rejected = expl.get("rejected")
-    if rejected is None or len(cand) == 0:
-        return cand, np.empty((0, 2))
-    mask = np.asarray(rejected, dtype=bool).reshape(-1)
-    if mask.shape[0] != cand.shape[0]:
-        return cand, np.empty((0, 2))
-    return cand[~mask], cand[mask]
-
-
-VIDEO_FORMATS = ("gif", "mp4")
-LONG_SIDE_PX = 800  # default long side (pixels) of an animation frame
-
-
-def arena_extent(trace: EpisodeTrace, margin: float = 0.5) -> tuple[float, float]:
-    """Width and height (m) of what a drawing shows: the arena plus ``margin`` on every side."""
-    w, h = trace.scenario.arena_size
-    return w + 2 * margin, h + 2 * margin
-
-
-def _fit(extent: tuple[float, float], long_side: float) -> tuple[float, float]:
-    """``(width, height)`` with the aspect ratio of ``extent`` and the longer one equal to ``long_side``."""
-    w, h = extent
-    return (long_side, long_side * h / w) if w >= h else (long_side * w / h, long_side)
-
-
-def animation_layout(trace: EpisodeTrace, long_side_px: int = LONG_SIDE_PX, dpi: float = 100.0):
-    """Pixel size ``(width, height)`` of the animation's frames and the axes rectangle (figure fractions).
-
-    The arena's axes get ``long_side_px`` on their longer side and keep its aspect ratio; a header
-    strip above them holds the title, the clock and the outcome, a strip below the legend, so
-    nothing is drawn over the arena. Both sizes are even (H.264 needs it)."""
-    aw, ah = _fit(arena_extent(trace), long_side_px)
-    ah = max(ah, 2.5 * dpi)  # very wide arenas: at least 2.5 in of map (aspect kept by set_aspect)
-    aw = max(aw, 2.5 * dpi)
-    width = max(aw, 6.0 * dpi)  # room for the title and the legend
-    ncol = 6 if width >= 7.5 * dpi else 3
-    top, bottom = 0.75 * dpi, (0.45 if ncol == 6 else 0.75) * dpi
-    height = ah + top + bottom
-    width_px, height_px = 2 * round(width / 2), 2 * round(height / 2)
-    rect = ((width_px - aw) / 2 / width_px, bottom / height_px, aw / width_px, ah / height_px)
-    return (width_px, height_px), rect, ncol
-
-
-def _legend_handles(has_expl: bool) -> list[Line2D]:
-    handles = [
-        Line2D([], [], marker="o", ms=8, color=ROBOT_COLOR, mec="k", ls="none", label="robot"),
-        Line2D([], [], marker="*", ms=10, color=GOAL_COLOR, mec="k", mew=0.4, ls="none", label="goal"),
-        Line2D([], [], color="0.3", ls="--", label="sensing range"),
-        Line2D([], [], marker="o", ms=7, color=VISIBLE_COLOR, mec="k", ls="none", label="human, sensed"),
-        Line2D([], [], marker="o", ms=7, color=HIDDEN_COLOR, mec="k", ls="none", label="human, not sensed"),
-        Line2D([], [], marker="o", ms=8, color=OBSTACLE_COLOR, ls="none", label="obstacle"),
-    ]
-    if has_expl:
-        handles += [
-            Line2D([], [], marker="o", ms=5, color=CANDIDATE_COLOR, ls="none", label="candidates"),
-            Line2D([], [], marker="x", ms=6, color=REJECTED_COLOR, ls="none", label="rejected"),
-            Line2D([], [], marker="D", ms=6, color=CHOSEN_COLOR, mec="k", ls="none", label="chosen"),
-            Line2D([], [], color=GLOBAL_PATH_COLOR, lw=1.6, label="global path"),
-            Line2D([], [], color=PREDICTED_COLOR, lw=1.6, ls="--", label="MPC plan"),
-        ]
-    return handles
-
-
-def animate_episode(
-    trace: EpisodeTrace,
-    path: str | os.PathLike,
-    *,
-    fps: float = 10.0,
-    max_frames: int = 200,
-    trail_s: float = 3.0,
-    long_side_px: int = LONG_SIDE_PX,
-    figsize: tuple[float, float] | None = None,
-    dpi: float = 100.0,
-) -> Path:
-    """Write an animation of the episode to ``path`` (GIF or MP4, from the suffix) and return the path.
-
-    Frames keep the arena's aspect ratio with ``long_side_px`` pixels on the map's longer side
-    (:func:`animation_layout`; ``figsize`` in inches, if given, sets that long side to
-    ``max(figsize) * dpi`` instead), with the title, clock, outcome and legend outside the map.
-    At most ``max_frames`` frames, spread evenly over the episode (the last state always shown and
-    held for about a second). Each frame: robot disc with its sensing circle, goal, static
-    obstacles, humans coloured by whether the robot senses them (``trace.visible``), trails of the
-    last ``trail_s`` seconds, and (when the trace holds explanations) the planner's candidates,
-    rejected candidates, chosen waypoint, global path and MPC predicted trajectory.
-
-    MP4 is H.264 through imageio's ffmpeg plugin (``pip install 'lrmpc[video]'``; its wheel ships
-    ffmpeg); a missing plugin raises ``ImportError`` naming it before anything is drawn.
-    """
-    path = Path(path)
-    fmt = path.suffix.lower().lstrip(".")
-    if fmt not in VIDEO_FORMATS:
-        raise ValueError(
-            f"animation format must be one of {', '.join(VIDEO_FORMATS)} (from the suffix), got {path.name}"
-        )
-    if fmt == "mp4":
-        require_ffmpeg()
-    if figsize is not None:
-        long_side_px = int(round(max(figsize) * dpi))
-    (width_px, height_px), rect, ncol = animation_layout(trace, long_side_px, dpi)
-    fig = _new_figure((width_px / dpi, height_px / dpi), dpi)
-    scale = min(1.0, max(0.6, long_side_px / LONG_SIDE_PX))  # fonts follow the frame size, never tiny
-    ax = fig.add_axes(rect)
-    _bare(ax)
-    _draw_world(ax, trace, goal_size=16.0 * scale)
-    rp, hp, vis = trace.robot_positions, trace.human_positions, trace.visible
-    n_states = len(rp)
-    frames = frame_indices(n_states, max_frames)
-    trail = max(1, int(round(trail_s / trace.dt)))
-    sensing = trace.scenario.robot.sensing_range
-    explanations = trace.explanations or []
-    has_expl = any(isinstance(e, Mapping) and any(k in e for k in EXPLANATION_KEYS) for e in explanations)
-
-    robot_trail = ax.plot([], [], color=ROBOT_COLOR, lw=2.0, zorder=3)[0]
-    human_trails = LineCollection([], colors="0.5", lw=0.9, alpha=0.6, zorder=2)
-    ax.add_collection(human_trails)
-    humans = _discs(hp[0], trace.human_radii, ax, HIDDEN_COLOR, zorder=4)
-    ax.add_collection(humans)
-    sensing_circle = Circle(tuple(rp[0]), sensing, fill=False, ls="--", lw=1.0, ec="0.3", zorder=3)
-    robot = Circle(tuple(rp[0]), trace.robot_radius, fc=ROBOT_COLOR, ec="k", lw=0.8, zorder=6)
-    ax.add_patch(sensing_circle)
-    ax.add_patch(robot)
-    global_path = ax.plot([], [], color=GLOBAL_PATH_COLOR, lw=1.6, zorder=3)[0]
-    predicted = ax.plot([], [], color=PREDICTED_COLOR, lw=1.6, ls="--", zorder=5)[0]
-    candidates = ax.scatter([], [], s=16 * scale, c=CANDIDATE_COLOR, zorder=5)
-    rejected = ax.scatter([], [], s=22 * scale, c=REJECTED_COLOR, marker="x", linewidths=1.0, zorder=5)
-    chosen = ax.scatter([], [], s=70 * scale, c=CHOSEN_COLOR, marker="D", edgecolors="k", linewidths=0.6, zorder=7)
-    title_y, clock_y = 1.0 - 0.22 * dpi / height_px, 1.0 - 0.55 * dpi / height_px  # in the header strip
-    fig.text(
-        0.5, title_y, f"{trace.method} in {trace.scenario.name} (seed {trace.seed}, ep {trace.episode})",
-        ha="center", va="center", fontsize=13 * scale, weight="bold",
-    )  # fmt: skip
-    clock = fig.text(0.03, clock_y, "", ha="left", va="center", fontsize=12 * scale, family="monospace")
-    status = fig.text(0.97, clock_y, "", ha="right", va="center", fontsize=12 * scale)
-    fig.legend(
-        handles=_legend_handles(has_expl),
-        loc="lower center",
-        ncol=ncol if not has_expl else max(ncol, 6) if ncol == 6 else 4,
-        fontsize=9.5 * scale,
-        frameon=False,
-        handlelength=1.4,
-        columnspacing=1.0,
-        borderaxespad=0.2,
-    )
-
-    def update(i: int) -> None:
-        lo = max(0, i - trail)
-        robot.center = tuple(rp[i])
-        sensing_circle.center = tuple(rp[i])
-        robot_trail.set_data(rp[: i + 1, 0], rp[: i + 1, 1])
-        if trace.n_humans:
-            humans.set_offsets(hp[i])
-            humans.set_facecolor(np.where(vis[i], VISIBLE_COLOR, HIDDEN_COLOR))
-            human_trails.set_segments(list(hp[lo : i + 1].transpose(1, 0, 2)))
-        expl = explanations[i] if i < len(explanations) and isinstance(explanations[i], Mapping) else {}
-        kept, rej = _split_candidates(expl)
-        candidates.set_offsets(kept)
-        rejected.set_offsets(rej)
-        chosen.set_offsets(explanation_points(expl, "chosen"))
-        gp = explanation_points(expl, "global_path")
-        global_path.set_data(gp[:, 0], gp[:, 1])
-        pt = explanation_points(expl, "predicted_trajectory")
-        if len(pt):
-            pt = np.vstack([rp[i], pt])
-        predicted.set_data(pt[:, 0], pt[:, 1])
-        clock.set_text(f"t = {i * trace.dt:5.1f} s")
-        status.set_text(_outcome_text(trace) if i == n_states - 1 else "")
-
-    hold = int(round(fps))  # hold the last frame for about a second so the outcome can be read
-    sequence = [int(i) for i in frames] + [int(frames[-1])] * hold if len(frames) else []
-
-    # blitting: the static part (arena, obstacles, goal, title, legend) is drawn once; each frame
-    # restores it and draws only the moving artists, in z order
-    moving = [robot_trail, human_trails, humans, sensing_circle, robot, global_path, predicted]
-    moving += [candidates, rejected, chosen]
-    moving.sort(key=lambda a: a.get_zorder())
-    for artist in [*moving, clock, status]:
-        artist.set_animated(True)
-    fig.canvas.draw()
-    background = fig.canvas.copy_from_bbox(fig.bbox)
-
-    def rendered():
-        for i in sequence:
-            update(i)
-            fig.canvas.restore_region(background)
-            for artist in moving:
-                ax.draw_artist(artist)
-            fig.draw_artist(clock)
-            fig.draw_artist(status)
-            yield np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
-
-    with atomic_path(path) as tmp:
-        (_write_mp4 if fmt == "mp4" else _write_gif)(tmp, rendered(), fps)
-    return path
-
-
-def _write_gif(path: Path, frames, fps: float) -> None:
-    from PIL import Image
-
-    frames = list(frames)
-    # one palette for the whole animation, from the first, middle and last frames (no flicker)
-    sample = np.concatenate([frames[0], frames[len(frames) // 2], frames[-1]], axis=0)
-    palette = Image.fromarray(sample).quantize(colors=255, method=Image.Quantize.MEDIANCUT)
-    images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
-    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0)
-
-
-def require_ffmpeg() -> None:
-    """Raise ``ImportError`` naming the extra when imageio's ffmpeg plugin is not installed."""
-    import importlib.util
-
-    if importlib.util.find_spec("imageio_ffmpeg") is None or importlib.util.find_spec("imageio") is None:
-        raise ImportError("MP4 output needs imageio and imageio-ffmpeg: pip install 'lrmpc[video]'")
-
-
-def _write_mp4(path: Path, frames, fps: float) -> None:
-    import imageio.v2 as imageio
-
-    with imageio.get_writer(
-        path, format="FFMPEG", fps=fps, codec="libx264", quality=8, macro_block_size=2, ffmpeg_log_level="error"
-    ) as writer:
-        for frame in frames:
-            writer.append_data(frame)
 
 
 def _snapshot(ax, trace: EpisodeTrace, i: int, *, trail_s: float = 3.0, numbers: bool = True) -> None:

@@ -44,19 +44,17 @@ died (either backend) is re-run up to ``max_retries`` times and then written as 
 from __future__ import annotations
 
 import contextlib
-import datetime as _dt
 import json
 import math
 import time
-import traceback
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lrmpc.eval.episode_task import RELIABILITY_FIELDS, error_record, reliability_fields, run_one  # noqa: F401
 from lrmpc.eval.executors import (
     BACKENDS,
     DEFAULT_MAX_RETRIES,
-    START_METHOD,
     PoolBroken,
     check_backend,
     is_worker_death,
@@ -72,27 +70,11 @@ from lrmpc.eval.records import (
     record_key,
     record_line,
 )
-from lrmpc.io import provenance, write_atomic
+from lrmpc.eval.run_config import check_resume_config, resolved_config  # noqa: F401  (re-exported)
+from lrmpc.io import write_atomic
 from lrmpc.sim.faults import NO_FAULTS, ObservationFaults
 
 LOCK_FILE = ".lock"
-
-
-#: Fields every record gets from the run's reliability settings and the episode's guard and injector.
-RELIABILITY_FIELDS: tuple[str, ...] = (
-    "obs_noise",
-    "obs_noise_mode",
-    "dropout",
-    "latency_steps",
-    "glitch",
-    "decision_budget_ms",
-    "n_nonfinite_observations",
-    "n_planner_errors",
-    "n_invalid_actions",
-    "n_over_budget",
-    "n_dropped_detections",
-    "planner_error",
-)
 
 
 class BenchmarkError(ValueError):
@@ -248,158 +230,6 @@ def plan_benchmark(
         decision_budget_ms=decision_budget_ms,
         method_overrides={m: dict(o) for m, o in overrides.items() if o},
     )
-
-
-# --------------------------------------------------------------------------------------------------
-# One episode (runs in a worker process or in-process)
-
-
-def run_one(
-    method: str,
-    scenario,
-    seed: int,
-    episode: int,
-    faults: dict | None = None,
-    decision_budget_ms: float | None = None,
-    overrides: dict | None = None,
-    spec=None,
-) -> dict:
-    """The record of episode ``episode`` of ``method`` in ``scenario`` (with observation ``faults``, a dict
-    of :class:`~lrmpc.sim.faults.ObservationFaults`, and the guard's ``decision_budget_ms``); an
-    ``outcome: "error"`` record (with ``error`` and ``traceback``) if anything raises outside the
-    planner's decisions (which the guard turns into fallbacks). ``spec``: the method's
-    :class:`~lrmpc.planning.registry.PlannerSpec` when it was registered at run time in the parent
-    process (:func:`~lrmpc.planning.registry.shipped_spec`). Never raises an ``Exception``."""
-    try:
-        from lrmpc.eval.episode import run_episode
-        from lrmpc.eval.metrics import episode_record
-        from lrmpc.planning.registry import adopt, make_planner
-
-        adopt(spec)
-
-        obs_faults = ObservationFaults.from_dict(faults)
-        trace = run_episode(
-            make_planner(method, **(overrides or {})),
-            scenario,
-            seed=seed,
-            episode=episode,
-            faults=obs_faults,
-            decision_budget_ms=decision_budget_ms,
-        )
-        record = dict(episode_record(trace))
-        record.update(reliability_fields(trace))
-    except Exception as exc:
-        return error_record(method, scenario.name, episode, seed, exc)
-    # the run's key: the registry name (the planner's own, given at construction), the scenario asked for
-    record.update(scenario=scenario.name, episode=episode, seed=seed)
-    return record
-
-
-def reliability_fields(trace) -> dict:
-    """The :data:`RELIABILITY_FIELDS` of one episode trace."""
-    f, g, c = trace.faults, trace.guard_counts, trace.fault_counts
-    return {
-        "obs_noise": float(f.get("noise_sigma", 0.0)),
-        "obs_noise_mode": str(f.get("noise_mode", "relative")),
-        "dropout": float(f.get("dropout", 0.0)),
-        "latency_steps": int(f.get("latency_steps", 0)),
-        "glitch": float(f.get("glitch", 0.0)),
-        "decision_budget_ms": trace.decision_budget_ms,
-        "n_nonfinite_observations": int(g.get("nonfinite_observation", 0)),
-        "n_planner_errors": int(g.get("planner_error", 0)),
-        "n_invalid_actions": int(g.get("invalid_action", 0)),
-        "n_over_budget": int(g.get("over_budget", 0)),
-        "n_dropped_detections": int(c.get("dropped", 0)),
-        "planner_error": trace.planner_error,
-    }
-
-
-def error_record(method: str, scenario: str, episode: int, seed: int, exc: BaseException) -> dict:
-    """The record of an episode that raised ``exc``."""
-    tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
-    return {
-        "method": method,
-        "scenario": scenario,
-        "episode": episode,
-        "seed": seed,
-        "outcome": "error",
-        "error": f"{type(exc).__name__}: {exc}",
-        "traceback": tb[-4000:],
-    }
-
-
-# --------------------------------------------------------------------------------------------------
-# Files
-
-
-# --------------------------------------------------------------------------------------------------
-# Configuration
-
-
-def resolved_config(plan: BenchmarkPlan) -> dict:
-    """What ``config.json`` holds: the run's identity plus episodes, workers, versions and start time."""
-    return {
-        **plan.identity(),
-        "episodes": plan.episodes,
-        "workers": plan.workers,
-        **provenance(),
-        "start_method": START_METHOD,
-        "backend": {"name": plan.backend, **({"address": plan.address} if plan.backend == "ray" else {})},
-        "start_time": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-    }
-
-
-def _differences(stored: dict, current: dict, prefix: str = "") -> list[str]:
-    """Dotted paths where two JSON-like values differ."""
-    if isinstance(stored, dict) and isinstance(current, dict):
-        diffs = []
-        for key in list(stored) + [k for k in current if k not in stored]:
-            if key not in stored:
-                diffs.append(f"{prefix}{key} (not in the stored run)")
-            elif key not in current:
-                diffs.append(f"{prefix}{key} (only in the stored run)")
-            else:
-                diffs.extend(_differences(stored[key], current[key], f"{prefix}{key}."))
-        return diffs
-    if isinstance(stored, (list, tuple)) and isinstance(current, (list, tuple)) and len(stored) == len(current):
-        return [d for i, (a, b) in enumerate(zip(stored, current)) for d in _differences(a, b, f"{prefix}{i}.")]
-    if _json_equal(stored, current):
-        return []
-    return [f"{prefix.rstrip('.')} (stored {stored!r}, now {current!r})"]
-
-
-def _json_equal(a, b) -> bool:
-    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
-        return True
-    return a == b
-
-
-def check_resume_config(stored: dict, plan: BenchmarkPlan) -> list[str]:
-    """Why ``plan`` cannot continue the run stored as ``stored`` (empty list: it can)."""
-    current = json.loads(dump_json(plan.identity()))
-    problems = []
-    # the same methods and scenarios in another order are the same run (records are keyed by name)
-    if set(stored.get("methods", {})) != set(current["methods"]):
-        problems.append(f"methods: stored {','.join(stored.get('methods', {}))}, now {','.join(current['methods'])}")
-    else:
-        problems += [f"method setting {d}" for d in _differences(stored["methods"], current["methods"])]
-    if set(stored.get("scenarios", {})) != set(current["scenarios"]):
-        problems.append(
-            f"scenarios: stored {','.join(stored.get('scenarios', {}))}, now {','.join(current['scenarios'])}"
-        )
-    else:
-        problems += [f"scenario definition {d}" for d in _differences(stored["scenarios"], current["scenarios"])]
-    if stored.get("seed") != current["seed"]:
-        problems.append(f"seed: stored {stored.get('seed')}, now {current['seed']}")
-    stored_faults = stored.get("faults", NO_FAULTS.to_dict())  # a run stored without faults had none
-    problems += [f"fault setting {d}" for d in _differences(stored_faults, current["faults"])]
-    if not _json_equal(stored.get("decision_budget_ms"), current["decision_budget_ms"]):
-        problems.append(
-            f"decision_budget_ms: stored {stored.get('decision_budget_ms')}, now {current['decision_budget_ms']}"
-        )
-    if isinstance(stored.get("episodes"), int) and plan.episodes < stored["episodes"]:
-        problems.append(f"episodes: stored {stored['episodes']}, now {plan.episodes} (can only grow)")
-    return problems
 
 
 # --------------------------------------------------------------------------------------------------

@@ -114,7 +114,6 @@ def write_report_md(ctx: Context, *, invocation_wall: float) -> Path:
     methods = [m for m in c.methods]
     scenarios = list(c.scenarios)
     fig = json.loads((out / "report" / "figures.json").read_text(encoding="utf-8"))
-    train_m = ctx.manifests.get("train") or read_manifest(out / "train") or {}
     collect_m = ctx.manifests.get("collect") or read_manifest(out / "collect") or {}
     lines = [
         "# LR-MPC paper reproduction (`lrmpc reproduce`)",
@@ -135,13 +134,7 @@ def write_report_md(ctx: Context, *, invocation_wall: float) -> Path:
         "## Stages: wall time and share",
         "",
     ]
-    total = sum(float(v.get("total_wall_s") or 0.0) for v in stages.values())
-    body = []
-    for name, v in stages.items():
-        t = float(v.get("total_wall_s") or 0.0)
-        body.append([name, v["status"], f"{t:.1f}", f"{100 * t / total:.1f}%" if total else "—", f"{v['wall_s']:.1f}"])
-    body.append(["total", "", f"{total:.1f}", "100%", f"{invocation_wall:.1f}"])
-    lines += _md_table(["Stage", "this invocation", "wall s (all attempts)", "share", "wall s this invocation"], body)
+    lines += _stage_table(stages, invocation_wall)
     lines += [
         "",
         "A skipped stage's time is the one measured when it ran. The report stage is timed up to writing "
@@ -174,10 +167,28 @@ def write_report_md(ctx: Context, *, invocation_wall: float) -> Path:
         "",
     ]
     lines += fallback_table(records, methods, scenarios)
-    summary = ((train_m.get("config") or {}), _checkpoint_summary(out / "train" / CHECKPOINT))
+    lines += _penn_lines(out, collect_m)
+    lines += _figure_lines(fig)
+    return write_atomic(out / REPORT_FILE, "\n".join(lines) + "\n")
+
+
+def _stage_table(stages: dict, invocation_wall: float) -> list[str]:
+    """Every stage's status and wall time (all attempts, share, this invocation)."""
+    total = sum(float(v.get("total_wall_s") or 0.0) for v in stages.values())
+    body = []
+    for name, v in stages.items():
+        t = float(v.get("total_wall_s") or 0.0)
+        body.append([name, v["status"], f"{t:.1f}", f"{100 * t / total:.1f}%" if total else "—", f"{v['wall_s']:.1f}"])
+    body.append(["total", "", f"{total:.1f}", "100%", f"{invocation_wall:.1f}"])
+    return _md_table(["Stage", "this invocation", "wall s (all attempts)", "share", "wall s this invocation"], body)
+
+
+def _penn_lines(out: Path, collect_m: dict) -> list[str]:
+    """The PENN section: its dataset, epochs, validation NLL, thresholds and learning curve."""
+    lines: list[str] = []
     lines += ["", "## PENN learning curve", ""]
     stats = (collect_m.get("config") or {}).get("collect_config")
-    ckpt = summary[1]
+    ckpt = _checkpoint_summary(out / "train" / CHECKPOINT)
     if ckpt:
         s, th = ckpt["summary"], ckpt["thresholds"]
         lines += [
@@ -190,6 +201,12 @@ def write_report_md(ctx: Context, *, invocation_wall: float) -> Path:
             "",
         ]
     lines += ["![PENN learning curve](train/penn.curve.png)", ""]
+    return lines
+
+
+def _figure_lines(fig: dict) -> list[str]:
+    """Fig. 9 and the animation (``figures.json``'s record of them)."""
+    lines: list[str] = []
     lines += [
         f"## Fig. 9: the five methods on one {fig['scenario']} episode",
         "",
@@ -209,7 +226,7 @@ def write_report_md(ctx: Context, *, invocation_wall: float) -> Path:
         f"![{fig['gif_method']} animation](report/{fig['gif']})",
         "",
     ]
-    return write_atomic(out / REPORT_FILE, "\n".join(lines) + "\n")
+    return lines
 
 
 def _checkpoint_summary(path: Path) -> dict | None:
