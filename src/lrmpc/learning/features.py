@@ -296,6 +296,76 @@ def _fill_cv_clearance(pos, radius, h_pos, h_vel, h_rad, cands, view, seen, v_ma
 
 
 @numba.njit(cache=True)
+def _frame_axis(pos, goal, guide):
+    """The guide frame's x-axis ``(ax, ay)``: towards the guide waypoint, else the goal, else the world's x."""
+    ax, ay = guide[0] - pos[0], guide[1] - pos[1]
+    n = math.hypot(ax, ay)
+    if n <= 1e-9:
+        ax, ay = goal[0] - pos[0], goal[1] - pos[1]
+        n = math.hypot(ax, ay)
+    if n > 1e-9:
+        return ax / n, ay / n
+    return 1.0, 0.0
+
+
+@numba.njit(cache=True)
+def _segment_gaps(rx, ry, all_pos, all_reach, n_all, view, gaps, dots):
+    """The surface gaps of the move ``0 -> r`` to the first ``n_all`` discs (``gaps``, capped at
+    ``view``; ``dots`` the products ``r . c``); returns the smallest (``view`` with none). The point of
+    the move closest to ``c`` is ``s* r``, ``s* = clip(c.r / |r|^2, 0, 1)``, at ``|s* r - c|^2 =
+    |c|^2 - s* (2 c.r - s* |r|^2)``."""
+    mm = rx * rx + ry * ry
+    min_gap = view
+    for i in range(n_all):
+        cx, cy = all_pos[i, 0], all_pos[i, 1]
+        dot = rx * cx + ry * cy
+        dots[i] = dot
+        s = min(max(dot / max(mm, 1e-18), 0.0), 1.0) if mm > 1e-18 else 0.0
+        g = min(math.sqrt(max(cx * cx + cy * cy - s * (2.0 * dot - s * mm), 0.0)) - all_reach[i], view)
+        gaps[i] = g
+        min_gap = min(min_gap, g)  # each gap is capped at R: R with nothing sensed
+    return min_gap
+
+
+@numba.njit(cache=True)
+def _flow(n_h, flow_samples, p2, dots, hv, ux, uy):
+    """``cand_flow``: the mean of ``exp(-cos)`` to the velocity of the human nearest to each of
+    ``flow_samples`` points of the move (1 without humans)."""
+    if n_h == 0:
+        return 1.0
+    acc = 0.0
+    for k in range(1, flow_samples + 1):
+        # q = s r, s = k / S: |q - p|^2 = |p|^2 - 2 s p.r + s^2 |r|^2, the last term the same for all
+        two_s = 2.0 * (k / flow_samples)
+        j, best_d2 = 0, np.inf
+        for i in range(n_h):
+            d2 = p2[i] - two_s * dots[i]
+            if d2 < best_d2:
+                j, best_d2 = i, d2
+        speed = math.sqrt(hv[j, 0] * hv[j, 0] + hv[j, 1] * hv[j, 1])
+        cos = (hv[j, 0] * ux + hv[j, 1] * uy) / max(speed, 1e-9) if speed > 1e-6 else 0.0
+        acc += math.exp(-cos)
+    return acc / flow_samples
+
+
+@numba.njit(cache=True)
+def _human_slots(row, c_hum, k_humans, near, all_pos, hv, dist, all_reach, gaps, vdir, ux, uy, view):
+    """The ``k_humans`` human blocks of one row from column ``c_hum``, nearest first (module
+    docstring: a missing human's block is 0 but its ``seg_gap``, which is ``view``)."""
+    n_near = near.shape[0]
+    for j in range(k_humans):
+        c = c_hum + _LAYOUT[2] * j
+        if j < n_near:
+            i = near[j]
+            row[c], row[c + 1], row[c + 2], row[c + 3] = all_pos[i, 0], all_pos[i, 1], hv[i, 0], hv[i, 1]
+            row[c + 4], row[c + 5] = dist[i] - all_reach[i], 1.0
+            row[c + 6], row[c + 7] = gaps[i], ux * vdir[j, 0] + uy * vdir[j, 1]
+        else:
+            row[c : c + 8] = 0.0
+            row[c + 6] = view
+
+
+@numba.njit(cache=True)
 def _fill_features(
     pos, vel, radius, goal, guide, h_pos, h_vel, h_rad, o_cen, o_rad, cands, k_humans, view, seen, flow_samples,
     v_max, cv_horizon, out,
@@ -308,16 +378,7 @@ def _fill_features(
     ``flow_samples`` points per move for ``cand_flow``; ``v_max`` (m/s) and ``cv_horizon`` (s) of the
     constant-velocity closest approach, whose columns (version 5) are written when
     ``cv_horizon > 0`` (``D = 22 + 9 k_humans``, else ``20 + 8 k_humans``)."""
-    # the guide frame: x-axis towards the guide waypoint, else towards the goal, else the world's x
-    ax, ay = guide[0] - pos[0], guide[1] - pos[1]
-    n = math.hypot(ax, ay)
-    if n <= 1e-9:
-        ax, ay = goal[0] - pos[0], goal[1] - pos[1]
-        n = math.hypot(ax, ay)
-    if n > 1e-9:
-        ax, ay = ax / n, ay / n
-    else:
-        ax, ay = 1.0, 0.0
+    ax, ay = _frame_axis(pos, goal, guide)
     vx, vy = _to_frame(ax, ay, vel[0], vel[1])
     gx, gy = _to_frame(ax, ay, guide[0] - pos[0], guide[1] - pos[1])
     qx, qy = _to_frame(ax, ay, goal[0] - pos[0], goal[1] - pos[1])
@@ -381,48 +442,15 @@ def _fill_features(
             ux, uy, ccos, csin = 0.0, 0.0, 1.0, 0.0
         # segment gaps: the point of the move 0 -> r closest to c is s* r, s* = clip(c.r / |r|^2, 0, 1),
         # at |s* r - c|^2 = |c|^2 - s* (2 c.r - s* |r|^2)
-        mm = rx * rx + ry * ry
-        min_gap = view
-        for i in range(n_all):
-            cx, cy = all_pos[i, 0], all_pos[i, 1]
-            dot = rx * cx + ry * cy
-            dots[i] = dot
-            s = min(max(dot / max(mm, 1e-18), 0.0), 1.0) if mm > 1e-18 else 0.0
-            g = min(math.sqrt(max(cx * cx + cy * cy - s * (2.0 * dot - s * mm), 0.0)) - all_reach[i], view)
-            gaps[i] = g
-            min_gap = min(min_gap, g)  # each gap is capped at R: R with nothing sensed
-        # cand_flow: mean of exp(-cos) to the velocity of the human nearest to each sampled point
-        flow = 1.0
-        if n_h > 0:
-            acc = 0.0
-            for k in range(1, flow_samples + 1):
-                # q = s r, s = k / S: |q - p|^2 = |p|^2 - 2 s p.r + s^2 |r|^2, the last term the same for all
-                two_s = 2.0 * (k / flow_samples)
-                j, best_d2 = 0, np.inf
-                for i in range(n_h):
-                    d2 = p2[i] - two_s * dots[i]
-                    if d2 < best_d2:
-                        j, best_d2 = i, d2
-                speed = math.sqrt(hv[j, 0] * hv[j, 0] + hv[j, 1] * hv[j, 1])
-                cos = (hv[j, 0] * ux + hv[j, 1] * uy) / max(speed, 1e-9) if speed > 1e-6 else 0.0
-                acc += math.exp(-cos)
-            flow = acc / flow_samples
+        min_gap = _segment_gaps(rx, ry, all_pos, all_reach, n_all, view, gaps, dots)
+        flow = _flow(n_h, flow_samples, p2, dots, hv, ux, uy)
 
         row[0], row[1], row[2], row[3] = vx, vy, math.hypot(gx, gy), min(goal_dist, view)
         row[4], row[5] = qcos, qsin
         row[c_cand], row[c_cand + 1], row[c_cand + 2], row[c_cand + 3] = rx, ry, d, ccos
         row[c_cand + 4], row[c_cand + 5] = csin, math.hypot(gx - rx, gy - ry)
         row[c_cand + 6], row[c_cand + 7] = min_gap, flow
-        for j in range(k_humans):
-            c = c_hum + _LAYOUT[2] * j
-            if j < n_near:
-                i = near[j]
-                row[c], row[c + 1], row[c + 2], row[c + 3] = all_pos[i, 0], all_pos[i, 1], hv[i, 0], hv[i, 1]
-                row[c + 4], row[c + 5] = dist[i] - all_reach[i], 1.0
-                row[c + 6], row[c + 7] = gaps[i], ux * vdir[j, 0] + uy * vdir[j, 1]
-            else:
-                row[c : c + 8] = 0.0
-                row[c + 6] = view
+        _human_slots(row, c_hum, k_humans, near, all_pos, hv, dist, all_reach, gaps, vdir, ux, uy, view)
         if obst >= 0:
             row[c_obst], row[c_obst + 1] = all_pos[obst, 0], all_pos[obst, 1]
             row[c_obst + 2], row[c_obst + 3], row[c_obst + 4] = obst_radius, best, 1.0

@@ -32,7 +32,6 @@ import gymnasium
 import numpy as np
 import torch
 
-from lrmpc.io import git_commit, write_atomic
 from lrmpc.learning.attn_rnn import (
     ArchitectureMismatchError,
     AttnRNNArch,
@@ -42,6 +41,7 @@ from lrmpc.learning.attn_rnn import (
     policy_kwargs,
     save_weights,
 )
+from lrmpc.learning.rl_files import plot_curve, write_json, write_model_card  # noqa: F401  (re-exported)
 from lrmpc.sim.env import TRAIN_SEED_OFFSET, CrowdNavEnv
 from lrmpc.sim.scenario import SCENARIO_NAMES, ScenarioConfig, load_scenario
 
@@ -193,42 +193,6 @@ def evaluate_policy_sr(
     return result
 
 
-def _plot_curve(history: dict[str, list], path: Path) -> None:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(10, 4), dpi=100)
-    FigureCanvasAgg(fig)
-    ax1, ax2 = fig.subplots(1, 2)
-    tr = history["train"]
-    if tr:
-        t = [p["timesteps"] for p in tr]
-        ax1.plot(t, [p["return"] for p in tr], color="tab:blue")
-        ax2.plot(t, [p["success"] for p in tr], color="tab:blue", alpha=0.5, label="train episodes (stochastic)")
-        ax2.plot(t, [p["collision"] for p in tr], color="tab:red", alpha=0.4, label="train collisions")
-    ev = history["eval"]
-    if ev:
-        t = [p["timesteps"] for p in ev]
-        ax2.plot(t, [p["mean_success"] for p in ev], "k-o", ms=3, label="eval SR (deterministic, mean)")
-        for name in ev[-1]["scenarios"]:
-            ax2.plot(t, [p["scenarios"][name]["success"] for p in ev], "--", lw=0.8, label=f"eval {name}")
-    ax1.set_xlabel("timesteps")
-    ax1.set_ylabel("episode return (unscaled)")
-    ax1.set_title("training return")
-    ax2.set_xlabel("timesteps")
-    ax2.set_ylabel("rate")
-    ax2.set_ylim(-0.02, 1.02)
-    ax2.set_title("success / collision")
-    if tr or ev:
-        ax2.legend(fontsize=6, loc="best")
-    fig.tight_layout()
-    write_atomic(path, lambda f: fig.savefig(f, format="png"))
-
-
-def _write_json(obj, path: Path) -> None:
-    write_atomic(path, json.dumps(obj, indent=1))
-
-
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
     """A training checkpoint (``weights_only=True``: a file holding anything but tensors and plain data is
     refused); a corrupt, truncated or foreign file raises :class:`ArchitectureMismatchError` (a ``ValueError``)."""
@@ -268,28 +232,11 @@ def train(
     different ``arch`` given here raises :class:`ArchitectureMismatchError`). ``max_minutes``: wall-clock
     budget of this call; training stops cleanly at the first rollout past it (and writes all outputs).
     """
-    from sb3_contrib import RecurrentPPO
-    from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
-
     run_dir, out = Path(run_dir), Path(out)
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path = run_dir / "checkpoint.pt"
-    ckpt = None
-    if resume:
-        if not ckpt_path.is_file():
-            raise FileNotFoundError(f"--resume: no checkpoint at {ckpt_path}")
-        ckpt = read_checkpoint(ckpt_path)
-        saved_arch = AttnRNNArch.from_dict(dict(ckpt["architecture"]))
-        if arch is not None and arch != saved_arch:
-            raise ArchitectureMismatchError(
-                f"{ckpt_path}: checkpoint is for another architecture ({'; '.join(saved_arch.diff(arch))})"
-            )
-        arch = saved_arch
-        saved_cfg = dict(ckpt["config"])
-        config = TrainConfig(**saved_cfg) if config is None else config
-        history = json.loads(ckpt["history_json"])
-    else:
+    ckpt, arch, config, history = _resumed(ckpt_path, arch, config) if resume else (None, arch, config, None)
+    if history is None:
         history = {"train": [], "eval": [], "wall_s": 0.0, "segments": []}
     arch = arch or AttnRNNArch()
     config = config or TrainConfig()
@@ -299,6 +246,53 @@ def train(
         return history
 
     torch.set_num_threads(config.torch_threads)
+    venv, model = _ppo(config, arch, start_steps)
+    if ckpt is not None:
+        load_state(model.policy, ckpt["policy"], arch, str(ckpt_path))
+        model.policy.optimizer.load_state_dict(ckpt["optimizer"])
+        model.num_timesteps = start_steps
+    run = _Run(model, arch, config, history, run_dir, ckpt_path, start_steps, steps, log)
+    log(
+        f"training AttnRNN for {steps} timesteps (from {start_steps}); {config.n_envs} envs ({config.vec_env}); "
+        f"scenarios {', '.join(run.eval_names)}; run dir {run_dir}"
+    )
+    try:
+        model.learn(
+            total_timesteps=steps - start_steps,
+            callback=_progress_callback(run, max_minutes),
+            reset_num_timesteps=ckpt is None,
+            log_interval=None,
+        )
+    finally:
+        venv.close()
+    n = int(model.num_timesteps)
+    run.save_checkpoint(n)
+    save_weights(out, model.policy, arch, run.meta(n))
+    log(f"done: {n} timesteps in {(time.perf_counter() - run.t0) / 60:.1f} min; weights {out}; run dir {run_dir}")
+    return history
+
+
+def _resumed(ckpt_path: Path, arch: AttnRNNArch | None, config: TrainConfig | None):
+    """``(checkpoint, architecture, config, history)`` of the run to continue (its own architecture,
+    which a different ``arch`` may not replace, and its config unless one is given)."""
+    if not ckpt_path.is_file():
+        raise FileNotFoundError(f"--resume: no checkpoint at {ckpt_path}")
+    ckpt = read_checkpoint(ckpt_path)
+    saved_arch = AttnRNNArch.from_dict(dict(ckpt["architecture"]))
+    if arch is not None and arch != saved_arch:
+        raise ArchitectureMismatchError(
+            f"{ckpt_path}: checkpoint is for another architecture ({'; '.join(saved_arch.diff(arch))})"
+        )
+    saved_cfg = dict(ckpt["config"])
+    config = TrainConfig(**saved_cfg) if config is None else config
+    return ckpt, saved_arch, config, json.loads(ckpt["history_json"])
+
+
+def _ppo(config: TrainConfig, arch: AttnRNNArch, start_steps: int):
+    """``(vectorised envs, RecurrentPPO)`` of the config (seeded by ``seed + start_steps``)."""
+    from sb3_contrib import RecurrentPPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
     env_fn = make_env_fn(config.scenarios, arch, config.reward_scale)
     vec_cls = SubprocVecEnv if config.vec_env == "subproc" else DummyVecEnv
     vec_kwargs = {"start_method": "spawn"} if config.vec_env == "subproc" else {}
@@ -321,152 +315,136 @@ def train(
         device="cpu",
         verbose=0,
     )
-    if ckpt is not None:
-        load_state(model.policy, ckpt["policy"], arch, str(ckpt_path))
-        model.policy.optimizer.load_state_dict(ckpt["optimizer"])
-        model.num_timesteps = start_steps
-    best_sr = max((p["mean_success"] for p in history["eval"]), default=-1.0)
-    eval_names = [load_scenario(s).name for s in config.scenarios]
-    wall0 = float(history.get("wall_s", 0.0))
-    t0 = time.perf_counter()
-    segment = {"start_timesteps": start_steps, "started": time.strftime("%Y-%m-%dT%H:%M:%S")}
-    history["segments"].append(segment)
+    return venv, model
 
-    def meta(timesteps: int) -> dict[str, Any]:
+
+class _Run:
+    """One training call's state: the model, its history (with this call's segment), the best
+    evaluation so far and the clock; writes checkpoints, logs training points and evaluates."""
+
+    def __init__(self, model, arch, config, history, run_dir: Path, ckpt_path: Path, start_steps, steps, log):
+        self.model, self.arch, self.config, self.history = model, arch, config, history
+        self.run_dir, self.ckpt_path, self.start_steps, self.steps, self.log = (
+            run_dir,
+            ckpt_path,
+            start_steps,
+            steps,
+            log,
+        )
+        self.best_sr = max((p["mean_success"] for p in history["eval"]), default=-1.0)
+        self.eval_names = [load_scenario(s).name for s in config.scenarios]
+        self.wall0 = float(history.get("wall_s", 0.0))
+        self.t0 = time.perf_counter()
+        self.segment = {"start_timesteps": start_steps, "started": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        history["segments"].append(self.segment)
+
+    def meta(self, timesteps: int) -> dict[str, Any]:
         return {
             "timesteps": int(timesteps),
-            "wall_s": round(wall0 + time.perf_counter() - t0, 1),
-            "train_config": config.to_dict(),
+            "wall_s": round(self.wall0 + time.perf_counter() - self.t0, 1),
+            "train_config": self.config.to_dict(),
             "library": "sb3-contrib RecurrentPPO",
         }
 
-    def save_checkpoint(timesteps: int) -> None:
-        history["wall_s"] = wall0 + time.perf_counter() - t0
-        segment["end_timesteps"] = int(timesteps)
+    def save_checkpoint(self, timesteps: int) -> None:
+        history, model = self.history, self.model
+        history["wall_s"] = self.wall0 + time.perf_counter() - self.t0
+        self.segment["end_timesteps"] = int(timesteps)
         _atomic_torch_save(
             {
                 "format": CHECKPOINT_FORMAT,
-                "architecture": arch.to_dict(),
-                "config": config.to_dict(),
+                "architecture": self.arch.to_dict(),
+                "config": self.config.to_dict(),
                 "num_timesteps": int(timesteps),
                 "policy": {k: v.detach().cpu().clone() for k, v in model.policy.state_dict().items()},
                 "optimizer": model.policy.optimizer.state_dict(),
                 "history_json": json.dumps(history),
             },
-            ckpt_path,
+            self.ckpt_path,
         )
-        _write_json(history, run_dir / "history.json")
-        _plot_curve(history, run_dir / "learning_curve.png")
+        write_json(history, self.run_dir / "history.json")
+        plot_curve(history, self.run_dir / "learning_curve.png")
+
+    def log_training(self, n: int, w: list[dict]) -> None:
+        """A training point of the episodes ``w`` finished since the last one, at ``n`` timesteps."""
+        point = {
+            "timesteps": n,
+            "episodes": len(w),
+            "return": float(np.mean([e["r"] for e in w])),
+            "length": float(np.mean([e["l"] for e in w])),
+            "success": sum(e["outcome"] == "success" for e in w) / len(w),
+            "collision": sum(e["outcome"] == "collision" for e in w) / len(w),
+            "wall_s": self.wall0 + time.perf_counter() - self.t0,
+        }
+        self.history["train"].append(point)
+        elapsed = time.perf_counter() - self.t0
+        fps = (n - self.start_steps) / max(elapsed, 1e-9)
+        eta = (self.steps - n) / max(fps, 1e-9)
+        self.log(
+            f"steps {n}/{self.steps} ({100 * n / self.steps:.1f}%)  {fps:.0f} steps/s  eta {eta / 60:.1f} min  "
+            f"train: {len(w)} eps, SR {point['success']:.2f}, coll {point['collision']:.2f}, "
+            f"return {point['return']:.1f}, len {point['length']:.0f}"
+        )
+
+    def evaluate(self, n: int) -> None:
+        """The evaluation at ``n`` timesteps; the best policy so far is kept as ``best.pt``."""
+        config, names = self.config, self.eval_names
+        te = time.perf_counter()
+        res = evaluate_policy_sr(
+            self.model.policy, config.scenarios, self.arch, episodes=config.eval_episodes, seed=config.eval_seed
+        )
+        mean_sr = float(np.mean([res[s]["success"] for s in names]))
+        self.history["eval"].append({"timesteps": n, "mean_success": mean_sr, "scenarios": res})
+        self.log(
+            f"eval @ {n}: mean SR {mean_sr:.2f}  "
+            + "  ".join(f"{s} {res[s]['success']:.2f}/{res[s]['collision']:.2f}c" for s in names)
+            + f"  ({time.perf_counter() - te:.0f} s)"
+        )
+        if mean_sr >= self.best_sr:
+            self.best_sr = mean_sr
+            meta = {**self.meta(n), "eval_mean_success": mean_sr}
+            save_weights(self.run_dir / "best.pt", self.model.policy, self.arch, meta)
+
+
+def _progress_callback(run: _Run, max_minutes: float | None):
+    """The SB3 callback of a training call: collects finished episodes, stops at the wall-clock
+    budget, and at the end of each rollout logs, evaluates and checkpoints on their schedules."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    config, start = run.config, run.start_steps
 
     class Progress(BaseCallback):
         def __init__(self):
             super().__init__()
             self.window: list[dict] = []
-            self.next_log = (start_steps // config.log_every + 1) * config.log_every
-            self.next_eval = (start_steps // config.eval_every + 1) * config.eval_every
-            self.next_ckpt = (start_steps // config.checkpoint_every + 1) * config.checkpoint_every
+            self.next_log = (start // config.log_every + 1) * config.log_every
+            self.next_eval = (start // config.eval_every + 1) * config.eval_every
+            self.next_ckpt = (start // config.checkpoint_every + 1) * config.checkpoint_every
 
         def _on_step(self) -> bool:
             for info in self.locals["infos"]:
                 ep = info.get("train_episode")
                 if ep is not None:
                     self.window.append(ep)
-            if max_minutes is not None and time.perf_counter() - t0 > 60.0 * max_minutes:
-                log(f"wall-clock budget of {max_minutes} min reached at {self.num_timesteps} timesteps; stopping")
+            if max_minutes is not None and time.perf_counter() - run.t0 > 60.0 * max_minutes:
+                run.log(f"wall-clock budget of {max_minutes} min reached at {self.num_timesteps} timesteps; stopping")
                 return False
             return True
 
         def _on_rollout_end(self) -> None:
-            nonlocal best_sr
             n = self.num_timesteps
             if n >= self.next_log and self.window:
-                w = self.window
-                point = {
-                    "timesteps": n,
-                    "episodes": len(w),
-                    "return": float(np.mean([e["r"] for e in w])),
-                    "length": float(np.mean([e["l"] for e in w])),
-                    "success": sum(e["outcome"] == "success" for e in w) / len(w),
-                    "collision": sum(e["outcome"] == "collision" for e in w) / len(w),
-                    "wall_s": wall0 + time.perf_counter() - t0,
-                }
-                history["train"].append(point)
+                run.log_training(n, self.window)
                 self.window = []
-                elapsed = time.perf_counter() - t0
-                fps = (n - start_steps) / max(elapsed, 1e-9)
-                eta = (steps - n) / max(fps, 1e-9)
-                log(
-                    f"steps {n}/{steps} ({100 * n / steps:.1f}%)  {fps:.0f} steps/s  eta {eta / 60:.1f} min  "
-                    f"train: {len(w)} eps, SR {point['success']:.2f}, coll {point['collision']:.2f}, "
-                    f"return {point['return']:.1f}, len {point['length']:.0f}"
-                )
                 while self.next_log <= n:
                     self.next_log += config.log_every
             if n >= self.next_eval:
-                te = time.perf_counter()
-                res = evaluate_policy_sr(
-                    model.policy, config.scenarios, arch, episodes=config.eval_episodes, seed=config.eval_seed
-                )
-                mean_sr = float(np.mean([res[s]["success"] for s in eval_names]))
-                history["eval"].append({"timesteps": n, "mean_success": mean_sr, "scenarios": res})
-                log(
-                    f"eval @ {n}: mean SR {mean_sr:.2f}  "
-                    + "  ".join(f"{s} {res[s]['success']:.2f}/{res[s]['collision']:.2f}c" for s in eval_names)
-                    + f"  ({time.perf_counter() - te:.0f} s)"
-                )
-                if mean_sr >= best_sr:
-                    best_sr = mean_sr
-                    save_weights(run_dir / "best.pt", model.policy, arch, {**meta(n), "eval_mean_success": mean_sr})
+                run.evaluate(n)
                 while self.next_eval <= n:
                     self.next_eval += config.eval_every
             if n >= self.next_ckpt:
-                save_checkpoint(n)
+                run.save_checkpoint(n)
                 while self.next_ckpt <= n:
                     self.next_ckpt += config.checkpoint_every
 
-    log(
-        f"training AttnRNN for {steps} timesteps (from {start_steps}); {config.n_envs} envs ({config.vec_env}); "
-        f"scenarios {', '.join(eval_names)}; run dir {run_dir}"
-    )
-    try:
-        model.learn(
-            total_timesteps=steps - start_steps,
-            callback=Progress(),
-            reset_num_timesteps=ckpt is None,
-            log_interval=None,
-        )
-    finally:
-        venv.close()
-    n = int(model.num_timesteps)
-    save_checkpoint(n)
-    save_weights(out, model.policy, arch, meta(n))
-    log(f"done: {n} timesteps in {(time.perf_counter() - t0) / 60:.1f} min; weights {out}; run dir {run_dir}")
-    return history
-
-
-def write_model_card(weights: str | Path, run_dir: str | Path, command: str, commit: str | None = None) -> Path:
-    """``<weights>.json`` next to the weights: the command, timesteps, wall time, commit, configs, evaluations."""
-    from lrmpc.learning.attn_rnn import read_weights_file
-
-    weights, run_dir = Path(weights), Path(run_dir)
-    data = read_weights_file(weights)
-    history = json.loads((run_dir / "history.json").read_text()) if (run_dir / "history.json").is_file() else {}
-    meta = dict(data.get("meta") or {})
-    card = {
-        "weights": weights.name,
-        "command": command,
-        "commit": commit if commit is not None else git_commit(),
-        "timesteps": meta.get("timesteps"),
-        "wall_s": meta.get("wall_s"),
-        "library": meta.get("library"),
-        "architecture": data["architecture"],
-        "train_config": meta.get("train_config"),
-        "segments": history.get("segments"),
-        "evaluations_on_training_seeds": [
-            {"timesteps": e["timesteps"], "mean_success": e["mean_success"]} for e in history.get("eval", [])
-        ],
-        "last_training_window": (history.get("train") or [None])[-1],
-    }
-    path = weights.with_suffix(".json")
-    _write_json(card, path)
-    return path
+    return Progress()

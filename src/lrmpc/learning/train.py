@@ -223,10 +223,7 @@ def train_penn(
     cfg = config if config is not None else TrainConfig()
     x = np.asarray(features, np.float32)  # a memory-mapped array stays on disk
     y = np.asarray(labels, np.float32).reshape(-1)
-    if x.ndim != 2 or len(x) != len(y):
-        raise ValueError(f"features (S, D) and labels (S,) required, got {x.shape} and {y.shape}")
-    if len(x) < 4:
-        raise ValueError(f"need at least 4 samples to train, got {len(x)}")
+    _check_data(x, y)
     t0 = time.perf_counter()
     tr, va = split_indices(len(x), cfg.val_fraction, cfg.seed, groups)
     pcfg = PENNConfig(in_dim=x.shape[1], **(arch or {}))
@@ -238,19 +235,10 @@ def train_penn(
         y_tr = y[tr].astype(np.float64)
         model.set_scalers(*block_moments(x, tr, stream), y_tr.mean(), y_tr.std())
     E = pcfg.ensemble_size
-
-    with torch.no_grad():
-        xt = None if stream else model.normalize_inputs(torch.from_numpy(x[tr]))
-        yt = model.normalize_targets(torch.from_numpy(y[tr]))
-        xv = model.normalize_inputs(torch.from_numpy(x[va]))
-        yv = model.normalize_targets(torch.from_numpy(y[va]))
-        vt = vv = None
-        if label_var is not None:
-            lv = torch.from_numpy(np.asarray(label_var, np.float32).reshape(-1)) / model.target_std**2
-            vt, vv = lv[tr], lv[va]
-
+    xt, yt, xv, yv, vt, vv = _normalized(model, x, y, tr, va, stream, label_var)
     ranked = cfg.rank_weight > 0
-    dec_v, tau = None, 1.0  # the ranking term's validation decisions and temperature (normalised units)
+    dec_t = dec_v = dec_slot = None
+    tau = 1.0  # the ranking term's temperature (normalised units)
     if ranked:
         from lrmpc.learning.dataset import decision_ids
 
@@ -260,49 +248,13 @@ def train_penn(
         tau = cfg.rank_temperature / float(model.target_std)  # label units -> normalised units
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     opt = EnsembleAdam(model.parameters(), E, cfg.lr)
-    placeholders = [torch.optim.SGD([torch.zeros(1, requires_grad=True)], lr=cfg.lr) for _ in range(E)]
-    schedulers = [
-        torch.optim.lr_scheduler.ReduceLROnPlateau(o, mode="min", factor=cfg.lr_factor, patience=cfg.lr_patience)
-        for o in placeholders
-    ]
-    member_params = {n: p for n, p in model.named_parameters()}
-    best_state = {n: p.detach().clone() for n, p in member_params.items()}
-    best = [math.inf] * E
-    best_epoch = [-1] * E
-    stopped_epoch: list[int | None] = [None] * E
-    bad = [0] * E
-    active = torch.ones(E, dtype=torch.bool)
-    curve = {"epoch": [], "train": [[] for _ in range(E)], "val": [[] for _ in range(E)], "lr": [[] for _ in range(E)]}
-
+    stopping = _EarlyStopping(model, E, cfg)
     n = len(tr)
-    B = cfg.batch_size
-
-    def batches():
-        """One epoch's ``(inputs E x B x D, positions E x B in the training split)``."""
-        if stream is not None:  # blocks in a random order, each member its own order within a block
-            for lo in (torch.randperm(-(-n // stream), generator=gen) * stream).tolist():
-                with torch.no_grad():
-                    block = model.normalize_inputs(torch.from_numpy(np.asarray(x[tr[lo : lo + stream]])))
-                order = torch.stack([torch.randperm(len(block), generator=gen) for _ in range(E)])
-                for s in range(0, len(block), B):
-                    yield block[order[:, s : s + B]], order[:, s : s + B] + lo
-            return
-        if cfg.bootstrap:
-            order = torch.randint(0, n, (E, n), generator=gen)
-        elif ranked:  # each member its own order of whole decisions, a decision's rows kept together
-            n_dec = int(dec_slot.max()) + 1
-            order = torch.stack(
-                [torch.argsort(torch.randperm(n_dec, generator=gen)[dec_slot], stable=True) for _ in range(E)]
-            )
-        else:
-            order = torch.stack([torch.randperm(n, generator=gen) for _ in range(E)])
-        for s in range(0, n, B):
-            yield xt[order[:, s : s + B]], order[:, s : s + B]  # E x B x D, E x B
 
     for epoch in range(cfg.max_epochs):
         model.train()
         sums = torch.zeros(E, dtype=torch.float64)
-        for xb, idx in batches():
+        for xb, idx in _batches(model, x, tr, xt, cfg, gen, E, dec_slot):
             if cfg.input_noise > 0:
                 xb = xb + cfg.input_noise * torch.randn(xb.shape, generator=gen)
             mean, logvar = model(xb)
@@ -312,53 +264,19 @@ def train_penn(
             losses = losses + model.bound_penalty()
             opt.zero_grad()
             losses.sum().backward()
-            opt.step(active)
+            opt.step(stopping.active)
             sums += losses.detach().double() * idx.shape[1]
         train_loss = (sums / n).tolist()
         model.eval()
         with torch.no_grad():
             val_loss = _chunked_loss(model, xv, yv, vv, cfg.beta_nll, dec_v, cfg.rank_weight, tau).tolist()
-
-        curve["epoch"].append(epoch)
-        was_active = active.clone()
-        for e in range(E):
-            if not was_active[e]:
-                for key in ("train", "val", "lr"):
-                    curve[key][e].append(None)
-                continue
-            curve["train"][e].append(train_loss[e])
-            curve["val"][e].append(val_loss[e])
-            curve["lr"][e].append(opt.lr[e])
-            if val_loss[e] < best[e]:
-                best[e], best_epoch[e], bad[e] = val_loss[e], epoch, 0
-                with torch.no_grad():
-                    for name, p in member_params.items():
-                        best_state[name][e].copy_(p[e])
-            else:
-                bad[e] += 1
-            schedulers[e].step(val_loss[e])
-            opt.lr[e] = float(placeholders[e].param_groups[0]["lr"])
-            if bad[e] >= cfg.patience:
-                active[e] = False
-                stopped_epoch[e] = epoch
+        was_active = stopping.update(epoch, train_loss, val_loss, opt)
         if on_epoch is not None:
-            on_epoch(
-                {
-                    "epoch": epoch,
-                    "max_epochs": cfg.max_epochs,
-                    "train": [train_loss[e] if was_active[e] else None for e in range(E)],
-                    "val": [val_loss[e] if was_active[e] else None for e in range(E)],
-                    "lr": list(opt.lr),
-                    "active": active.tolist(),
-                    "best": list(best),
-                }
-            )
-        if not active.any():
+            on_epoch(stopping.info(epoch, train_loss, val_loss, was_active, opt))
+        if not stopping.active.any():
             break
 
-    with torch.no_grad():
-        for name, p in member_params.items():
-            p.copy_(best_state[name])
+    stopping.restore()
     model.eval()
     model.requires_grad_(False)
     summary = {
@@ -367,21 +285,143 @@ def train_penn(
         "split": "group" if groups is not None else "iid",
         "stream_rows": stream,
         "target_spread": label_var is not None,
-        "epochs_run": len(curve["epoch"]),
-        "best_epoch": best_epoch,
-        "best_val_nll": best,
-        "stopped_epoch": stopped_epoch,
-        "final_lr": list(opt.lr),
+        **stopping.summary(opt),
         "wall_s": time.perf_counter() - t0,
         "torch_threads": torch.get_num_threads(),
     }
+    curve = stopping.curve
     curve.update(
         units="Gaussian NLL per sample in normalised target units (0.5 log 2pi dropped)"
         + (f", plus {cfg.rank_weight:g} x the listwise ranking loss" if ranked else ""),
-        best_epoch=best_epoch,
-        stopped_epoch=stopped_epoch,
+        best_epoch=stopping.best_epoch,
+        stopped_epoch=stopping.stopped,
     )
     return TrainResult(model=model, curve=curve, summary=summary)
+
+
+def _check_data(x: np.ndarray, y: np.ndarray) -> None:
+    if x.ndim != 2 or len(x) != len(y):
+        raise ValueError(f"features (S, D) and labels (S,) required, got {x.shape} and {y.shape}")
+    if len(x) < 4:
+        raise ValueError(f"need at least 4 samples to train, got {len(x)}")
+
+
+def _normalized(model: PENN, x, y, tr, va, stream, label_var):
+    """The splits in normalised units: training inputs (None when streamed) and targets, validation
+    inputs and targets, and the label variances of both (None without ``label_var``)."""
+    with torch.no_grad():
+        xt = None if stream else model.normalize_inputs(torch.from_numpy(x[tr]))
+        yt = model.normalize_targets(torch.from_numpy(y[tr]))
+        xv = model.normalize_inputs(torch.from_numpy(x[va]))
+        yv = model.normalize_targets(torch.from_numpy(y[va]))
+        vt = vv = None
+        if label_var is not None:
+            lv = torch.from_numpy(np.asarray(label_var, np.float32).reshape(-1)) / model.target_std**2
+            vt, vv = lv[tr], lv[va]
+    return xt, yt, xv, yv, vt, vv
+
+
+def _batches(model: PENN, x, tr, xt, cfg: TrainConfig, gen, E: int, dec_slot):
+    """One epoch's ``(inputs E x B x D, positions E x B in the training split)``: each member its own
+    order (bootstrap draws, whole decisions with the ranking term, ``dec_slot`` per training row);
+    streamed (``cfg.stream_rows``): blocks in a random order, read from ``x`` one at a time."""
+    n, B, stream = len(tr), cfg.batch_size, cfg.stream_rows
+    if stream is not None:
+        for lo in (torch.randperm(-(-n // stream), generator=gen) * stream).tolist():
+            with torch.no_grad():
+                block = model.normalize_inputs(torch.from_numpy(np.asarray(x[tr[lo : lo + stream]])))
+            order = torch.stack([torch.randperm(len(block), generator=gen) for _ in range(E)])
+            for s in range(0, len(block), B):
+                yield block[order[:, s : s + B]], order[:, s : s + B] + lo
+        return
+    if cfg.bootstrap:
+        order = torch.randint(0, n, (E, n), generator=gen)
+    elif dec_slot is not None:  # each member its own order of whole decisions, a decision's rows kept together
+        n_dec = int(dec_slot.max()) + 1
+        order = torch.stack(
+            [torch.argsort(torch.randperm(n_dec, generator=gen)[dec_slot], stable=True) for _ in range(E)]
+        )
+    else:
+        order = torch.stack([torch.randperm(n, generator=gen) for _ in range(E)])
+    for s in range(0, n, B):
+        yield xt[order[:, s : s + B]], order[:, s : s + B]  # E x B x D, E x B
+
+
+class _EarlyStopping:
+    """Each member's own schedule: the best validation loss and its snapshot, the plateau scheduler
+    of its learning rate, patience, and the learning curve (None after the member stopped)."""
+
+    def __init__(self, model: PENN, E: int, cfg: TrainConfig):
+        self.E, self.cfg = E, cfg
+        self.placeholders = [torch.optim.SGD([torch.zeros(1, requires_grad=True)], lr=cfg.lr) for _ in range(E)]
+        self.schedulers = [
+            torch.optim.lr_scheduler.ReduceLROnPlateau(o, mode="min", factor=cfg.lr_factor, patience=cfg.lr_patience)
+            for o in self.placeholders
+        ]
+        self.params = {n: p for n, p in model.named_parameters()}
+        self.best_state = {n: p.detach().clone() for n, p in self.params.items()}
+        self.best = [math.inf] * E
+        self.best_epoch = [-1] * E
+        self.stopped: list[int | None] = [None] * E
+        self.bad = [0] * E
+        self.active = torch.ones(E, dtype=torch.bool)
+        self.curve = {"epoch": [], "train": [[] for _ in range(E)], "val": [[] for _ in range(E)]}
+        self.curve["lr"] = [[] for _ in range(E)]
+
+    def update(self, epoch: int, train_loss: list, val_loss: list, opt: EnsembleAdam) -> torch.Tensor:
+        """Record an epoch; returns which members were active in it."""
+        curve = self.curve
+        curve["epoch"].append(epoch)
+        was_active = self.active.clone()
+        for e in range(self.E):
+            if not was_active[e]:
+                for key in ("train", "val", "lr"):
+                    curve[key][e].append(None)
+                continue
+            curve["train"][e].append(train_loss[e])
+            curve["val"][e].append(val_loss[e])
+            curve["lr"][e].append(opt.lr[e])
+            if val_loss[e] < self.best[e]:
+                self.best[e], self.best_epoch[e], self.bad[e] = val_loss[e], epoch, 0
+                with torch.no_grad():
+                    for name, p in self.params.items():
+                        self.best_state[name][e].copy_(p[e])
+            else:
+                self.bad[e] += 1
+            self.schedulers[e].step(val_loss[e])
+            opt.lr[e] = float(self.placeholders[e].param_groups[0]["lr"])
+            if self.bad[e] >= self.cfg.patience:
+                self.active[e] = False
+                self.stopped[e] = epoch
+        return was_active
+
+    def info(self, epoch: int, train_loss: list, val_loss: list, was_active, opt: EnsembleAdam) -> dict:
+        """What ``train_penn``'s ``on_epoch`` gets after an epoch."""
+        return {
+            "epoch": epoch,
+            "max_epochs": self.cfg.max_epochs,
+            "train": [train_loss[e] if was_active[e] else None for e in range(self.E)],
+            "val": [val_loss[e] if was_active[e] else None for e in range(self.E)],
+            "lr": list(opt.lr),
+            "active": self.active.tolist(),
+            "best": list(self.best),
+        }
+
+    def summary(self, opt: EnsembleAdam) -> dict:
+        """The schedule's part of the training summary."""
+        return {
+            "epochs_run": len(self.curve["epoch"]),
+            "best_epoch": self.best_epoch,
+            "best_val_nll": self.best,
+            "stopped_epoch": self.stopped,
+            "final_lr": list(opt.lr),
+        }
+
+    def restore(self) -> None:
+        """Every member back at its own best snapshot."""
+        with torch.no_grad():
+            for name, p in self.params.items():
+                p.copy_(self.best_state[name])
 
 
 def train_header(result: TrainResult, config: TrainConfig, data_meta: dict | None = None) -> dict:

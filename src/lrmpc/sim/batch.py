@@ -134,36 +134,10 @@ def _step_contacts(p0, p1, q, q1, radii, robot_radius, obs_c, obs_r):
 
 @numba.njit(cache=True)
 def _rollout_kernel(
-    robot_pos,
-    robot_radius,
-    robot_vmax,
-    robot_goal,
-    goal_tol,
-    targets,
-    switch_steps,
-    arrive_tol,
-    guide,
-    n_steps,
-    hum_pos,
-    hum_vel,
-    radii,
-    goals,
-    v_pref,
-    hv_max,
-    dt,
-    sf,
-    aware,
-    obs_c,
-    obs_r,
-    hx,
-    hy,
-    intimate,
-    personal,
-    hum_future,
-    safety,
-    filtered,
-    approach,
-):
+    robot_pos, robot_radius, robot_vmax, robot_goal, goal_tol, targets, switch_steps, arrive_tol, guide, n_steps,
+    hum_pos, hum_vel, radii, goals, v_pref, hv_max, dt, sf, aware, obs_c, obs_r, hx, hy, intimate, personal,
+    hum_future, safety, filtered, approach,
+):  # fmt: skip
     """Social-force crowds (``hum_future`` empty) or, with ``hum_future`` ``(n_steps + 1, N, 2)``
     given, humans that follow those positions whatever the robot does (a recording); ``safety``
     ``(gamma, margin)`` the DCBF filter of the rollouts ``b`` with ``filtered[b]``; ``approach[b]``
@@ -198,21 +172,8 @@ def _rollout_kernel(
             tracking = _robot_move(p0, p1, targets[b], guide, tracking, arrive_tol, robot_vmax, dt, approach[b])
             if filtered[b]:
                 _safety_filter(
-                    p0,
-                    p1,
-                    q,
-                    w,
-                    radii,
-                    robot_radius,
-                    obs_c,
-                    obs_r,
-                    safety[0],
-                    safety[1],
-                    robot_vmax,
-                    dt,
-                    rows_a,
-                    rows_b,
-                )
+                    p0, p1, q, w, radii, robot_radius, obs_c, obs_r, safety[0], safety[1], robot_vmax, dt, rows_a, rows_b
+                )  # fmt: skip
             if scripted:
                 q1 = hum_future[t + 1]
                 w = (q1 - q) / dt
