@@ -374,7 +374,7 @@ def bench(*args):
 @pytest.mark.parametrize("methods", ["orca,,sf", "orca,", ",orca"])
 def test_an_empty_method_name_is_an_error(tmp_path, capsys, methods):
     assert bench("--methods", methods, "--episodes", 1, "--out", tmp_path / "run") == 2
-    assert "has an empty name" in capsys.readouterr().err
+    assert "an empty name" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
 
 

@@ -51,6 +51,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from lrmpc.checks import ConfigError
 from lrmpc.eval.episode_task import RELIABILITY_FIELDS, error_record, reliability_fields, run_one  # noqa: F401
 from lrmpc.eval.executors import (
     BACKENDS,
@@ -79,6 +80,10 @@ LOCK_FILE = ".lock"
 
 class BenchmarkError(ValueError):
     """A benchmark that cannot be started or resumed as asked; the message says why and what to do."""
+
+
+class BenchmarkOptionError(BenchmarkError, ConfigError):
+    """A benchmark option out of its range (a :class:`~lrmpc.checks.ConfigError`: the CLI names its flag)."""
 
 
 class BenchmarkAborted(RuntimeError):
@@ -124,13 +129,13 @@ class BenchmarkPlan:
         }
 
 
-def _split(text: str | Sequence[str], option: str = "--methods") -> list[str]:
+def _split(text: str | Sequence[str], option: str = "methods") -> list[str]:
     """The names of a comma-separated option (or a list); an empty name between commas is an error."""
     if not isinstance(text, str):
         return [item.strip() for item in text if item.strip()]
     names = [item.strip() for item in text.split(",")]
     if len(names) > 1 and not all(names):
-        raise BenchmarkError(f"{option} {text!r} has an empty name (two commas in a row or a comma at an end)")
+        raise BenchmarkError(f"the {option} {text!r}: one has an empty name (two commas in a row or a comma at an end)")
     return [n for n in names if n]
 
 
@@ -159,62 +164,11 @@ def plan_benchmark(
     Raises :class:`BenchmarkError` (or the registry's / scenario loader's / fault config's ``ValueError``), and
     :class:`lrmpc.eval.executors.RayNotInstalled` (an ``ImportError``) for ``backend="ray"`` without Ray.
     """
-    from lrmpc.planning.registry import method_config
-    from lrmpc.sim.scenario import SCENARIO_NAMES, ScenarioConfig, load_scenario
-
-    if backend not in BACKENDS:
-        raise BenchmarkError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise BenchmarkError(f"--episodes must be an integer >= 1, got {episodes!r}")
-    if workers is None and backend == "local":
-        workers = 1
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise BenchmarkError(f"--workers must be an integer >= 1, got {workers!r}")
-    if isinstance(max_retries, bool) or not isinstance(max_retries, int) or max_retries < 0:
-        raise BenchmarkError(f"max_retries must be an integer >= 0, got {max_retries!r}")
-    if not isinstance(address, str) or not address.strip():
-        raise BenchmarkError(f"--address must be 'auto', 'local', HOST:PORT or ray://HOST:PORT, got {address!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise BenchmarkError(f"--seed must be an integer >= 0, got {seed!r}")
-    if not isinstance(faults, ObservationFaults):
-        faults = ObservationFaults.from_dict(faults)  # raises FaultConfigError (a ValueError) naming the option
-    if decision_budget_ms is not None:
-        if (
-            isinstance(decision_budget_ms, bool)
-            or not isinstance(decision_budget_ms, (int, float))
-            or not math.isfinite(decision_budget_ms)
-            or decision_budget_ms <= 0
-        ):
-            raise BenchmarkError(f"--decision-budget-ms must be a positive number, got {decision_budget_ms!r}")
-        decision_budget_ms = float(decision_budget_ms)
-    names = _split(methods)
-    if not names:
-        raise BenchmarkError("--methods is empty")
-    dup = sorted({m for m in names if names.count(m) > 1})
-    if dup:
-        raise BenchmarkError(f"method {dup[0]!r} is listed twice in --methods")
-    overrides = dict(method_overrides or {})
-    extra = sorted(set(overrides) - set(names))
-    if extra:
-        raise BenchmarkError(f"method options given for {extra[0]!r}, which is not in --methods")
-    configs = {m: method_config(m, **overrides.get(m, {})) for m in names}  # raises UnknownMethodError
-
-    if isinstance(scenarios, str):
-        specs = list(SCENARIO_NAMES) if scenarios.strip() == "all" else _split(scenarios, "--scenarios")
-    else:
-        specs = list(scenarios)
-    if not specs:
-        raise BenchmarkError("--scenarios is empty")
-    loaded = []
-    for spec in specs:
-        if spec == "all":
-            loaded.extend(load_scenario(n) for n in SCENARIO_NAMES)
-        else:
-            loaded.append(spec if isinstance(spec, ScenarioConfig) else load_scenario(spec))
-    scenario_names = [s.name for s in loaded]
-    dup = sorted({s for s in scenario_names if scenario_names.count(s) > 1})
-    if dup:
-        raise BenchmarkError(f"scenario name {dup[0]!r} appears twice in --scenarios (scenario names must be unique)")
+    workers, faults, decision_budget_ms = _run_options(
+        backend, episodes, workers, max_retries, address, seed, faults, decision_budget_ms
+    )
+    names, overrides, configs = _methods(methods, method_overrides)
+    loaded = _scenarios(scenarios)
     check_backend(backend)  # Ray installed? (after the cheap checks, before anything is written)
     return BenchmarkPlan(
         methods=tuple(names),
@@ -230,6 +184,77 @@ def plan_benchmark(
         decision_budget_ms=decision_budget_ms,
         method_overrides={m: dict(o) for m, o in overrides.items() if o},
     )
+
+
+def _option(field: str, ok: bool, requirement: str, value) -> None:
+    if not ok:
+        raise BenchmarkOptionError("benchmark", field, requirement, value)
+
+
+def _whole(v, low: int) -> bool:
+    return not isinstance(v, bool) and isinstance(v, int) and v >= low
+
+
+def _run_options(backend, episodes, workers, max_retries, address, seed, faults, decision_budget_ms):
+    """The run's options checked: ``(workers, faults, decision_budget_ms)`` resolved."""
+    _option("backend", backend in BACKENDS, "one of " + ", ".join(BACKENDS), backend)
+    _option("episodes", _whole(episodes, 1), "an integer >= 1", episodes)
+    if workers is None and backend == "local":
+        workers = 1
+    _option("workers", workers is None or _whole(workers, 1), "an integer >= 1", workers)
+    _option("max_retries", _whole(max_retries, 0), "an integer >= 0", max_retries)
+    ok = isinstance(address, str) and bool(address.strip())
+    _option("address", ok, "'auto', 'local', HOST:PORT or ray://HOST:PORT", address)
+    _option("seed", _whole(seed, 0), "an integer >= 0", seed)
+    if not isinstance(faults, ObservationFaults):
+        faults = ObservationFaults.from_dict(faults)  # raises FaultConfigError (a ValueError) naming the option
+    if decision_budget_ms is not None:
+        v = decision_budget_ms
+        ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) and v > 0
+        _option("decision_budget_ms", ok, "a positive number", v)
+        decision_budget_ms = float(decision_budget_ms)
+    return workers, faults, decision_budget_ms
+
+
+def _methods(methods, method_overrides) -> tuple[list[str], dict, dict]:
+    """``(names, overrides, resolved configs)`` of the methods (no duplicates, overrides only of them)."""
+    from lrmpc.planning.registry import method_config
+
+    names = _split(methods)
+    if not names:
+        raise BenchmarkError("the list of methods is empty")
+    dup = sorted({m for m in names if names.count(m) > 1})
+    if dup:
+        raise BenchmarkError(f"method {dup[0]!r} is listed twice")
+    overrides = dict(method_overrides or {})
+    extra = sorted(set(overrides) - set(names))
+    if extra:
+        raise BenchmarkError(f"method options given for {extra[0]!r}, which is not among the methods")
+    configs = {m: method_config(m, **overrides.get(m, {})) for m in names}  # raises UnknownMethodError
+    return names, overrides, configs
+
+
+def _scenarios(scenarios) -> list:
+    """The scenarios loaded (``"all"``: the paper's four), with unique names."""
+    from lrmpc.sim.scenario import SCENARIO_NAMES, ScenarioConfig, load_scenario
+
+    if isinstance(scenarios, str):
+        specs = list(SCENARIO_NAMES) if scenarios.strip() == "all" else _split(scenarios, "scenarios")
+    else:
+        specs = list(scenarios)
+    if not specs:
+        raise BenchmarkError("the list of scenarios is empty")
+    loaded = []
+    for spec in specs:
+        if spec == "all":
+            loaded.extend(load_scenario(n) for n in SCENARIO_NAMES)
+        else:
+            loaded.append(spec if isinstance(spec, ScenarioConfig) else load_scenario(spec))
+    names = [s.name for s in loaded]
+    dup = sorted({s for s in names if names.count(s) > 1})
+    if dup:
+        raise BenchmarkError(f"scenario name {dup[0]!r} appears twice (scenario names must be unique)")
+    return loaded
 
 
 # --------------------------------------------------------------------------------------------------
