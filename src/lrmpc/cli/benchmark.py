@@ -112,7 +112,7 @@ def fault_options(args) -> dict:
 
 
 def run(args) -> int:
-    from lrmpc.eval.records import EPISODES_FILE, read_records
+    from lrmpc.eval.records import EPISODES_FILE
     from lrmpc.eval.runner import BenchmarkAborted, plan_benchmark, prepare_run, run_benchmark
 
     plan = plan_benchmark(
@@ -160,6 +160,15 @@ def run(args) -> int:
         )
         return interrupts.exit_code(exc)
 
+    _summarise(args, plan, result)
+    return 0
+
+
+def _summarise(args, plan, result) -> None:
+    """After a run: what ran, the report, the SR table and the MCAP recordings asked for."""
+    from lrmpc.eval.records import EPISODES_FILE, read_records
+    from lrmpc.eval.report import write_report
+
     note = f" (kept {result.n_existing} from before)" if result.n_existing else ""
     dropped = "; dropped a truncated last line" if result.truncated_line_dropped else ""
     errors = f", {result.n_errors} error(s)" if result.n_errors else ""
@@ -167,8 +176,6 @@ def run(args) -> int:
     if plan.faults.active or plan.decision_budget_ms is not None:
         budget = f", decision budget {plan.decision_budget_ms:g} ms" if plan.decision_budget_ms is not None else ""
         print(f"observation faults: {plan.faults.label()}{budget}")
-
-    from lrmpc.eval.report import write_report
 
     written = write_report(Path(args.out), paper=args.paper)
     report = next((p for p in written if Path(p).name == "report.md"), Path(args.out) / "report.md")
@@ -182,7 +189,6 @@ def run(args) -> int:
         print(f"recorded {len(paths)} episode(s) in {Path(args.out) / RECORDINGS_DIR}")
         for line in mismatches:
             print(f"lrmpc benchmark: warning: {line}", file=sys.stderr)
-    return 0
 
 
 def _resume_note(plan, out: Path, existing: list[dict], truncated: bool) -> str:
