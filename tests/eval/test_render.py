@@ -126,7 +126,9 @@ def test_compare_figure_rejects_different_episodes(tmp_path):
 def test_atomic_path_leaves_target_untouched_on_error(tmp_path):
     target = tmp_path / "out.json"
     target.write_text("old")
-    with pytest.raises(RuntimeError), render.atomic_path(target) as tmp:
+    from lrmpc.io import atomic_path  # the writer every picture goes through
+
+    with pytest.raises(RuntimeError), atomic_path(target) as tmp:
         tmp.write_text("half")
         raise RuntimeError("boom")
     assert target.read_text() == "old"
