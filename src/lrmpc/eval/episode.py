@@ -102,6 +102,26 @@ def explanation_points(explanation: Mapping, key: str) -> np.ndarray:
     return arr.reshape(-1, 2) if arr.size else np.empty((0, 2))
 
 
+def _privileged_feed(planner, sim: CrowdSim, seed: int, episode: int):
+    """PRIVILEGED: for a planner with ``observe_outcomes`` or ``observe_future`` (the oracles), the
+    call that hands it, before each decision, its outcome labeller or the humans' true future; None
+    for every other planner."""
+    if hasattr(planner, "observe_outcomes"):
+        from lrmpc.planning.oracle import outcome_labeller
+
+        labeller = outcome_labeller(sim, seed, episode, predicted=planner.label_future == "constant-velocity")
+        return lambda: planner.observe_outcomes(labeller)
+    if hasattr(planner, "observe_future"):
+        from lrmpc.planning.oracle import HumanFuture
+
+        def feed():
+            future, present = sim.true_future(planner.future_steps)
+            planner.observe_future(HumanFuture(sim.time, sim.dt, future, present))
+
+        return feed
+    return None
+
+
 def run_episode(
     planner: Planner,
     scenario: ScenarioConfig,
@@ -126,14 +146,7 @@ def run_episode(
     elif not guard and decision_budget_ms is not None:
         raise ValueError("decision_budget_ms needs the guard (guard=True)")
     sim = CrowdSim(scenario, seed=seed, episode=episode)
-    privileged = hasattr(planner, "observe_future") or hasattr(planner, "observe_outcomes")
-    if privileged:
-        from lrmpc.planning.oracle import HumanFuture
-    labeller = None
-    if hasattr(planner, "observe_outcomes"):
-        from lrmpc.planning.oracle import outcome_labeller
-
-        labeller = outcome_labeller(sim, seed, episode, predicted=planner.label_future == "constant-velocity")
+    feed = _privileged_feed(planner, sim, seed, episode)
     injector = FaultInjector(faults, seed=seed, episode=episode)
     planner.reset(seed=int(np.random.SeedSequence([seed, episode, 1]).generate_state(1)[0]))
     prepare = getattr(planner, PREPARE, None)
@@ -150,12 +163,8 @@ def run_episode(
     signals = interrupts.count()
     while sim.outcome is None:
         obs = injector(sim.observe())
-        if privileged:  # PRIVILEGED: what no robot has, for the oracle bound only
-            if labeller is not None:
-                planner.observe_outcomes(labeller)
-            else:
-                future, present = sim.true_future(planner.future_steps)
-                planner.observe_future(HumanFuture(sim.time, sim.dt, future, present))
+        if feed is not None:  # PRIVILEGED: what no robot has, for the oracle bound only
+            feed()
         t0 = time.perf_counter()
         action = planner.act(obs, explain=explain)
         ms.append((time.perf_counter() - t0) * 1e3)
@@ -201,5 +210,5 @@ def run_episode(
         risk_stats=stats,
         decision_budget_ms=planner.decision_budget_ms if isinstance(planner, GuardedPlanner) else None,
         planner_error=planner.first_error if isinstance(planner, GuardedPlanner) else None,
-        privileged=privileged,
+        privileged=feed is not None,
     )
