@@ -256,6 +256,13 @@ def test_collisions_decisions_fallbacks_and_identity():
     assert (obstacle["collision_human"], obstacle["collision_obstacle"]) == (0, 1)
 
 
+def test_fallbacks_are_counted_by_kind_of_reason():
+    trace = make_trace(np.zeros((6, 2)), fallbacks=[1, 1, 1, 1, 0])
+    trace.fallback_reasons = ["filter-aleatoric", "mpc-brake", "filter-epistemic", "planner", None]
+    rec = episode_record(trace)
+    assert (rec["n_fallbacks"], rec["n_fallbacks_filter"], rec["n_fallbacks_mpc"]) == (4, 2, 1)
+
+
 def test_collision_warning_counts_the_decisions_that_sensed_the_human_hit():
     """A walker closes in 0.6 m per 0.25 s step and hits the standing robot in the last step (T = 5);
     another human stands 4 m away, always sensed. Sensed from instant 2: the decisions at 2, 3 and 4

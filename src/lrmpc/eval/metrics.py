@@ -92,6 +92,9 @@ Planner:
   (linear interpolation) and maximum of the per-step wall time of ``act`` in ms (wall-time
   dependent: see :data:`TIMING_FIELDS`).
 * ``n_fallbacks`` -- the number of steps at which the planner reported a fallback decision.
+* ``n_fallbacks_filter`` / ``n_fallbacks_mpc`` -- those of them whose reason is a learned risk's
+  filter fallback (``"filter-aleatoric"``, ``"filter-epistemic"``) / an MPC fallback
+  (``"mpc-shifted"``, ``"mpc-brake"``); the rest are the guard's.
 """
 
 from __future__ import annotations
@@ -356,6 +359,16 @@ def risk_stats(trace: EpisodeTrace) -> dict[str, float | int | None]:
     }
 
 
+def fallback_kinds(trace: EpisodeTrace) -> dict[str, int]:
+    """The fallback steps by kind of reason (``trace.fallback_reasons``): ``n_fallbacks_filter``
+    (``"filter-..."``) and ``n_fallbacks_mpc`` (``"mpc-..."``)."""
+    reasons = [str(r) for r in trace.fallback_reasons if r is not None]
+    return {
+        "n_fallbacks_filter": sum(r.startswith("filter-") for r in reasons),
+        "n_fallbacks_mpc": sum(r.startswith("mpc-") for r in reasons),
+    }
+
+
 def episode_record(trace: EpisodeTrace) -> dict:
     """One flat JSON-serialisable record of the episode (every field is defined in the module docstring)."""
     path_length = float(np.linalg.norm(np.diff(np.asarray(trace.robot_positions, float), axis=0), axis=1).sum())
@@ -390,6 +403,7 @@ def episode_record(trace: EpisodeTrace) -> dict:
         "failure_to_progress": failure_to_progress(trace),
         **decision_stats(trace),
         "n_fallbacks": int(np.count_nonzero(trace.fallbacks)),
+        **fallback_kinds(trace),
         **risk_stats(trace),
     }
     if trace.privileged:  # the planner knew the humans' true future (lrmpc.planning.oracle)
