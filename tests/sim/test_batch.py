@@ -230,3 +230,32 @@ def test_safety_filtered_rollouts_dodge_the_people_they_would_walk_into(crowd, r
     assert plain.collided.sum() >= 8
     assert not safe.collided.any()
     assert (safe.min_clearance > 0).all()
+
+
+def test_obstacle_safety_keeps_every_rollout_off_the_obstacles_and_leaves_the_humans_alone():
+    from lrmpc.sim.scenario import CrowdConfig, ObstacleConfig
+
+    # no one about, a 1 m obstacle across the straight line from the start (-8, -8) to the target (-4, -3.5)
+    sc = builtin_scenario("free-unaware").replace(
+        obstacles=(ObstacleConfig((-6.0, -6.0), 1.0),), crowd=CrowdConfig(n_humans=(0, 0), aware=False)
+    )
+    sim = CrowdSim(sc, seed=1, episode=0)
+    target = np.array([[-4.0, -3.5]])
+    plain = rollout_batch(sim, target, target[0], switch_steps=40, n_steps=40, safety=(0.3, 0.15), filtered=False)
+    kept = rollout_batch(
+        sim, target, target[0], switch_steps=40, n_steps=40, safety=(0.3, 0.15), filtered=False, obstacle_safety=True
+    )
+    assert plain.collided[0] and not kept.collided[0]
+    assert kept.min_clearance[0] > 0
+    assert np.linalg.norm(kept.final_position[0] - target[0]) < 1.0  # it slid round the obstacle, nearly there
+    # among people and no obstacle the option changes nothing: the humans are the controller's business
+    busy = _busy_state("free-unaware", seed=5, episode=0, warmup=8)
+    near = busy.human_positions[np.argsort(np.linalg.norm(busy.human_positions - busy.robot_position, axis=1))[:3]]
+    a = rollout_batch(busy, near, busy.robot_goal, switch_steps=12, n_steps=16, safety=(0.3, 0.15), filtered=False)
+    b = rollout_batch(
+        busy, near, busy.robot_goal, switch_steps=12, n_steps=16, safety=(0.3, 0.15), filtered=False,
+        obstacle_safety=True,
+    )  # fmt: skip
+    assert a.collided.any()
+    np.testing.assert_array_equal(a.final_position, b.final_position)
+    np.testing.assert_array_equal(a.collided, b.collided)

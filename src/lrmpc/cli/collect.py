@@ -110,6 +110,12 @@ def add_parser(sub) -> None:
         help="outcome labels: how the rollouts' robot closes in on the candidate, as the driver's MPC does "
         "(reaching it at the end of its horizon) or at full speed (default %(default)s)",
     )
+    p.add_argument(
+        "--rollout-avoid-obstacles",
+        action="store_true",
+        help="outcome labels: every rollout keeps off the static obstacles with the one-step DCBF filter, as the "
+        "driver's DCBF-MPC does (a candidate behind an obstacle costs the detour, not a collision)",
+    )
     p.add_argument("--guide", choices=["goal", "multi-rrt"], default="multi-rrt", help="the driver's guide")
     p.add_argument(
         "--feature-version",
@@ -160,6 +166,7 @@ def run(args) -> int:
         **weight,
         controller=args.rollout_controller,
         approach=args.rollout_approach,
+        avoid_obstacles=args.rollout_avoid_obstacles,
         track_s=args.rollout_horizon,
         continue_s=args.outcome_continue,
         n_rollouts=args.rollouts,

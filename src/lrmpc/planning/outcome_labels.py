@@ -12,7 +12,9 @@ closes in on a waypoint (it plans to reach it at the end of its horizon, so a ne
 slow robot); towards ``g``, and towards ``c`` when ``c`` is the robot's goal (where the MPC's
 final-approach cost drives on), or with ``approach="direct"``, ``T_x = dt`` (full speed, stopping
 on it). ``controller="dcbf"``: the command made safe by a one-step DCBF filter against every human
-at constant velocity and every obstacle, with the driver MPC's ``xi`` and ``margin``. The crowd is
+at constant velocity and every obstacle, with the driver MPC's ``xi`` and ``margin``;
+``avoid_obstacles``: every rollout's command made safe against the obstacles by that filter (the
+driver's MPC never drives into a static obstacle, whatever the candidate). The crowd is
 the simulator's social force. The
 crowd's intent is what a robot cannot know, so each rollout draws it: every human's goal direction
 is turned by ``delta ~ N(0, intent_noise^2)`` about its position and its preferred speed scaled by
@@ -80,7 +82,10 @@ class OutcomeConfig:
     the one-step DCBF filter of :mod:`lrmpc.sim.batch` with the driver's MPC ``xi`` and ``margin``) or
     ``"mixed"`` (every second rollout filtered: a robot that may or may not dodge in time; a
     recording gets one rollout of each); ``approach``: ``"mpc"`` (the robot closes in on the
-    candidate as the driver's MPC does) or ``"direct"`` (at full speed) (module docstring)."""
+    candidate as the driver's MPC does) or ``"direct"`` (at full speed); ``avoid_obstacles``: every
+    rollout's command is also made safe against the static obstacles (the same one-step DCBF filter,
+    the humans left out where the controller does not filter), as the driver's DCBF-MPC keeps off
+    them: a candidate behind an obstacle then costs the detour, not a collision (module docstring)."""
 
     track_s: float = 2.0
     continue_s: float = 1.0
@@ -90,6 +95,7 @@ class OutcomeConfig:
     w_progress: float = 15.0
     controller: str = "track"
     approach: str = "mpc"
+    avoid_obstacles: bool = False
 
     def __post_init__(self):
         if not (self.track_s > 0 and self.continue_s >= 0):
@@ -150,7 +156,7 @@ def outcome_labels(
     out = rollout_batch(
         sim, np.repeat(cands, K, axis=0), g, switch_steps=track, n_steps=total, goals=goals, v_pref=v_pref,
         intimate=score.intimate, personal=score.personal, safety=(mpc.xi, mpc.margin), filtered=filtered,
-        approach_time=np.repeat(approach, K), future=future,
+        approach_time=np.repeat(approach, K), future=future, obstacle_safety=cfg.avoid_obstacles,
     )  # fmt: skip
     r = sim.scenario.robot
     d0 = float(np.linalg.norm(g - sim.robot_position))

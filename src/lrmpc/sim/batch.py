@@ -186,11 +186,13 @@ def _rollout_kernel(
     safety,
     filtered,
     approach,
+    obstacle_safety,
 ):
     """Social-force crowds (``hum_future`` empty) or, with ``hum_future`` ``(n_steps + 1, N, 2)``
     given, humans that follow those positions whatever the robot does (a recording); ``safety``
-    ``(gamma, margin)`` the DCBF filter of the rollouts ``b`` with ``filtered[b]``; ``approach[b]``
-    rollout ``b``'s approach time (s)."""
+    ``(gamma, margin)`` the DCBF filter of the rollouts ``b`` with ``filtered[b]``, and of every other
+    rollout against the obstacles alone when ``obstacle_safety``; ``approach[b]`` rollout ``b``'s
+    approach time (s)."""
     R = targets.shape[0]
     n = hum_pos.shape[0]
     scripted = hum_future.shape[0] > 0
@@ -236,6 +238,11 @@ def _rollout_kernel(
                     rows_a,
                     rows_b,
                 )
+            elif obstacle_safety and obs_c.shape[0]:
+                _safety_filter(
+                    p0, p1, q[:0], w[:0], radii[:0], robot_radius, obs_c, obs_r, safety[0], safety[1], robot_vmax, dt,
+                    rows_a, rows_b,
+                )  # fmt: skip
             if scripted:
                 q1 = hum_future[t + 1]
                 w = (q1 - q) / dt
@@ -292,6 +299,7 @@ def rollout_batch(
     filtered=None,
     approach_time=0.0,
     future=None,
+    obstacle_safety: bool = False,
 ) -> RolloutBatch:
     """Run ``R = len(targets)`` rollouts from the current state of ``sim`` (a
     :class:`~lrmpc.sim.simulator.CrowdSim`, not changed) in one kernel call (module docstring).
@@ -302,7 +310,9 @@ def rollout_batch(
     own, the same for every rollout). ``intimate`` and ``personal``: zone radii (m, surface).
     ``safety``: ``(gamma, margin)`` of the tracking controller's DCBF filter (module docstring;
     None: the plain tracking controller), applied in the rollouts where ``filtered`` ``(R,)`` bool
-    is true (default: all). ``approach_time`` s, scalar or ``(R,)``: how the robot approaches its
+    is true (default: all); ``obstacle_safety``: the other rollouts are filtered against the static
+    obstacles alone (the humans left out), so that every rollout keeps off the obstacles as the
+    driver's DCBF-MPC does (needs ``safety``). ``approach_time`` s, scalar or ``(R,)``: how the robot approaches its
     target before ``switch_steps`` (module docstring's ``T_a``; ``<= dt``: straight at it at full speed).
 
     Crowds: social force (aware or not), or a recording replayed unaware of the robot
@@ -366,6 +376,7 @@ def rollout_batch(
         np.array((0.0, 0.0) if safety is None else safety, float),
         np.broadcast_to(np.asarray(safety is not None if filtered is None else filtered, bool), (R,)).copy(),
         np.broadcast_to(np.asarray(approach_time, float), (R,)).copy(),
+        bool(obstacle_safety and safety is not None),
     )
     return RolloutBatch(*out)
 
