@@ -136,7 +136,9 @@ def figure(records: list[dict], png: str, compare: list[dict] | None = None, tit
     ax[0].bar(x - 0.5 * w, [r["pass_hidden"] for r in rows], w, label="PENN, obstacle hidden from its features")
     ax[0].bar(x + 0.5 * w, [r["pass_true"] for r in rows], w, label="true outcome labels")
     if compare:
-        ax[0].bar(x + 1.5 * w, [r["pass_penn"] for r in binned(compare)], w, label="PENN retrained (obstacle data)")
+        ax[0].bar(
+            x + 1.5 * w, [r["pass_penn"] for r in binned(compare)], w, label="PENN retrained, labels avoiding obstacles"
+        )
     ax[0].set_xticks(x, [f"{r['bin']}\n({r['decisions']} dec.)" for r in rows])
     ax[0].set_xlabel("robot's surface distance to the nearest obstacle")
     ax[0].set_ylabel("share of candidates passing the aleatoric filter")
@@ -144,7 +146,12 @@ def figure(records: list[dict], png: str, compare: list[dict] | None = None, tit
     ax[1].plot(x, [r["filter_fallback"] for r in rows], "o-", label="decisions with a filter fallback")
     ax[1].plot(x, [r["none_pass_true"] for r in rows], "s--", label="... with the true labels (none passes)")
     if compare:
-        ax[1].plot(x, [r["filter_fallback"] for r in binned(compare)], "^-", label="... retrained PENN")
+        ax[1].plot(
+            x,
+            [r["filter_fallback"] for r in binned(compare)],
+            "^-",
+            label="... retrained PENN (labels avoiding obstacles)",
+        )
     ax[1].set_xticks(x, [r["bin"] for r in rows])
     ax[1].set_ylim(0, 1)
     ax[1].set_xlabel("robot's surface distance to the nearest obstacle")
