@@ -74,6 +74,24 @@ def test_a_candidate_inside_an_obstacle_is_a_sure_collision():
     assert pcol[1] == 0.0 and y[1] < 50.0
 
 
+def test_avoid_obstacles_turns_the_sure_collision_into_a_detour():
+    """With ``avoid_obstacles`` the rollout keeps off the obstacle (the MPC's xi and margin): the
+    candidate inside it no longer collides, its clearance stays positive and it costs progress (the
+    robot stops at the obstacle's margin), so its label lies between the free move's and the cap."""
+    from lrmpc.planning.mpc.config import MPCConfig
+
+    sim = _empty_sim([ObstacleConfig(center=(-6.0, -8.0), radius=0.5)])
+    p = sim.robot_position
+    cands, guide = np.array([[-6.0, -8.0], [-8.0, -6.0]]), p + [0, 4]
+    mpc = MPCConfig()
+    args = (RolloutScore(), 50.0, np.random.default_rng(0))
+    plain = outcome_labels(sim, cands, guide, OutcomeConfig(approach="direct"), *args, mpc=mpc)
+    kept = outcome_labels(sim, cands, guide, OutcomeConfig(approach="direct", avoid_obstacles=True), *args, mpc=mpc)
+    assert plain[2][0] == 1.0 and kept[2][0] == 0.0
+    assert kept[0][1] < kept[0][0] < 50.0
+    assert kept[0][1] == pytest.approx(plain[0][1])  # the move away from the obstacle: the same label
+
+
 def test_stochastic_intents_give_a_spread_and_the_true_intent_none():
     sim = CrowdSim(builtin_scenario("free-unaware"), seed=5, episode=0)
     for _ in range(8):
