@@ -2,7 +2,9 @@
 and one training, the three commands of ``src/lrmpc/models/penn_outcome.md`` as one function.
 
 1. the paper's four scenarios: HR-MPC driving on training seed ``seed``, every candidate of every
-   decision, ``rollouts`` tracking-controller rollouts each (``lrmpc collect --labels outcome``);
+   decision, ``rollouts`` tracking-controller rollouts each (``lrmpc collect --labels outcome``),
+   which keep off the static obstacles as the driver's DCBF-MPC does (``avoid_obstacles``,
+   ``--rollout-avoid-obstacles``; ``docs/studies/obstacle-dawdling.md``);
 2. recorded crowds (``recorded_scenes``: scenario files of ``crowd.model: replay``): one
    DCBF-filtered rollout per candidate (a recording has one future);
 3. ``lrmpc train-risk`` on both together (Adam ``lr``, ``batch_size``, early stopping after
@@ -34,6 +36,7 @@ class FlagshipError(ValueError):
 class FlagshipRecipe:
     """The flagship PENN's data and training (module docstring). ``paper_episodes`` and
     ``recorded_episodes`` per scenario on training ``seed`` (never the evaluation seed 0);
+    ``avoid_obstacles``: the rollouts keep off the static obstacles (False: the earlier labels);
     ``recorded_scenes``: scenario files, relative to the working directory (empty: the paper's
     scenarios only, a different model); ``paper_scenarios``: the simulated scenarios (``"all"``: the
     paper's four); ``max_steps``: decisions per episode (None: whole episodes; for quick checks);
@@ -49,6 +52,7 @@ class FlagshipRecipe:
     batch_size: int = 1024
     max_epochs: int = 40
     patience: int = 4
+    avoid_obstacles: bool = True
     max_steps: int | None = None
     train_seed: int = 0
 
@@ -77,7 +81,7 @@ class FlagshipRecipe:
                 )
 
 
-def _collect_config(controller: str, rollouts: int, max_steps: int | None):
+def _collect_config(controller: str, rollouts: int, max_steps: int | None, avoid_obstacles: bool):
     from lrmpc.pipelines.collect import CollectConfig
     from lrmpc.planning.outcome_labels import OutcomeConfig
 
@@ -85,7 +89,7 @@ def _collect_config(controller: str, rollouts: int, max_steps: int | None):
         labels="outcome",
         candidates_per_step=0,
         max_steps=max_steps,
-        outcome=OutcomeConfig(controller=controller, n_rollouts=rollouts),
+        outcome=OutcomeConfig(controller=controller, n_rollouts=rollouts, avoid_obstacles=avoid_obstacles),
     )
 
 
@@ -111,9 +115,10 @@ def build_flagship(
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     r = recipe
-    parts = [("paper", r.paper_scenarios, r.paper_episodes, _collect_config("track", r.rollouts, r.max_steps))]
+    paper = _collect_config("track", r.rollouts, r.max_steps, r.avoid_obstacles)
+    parts = [("paper", r.paper_scenarios, r.paper_episodes, paper)]
     if r.recorded_scenes:
-        recorded = _collect_config("dcbf", 1, r.max_steps)
+        recorded = _collect_config("dcbf", 1, r.max_steps, r.avoid_obstacles)
         parts.append(("recorded", ",".join(r.recorded_scenes), r.recorded_episodes, recorded))
     paths = []
     for name, scenarios, episodes, config in parts:
