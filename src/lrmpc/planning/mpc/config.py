@@ -42,7 +42,12 @@ class MPCConfig:
     selected; a slot that changes human starts from zero DCBF multipliers (IPOPT uses them).
 
     Solver (*how*): ``solver`` ``"fatrop"`` (default, stage-structured interior point through a raw
-    ``nlpsol``) or ``"ipopt"`` (the paper's, the reference). ``max_iter`` caps fatrop's iterations
+    ``nlpsol``), ``"ipopt"`` (the paper's, the reference) or ``"rti"`` (real-time iteration: no NLP
+    solve, ``rti_steps`` SQP steps per decision from the shifted previous plan on a condensed convex
+    QP, :mod:`lrmpc.planning.mpc.rti`; ``rti_cold_steps`` steps, stopping once converged, when there
+    is no previous plan and the warm start is the straight line; when a step is refused, up to
+    ``rti_retry_steps`` more from where it ended (0: none) before the fallbacks; its acceptance rule
+    is in :mod:`lrmpc.planning.mpc.controller`; ``time_limit_s`` does not apply, the steps bound it). ``max_iter`` caps fatrop's iterations
     (IPOPT gets at least 100); ``mu_init`` is the warm-start
     barrier parameter. ``tol`` is IPOPT's tolerance, ``fatrop_tol`` fatrop's. fatrop (through
     CasADi 3.7) ignores the dual warm start ``lam_g0`` / ``lam_x0``: only the primal one matters to it.
@@ -90,6 +95,9 @@ class MPCConfig:
     jit: bool = False
     dummy_distance: float = 100.0
     fallback_chain: tuple[str, ...] = ("shifted", "relaxed", "brake")
+    rti_steps: int = 1
+    rti_cold_steps: int = 10
+    rti_retry_steps: int = 3
 
     def __post_init__(self):
         if self.horizon < 1:
@@ -98,8 +106,12 @@ class MPCConfig:
             raise ValueError(f"xi must be in (0, 1], got {self.xi}")
         if self.dt is not None and not self.dt > 0:
             raise ValueError(f"dt must be positive, got {self.dt}")
-        if self.solver not in ("fatrop", "ipopt"):
-            raise ValueError(f"solver must be 'fatrop' or 'ipopt', got {self.solver!r}")
+        if self.solver not in ("fatrop", "ipopt", "rti"):
+            raise ValueError(f"solver must be 'fatrop', 'ipopt' or 'rti', got {self.solver!r}")
+        if self.rti_retry_steps < 0:
+            raise ValueError(f"rti_retry_steps must be >= 0, got {self.rti_retry_steps}")
+        if self.rti_steps < 1 or self.rti_cold_steps < 1:
+            raise ValueError(f"rti_steps and rti_cold_steps must be >= 1, got {self.rti_steps}, {self.rti_cold_steps}")
         bad = set(self.fallback_chain) - {"shifted", "relaxed", "brake"}
         if bad:
             raise ValueError(f"unknown fallback {sorted(bad)[0]!r}; known: shifted, relaxed, brake")

@@ -4,12 +4,21 @@ Never raises during :meth:`DCBFController.solve`. A plan is *accepted* (no fallb
 constraint violation (checked here from the returned point, not trusted from the solver status)
 is below ``violation_tol`` and its first step satisfies the *hard* DCBF (the relaxation slack of
 stage 0 is not needed: ``psi(x_1) - (1 - xi) psi(x_0) >= -violation_tol`` for every slot, computed
-here). Otherwise the fallback chain of ``MPCConfig.fallback_chain`` runs, in order:
+here). With ``MPCConfig.solver = "rti"`` (one SQP step per decision, :mod:`lrmpc.planning.mpc.rti`)
+the returned plan is not a converged NLP solution, and the rule is on what is executed: the step's
+QP was solved, the plan is within the bounds, and its first control ``u_0`` meets its linearised
+stage-0 rows, the true speed limit ``||u_0|| <= v_max``, the hard (slack-free) stage-0 rows of the
+*linearised* DCBF and the hard stage-0 rows of the *true* (nonlinear) DCBF, each within
+``violation_tol``. (At stage 0 the state ``x_0`` is fixed and ``psi(x_0 + dt u)`` is convex in ``u``,
+so its linearisation underestimates it: the linearised row implies the true one; the true check is
+the guard that does not rely on it.) A refused step gets up to ``MPCConfig.rti_retry_steps`` more
+from where it ended with the stage-0 slacks fixed to 0 (a hard first step), judged by the same rule,
+before the fallback chain. Otherwise the fallback chain of ``MPCConfig.fallback_chain`` runs, in order:
 
 - ``"shifted"``: the previous accepted plan shifted by the steps since it was made, if its next
   control satisfies the hard DCBF step condition in the current scene;
 - ``"relaxed"``: this solve's plan, if it satisfies the *relaxed* constraints (a solution of the
-  penalised relaxation: the least-violating step the MPC found);
+  penalised relaxation: the least-violating step the MPC found; for RTI: :meth:`DCBFController.rti_step_feasible`);
 - ``"brake"``: zero velocity (the single integrator stops at once). Always available.
 """
 
@@ -63,9 +72,13 @@ def _built(config: MPCConfig):
     """``(DCBFProblem, NlpSolver)`` of ``config``, built once per process: the symbolic problem and
     its ``nlpsol`` hold no state of a decision (the warm start lives in the controller), so every
     controller of the same config shares them and a new planner's first decision builds nothing."""
+    problem = build_problem(config)
+    if config.solver == "rti":
+        from lrmpc.planning.mpc.rti import RtiSolver
+
+        return problem, RtiSolver(problem)
     from lrmpc.planning.mpc.solver import NlpSolver
 
-    problem = build_problem(config)
     return problem, NlpSolver(problem)
 
 
@@ -270,14 +283,36 @@ class DCBFController:
         lbx, ubx = variable_bounds(pr, v_max)
         from lrmpc.planning.mpc.solver import max_violation
 
+        rti = c.solver == "rti"
         try:
-            sol = self.solver.solve(p, lbx, ubx, w0, lam_g0, lam_x0)
+            if rti:
+                steps = c.rti_steps if self._prev is not None and self._prev_age < c.horizon else c.rti_cold_steps
+                sol = self.solver.solve(p, lbx, ubx, w0, lam_g0, lam_x0, steps=steps)
+            else:
+                sol = self.solver.solve(p, lbx, ubx, w0, lam_g0, lam_x0)
             viol = max_violation(pr, sol.w, sol.g, lbx, ubx)
         except Exception as exc:  # noqa: BLE001 - the control loop must never raise
             sol, viol = None, float("inf")
             status = f"exception: {exc}"[:200]
-        feasible = sol is not None and viol <= c.violation_tol
-        if feasible and self.first_step_hard_ok(sol.w, sol.g):
+        if rti:
+            feasible, hard = self._rti_checks(sol, lbx, ubx, v_max)
+            if sol is not None and not hard and c.rti_retry_steps:
+                try:  # refused: a few more steps from this one with a hard first step (no stage-0 slack)
+                    ub0 = ubx.copy()
+                    ub0[[pr.s_idx[0], pr.z_idx[0]]] = 0.0
+                    more = self.solver.solve(p, lbx, ub0, sol.w, sol.lam_g, sol.lam_x, steps=c.rti_retry_steps)
+                    more.solve_ms += sol.solve_ms
+                    more.iterations += sol.iterations
+                    f2, h2 = self._rti_checks(more, lbx, ubx, v_max)
+                    if h2 or (f2 and not feasible):
+                        sol, feasible, hard = more, f2, h2
+                        viol = max_violation(pr, sol.w, sol.g, lbx, ubx)
+                except Exception:  # noqa: BLE001 - keep the first step's result
+                    pass
+        else:
+            feasible = sol is not None and viol <= c.violation_tol
+            hard = feasible and self.first_step_hard_ok(sol.w, sol.g)
+        if hard:
             return self._accept(sol, viol, None)
         if sol is not None:
             status = sol.status
@@ -341,6 +376,28 @@ class DCBFController:
             return None
         self._prev_age += 1
         return self._prev[0][pr.u_idx][self._prev_age].copy()
+
+    def _rti_checks(self, sol, lbx, ubx, v_max) -> tuple[bool, bool]:
+        """``(usable, accepted)`` of an RTI step (module docstring's rule)."""
+        if sol is None or not self.rti_step_feasible(sol, lbx, ubx, v_max):
+            return False, False
+        return True, self.first_step_hard_ok(sol.w, sol.g_lin) and self.first_step_hard_ok(sol.w, sol.g)
+
+    def rti_step_feasible(self, sol, lbx, ubx, v_max: float) -> bool:
+        """An RTI step's plan is usable (``"relaxed"`` at least): its QP was solved, the plan is finite
+        and within the bounds ``lbx <= w <= ubx``, and its first control meets the true speed limit
+        ``||u_0|| <= v_max`` and its *linearised* stage-0 rows (both within ``violation_tol``)."""
+        pr, tol = self.problem, self.config.violation_tol
+        w = sol.w
+        if not (sol.success and np.all(np.isfinite(w)) and np.all(np.isfinite(sol.g_lin))):
+            return False
+        if np.any(lbx - w > tol) or np.any(w - ubx > tol):
+            return False
+        rows = pr.g_stage[0]
+        g0 = sol.g_lin[rows]
+        if np.any(pr.lbg[rows] - g0 > tol) or np.any(g0 - pr.ubg[rows] > tol):
+            return False
+        return bool(np.sum(w[pr.u_idx[0]] ** 2) - v_max**2 <= tol)
 
     def first_step_hard_ok(self, w, g) -> bool:
         """The stage-0 DCBF rows hold without their slacks (the executed step obeys the hard DCBF)."""
