@@ -4,6 +4,7 @@
 - :mod:`.barriers` - barrier objects ``h(x)`` and the DCBF row
 - :mod:`.problem` - *what* is solved (stage-ordered NLP, parameters)
 - :mod:`.solver` - *how* (IPOPT / fatrop through ``nlpsol``), violation check
+- :mod:`.rti` - *how*, alternatively: real-time iteration (one SQP step per decision, DAQP)
 - :mod:`.controller` - :class:`DCBFController`: warm start, acceptance, fallback chain
 """
 

@@ -283,35 +283,18 @@ class DCBFController:
         lbx, ubx = variable_bounds(pr, v_max)
         from lrmpc.planning.mpc.solver import max_violation
 
-        rti = c.solver == "rti"
         try:
-            if rti:
-                steps = c.rti_steps if self._prev is not None and self._prev_age < c.horizon else c.rti_cold_steps
-                sol = self.solver.solve(p, lbx, ubx, w0, lam_g0, lam_x0, steps=steps)
+            if c.solver == "rti":
+                sol, feasible, hard = self._rti_solve(p, lbx, ubx, (w0, lam_g0, lam_x0), position, v_max)
+                viol = max_violation(pr, sol.w, sol.g, lbx, ubx)
             else:
                 sol = self.solver.solve(p, lbx, ubx, w0, lam_g0, lam_x0)
-            viol = max_violation(pr, sol.w, sol.g, lbx, ubx)
+                viol = max_violation(pr, sol.w, sol.g, lbx, ubx)
+                feasible = viol <= c.violation_tol
+                hard = feasible and self.first_step_hard_ok(sol.w, sol.g)
         except Exception as exc:  # noqa: BLE001 - the control loop must never raise
-            sol, viol = None, float("inf")
+            sol, viol, feasible, hard = None, float("inf"), False, False
             status = f"exception: {exc}"[:200]
-        if rti:
-            feasible, hard = self._rti_checks(sol, lbx, ubx, v_max)
-            if sol is not None and not hard and c.rti_retry_steps:
-                try:  # refused: a few more steps from this one with a hard first step (no stage-0 slack)
-                    ub0 = ubx.copy()
-                    ub0[[pr.s_idx[0], pr.z_idx[0]]] = 0.0
-                    more = self.solver.solve(p, lbx, ub0, sol.w, sol.lam_g, sol.lam_x, steps=c.rti_retry_steps)
-                    more.solve_ms += sol.solve_ms
-                    more.iterations += sol.iterations
-                    f2, h2 = self._rti_checks(more, lbx, ubx, v_max)
-                    if h2 or (f2 and not feasible):
-                        sol, feasible, hard = more, f2, h2
-                        viol = max_violation(pr, sol.w, sol.g, lbx, ubx)
-                except Exception:  # noqa: BLE001 - keep the first step's result
-                    pass
-        else:
-            feasible = sol is not None and viol <= c.violation_tol
-            hard = feasible and self.first_step_hard_ok(sol.w, sol.g)
         if hard:
             return self._accept(sol, viol, None)
         if sol is not None:
@@ -377,11 +360,35 @@ class DCBFController:
         self._prev_age += 1
         return self._prev[0][pr.u_idx][self._prev_age].copy()
 
-    def _rti_checks(self, sol, lbx, ubx, v_max) -> tuple[bool, bool]:
-        """``(usable, accepted)`` of an RTI step (module docstring's rule)."""
+    def _rti_solve(self, p, lbx, ubx, start, position, v_max):
+        """``(solution, usable, accepted)`` of the RTI steps of one decision (module docstring): the
+        configured steps from ``start`` ``(w0, lam_g0, lam_x0)``; if refused, up to ``rti_retry_steps``
+        more from there with the stage-0 slacks fixed to 0, kept if accepted (or usable where the
+        first was not)."""
+        c, pr = self.config, self.problem
+        warm = self._prev is not None and self._prev_age < c.horizon
+        sol = self.solver.solve(p, lbx, ubx, *start, steps=c.rti_steps if warm else c.rti_cold_steps)
+        feasible, hard = self._rti_checks(sol, lbx, ubx, v_max, position, p)
+        if hard or not c.rti_retry_steps:
+            return sol, feasible, hard
+        ub0 = ubx.copy()
+        ub0[[pr.s_idx[0], pr.z_idx[0]]] = 0.0
+        try:
+            more = self.solver.solve(p, lbx, ub0, sol.w, sol.lam_g, sol.lam_x, steps=c.rti_retry_steps)
+        except Exception:  # noqa: BLE001 - keep the first steps' result
+            return sol, feasible, hard
+        more.solve_ms += sol.solve_ms
+        more.iterations += sol.iterations
+        f2, h2 = self._rti_checks(more, lbx, ubx, v_max, position, p)
+        return (more, f2, h2) if h2 or (f2 and not feasible) else (sol, feasible, hard)
+
+    def _rti_checks(self, sol, lbx, ubx, v_max, position, p) -> tuple[bool, bool]:
+        """``(usable, accepted)`` of an RTI step (module docstring's rule): the true DCBF is
+        evaluated here from the measured ``position`` and the executed control, not read from ``sol``."""
         if sol is None or not self.rti_step_feasible(sol, lbx, ubx, v_max):
             return False, False
-        return True, self.first_step_hard_ok(sol.w, sol.g_lin) and self.first_step_hard_ok(sol.w, sol.g)
+        u0 = sol.w[self.problem.u_idx[0]]
+        return True, self.first_step_hard_ok(sol.w, sol.g_lin) and self.dcbf_step_ok(position, u0, p)
 
     def rti_step_feasible(self, sol, lbx, ubx, v_max: float) -> bool:
         """An RTI step's plan is usable (``"relaxed"`` at least): its QP was solved, the plan is finite
