@@ -412,7 +412,7 @@ class DCBFController:
         rows = pr.g_dcbf[0]
         if len(rows) == 0:
             return True
-        slack = np.r_[np.full(k_h, w[pr.s_idx[0]]), np.full(len(rows) - k_h, w[pr.z_idx[0]])]
+        slack = w[np.concatenate([np.full(k_h, pr.s_idx[0]), np.full(len(rows) - k_h, pr.z_idx[0])])]
         return bool(np.all(g[rows] - slack >= -self.config.violation_tol))
 
     def dcbf_step_ok(self, position, u, p) -> bool:
@@ -424,8 +424,8 @@ class DCBFController:
         hp, op = slot_parameters(p, c)
         o0 = np.vstack([hp[:, 0:2], op[:, 0:2]])
         o1 = np.vstack([hp[:, 2:4], op[:, 0:2]])
-        eta0 = np.r_[hp[:, -1], op[:, 2]]
-        eta1 = np.r_[human_eta(hp[:, -1], 1, c), op[:, 2]]
+        eta0 = np.concatenate([hp[:, -1], op[:, 2]])
+        eta1 = np.concatenate([human_eta(hp[:, -1], 1, c), op[:, 2]])
         h0 = np.sum((x - o0) ** 2, axis=1) - eta0**2
         h1 = np.sum((nxt - o1) ** 2, axis=1) - eta1**2
         return bool(np.all(h1 - (1 - c.xi) * h0 >= -c.violation_tol))

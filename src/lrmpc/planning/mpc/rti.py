@@ -59,8 +59,8 @@ def _daqp_qp():
 
     def qp(H, q, A, lo, hi, blo, bhi, lam0):
         big = 1e30
-        bu = np.minimum(np.r_[bhi, hi], big)
-        bl = np.maximum(np.r_[blo, lo], -big)
+        bu = np.minimum(np.concatenate([bhi, hi]), big)
+        bl = np.maximum(np.concatenate([blo, lo]), -big)
         sense = np.zeros(len(bu), dtype=np.int32)
         if lam0 is not None:  # warm start: the previous multipliers' active set (DAQP: 1 active, 2 lower)
             sense[lam0 > 0] = 1
@@ -157,7 +157,7 @@ class RtiSolver:
             ins, (grad, gi, jac, hess) = self._lin_io
             ins[0][:], ins[1][:], ins[2][:] = v, p, lam_spd
             self._lin()
-            warm = np.r_[lam_box, lam]
+            warm = np.concatenate([lam_box, lam])
             dv, lam_new, lam_box_new, ok, it = self._qp(
                 hess, grad, jac, self._lbg - gi, self._ubg - gi, lbv - v, ubv - v, warm
             )
