@@ -113,9 +113,9 @@ def test_acceptance_refuses_a_step_that_violates_the_true_dcbf(monkeypatch):
 def test_acceptance_refuses_a_first_step_that_needs_the_slack():
     # boxed in: no control meets the hard DCBF; the QP's step uses the stage-0 slack, so it is
     # not accepted; it is the penalised relaxation's least-bad step ("relaxed"), or a brake without it
-    from test_controller import boxed_in_scene
-
-    h, obstacle = boxed_in_scene()
+    ang = np.linspace(0, 2 * np.pi, 6, endpoint=False)  # six humans rushing in, an obstacle inside its margin
+    ring = 0.7 * np.stack([np.cos(ang), np.sin(ang)], 1)
+    h, obstacle = humans(ring, -ring / 0.7), StaticObstacles(np.array([[0.0, 0.0]]), np.array([0.2]))
     ctl = DCBFController(MPCConfig(solver="rti", **SMALL))
     res = ctl.solve(np.zeros(2), np.array([5.0, 5.0]), 1.0, R, h, obstacle)
     assert res.fallback == "relaxed" and np.linalg.norm(res.velocity) <= 1.0 + 1e-6

@@ -12,8 +12,8 @@ convex QP
 
 and takes the full step ``v_0 + dv`` with the QP's multipliers as the new ones, each control then
 scaled onto the speed disk if the step left it (the linearised speed row is a tangent of the disk;
-at a fixed point the row holds and the scaling does nothing). ``g_lin`` is the linearisation at the
-scaled point. ``H`` is the
+at a fixed point the row holds and the scaling does nothing) and each stage's DCBF slacks raised by
+what its linearised rows then lack. ``g_lin`` is the linearisation at that point. ``H`` is the
 Hessian of the cost plus the curvature of the convex rows (``sum_t lam_t 2 I`` on ``u_t`` for the
 speed rows ``||u_t||^2 - v_max^2 <= 0``, ``lam_t >= 0`` from the previous multipliers); the DCBF
 rows' curvature, which makes the exact Hessian of the Lagrangian indefinite, is left out, so the
@@ -104,6 +104,9 @@ class RtiSolver:
         self.rows = np.flatnonzero(~np.asarray(pr.equality, bool))  # inequality rows of g
         self.speed_rows = np.array([g[-1] for g in pr.g_stage])  # the last row of each stage
         self._speed_in_rows = np.searchsorted(self.rows, self.speed_rows)
+        k_h = c.n_human_slots
+        dcbf = np.searchsorted(self.rows, pr.g_dcbf) if pr.g_dcbf.size else pr.g_dcbf
+        self._dcbf_h, self._dcbf_o = dcbf[:, :k_h], dcbf[:, k_h:]  # (N, K), (N, M) positions in the rows
         v = ca.SX.sym("v", 4 * n)
         xs = [pr.p[0:2]]
         for t in range(n):
@@ -127,19 +130,31 @@ class RtiSolver:
         self._qp = qp if qp is not None else _daqp_qp()
         self._lbg, self._ubg = pr.lbg[self.rows], pr.ubg[self.rows]
 
-    def _project_speed(self, v: np.ndarray, v_max: float) -> np.ndarray:
+    def _project_speed(self, v: np.ndarray, v_max: float) -> np.ndarray | None:
         """``v`` with every control scaled onto the speed disk ``||u_t|| <= v_max`` (the linearised
-        speed row is a tangent: a QP step along it leaves the disk by the square of its turn)."""
+        speed row is a tangent: a QP step along it leaves the disk by the square of its turn), or
+        None when every control is within it."""
         n = self.problem.config.horizon
         u = v[: 2 * n].reshape(n, 2)
         speed = np.linalg.norm(u, axis=1)
         over = speed > v_max
         if not over.any():
-            return v
+            return None
         v = v.copy()
         u = v[: 2 * n].reshape(n, 2)
         u[over] *= (v_max / speed[over])[:, None]
         return v
+
+    def _restore_rows(self, v: np.ndarray, g_lin: np.ndarray) -> None:
+        """After a speed projection, raise each stage's slacks ``s_t`` (human rows) and ``z_t``
+        (obstacle rows) by what its linearised DCBF rows ``g_lin`` lack (in place; a row's slope in
+        its slack is 1), so that the relaxed rows hold again; the hard (slack-free) rows are unchanged."""
+        n = self.problem.config.horizon
+        for rows, first in ((self._dcbf_h, 2 * n), (self._dcbf_o, 3 * n)):
+            if rows.shape[1]:
+                need = np.maximum(-g_lin[rows].min(axis=1), 0.0)
+                v[first : first + n] += need
+                g_lin[rows] += need[:, None]
 
     @interrupts.unswallowed()
     def solve(self, p, lbx, ubx, x0, lam_g0, lam_x0, steps: int = 1, step_tol: float = 1e-6) -> RtiSolution:
@@ -166,10 +181,15 @@ class RtiSolver:
             if not ok or not np.all(np.isfinite(dv)):
                 ok = False
                 break
-            dv = self._project_speed(v + dv, p[4]) - v
+            projected = self._project_speed(v + dv, p[4])
+            moved = projected is not None
+            if moved:
+                dv = projected - v
             v = v + dv
             lam, lam_box = lam_new, lam_box_new
             g_lin_i = gi + jac @ dv
+            if moved:
+                self._restore_rows(v, g_lin_i)
             dv_max = float(np.abs(dv).max(initial=0.0))
             if dv_max < step_tol:
                 break
