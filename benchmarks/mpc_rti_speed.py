@@ -109,7 +109,8 @@ def qp_backends() -> dict:
             s.settings.eps_abs = 1e-8
             s.init(H, q, None, None, A, np.maximum(lo, -big), np.minimum(hi, big), blo, bhi)
             s.solve()
-            return s.results.x, None, None, True, s.results.info.iter
+            ok = s.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+            return s.results.x, None, None, ok, s.results.info.iter
 
         out["proxqp-dense"] = prox
     except ImportError:
@@ -120,9 +121,9 @@ def qp_backends() -> dict:
         def piqp_dense(H, q, A, lo, hi, blo, bhi, lam0):
             s = piqp.DenseSolver()
             s.settings.eps_abs = 1e-8
-            s.setup(H, q, None, None, A, np.maximum(lo, -big), np.minimum(hi, big), blo, bhi)
-            s.solve()
-            return s.result.x, None, None, True, s.result.info.iter
+            s.setup(np.asfortranarray(H), q, None, None, np.asfortranarray(A), lo, hi, blo, bhi)
+            status = s.solve()
+            return s.result.x, None, None, status == piqp.PIQP_SOLVED, s.result.info.iter
 
         out["piqp-dense"] = piqp_dense
     except ImportError:
@@ -136,7 +137,7 @@ def qp_backends() -> dict:
             a = sp.vstack([sp.csc_matrix(A), sp.eye(H.shape[0])], format="csc")
             m.setup(sp.csc_matrix(np.triu(H)), q, a, np.r_[lo, blo], np.r_[hi, bhi], verbose=False, eps_abs=1e-6)
             r = m.solve()
-            return r.x, None, None, True, r.info.iter
+            return r.x, None, None, r.info.status == "solved", r.info.iter
 
         out["osqp"] = osqp_qp
     except ImportError:
@@ -157,7 +158,7 @@ def qp_backends() -> dict:
             st.verbose = False
             s = clarabel.DefaultSolver(sp.csc_matrix(np.triu(H)), q, big_a, b, [clarabel.NonnegativeConeT(len(b))], st)
             r = s.solve()
-            return np.asarray(r.x), None, None, True, r.iterations
+            return np.asarray(r.x), None, None, str(r.status) == "Solved", r.iterations
 
         out["clarabel"] = clar
     except ImportError:
@@ -169,19 +170,25 @@ def qp_study(qps) -> None:
     backends = qp_backends()
     times = {k: [] for k in backends}
     dev = {k: 0.0 for k in backends}
+    failed = {k: 0 for k in backends}
     for args in qps:
         ref = None
         for k, fn in backends.items():
             t0 = _clock()
-            dv = fn(*args)[0]
+            dv, _, _, ok, _ = fn(*args)
             times[k].append((_clock() - t0) * 1e3)
             if ref is None:
-                ref = np.asarray(dv)
-            dev[k] = max(dev[k], float(np.abs(np.asarray(dv) - ref).max()))
+                ref, ref_ok = np.asarray(dv), ok
+            failed[k] += not ok
+            if ok and ref_ok:
+                dev[k] = max(dev[k], float(np.abs(np.asarray(dv) - ref).max()))
     print(f"\nQP study: {len(qps)} QPs of the stress test (ms, thread time; deviation of the step from DAQP's)")
     for k in backends:
         t = np.array(times[k])
-        print(f"  {k:13s} median {np.median(t):7.3f}  p99 {np.percentile(t, 99):7.3f}  max |dv - dv_daqp| {dev[k]:.1e}")
+        print(
+            f"  {k:13s} median {np.median(t):7.3f}  p99 {np.percentile(t, 99):7.3f}  "
+            f"max |dv - dv_daqp| {dev[k]:.1e} (where both solved)  not solved {failed[k]}"
+        )
 
 
 def main(argv=None):

@@ -93,6 +93,8 @@ class DCBFController:
         self.problem, self.solver = _built(self.config)
         self._stage_w = self._stage_blocks_w()
         self._shift_maps: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._n_w, self._n_g = self.problem.n_w, self.problem.n_g
+        self._bounds: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -247,7 +249,7 @@ class DCBFController:
             lam_x[pr.x_idx[c.horizon]] = 0.0
             return w, lam_g, lam_x
         # cold: straight line towards the target at up to v_max
-        w = np.zeros(pr.n_w)
+        w = np.zeros(self._n_w)
         d = np.asarray(target, float) - position
         dist = float(np.linalg.norm(d))
         u = d / max(dist, 1e-9) * min(v_max * 0.99, dist / (c.horizon * c.dt))
@@ -256,7 +258,7 @@ class DCBFController:
             w[pr.x_idx[t]], w[pr.u_idx[t]] = x, u
             x = integrate_single_integrator(x, u, c.dt)
         w[pr.x_idx[c.horizon]] = x
-        return w, np.zeros(pr.n_g), np.zeros(pr.n_w)
+        return w, np.zeros(self._n_g), np.zeros(self._n_w)
 
     # ------------------------------------------------------------------ solve
     def solve(
@@ -280,7 +282,9 @@ class DCBFController:
         p = self.parameters(
             position, target, v_max, robot_radius, humans, obstacles, slots, predictions, final_approach
         )
-        lbx, ubx = variable_bounds(pr, v_max)
+        if v_max not in self._bounds:  # the solvers do not write into them
+            self._bounds = {v_max: variable_bounds(pr, v_max)}
+        lbx, ubx = self._bounds[v_max]
         from lrmpc.planning.mpc.solver import max_violation
 
         try:

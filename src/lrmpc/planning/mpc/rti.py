@@ -129,6 +129,7 @@ class RtiSolver:
         self._eval, self._eval_io = _bind(ev)
         self._qp = qp if qp is not None else _daqp_qp()
         self._lbg, self._ubg = pr.lbg[self.rows], pr.ubg[self.rows]
+        self._n_w, self._n_g = pr.n_w, pr.n_g
 
     def _project_speed(self, v: np.ndarray, v_max: float) -> np.ndarray | None:
         """``v`` with every control scaled onto the speed disk ``||u_t|| <= v_max`` (the linearised
@@ -156,11 +157,11 @@ class RtiSolver:
                 v[first : first + n] += need
                 g_lin[rows] += need[:, None]
 
-    @interrupts.unswallowed()
     def solve(self, p, lbx, ubx, x0, lam_g0, lam_x0, steps: int = 1, step_tol: float = 1e-6) -> RtiSolution:
         """``steps`` SQP steps from the primal-dual point ``(x0, lam_g0, lam_x0)`` (``w`` layout; the
         states of ``x0`` are ignored: they follow from its controls). Never returns a non-finite
-        point silently: a failed QP keeps the last point and reports ``success = False``."""
+        point silently: a failed QP keeps the last point and reports ``success = False``. (No
+        interrupt guard: the compiled evaluations and DAQP run no Python code that could swallow one.)"""
         t0 = time.perf_counter()
         v = np.asarray(x0, float)[self.v_idx].copy()
         lam = np.asarray(lam_g0, float)[self.rows].copy()
@@ -197,9 +198,9 @@ class RtiSolver:
         ins[0][:], ins[1][:] = v, p
         self._eval()
         w, g, f = (a.copy() for a in outs)
-        lam_g = np.zeros(self.problem.n_g)
+        lam_g = np.zeros(self._n_g)
         lam_g[self.rows] = lam
-        lam_x = np.zeros(self.problem.n_w)
+        lam_x = np.zeros(self._n_w)
         lam_x[self.v_idx] = lam_box
         g_lin = g.copy()
         if g_lin_i is not None:
