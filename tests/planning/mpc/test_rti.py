@@ -152,3 +152,14 @@ def test_rti_options_are_checked():
         MPCConfig(solver="rti", rti_retry_steps=-1)
     with pytest.raises(ValueError, match="'rti'"):
         MPCConfig(solver="sqp")
+
+
+def test_empty_scene_converges_to_ipopts_plan(pair):
+    # no human and no obstacle: every slot is a far dummy, left out of the QP with its slack
+    ipopt, rti = pair
+    args = nlp(ipopt, HumanArrays.empty(), np.array([1.5, -0.8]))
+    ref = ipopt.solver.solve(*args)
+    sol = rti.solver.solve(*args, steps=30)
+    assert ref.success and sol.success and sol.step < 1e-6
+    np.testing.assert_allclose(sol.w[ipopt.problem.u_idx], ref.w[ipopt.problem.u_idx], atol=1e-5)
+    np.testing.assert_allclose(sol.w[ipopt.problem.s_idx], 0.0, atol=1e-9)

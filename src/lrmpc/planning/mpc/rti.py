@@ -17,7 +17,9 @@ what its linearised rows then lack. ``g_lin`` is the linearisation at that point
 Hessian of the cost plus the curvature of the convex rows (``sum_t lam_t 2 I`` on ``u_t`` for the
 speed rows ``||u_t||^2 - v_max^2 <= 0``, ``lam_t >= 0`` from the previous multipliers); the DCBF
 rows' curvature, which makes the exact Hessian of the Lagrangian indefinite, is left out, so the
-QP is strictly convex (``r_control > 0`` and the slack weights make ``H`` positive definite). A
+QP is strictly convex (``r_control > 0`` and the slack weights make ``H`` positive definite). The
+rows of empty slots (far dummies) and the slacks of a kind without any occupied slot are left out of
+the QP (a dummy's row cannot be reached within the speed bounds; checked after the step). A
 fixed point of the step (``dv = 0``) is a KKT point of the NLP, whatever ``H``: repeating the step
 converges to the NLP's solution where it converges. The QP is solved by DAQP (a dual active-set
 solver for dense QPs, warm-started from the previous multipliers' active set); the CasADi
@@ -36,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lrmpc import interrupts
-from lrmpc.planning.mpc.problem import DCBFProblem
+from lrmpc.planning.mpc.problem import DCBFProblem, slot_parameters
 from lrmpc.planning.mpc.solver import RawSolution
 from lrmpc.sim.geometry import integrate_single_integrator
 
@@ -130,6 +132,7 @@ class RtiSolver:
         self._qp = qp if qp is not None else _daqp_qp()
         self._lbg, self._ubg = pr.lbg[self.rows], pr.ubg[self.rows]
         self._n_w, self._n_g = pr.n_w, pr.n_g
+        self._parts: dict[bytes, tuple[np.ndarray, ...]] = {}
 
     def _project_speed(self, v: np.ndarray, v_max: float) -> np.ndarray | None:
         """``v`` with every control scaled onto the speed disk ``||u_t|| <= v_max`` (the linearised
@@ -157,6 +160,48 @@ class RtiSolver:
                 v[first : first + n] += need
                 g_lin[rows] += need[:, None]
 
+    def _qp_parts(self, p) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(rows, cols, dropped_cols, dropped_rows)`` of the QP actually solved (positions in the inequality rows
+        and in ``v``): the rows of empty slots (far dummies, ``eta = 0``: a row the step cannot
+        reach, checked after it) are left out, and so are the slacks of a kind (``s_t`` human,
+        ``z_t`` obstacle) whose slots are all empty (set to 0)."""
+        c = self.problem.config
+        hp, op = slot_parameters(np.asarray(p, float), c)
+        used = np.concatenate([hp[:, -1] > 0, op[:, 2] > 0])
+        key = used.tobytes()
+        if key not in self._parts:
+            n, k_h = c.horizon, c.n_human_slots
+            drop_rows = np.concatenate([self._dcbf_h[:, ~used[:k_h]].ravel(), self._dcbf_o[:, ~used[k_h:]].ravel()])
+            rows = np.setdiff1d(np.arange(len(self.rows)), drop_rows)
+            drop_cols = []
+            if k_h and not used[:k_h].any():
+                drop_cols.append(np.arange(2 * n, 3 * n))
+            if len(used) > k_h and not used[k_h:].any():
+                drop_cols.append(np.arange(3 * n, 4 * n))
+            dropped = np.concatenate(drop_cols) if drop_cols else np.zeros(0, int)
+            self._parts[key] = (rows, np.setdiff1d(np.arange(4 * n), dropped), dropped, drop_rows)
+        return self._parts[key]
+
+    def _step(self, parts, v, lam, lam_box, lbv, ubv, grad, gi, jac, hess):
+        """One QP of the reduced problem ``parts``: ``(dv, lam, lam_box, ok, iterations)`` at full size."""
+        rows, cols, dropped, _ = parts
+        lo, hi = (self._lbg - gi)[rows], (self._ubg - gi)[rows]
+        warm = np.concatenate([lam_box[cols], lam[rows]])
+        dvk, lr, lb, ok, it = self._qp(
+            hess[np.ix_(cols, cols)],
+            grad[cols],
+            jac[np.ix_(rows, cols)],
+            lo,
+            hi,
+            (lbv - v)[cols],
+            (ubv - v)[cols],
+            warm,
+        )
+        dv, lam_new, lam_box_new = np.zeros_like(v), np.zeros_like(lam), np.zeros_like(lam_box)
+        dv[cols], dv[dropped] = dvk, -v[dropped]
+        lam_new[rows], lam_box_new[cols] = lr, lb
+        return dv, lam_new, lam_box_new, ok, it
+
     def solve(self, p, lbx, ubx, x0, lam_g0, lam_x0, steps: int = 1, step_tol: float = 1e-6) -> RtiSolution:
         """``steps`` SQP steps from the primal-dual point ``(x0, lam_g0, lam_x0)`` (``w`` layout; the
         states of ``x0`` are ignored: they follow from its controls). Never returns a non-finite
@@ -168,15 +213,13 @@ class RtiSolver:
         lam_box = np.asarray(lam_x0, float)[self.v_idx].copy()
         lbv, ubv = np.asarray(lbx, float)[self.v_idx], np.asarray(ubx, float)[self.v_idx]
         ok, qp_iters, done, dv_max, g_lin_i = True, 0, 0, float("inf"), None
+        parts = self._qp_parts(p)
         for _ in range(max(int(steps), 1)):
             lam_spd = np.maximum(lam[self._speed_in_rows], 0.0)
             ins, (grad, gi, jac, hess) = self._lin_io
             ins[0][:], ins[1][:], ins[2][:] = v, p, lam_spd
             self._lin()
-            warm = np.concatenate([lam_box, lam])
-            dv, lam_new, lam_box_new, ok, it = self._qp(
-                hess, grad, jac, self._lbg - gi, self._ubg - gi, lbv - v, ubv - v, warm
-            )
+            dv, lam_new, lam_box_new, ok, it = self._step(parts, v, lam, lam_box, lbv, ubv, grad, gi, jac, hess)
             qp_iters += it
             done += 1
             if not ok or not np.all(np.isfinite(dv)):
@@ -191,6 +234,9 @@ class RtiSolver:
             g_lin_i = gi + jac @ dv
             if moved:
                 self._restore_rows(v, g_lin_i)
+            if np.any(g_lin_i[parts[3]] < 0.0):  # a left-out row would be violated: never for a far dummy
+                ok = False
+                break
             dv_max = float(np.abs(dv).max(initial=0.0))
             if dv_max < step_tol:
                 break
