@@ -163,3 +163,27 @@ def test_empty_scene_converges_to_ipopts_plan(pair):
     assert ref.success and sol.success and sol.step < 1e-6
     np.testing.assert_allclose(sol.w[ipopt.problem.u_idx], ref.w[ipopt.problem.u_idx], atol=1e-5)
     np.testing.assert_allclose(sol.w[ipopt.problem.s_idx], 0.0, atol=1e-9)
+
+
+def test_a_signal_during_rti_decisions_is_raised(pair):
+    # the RTI solve runs without an interrupt guard: nothing in it may swallow a KeyboardInterrupt
+    import os
+    import signal
+    import threading
+    import time
+
+    ctl = pair[1]
+    h = humans([[1.2, 0.3], [0.5, -1.5]], [[-0.5, 0.0], [0.0, 0.8]])
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        for delay in (0.0, 0.003, 0.011):
+            timer = threading.Timer(delay, os.kill, (os.getpid(), signal.SIGINT))
+            with pytest.raises(KeyboardInterrupt):
+                timer.start()
+                deadline = time.monotonic() + delay + 2.0
+                while time.monotonic() < deadline:
+                    ctl.reset()
+                    ctl.solve(np.zeros(2), np.array([5.0, 0.0]), 1.0, R, h, StaticObstacles())
+            timer.join()
+    finally:
+        signal.signal(signal.SIGINT, previous)
