@@ -61,6 +61,7 @@ class MPCConfig:
     about 6 s per build (every controller, i.e. every planner instance) for about 1.3x on a fatrop
     solve at 30 humans (same iterates); worth it only for a long-lived controller (see
     ``docs/performance.md``). CasADi writes the generated C source in the working directory.
+    ``rti`` ignores it (its functions are evaluated through CasADi's buffer interface).
 
     ``fallback_chain``: what runs, in order, when the plan is not accepted (see
     :mod:`lrmpc.planning.mpc.controller`): ``"shifted"`` previous plan, ``"relaxed"`` (this solve's
