@@ -11,8 +11,9 @@ where some control satisfies the hard DCBF* for the executed step (a 1,441-point
 disk, ``speed_ratios.hard_step_possible``); then the ratios IPOPT / RTI and fatrop / RTI.
 
 ``--qp-study``: every QP that RTI met in the stress test solved again by each QP solver that is
-installed (DAQP, ProxQP dense, PIQP dense, OSQP, Clarabel), interleaved per QP: median and p99 solve
-time and the largest deviation of the step from DAQP's.
+installed (DAQP, ProxQP dense, PIQP dense, OSQP, Clarabel; each cold but DAQP), interleaved per QP:
+median and p99 solve time and the largest deviation of the step from DAQP's; the QPs DAQP finds
+infeasible (retries with a hard first step) are solved by DAQP alone.
 """
 
 from __future__ import annotations
@@ -121,6 +122,7 @@ def qp_backends() -> dict:
         def piqp_dense(H, q, A, lo, hi, blo, bhi, lam0):
             s = piqp.DenseSolver()
             s.settings.eps_abs = 1e-8
+            s.settings.max_iter = 500
             s.setup(np.asfortranarray(H), q, None, None, np.asfortranarray(A), lo, hi, blo, bhi)
             status = s.solve()
             return s.result.x, None, None, status == piqp.PIQP_SOLVED, s.result.info.iter
@@ -171,9 +173,13 @@ def qp_study(qps) -> None:
     times = {k: [] for k in backends}
     dev = {k: 0.0 for k in backends}
     failed = {k: 0 for k in backends}
+    skipped = 0
     for args in qps:
-        ref = None
+        ref, ref_ok = None, True
         for k, fn in backends.items():
+            if k != "daqp" and not ref_ok:
+                skipped += 1
+                break
             t0 = _clock()
             dv, _, _, ok, _ = fn(*args)
             times[k].append((_clock() - t0) * 1e3)
@@ -182,7 +188,10 @@ def qp_study(qps) -> None:
             failed[k] += not ok
             if ok and ref_ok:
                 dev[k] = max(dev[k], float(np.abs(np.asarray(dv) - ref).max()))
-    print(f"\nQP study: {len(qps)} QPs of the stress test (ms, thread time; deviation of the step from DAQP's)")
+    print(
+        f"\nQP study: {len(qps)} QPs of the stress test, {skipped} infeasible for DAQP (a hard-first-step retry) "
+        "left to DAQP alone (ProxQP takes seconds on some); ms of thread time; deviation of the step from DAQP's"
+    )
     for k in backends:
         t = np.array(times[k])
         print(
