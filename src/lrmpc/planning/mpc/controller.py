@@ -4,12 +4,21 @@ Never raises during :meth:`DCBFController.solve`. A plan is *accepted* (no fallb
 constraint violation (checked here from the returned point, not trusted from the solver status)
 is below ``violation_tol`` and its first step satisfies the *hard* DCBF (the relaxation slack of
 stage 0 is not needed: ``psi(x_1) - (1 - xi) psi(x_0) >= -violation_tol`` for every slot, computed
-here). Otherwise the fallback chain of ``MPCConfig.fallback_chain`` runs, in order:
+here). With ``MPCConfig.solver = "rti"`` (one SQP step per decision, :mod:`lrmpc.planning.mpc.rti`)
+the returned plan is not a converged NLP solution, and the rule is on what is executed: the step's
+QP was solved, the plan is within the bounds, and its first control ``u_0`` meets its linearised
+stage-0 rows, the true speed limit ``||u_0|| <= v_max``, the hard (slack-free) stage-0 rows of the
+*linearised* DCBF and the hard stage-0 rows of the *true* (nonlinear) DCBF, each within
+``violation_tol``. (At stage 0 the state ``x_0`` is fixed and ``psi(x_0 + dt u)`` is convex in ``u``,
+so its linearisation underestimates it: the linearised row implies the true one; the true check is
+the guard that does not rely on it.) A refused step gets up to ``MPCConfig.rti_retry_steps`` more
+from where it ended with the stage-0 slacks fixed to 0 (a hard first step), judged by the same rule,
+before the fallback chain. Otherwise the fallback chain of ``MPCConfig.fallback_chain`` runs, in order:
 
 - ``"shifted"``: the previous accepted plan shifted by the steps since it was made, if its next
   control satisfies the hard DCBF step condition in the current scene;
 - ``"relaxed"``: this solve's plan, if it satisfies the *relaxed* constraints (a solution of the
-  penalised relaxation: the least-violating step the MPC found);
+  penalised relaxation: the least-violating step the MPC found; for RTI: :meth:`DCBFController.rti_step_feasible`);
 - ``"brake"``: zero velocity (the single integrator stops at once). Always available.
 """
 
@@ -63,9 +72,13 @@ def _built(config: MPCConfig):
     """``(DCBFProblem, NlpSolver)`` of ``config``, built once per process: the symbolic problem and
     its ``nlpsol`` hold no state of a decision (the warm start lives in the controller), so every
     controller of the same config shares them and a new planner's first decision builds nothing."""
+    problem = build_problem(config)
+    if config.solver == "rti":
+        from lrmpc.planning.mpc.rti import RtiSolver
+
+        return problem, RtiSolver(problem)
     from lrmpc.planning.mpc.solver import NlpSolver
 
-    problem = build_problem(config)
     return problem, NlpSolver(problem)
 
 
@@ -80,6 +93,8 @@ class DCBFController:
         self.problem, self.solver = _built(self.config)
         self._stage_w = self._stage_blocks_w()
         self._shift_maps: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._n_w, self._n_g = self.problem.n_w, self.problem.n_g
+        self._bounds: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -234,7 +249,7 @@ class DCBFController:
             lam_x[pr.x_idx[c.horizon]] = 0.0
             return w, lam_g, lam_x
         # cold: straight line towards the target at up to v_max
-        w = np.zeros(pr.n_w)
+        w = np.zeros(self._n_w)
         d = np.asarray(target, float) - position
         dist = float(np.linalg.norm(d))
         u = d / max(dist, 1e-9) * min(v_max * 0.99, dist / (c.horizon * c.dt))
@@ -243,7 +258,7 @@ class DCBFController:
             w[pr.x_idx[t]], w[pr.u_idx[t]] = x, u
             x = integrate_single_integrator(x, u, c.dt)
         w[pr.x_idx[c.horizon]] = x
-        return w, np.zeros(pr.n_g), np.zeros(pr.n_w)
+        return w, np.zeros(self._n_g), np.zeros(self._n_w)
 
     # ------------------------------------------------------------------ solve
     def solve(
@@ -267,17 +282,24 @@ class DCBFController:
         p = self.parameters(
             position, target, v_max, robot_radius, humans, obstacles, slots, predictions, final_approach
         )
-        lbx, ubx = variable_bounds(pr, v_max)
+        if v_max not in self._bounds:  # the solvers do not write into them
+            self._bounds = {v_max: variable_bounds(pr, v_max)}
+        lbx, ubx = self._bounds[v_max]
         from lrmpc.planning.mpc.solver import max_violation
 
         try:
-            sol = self.solver.solve(p, lbx, ubx, w0, lam_g0, lam_x0)
-            viol = max_violation(pr, sol.w, sol.g, lbx, ubx)
+            if c.solver == "rti":
+                sol, feasible, hard = self._rti_solve(p, lbx, ubx, (w0, lam_g0, lam_x0), position, v_max)
+                viol = max_violation(pr, sol.w, sol.g, lbx, ubx)
+            else:
+                sol = self.solver.solve(p, lbx, ubx, w0, lam_g0, lam_x0)
+                viol = max_violation(pr, sol.w, sol.g, lbx, ubx)
+                feasible = viol <= c.violation_tol
+                hard = feasible and self.first_step_hard_ok(sol.w, sol.g)
         except Exception as exc:  # noqa: BLE001 - the control loop must never raise
-            sol, viol = None, float("inf")
+            sol, viol, feasible, hard = None, float("inf"), False, False
             status = f"exception: {exc}"[:200]
-        feasible = sol is not None and viol <= c.violation_tol
-        if feasible and self.first_step_hard_ok(sol.w, sol.g):
+        if hard:
             return self._accept(sol, viol, None)
         if sol is not None:
             status = sol.status
@@ -342,13 +364,59 @@ class DCBFController:
         self._prev_age += 1
         return self._prev[0][pr.u_idx][self._prev_age].copy()
 
+    def _rti_solve(self, p, lbx, ubx, start, position, v_max):
+        """``(solution, usable, accepted)`` of the RTI steps of one decision (module docstring): the
+        configured steps from ``start`` ``(w0, lam_g0, lam_x0)``; if refused, up to ``rti_retry_steps``
+        more from there with the stage-0 slacks fixed to 0, kept if accepted (or usable where the
+        first was not)."""
+        c, pr = self.config, self.problem
+        warm = self._prev is not None and self._prev_age < c.horizon
+        sol = self.solver.solve(p, lbx, ubx, *start, steps=c.rti_steps if warm else c.rti_cold_steps)
+        feasible, hard = self._rti_checks(sol, lbx, ubx, v_max, position, p)
+        if hard or not c.rti_retry_steps:
+            return sol, feasible, hard
+        ub0 = ubx.copy()
+        ub0[[pr.s_idx[0], pr.z_idx[0]]] = 0.0
+        try:
+            more = self.solver.solve(p, lbx, ub0, sol.w, sol.lam_g, sol.lam_x, steps=c.rti_retry_steps)
+        except Exception:  # noqa: BLE001 - keep the first steps' result
+            return sol, feasible, hard
+        more.solve_ms += sol.solve_ms
+        more.iterations += sol.iterations
+        f2, h2 = self._rti_checks(more, lbx, ubx, v_max, position, p)
+        return (more, f2, h2) if h2 or (f2 and not feasible) else (sol, feasible, hard)
+
+    def _rti_checks(self, sol, lbx, ubx, v_max, position, p) -> tuple[bool, bool]:
+        """``(usable, accepted)`` of an RTI step (module docstring's rule): the true DCBF is
+        evaluated here from the measured ``position`` and the executed control, not read from ``sol``."""
+        if sol is None or not self.rti_step_feasible(sol, lbx, ubx, v_max):
+            return False, False
+        u0 = sol.w[self.problem.u_idx[0]]
+        return True, self.first_step_hard_ok(sol.w, sol.g_lin) and self.dcbf_step_ok(position, u0, p)
+
+    def rti_step_feasible(self, sol, lbx, ubx, v_max: float) -> bool:
+        """An RTI step's plan is usable (``"relaxed"`` at least): its QP was solved, the plan is finite
+        and within the bounds ``lbx <= w <= ubx``, and its first control meets the true speed limit
+        ``||u_0|| <= v_max`` and its *linearised* stage-0 rows (both within ``violation_tol``)."""
+        pr, tol = self.problem, self.config.violation_tol
+        w = sol.w
+        if not (sol.success and np.all(np.isfinite(w)) and np.all(np.isfinite(sol.g_lin))):
+            return False
+        if np.any(lbx - w > tol) or np.any(w - ubx > tol):
+            return False
+        rows = pr.g_stage[0]
+        g0 = sol.g_lin[rows]
+        if np.any(pr.lbg[rows] - g0 > tol) or np.any(g0 - pr.ubg[rows] > tol):
+            return False
+        return bool(np.sum(w[pr.u_idx[0]] ** 2) - v_max**2 <= tol)
+
     def first_step_hard_ok(self, w, g) -> bool:
         """The stage-0 DCBF rows hold without their slacks (the executed step obeys the hard DCBF)."""
         pr, k_h = self.problem, self.config.n_human_slots
         rows = pr.g_dcbf[0]
         if len(rows) == 0:
             return True
-        slack = np.r_[np.full(k_h, w[pr.s_idx[0]]), np.full(len(rows) - k_h, w[pr.z_idx[0]])]
+        slack = w[np.concatenate([np.full(k_h, pr.s_idx[0]), np.full(len(rows) - k_h, pr.z_idx[0])])]
         return bool(np.all(g[rows] - slack >= -self.config.violation_tol))
 
     def dcbf_step_ok(self, position, u, p) -> bool:
@@ -360,8 +428,8 @@ class DCBFController:
         hp, op = slot_parameters(p, c)
         o0 = np.vstack([hp[:, 0:2], op[:, 0:2]])
         o1 = np.vstack([hp[:, 2:4], op[:, 0:2]])
-        eta0 = np.r_[hp[:, -1], op[:, 2]]
-        eta1 = np.r_[human_eta(hp[:, -1], 1, c), op[:, 2]]
+        eta0 = np.concatenate([hp[:, -1], op[:, 2]])
+        eta1 = np.concatenate([human_eta(hp[:, -1], 1, c), op[:, 2]])
         h0 = np.sum((x - o0) ** 2, axis=1) - eta0**2
         h1 = np.sum((nxt - o1) ** 2, axis=1) - eta1**2
         return bool(np.all(h1 - (1 - c.xi) * h0 >= -c.violation_tol))
