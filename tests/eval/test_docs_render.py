@@ -85,3 +85,16 @@ def test_bad_blocks_are_one_line_errors(root):
         render_text("<!-- results: sr runs=results/run -->\n", Records(root))
     with pytest.raises(DocsError, match="more than one of the runs"):
         render_text(_block("sr runs=results/run,results/run"), Records(root))
+
+
+def test_fields_block_is_methods_by_fields_by_hand(root):
+    # a: 3 of 4 succeed, times 20, 30, 40 on success (mean 30); b: 1 of 4, collision 1 of 4, time 50
+    spec = "fields runs=results/run fields=sr:2,collision_rate:2,time_succ_mean:1 titles=success,collision,time_s"
+    text = render_text(_block(spec), Records(root))
+    assert text == _block(
+        spec,
+        "| s: method | success | collision | time s |\n|---|---|---|---|\n"
+        "| a | 0.75 | 0.25 | 30.0 |\n| b | 0.25 | 0.25 | 50.0 |\n",
+    )
+    with pytest.raises(DocsError, match="not a summary field"):
+        render_text(_block("fields runs=results/run fields=nope"), Records(root))

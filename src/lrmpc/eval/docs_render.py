@@ -19,6 +19,8 @@ Renderers (every number comes from the library's own aggregates, nothing is comp
 * ``metric runs=... field=F [digits=D] [scale=S] [title=T] [methods=...] [scenarios=...]``: one field
   of the summary rows (e.g. ``time_succ_mean``, ``zone_intimate_entry_ratio``, ``decision_ms_median``)
   times ``scale``, ``D`` decimals; ``title`` uses ``_`` for spaces.
+* ``fields runs=... fields=F[:D[:S]],... [scenario=S] [titles=...] [methods=...]``: methods by
+  summary fields in one scenario (e.g. CrowdNav's success, collision, timeout, time, discomfort).
 * ``paired a=DIR:M b=DIR:M``: the table of ``lrmpc compare`` (:mod:`lrmpc.eval.paired`).
 * ``headroom ref=DIR:M methods=DIR:M,DIR:M [scenarios=...]``: ``SR(ref) - SR(method)`` in points on
   the paired episodes, with the exact McNemar p-value (:func:`lrmpc.eval.paired.paired_rows`).
@@ -133,6 +135,31 @@ def render_metric(records: Records, args: dict) -> list[str]:
     return _md_table([args.get("title", name).replace("_", " ")] + scenarios, body)
 
 
+def render_fields(records: Records, args: dict) -> list[str]:
+    """Methods (rows) by summary fields (columns) in one scenario; ``fields=F:D:S,...`` each with its
+    decimals ``D`` and scale ``S`` (optional), ``titles=T1,T2`` (``_`` for spaces)."""
+    from lrmpc.eval.report import _fmt, _md_table
+
+    rows, methods, scenarios = _summary(records, args)
+    scenario = args.get("scenario") or (scenarios[0] if len(scenarios) == 1 else _need(args, "scenario"))
+    specs = [f.split(":") for f in _list({"f": _need(args, "fields")}, "f")]
+    titles = _list(args, "titles") or [f[0] for f in specs]
+    if len(titles) != len(specs):
+        raise DocsError("titles= must name every field")
+    by = {r["method"]: r for r in rows if r["scenario"] == scenario}
+    for f in specs:
+        if by and f[0] not in next(iter(by.values())):
+            raise DocsError(f"field {f[0]!r} is not a summary field (lrmpc.eval.aggregate)")
+
+    def cell(row, f):
+        digits = int(f[1]) if len(f) > 1 else 2
+        scale = float(f[2]) if len(f) > 2 else 1.0
+        return _fmt(row.get(f[0]) if row else None, digits, scale)
+
+    body = [[m] + [cell(by.get(m), f) for f in specs] for m in methods]
+    return _md_table([f"{scenario}: method"] + [t.replace("_", " ") for t in titles], body)
+
+
 def render_paired(records: Records, args: dict) -> list[str]:
     from lrmpc.eval.paired import format_rows, paired_rows
 
@@ -168,6 +195,7 @@ def render_headroom(records: Records, args: dict) -> list[str]:
 RENDERERS: dict[str, Callable[[Records, dict], list[str]]] = {
     "sr": render_sr,
     "metric": render_metric,
+    "fields": render_fields,
     "paired": render_paired,
     "headroom": render_headroom,
 }
