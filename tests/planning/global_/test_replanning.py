@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -175,22 +176,28 @@ def test_async_waypoint_never_waits_and_path_follows_the_robot():
         assert guide.path().found
         guide.close()
     del world_easy
-    # the worker busy on the hard map while the caller asks for waypoints
+    # the worker held inside a re-plan (a gate it waits on) while the caller asks for waypoints: every
+    # waypoint returns at once, without waiting for the worker (no wall-time threshold)
     with Replanner(config=cfg, mode="async") as guide:
         guide.reset(start, goal, world, seed=0)
+        gate, entered = threading.Event(), threading.Event()
+        plan = guide._plan
+
+        def held_plan(*args, **kwargs):
+            entered.set()
+            gate.wait(timeout=30.0)
+            return plan(*args, **kwargs)
+
+        guide._plan = held_plan
         moved = np.array([-5.0, -7.5])
         guide.update(moved)
-        deadline = time.perf_counter() + 2.0
-        while not guide.busy and time.perf_counter() < deadline:
-            time.sleep(0.001)
+        assert entered.wait(timeout=30.0)  # liveness only: the worker took the re-plan
         assert guide.busy
-        lat = []
         for _ in range(50):
-            t0 = time.perf_counter()
             w = guide.waypoint(moved)
-            lat.append(time.perf_counter() - t0)
             assert w.shape == (2,)
-        assert np.median(lat) < 1e-3  # well under a millisecond (typically ~0.05 ms); no wait on the worker
+        assert guide.busy and not gate.is_set()  # all 50 answered while the worker was still held
+        gate.set()
     # the path is updated after the robot moves (easy map: re-plans finish quickly)
     with Replanner(config=MultiRRTConfig(async_min_period_s=0.0), mode="async") as guide:
         guide.reset(START, GOAL, paper_world(), seed=0)
