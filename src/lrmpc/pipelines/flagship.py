@@ -149,4 +149,4 @@ def build_flagship(
         patience=recipe.patience,
         seed=recipe.train_seed,
     )
-    return train_risk(data, out, config=config, threads=1, data_path=[str(p) for p in paths], on_epoch=on_epoch)
+    return train_risk(data, out, config=config, threads=1, data_path=[p.name for p in paths], on_epoch=on_epoch)
