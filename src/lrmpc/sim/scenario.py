@@ -162,23 +162,9 @@ def crowdnav_scenario(kind: str) -> ScenarioConfig:
         layout=CrowdLayoutConfig(kind=kind, radius=4.0, noise=1.0, width=10.0, gap=0.2),
         at_goal="stay",
     )
-    robot = RobotConfig(
-        start=(0.0, -4.0),
-        goal=(0.0, 4.0),
-        radius=0.3,
-        v_max=1.0,
-        sensing_range=CROWDNAV_SENSING_RANGE,
-        goal_tolerance=0.3,
-    )
-    return ScenarioConfig(
-        name=f"crowdnav-{kind}",
-        arena_size=(12.0, 12.0),
-        dt=0.25,
-        time_limit=24.0,
-        robot=robot,
-        crowd=crowd,
-        walls=False,
-    )
+    robot = RobotConfig(start=(0.0, -4.0), goal=(0.0, 4.0), radius=0.3, sensing_range=CROWDNAV_SENSING_RANGE)
+    name, size = f"crowdnav-{kind}", (12.0, 12.0)  # v_max 1 m/s and goal tolerance 0.3 m: the defaults
+    return ScenarioConfig(name=name, arena_size=size, dt=0.25, time_limit=24.0, robot=robot, crowd=crowd, walls=False)
 
 
 def builtin_scenario(name: str) -> ScenarioConfig:
