@@ -1,4 +1,4 @@
-"""Speed as ratios, measured in one run: the MPC solve, LR-MPC's overhead, the simulator step (issue 19).
+"""Speed as ratios, measured in one run: the MPC solve, LR-MPC's overhead, the simulator step.
 
     .venv/bin/python benchmarks/speed_ratios.py [--steps 200] [--runs 2] [--episodes 6] [--jit]
 
