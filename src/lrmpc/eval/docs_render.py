@@ -80,13 +80,14 @@ class Records:
         return [r for r in records if r["method"] in keep]
 
     def pooled(self, specs: str) -> list[dict]:
-        """The records of comma-separated ``DIR[:M+M]`` specs; a record key met twice is an error."""
+        """The records of comma-separated ``DIR[:M+M]`` specs (runs of several seeds pool); an episode
+        (method, scenario, episode, seed) met twice is an error."""
         from lrmpc.eval.metrics import RECORD_KEY
 
         records, seen = [], set()
         for spec in (s for s in specs.split(",") if s):
             for r in self.side(spec):
-                key = tuple(r[k] for k in RECORD_KEY)
+                key = (*(r[k] for k in RECORD_KEY), r.get("seed"))  # runs of other seeds pool
                 if key in seen:
                     raise DocsError(f"episode {key} is in more than one of the runs {specs}: narrow them as DIR:METHOD")
                 seen.add(key)
