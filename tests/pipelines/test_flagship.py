@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import pytest
 
+from lrmpc.checks import ConfigError
 from lrmpc.pipelines import reproduce as rp
 from lrmpc.pipelines.flagship import FlagshipError, FlagshipRecipe, build_flagship
 
@@ -54,9 +55,9 @@ def test_a_miniature_recipe_trains_an_outcome_checkpoint_the_flagship_loads(tmp_
 
 
 def test_bad_recipes_are_one_line_errors(tmp_path):
-    with pytest.raises(FlagshipError, match="evaluation seed 0"):
+    with pytest.raises(ConfigError, match="evaluation seed 0"):
         FlagshipRecipe(seed=0)
-    with pytest.raises(FlagshipError, match="paper_episodes must be an integer >= 1"):
+    with pytest.raises(ConfigError, match="paper_episodes must be an integer >= 1"):
         FlagshipRecipe(paper_episodes=0)
     with pytest.raises(FlagshipError, match="nope.yaml not found"):
         build_flagship(tmp_path / "x.pt", FlagshipRecipe(recorded_scenes=(str(tmp_path / "nope.yaml"),)))

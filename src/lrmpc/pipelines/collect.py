@@ -73,6 +73,11 @@ class CollectResult:
     reused: int
     meta: dict
 
+    def failure_summary(self) -> str:
+        """One line on the failed episodes: how many, and the first one's scenario, episode and error."""
+        first = self.errors[0]
+        return f"{len(self.errors)} episode(s) failed (e.g. {first['scenario']}/{first['episode']}: {first['error']})"
+
 
 def collect(
     out,

@@ -57,15 +57,14 @@ class FlagshipRecipe:
     train_seed: int = 0
 
     def __post_init__(self):
+        from lrmpc.checks import integer_at_least, positive, require
+
         object.__setattr__(self, "recorded_scenes", tuple(self.recorded_scenes))
-        if self.seed == 0:
-            raise FlagshipError("the flagship's data must not come from the evaluation seed 0")
-        for name in ("paper_episodes", "rollouts", "recorded_episodes", "batch_size", "max_epochs", "patience"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise FlagshipError(f"{name} must be an integer >= 1, got {value!r}")
-        if not self.lr > 0:
-            raise FlagshipError(f"lr must be positive, got {self.lr}")
+        require(self, "seed", self.seed != 0, "a training seed, not the evaluation seed 0")
+        integer_at_least(self, 1, "paper_episodes", "rollouts", "recorded_episodes", "batch_size", "max_epochs")
+        integer_at_least(self, 1, "patience")
+        integer_at_least(self, 1, "max_steps", optional=True)
+        positive(self, "lr")
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -133,11 +132,7 @@ def build_flagship(
             workers=workers,
         )
         if res.errors:
-            first = res.errors[0]
-            raise FlagshipError(
-                f"collect ({name}): {len(res.errors)} episode(s) failed, e.g. "
-                f"{first['scenario']}/{first['episode']}: {first['error']}"
-            )
+            raise FlagshipError(f"collect ({name}): {res.failure_summary()}")
         log(f"flagship: {res.samples} {name} candidates from {res.episodes} episode(s) in {res.wall_s:.0f} s")
         paths.append(res.path)
     sources = [load_dataset(p) for p in paths]

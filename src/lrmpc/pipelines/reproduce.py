@@ -140,11 +140,7 @@ def _run_collect(ctx: Context, partial: bool) -> list[Path]:
         **ctx.backend,
     )
     if res.errors:
-        first = res.errors[0]
-        raise ReproduceError(
-            f"collect: {len(res.errors)} episode(s) failed (e.g. {first['scenario']}/{first['episode']}: "
-            f"{first['error']}); rerun with --resume to retry them"
-        )
+        raise ReproduceError(f"collect: {res.failure_summary()}; rerun with --resume to retry them")
     return [res.path]
 
 
