@@ -22,7 +22,6 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # b
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
-import dataclasses  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -84,26 +83,12 @@ def main(argv=None) -> int:
     if a.seed == 0:
         p.error("--seed 0 is the evaluation seed")
     rows = [measure(a.method, int(n), a.episodes, a.seed, a.steps) for n in a.humans.split(",")]
-    cols = [f.name for f in dataclasses.fields(_Row)]
+    cols = list(rows[0])  # the columns of measure(), in its order
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     for r in rows:
         print("| " + " | ".join(f"{r[c]:.2f}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")
     return 0
-
-
-@dataclasses.dataclass
-class _Row:  # the printed columns, in order
-    humans: int
-    sensed: float
-    decisions: int
-    median_ms: float
-    p99_ms: float
-    p99_over_median: float
-    risk_ms: float
-    mpc_ms: float
-    first_ms: float
-    first_periods: float
 
 
 if __name__ == "__main__":

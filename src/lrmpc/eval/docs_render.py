@@ -143,7 +143,7 @@ def render_fields(records: Records, args: dict) -> list[str]:
 
     rows, methods, scenarios = _summary(records, args)
     scenario = args.get("scenario") or (scenarios[0] if len(scenarios) == 1 else _need(args, "scenario"))
-    specs = [f.split(":") for f in _list({"f": _need(args, "fields")}, "f")]
+    specs = [f.split(":") for f in _need(args, "fields").split(",") if f]
     titles = _list(args, "titles") or [f[0] for f in specs]
     if len(titles) != len(specs):
         raise DocsError("titles= must name every field")
