@@ -300,11 +300,13 @@ def test_collision_warning_counts_the_decisions_that_sensed_the_human_hit():
 
 def test_pop_ins_count_the_humans_first_sensed_well_inside_the_sensor():
     """Robot parked at the origin, 5 m sensor (pop-in: first sensed at an instant k >= 1 closer than
-    4 m), dt 0.25, T = 4. Distances by hand: A 4.5 m from instant 0 (sensed at 0: no); B walks in
-    6.0, 5.2, 4.4, ... (first sensed at 2, 4.4 m: no); C absent (NaN) until instant 3, then 2 m
-    away (yes); D 7 m away (never sensed: no); E 5.3 then 3.9 m, closing 1.4 m in one step (yes);
-    F absent until 2, then 4.2 m (no). A robot that drives 1 m per step along +x towards a standing
-    human 6.5 m ahead senses it first at instant 2, 4.5 m away (no)."""
+    5 m less max(1 m, the distance closed in that step)), dt 0.25, T = 4. Distances by hand: A 4.5 m
+    from instant 0 (sensed at 0: no); B walks in 6.0, 5.2, 4.4, ... (first sensed at 2, 4.4 m: no);
+    C absent (NaN) until instant 3, then 2 m away (yes); D 7 m away (never sensed: no); E runs in,
+    5.3 then 3.9 m (first sensed 1.1 m inside, but it closed 1.4 m in that step: no); F absent until
+    2, then 4.2 m (no); G present at 4.5 m but not sensed (say, hidden) at instant 1, sensed at 3.5 m
+    at instant 2 (it closed 1.0 m, and 3.5 < 5 - 1: yes). A robot that drives 1 m per step along +x
+    towards a standing human 6.5 m ahead senses it first at instant 2, 4.5 m away (no)."""
     nan = np.nan
     xs = {
         "A": [4.5] * 5,
@@ -313,12 +315,14 @@ def test_pop_ins_count_the_humans_first_sensed_well_inside_the_sensor():
         "D": [7.0] * 5,
         "E": [5.3, 3.9, 3.9, 3.9, 3.9],
         "F": [nan, nan, 4.2, 4.2, 4.2],
+        "G": [nan, 4.5, 3.5, 3.5, 3.5],
     }
     humans = np.stack([np.stack([np.array(x), np.zeros(5)], axis=1) for x in xs.values()], axis=1)
     trace = make_trace(np.zeros((5, 2)), humans, dt=0.25)
     gap = humans - trace.robot_positions[:, None]
     trace.visible[:] = np.hypot(gap[..., 0], gap[..., 1]) <= trace.scenario.robot.sensing_range  # NaN: False
-    np.testing.assert_array_equal(metrics.popped_in(trace), [False, False, True, False, True, False])
+    trace.visible[1, 6] = False  # G, hidden while present
+    np.testing.assert_array_equal(metrics.popped_in(trace), [False, False, True, False, False, False, True])
     assert episode_record(trace)["pop_ins"] == 2
     robot = np.stack([np.arange(5.0), np.zeros(5)], axis=1)
     moving = make_trace(robot, np.tile([[[6.5, 0.0]]], (5, 1, 1)), dt=0.25)

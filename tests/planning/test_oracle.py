@@ -12,7 +12,7 @@ from lrmpc.eval.metrics import episode_record  # noqa: E402
 from lrmpc.eval.report import headroom_lines  # noqa: E402
 from lrmpc.planning.mpc import MPCConfig  # noqa: E402
 from lrmpc.planning.mpc.controller import DCBFController  # noqa: E402
-from lrmpc.planning.oracle import HumanFuture, OraclePlanner, OutcomeOraclePlanner, outcome_labeller  # noqa: E402
+from lrmpc.planning.oracle import HRMPCOraclePlanner, HumanFuture, OutcomeOraclePlanner, outcome_labeller  # noqa: E402
 from lrmpc.planning.registry import make_planner  # noqa: E402
 from lrmpc.sim.geometry import integrate_single_integrator  # noqa: E402
 from lrmpc.sim.scenario import builtin_scenario  # noqa: E402
@@ -97,7 +97,7 @@ def test_predictions_enter_the_constraints():
     assert np.linalg.norm(cv.trajectory - h.positions[0], axis=1).min() < eta  # CV: it walks away
 
 
-@pytest.mark.parametrize("oracle", ["oracle", "oracle-outcome", "oracle-label"])
+@pytest.mark.parametrize("oracle", ["oracle", "oracle-hr-mpc", "oracle-outcome"])
 def test_oracle_gets_the_true_future_through_the_runner_and_is_marked_privileged(oracle):
     s = builtin_scenario("free-unaware")
     trace = run_episode(make_planner(oracle), s, seed=0, episode=1, guard=False)
@@ -105,7 +105,7 @@ def test_oracle_gets_the_true_future_through_the_runner_and_is_marked_privileged
     assert "privileged" not in episode_record(run_episode(make_planner("orca"), s, seed=0, episode=1))
 
 
-@pytest.mark.parametrize("oracle", ["oracle", "oracle-outcome"])
+@pytest.mark.parametrize("oracle", ["oracle-hr-mpc", "oracle-outcome"])
 def test_oracle_predictions_are_the_simulators_real_future(oracle):
     s = builtin_scenario("free-unaware")
     sim = CrowdSim(s, seed=2, episode=0)
@@ -123,7 +123,7 @@ def test_oracle_predictions_are_the_simulators_real_future(oracle):
 
 def test_oracle_without_its_future_refuses_to_act():
     sim = CrowdSim(builtin_scenario("free-unaware"), seed=0, episode=0)
-    for planner in (OraclePlanner(), make_planner("oracle-outcome"), make_planner("oracle-label")):
+    for planner in (HRMPCOraclePlanner(), make_planner("oracle-outcome"), make_planner("oracle")):
         with pytest.raises(RuntimeError, match=f"{planner.name} is privileged"):
             planner.act(sim.observe())
 
@@ -152,12 +152,12 @@ def test_headroom_line():
 
 
 def _labelled_decision(sim, seed=0, episode=0):
-    planner = make_planner("oracle-label")
+    planner = make_planner("oracle")
     planner.observe_outcomes(outcome_labeller(sim, seed, episode))
     return planner.act(sim.observe(), explain=True).explanation
 
 
-def test_oracle_label_in_an_empty_arena_heads_for_the_guide_waypoint_by_hand():
+def test_oracle_in_an_empty_arena_heads_for_the_guide_waypoint_by_hand():
     """No humans: every label is the progress term ``15 (1 - progress / 3 m)``. Only a candidate
     5 m straight towards the guide waypoint gives the rollout its full 3 m (8 steps at 1 m/s while
     more than ``N dt`` = 2.5 m away, then 4 towards the guide): label 0, every other one more."""
@@ -171,7 +171,7 @@ def test_oracle_label_in_an_empty_arena_heads_for_the_guide_waypoint_by_hand():
     assert (ex["risk"][~ahead] > 1e-6).all()
 
 
-def test_oracle_label_turns_away_from_a_walker_coming_head_on():
+def test_oracle_turns_away_from_a_walker_coming_head_on():
     """A walker 2 m ahead on the guide line, walking at the robot at 1 m/s (unaware): the tracking
     robot heading straight on meets it within a second in every rollout (collision label 50); the
     oracle's choice is a candidate none of whose rollouts collide."""
@@ -189,18 +189,18 @@ def test_oracle_label_turns_away_from_a_walker_coming_head_on():
     assert ex["risk"][ex["chosen_index"]] == ex["risk"].min() < 50.0
 
 
-def test_oracle_label_refuses_crowds_it_cannot_roll_out_and_bad_options():
+def test_oracle_refuses_crowds_it_cannot_roll_out_and_bad_options():
     from lrmpc.planning.oracle import LabelOracleConfig
 
     orca = builtin_scenario("free-aware")
     orca = orca.replace(crowd=dataclasses.replace(orca.crowd, model="orca"))
-    with pytest.raises(ValueError, match="oracle-label needs a social-force or replayed crowd"):
-        run_episode(make_planner("oracle-label"), orca, seed=0, episode=0)
+    with pytest.raises(ValueError, match="oracle needs a social-force or replayed crowd"):
+        run_episode(make_planner("oracle"), orca, seed=0, episode=0)
     with pytest.raises(ValueError, match="label_controller"):
         LabelOracleConfig(label_controller="mpc")
 
 
-def test_oracle_label_from_the_present_rolls_out_against_the_sensed_humans_at_constant_velocity():
+def test_oracle_from_the_present_rolls_out_against_the_sensed_humans_at_constant_velocity():
     """``label_future="constant-velocity"``: the labels are those of rollouts against the sensed humans
     walking on at their observed velocities (built here by hand), and it needs nothing the rollouts
     cannot copy: an ORCA crowd is fine."""
@@ -210,7 +210,7 @@ def test_oracle_label_from_the_present_rolls_out_against_the_sensed_humans_at_co
     sim = CrowdSim(s, seed=4, episode=0)
     for _ in range(8):
         sim.step(np.array([0.5, 0.5]))
-    planner = make_planner("oracle-label", label_future="constant-velocity")
+    planner = make_planner("oracle", label_future="constant-velocity")
     planner.observe_outcomes(outcome_labeller(sim, 4, 0, predicted=True))
     obs = sim.observe()
     ex = planner.act(obs, explain=True).explanation
@@ -224,5 +224,5 @@ def test_oracle_label_from_the_present_rolls_out_against_the_sensed_humans_at_co
                          mpc=planner.config.mpc, future=future)[0]  # fmt: skip
     np.testing.assert_allclose(ex["risk"], ref, atol=1e-12)
     orca = s.replace(crowd=dataclasses.replace(s.crowd, model="orca"))
-    trace = run_episode(make_planner("oracle-label", label_future="constant-velocity"), orca, seed=0, episode=0)
+    trace = run_episode(make_planner("oracle", label_future="constant-velocity"), orca, seed=0, episode=0)
     assert trace.planner_error is None and trace.privileged

@@ -144,12 +144,12 @@ def test_a_method_that_cannot_be_built_here_is_left_out_of_the_buildable_ones_wi
 
 def test_specs_order_lists_and_paper_names(toy):
     assert method_names() == [
-        "orca", "sf", "attn-rnn", "hr-mpc", "mppi", "lr-mpc-paper", "lr-mpc", "toy", "oracle", "oracle-outcome",
-        "oracle-label",
+        "orca", "sf", "attn-rnn", "hr-mpc", "mppi", "lr-mpc-paper", "lr-mpc", "toy", "oracle", "oracle-hr-mpc",
+        "oracle-outcome",
     ]  # fmt: skip
     # what --help and the README list: the paper's five, the flagship, added baselines, one oracle
     assert listed_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "mppi", "lr-mpc-paper", "lr-mpc", "toy", "oracle"]
-    assert privileged_methods() == ["oracle", "oracle-outcome", "oracle-label"]
+    assert privileged_methods() == ["oracle", "oracle-hr-mpc", "oracle-outcome"]
     assert paper_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc-paper"]  # the toy is not in the paper
     # lrmpc reproduce: the paper's methods and their variants (the flagship beside the paper's LR-MPC)
     assert reproduced_methods() == ["orca", "sf", "attn-rnn", "hr-mpc", "lr-mpc-paper", "lr-mpc"]
@@ -182,6 +182,8 @@ def test_the_flagship_is_lr_mpc_defaults_and_the_paper_recipe_its_options():
 def test_a_retired_method_name_fails_naming_its_replacement():
     with pytest.raises(UnknownMethodError, match="renamed: use lr-mpc"):
         make_planner("lr-mpc-outcome")
+    with pytest.raises(UnknownMethodError, match="renamed: use oracle .*oracle-hr-mpc"):
+        make_planner("oracle-label")
     with pytest.raises(UnknownMethodError, match="unknown method 'nope'"):
         spec("nope")
 

@@ -5,12 +5,11 @@ Each step: ``obs = sim.observe()``; the observation faults of the run (``faults`
 (:mod:`lrmpc.planning.guard`, on by default: this is the one place the benchmark applies it) decides;
 the simulator steps with the true state.
 
-The privileged channel: a planner that has ``observe_future`` (the oracles ``oracle`` and
-``oracle-outcome``, :mod:`lrmpc.planning.oracle`) is given, before each decision, the humans' true future
-(:meth:`~lrmpc.sim.simulator.CrowdSim.true_future` over its ``future_steps``) through
-``observe_future``; ``oracle-label`` is given instead, through ``observe_outcomes``, a function
-that labels its candidates from the simulator's state
-(:func:`~lrmpc.planning.oracle.outcome_labeller`). Nothing else ever
+The privileged channel: ``oracle`` (a planner with ``observe_outcomes``, :mod:`lrmpc.planning.oracle`)
+is given, before each decision, a function that labels its candidates from the simulator's state
+(:func:`~lrmpc.planning.oracle.outcome_labeller`); a planner with ``observe_future`` (the research
+oracles ``oracle-hr-mpc`` and ``oracle-outcome``) is given the humans' true future
+(:meth:`~lrmpc.sim.simulator.CrowdSim.true_future` over its ``future_steps``). Nothing else ever
 is, and its trace and record say ``privileged``.
 """
 

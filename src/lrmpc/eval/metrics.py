@@ -54,13 +54,14 @@ Safety and social:
   human is the one with the smallest swept surface distance in the last step. ``0`` when the last
   decision did not sense it; ``None`` for any other outcome.
 * ``pop_ins`` -- the number of humans that *popped in*: first sensed (``visible``) at a post-step
-  instant ``k >= 1`` at a centre distance below ``sensing_range -`` :data:`POP_IN_MARGIN_M` from
-  the robot. A human that walks into the sensing circle is first sensed at most its closing
-  distance of one step inside it; one sensed well inside appeared there (a recorded track that
-  begins next to the robot, ``crowd.replay.entry: as-recorded``): a validity count of the crowd,
-  not of the planner (any crowd model; ``0`` for crowds present from the start that close less
-  than :data:`POP_IN_MARGIN_M` per step). The trace's ``visible`` is the simulator's, before any
-  observation fault.
+  instant ``k >= 1`` deeper inside the sensing circle than they could have walked in that step:
+  at a centre distance ``d_k`` from the robot below ``sensing_range - max(``:data:`POP_IN_MARGIN_M`
+  ``, d_{k-1} - d_k)``, where ``d_{k-1} - d_k`` is the distance the human and the robot closed in
+  that step (``0`` when the human was absent at ``k - 1``). A human who walks into the sensing
+  circle is first sensed at most that closing distance inside it, however fast it walks; one sensed
+  well inside appeared there (a recorded track that begins next to the robot,
+  ``crowd.replay.entry: as-recorded``): a validity count of the crowd, not of the planner (any crowd
+  model). The trace's ``visible`` is the simulator's, before any observation fault.
 * ``collision_unwarned`` -- the collision-side view of the same event: ``1`` for a collision with a
   human who popped in (however long before: ``collision_warning_s`` says how long it was sensed)
   or whom no decision sensed (the human of ``collision_warning_s``; no planner can be asked to
@@ -136,7 +137,8 @@ STALL_SPEED_MPS = 0.1
 PROGRESS_WINDOW_S = 10.0
 #: Minimum decrease (m) of the goal distance required within every such window.
 PROGRESS_MIN_M = 0.5
-#: A human first sensed after the first step more than this (m) inside the sensing range popped in.
+#: A human first sensed after the first step more than this (m), and more than the distance it closed
+#: in that step, inside the sensing range popped in (``pop_ins``).
 POP_IN_MARGIN_M = 1.0
 #: Surface distance (m) below which a step counts as discomfort (CrowdNav's ``discomfort_dist``).
 DISCOMFORT_DIST_M = 0.2
@@ -273,6 +275,12 @@ def human_hit(trace: EpisodeTrace) -> int | None:
     return int(np.argmin(np.where(np.isnan(surface), np.inf, surface)))  # NaN: absent (replayed) humans
 
 
+def _robot_distance(trace: EpisodeTrace, instants: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """``(N,)`` m: human ``columns[i]``'s centre distance from the robot at ``instants[i]`` (NaN: absent)."""
+    gap = trace.human_positions[instants, columns] - trace.robot_positions[instants]
+    return np.hypot(gap[:, 0], gap[:, 1])
+
+
 def popped_in(trace: EpisodeTrace) -> np.ndarray:
     """``(N,)`` bool: the humans that popped in (``pop_ins``, module docstring)."""
     visible = np.asarray(trace.visible, bool)
@@ -280,9 +288,10 @@ def popped_in(trace: EpisodeTrace) -> np.ndarray:
         return np.zeros(visible.shape[1] if visible.ndim == 2 else 0, bool)
     first = np.argmax(visible, axis=0)  # (N,) the first sensed instant (0 if never: masked below)
     columns = np.arange(visible.shape[1])
-    gap = trace.human_positions[first, columns] - trace.robot_positions[first]
-    distance = np.hypot(gap[:, 0], gap[:, 1])
-    limit = trace.scenario.robot.sensing_range - POP_IN_MARGIN_M
+    distance = _robot_distance(trace, first, columns)
+    before = _robot_distance(trace, np.maximum(first - 1, 0), columns)
+    closed = np.where(np.isnan(before), 0.0, before - distance)  # absent the instant before: nothing closed
+    limit = trace.scenario.robot.sensing_range - np.maximum(POP_IN_MARGIN_M, closed)
     return visible.any(axis=0) & (first >= 1) & (distance < limit)
 
 

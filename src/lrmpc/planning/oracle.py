@@ -1,35 +1,42 @@
-"""The oracles: risk-guided MPC planners that know the humans' true future. PRIVILEGED: bounds, not methods.
+"""The oracles: risk-guided MPC planners that know what no robot knows. PRIVILEGED: bounds, not methods.
 
-``oracle`` is :class:`~lrmpc.planning.hr_mpc.HRMPCPlanner` unchanged (the same guide, candidate
-rings, heuristic risk and DCBF-MPC with the same config), except that the MPC's human constraints
-use the sensed humans' *true* positions at stages ``0..N`` instead of the constant-velocity
-prediction ``o_t = position + t dt velocity``. Its success rate minus a method's is the headroom that
-better prediction alone could give HR-MPC's risk (``oracle SR - method SR`` in the reports).
-``oracle-outcome`` is the flagship ``lr-mpc`` with the same change (:class:`TrueFutureMPC` mixed into
-either planner): the headroom that better prediction would give the outcome-learned risk, which
-with constant-velocity prediction already reaches ``oracle``'s success rate in some scenes.
-``oracle-label`` keeps the constant-velocity MPC and replaces the risk model instead: every candidate
-gets its *true* outcome label (the quantity the outcome-learned PENN is trained to predict, computed
-at the decision from the simulator's state) and the lowest one is chosen (:class:`TrueOutcomeRisk`).
-It is the bound of a perfect risk model for those labels: what no learning of that label can exceed.
+``oracle``, the one a user is shown, keeps LR-MPC's guide, candidates and constant-velocity DCBF-MPC
+and replaces the risk model: every candidate gets its *true* outcome label (the quantity the
+flagship's outcome-learned PENN is trained to predict, computed at the decision from the
+simulator's exact state: the rollouts meet the real crowd) and the lowest one is chosen
+(:class:`TrueOutcomeRisk`). It is the bound of a perfect risk model for those labels: what no
+learning of that label can exceed, and it is measured above every registered method in the paper's
+scenarios and the shared real scenes (``docs/methods.md``).
+
+Two research variants know the humans' true future instead and put it into the MPC's constraints
+(:class:`TrueFutureMPC`, mixed into either planner; the sensed humans' true positions at stages
+``0..N`` instead of the constant-velocity prediction ``o_t = position + t dt velocity``):
+``oracle-hr-mpc`` is :class:`~lrmpc.planning.hr_mpc.HRMPCPlanner` otherwise unchanged (what better
+prediction alone would give HR-MPC's heuristic risk), ``oracle-outcome`` the flagship ``lr-mpc``
+(what it would give the outcome-learned risk). Neither is a bound for every method: the flagship
+with constant-velocity prediction beats ``oracle-hr-mpc`` in some scenes.
 
 **The privileged channel.** A planner never touches the simulator. An oracle has
-:meth:`observe_future` (or ``observe_outcomes``), and its registry spec says ``privileged``; before each decision the episode runner (:func:`lrmpc.eval.episode.run_episode`,
-the only caller that does) asks the simulator for the true future
-(:meth:`lrmpc.sim.simulator.CrowdSim.true_future`) and hands it over with :meth:`observe_future` as a
-:class:`HumanFuture`; to ``oracle-label`` it hands, with :meth:`~LabelOraclePlanner.observe_outcomes`,
-a function that labels candidates from the simulator's current state (:data:`OutcomeLabeller`).
-Without them :meth:`act` raises (the guard then brakes). What "true future" is:
+:meth:`observe_outcomes` (or ``observe_future``), and its registry spec says ``privileged``; before
+each decision the episode runner (:func:`lrmpc.eval.episode.run_episode`, the only caller that does)
+hands ``oracle``, with :meth:`~LabelOraclePlanner.observe_outcomes`, a function that labels candidates
+from the simulator's current state (:data:`OutcomeLabeller`), and the future-knowing variants, with
+:meth:`observe_future`, the true future (:meth:`lrmpc.sim.simulator.CrowdSim.true_future`) as a
+:class:`HumanFuture`.
+Without them :meth:`act` raises (the guard then brakes). What each one knows:
 
-- replayed crowds: the recording (exact when unaware; for ``reactive`` replay the recorded path
-  without the deviation the robot will cause);
-- unaware social-force crowds: a copy of the simulator stepped ahead (exact: the humans ignore the
-  robot and the copy draws the same random numbers);
-- aware social-force crowds: the same copy with the robot moving on at its current velocity (the
-  assumption: exact only while the robot keeps that velocity, so there it is no strict bound);
-- ORCA crowds: no future (the RVO2 state cannot be copied): the episode is an error record.
+- ``oracle``'s labels roll the robot out in a copy of the crowd (:mod:`lrmpc.planning.outcome_labels`):
+  a replayed crowd's recording, an unaware social-force crowd's exact copy, an aware one's copy in
+  which the humans react to the rolled-out robot (exact for that rollout); a crowd that cannot be
+  copied (ORCA, a reactive recording) is refused when the episode starts;
+- the future-knowing variants get the recording (exact when unaware; for ``reactive`` replay the
+  recorded path without the deviation the robot will cause), an unaware social-force crowd's copy
+  stepped ahead (exact: the humans ignore the robot and the copy draws the same random numbers), an
+  aware one's copy with the robot moving on at its current velocity (exact only while the robot
+  keeps that velocity, so there it is no strict bound), and nothing for ORCA crowds (the RVO2 state
+  cannot be copied: the episode is an error record).
 
-Only the humans the robot senses now are constrained (as in HR-MPC); a human that leaves the
+The future-knowing variants constrain only the humans the robot senses now (as in HR-MPC); a human that leaves the
 recording within the horizon is placed far away for the remaining stages.
 """
 
@@ -111,11 +118,11 @@ class TrueFutureMPC:
         return pred
 
 
-class OraclePlanner(TrueFutureMPC, HRMPCPlanner):
-    """HR-MPC with the true future of the humans in the MPC constraints (``oracle``, privileged)."""
+class HRMPCOraclePlanner(TrueFutureMPC, HRMPCPlanner):
+    """HR-MPC with the true future of the humans in the MPC constraints (``oracle-hr-mpc``, privileged)."""
 
     Config = HRMPCConfig
-    name = "oracle"
+    name = "oracle-hr-mpc"
 
 
 class OutcomeOraclePlanner(TrueFutureMPC, LRMPCPlanner):
@@ -161,7 +168,7 @@ class TrueOutcomeRisk:
         labeller, self.labeller = self.labeller, None  # one labeller per decision
         if labeller is None:
             raise RuntimeError(
-                "oracle-label is privileged: it needs the outcome labeller before each decision "
+                "oracle is privileged: it needs the outcome labeller before each decision "
                 "(lrmpc.eval.episode.run_episode gives it; a robot cannot)"
             )
         cands = np.asarray(candidates, float)
@@ -179,7 +186,7 @@ class TrueOutcomeRisk:
 
 @dataclass(frozen=True)
 class LabelOracleConfig(RiskMPCConfig):
-    """``oracle-label``: the risk-guided MPC's fields and defaults (LR-MPC's MPC, constant-velocity
+    """``oracle``: the risk-guided MPC's fields and defaults (LR-MPC's MPC, constant-velocity
     prediction); ``label_controller``: the labels' rollout controller (:data:`LABEL_CONTROLLERS`);
     ``label_future``: what the rollouts meet (:data:`LABEL_FUTURES`)."""
 
@@ -195,11 +202,11 @@ class LabelOracleConfig(RiskMPCConfig):
 
 
 class LabelOraclePlanner(RiskMPCPlanner):
-    """The risk-guided MPC with the true outcome labels as its risk (``oracle-label``, privileged):
+    """The risk-guided MPC with the true outcome labels as its risk (``oracle``, privileged):
     the bound of a perfect outcome-learned risk model (module docstring)."""
 
     Config = LabelOracleConfig
-    name = "oracle-label"
+    name = "oracle"
 
     def make_risk_model(self) -> TrueOutcomeRisk:
         c = self.config
@@ -215,7 +222,7 @@ class LabelOraclePlanner(RiskMPCPlanner):
 
 
 def outcome_labeller(sim, seed: int, episode: int, predicted: bool = False) -> OutcomeLabeller:
-    """PRIVILEGED (``oracle-label`` only; the episode runner calls it, planners never do): the
+    """PRIVILEGED (``oracle`` only; the episode runner calls it, planners never do): the
     :data:`OutcomeLabeller` of ``sim``'s current state at every call: the outcome labels of
     :mod:`lrmpc.planning.outcome_labels` with the collection's defaults (:class:`OutcomeConfig`,
     :class:`RolloutScore`, :data:`COLLISION_LABEL`), the rollouts' intent noise drawn from the
@@ -244,6 +251,6 @@ def outcome_labeller(sim, seed: int, episode: int, predicted: bool = False) -> O
 
     why = None if predicted else unsupported_crowd(sim.scenario)
     if why is not None:
-        raise ValueError(f"oracle-label {why}")
+        raise ValueError(f"oracle {why}")
 
     return labeller

@@ -1,4 +1,4 @@
-"""Outcome labels (``lrmpc collect --labels outcome``, and the privileged ``oracle-label``'s risk): what happens if
+"""Outcome labels (``lrmpc collect --labels outcome``, and the privileged ``oracle``'s risk): what happens if
 the robot heads for a candidate.
 
 At a decision with robot position ``p``, guide waypoint ``g`` and candidate ``c``, ``K`` counterfactual

@@ -195,21 +195,27 @@ for _spec in (
         artefacts=(FLAGSHIP_CHECKPOINT,),
     ),
     PlannerSpec("mppi", "lrmpc.planning.mppi:MPPIPlanner", "MPPI (nav2-style sampling MPC)", order=45),
-    PlannerSpec("oracle", "lrmpc.planning.oracle:OraclePlanner", "Oracle (privileged)", order=90, privileged=True),
     PlannerSpec(
-        "oracle-outcome",
-        "lrmpc.planning.oracle:OutcomeOraclePlanner",
-        "Oracle, flagship's learned risk (privileged)",
+        "oracle",
+        "lrmpc.planning.oracle:LabelOraclePlanner",
+        "Oracle, true outcome labels (privileged)",
+        order=90,
+        privileged=True,
+    ),
+    PlannerSpec(
+        "oracle-hr-mpc",
+        "lrmpc.planning.oracle:HRMPCOraclePlanner",
+        "Oracle, HR-MPC told the true future (privileged)",
         order=95,
-        artefacts=(FLAGSHIP_CHECKPOINT,),
         privileged=True,
         research=True,
     ),
     PlannerSpec(
-        "oracle-label",
-        "lrmpc.planning.oracle:LabelOraclePlanner",
-        "Oracle, true outcome labels (privileged)",
+        "oracle-outcome",
+        "lrmpc.planning.oracle:OutcomeOraclePlanner",
+        "Oracle, flagship told the true future (privileged)",
         order=97,
+        artefacts=(FLAGSHIP_CHECKPOINT,),
         privileged=True,
         research=True,
     ),
@@ -226,6 +232,8 @@ _SELF_REGISTERED = frozenset(PLANNERS)
 RETIRED = {
     "lr-mpc-outcome": "lr-mpc (the outcome-learned PENN with the evade fallback is now the flagship; "
     "the paper's recipe is lr-mpc-paper)",
+    "oracle-label": "oracle (choosing by the true outcome labels is now the one oracle; HR-MPC told the "
+    "true future is oracle-hr-mpc)",
 }
 
 DEFAULT_METHOD = "lr-mpc"
