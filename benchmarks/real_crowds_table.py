@@ -1,6 +1,6 @@
 """The real-crowds table of ``docs/real-crowds.md`` from a benchmark run directory.
 
-    .venv/bin/lrmpc benchmark --methods orca,sf,attn-rnn,hr-mpc,lr-mpc,oracle \\
+    .venv/bin/lrmpc benchmark --methods orca,sf,attn-rnn,hr-mpc,mppi,lr-mpc-paper,lr-mpc,oracle \\
         --scenarios docs/scenarios/eth-ucy-biwi_eth.yaml,...,docs/scenarios/eth-ucy-students001.yaml \\
         --episodes 100 --seed 0 --workers 2 --out runs/real-crowds
     .venv/bin/python benchmarks/real_crowds_table.py runs/real-crowds
@@ -8,7 +8,7 @@
 
 One row per (scene, method): SR, collision and timeout rates with 95 % Wilson intervals, the share
 of episodes that ended in an unwarned collision (with a pedestrian who popped in, ``collision_unwarned``),
-the cell's pop-ins (pedestrians first sensed after the first step more than 1 m inside the sensing
+the cell's pop-ins (pedestrians first sensed after the first step more than max(1 m, the distance closed that step) inside the sensing
 range, ``pop_ins``: 0 with ``crowd.replay.entry: walk-in``; "-" for records without the field), the mean
 time to goal of the successful episodes, the intimate and personal zone entry / time ratios
 (:mod:`lrmpc.eval.metrics`), and the headroom ``oracle SR - method SR`` (points) when the privileged

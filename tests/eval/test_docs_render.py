@@ -62,6 +62,17 @@ def test_metric_headroom_and_narrowed_runs(root):
     assert "| a - b | +50 (p = 0.5) |" in text
 
 
+def test_headroom_pools_runs_of_other_seeds(root):
+    """The same four episodes again as seed 1 in another run: pooled, only a solves 4 of 8 and only
+    b none, so +50 points with McNemar p = 2 * (1/2)^4 = 0.125; each run alone gives p = 0.5."""
+    run = root / "results" / "run-seed1"
+    run.mkdir()
+    data = "".join(json.dumps({**r, "seed": 1}) + "\n" for r in _records()).encode()
+    (run / "episodes.jsonl.gz").write_bytes(gzip.compress(data))
+    text = render_text(_block("headroom runs=results/run,results/run-seed1 ref=a methods=b"), Records(root))
+    assert "| a - b | +50 (p = 0.12) |" in text
+
+
 def test_check_names_file_and_block_of_a_tampered_table(root, capsys):
     doc = root / "page.md"
     doc.write_text(_block("sr runs=results/run"))

@@ -23,7 +23,8 @@ Renderers (every number comes from the library's own aggregates, nothing is comp
   summary fields in one scenario (e.g. CrowdNav's success, collision, timeout, time, discomfort).
 * ``paired a=DIR:M b=DIR:M``: the table of ``lrmpc compare`` (:mod:`lrmpc.eval.paired`).
 * ``headroom ref=DIR:M methods=DIR:M,DIR:M [scenarios=...]``: ``SR(ref) - SR(method)`` in points on
-  the paired episodes, with the exact McNemar p-value (:func:`lrmpc.eval.paired.paired_rows`).
+  the paired episodes, with the exact McNemar p-value (:func:`lrmpc.eval.paired.paired_rows`); with
+  ``runs=DIR,DIR,...`` (runs of several seeds, pooled) ``ref`` and ``methods`` are method names.
 
 :func:`render_text` replaces every block of one text; :func:`check_files` renders in memory and
 names each block whose committed text differs.
@@ -173,12 +174,16 @@ def render_headroom(records: Records, args: dict) -> list[str]:
     from lrmpc.eval.paired import paired_rows
     from lrmpc.eval.report import _md_table
 
-    ref = _need(args, "ref")
-    ref_method = ref.partition(":")[2]
+    pool = records.pooled(args["runs"]) if args.get("runs") else None
+
+    def side(spec: str) -> tuple[list[dict], str]:  # (records, method) of DIR:M, or of M in the pool
+        return (pool, spec) if pool is not None else (records.side(spec), spec.partition(":")[2])
+
+    ref_records, ref_method = side(_need(args, "ref"))
     body, scenarios = [], _list(args, "scenarios")
     for spec in _need(args, "methods").split(","):
-        method = spec.partition(":")[2]
-        rows = {r["scenario"]: r for r in paired_rows(records.side(ref), ref_method, records.side(spec), method)}
+        method_records, method = side(spec)
+        rows = {r["scenario"]: r for r in paired_rows(ref_records, ref_method, method_records, method)}
         scenarios = scenarios or list(rows)
         cells = []
         for s in scenarios:

@@ -196,7 +196,7 @@ def sr_table(rows: list[dict], methods, scenarios, *, paper: bool = True) -> lis
 
 def headroom_lines(rows: list[dict]) -> list[str]:
     """``oracle SR - method SR`` (percentage points) for every method of one scenario's rows, when a
-    privileged oracle ran there: what knowing the humans' true future would add (empty otherwise)."""
+    privileged oracle ran there: what knowing what no robot knows would add (empty otherwise)."""
     lines = []
     for oracle in (r for r in rows if r["method"] in privileged_methods() and r.get("sr") is not None):
         parts = [
@@ -207,7 +207,7 @@ def headroom_lines(rows: list[dict]) -> list[str]:
         if parts:
             lines.append(
                 f"Headroom ({oracle['method']} SR - method SR, points; {oracle['method']} is privileged: "
-                f"it knows the humans' true future): " + ", ".join(parts) + "."
+                f"it knows what no robot does, docs/methods.md): " + ", ".join(parts) + "."
             )
     return lines
 
