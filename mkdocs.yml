@@ -58,6 +58,7 @@ nav:
       - studies/penn-paper-recipe.md
       - studies/flagship-risk.md
       - studies/world-sweep.md
+      - studies/real-crowds-as-recorded.md
       - studies/obstacle-dawdling.md
       - studies/outcome-rollout-speed.md
       - studies/ray-overhead.md
