@@ -15,7 +15,7 @@ from lrmpc.planning.mpc.controller import DCBFController  # noqa: E402
 from lrmpc.planning.oracle import HRMPCOraclePlanner, HumanFuture, OutcomeOraclePlanner, outcome_labeller  # noqa: E402
 from lrmpc.planning.registry import make_planner  # noqa: E402
 from lrmpc.sim.geometry import integrate_single_integrator  # noqa: E402
-from lrmpc.sim.scenario import builtin_scenario  # noqa: E402
+from lrmpc.sim.scenario import builtin_scenario, scenario_from_dict  # noqa: E402
 from lrmpc.sim.simulator import CrowdSim  # noqa: E402
 from lrmpc.sim.types import HumanArrays, StaticObstacles  # noqa: E402
 
@@ -226,3 +226,25 @@ def test_oracle_from_the_present_rolls_out_against_the_sensed_humans_at_constant
     orca = s.replace(crowd=dataclasses.replace(s.crowd, model="orca"))
     trace = run_episode(make_planner("oracle", label_future="constant-velocity"), orca, seed=0, episode=0)
     assert trace.planner_error is None and trace.privileged
+
+
+def test_the_benchmark_refuses_an_oracle_in_a_world_it_cannot_know_before_it_starts(tmp_path):
+    """ORCA crowds cannot be copied (no rollouts, no true future); a reactive recording cannot be
+    rolled out: one line naming method, scenario and why, nothing written. ``oracle`` from the
+    present (constant-velocity rollouts) needs no copy and is accepted."""
+    from lrmpc.eval.runner import BenchmarkError, plan_benchmark
+
+    free = builtin_scenario("free-aware")
+    orca = free.replace(name="orca-crowd", crowd=dataclasses.replace(free.crowd, model="orca"))
+    for method, why in (("oracle", "needs a social-force or replayed crowd"), ("oracle-hr-mpc", "no true future")):
+        with pytest.raises(BenchmarkError, match=f"method {method} cannot run in scenario orca-crowd: .*{why}"):
+            plan_benchmark(method, [orca], episodes=1)
+    plan_benchmark("oracle", [orca], episodes=1, method_overrides={"oracle": {"label_future": "constant-velocity"}})
+    plan_benchmark("oracle,oracle-hr-mpc,hr-mpc", [free], episodes=1)
+    recording = tmp_path / "walk.txt"
+    recording.write_text("".join(f"{10 * k} 1 {0.4 * k} {0.1 * k}\n" for k in range(100)))
+    reactive = scenario_from_dict(
+        {"name": "reactive", "crowd": {"model": "replay", "file": str(recording), "reactive": True}}
+    )
+    with pytest.raises(BenchmarkError, match="oracle cannot run in scenario reactive: cannot replay a reactive"):
+        plan_benchmark("oracle", [reactive], episodes=1)

@@ -173,6 +173,7 @@ def plan_benchmark(
     )
     names, overrides, configs = _methods(methods, method_overrides)
     loaded = _scenarios(scenarios)
+    _check_worlds(names, configs, loaded)
     check_backend(backend)  # Ray installed? (after the cheap checks, before anything is written)
     return BenchmarkPlan(
         methods=tuple(names),
@@ -236,6 +237,17 @@ def _methods(methods, method_overrides) -> tuple[list[str], dict, dict]:
         raise BenchmarkError(f"method options given for {extra[0]!r}, which is not among the methods")
     configs = {m: method_config(m, **overrides.get(m, {})) for m in names}  # raises UnknownMethodError
     return names, overrides, configs
+
+
+def _check_worlds(names: list[str], configs: dict, scenarios: list) -> None:
+    """Refuse a method that says it cannot work in one of the scenarios (one line naming both)."""
+    from lrmpc.planning.registry import unsupported_world
+
+    for m in names:
+        for s in scenarios:
+            why = unsupported_world(m, s, configs[m])
+            if why is not None:
+                raise BenchmarkError(f"method {m} cannot run in scenario {s.name}: {why}")
 
 
 def _scenarios(scenarios) -> list:

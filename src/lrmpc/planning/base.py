@@ -46,6 +46,11 @@ class Planner(Protocol):
 #: that one-off work (building a solver for ``obs.dt``) does not land in the first decision.
 PREPARE = "prepare"
 
+#: Optional, a classmethod of a planner class: ``unsupported_world(scenario, config) -> str | None``,
+#: why the planner with ``config`` (its resolved config as a mapping) cannot work in ``scenario`` (one line, e.g. an oracle that cannot
+#: copy an ORCA crowd), None when it can. ``lrmpc benchmark`` refuses such a pair before it starts.
+UNSUPPORTED_WORLD = "unsupported_world"
+
 
 class ConfiguredPlanner:
     """Base for planners configured by one frozen ``Config`` dataclass (defaults live there).

@@ -42,7 +42,7 @@ recording within the horizon is placed far away for the remaining stages.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,6 +99,14 @@ class TrueFutureMPC:
     def reset(self, *, seed: int | None = None) -> None:
         super().reset(seed=seed)
         self._future = None
+
+    @classmethod
+    def unsupported_world(cls, scenario, config: Mapping) -> str | None:
+        """Why this oracle cannot run in ``scenario`` (one line), or None: an ORCA crowd has no true
+        future (the RVO2 state cannot be copied)."""
+        if scenario.crowd.model == "orca":
+            return "an ORCA crowd has no true future (the RVO2 state cannot be copied)"
+        return None
 
     def human_predictions(self, obs: Observation, controller) -> np.ndarray | None:
         future, self._future = self._future, None  # one future per decision
@@ -215,6 +223,15 @@ class LabelOraclePlanner(RiskMPCPlanner):
     @property
     def label_future(self) -> str:
         return self.config.label_future
+
+    @classmethod
+    def unsupported_world(cls, scenario, config: Mapping) -> str | None:
+        """Why ``oracle`` with ``config`` (its resolved config as a mapping) cannot run in ``scenario`` (one line), or None: its
+        rollouts copy the crowd, which a crowd of ORCA agents or a reactive recording does not allow
+        (with ``label_future="constant-velocity"`` it rolls out against the sensed humans instead)."""
+        from lrmpc.sim.batch import unsupported_crowd
+
+        return None if config.get("label_future") == "constant-velocity" else unsupported_crowd(scenario)
 
     def observe_outcomes(self, labeller: OutcomeLabeller) -> None:
         """PRIVILEGED channel: the outcome labeller of the next decision (the runner calls it)."""

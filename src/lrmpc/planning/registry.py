@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from lrmpc.planning.base import Planner
+from lrmpc.planning.base import UNSUPPORTED_WORLD, Planner
 
 
 @dataclass(frozen=True)
@@ -325,6 +325,13 @@ def artefact_overrides(methods, flag: str, path) -> dict[str, dict]:
 def _factory(name: str):
     module, attr = spec(name).factory.split(":")
     return getattr(importlib.import_module(module), attr)
+
+
+def unsupported_world(name: str, scenario, config) -> str | None:
+    """Why method ``name`` with ``config`` cannot run in ``scenario`` (one line), or None: the planner
+    class's optional ``unsupported_world(scenario, config)`` (:data:`lrmpc.planning.base.UNSUPPORTED_WORLD`)."""
+    check = getattr(_factory(name), UNSUPPORTED_WORLD, None)
+    return check(scenario, config) if check is not None else None
 
 
 def make_planner(name: str, **overrides) -> Planner:
