@@ -105,7 +105,7 @@ def test_oracle_gets_the_true_future_through_the_runner_and_is_marked_privileged
     assert "privileged" not in episode_record(run_episode(make_planner("orca"), s, seed=0, episode=1))
 
 
-@pytest.mark.parametrize("oracle", ["oracle-hr-mpc", "oracle-outcome"])
+@pytest.mark.parametrize("oracle", ["oracle", "oracle-hr-mpc", "oracle-outcome"])
 def test_oracle_predictions_are_the_simulators_real_future(oracle):
     s = builtin_scenario("free-unaware")
     sim = CrowdSim(s, seed=2, episode=0)
@@ -154,6 +154,7 @@ def test_headroom_line():
 def _labelled_decision(sim, seed=0, episode=0):
     planner = make_planner("oracle")
     planner.observe_outcomes(outcome_labeller(sim, seed, episode))
+    planner.observe_future(HumanFuture(sim.time, sim.dt, *sim.true_future(planner.future_steps)))
     return planner.act(sim.observe(), explain=True).explanation
 
 

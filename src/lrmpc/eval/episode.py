@@ -102,23 +102,26 @@ def explanation_points(explanation: Mapping, key: str) -> np.ndarray:
 
 
 def _privileged_feed(planner, sim: CrowdSim, seed: int, episode: int):
-    """PRIVILEGED: for a planner with ``observe_outcomes`` or ``observe_future`` (the oracles), the
-    call that hands it, before each decision, its outcome labeller or the humans' true future; None
-    for every other planner."""
+    """PRIVILEGED: for a planner with ``observe_outcomes`` and / or ``observe_future`` (the oracles),
+    the call that hands it, before each decision, its outcome labeller and / or the humans' true
+    future (unless its ``needs_future`` is False); None for every other planner."""
+    feeds = []
     if hasattr(planner, "observe_outcomes"):
         from lrmpc.planning.oracle import outcome_labeller
 
         labeller = outcome_labeller(sim, seed, episode, predicted=planner.label_future == "constant-velocity")
-        return lambda: planner.observe_outcomes(labeller)
-    if hasattr(planner, "observe_future"):
+        feeds.append(lambda: planner.observe_outcomes(labeller))
+    if hasattr(planner, "observe_future") and getattr(planner, "needs_future", True):
         from lrmpc.planning.oracle import HumanFuture
 
-        def feed():
-            future, present = sim.true_future(planner.future_steps)
-            planner.observe_future(HumanFuture(sim.time, sim.dt, future, present))
+        def future():
+            positions, present = sim.true_future(planner.future_steps)
+            planner.observe_future(HumanFuture(sim.time, sim.dt, positions, present))
 
-        return feed
-    return None
+        feeds.append(future)
+    if not feeds:
+        return None
+    return lambda: [feed() for feed in feeds]
 
 
 def run_episode(

@@ -92,6 +92,12 @@ class TrueFutureMPC:
         """How many steps ahead it needs (the MPC horizon N)."""
         return int(self.config.mpc.horizon)
 
+    @property
+    def needs_future(self) -> bool:
+        """Whether the runner must give it the true future before each decision (else the MPC keeps
+        the planner's own constant-velocity prediction)."""
+        return True
+
     def observe_future(self, future: HumanFuture) -> None:
         """PRIVILEGED channel: the humans' true future for the next decision (the runner calls it)."""
         self._future = future
@@ -109,6 +115,8 @@ class TrueFutureMPC:
         return None
 
     def human_predictions(self, obs: Observation, controller) -> np.ndarray | None:
+        if not self.needs_future:
+            return super().human_predictions(obs, controller)
         future, self._future = self._future, None  # one future per decision
         if future is None:
             raise RuntimeError(
@@ -209,9 +217,11 @@ class LabelOracleConfig(RiskMPCConfig):
             raise ValueError(f"label_future must be one of {LABEL_FUTURES}, got {self.label_future!r}")
 
 
-class LabelOraclePlanner(RiskMPCPlanner):
-    """The risk-guided MPC with the true outcome labels as its risk (``oracle``, privileged):
-    the bound of a perfect outcome-learned risk model (module docstring)."""
+class LabelOraclePlanner(TrueFutureMPC, RiskMPCPlanner):
+    """The risk-guided MPC with the true outcome labels as its risk and the sensed humans' true
+    future in its MPC (``oracle``, privileged; module docstring); with ``label_future=
+    "constant-velocity"`` both from the present instead (the labels' rollouts and the MPC meet the
+    sensed humans walking on at constant velocity: nothing privileged)."""
 
     Config = LabelOracleConfig
     name = "oracle"
@@ -223,6 +233,10 @@ class LabelOraclePlanner(RiskMPCPlanner):
     @property
     def label_future(self) -> str:
         return self.config.label_future
+
+    @property
+    def needs_future(self) -> bool:
+        return self.config.label_future == "true"
 
     @classmethod
     def unsupported_world(cls, scenario, config: Mapping) -> str | None:
