@@ -1,14 +1,15 @@
 """The oracles: risk-guided MPC planners that know what no robot knows. PRIVILEGED: bounds, not methods.
 
-``oracle``, the one a user is shown, keeps LR-MPC's guide, candidates and constant-velocity DCBF-MPC
-and replaces the risk model: every candidate gets its *true* outcome label (the quantity the
-flagship's outcome-learned PENN is trained to predict, computed at the decision from the
-simulator's exact state: the rollouts meet the real crowd) and the lowest one is chosen
-(:class:`TrueOutcomeRisk`). It is the bound of a perfect risk model for those labels: what no
-learning of that label can exceed, and it is measured above every registered method in the paper's
-scenarios and the shared real scenes (``docs/methods.md``).
+``oracle``, the one a user is shown, knows both things a robot cannot: it keeps LR-MPC's guide and
+candidates, gives every candidate its *true* outcome label (the quantity the flagship's
+outcome-learned PENN is trained to predict, computed at the decision from the simulator's exact
+state: the rollouts meet the real crowd) and takes the lowest (:class:`TrueOutcomeRisk`), and its
+DCBF-MPC is constrained by the sensed humans' true future instead of the constant-velocity
+prediction (:class:`TrueFutureMPC`). It is the bound the other methods are measured against: a
+perfect risk model for those labels with a perfect prediction in the same MPC; measured above every
+registered method in the paper's scenarios and the shared real scenes (``docs/methods.md``).
 
-Two research variants know the humans' true future instead and put it into the MPC's constraints
+Two research variants know only the humans' true future and put it into the MPC's constraints
 (:class:`TrueFutureMPC`, mixed into either planner; the sensed humans' true positions at stages
 ``0..N`` instead of the constant-velocity prediction ``o_t = position + t dt velocity``):
 ``oracle-hr-mpc`` is :class:`~lrmpc.planning.hr_mpc.HRMPCPlanner` otherwise unchanged (what better
@@ -17,10 +18,10 @@ prediction alone would give HR-MPC's heuristic risk), ``oracle-outcome`` the fla
 with constant-velocity prediction beats ``oracle-hr-mpc`` in some scenes.
 
 **The privileged channel.** A planner never touches the simulator. An oracle has
-:meth:`observe_outcomes` (or ``observe_future``), and its registry spec says ``privileged``; before
+:meth:`observe_future` (``oracle`` also ``observe_outcomes``), and its registry spec says ``privileged``; before
 each decision the episode runner (:func:`lrmpc.eval.episode.run_episode`, the only caller that does)
 hands ``oracle``, with :meth:`~LabelOraclePlanner.observe_outcomes`, a function that labels candidates
-from the simulator's current state (:data:`OutcomeLabeller`), and the future-knowing variants, with
+from the simulator's current state (:data:`OutcomeLabeller`), and every oracle, with
 :meth:`observe_future`, the true future (:meth:`lrmpc.sim.simulator.CrowdSim.true_future`) as a
 :class:`HumanFuture`.
 Without them :meth:`act` raises (the guard then brakes). What each one knows:
@@ -29,14 +30,14 @@ Without them :meth:`act` raises (the guard then brakes). What each one knows:
   a replayed crowd's recording, an unaware social-force crowd's exact copy, an aware one's copy in
   which the humans react to the rolled-out robot (exact for that rollout); a crowd that cannot be
   copied (ORCA, a reactive recording) is refused when the episode starts;
-- the future-knowing variants get the recording (exact when unaware; for ``reactive`` replay the
-  recorded path without the deviation the robot will cause), an unaware social-force crowd's copy
+- the true future (``oracle``'s MPC and the research variants') is the recording (exact when
+  unaware; for ``reactive`` replay the recorded path without the deviation the robot will cause), an unaware social-force crowd's copy
   stepped ahead (exact: the humans ignore the robot and the copy draws the same random numbers), an
   aware one's copy with the robot moving on at its current velocity (exact only while the robot
   keeps that velocity, so there it is no strict bound), and nothing for ORCA crowds (the RVO2 state
-  cannot be copied: the episode is an error record).
+  cannot be copied: ``lrmpc benchmark`` refuses the pair, :meth:`TrueFutureMPC.unsupported_world`).
 
-The future-knowing variants constrain only the humans the robot senses now (as in HR-MPC); a human that leaves the
+The true future constrains only the humans the robot senses now (as in HR-MPC); a human that leaves the
 recording within the horizon is placed far away for the remaining stages.
 """
 
