@@ -8,7 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lrmpc.learning.features import _CAND, _HUMAN_FIELDS, _OBST, DEFAULT_K_HUMANS, FLOW_SAMPLES
+from lrmpc.learning._features_kernel import CAND, HUMAN_FIELDS, OBST
+from lrmpc.learning.features import DEFAULT_K_HUMANS, FLOW_SAMPLES
 from lrmpc.sim.types import Observation
 
 _N_STATIC_HUMAN = 6  # px .. mask: candidate-independent
@@ -163,7 +164,7 @@ def reference_features(
     flow = flow_against(rel, unit, sc.all_pos[:n_h], sc.human_vel)
     cand = np.column_stack([rel[:, 0], rel[:, 1], dist, cos, sin, guide_dist, min_gap, flow])
 
-    humans = np.zeros((m, k_humans, len(_HUMAN_FIELDS)))
+    humans = np.zeros((m, k_humans, len(HUMAN_FIELDS)))
     humans[:, :, :_N_STATIC_HUMAN] = sc.humans
     humans[:, :, _N_STATIC_HUMAN] = view
     n = len(sc.near)
@@ -173,18 +174,18 @@ def reference_features(
         vdir = np.where(speed[:, None] > 1e-6, sc.near_vel / np.maximum(speed, 1e-6)[:, None], 0.0)
         humans[:, :n, _N_STATIC_HUMAN + 1] = unit @ vdir.T
 
-    obst = np.zeros((m, len(_OBST)))
+    obst = np.zeros((m, len(OBST)))
     obst[:, :_N_STATIC_OBST] = sc.obst
     obst[:, _N_STATIC_OBST] = view
     if sc.obst_index is not None:
         obst[:, _N_STATIC_OBST] = gaps[:, sc.obst_index]
 
-    out = np.empty((m, len(sc.head) + len(_CAND) + k_humans * len(_HUMAN_FIELDS) + len(_OBST)), dtype=np.float32)
+    out = np.empty((m, len(sc.head) + len(CAND) + k_humans * len(HUMAN_FIELDS) + len(OBST)), dtype=np.float32)
     out[:, : len(sc.head)] = sc.head
     c = len(sc.head)
-    out[:, c : c + len(_CAND)] = cand
-    c += len(_CAND)
-    width = k_humans * len(_HUMAN_FIELDS)
+    out[:, c : c + len(CAND)] = cand
+    c += len(CAND)
+    width = k_humans * len(HUMAN_FIELDS)
     out[:, c : c + width] = humans.reshape(m, width)
     out[:, c + width :] = obst
     return out

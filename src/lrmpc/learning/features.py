@@ -94,11 +94,9 @@ checkpoints carry their schema and are refused when it differs.
 
 from __future__ import annotations
 
-import math
-
-import numba
 import numpy as np
 
+from lrmpc.learning._features_kernel import CAND, HEAD, HUMAN_FIELDS, OBST, fill_cv_clearance, fill_features
 from lrmpc.sim.geometry import swept_min_distance
 from lrmpc.sim.types import Observation
 
@@ -113,27 +111,20 @@ FLOW_SAMPLES = 8
 #: the outcome labels' rollout length (``OutcomeConfig.track_s + continue_s``)
 CV_HORIZON_S = 3.0
 
-_HUMAN_FIELDS = ("px", "py", "vx", "vy", "gap", "mask", "seg_gap", "seg_cos")
-_HEAD = ("robot_vx", "robot_vy", "guide_dist", "goal_dist", "goal_cos", "goal_sin")
-_CAND = ("cand_dx", "cand_dy", "cand_dist", "cand_cos", "cand_sin", "cand_guide_dist", "cand_min_gap", "cand_flow")
-_OBST = ("obst_px", "obst_py", "obst_radius", "obst_gap", "obst_mask", "obst_seg_gap")
-#: the compiled pass's layout: first candidate column, first human column, columns per human
-_LAYOUT = (len(_HEAD), len(_HEAD) + len(_CAND), len(_HUMAN_FIELDS))
-
 
 def feature_dim(k_humans: int = DEFAULT_K_HUMANS, version: int = FEATURE_VERSION) -> int:
     """``D``, the number of columns: ``20 + 8 k_humans`` (version 4), ``22 + 9 k_humans`` (version 5)."""
     if version not in SUPPORTED_VERSIONS:
         raise ValueError(f"feature schema version must be one of {SUPPORTED_VERSIONS}, got {version!r}")
-    d = len(_HEAD) + len(_CAND) + k_humans * len(_HUMAN_FIELDS) + len(_OBST)
+    d = len(HEAD) + len(CAND) + k_humans * len(HUMAN_FIELDS) + len(OBST)
     return d + 2 + k_humans if version >= 5 else d
 
 
 def feature_names(k_humans: int = DEFAULT_K_HUMANS, version: int = FEATURE_VERSION) -> list[str]:
     """The column names, in order, for ``k_humans`` human slots and a supported schema ``version``."""
     feature_dim(k_humans, version)  # checks the version
-    humans = [f"human{k}_{f}" for k in range(k_humans) for f in _HUMAN_FIELDS]
-    names = [*_HEAD, *_CAND, *humans, *_OBST]
+    humans = [f"human{k}_{f}" for k in range(k_humans) for f in HUMAN_FIELDS]
+    names = [*HEAD, *CAND, *humans, *OBST]
     if version >= 5:
         names += ["cand_cv_gap", "cand_cv_time", *(f"human{k}_cv_gap" for k in range(k_humans))]
     return names
@@ -197,7 +188,7 @@ def candidate_features(
     range); obstacles are included within ``R``, humans within ``min(R, obs.sensing_range)``.
     Columns as :func:`feature_schema` of ``version`` (see the module docstring);
     ``D = 22 + 9 * k_humans`` (version 4: ``20 + 8 * k_humans``, the same first columns). One
-    compiled pass over all candidates (:func:`_fill_features`).
+    compiled pass over all candidates (:func:`fill_features`).
     """
     if k_humans < 0:
         raise ValueError(f"k_humans must be >= 0, got {k_humans}")
@@ -206,7 +197,7 @@ def candidate_features(
     cap, seen = _ranges(obs, view_range)
     r, h, o = obs.robot, obs.humans, obs.obstacles
     out = np.empty((len(cands), dim), np.float32)
-    _fill_features(
+    fill_features(
         _f64(r.position), _f64(r.velocity), float(r.radius), _f64(r.goal), _f64(guide),
         _f64(h.positions, 2), _f64(h.velocities, 2), _f64(h.radii),
         _f64(o.centers, 2), _f64(o.radii), cands, int(k_humans), cap, seen, FLOW_SAMPLES,
@@ -227,245 +218,6 @@ def _f64(a, width: int | None = None) -> np.ndarray:
     return np.ascontiguousarray(a.reshape(-1) if width is None else a.reshape(-1, width))
 
 
-@numba.njit(cache=True)
-def _to_frame(ax, ay, x, y):
-    """World vector ``(x, y)`` in the guide frame whose x-axis is the unit vector ``(ax, ay)``."""
-    return ax * x + ay * y, -ay * x + ax * y
-
-
-@numba.njit(cache=True)
-def _cv_closest(px, py, hvx, hvy, ux, uy, t_reach, horizon):
-    """Smallest centre distance (m) and its time (s) over ``[0, horizon]`` between a human at
-    ``(px, py)`` moving at ``(hvx, hvy)`` and the robot at the origin moving at ``(ux, uy)`` until
-    ``t_reach``, then standing: the minimum of two quadratics, each on its interval."""
-    t1 = min(t_reach, horizon)
-    wx, wy = hvx - ux, hvy - uy  # phase 1: the relative position is p + w t on [0, t1]
-    w2 = wx * wx + wy * wy
-    s = min(max(-(px * wx + py * wy) / w2, 0.0), t1) if w2 > 1e-12 else 0.0
-    ex, ey = px + wx * s, py + wy * s
-    best, when = ex * ex + ey * ey, s
-    hx, hy = px + wx * t1, py + wy * t1  # phase 2: the robot stands, h + v (t - t1) on [t1, horizon]
-    v2 = hvx * hvx + hvy * hvy
-    s = min(max(-(hx * hvx + hy * hvy) / v2, 0.0), horizon - t1) if v2 > 1e-12 else 0.0
-    ex, ey = hx + hvx * s, hy + hvy * s
-    d2 = ex * ex + ey * ey
-    if d2 < best:
-        best, when = d2, t1 + s
-    return math.sqrt(best), when
-
-
-@numba.njit(cache=True)
-def _move_cv_gaps(rel_pos, vel, reach, n, ux, uy, dist, v_max, horizon, cap, gaps):
-    """The constant-velocity closest approach of one move: the robot drives a distance ``dist`` (m)
-    along the unit vector ``(ux, uy)`` at ``v_max`` (m/s), then stands; the first ``n`` humans, at
-    ``rel_pos`` ``(>= n, 2)`` relative to the robot (any frame) with velocities ``vel`` and ``reach``
-    = their radius + the robot's, walk on. Writes each human's smallest surface gap over
-    ``[0, horizon]`` s, capped at ``cap`` m, into ``gaps[:n]``; returns the smallest (``cap`` with
-    none) and when it occurs (s; ``horizon`` with none)."""
-    t_reach = dist / v_max if v_max > 0.0 else math.inf
-    mx, my = ux * v_max, uy * v_max
-    best, best_when = cap, horizon
-    for i in range(n):
-        dd, when = _cv_closest(rel_pos[i, 0], rel_pos[i, 1], vel[i, 0], vel[i, 1], mx, my, t_reach, horizon)
-        gaps[i] = min(dd - reach[i], cap)
-        if gaps[i] < best:
-            best, best_when = gaps[i], when
-    return best, best_when
-
-
-@numba.njit(cache=True)
-def _fill_cv_clearance(pos, radius, h_pos, h_vel, h_rad, cands, view, seen, v_max, horizon, out):
-    """``out[m]`` (float32, as the feature column): ``cand_cv_gap`` of each of ``cands`` ``(M, 2)``
-    over ``horizon`` s (world frame, see :func:`_fill_features` for the arguments)."""
-    rel = np.empty((h_pos.shape[0], 2))
-    vel = np.empty((h_pos.shape[0], 2))
-    reach = np.empty(h_pos.shape[0])
-    n = 0
-    for i in range(h_pos.shape[0]):
-        dx, dy = h_pos[i, 0] - pos[0], h_pos[i, 1] - pos[1]
-        if math.hypot(dx, dy) <= seen:
-            rel[n, 0], rel[n, 1], vel[n, 0], vel[n, 1] = dx, dy, h_vel[i, 0], h_vel[i, 1]
-            reach[n] = h_rad[i] + radius
-            n += 1
-    gaps = np.empty(n)
-    for m in range(cands.shape[0]):
-        rx, ry = cands[m, 0] - pos[0], cands[m, 1] - pos[1]
-        d = math.hypot(rx, ry)
-        ux, uy = (rx / d, ry / d) if d > 1e-9 else (0.0, 0.0)
-        out[m] = _move_cv_gaps(rel, vel, reach, n, ux, uy, d, v_max, horizon, view, gaps)[0]
-
-
-@numba.njit(cache=True)
-def _frame_axis(pos, goal, guide):
-    """The guide frame's x-axis ``(ax, ay)``: towards the guide waypoint, else the goal, else the world's x."""
-    ax, ay = guide[0] - pos[0], guide[1] - pos[1]
-    n = math.hypot(ax, ay)
-    if n <= 1e-9:
-        ax, ay = goal[0] - pos[0], goal[1] - pos[1]
-        n = math.hypot(ax, ay)
-    if n > 1e-9:
-        return ax / n, ay / n
-    return 1.0, 0.0
-
-
-@numba.njit(cache=True)
-def _segment_gaps(rx, ry, all_pos, all_reach, n_all, view, gaps, dots):
-    """The surface gaps of the move ``0 -> r`` to the first ``n_all`` discs (``gaps``, capped at
-    ``view``; ``dots`` the products ``r . c``); returns the smallest (``view`` with none). The point of
-    the move closest to ``c`` is ``s* r``, ``s* = clip(c.r / |r|^2, 0, 1)``, at ``|s* r - c|^2 =
-    |c|^2 - s* (2 c.r - s* |r|^2)``."""
-    mm = rx * rx + ry * ry
-    min_gap = view
-    for i in range(n_all):
-        cx, cy = all_pos[i, 0], all_pos[i, 1]
-        dot = rx * cx + ry * cy
-        dots[i] = dot
-        s = min(max(dot / max(mm, 1e-18), 0.0), 1.0) if mm > 1e-18 else 0.0
-        g = min(math.sqrt(max(cx * cx + cy * cy - s * (2.0 * dot - s * mm), 0.0)) - all_reach[i], view)
-        gaps[i] = g
-        min_gap = min(min_gap, g)  # each gap is capped at R: R with nothing sensed
-    return min_gap
-
-
-@numba.njit(cache=True)
-def _flow(n_h, flow_samples, p2, dots, hv, ux, uy):
-    """``cand_flow``: the mean of ``exp(-cos)`` to the velocity of the human nearest to each of
-    ``flow_samples`` points of the move (1 without humans)."""
-    if n_h == 0:
-        return 1.0
-    acc = 0.0
-    for k in range(1, flow_samples + 1):
-        # q = s r, s = k / S: |q - p|^2 = |p|^2 - 2 s p.r + s^2 |r|^2, the last term the same for all
-        two_s = 2.0 * (k / flow_samples)
-        j, best_d2 = 0, np.inf
-        for i in range(n_h):
-            d2 = p2[i] - two_s * dots[i]
-            if d2 < best_d2:
-                j, best_d2 = i, d2
-        speed = math.sqrt(hv[j, 0] * hv[j, 0] + hv[j, 1] * hv[j, 1])
-        cos = (hv[j, 0] * ux + hv[j, 1] * uy) / max(speed, 1e-9) if speed > 1e-6 else 0.0
-        acc += math.exp(-cos)
-    return acc / flow_samples
-
-
-@numba.njit(cache=True)
-def _human_slots(row, c_hum, k_humans, near, all_pos, hv, dist, all_reach, gaps, vdir, ux, uy, view):
-    """The ``k_humans`` human blocks of one row from column ``c_hum``, nearest first (module
-    docstring: a missing human's block is 0 but its ``seg_gap``, which is ``view``)."""
-    n_near = near.shape[0]
-    for j in range(k_humans):
-        c = c_hum + _LAYOUT[2] * j
-        if j < n_near:
-            i = near[j]
-            row[c], row[c + 1], row[c + 2], row[c + 3] = all_pos[i, 0], all_pos[i, 1], hv[i, 0], hv[i, 1]
-            row[c + 4], row[c + 5] = dist[i] - all_reach[i], 1.0
-            row[c + 6], row[c + 7] = gaps[i], ux * vdir[j, 0] + uy * vdir[j, 1]
-        else:
-            row[c : c + 8] = 0.0
-            row[c + 6] = view
-
-
-@numba.njit(cache=True)
-def _fill_features(
-    pos, vel, radius, goal, guide, h_pos, h_vel, h_rad, o_cen, o_rad, cands, k_humans, view, seen, flow_samples,
-    v_max, cv_horizon, out,
-):  # fmt: skip
-    """Write the features of ``cands`` ``(M, 2)`` into ``out`` ``(M, D)`` (module docstring): world-frame
-    robot position / velocity / goal and guide waypoint ``(2,)``, radius (m); humans ``h_pos``,
-    ``h_vel`` ``(H, 2)``, ``h_rad`` ``(H,)``; obstacles ``o_cen`` ``(O, 2)``, ``o_rad`` ``(O,)``;
-    ``k_humans`` human slots; ``view``: the cap ``R`` (m) of every distance and the range within
-    which obstacles are included; ``seen`` (m): the range within which humans are included;
-    ``flow_samples`` points per move for ``cand_flow``; ``v_max`` (m/s) and ``cv_horizon`` (s) of the
-    constant-velocity closest approach, whose columns (version 5) are written when
-    ``cv_horizon > 0`` (``D = 22 + 9 k_humans``, else ``20 + 8 k_humans``)."""
-    ax, ay = _frame_axis(pos, goal, guide)
-    vx, vy = _to_frame(ax, ay, vel[0], vel[1])
-    gx, gy = _to_frame(ax, ay, guide[0] - pos[0], guide[1] - pos[1])
-    qx, qy = _to_frame(ax, ay, goal[0] - pos[0], goal[1] - pos[1])
-    goal_dist = math.hypot(qx, qy)
-    if goal_dist > 1e-9:
-        qcos, qsin = qx / goal_dist, qy / goal_dist
-    else:
-        qcos, qsin = 1.0, 0.0
-
-    # every sensed human within R (first), then every obstacle whose surface is within R, in the frame
-    n_h_all, n_o_all = h_pos.shape[0], o_cen.shape[0]
-    all_pos = np.empty((n_h_all + n_o_all, 2))
-    all_reach = np.empty(n_h_all + n_o_all)
-    hv = np.empty((n_h_all, 2))
-    dist = np.empty(n_h_all)
-    n_h = 0
-    for i in range(n_h_all):
-        dx, dy = h_pos[i, 0] - pos[0], h_pos[i, 1] - pos[1]
-        if math.hypot(dx, dy) <= seen:
-            all_pos[n_h, 0], all_pos[n_h, 1] = _to_frame(ax, ay, dx, dy)
-            all_reach[n_h] = h_rad[i] + radius
-            hv[n_h, 0], hv[n_h, 1] = _to_frame(ax, ay, h_vel[i, 0], h_vel[i, 1])
-            dist[n_h] = math.hypot(all_pos[n_h, 0], all_pos[n_h, 1])
-            n_h += 1
-    near = np.argsort(dist[:n_h], kind="mergesort")[:k_humans]  # stable: nearest first
-    n_near = near.shape[0]
-    n_all, obst, best, obst_radius = n_h, -1, np.inf, 0.0
-    for i in range(n_o_all):
-        cx, cy = _to_frame(ax, ay, o_cen[i, 0] - pos[0], o_cen[i, 1] - pos[1])
-        d = math.hypot(cx, cy)
-        if d - o_rad[i] <= view:
-            all_pos[n_all, 0], all_pos[n_all, 1] = cx, cy
-            all_reach[n_all] = o_rad[i] + radius
-            if d - all_reach[n_all] < best:
-                best, obst, obst_radius = d - all_reach[n_all], n_all, o_rad[i]
-            n_all += 1
-
-    # the direction of each near human's velocity (0 for a standing one)
-    vdir = np.zeros((n_near, 2))
-    for j in range(n_near):
-        i = near[j]
-        speed = math.hypot(hv[i, 0], hv[i, 1])
-        if speed > 1e-6:
-            vdir[j, 0], vdir[j, 1] = hv[i, 0] / speed, hv[i, 1] / speed
-    # |p_h|^2 of the humans, for the nearest-human search of cand_flow
-    p2 = np.empty(n_h)
-    for i in range(n_h):
-        p2[i] = all_pos[i, 0] ** 2 + all_pos[i, 1] ** 2
-
-    c_cand, c_hum = _LAYOUT[0], _LAYOUT[1]  # first column of the candidate and of the human block
-    c_obst = c_hum + _LAYOUT[2] * k_humans
-    gaps, dots, cv_gaps = np.empty(n_all), np.empty(n_all), np.empty(n_h)
-    for m in range(cands.shape[0]):
-        row = out[m]
-        rx, ry = _to_frame(ax, ay, cands[m, 0] - pos[0], cands[m, 1] - pos[1])
-        d = math.hypot(rx, ry)
-        if d > 1e-9:
-            ux, uy = rx / d, ry / d
-            ccos, csin = ux, uy
-        else:
-            ux, uy, ccos, csin = 0.0, 0.0, 1.0, 0.0
-        # segment gaps: the point of the move 0 -> r closest to c is s* r, s* = clip(c.r / |r|^2, 0, 1),
-        # at |s* r - c|^2 = |c|^2 - s* (2 c.r - s* |r|^2)
-        min_gap = _segment_gaps(rx, ry, all_pos, all_reach, n_all, view, gaps, dots)
-        flow = _flow(n_h, flow_samples, p2, dots, hv, ux, uy)
-
-        row[0], row[1], row[2], row[3] = vx, vy, math.hypot(gx, gy), min(goal_dist, view)
-        row[4], row[5] = qcos, qsin
-        row[c_cand], row[c_cand + 1], row[c_cand + 2], row[c_cand + 3] = rx, ry, d, ccos
-        row[c_cand + 4], row[c_cand + 5] = csin, math.hypot(gx - rx, gy - ry)
-        row[c_cand + 6], row[c_cand + 7] = min_gap, flow
-        _human_slots(row, c_hum, k_humans, near, all_pos, hv, dist, all_reach, gaps, vdir, ux, uy, view)
-        if obst >= 0:
-            row[c_obst], row[c_obst + 1] = all_pos[obst, 0], all_pos[obst, 1]
-            row[c_obst + 2], row[c_obst + 3], row[c_obst + 4] = obst_radius, best, 1.0
-            row[c_obst + 5] = gaps[obst]
-        else:
-            row[c_obst : c_obst + 5] = 0.0
-            row[c_obst + 5] = view
-        if cv_horizon > 0.0:  # version 5: the constant-velocity closest approach of the move
-            c_cv = c_obst + len(_OBST)
-            cv_min, cv_when = _move_cv_gaps(all_pos, hv, all_reach, n_h, ux, uy, d, v_max, cv_horizon, view, cv_gaps)
-            row[c_cv], row[c_cv + 1] = cv_min, cv_when / cv_horizon
-            for j in range(k_humans):
-                row[c_cv + 2 + j] = cv_gaps[near[j]] if j < n_near else view
-
-
 def cv_clearance(obs: Observation, candidates, horizon_s: float = CV_HORIZON_S, view_range: float | None = None):
     """``(M,)`` float64: the clearance (m) of the move to each of ``candidates`` ``(M, 2)`` (world
     frame), capped at the view range ``R``: the smaller of
@@ -481,7 +233,7 @@ def cv_clearance(obs: Observation, candidates, horizon_s: float = CV_HORIZON_S, 
     view, seen = _ranges(obs, view_range)
     r, h, o = obs.robot, obs.humans, obs.obstacles
     out = np.empty(len(cands), np.float32)
-    _fill_cv_clearance(
+    fill_cv_clearance(
         _f64(r.position), float(r.radius), _f64(h.positions, 2), _f64(h.velocities, 2), _f64(h.radii),
         cands, view, seen, float(r.v_max), float(horizon_s), out,
     )  # fmt: skip
