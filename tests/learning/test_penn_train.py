@@ -9,7 +9,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from lrmpc.learning.train import EnsembleAdam, TrainConfig, split_indices, train_penn, write_curve  # noqa: E402
+from lrmpc.learning.ensemble_adam import EnsembleAdam  # noqa: E402
+from lrmpc.learning.train import TrainConfig, split_indices, train_penn, write_curve  # noqa: E402
 from lrmpc.risk.filters import jensen_renyi_divergence  # noqa: E402
 
 

@@ -28,7 +28,7 @@ How the members stay independent although they share one batched layer
 - *Loss and gradients*: the model returns one NLL per member ``(E,)``; we back-propagate their sum.
   Member ``e``'s parameters are the slices ``[e]`` of the stacked tensors and only member ``e``'s
   loss depends on them, so the gradient of slice ``e`` is exactly that of member ``e``'s own loss.
-- *Optimiser and scheduler*: :class:`EnsembleAdam` is Adam (the same update as ``torch.optim.Adam``,
+- *Optimiser and scheduler*: :class:`~lrmpc.learning.ensemble_adam.EnsembleAdam` is Adam (the same update as ``torch.optim.Adam``,
   tested against it) over tensors whose leading dimension is the member, with a *per-member*
   learning rate, step count and moment estimates. Each member has its own
   ``torch.optim.lr_scheduler.ReduceLROnPlateau`` (driving a one-parameter placeholder optimiser
@@ -56,62 +56,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from lrmpc.learning.ensemble_adam import EnsembleAdam
 from lrmpc.learning.penn import PENN, PENNConfig, gaussian_nll
 from lrmpc.learning.train_config import TrainConfig  # noqa: F401  (re-exported: the recipe's home)
-
-
-class EnsembleAdam:
-    """Adam for stacked ensemble parameters (leading dimension = member), one learning rate per member.
-
-    ``step(active)`` updates only the members where ``active`` ``(E,)`` is True; a frozen member's
-    parameters, moments and step count do not change. With one member and all steps active this is
-    ``torch.optim.Adam`` (no weight decay, no amsgrad).
-    """
-
-    def __init__(self, params, ensemble_size: int, lr: float, betas=(0.9, 0.999), eps: float = 1e-8):
-        self.params = [p for p in params if p.requires_grad]
-        for p in self.params:
-            if p.ndim < 1 or p.shape[0] != ensemble_size:
-                raise ValueError(f"parameter of shape {tuple(p.shape)} has no leading ensemble dimension")
-        self.ensemble_size = ensemble_size
-        self.lr = [float(lr)] * ensemble_size
-        self.betas = betas
-        self.eps = eps
-        self.steps = torch.zeros(ensemble_size, dtype=torch.float64)
-        self.exp_avg = [torch.zeros_like(p) for p in self.params]
-        self.exp_avg_sq = [torch.zeros_like(p) for p in self.params]
-
-    def zero_grad(self) -> None:
-        for p in self.params:
-            p.grad = None
-
-    @torch.no_grad()
-    def step(self, active: torch.Tensor | None = None) -> None:
-        e = self.ensemble_size
-        active = torch.ones(e, dtype=torch.bool) if active is None else active.to(torch.bool)
-        self.steps += active.to(torch.float64)
-        b1, b2 = self.betas
-        t = torch.clamp(self.steps, min=1.0)
-        on = active.to(torch.float64)
-        # per member: step size lr / (1 - b1^t) (0 when frozen), sqrt(1 - b2^t), moment weights
-        step_size = torch.tensor(self.lr, dtype=torch.float64) / (1.0 - b1**t) * on
-        bc2_sqrt = torch.sqrt(1.0 - b2**t)
-        w1 = (1.0 - b1) * on  # exp_avg.lerp_(grad, 1 - b1), as torch.optim.Adam
-        keep2 = torch.where(active, torch.tensor(b2, dtype=torch.float64), torch.tensor(1.0, dtype=torch.float64))
-        w2 = (1.0 - b2) * on
-        for p, m, v in zip(self.params, self.exp_avg, self.exp_avg_sq):
-            if p.grad is None:
-                continue
-            shape = (e,) + (1,) * (p.ndim - 1)
-
-            def per(x, p=p, shape=shape):
-                return x.to(p.dtype).view(shape)
-
-            g = p.grad
-            m.lerp_(g, per(w1))
-            v.mul_(per(keep2)).add_(g * g * per(w2))
-            denom = (v.sqrt() / per(bc2_sqrt)).add_(self.eps)
-            p.sub_(per(step_size) * m / denom)
 
 
 @dataclass
@@ -226,50 +173,18 @@ def train_penn(
     _check_data(x, y)
     t0 = time.perf_counter()
     tr, va = split_indices(len(x), cfg.val_fraction, cfg.seed, groups)
-    pcfg = PENNConfig(in_dim=x.shape[1], **(arch or {}))
-    model = PENN(pcfg, seed=cfg.seed)
-    stream = cfg.stream_rows
-    if stream is None:
-        model.fit_scalers(x[tr], y[tr])  # training split only
-    else:
-        y_tr = y[tr].astype(np.float64)
-        model.set_scalers(*block_moments(x, tr, stream), y_tr.mean(), y_tr.std())
-    E = pcfg.ensemble_size
-    xt, yt, xv, yv, vt, vv = _normalized(model, x, y, tr, va, stream, label_var)
-    ranked = cfg.rank_weight > 0
-    dec_t = dec_v = dec_slot = None
-    tau = 1.0  # the ranking term's temperature (normalised units)
-    if ranked:
-        from lrmpc.learning.dataset import decision_ids
-
-        dec = torch.from_numpy(decision_ids(x, groups))
-        dec_t, dec_v = dec[tr], dec[va]
-        _, dec_slot = torch.unique(dec_t, return_inverse=True)  # 0..U-1 per training row
-        tau = cfg.rank_temperature / float(model.target_std)  # label units -> normalised units
+    model = _scaled_model(x, y, tr, cfg, arch)
+    E = model.ensemble_size
+    xt, yt, xv, yv, vt, vv = _normalized(model, x, y, tr, va, cfg.stream_rows, label_var)
+    dec_t, dec_v, dec_slot, tau = _decisions(model, x, groups, tr, va, cfg)
     gen = torch.Generator().manual_seed(cfg.seed + 1)
     opt = EnsembleAdam(model.parameters(), E, cfg.lr)
     stopping = _EarlyStopping(model, E, cfg)
-    n = len(tr)
 
     for epoch in range(cfg.max_epochs):
-        model.train()
-        sums = torch.zeros(E, dtype=torch.float64)
-        for xb, idx in _batches(model, x, tr, xt, cfg, gen, E, dec_slot):
-            if cfg.input_noise > 0:
-                xb = xb + cfg.input_noise * torch.randn(xb.shape, generator=gen)
-            mean, logvar = model(xb)
-            losses = gaussian_nll(mean, logvar, yt[idx], None if vt is None else vt[idx], cfg.beta_nll)
-            if ranked:
-                losses = losses + cfg.rank_weight * listwise_loss(mean, yt[idx], dec_t[idx], tau)
-            losses = losses + model.bound_penalty()
-            opt.zero_grad()
-            losses.sum().backward()
-            opt.step(stopping.active)
-            sums += losses.detach().double() * idx.shape[1]
-        train_loss = (sums / n).tolist()
-        model.eval()
-        with torch.no_grad():
-            val_loss = _chunked_loss(model, xv, yv, vv, cfg.beta_nll, dec_v, cfg.rank_weight, tau).tolist()
+        batches = _batches(model, x, tr, xt, cfg, gen, E, dec_slot)
+        train_loss = _train_epoch(model, batches, yt, vt, dec_t, tau, cfg, gen, opt, stopping.active, len(tr))
+        val_loss = _validation_loss(model, xv, yv, vv, dec_v, tau, cfg)
         was_active = stopping.update(epoch, train_loss, val_loss, opt)
         if on_epoch is not None:
             on_epoch(stopping.info(epoch, train_loss, val_loss, was_active, opt))
@@ -283,20 +198,80 @@ def train_penn(
         "n_train": int(len(tr)),
         "n_val": int(len(va)),
         "split": "group" if groups is not None else "iid",
-        "stream_rows": stream,
+        "stream_rows": cfg.stream_rows,
         "target_spread": label_var is not None,
         **stopping.summary(opt),
         "wall_s": time.perf_counter() - t0,
         "torch_threads": torch.get_num_threads(),
     }
+    return TrainResult(model=model, curve=_final_curve(stopping, cfg), summary=summary)
+
+
+def _scaled_model(x, y, tr, cfg: TrainConfig, arch: dict | None) -> PENN:
+    """A new PENN for inputs ``x`` (``arch``: :class:`~lrmpc.learning.penn.PENNConfig` overrides) with
+    its scalers fitted on the training rows ``tr`` only (in blocks of ``cfg.stream_rows`` rows when
+    streamed)."""
+    model = PENN(PENNConfig(in_dim=x.shape[1], **(arch or {})), seed=cfg.seed)
+    if cfg.stream_rows is None:
+        model.fit_scalers(x[tr], y[tr])  # training split only
+    else:
+        y_tr = y[tr].astype(np.float64)
+        model.set_scalers(*block_moments(x, tr, cfg.stream_rows), y_tr.mean(), y_tr.std())
+    return model
+
+
+def _decisions(model: PENN, x, groups, tr, va, cfg: TrainConfig):
+    """What the ranking term needs (all None and ``tau`` 1 without it, ``rank_weight`` 0): the decision
+    ids of the training and validation rows, each training row's decision as ``0..U-1``, and the
+    temperature ``tau`` in normalised target units."""
+    if not cfg.rank_weight > 0:
+        return None, None, None, 1.0
+    from lrmpc.learning.dataset import decision_ids
+
+    dec = torch.from_numpy(decision_ids(x, groups))
+    dec_t, dec_v = dec[tr], dec[va]
+    _, dec_slot = torch.unique(dec_t, return_inverse=True)  # 0..U-1 per training row
+    return dec_t, dec_v, dec_slot, cfg.rank_temperature / float(model.target_std)  # label -> normalised units
+
+
+def _train_epoch(model: PENN, batches, yt, vt, dec_t, tau, cfg: TrainConfig, gen, opt, active, n: int) -> list:
+    """One pass over ``batches`` (of :func:`_batches`), updating the ``active`` members; returns each
+    member's mean training loss ``(E,)`` over the ``n`` training rows (per-row targets ``yt``, label
+    variances ``vt`` and decisions ``dec_t``, normalised)."""
+    model.train()
+    sums = torch.zeros(model.ensemble_size, dtype=torch.float64)
+    for xb, idx in batches:
+        if cfg.input_noise > 0:
+            xb = xb + cfg.input_noise * torch.randn(xb.shape, generator=gen)
+        mean, logvar = model(xb)
+        losses = gaussian_nll(mean, logvar, yt[idx], None if vt is None else vt[idx], cfg.beta_nll)
+        if dec_t is not None:
+            losses = losses + cfg.rank_weight * listwise_loss(mean, yt[idx], dec_t[idx], tau)
+        losses = losses + model.bound_penalty()
+        opt.zero_grad()
+        losses.sum().backward()
+        opt.step(active)
+        sums += losses.detach().double() * idx.shape[1]
+    return (sums / n).tolist()
+
+
+def _validation_loss(model: PENN, xv, yv, vv, dec_v, tau, cfg: TrainConfig) -> list:
+    """Each member's training objective ``(E,)`` on the validation split, in evaluation mode."""
+    model.eval()
+    with torch.no_grad():
+        return _chunked_loss(model, xv, yv, vv, cfg.beta_nll, dec_v, cfg.rank_weight, tau).tolist()
+
+
+def _final_curve(stopping: _EarlyStopping, cfg: TrainConfig) -> dict:
+    """The learning curve with its units and each member's best and stopping epochs."""
     curve = stopping.curve
     curve.update(
         units="Gaussian NLL per sample in normalised target units (0.5 log 2pi dropped)"
-        + (f", plus {cfg.rank_weight:g} x the listwise ranking loss" if ranked else ""),
+        + (f", plus {cfg.rank_weight:g} x the listwise ranking loss" if cfg.rank_weight > 0 else ""),
         best_epoch=stopping.best_epoch,
         stopped_epoch=stopping.stopped,
     )
-    return TrainResult(model=model, curve=curve, summary=summary)
+    return curve
 
 
 def _check_data(x: np.ndarray, y: np.ndarray) -> None:
