@@ -331,38 +331,10 @@ def merge_datasets(datasets: list[Dataset], names: list[str] | None = None, out=
     if len(datasets) == 1:
         return datasets[0]
     names = names or [f"dataset {i}" for i in range(len(datasets))]
-    first = datasets[0]
-
-    def cap(d):
-        return (d.meta.get("collect_config") or {}).get("collision_label")
-
-    for name, d in zip(names[1:], datasets[1:]):
-        why = schema_mismatch(d.meta["feature_schema"], first.meta["feature_schema"])
-        if why is not None:
-            raise DatasetError(f"{name}: {why} (not the feature schema of {names[0]})")
-        if d.meta.get("label_kind") != first.meta.get("label_kind"):
-            raise DatasetError(
-                f"{name}: label kind {d.meta.get('label_kind')!r}, {names[0]} has {first.meta.get('label_kind')!r}"
-            )
-        if cap(d) != cap(first):
-            raise DatasetError(f"{name}: collision label {cap(d)}, {names[0]} has {cap(first)}")
-    groups, offset = [], 0
-    for d in datasets:
-        g = d.groups if d.groups is not None else np.arange(len(d))
-        _, inverse = np.unique(g, return_inverse=True)
-        groups.append(inverse.astype(np.int64) + offset)
-        offset += int(inverse.max()) + 1 if len(inverse) else 0
+    _check_mergeable(datasets, names)
+    groups, n_groups = _renumbered_groups(datasets)
     keys = set.intersection(*(set(d.extra) for d in datasets))
-    meta = dict(first.meta)
-    meta["seeds"] = sorted({s for d in datasets for s in d.meta.get("seeds", [])})
-    meta["scenarios"] = list(dict.fromkeys(s for d in datasets for s in d.meta.get("scenarios", [])))
-    ranges = [d.meta["view_range_m"] for d in datasets if d.meta.get("view_range_m") is not None]
-    meta["view_range_m"] = max(ranges) if ranges else None
-    meta["sources"] = [
-        {"name": n, "samples": len(d), "seeds": d.meta.get("seeds"), "generator": d.meta.get("generator")}
-        for n, d in zip(names, datasets)
-    ]
-    meta["counts"] = {"samples": sum(len(d) for d in datasets), "features": first.features.shape[1], "groups": offset}
+    meta = _merged_meta(datasets, names, n_groups)
     if out is not None:
         columns = {
             "features": [d.features for d in datasets],
@@ -378,6 +350,55 @@ def merge_datasets(datasets: list[Dataset], names: list[str] | None = None, out=
         groups=np.concatenate(groups),
         extra={k: np.concatenate([d.extra[k] for d in datasets]) for k in sorted(keys)},
     )
+
+
+def _check_mergeable(datasets: list[Dataset], names: list[str]) -> None:
+    """Raise :class:`DatasetError` naming the first source whose feature schema, label kind or
+    collision label differs from the first source's."""
+    first = datasets[0]
+
+    def cap(d):
+        return (d.meta.get("collect_config") or {}).get("collision_label")
+
+    for name, d in zip(names[1:], datasets[1:]):
+        why = schema_mismatch(d.meta["feature_schema"], first.meta["feature_schema"])
+        if why is not None:
+            raise DatasetError(f"{name}: {why} (not the feature schema of {names[0]})")
+        if d.meta.get("label_kind") != first.meta.get("label_kind"):
+            raise DatasetError(
+                f"{name}: label kind {d.meta.get('label_kind')!r}, {names[0]} has {first.meta.get('label_kind')!r}"
+            )
+        if cap(d) != cap(first):
+            raise DatasetError(f"{name}: collision label {cap(d)}, {names[0]} has {cap(first)}")
+
+
+def _renumbered_groups(datasets: list[Dataset]) -> tuple[list[np.ndarray], int]:
+    """Each source's groups as ``0..`` numbers after those of the sources before it (one group per
+    sample for a source without groups), and the number of groups in all."""
+    groups, offset = [], 0
+    for d in datasets:
+        g = d.groups if d.groups is not None else np.arange(len(d))
+        _, inverse = np.unique(g, return_inverse=True)
+        groups.append(inverse.astype(np.int64) + offset)
+        offset += int(inverse.max()) + 1 if len(inverse) else 0
+    return groups, offset
+
+
+def _merged_meta(datasets: list[Dataset], names: list[str], n_groups: int) -> dict:
+    """The first source's metadata with the union of the seeds and scenarios, the largest view range,
+    each source's name, samples, seeds and generator, and the merged counts."""
+    first = datasets[0]
+    meta = dict(first.meta)
+    meta["seeds"] = sorted({s for d in datasets for s in d.meta.get("seeds", [])})
+    meta["scenarios"] = list(dict.fromkeys(s for d in datasets for s in d.meta.get("scenarios", [])))
+    ranges = [d.meta["view_range_m"] for d in datasets if d.meta.get("view_range_m") is not None]
+    meta["view_range_m"] = max(ranges) if ranges else None
+    meta["sources"] = [
+        {"name": n, "samples": len(d), "seeds": d.meta.get("seeds"), "generator": d.meta.get("generator")}
+        for n, d in zip(names, datasets)
+    ]
+    meta["counts"] = {"samples": sum(len(d) for d in datasets), "features": first.features.shape[1], "groups": n_groups}
+    return meta
 
 
 __all__ = [
