@@ -142,7 +142,8 @@ def _rollout_kernel(
     given, humans that follow those positions whatever the robot does (a recording); ``safety``
     ``(gamma, margin)`` the DCBF filter of the rollouts ``b`` with ``filtered[b]``, and of every other
     rollout against the obstacles alone when ``obstacle_safety``; ``approach[b]`` rollout ``b``'s
-    approach time (s)."""
+    approach time (s). One compiled loop, kept whole: it is the outcome labels' hot path, which ran
+    slower with its filter and crowd steps moved into compiled helpers of their own."""
     R = targets.shape[0]
     n = hum_pos.shape[0]
     scripted = hum_future.shape[0] > 0
@@ -273,40 +274,83 @@ def rollout_batch(
     whatever the crowd model (e.g. a prediction of the sensed humans); ``goals`` / ``v_pref`` must
     then be None.
     """
-    s = sim.scenario
-    c = s.crowd
-    replay = c.model == "replay"
-    why = None if future is not None else unsupported_crowd(s)
-    if why is not None:
-        raise ValueError(f"rollout_batch {why}")
-    if (replay or future is not None) and (goals is not None or v_pref is not None):
-        raise ValueError("a scripted crowd (a recording, a given future) follows it: goals and v_pref must be None")
+    _check_crowd(sim.scenario, goals, v_pref, future)
     targets = np.ascontiguousarray(targets, float).reshape(-1, 2)
-    R, n = len(targets), sim.n_humans
-    goals = np.broadcast_to(sim.human_goals if goals is None else goals, (R, n, 2))
-    v_pref = np.broadcast_to(sim.human_v_pref if v_pref is None else v_pref, (R, n))
-    if future is not None:
-        future = np.ascontiguousarray(future, float)
-        if future.shape != (int(n_steps) + 1, n, 2):
-            raise ValueError(f"future must have shape {(int(n_steps) + 1, n, 2)}, got {future.shape}")
-    elif replay:
-        future = np.ascontiguousarray(sim.true_future(int(n_steps))[0].transpose(1, 0, 2), float)
-    else:
-        future = np.zeros((0, n, 2))
-    start = future[0] if len(future) else sim.human_positions
-    sf = c.social_force
-    params = np.array([sf.tau, sf.A, sf.B, sf.lam, sf.A_obs, sf.B_obs, sf.A_wall, sf.B_wall, sf.cutoff], float)
+    R = len(targets)
+    goals, v_pref, future = _crowd_paths(sim, R, int(n_steps), goals, v_pref, future)
     out = _rollout_kernel(
-        np.asarray(sim.robot_position, float),
-        float(s.robot.radius),
-        float(s.robot.v_max),
-        np.asarray(sim.robot_goal, float),
-        float(s.robot.goal_tolerance),
+        *_robot_arrays(sim),
         targets,
         int(switch_steps),
         float(arrive_tol),
         np.asarray(guide, float).reshape(2),
         int(n_steps),
+        *_crowd_arrays(sim, future, goals, v_pref),
+        *_static_arrays(sim),
+        float(intimate),
+        float(personal),
+        future,
+        *_controller_arrays(R, safety, filtered, approach_time, obstacle_safety),
+    )
+    return RolloutBatch(*out)
+
+
+def _check_crowd(scenario, goals, v_pref, future) -> None:
+    """Raise :class:`ValueError` when the rollouts cannot step ``scenario``'s crowd (and no ``future``
+    is given), or when a scripted crowd is given its own ``goals`` or ``v_pref``."""
+    why = None if future is not None else unsupported_crowd(scenario)
+    if why is not None:
+        raise ValueError(f"rollout_batch {why}")
+    if (scenario.crowd.model == "replay" or future is not None) and (goals is not None or v_pref is not None):
+        raise ValueError("a scripted crowd (a recording, a given future) follows it: goals and v_pref must be None")
+
+
+def _controller_arrays(n_rollouts: int, safety, filtered, approach_time, obstacle_safety: bool) -> tuple:
+    """The kernel's tracking-controller arguments: ``(gamma, margin)`` (zeros without ``safety``), which
+    rollouts are filtered ``(R,)`` (default: all when ``safety``), the approach times ``(R,)`` (s) and
+    whether the others keep off the obstacles."""
+    on = np.broadcast_to(np.asarray(safety is not None if filtered is None else filtered, bool), (n_rollouts,))
+    return (
+        np.array((0.0, 0.0) if safety is None else safety, float),
+        on.copy(),
+        np.broadcast_to(np.asarray(approach_time, float), (n_rollouts,)).copy(),
+        bool(obstacle_safety and safety is not None),
+    )
+
+
+def _crowd_paths(sim, n_rollouts: int, n_steps: int, goals, v_pref, future):
+    """Each rollout's human goals ``(R, N, 2)`` and preferred speeds ``(R, N)`` (None: the simulator's),
+    and the scripted humans' positions ``(n_steps + 1, N, 2)``: ``future`` as given (shape checked), a
+    replayed recording's, or ``(0, N, 2)`` for a social-force crowd."""
+    n = sim.n_humans
+    goals = np.broadcast_to(sim.human_goals if goals is None else goals, (n_rollouts, n, 2))
+    v_pref = np.broadcast_to(sim.human_v_pref if v_pref is None else v_pref, (n_rollouts, n))
+    if future is not None:
+        future = np.ascontiguousarray(future, float)
+        if future.shape != (n_steps + 1, n, 2):
+            raise ValueError(f"future must have shape {(n_steps + 1, n, 2)}, got {future.shape}")
+    elif sim.scenario.crowd.model == "replay":
+        future = np.ascontiguousarray(sim.true_future(n_steps)[0].transpose(1, 0, 2), float)
+    else:
+        future = np.zeros((0, n, 2))
+    return goals, v_pref, future
+
+
+def _robot_arrays(sim) -> tuple:
+    """The kernel's robot arguments: position ``(2,)``, radius, ``v_max``, goal ``(2,)``, goal tolerance."""
+    r = sim.scenario.robot
+    position, goal = np.asarray(sim.robot_position, float), np.asarray(sim.robot_goal, float)
+    return position, float(r.radius), float(r.v_max), goal, float(r.goal_tolerance)
+
+
+def _crowd_arrays(sim, future, goals, v_pref) -> tuple:
+    """The kernel's crowd arguments: start positions (the script's first row, if scripted), velocities,
+    radii, goals, preferred speeds, the crowd's ``v_max``, ``dt``, the social-force parameters and awareness."""
+    c, n = sim.scenario.crowd, sim.n_humans
+    start = future[0] if len(future) else sim.human_positions
+    sf = c.social_force
+    params = np.array([sf.tau, sf.A, sf.B, sf.lam, sf.A_obs, sf.B_obs, sf.A_wall, sf.B_wall, sf.cutoff], float)
+    return (
         np.ascontiguousarray(start, float).reshape(n, 2),
         np.ascontiguousarray(sim.human_velocities, float).reshape(n, 2),
         np.ascontiguousarray(sim.human_radii, float),
@@ -316,19 +360,14 @@ def rollout_batch(
         float(sim.dt),
         params,
         bool(c.aware),
-        np.ascontiguousarray(sim.obstacles.centers, float).reshape(-1, 2),
-        np.ascontiguousarray(sim.obstacles.radii, float),
-        float(s.arena_size[0] / 2),
-        float(s.arena_size[1] / 2),
-        float(intimate),
-        float(personal),
-        future,
-        np.array((0.0, 0.0) if safety is None else safety, float),
-        np.broadcast_to(np.asarray(safety is not None if filtered is None else filtered, bool), (R,)).copy(),
-        np.broadcast_to(np.asarray(approach_time, float), (R,)).copy(),
-        bool(obstacle_safety and safety is not None),
     )
-    return RolloutBatch(*out)
+
+
+def _static_arrays(sim) -> tuple:
+    """The kernel's static world: obstacle centres ``(O, 2)`` and radii, the arena's half width and height (m)."""
+    w, h = sim.scenario.arena_size
+    centers = np.ascontiguousarray(sim.obstacles.centers, float).reshape(-1, 2)
+    return centers, np.ascontiguousarray(sim.obstacles.radii, float), float(w / 2), float(h / 2)
 
 
 def tracking_command(position, target, v_max: float, dt: float, approach_time: float = 0.0) -> np.ndarray:
