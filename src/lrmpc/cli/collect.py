@@ -55,6 +55,7 @@ def add_parser(sub) -> None:
         "each rollout costs about 8 MPC solves)",
     )
     _label_arguments(p)
+    _rollout_robot_arguments(p)
     _driver_arguments(p)
     add_backend_arguments(p, default_workers=2)
     p.set_defaults(
@@ -77,7 +78,7 @@ CONFIG_FLAGS = {
 
 
 def _label_arguments(p) -> None:
-    """The labels' options (rollout, hindsight and outcome labels)."""
+    """What the rollout, hindsight and outcome labels score and over how many rollouts."""
     p.add_argument(
         "--collision-label",
         type=float,
@@ -122,6 +123,10 @@ def _label_arguments(p) -> None:
         default=OutcomeConfig.speed_noise,
         help="outcome labels: relative std of each rollout's human preferred speeds (default %(default)g)",
     )
+
+
+def _rollout_robot_arguments(p) -> None:
+    """How the outcome labels' rollouts drive the robot (controller, approach, obstacles)."""
     p.add_argument(
         "--rollout-controller",
         choices=list(ROLLOUT_CONTROLLERS),

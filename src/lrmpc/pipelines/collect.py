@@ -27,6 +27,7 @@ The labels are defined in :mod:`lrmpc.pipelines.risk_labels` (``heuristic``, ``h
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import shutil
 import time
@@ -98,54 +99,31 @@ def collect(
     atomically (module docstring). ``max_samples``: when more were collected, keep a seeded uniform
     random subset of that size (None: keep all). Episodes run through
     :func:`lrmpc.eval.executors.make_executor`; failed episodes are reported in ``errors`` and left out."""
-    from lrmpc.eval.executors import DEFAULT_MAX_RETRIES, make_executor
-    from lrmpc.learning.dataset import save_dataset
-
     check_training_seed(seed)
     config = config or CollectConfig()
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ConfigError("collect", "episodes", "an integer >= 1", episodes)
-    if max_samples is not None and max_samples < 1:
-        raise ConfigError("collect", "max_samples", ">= 1 or None", max_samples)
+    _check_counts(episodes, max_samples)
     loaded = _scenarios(scenarios, config)
     out, identity = _output(out, config, seed)
     shards = shard_dir(out, identity)
     shards.mkdir(exist_ok=True)
     streamed = out.suffix != ".npz"  # a dataset directory: written from the shards, never whole in memory
-
-    def shard_path(si: int, e: int) -> Path:
-        return shards / f"{si}-{loaded[si].name}-{e}.npz"
-
-    results: dict[tuple[int, int], dict] = {}
-    tasks = []
-    for si, sc in enumerate(loaded):
-        for e in range(episodes):
-            shard = shard_path(si, e)
-            old = load_shard(shard) if shard.is_file() else None
-            if old is not None:
-                results[(si, e)] = summary(old) if streamed else old
-            else:
-                tasks.append((sc, si, seed, e, config.to_dict()))
+    shard_path = functools.partial(_shard_file, shards, [sc.name for sc in loaded])
+    results, tasks = _reused_and_pending(loaded, episodes, seed, config, shard_path, streamed)
     reused = len(results)
     if on_start is not None:
         on_start(len(tasks), reused)
-    errors = []
     t0 = time.perf_counter()
-
-    def lost(task, exc):
-        return {"scenario": task[0].name, "episode": task[3], "error": f"worker lost: {exc}"}
-
-    retries = DEFAULT_MAX_RETRIES if max_retries is None else max_retries
-    with make_executor(backend, workers=workers, address=address, max_retries=retries) as ex:
-        for i, res in ex.imap_unordered(collect_episode, tasks, on_lost=lost):
-            _, si, _, e, _ = tasks[i]
-            if "error" in res:
-                errors.append(res)
-            else:
-                save_shard(shard_path(si, e), res)
-                results[(si, e)] = summary(res) if streamed else res
-            if on_episode is not None:
-                on_episode(res)
+    errors = _run_episodes(
+        tasks,
+        results,
+        shard_path,
+        streamed,
+        on_episode,
+        backend=backend,
+        workers=workers,
+        address=address,
+        max_retries=max_retries,
+    )
     wall = time.perf_counter() - t0
 
     order = sorted(results)
@@ -157,22 +135,86 @@ def collect(
     if streamed:
         path = save_from_shards(out, parts, sizes, pick, groups, meta, config.schema)
     else:
-        path = save_dataset(
-            out,
-            cat["features"],
-            cat["labels"],
-            meta,
-            groups=groups,
-            schema=config.schema,
-            extra={
-                "collision": cat["collision"].astype(bool),
-                "raw_labels": stored("raw_labels", cat["raw_labels"]),
-                **{k: cat[k] for k in OPTIONAL_KEYS if k in cat},
-            },
-        )
+        path = _save_in_memory(out, cat, groups, meta, config)
     if not errors:
         shutil.rmtree(shards, ignore_errors=True)
     return CollectResult(path, len(groups), len(order), errors, wall, reused, meta)
+
+
+def _check_counts(episodes, max_samples) -> None:
+    """Raise :class:`~lrmpc.checks.ConfigError` unless ``episodes >= 1`` (an integer) and ``max_samples``
+    is None or ``>= 1``."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ConfigError("collect", "episodes", "an integer >= 1", episodes)
+    if max_samples is not None and max_samples < 1:
+        raise ConfigError("collect", "max_samples", ">= 1 or None", max_samples)
+
+
+def _shard_file(shards: Path, names: list[str], si: int, e: int) -> Path:
+    """The shard in the folder ``shards`` of episode ``e`` of scenario ``si`` (of ``names``)."""
+    return shards / f"{si}-{names[si]}-{e}.npz"
+
+
+def _reused_and_pending(loaded: list, episodes: int, seed: int, config: CollectConfig, shard_path, streamed: bool):
+    """The episodes already in their shards (``{(scenario index, episode): result}``; a streamed
+    output keeps only each one's :func:`~lrmpc.pipelines.shards.summary`) and the tasks of the others,
+    as :func:`~lrmpc.pipelines.collect_episode.collect_episode` takes them."""
+    results: dict[tuple[int, int], dict] = {}
+    tasks = []
+    for si, sc in enumerate(loaded):
+        for e in range(episodes):
+            shard = shard_path(si, e)
+            old = load_shard(shard) if shard.is_file() else None
+            if old is not None:
+                results[(si, e)] = summary(old) if streamed else old
+            else:
+                tasks.append((sc, si, seed, e, config.to_dict()))
+    return results, tasks
+
+
+def _run_episodes(
+    tasks: list, results: dict, shard_path, streamed: bool, on_episode, *, backend, workers, address, max_retries
+) -> list:
+    """Run ``tasks`` through :func:`lrmpc.eval.executors.make_executor` (``max_retries`` None: its
+    default), saving each finished episode's shard and adding it to ``results``; returns the failed
+    episodes (scenario, episode, error)."""
+    from lrmpc.eval.executors import DEFAULT_MAX_RETRIES, make_executor
+
+    def lost(task, exc):
+        return {"scenario": task[0].name, "episode": task[3], "error": f"worker lost: {exc}"}
+
+    errors = []
+    retries = DEFAULT_MAX_RETRIES if max_retries is None else max_retries
+    with make_executor(backend, workers=workers, address=address, max_retries=retries) as ex:
+        for i, res in ex.imap_unordered(collect_episode, tasks, on_lost=lost):
+            _, si, _, e, _ = tasks[i]
+            if "error" in res:
+                errors.append(res)
+            else:
+                save_shard(shard_path(si, e), res)
+                results[(si, e)] = summary(res) if streamed else res
+            if on_episode is not None:
+                on_episode(res)
+    return errors
+
+
+def _save_in_memory(out: Path, cat: dict, groups, meta: dict, config: CollectConfig) -> Path:
+    """Write the ``.npz`` dataset ``out`` from the concatenated columns ``cat``."""
+    from lrmpc.learning.dataset import save_dataset
+
+    return save_dataset(
+        out,
+        cat["features"],
+        cat["labels"],
+        meta,
+        groups=groups,
+        schema=config.schema,
+        extra={
+            "collision": cat["collision"].astype(bool),
+            "raw_labels": stored("raw_labels", cat["raw_labels"]),
+            **{k: cat[k] for k in OPTIONAL_KEYS if k in cat},
+        },
+    )
 
 
 def _scenarios(scenarios, config: CollectConfig) -> list:
