@@ -79,8 +79,21 @@ def trajectory_figure(trace: EpisodeTrace, *, long_side_in: float = 7.0, dpi: fl
     fig = _new_figure((aw + 1.6, ah + 1.2), dpi)
     ax = fig.add_axes((0.8 / (aw + 1.6), 0.6 / (ah + 1.2), aw / (aw + 1.6), ah / (ah + 1.2)))
     _draw_world(ax, trace)
-    t = np.arange(len(trace.robot_positions)) * trace.dt
-    # human paths, faint, and their final positions
+    _draw_human_paths(ax, trace)
+    _draw_robot_path(fig, ax, trace, aw)
+    _trajectory_legend(ax, aw, ah)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(
+        f"{trace.method} in {trace.scenario.name} (seed {trace.seed}, ep {trace.episode})\n"
+        f"{_outcome_text(trace)}, path {path_length(trace):.1f} m",
+        fontsize=10,
+    )
+    return fig
+
+
+def _draw_human_paths(ax, trace: EpisodeTrace) -> None:
+    """Every human's path, faint, and its final position (coloured by whether it was sensed then)."""
     for j in range(trace.n_humans):
         ax.plot(
             trace.human_positions[:, j, 0], trace.human_positions[:, j, 1], lw=0.6, color="0.55", alpha=0.35, zorder=1
@@ -93,19 +106,29 @@ def trajectory_figure(trace: EpisodeTrace, *, long_side_in: float = 7.0, dpi: fl
                 final_h, trace.human_radii, ax, np.where(final_vis, VISIBLE_COLOR, HIDDEN_COLOR), alpha=0.7, zorder=3
             )
         )
-    # robot path coloured by time; the colour bar spans the map's height (an inset follows the aspect)
+
+
+def _draw_robot_path(fig: Figure, ax, trace: EpisodeTrace, aw: float) -> None:
+    """The robot's path coloured by time with a colour bar as tall as the map (``aw`` in wide), its
+    start, its final position and a cross on a collision."""
+    t = np.arange(len(trace.robot_positions)) * trace.dt
     pts = trace.robot_positions
     if len(pts) > 1:
         segs = np.stack([pts[:-1], pts[1:]], axis=1)
         lc = LineCollection(segs, cmap="viridis", lw=2.2, zorder=4)
         lc.set_array(t[1:])
         ax.add_collection(lc)
+        # the colour bar spans the map's height (an inset follows the aspect)
         cbar = fig.colorbar(lc, cax=ax.inset_axes((1.0 + 0.12 / aw, 0.0, 0.18 / aw, 1.0)))
         cbar.set_label("time [s]")
     ax.plot(*pts[0], marker="s", ms=8, color="k", ls="none", zorder=6, label="start")
     ax.add_patch(Circle(tuple(pts[-1]), trace.robot_radius, fc=ROBOT_COLOR, ec="k", lw=0.8, zorder=5))
     if trace.outcome == "collision":
         ax.plot(*pts[-1], marker="x", ms=12, mew=2.0, color=GOAL_COLOR, ls="none", zorder=7)
+
+
+def _trajectory_legend(ax, aw: float, ah: float) -> None:
+    """The trajectory figure's legend, below the map of ``aw`` x ``ah`` inches."""
     handles = [
         Line2D([], [], marker="s", color="k", ls="none", label="start"),
         Line2D([], [], marker="*", ms=10, color=GOAL_COLOR, mec="k", mew=0.4, ls="none", label="goal"),
@@ -122,14 +145,6 @@ def trajectory_figure(trace: EpisodeTrace, *, long_side_in: float = 7.0, dpi: fl
         fontsize=8,
         frameon=False,
     )
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(
-        f"{trace.method} in {trace.scenario.name} (seed {trace.seed}, ep {trace.episode})\n"
-        f"{_outcome_text(trace)}, path {path_length(trace):.1f} m",
-        fontsize=10,
-    )
-    return fig
 
 
 def _snapshot(ax, trace: EpisodeTrace, i: int, *, trail_s: float = 3.0, numbers: bool = True) -> None:
@@ -180,16 +195,7 @@ def compare_figure(
     method whose episode ended before a time point shows its final state, labelled "ended".
     Raises ``ValueError`` when ``traces`` is empty or the traces are not of the same episode.
     """
-    if not traces:
-        raise ValueError("compare_figure needs at least one trace")
-    keys = {(tr.scenario.name, tr.seed, tr.episode) for tr in traces.values()}
-    if len(keys) > 1:
-        raise ValueError(f"traces are not of the same episode (scenario, seed, episode): {sorted(keys)}")
-    times = default_times(traces) if times is None else [float(t) for t in times]
-    if not times:
-        raise ValueError("compare_figure needs at least one time point")
-    if any(not np.isfinite(t) or t < 0 for t in times):
-        raise ValueError(f"time points must be finite and >= 0, got {times}")
+    times = _compare_times(traces, times)
     rows, cols = len(traces), len(times)
     pw, ph = _fit(arena_extent(next(iter(traces.values()))), panel_in)  # the arena's aspect, long side panel_in
     fig = _new_figure((pw * cols + 0.6, ph * rows + 0.9), dpi, layout="constrained")
@@ -203,20 +209,48 @@ def compare_figure(
             if r == 0:
                 ax.set_title(f"T{c + 1} = {t:.1f} s", fontsize=8, pad=3)
             if t > last * tr.dt + 1e-9:
-                ax.text(
-                    0.5,
-                    0.02,
-                    f"episode ended at {last * tr.dt:.1f} s",
-                    transform=ax.transAxes,
-                    ha="center",
-                    va="bottom",
-                    fontsize=6,
-                    color=GOAL_COLOR,
-                    zorder=8,
-                )
+                _ended_note(ax, last * tr.dt)
             if c == 0:
                 ax.set_ylabel(f"({chr(ord('a') + r)}) {name}\n{_outcome_text(tr)}", fontsize=7)
     first = next(iter(traces.values()))
+    _compare_legend(fig)
+    fig.suptitle(f"{first.scenario.name}, seed {first.seed}, episode {first.episode}", fontsize=9)
+    return _save(fig, path)
+
+
+def _compare_times(traces: Mapping[str, EpisodeTrace], times) -> list[float]:
+    """The time points (s) of :func:`compare_figure` (None: :func:`default_times`), checked with the
+    traces (at least one, all of the same episode); raises ``ValueError`` naming what is wrong."""
+    if not traces:
+        raise ValueError("compare_figure needs at least one trace")
+    keys = {(tr.scenario.name, tr.seed, tr.episode) for tr in traces.values()}
+    if len(keys) > 1:
+        raise ValueError(f"traces are not of the same episode (scenario, seed, episode): {sorted(keys)}")
+    times = default_times(traces) if times is None else [float(t) for t in times]
+    if not times:
+        raise ValueError("compare_figure needs at least one time point")
+    if any(not np.isfinite(t) or t < 0 for t in times):
+        raise ValueError(f"time points must be finite and >= 0, got {times}")
+    return times
+
+
+def _ended_note(ax, end_s: float) -> None:
+    """The note at the bottom of a panel whose episode ended (at ``end_s`` s) before its time point."""
+    ax.text(
+        0.5,
+        0.02,
+        f"episode ended at {end_s:.1f} s",
+        transform=ax.transAxes,
+        ha="center",
+        va="bottom",
+        fontsize=6,
+        color=GOAL_COLOR,
+        zorder=8,
+    )
+
+
+def _compare_legend(fig: Figure) -> None:
+    """The legend of :func:`compare_figure`, below the panels."""
     handles = [
         Line2D([], [], marker="o", ms=7, color=ROBOT_COLOR, mec="k", ls="none", label="robot"),
         Line2D([], [], marker="*", ms=9, color=GOAL_COLOR, mec="k", mew=0.4, ls="none", label="goal"),
@@ -226,8 +260,6 @@ def compare_figure(
         Line2D([], [], marker="o", ms=5, color=HIDDEN_COLOR, mec="k", ls="none", label="human, not sensed"),
     ]
     fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=6.5, frameon=False)
-    fig.suptitle(f"{first.scenario.name}, seed {first.seed}, episode {first.episode}", fontsize=9)
-    return _save(fig, path)
 
 
 def paths_over_crowd(
