@@ -92,7 +92,6 @@ def _bench_report_body(ctx: Context) -> list[str]:
 
 def write_report_md(ctx: Context, *, invocation_wall: float) -> Path:
     """``OUT/report.md`` (module docstring); ``invocation_wall``: s since this invocation started."""
-    stages, command = ctx.timings, ctx.command
     from lrmpc.eval.aggregate import summarize
 
     c, out = ctx.config, ctx.out
@@ -102,26 +101,8 @@ def write_report_md(ctx: Context, *, invocation_wall: float) -> Path:
     scenarios = list(c.scenarios)
     fig = json.loads((out / "report" / "figures.json").read_text(encoding="utf-8"))
     collect_m = ctx.manifests.get("collect") or read_manifest(out / "collect") or {}
-    lines = [
-        "# LR-MPC paper reproduction (`lrmpc reproduce`)",
-        "",
-        f"- command: `{command or 'lrmpc reproduce'}`",
-        f"- commit: `{git_commit()}`; written {now()}; Python {platform.python_version()}, "
-        f"{platform.platform()}, {os.cpu_count()} CPU(s)",
-        f"- benchmark: methods {', '.join(methods)}; scenarios {', '.join(scenarios)}; evaluation seed "
-        f"{c.seed}, episodes 0..{c.episodes - 1}"
-        + (f"; scenario time limit {c.scenario_time_limit:g} s" if c.scenario_time_limit else ""),
-        f"- data: {c.collect_episodes} HR-MPC episodes per scenario on training seed {c.collect_seed}, "
-        f"{c.candidates_per_step} candidates per step, at most {c.max_samples} samples; PENN at most "
-        f"{c.max_epochs} epochs; lr-mpc-paper uses the checkpoint trained in this run (`train/penn.pt`); attn-rnn "
-        + ("weights trained in this run (`rl/attn_rnn.pt`)" if c.train_rl else "the shipped weights"),
-        f"- worker processes: {ctx.backend.get('workers')} ({ctx.backend.get('backend', 'local')}), with "
-        + ", ".join(f"{k}={os.environ.get(k)}" for k in SINGLE_THREAD_ENV),
-        "",
-        "## Stages: wall time and share",
-        "",
-    ]
-    lines += _stage_table(stages, invocation_wall)
+    lines = _run_lines(ctx) + ["", "## Stages: wall time and share", ""]
+    lines += _stage_table(ctx.timings, invocation_wall)
     lines += [
         "",
         "A skipped stage's time is the one measured when it ran. The report stage is timed up to writing "
@@ -157,6 +138,27 @@ def write_report_md(ctx: Context, *, invocation_wall: float) -> Path:
     lines += _penn_lines(out, collect_m)
     lines += _figure_lines(fig)
     return write_atomic(out / REPORT_FILE, "\n".join(lines) + "\n")
+
+
+def _run_lines(ctx: Context) -> list[str]:
+    """The report's title and what was run: command, commit, machine, benchmark, data, workers."""
+    c = ctx.config
+    return [
+        "# LR-MPC paper reproduction (`lrmpc reproduce`)",
+        "",
+        f"- command: `{ctx.command or 'lrmpc reproduce'}`",
+        f"- commit: `{git_commit()}`; written {now()}; Python {platform.python_version()}, "
+        f"{platform.platform()}, {os.cpu_count()} CPU(s)",
+        f"- benchmark: methods {', '.join(c.methods)}; scenarios {', '.join(c.scenarios)}; evaluation seed "
+        f"{c.seed}, episodes 0..{c.episodes - 1}"
+        + (f"; scenario time limit {c.scenario_time_limit:g} s" if c.scenario_time_limit else ""),
+        f"- data: {c.collect_episodes} HR-MPC episodes per scenario on training seed {c.collect_seed}, "
+        f"{c.candidates_per_step} candidates per step, at most {c.max_samples} samples; PENN at most "
+        f"{c.max_epochs} epochs; lr-mpc-paper uses the checkpoint trained in this run (`train/penn.pt`); attn-rnn "
+        + ("weights trained in this run (`rl/attn_rnn.pt`)" if c.train_rl else "the shipped weights"),
+        f"- worker processes: {ctx.backend.get('workers')} ({ctx.backend.get('backend', 'local')}), with "
+        + ", ".join(f"{k}={os.environ.get(k)}" for k in SINGLE_THREAD_ENV),
+    ]
 
 
 def _stage_table(stages: dict, invocation_wall: float) -> list[str]:

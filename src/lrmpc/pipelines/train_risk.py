@@ -64,8 +64,7 @@ def train_risk(
     import torch
 
     from lrmpc.learning.penn import save_checkpoint
-    from lrmpc.learning.thresholds import DEFAULT_CVAR_EPS, default_thresholds
-    from lrmpc.learning.train import split_indices, train_header, train_penn, write_curve
+    from lrmpc.learning.train import train_header, train_penn, write_curve
 
     torch.set_num_threads(threads)
     std = data.extra.get("label_std") if spread else None
@@ -83,13 +82,29 @@ def train_risk(
         header["data"]["path"] = data_path
     if "sources" in data.meta:
         header["data"]["sources"] = data.meta["sources"]
+    header["thresholds"] = _thresholds(result.model, data, config, cvar_eps, jrd_threshold, cvar_threshold)
+    paths = output_paths(out)
+    save_checkpoint(paths["checkpoint"], result.model, header, schema=data.meta["feature_schema"])
+    write_curve(result, paths["curve_json"], paths["curve_png"])
+    return TrainedRisk(result=result, header=header, paths=paths)
+
+
+def _thresholds(model, data, config, cvar_eps, jrd_threshold, cvar_threshold) -> dict:
+    """The uncertainty filters' thresholds of the checkpoint header: chosen on the validation split
+    of ``data`` by :func:`lrmpc.learning.thresholds.default_thresholds` (``cvar_eps`` None: its default),
+    except ``jrd_threshold`` and ``cvar_threshold`` when given."""
+    import numpy as np
+
+    from lrmpc.learning.thresholds import DEFAULT_CVAR_EPS, default_thresholds
+    from lrmpc.learning.train import split_indices
+
     cap = (data.meta.get("collect_config") or {}).get("collision_label")
     collision = data.extra.get("collision")
     if collision is None:
         collision = data.labels >= cap if cap is not None else np.zeros(len(data), bool)
     _, va = split_indices(len(data), config.val_fraction, config.seed, data.groups)
     th = default_thresholds(
-        result.model.numpy_predictor(),
+        model.numpy_predictor(),
         data.features[va],
         data.labels[va],
         np.asarray(collision, bool)[va],
@@ -100,8 +115,4 @@ def train_risk(
         th["jrd"], th["rule"] = float(jrd_threshold), th["rule"] + "; jrd given by --jrd-threshold"
     if cvar_threshold is not None:
         th["cvar"], th["rule"] = float(cvar_threshold), th["rule"] + "; cvar given by --cvar-threshold"
-    header["thresholds"] = th
-    paths = output_paths(out)
-    save_checkpoint(paths["checkpoint"], result.model, header, schema=data.meta["feature_schema"])
-    write_curve(result, paths["curve_json"], paths["curve_png"])
-    return TrainedRisk(result=result, header=header, paths=paths)
+    return th
