@@ -141,10 +141,7 @@ def run_episode(
     already is one; ``guard=False`` runs it bare (a planner exception then propagates).
     """
     faults = faults if faults is not None else ObservationFaults()
-    if guard and (not isinstance(planner, GuardedPlanner) or decision_budget_ms is not None):
-        planner = GuardedPlanner(planner, decision_budget_ms=decision_budget_ms, on_overrun=on_overrun)
-    elif not guard and decision_budget_ms is not None:
-        raise ValueError("decision_budget_ms needs the guard (guard=True)")
+    planner = _guarded(planner, guard, decision_budget_ms, on_overrun)
     sim = CrowdSim(scenario, seed=seed, episode=episode)
     feed = _privileged_feed(planner, sim, seed, episode)
     injector = FaultInjector(faults, seed=seed, episode=episode)
@@ -152,14 +149,7 @@ def run_episode(
     prepare = getattr(planner, PREPARE, None)
     if prepare is not None:  # one-off work before the decision clock starts (lrmpc.planning.base.PREPARE)
         prepare(sim.observe())
-    rp, rv, hp, hv, vis = (
-        [sim.robot_position.copy()],
-        [np.zeros(2)],
-        [sim.human_positions.copy()],
-        [sim.human_velocities.copy()],
-        [sim.visible_mask()],
-    )
-    ms, fb, reasons, dmin, expl, stats = [], [], [], [], [], []
+    steps = _Steps(sim)
     signals = interrupts.count()
     while sim.outcome is None:
         obs = injector(sim.observe())
@@ -167,20 +157,54 @@ def run_episode(
             feed()
         t0 = time.perf_counter()
         action = planner.act(obs, explain=explain)
-        ms.append((time.perf_counter() - t0) * 1e3)
+        decision_ms = (time.perf_counter() - t0) * 1e3
         interrupts.raise_if_since(signals)  # a signal swallowed inside the planner still stops the episode
-        fb.append(bool(action.fallback))
-        reasons.append(action.explanation.get("fallback_reason", "planner") if action.fallback else None)
-        stats.append(action.explanation.get("risk_stats"))
+        steps.decided(action, decision_ms, explain)
+        steps.stepped(sim, sim.step(action.velocity))
+    return _episode_trace(sim, scenario, planner, seed, episode, steps, faults, injector, feed is not None)
+
+
+def _guarded(planner: Planner, guard: bool, decision_budget_ms: float | None, on_overrun: str) -> Planner:
+    """``planner`` behind a :class:`~lrmpc.planning.guard.GuardedPlanner` when ``guard`` (unless it
+    already is one and no budget is given), else as it is (a budget then raises ``ValueError``)."""
+    if guard and (not isinstance(planner, GuardedPlanner) or decision_budget_ms is not None):
+        return GuardedPlanner(planner, decision_budget_ms=decision_budget_ms, on_overrun=on_overrun)
+    if not guard and decision_budget_ms is not None:
+        raise ValueError("decision_budget_ms needs the guard (guard=True)")
+    return planner
+
+
+class _Steps:
+    """The episode's per-instant and per-decision lists, filled as it runs (:class:`EpisodeTrace`)."""
+
+    def __init__(self, sim: CrowdSim):
+        self.rp, self.rv = [sim.robot_position.copy()], [np.zeros(2)]
+        self.hp, self.hv = [sim.human_positions.copy()], [sim.human_velocities.copy()]
+        self.vis = [sim.visible_mask()]
+        self.ms, self.fb, self.reasons, self.dmin, self.expl, self.stats = [], [], [], [], [], []
+
+    def decided(self, action, decision_ms: float, explain: bool) -> None:
+        """One decision: its wall time (ms), fallback and its reason, risk statistics, explanation."""
+        self.ms.append(decision_ms)
+        self.fb.append(bool(action.fallback))
+        self.reasons.append(action.explanation.get("fallback_reason", "planner") if action.fallback else None)
+        self.stats.append(action.explanation.get("risk_stats"))
         if explain:
-            expl.append(action.explanation)
-        result = sim.step(action.velocity)
-        dmin.append(result.min_human_distance)
-        rp.append(sim.robot_position.copy())
-        rv.append(sim.robot_velocity.copy())
-        hp.append(sim.human_positions.copy())
-        hv.append(sim.human_velocities.copy())
-        vis.append(sim.visible_mask())
+            self.expl.append(action.explanation)
+
+    def stepped(self, sim: CrowdSim, result) -> None:
+        """The state after one simulator step (``result``: its :meth:`CrowdSim.step` result)."""
+        self.dmin.append(result.min_human_distance)
+        self.rp.append(sim.robot_position.copy())
+        self.rv.append(sim.robot_velocity.copy())
+        self.hp.append(sim.human_positions.copy())
+        self.hv.append(sim.human_velocities.copy())
+        self.vis.append(sim.visible_mask())
+
+
+def _episode_trace(sim, scenario, planner, seed, episode, steps: _Steps, faults, injector, privileged) -> EpisodeTrace:
+    """The finished episode's :class:`EpisodeTrace`."""
+    guarded = isinstance(planner, GuardedPlanner)
     return EpisodeTrace(
         scenario=sim.scenario,  # a replay episode's own: its start, goal, start time and time limit
         method=getattr(planner, "name", type(planner).__name__),
@@ -192,23 +216,23 @@ def run_episode(
         robot_radius=scenario.robot.radius,
         human_radii=sim.human_radii.copy(),
         robot_goal=sim.robot_goal.copy(),
-        robot_positions=np.array(rp),
-        robot_velocities=np.array(rv),
-        human_positions=np.stack(hp),
-        human_velocities=np.stack(hv),
-        visible=np.stack(vis),
-        decision_ms=np.array(ms),
-        fallbacks=np.array(fb, bool),
-        min_step_distance=np.array(dmin),
+        robot_positions=np.array(steps.rp),
+        robot_velocities=np.array(steps.rv),
+        human_positions=np.stack(steps.hp),
+        human_velocities=np.stack(steps.hv),
+        visible=np.stack(steps.vis),
+        decision_ms=np.array(steps.ms),
+        fallbacks=np.array(steps.fb, bool),
+        min_step_distance=np.array(steps.dmin),
         obstacle_centers=sim.obstacles.centers.copy(),
         obstacle_radii=sim.obstacles.radii.copy(),
-        explanations=expl,
+        explanations=steps.expl,
         faults=faults.to_dict(),
         fault_counts=dict(injector.counts),
-        guard_counts=dict(planner.counts) if isinstance(planner, GuardedPlanner) else {},
-        fallback_reasons=reasons,
-        risk_stats=stats,
-        decision_budget_ms=planner.decision_budget_ms if isinstance(planner, GuardedPlanner) else None,
-        planner_error=planner.first_error if isinstance(planner, GuardedPlanner) else None,
-        privileged=feed is not None,
+        guard_counts=dict(planner.counts) if guarded else {},
+        fallback_reasons=steps.reasons,
+        risk_stats=steps.stats,
+        decision_budget_ms=planner.decision_budget_ms if guarded else None,
+        planner_error=planner.first_error if guarded else None,
+        privileged=privileged,
     )

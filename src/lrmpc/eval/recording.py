@@ -328,8 +328,9 @@ def write_mcap(trace: EpisodeTrace, path: str | os.PathLike) -> dict[str, int]:
 
 
 def _write_states(trace: EpisodeTrace, publish) -> None:
+    """Every instant's clock, robot transform, pose and velocity, and the markers of the robot, the
+    humans and the world, through ``publish(topic, message, t_ns)``."""
     rp, rv = trace.robot_positions, trace.robot_velocities
-    sensing = trace.scenario.robot.sensing_range
     xmin, ymin, xmax, ymax = trace.scenario.bounds
     outline = [_point(p, 0.02) for p in ((xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax), (xmin, ymin))]
     yaw = 0.0
@@ -347,59 +348,71 @@ def _write_states(trace: EpisodeTrace, publish) -> None:
         publish("/robot/pose", {"header": _header(t_ns), "pose": _pose(rp[k], 0.0, yaw)}, t_ns)
         twist = {"linear": _point(rv[k]), "angular": _point((0.0, 0.0))}
         publish("/robot/velocity", {"header": _header(t_ns), "twist": twist}, t_ns)
-        robot = [
-            _marker(
-                t_ns,
-                "robot",
-                0,
-                CYLINDER,
-                pose=_pose(rp[k], 0.25, yaw),
-                scale=(2 * trace.robot_radius, 2 * trace.robot_radius, 0.5),
-                color=_hex("#f2c14e"),
-            ),
-            _marker(
-                t_ns,
-                "sensing_range",
-                1,
-                LINE_STRIP,
-                scale=(0.05, 0.0, 0.0),
-                color=_hex("#4d4d4d"),
-                points=_circle(rp[k], sensing),
-            ),
-            _marker(
-                t_ns, "goal", 2, SPHERE, pose=_pose(trace.robot_goal, 0.2), scale=(0.4, 0.4, 0.4), color=_hex("#d62728")
-            ),
-        ]
-        publish("/robot/markers", {"markers": robot}, t_ns)
-        humans = [
-            _marker(
-                t_ns,
-                "humans",
-                j,
-                CYLINDER,
-                pose=_pose(trace.human_positions[k, j], HUMAN_HEIGHT / 2),
-                scale=(2 * trace.human_radii[j], 2 * trace.human_radii[j], HUMAN_HEIGHT),
-                color=_hex("#2ca02c" if trace.visible[k, j] else "#d62728", 0.8),
-            )
-            for j in range(trace.n_humans)
-        ]
-        publish("/humans", {"markers": humans}, t_ns)
-        world = [
-            _marker(
-                t_ns,
-                "obstacles",
-                i,
-                CYLINDER,
-                pose=_pose(c, OBSTACLE_HEIGHT / 2),
-                scale=(2 * r, 2 * r, OBSTACLE_HEIGHT),
-                color=_hex("#9e9e9e"),
-            )
-            for i, (c, r) in enumerate(zip(trace.obstacle_centers, trace.obstacle_radii))
-        ]
-        world.append(
-            _marker(t_ns, "arena", 0, LINE_STRIP, scale=(0.05, 0.0, 0.0), color=_hex("#4d4d4d"), points=outline)
+        publish("/robot/markers", {"markers": _robot_markers(trace, k, t_ns, yaw)}, t_ns)
+        publish("/humans", {"markers": _human_markers(trace, k, t_ns)}, t_ns)
+        publish("/obstacles", {"markers": _world_markers(trace, t_ns, outline)}, t_ns)
+
+
+def _robot_markers(trace: EpisodeTrace, k: int, t_ns: int, yaw: float) -> list[dict]:
+    """The robot (heading ``yaw`` rad), its sensing range and its goal at instant ``k``."""
+    rp = trace.robot_positions
+    return [
+        _marker(
+            t_ns,
+            "robot",
+            0,
+            CYLINDER,
+            pose=_pose(rp[k], 0.25, yaw),
+            scale=(2 * trace.robot_radius, 2 * trace.robot_radius, 0.5),
+            color=_hex("#f2c14e"),
+        ),
+        _marker(
+            t_ns,
+            "sensing_range",
+            1,
+            LINE_STRIP,
+            scale=(0.05, 0.0, 0.0),
+            color=_hex("#4d4d4d"),
+            points=_circle(rp[k], trace.scenario.robot.sensing_range),
+        ),
+        _marker(
+            t_ns, "goal", 2, SPHERE, pose=_pose(trace.robot_goal, 0.2), scale=(0.4, 0.4, 0.4), color=_hex("#d62728")
+        ),
+    ]
+
+
+def _human_markers(trace: EpisodeTrace, k: int, t_ns: int) -> list[dict]:
+    """Every human at instant ``k``, green when sensed, red when not."""
+    return [
+        _marker(
+            t_ns,
+            "humans",
+            j,
+            CYLINDER,
+            pose=_pose(trace.human_positions[k, j], HUMAN_HEIGHT / 2),
+            scale=(2 * trace.human_radii[j], 2 * trace.human_radii[j], HUMAN_HEIGHT),
+            color=_hex("#2ca02c" if trace.visible[k, j] else "#d62728", 0.8),
         )
-        publish("/obstacles", {"markers": world}, t_ns)
+        for j in range(trace.n_humans)
+    ]
+
+
+def _world_markers(trace: EpisodeTrace, t_ns: int, outline: list) -> list[dict]:
+    """The static obstacles and the arena's ``outline`` (points)."""
+    world = [
+        _marker(
+            t_ns,
+            "obstacles",
+            i,
+            CYLINDER,
+            pose=_pose(c, OBSTACLE_HEIGHT / 2),
+            scale=(2 * r, 2 * r, OBSTACLE_HEIGHT),
+            color=_hex("#9e9e9e"),
+        )
+        for i, (c, r) in enumerate(zip(trace.obstacle_centers, trace.obstacle_radii))
+    ]
+    world.append(_marker(t_ns, "arena", 0, LINE_STRIP, scale=(0.05, 0.0, 0.0), color=_hex("#4d4d4d"), points=outline))
+    return world
 
 
 def _write_decisions(trace: EpisodeTrace, publish) -> None:

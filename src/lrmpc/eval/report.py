@@ -321,20 +321,7 @@ def render_report(
         if figures and scenario in figures:
             out += [f"![zone ratios, {scenario}]({figures[scenario]})", ""]
     if errors:
-        out += ["## Crashed episodes", ""]
-        out += _md_table(
-            ["Method", "Scenario", "Episode", "Error"],
-            [
-                [
-                    str(e.get("method")),
-                    str(e.get("scenario")),
-                    str(e.get("episode")),
-                    str(e.get("error", "")).replace("|", "\\|").replace("\n", " ")[:200],
-                ]
-                for e in errors
-            ],
-        )
-        out.append("")
+        out += ["## Crashed episodes", "", *_crashed_table(errors), ""]
     level = int(round(CONFIDENCE * 100))
     out += [
         "## Definitions",
@@ -348,6 +335,22 @@ def render_report(
         "",
     ]
     return "\n".join(out)
+
+
+def _crashed_table(errors: list[dict]) -> list[str]:
+    """The crashed episodes as a table: method, scenario, episode and the error's first 200 characters."""
+    return _md_table(
+        ["Method", "Scenario", "Episode", "Error"],
+        [
+            [
+                str(e.get("method")),
+                str(e.get("scenario")),
+                str(e.get("episode")),
+                str(e.get("error", "")).replace("|", "\\|").replace("\n", " ")[:200],
+            ]
+            for e in errors
+        ],
+    )
 
 
 def write_report(run_dir: Path, *, paper: bool = False) -> list[Path]:
