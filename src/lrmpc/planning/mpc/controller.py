@@ -268,7 +268,7 @@ class DCBFController:
         :class:`~lrmpc.sim.types.StaticObstacles`; ``predictions`` ``(M, N+1, 2)``: the humans'
         positions at stages ``0..N`` (None: constant velocity); ``final_approach``: ``target`` is
         the robot's own goal (the stage cost ``q_goal_stage`` applies). Never raises on solver trouble."""
-        c, pr = self.config, self.problem
+        pr = self.problem
         position = np.asarray(position, float)
         n_h = len(humans) if humans is not None else 0
         w0, lam_g0, lam_x0 = self._initial_guess(position, target, v_max)
@@ -285,24 +285,38 @@ class DCBFController:
         if v_max not in self._bounds:  # the solvers do not write into them
             self._bounds = {v_max: variable_bounds(pr, v_max)}
         lbx, ubx = self._bounds[v_max]
+        sol, viol, feasible, hard, status = self._solve_nlp(p, lbx, ubx, (w0, lam_g0, lam_x0), position, v_max)
+        if hard:
+            return self._accept(sol, viol, None)
+        return self._fallback(sol, viol, feasible, status, position, p)
+
+    def _solve_nlp(self, p, lbx, ubx, start, position, v_max):
+        """``(solution, violation, usable, accepted, status)`` of the configured solver from ``start``
+        ``(w0, lam_g0, lam_x0)``; an exception gives no solution, usable nor accepted, and its text as
+        the status."""
         from lrmpc.planning.mpc.solver import max_violation
 
+        c, pr = self.config, self.problem
         try:
             if c.solver == "rti":
-                sol, feasible, hard = self._rti_solve(p, lbx, ubx, (w0, lam_g0, lam_x0), position, v_max)
+                sol, feasible, hard = self._rti_solve(p, lbx, ubx, start, position, v_max)
                 viol = max_violation(pr, sol.w, sol.g, lbx, ubx)
             else:
-                sol = self.solver.solve(p, lbx, ubx, w0, lam_g0, lam_x0)
+                sol = self.solver.solve(p, lbx, ubx, *start)
                 viol = max_violation(pr, sol.w, sol.g, lbx, ubx)
                 feasible = viol <= c.violation_tol
                 hard = feasible and self.first_step_hard_ok(sol.w, sol.g)
         except Exception as exc:  # noqa: BLE001 - the control loop must never raise
-            sol, viol, feasible, hard = None, float("inf"), False, False
-            status = f"exception: {exc}"[:200]
-        if hard:
-            return self._accept(sol, viol, None)
-        if sol is not None:
-            status = sol.status
+            return None, float("inf"), False, False, f"exception: {exc}"[:200]
+        return sol, viol, feasible, hard, sol.status
+
+    def _fallback(self, sol, viol, feasible: bool, status: str, position, p) -> MPCResult:
+        """The decision when the solution is not accepted: the first kind of ``fallback_chain`` that
+        applies (the previous plan shifted, if its next step meets the hard DCBF; the usable solution
+        itself, ``"relaxed"``), else braking; the previous plan ages by one step."""
+        c, pr = self.config, self.problem
+        solve_ms = sol.solve_ms if sol is not None else 0.0
+        iterations = sol.iterations if sol is not None else -1
         for kind in c.fallback_chain:
             if kind == "shifted" and self._prev is not None and self._prev_age + 1 < c.horizon:
                 u_plan = self._prev[0][pr.u_idx][self._prev_age + 1 :]
@@ -318,8 +332,8 @@ class DCBFController:
                         controls=u_plan,
                         status=status,
                         violation=viol,
-                        solve_ms=sol.solve_ms if sol is not None else 0.0,
-                        iterations=sol.iterations if sol is not None else -1,
+                        solve_ms=solve_ms,
+                        iterations=iterations,
                     )
             elif kind == "relaxed" and feasible:
                 return self._accept(sol, viol, "relaxed")
@@ -333,8 +347,8 @@ class DCBFController:
             controls=np.zeros((1, 2)),
             status=status,
             violation=viol,
-            solve_ms=sol.solve_ms if sol is not None else 0.0,
-            iterations=sol.iterations if sol is not None else -1,
+            solve_ms=solve_ms,
+            iterations=iterations,
         )
 
     def _accept(self, sol, viol, fallback) -> MPCResult:

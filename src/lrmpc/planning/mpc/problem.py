@@ -109,77 +109,40 @@ def build_problem(config: MPCConfig) -> DCBFProblem:
     n_p = parameter_size(c)
     p = ca.SX.sym("p", n_p)
     x_init, target, v_max, q_goal = p[0:2], p[2:4], p[4], p[5]
-    hs, h0 = human_slot_size(c), HEAD_SIZE
-    ho = [[p[h0 + hs * j + 2 * t : h0 + 2 + hs * j + 2 * t] for t in range(n + 1)] for j in range(k_h)]  # o_t, slot j
-    he = [p[h0 + hs * j + hs - 1] for j in range(k_h)]
-    base = h0 + hs * k_h
-    oc = [p[base + 3 * j : base + 3 * j + 2] for j in range(k_o)]
-    oe = [p[base + 3 * j + 2] for j in range(k_o)]
-
-    barrier = CircleBarrier()
+    slots = _slot_symbols(p, c)
     xs = [ca.SX.sym(f"x{t}", NX) for t in range(n + 1)]
     us = [ca.SX.sym(f"u{t}", 2) for t in range(n)]
     ss = [ca.SX.sym(f"s{t}") for t in range(n)]
     zs = [ca.SX.sym(f"z{t}") for t in range(n)]
-    w_parts, g_parts, lbg, ubg, eq = [], [], [], [], []
-    x_idx, u_idx = np.zeros((n + 1, 2), int), np.zeros((n, 2), int)
-    s_idx, z_idx = np.zeros(n, int), np.zeros(n, int)
+    g = _Rows()
     g_stage, g_dcbf = [], np.zeros((n, k_h + k_o), int)
     g_init = np.zeros(2, int)
-    iw = ig = 0
-
-    def add_rows(expr, lo, hi, is_eq):
-        nonlocal ig
-        rows = int(expr.shape[0])
-        g_parts.append(expr)
-        lbg.extend([lo] * rows)
-        ubg.extend([hi] * rows)
-        eq.extend([is_eq] * rows)
-        idx = np.arange(ig, ig + rows)
-        ig += rows
-        return idx
-
     cost = 0
     for t in range(n):
         x, u, s, z = xs[t], us[t], ss[t], zs[t]
-        w_parts += [x, u, s, z]
-        x_idx[t], u_idx[t], s_idx[t], z_idx[t] = [iw, iw + 1], [iw + 2, iw + 3], iw + 4, iw + 5
-        iw += 6
         x_next = integrate_single_integrator(x, u, c.dt)
-        rows = [add_rows(xs[t + 1] - x_next, 0.0, 0.0, True)]
+        rows = [g.add(xs[t + 1] - x_next, 0.0, 0.0, True)]
         if t == 0:
-            g_init[:] = add_rows(x - x_init, 0.0, 0.0, True)
-        dcbf = []
-        for j in range(k_h):
-            h_now = barrier.h(x, ho[j][t], human_eta(he[j], t, c))
-            dcbf.append(dcbf_residual(h_now, barrier.h(x_next, ho[j][t + 1], human_eta(he[j], t + 1, c)), c.xi, s))
-        for j in range(k_o):
-            dcbf.append(dcbf_residual(barrier.h(x, oc[j], oe[j]), barrier.h(x_next, oc[j], oe[j]), c.xi, z))
+            g_init[:] = g.add(x - x_init, 0.0, 0.0, True)
+        dcbf = _stage_dcbf(x, x_next, t, slots, s, z, c)
         if dcbf:
-            idx = add_rows(ca.vertcat(*dcbf), 0.0, np.inf, False)
+            idx = g.add(ca.vertcat(*dcbf), 0.0, np.inf, False)
             g_dcbf[t] = idx
             rows.append(idx)
-        rows.append(add_rows(ca.sumsqr(u) - v_max**2, -np.inf, 0.0, False))
+        rows.append(g.add(ca.sumsqr(u) - v_max**2, -np.inf, 0.0, False))
         g_stage.append(np.concatenate(rows))
-        k = c.obstacle_slack_scale
-        cost = cost + c.r_control * ca.sumsqr(u)
-        cost = cost + c.slack_linear * (s + k * z) + c.slack_quadratic * (s**2 + k * z**2)
-        if c.q_stage:
-            cost = cost + c.q_stage * ca.sumsqr(x - target)
-        if c.q_goal_stage:  # built only when configured: with 0 the NLP is the paper's eq. (a) exactly
-            cost = cost + q_goal * ca.sumsqr(x - target)
-    w_parts.append(xs[n])
-    x_idx[n] = [iw, iw + 1]
+        cost = _add_stage_cost(cost, x, u, s, z, target, q_goal, c)
     cost = cost + c.q_terminal * ca.sumsqr(xs[n] - target)
+    x_idx, u_idx, s_idx, z_idx = _w_layout(n)
     return DCBFProblem(
         config=c,
-        w=ca.vertcat(*w_parts),
+        w=ca.vertcat(*[v for t in range(n) for v in (xs[t], us[t], ss[t], zs[t])], xs[n]),
         p=p,
         f=cost,
-        g=ca.vertcat(*g_parts),
-        lbg=np.array(lbg),
-        ubg=np.array(ubg),
-        equality=eq,
+        g=ca.vertcat(*g.parts),
+        lbg=np.array(g.lbg),
+        ubg=np.array(g.ubg),
+        equality=g.eq,
         x_idx=x_idx,
         u_idx=u_idx,
         s_idx=s_idx,
@@ -189,6 +152,76 @@ def build_problem(config: MPCConfig) -> DCBFProblem:
         g_dcbf=g_dcbf,
         n_p=n_p,
     )
+
+
+def _slot_symbols(p, c: MPCConfig) -> tuple[list, list, list, list]:
+    """The slot parts of the parameter symbol ``p``: each human slot's predicted positions ``o_0 ..
+    o_N`` and ``eta``, each obstacle slot's centre and ``eta``."""
+    n, k_h, k_o = c.horizon, c.n_human_slots, c.n_obstacle_slots
+    hs, h0 = human_slot_size(c), HEAD_SIZE
+    ho = [[p[h0 + hs * j + 2 * t : h0 + 2 + hs * j + 2 * t] for t in range(n + 1)] for j in range(k_h)]  # o_t, slot j
+    he = [p[h0 + hs * j + hs - 1] for j in range(k_h)]
+    base = h0 + hs * k_h
+    oc = [p[base + 3 * j : base + 3 * j + 2] for j in range(k_o)]
+    oe = [p[base + 3 * j + 2] for j in range(k_o)]
+    return ho, he, oc, oe
+
+
+def _w_layout(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The indices in ``w`` (module docstring's stage order) of ``x_t`` ``(N+1, 2)``, ``u_t`` ``(N, 2)``,
+    ``s_t`` and ``z_t`` ``(N,)``: stage ``t`` starts at ``6 t``."""
+    start = 6 * np.arange(n + 1)
+    x_idx = np.stack([start, start + 1], axis=1)
+    u_idx = np.stack([start[:n] + 2, start[:n] + 3], axis=1)
+    return x_idx, u_idx, start[:n] + 4, start[:n] + 5
+
+
+class _Rows:
+    """The constraint rows ``g`` as they are added, with their bounds and equality flags."""
+
+    def __init__(self):
+        self.parts, self.lbg, self.ubg, self.eq = [], [], [], []
+        self.count = 0
+
+    def add(self, expr, lo: float, hi: float, is_eq: bool) -> np.ndarray:
+        """Append the rows of ``expr`` with bounds ``[lo, hi]``; returns their indices in ``g``."""
+        rows = int(expr.shape[0])
+        self.parts.append(expr)
+        self.lbg.extend([lo] * rows)
+        self.ubg.extend([hi] * rows)
+        self.eq.extend([is_eq] * rows)
+        idx = np.arange(self.count, self.count + rows)
+        self.count += rows
+        return idx
+
+
+def _stage_dcbf(x, x_next, t: int, slots, s, z, c: MPCConfig) -> list:
+    """Stage ``t``'s DCBF residuals through the dynamics (module docstring): one per human slot
+    (slack ``s``, the stage's safety distance), then one per obstacle slot (slack ``z``)."""
+    barrier = CircleBarrier()
+    ho, he, oc, oe = slots
+    dcbf = []
+    for j in range(len(ho)):
+        h_now = barrier.h(x, ho[j][t], human_eta(he[j], t, c))
+        dcbf.append(dcbf_residual(h_now, barrier.h(x_next, ho[j][t + 1], human_eta(he[j], t + 1, c)), c.xi, s))
+    for j in range(len(oc)):
+        dcbf.append(dcbf_residual(barrier.h(x, oc[j], oe[j]), barrier.h(x_next, oc[j], oe[j]), c.xi, z))
+    return dcbf
+
+
+def _add_stage_cost(cost, x, u, s, z, target, q_goal, c: MPCConfig):
+    """``cost`` plus stage ``(x, u, s, z)``'s terms: control effort, the slack penalties (obstacle slack
+    ``obstacle_slack_scale`` times harder), and the stage costs to ``target`` when configured."""
+    import casadi as ca
+
+    k = c.obstacle_slack_scale
+    cost = cost + c.r_control * ca.sumsqr(u)
+    cost = cost + c.slack_linear * (s + k * z) + c.slack_quadratic * (s**2 + k * z**2)
+    if c.q_stage:
+        cost = cost + c.q_stage * ca.sumsqr(x - target)
+    if c.q_goal_stage:  # built only when configured: with 0 the NLP is the paper's eq. (a) exactly
+        cost = cost + q_goal * ca.sumsqr(x - target)
+    return cost
 
 
 def variable_bounds(problem: DCBFProblem, v_max: float) -> tuple[np.ndarray, np.ndarray]:

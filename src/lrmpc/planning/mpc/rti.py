@@ -202,6 +202,23 @@ class RtiSolver:
         lam_new[rows], lam_box_new[cols] = lr, lb
         return dv, lam_new, lam_box_new, ok, it
 
+    def _full_point(self, v, p, lam, lam_box, g_lin_i):
+        """The point of the reduced variables ``v`` in the ``w`` layout (states rolled out), its rows
+        ``g`` and cost ``f``, the multipliers ``lam_g``, ``lam_x`` (0 outside the reduced problem) and
+        ``g_lin``: ``g`` with the kept rows' linearisation ``g_lin_i`` (None: ``g`` itself)."""
+        ins, outs = self._eval_io
+        ins[0][:], ins[1][:] = v, p
+        self._eval()
+        w, g, f = (a.copy() for a in outs)
+        lam_g = np.zeros(self._n_g)
+        lam_g[self.rows] = lam
+        lam_x = np.zeros(self._n_w)
+        lam_x[self.v_idx] = lam_box
+        g_lin = g.copy()
+        if g_lin_i is not None:
+            g_lin[self.rows] = g_lin_i
+        return w, g, f, lam_g, lam_x, g_lin
+
     def solve(self, p, lbx, ubx, x0, lam_g0, lam_x0, steps: int = 1, step_tol: float = 1e-6) -> RtiSolution:
         """``steps`` SQP steps from the primal-dual point ``(x0, lam_g0, lam_x0)`` (``w`` layout; the
         states of ``x0`` are ignored: they follow from its controls). Never returns a non-finite
@@ -240,17 +257,7 @@ class RtiSolver:
             dv_max = float(np.abs(dv).max(initial=0.0))
             if dv_max < step_tol:
                 break
-        ins, outs = self._eval_io
-        ins[0][:], ins[1][:] = v, p
-        self._eval()
-        w, g, f = (a.copy() for a in outs)
-        lam_g = np.zeros(self._n_g)
-        lam_g[self.rows] = lam
-        lam_x = np.zeros(self._n_w)
-        lam_x[self.v_idx] = lam_box
-        g_lin = g.copy()
-        if g_lin_i is not None:
-            g_lin[self.rows] = g_lin_i
+        w, g, f, lam_g, lam_x, g_lin = self._full_point(v, p, lam, lam_box, g_lin_i)
         return RtiSolution(
             w=w,
             lam_g=lam_g,
