@@ -57,14 +57,23 @@ def _foreground():
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+#: an episode no machine finishes within the tests' deadlines: a robot too slow to ever arrive, no one
+#: to collide with, and a time limit of four million decisions
+ENDLESS_SCENARIO = "name: endless\ntime_limit: 1000000\nrobot:\n  v_max: 1.0e-6\ncrowd:\n  n_humans: [0, 0]\n"
+
+
 @linux_only
 @pytest.mark.parametrize(("sig", "workers", "code"), [(signal.SIGINT, 1, 130), (signal.SIGTERM, 2, 143)])
 def test_a_signal_stops_the_run_at_once_and_writes_no_interrupted_episode(tmp_path, sig, workers, code):
+    """The signal lands while an endless episode runs (after a short one finished): the run stops
+    without waiting for it, which no wall-time bound decides: waiting would never end (the deadlines
+    below are liveness bounds only)."""
     from lrmpc.eval.runner import run_one
 
-    out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "lrmpc.cli.main", "benchmark", "--methods", "hr-mpc"]
-    cmd += ["--scenarios", "free-unaware", "--episodes", "6", "--seed", "3", "--workers", str(workers)]
+    out, endless = tmp_path / "run", tmp_path / "endless.yaml"
+    endless.write_text(ENDLESS_SCENARIO)
+    cmd = [sys.executable, "-m", "lrmpc.cli.main", "benchmark", "--methods", "hr-mpc", "--seed", "3"]
+    cmd += ["--scenarios", f"free-unaware,{endless}", "--episodes", "1", "--workers", str(workers)]
     proc = subprocess.Popen(
         [*cmd, "--out", str(out)],
         stdout=subprocess.DEVNULL,
@@ -73,33 +82,28 @@ def test_a_signal_stops_the_run_at_once_and_writes_no_interrupted_episode(tmp_pa
         start_new_session=True,  # its own process group, as a terminal's Ctrl-C reaches
     )
     lines = []
-    for raw in proc.stderr:  # the log line of the first finished episode, then a signal mid-episode
+    for raw in proc.stderr:  # the log line of the short episode, then a signal in the endless one
         lines.append(raw.decode())
-        if "1/6 episodes" in lines[-1]:
+        if "1/2 episodes" in lines[-1]:
             break
     time.sleep(0.3)
     workers_seen = _children(proc.pid)
     assert proc.poll() is None, "".join(lines)
-    t0 = time.monotonic()
     os.killpg(proc.pid, sig)
-    rc = proc.wait(timeout=30)
-    stopped_s = time.monotonic() - t0
+    rc = proc.wait(timeout=120)
     err = "".join(lines) + proc.stderr.read().decode()
     assert rc == code, err
     assert "interrupted; finished episodes are in" in err and "continue with --resume" in err
     assert "leaked" not in err and "Traceback" not in err
-    assert stopped_s < 5.0  # an hr-mpc episode takes about 0.5 s; nobody waited for one to finish
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + 60
     while any(_alive(p) for p in workers_seen) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not any(_alive(p) for p in workers_seen)
 
     records, truncated = read_records(out / EPISODES_FILE)
-    assert not truncated and 1 <= len(records) < 6
-    scenario = builtin_scenario("free-unaware")
-    assert all(r["outcome"] != "error" for r in records)
-    clean = [run_one("hr-mpc", scenario, 3, r["episode"]) for r in records]
-    assert comparable(records) == comparable(clean)  # every record written is that of an uninterrupted episode
+    assert not truncated and [(r["scenario"], r["outcome"] != "error") for r in records] == [("free-unaware", True)]
+    clean = run_one("hr-mpc", builtin_scenario("free-unaware"), 3, 0)
+    assert comparable(records) == comparable([clean])  # the record written is that of an uninterrupted episode
 
 
 @linux_only
@@ -121,7 +125,7 @@ def test_a_signal_inside_the_mpc_solve_is_raised_not_absorbed_as_a_solver_failur
 
         def interrupted(delay: float) -> bool:
             timer = threading.Timer(delay, os.kill, (os.getpid(), signal.SIGINT))
-            deadline = time.monotonic() + delay + 2.0
+            deadline = time.monotonic() + delay + 10.0  # liveness: the signal ends the loop
             try:
                 timer.start()
                 while time.monotonic() < deadline:  # ~99% of this loop's time is inside the solver

@@ -203,7 +203,7 @@ def test_async_waypoint_never_waits_and_path_follows_the_robot():
         guide.reset(START, GOAL, paper_world(), seed=0)
         moved = np.array([-6.0, -5.0])
         guide.update(moved)
-        deadline = time.perf_counter() + 5.0
+        deadline = time.perf_counter() + 60.0  # liveness only: the re-plan ends the wait
         while not np.allclose(guide.path().waypoints[0], moved) and time.perf_counter() < deadline:
             time.sleep(0.005)
         np.testing.assert_allclose(guide.path().waypoints[0], moved)

@@ -180,7 +180,7 @@ def test_a_signal_during_rti_decisions_is_raised(pair):
             timer = threading.Timer(delay, os.kill, (os.getpid(), signal.SIGINT))
             with pytest.raises(KeyboardInterrupt):
                 timer.start()
-                deadline = time.monotonic() + delay + 2.0
+                deadline = time.monotonic() + delay + 10.0  # liveness: the signal ends the loop
                 while time.monotonic() < deadline:
                     ctl.reset()
                     ctl.solve(np.zeros(2), np.array([5.0, 0.0]), 1.0, R, h, StaticObstacles())
