@@ -28,9 +28,9 @@ How the members stay independent although they share one batched layer
 - *Loss and gradients*: the model returns one NLL per member ``(E,)``; we back-propagate their sum.
   Member ``e``'s parameters are the slices ``[e]`` of the stacked tensors and only member ``e``'s
   loss depends on them, so the gradient of slice ``e`` is exactly that of member ``e``'s own loss.
-- *Optimiser and scheduler*: :class:`~lrmpc.learning.ensemble_adam.EnsembleAdam` is Adam (the same update as ``torch.optim.Adam``,
-  tested against it) over tensors whose leading dimension is the member, with a *per-member*
-  learning rate, step count and moment estimates. Each member has its own
+- *Optimiser and scheduler*: :class:`~lrmpc.learning.ensemble_adam.EnsembleAdam` is Adam (the
+  same update as ``torch.optim.Adam``, tested against it) over tensors whose leading dimension is
+  the member, with a *per-member* learning rate, step count and moment estimates. Each member has its own
   ``torch.optim.lr_scheduler.ReduceLROnPlateau`` (driving a one-parameter placeholder optimiser
   whose learning rate we read back), stepped on that member's validation loss.
 - *Early stopping*: each member keeps a snapshot of its own slices at its best validation epoch.
