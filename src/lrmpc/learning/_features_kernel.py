@@ -158,19 +158,30 @@ def _human_slots(row, c_hum, k_humans, near, all_pos, hv, dist, all_reach, gaps,
             row[c + 6] = view
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
+def _goal_bearing(ax, ay, dx, dy):
+    """The goal at ``(dx, dy)`` (world, from the robot) in the guide frame of x-axis ``(ax, ay)``: its
+    distance (m) and bearing ``(cos, sin)`` (``(1, 0)`` on the goal)."""
+    qx, qy = _to_frame(ax, ay, dx, dy)
+    goal_dist = math.hypot(qx, qy)
+    if goal_dist > 1e-9:
+        return goal_dist, qx / goal_dist, qy / goal_dist
+    return goal_dist, 1.0, 0.0
+
+
+@numba.njit(cache=True, inline="always")
 def _scene_in_frame(pos, radius, h_pos, h_vel, h_rad, o_cen, o_rad, ax, ay, view, seen):
     """The discs the features see, in the guide frame of x-axis ``(ax, ay)`` relative to the robot:
     every human within ``seen`` m (first, ``n_h`` of them), then every obstacle whose surface is within
-    ``view`` m (``n_all`` discs in all). Returns ``(all_pos, all_reach, hv, dist, n_h, n_all, obst,
-    best, obst_radius)``: the centres, radius + the robot's, the humans' velocities and centre
-    distances, and the obstacle with the smallest surface gap: its index in ``all_pos`` (-1: none),
-    that gap and its radius."""
+    ``view`` m (``n_all`` discs in all). Returns ``(all_pos, all_reach, hv, dist, p2, n_h, n_all,
+    obst, best, obst_radius)``: the centres, radius + the robot's, the humans' velocities, centre
+    distances and squared centre distances, and the obstacle with the smallest surface gap: its
+    index in ``all_pos`` (-1: none), that gap and its radius."""
     n_h_all, n_o_all = h_pos.shape[0], o_cen.shape[0]
     all_pos = np.empty((n_h_all + n_o_all, 2))
     all_reach = np.empty(n_h_all + n_o_all)
     hv = np.empty((n_h_all, 2))
-    dist = np.empty(n_h_all)
+    dist, p2 = np.empty(n_h_all), np.empty(n_h_all)
     n_h = 0
     for i in range(n_h_all):
         dx, dy = h_pos[i, 0] - pos[0], h_pos[i, 1] - pos[1]
@@ -179,6 +190,7 @@ def _scene_in_frame(pos, radius, h_pos, h_vel, h_rad, o_cen, o_rad, ax, ay, view
             all_reach[n_h] = h_rad[i] + radius
             hv[n_h, 0], hv[n_h, 1] = _to_frame(ax, ay, h_vel[i, 0], h_vel[i, 1])
             dist[n_h] = math.hypot(all_pos[n_h, 0], all_pos[n_h, 1])
+            p2[n_h] = all_pos[n_h, 0] ** 2 + all_pos[n_h, 1] ** 2  # for the nearest-human search of cand_flow
             n_h += 1
     n_all, obst, best, obst_radius = n_h, -1, np.inf, 0.0
     for i in range(n_o_all):
@@ -190,10 +202,10 @@ def _scene_in_frame(pos, radius, h_pos, h_vel, h_rad, o_cen, o_rad, ax, ay, view
             if d - all_reach[n_all] < best:
                 best, obst, obst_radius = d - all_reach[n_all], n_all, o_rad[i]
             n_all += 1
-    return all_pos, all_reach, hv, dist, n_h, n_all, obst, best, obst_radius
+    return all_pos, all_reach, hv, dist, p2, n_h, n_all, obst, best, obst_radius
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _unit_velocities(hv, near):
     """The direction ``(len(near), 2)`` of each near human's velocity ``hv[near[j]]`` (0 for a standing one)."""
     vdir = np.zeros((near.shape[0], 2))
@@ -244,22 +256,12 @@ def fill_features(
     ax, ay = _frame_axis(pos, goal, guide)
     vx, vy = _to_frame(ax, ay, vel[0], vel[1])
     gx, gy = _to_frame(ax, ay, guide[0] - pos[0], guide[1] - pos[1])
-    qx, qy = _to_frame(ax, ay, goal[0] - pos[0], goal[1] - pos[1])
-    goal_dist = math.hypot(qx, qy)
-    if goal_dist > 1e-9:
-        qcos, qsin = qx / goal_dist, qy / goal_dist
-    else:
-        qcos, qsin = 1.0, 0.0
-
-    all_pos, all_reach, hv, dist, n_h, n_all, obst, best, obst_radius = _scene_in_frame(
+    goal_dist, qcos, qsin = _goal_bearing(ax, ay, goal[0] - pos[0], goal[1] - pos[1])
+    all_pos, all_reach, hv, dist, p2, n_h, n_all, obst, best, obst_radius = _scene_in_frame(
         pos, radius, h_pos, h_vel, h_rad, o_cen, o_rad, ax, ay, view, seen
     )
     near = np.argsort(dist[:n_h], kind="mergesort")[:k_humans]  # stable: nearest first
     vdir = _unit_velocities(hv, near)
-    # |p_h|^2 of the humans, for the nearest-human search of cand_flow
-    p2 = np.empty(n_h)
-    for i in range(n_h):
-        p2[i] = all_pos[i, 0] ** 2 + all_pos[i, 1] ** 2
 
     c_cand, c_hum = _LAYOUT[0], _LAYOUT[1]  # first column of the candidate and of the human block
     c_obst = c_hum + _LAYOUT[2] * k_humans
@@ -282,7 +284,16 @@ def fill_features(
         row[c_cand + 4], row[c_cand + 5] = csin, math.hypot(gx - rx, gy - ry)
         row[c_cand + 6], row[c_cand + 7] = min_gap, flow
         _human_slots(row, c_hum, k_humans, near, all_pos, hv, dist, all_reach, gaps, vdir, ux, uy, view)
-        _obstacle_block(row, c_obst, obst, all_pos, obst_radius, best, gaps, view)
+        if obst >= 0:
+            row[c_obst], row[c_obst + 1] = all_pos[obst, 0], all_pos[obst, 1]
+            row[c_obst + 2], row[c_obst + 3], row[c_obst + 4] = obst_radius, best, 1.0
+            row[c_obst + 5] = gaps[obst]
+        else:
+            row[c_obst : c_obst + 5] = 0.0
+            row[c_obst + 5] = view
         if cv_horizon > 0.0:  # version 5: the constant-velocity closest approach of the move
-            cv = _move_cv_gaps(all_pos, hv, all_reach, n_h, ux, uy, d, v_max, cv_horizon, view, cv_gaps)
-            _cv_columns(row, c_obst + len(OBST), cv[0], cv[1] / cv_horizon, cv_gaps, near, k_humans, view)
+            c_cv = c_obst + len(OBST)
+            cv_min, cv_when = _move_cv_gaps(all_pos, hv, all_reach, n_h, ux, uy, d, v_max, cv_horizon, view, cv_gaps)
+            row[c_cv], row[c_cv + 1] = cv_min, cv_when / cv_horizon
+            for j in range(k_humans):
+                row[c_cv + 2 + j] = cv_gaps[near[j]] if j < near.shape[0] else view
