@@ -82,13 +82,7 @@ def social_force_accelerations(
     ``half_extent``: arena half width/height for the wall term (None: no walls).
     ``others_horizon``: Delta t (s) of the elliptical specification for ``others`` (needs ``others_vel``).
     """
-    to_goal = goals - positions
-    dist_goal = np.linalg.norm(to_goal, axis=1, keepdims=True)
-    desired = v_pref[:, None] * to_goal / np.maximum(dist_goal, 1e-9)
-    # Slow down smoothly inside the last half metre so agents do not orbit their goal.
-    desired *= np.minimum(1.0, dist_goal / 0.5)
-    acc = (desired - velocities) / cfg.tau
-
+    acc = _goal_acceleration(positions, velocities, goals, v_pref, cfg.tau)
     heading = velocities / np.maximum(np.linalg.norm(velocities, axis=1, keepdims=True), 1e-9)
     src_pos, src_rad = [], []
     if mutual:
@@ -99,40 +93,17 @@ def social_force_accelerations(
         src_pos.append(np.asarray(others_pos, float))
         src_rad.append(np.asarray(others_radii, float))
     if elliptic:
-        d = positions[:, None, :] - np.asarray(others_pos, float)[None]  # (N, M, 2)
-        y = (np.asarray(others_vel, float)[None] - velocities[:, None, :]) * others_horizon
-        dy = d - y
-        nd, ndy, ny = (np.maximum(np.linalg.norm(a, axis=-1), 1e-9) for a in (d, dy, y))
-        b = 0.5 * np.sqrt(np.maximum((nd + ndy) ** 2 - ny**2, 1e-18))
-        grad = ((nd + ndy) / (4.0 * np.maximum(b, 1e-9)))[..., None] * (d / nd[..., None] + dy / ndy[..., None])
-        surface = b - radii[:, None] - np.asarray(others_radii, float)[None]
-        cos_phi = -np.einsum("ik,ijk->ij", heading, d / nd[..., None])
-        weight = cfg.lam + (1.0 - cfg.lam) * 0.5 * (1.0 + cos_phi)
-        mag = np.where(surface < cfg.cutoff, cfg.A * np.exp(-surface / cfg.B) * weight, 0.0)
-        acc += np.einsum("ij,ijk->ik", mag, grad)
+        others = tuple(np.asarray(a, float) for a in (others_pos, others_vel, others_radii))
+        acc += _elliptic_repulsion(positions, velocities, radii, heading, *others, others_horizon, cfg)
     if src_pos:
-        sp = np.concatenate(src_pos)
-        sr = np.concatenate(src_rad)
-        diff = positions[:, None, :] - sp[None, :, :]  # (N, S, 2) from source to agent
-        dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-        if mutual:
-            n = len(positions)
-            dist[np.arange(n), np.arange(n)] = np.inf  # no self-interaction
-        surface = dist - radii[:, None] - sr[None, :]
-        n_ij = diff / np.maximum(dist, 1e-9)[..., None]
-        # cos of the angle between i's heading and the direction from i to the source (= -n_ij).
-        cos_phi = -np.einsum("ik,ijk->ij", heading, n_ij)
-        weight = cfg.lam + (1.0 - cfg.lam) * 0.5 * (1.0 + cos_phi)
-        mag = np.where(surface < cfg.cutoff, cfg.A * np.exp(-surface / cfg.B) * weight, 0.0)
-        acc += np.einsum("ij,ijk->ik", mag, n_ij)
-
+        sources = np.concatenate(src_pos), np.concatenate(src_rad)
+        acc += _circular_repulsion(positions, radii, heading, *sources, mutual, cfg)
     if obstacle_centers is not None and len(obstacle_centers):
         diff = positions[:, None, :] - obstacle_centers[None, :, :]
         dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
         surface = dist - radii[:, None] - obstacle_radii[None, :]
         mag = cfg.A_obs * np.exp(-np.maximum(surface, -1.0) / cfg.B_obs)
         acc += np.einsum("ij,ijk->ik", mag / np.maximum(dist, 1e-9), diff)
-
     if half_extent is not None:
         hx, hy = half_extent
         x, y = positions[:, 0], positions[:, 1]
@@ -141,3 +112,48 @@ def social_force_accelerations(
         acc[:, 0] += mag[:, 1] - mag[:, 0]
         acc[:, 1] += mag[:, 3] - mag[:, 2]
     return acc
+
+
+def _goal_acceleration(positions, velocities, goals, v_pref, tau: float) -> np.ndarray:
+    """The goal relaxation ``(v0 e - v) / tau`` ``(N, 2)``, the desired speed scaled down inside the
+    last 0.5 m so that agents do not orbit their goal."""
+    to_goal = goals - positions
+    dist_goal = np.linalg.norm(to_goal, axis=1, keepdims=True)
+    desired = v_pref[:, None] * to_goal / np.maximum(dist_goal, 1e-9)
+    desired *= np.minimum(1.0, dist_goal / 0.5)
+    return (desired - velocities) / tau
+
+
+def _anisotropic_magnitude(heading, n_ij, surface, cfg: SocialForceConfig) -> np.ndarray:
+    """``A exp(-surface / B) w(phi)`` ``(N, S)``, zero beyond the cutoff; ``n_ij`` ``(N, S, 2)`` are the
+    unit vectors from each source to each agent (``cos phi = -heading . n_ij``)."""
+    cos_phi = -np.einsum("ik,ijk->ij", heading, n_ij)
+    weight = cfg.lam + (1.0 - cfg.lam) * 0.5 * (1.0 + cos_phi)
+    return np.where(surface < cfg.cutoff, cfg.A * np.exp(-surface / cfg.B) * weight, 0.0)
+
+
+def _circular_repulsion(positions, radii, heading, sp, sr, mutual: bool, cfg: SocialForceConfig) -> np.ndarray:
+    """The circular agent repulsion ``(N, 2)`` from the sources ``sp`` ``(S, 2)``, ``sr`` ``(S,)``; with
+    ``mutual`` the first ``N`` sources are the agents themselves (no self-interaction)."""
+    diff = positions[:, None, :] - sp[None, :, :]  # (N, S, 2) from source to agent
+    dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    if mutual:
+        n = len(positions)
+        dist[np.arange(n), np.arange(n)] = np.inf
+    surface = dist - radii[:, None] - sr[None, :]
+    n_ij = diff / np.maximum(dist, 1e-9)[..., None]
+    return np.einsum("ij,ijk->ik", _anisotropic_magnitude(heading, n_ij, surface, cfg), n_ij)
+
+
+def _elliptic_repulsion(positions, velocities, radii, heading, o_pos, o_vel, o_radii, horizon, cfg) -> np.ndarray:
+    """Specification II's repulsion ``(N, 2)`` from the ``M`` others (module docstring): the semi-minor
+    axis ``b`` of the ellipse through the relative displacement over ``horizon`` s replaces the distance,
+    the force acts along ``grad_d b``."""
+    d = positions[:, None, :] - o_pos[None]  # (N, M, 2)
+    y = (o_vel[None] - velocities[:, None, :]) * horizon
+    dy = d - y
+    nd, ndy, ny = (np.maximum(np.linalg.norm(a, axis=-1), 1e-9) for a in (d, dy, y))
+    b = 0.5 * np.sqrt(np.maximum((nd + ndy) ** 2 - ny**2, 1e-18))
+    grad = ((nd + ndy) / (4.0 * np.maximum(b, 1e-9)))[..., None] * (d / nd[..., None] + dy / ndy[..., None])
+    surface = b - radii[:, None] - o_radii[None]
+    return np.einsum("ij,ijk->ik", _anisotropic_magnitude(heading, d / nd[..., None], surface, cfg), grad)
