@@ -17,6 +17,72 @@ import numba
 import numpy as np
 
 
+@numba.njit(cache=True, inline="always")
+def _goal_force_and_heading(i, pos, vel, goals, v_pref, tau):
+    """Agent ``i``'s goal relaxation ``(v0 e - v) / tau`` (slowing down inside the last 0.5 m) and its
+    unit heading: ``(ax, ay, hx, hy)``."""
+    gx = goals[i, 0] - pos[i, 0]
+    gy = goals[i, 1] - pos[i, 1]
+    dg = math.sqrt(gx * gx + gy * gy)
+    scale = v_pref[i] / max(dg, 1e-9) * min(1.0, dg / 0.5)
+    ax = (gx * scale - vel[i, 0]) / tau
+    ay = (gy * scale - vel[i, 1]) / tau
+    sp = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2)
+    return ax, ay, vel[i, 0] / max(sp, 1e-9), vel[i, 1] / max(sp, 1e-9)
+
+
+@numba.njit(cache=True, inline="always")
+def _add_agent_force(ax, ay, dx, dy, r_i, r_j, hdx, hdy, A, B, lam, cutoff):
+    """``(ax, ay)`` plus the anisotropic repulsion ``A exp(-surface / B) w(phi) n`` of one agent at the
+    offset ``(dx, dy)`` (from it to the agent, m), radii ``r_i``, ``r_j``, heading ``(hdx, hdy)``;
+    nothing beyond ``cutoff`` m of surface distance."""
+    d = math.sqrt(dx * dx + dy * dy)
+    surface = d - r_i - r_j
+    if surface < cutoff:
+        nx = dx / max(d, 1e-9)
+        ny = dy / max(d, 1e-9)
+        cos_phi = -(hdx * nx + hdy * ny)
+        w = lam + (1.0 - lam) * 0.5 * (1.0 + cos_phi)
+        mag = A * math.exp(-surface / B) * w
+        ax += mag * nx
+        ay += mag * ny
+    return ax, ay
+
+
+@numba.njit(cache=True, inline="always")
+def _add_static_forces(ax, ay, x, y, r, obs_c, obs_r, A_obs, B_obs, A_wall, B_wall, hx, hy, walls):
+    """``(ax, ay)`` plus the repulsion of the static circles ``obs_c`` ``(K, 2)``, ``obs_r`` ``(K,)`` and,
+    with ``walls``, of the arena's four walls at ``|x| = hx``, ``|y| = hy``, on an agent at ``(x, y)``
+    of radius ``r`` (surface distances floored at -1 m)."""
+    for k in range(obs_c.shape[0]):
+        dx = x - obs_c[k, 0]
+        dy = y - obs_c[k, 1]
+        d = math.sqrt(dx * dx + dy * dy)
+        surface = d - r - obs_r[k]
+        mag = A_obs * math.exp(-max(surface, -1.0) / B_obs) / max(d, 1e-9)
+        ax += mag * dx
+        ay += mag * dy
+    if walls:
+        ax += A_wall * (math.exp(-max(x + hx - r, -1.0) / B_wall) - math.exp(-max(hx - x - r, -1.0) / B_wall))
+        ay += A_wall * (math.exp(-max(y + hy - r, -1.0) / B_wall) - math.exp(-max(hy - y - r, -1.0) / B_wall))
+    return ax, ay
+
+
+@numba.njit(cache=True, inline="always")
+def _integrate_into(i, ax, ay, pos, vel, dt, v_max, new_pos, new_vel):
+    """Explicit step of agent ``i``: ``v' = v + dt a`` clipped to ``v_max``, ``p' = p + dt v'``."""
+    vx = vel[i, 0] + dt * ax
+    vy = vel[i, 1] + dt * ay
+    s = math.sqrt(vx * vx + vy * vy)
+    if s > v_max:
+        vx *= v_max / s
+        vy *= v_max / s
+    new_vel[i, 0] = vx
+    new_vel[i, 1] = vy
+    new_pos[i, 0] = pos[i, 0] + dt * vx
+    new_pos[i, 1] = pos[i, 1] + dt * vy
+
+
 @numba.njit(cache=True, fastmath=False)
 def social_force_into(
     pos,
@@ -49,57 +115,18 @@ def social_force_into(
     must not alias ``pos``/``vel``). Returns nothing."""
     n = pos.shape[0]
     for i in range(n):
-        gx = goals[i, 0] - pos[i, 0]
-        gy = goals[i, 1] - pos[i, 1]
-        dg = math.sqrt(gx * gx + gy * gy)
-        scale = v_pref[i] / max(dg, 1e-9) * min(1.0, dg / 0.5)
-        ax = (gx * scale - vel[i, 0]) / tau
-        ay = (gy * scale - vel[i, 1]) / tau
-        sp = math.sqrt(vel[i, 0] ** 2 + vel[i, 1] ** 2)
-        hdx = vel[i, 0] / max(sp, 1e-9)
-        hdy = vel[i, 1] / max(sp, 1e-9)
-        m = src_pos.shape[0]
-        for j in range(n + m):
-            if j < n:
-                if j == i:
-                    continue
-                ox, oy, orad = pos[j, 0], pos[j, 1], radii[j]
-            else:
-                ox, oy, orad = src_pos[j - n, 0], src_pos[j - n, 1], src_radii[j - n]
-            dx = pos[i, 0] - ox
-            dy = pos[i, 1] - oy
-            d = math.sqrt(dx * dx + dy * dy)
-            surface = d - radii[i] - orad
-            if surface < cutoff:
-                nx = dx / max(d, 1e-9)
-                ny = dy / max(d, 1e-9)
-                cos_phi = -(hdx * nx + hdy * ny)
-                w = lam + (1.0 - lam) * 0.5 * (1.0 + cos_phi)
-                mag = A * math.exp(-surface / B) * w
-                ax += mag * nx
-                ay += mag * ny
-        for k in range(obs_c.shape[0]):
-            dx = pos[i, 0] - obs_c[k, 0]
-            dy = pos[i, 1] - obs_c[k, 1]
-            d = math.sqrt(dx * dx + dy * dy)
-            surface = d - radii[i] - obs_r[k]
-            mag = A_obs * math.exp(-max(surface, -1.0) / B_obs) / max(d, 1e-9)
-            ax += mag * dx
-            ay += mag * dy
-        if walls:
-            x, y, r = pos[i, 0], pos[i, 1], radii[i]
-            ax += A_wall * (math.exp(-max(x + hx - r, -1.0) / B_wall) - math.exp(-max(hx - x - r, -1.0) / B_wall))
-            ay += A_wall * (math.exp(-max(y + hy - r, -1.0) / B_wall) - math.exp(-max(hy - y - r, -1.0) / B_wall))
-        vx = vel[i, 0] + dt * ax
-        vy = vel[i, 1] + dt * ay
-        s = math.sqrt(vx * vx + vy * vy)
-        if s > v_max:
-            vx *= v_max / s
-            vy *= v_max / s
-        new_vel[i, 0] = vx
-        new_vel[i, 1] = vy
-        new_pos[i, 0] = pos[i, 0] + dt * vx
-        new_pos[i, 1] = pos[i, 1] + dt * vy
+        x, y, r = pos[i, 0], pos[i, 1], radii[i]
+        ax, ay, hdx, hdy = _goal_force_and_heading(i, pos, vel, goals, v_pref, tau)
+        for j in range(n):
+            if j != i:
+                ax, ay = _add_agent_force(
+                    ax, ay, x - pos[j, 0], y - pos[j, 1], r, radii[j], hdx, hdy, A, B, lam, cutoff
+                )
+        for j in range(src_pos.shape[0]):
+            dx, dy = x - src_pos[j, 0], y - src_pos[j, 1]
+            ax, ay = _add_agent_force(ax, ay, dx, dy, r, src_radii[j], hdx, hdy, A, B, lam, cutoff)
+        ax, ay = _add_static_forces(ax, ay, x, y, r, obs_c, obs_r, A_obs, B_obs, A_wall, B_wall, hx, hy, walls)
+        _integrate_into(i, ax, ay, pos, vel, dt, v_max, new_pos, new_vel)
 
 
 @numba.njit(cache=True, fastmath=False)
