@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+from operator import attrgetter
 from typing import NamedTuple
 
 import numpy as np
@@ -16,11 +17,20 @@ import numpy as np
 from lrmpc.sim.geometry import integrate_single_integrator
 from lrmpc.sim.humans import OrcaCrowd
 from lrmpc.sim.humans._sf_kernel import (
+    HIT_HUMAN,
+    HIT_OBSTACLE,
+    N_REACHED,
+    POOL_CURSOR,
+    POOL_FILL,
+    REACHED,
+    REDRAW_LEFT,
     accept_points,
-    crowd_step,
-    crowd_step_params,
+    compiled_crowd_step,
+    crowd_header,
+    crowd_world,
     social_force_step,
     within_range,
+    world_parts,
 )
 from lrmpc.sim.layouts import crossing_layout
 from lrmpc.sim.scenario import ScenarioConfig
@@ -66,11 +76,12 @@ def _sampling_geometry(scenario: ScenarioConfig) -> tuple[np.ndarray, ...]:
     return np.array([-hx, -hy]), np.array([2 * hx, 2 * hy]), obs_c, obs_r + c.radius + 0.1
 
 
-def _sample_points(rng, n, scenario: ScenarioConfig, avoid_points, avoid_dist, min_sep, what: str, geometry=None):
+def _sample_points(random, n, scenario: ScenarioConfig, avoid_points, avoid_dist, min_sep, what: str, geometry=None):
     """``n`` uniform points in the arena that keep ``min_sep`` apart, clear of obstacles (by the human
     radius + 0.1 m) and of ``avoid_points`` by ``avoid_dist``. Rejection sampling in batches of
-    uniform draws; candidates are accepted in the order drawn, so the result depends only on ``rng``.
-    ``geometry``: :func:`_sampling_geometry` of ``scenario`` if the caller keeps it."""
+    uniform draws ``random((C, 2))`` (a generator's ``random``); candidates are accepted in the order
+    drawn, so the result depends only on the stream of draws. ``geometry``: :func:`_sampling_geometry`
+    of ``scenario`` if the caller keeps it."""
     low, span, obs_c, obs_thr = _sampling_geometry(scenario) if geometry is None else geometry
     avoid = np.asarray(avoid_points, float).reshape(-1, 2)
     points = np.empty((n, 2))
@@ -79,7 +90,7 @@ def _sample_points(rng, n, scenario: ScenarioConfig, avoid_points, avoid_dist, m
         if k == n:
             return points
         # low + span * U[0, 1): the same numbers as rng.uniform((-hx, -hy), (hx, hy)), without its argument checks
-        u = rng.random((max(16, 4 * (n - k)), 2))
+        u = random((max(16, 4 * (n - k)), 2))
         k = accept_points(
             u, low, span, obs_c, obs_thr, avoid, float(avoid_dist), float(min_sep) ** 2, min_sep > 0, points, k
         )
@@ -88,13 +99,41 @@ def _sample_points(rng, n, scenario: ScenarioConfig, avoid_points, avoid_dist, m
     return points
 
 
+def _state_property(name: str, doc: str) -> property:
+    """A public attribute of :class:`CrowdSim` that the compiled step reads from its buffers: assigning
+    one makes the next :meth:`CrowdSim.step` rebuild them from the attributes. (The moving state,
+    ``robot_position``, ``human_positions`` and ``human_velocities``, are plain attributes: the step
+    sees by their identity whether they are still the arrays it left.)"""
+    private = "_" + name
+
+    def assign(self, value):
+        setattr(self, private, value)  # not through __dict__, which slows every attribute lookup after it
+        self._world, self._slots = None, 0
+
+    return property(attrgetter(private), assign, doc=doc)
+
+
+# Slots per state block of the step (:meth:`CrowdSim._next_block`): the first after a rebuild, the most.
+_FIRST_BLOCK, _MAX_BLOCK = 8, 64
+
+
 class CrowdSim:
     """One episode of a scenario. State is held in arrays (no per-human objects):
 
     ``robot_position``/``robot_velocity`` (2,), ``human_positions``/``human_velocities``/
     ``human_goals`` (N, 2), ``human_radii``/``human_v_pref`` (N,). Use :meth:`observe` for what the
     robot senses and :meth:`step` to advance by ``scenario.dt`` with a commanded robot velocity.
+
+    Every step leaves new arrays in ``robot_position``, ``human_positions`` and ``human_velocities``
+    (the previous ones keep their values). The state may be assigned or changed in place between
+    steps; the step reads it as it then is.
     """
+
+    robot_goal = _state_property("robot_goal", "The robot's goal (2,) m.")
+    human_goals = _state_property("human_goals", "The humans' goals (N, 2) m (NaN: none, a recording moves them).")
+    human_radii = _state_property("human_radii", "The humans' radii (N,) m.")
+    human_v_pref = _state_property("human_v_pref", "The humans' preferred speeds (N,) m/s.")
+    obstacles = _state_property("obstacles", "The static circles (:class:`StaticObstacles`).")
 
     def __init__(self, scenario: ScenarioConfig, *, seed: int = 0, episode: int = 0):
         self.scenario = scenario
@@ -123,7 +162,6 @@ class CrowdSim:
             self.human_velocities = np.zeros((n, 2))
         self.human_radii = np.full(n, c.radius)
         self.human_v_pref = np.full(n, c.v_pref)
-        self.time = 0.0
         self.steps = 0
         self.outcome: str | None = None
         self.collision_kind: str | None = None
@@ -131,13 +169,18 @@ class CrowdSim:
         self._robot_radius_row = np.array([r.radius])
         self._human_tol2 = c.goal_tolerance**2
         self._orca = None
-        # the compiled step's inputs that stay fixed for the episode (see _sf_kernel.crowd_step)
-        self._step_params = crowd_step_params(scenario)
-        self._step_mode = 2 if c.model in ("orca", "replay") else int(bool(c.aware))
-        self._redraw_buf = np.empty(n, np.int64)
         self._max_steps = scenario.max_steps
         self._geometry = _sampling_geometry(scenario)
         self._robot_v_max = r.v_max
+        # the compiled step's buffers (see _sf_kernel.crowd_step), built by _rebuild at the first step:
+        # the world vector, the block of state slots and its views, the goal-redraw pool and its counters
+        self._moved_by_model = c.model in ("orca", "replay")
+        mode = 2 if self._moved_by_model else int(bool(c.aware))
+        self._header = crowd_header(scenario, mode, len(self._geometry[3]), self._geometry[0], self._geometry[1])
+        self._world = self._block = None
+        self._slot = self._slots = 0
+        self._counters = np.zeros(3)  # the goal pool's cursor and fill, the humans at their goals
+        self._pool = np.empty((max(512, 4 * n + 16), 2))
         if c.model == "orca":
             self._orca = OrcaCrowd(
                 c.orca,
@@ -161,8 +204,8 @@ class CrowdSim:
             except ValueError as exc:
                 raise SimulationError(f"scenario {s.name!r}: {exc}") from exc
         anchors = np.stack([self.robot_position, self.robot_goal])
-        starts = _sample_points(layout_rng, n, s, anchors, c.clearance, 2 * c.radius + 0.1, "start")
-        return starts, _sample_points(layout_rng, n, s, anchors, c.clearance, 2 * c.radius + 0.1, "goal")
+        starts = _sample_points(layout_rng.random, n, s, anchors, c.clearance, 2 * c.radius + 0.1, "start")
+        return starts, _sample_points(layout_rng.random, n, s, anchors, c.clearance, 2 * c.radius + 0.1, "goal")
 
     def _init_replay(self, scenario: ScenarioConfig, layout_rng) -> ScenarioConfig:
         """Draw the replay episode and make ``self.scenario`` the episode's own (its robot start,
@@ -183,6 +226,11 @@ class CrowdSim:
         self._replay = ReplayCrowd(self.scenario, ep, rec)
         return self.scenario
 
+    @property
+    def time(self) -> float:
+        """Simulated time s: ``steps * dt``."""
+        return self.steps * self.dt
+
     # ------------------------------------------------------------------ sensing
     @property
     def n_humans(self) -> int:
@@ -198,12 +246,12 @@ class CrowdSim:
         r = self.scenario.robot
         vis = np.flatnonzero(self.visible_mask())
         # fancy indexing copies: the planner's arrays are its own
-        humans = HumanArrays(self.human_positions[vis], self.human_velocities[vis], self.human_radii[vis], vis)
+        humans = HumanArrays(self.human_positions[vis], self.human_velocities[vis], self._human_radii[vis], vis)
         robot = RobotState(
-            self.robot_position.copy(), self.robot_velocity.copy(), r.radius, r.v_max, self.robot_goal.copy()
+            self.robot_position.copy(), self.robot_velocity.copy(), r.radius, r.v_max, self._robot_goal.copy()
         )
         bounds = self.scenario.bounds if self.scenario.walls else None
-        return Observation(self.time, robot, humans, self.obstacles, self.dt, r.sensing_range, bounds)
+        return Observation(self.time, robot, humans, self._obstacles, self.dt, r.sensing_range, bounds)
 
     def clone(self) -> CrowdSim:
         """An independent copy of the whole state (arrays and random streams): stepping it never
@@ -213,6 +261,13 @@ class CrowdSim:
         if self._orca is not None:
             raise SimulationError("clone() needs a social-force crowd; the ORCA (RVO2) crowd state cannot be copied")
         return copy.deepcopy(self)
+
+    def __getstate__(self) -> dict:
+        """Copies and pickles leave out the compiled step's world and state block (views of which the
+        state attributes are): the copy rebuilds them from its own attributes at its first step."""
+        state = self.__dict__.copy()
+        state.update(_world=None, _block=None, _views=None, _kernel=None, _slot=0, _slots=0)
+        return state
 
     def true_future(self, steps: int) -> tuple[np.ndarray, np.ndarray]:
         """PRIVILEGED (the oracle bound only; the episode runner calls it, planners never do): the
@@ -299,8 +354,73 @@ class CrowdSim:
         (none with ``crowd.at_goal: stay``: they keep their goals)."""
         if len(reached) and self.scenario.crowd.at_goal == "redraw":
             self.human_goals[reached] = _sample_points(
-                self._goal_rng, len(reached), self.scenario, self._no_sources[0], 0.0, 0.0, "goal", self._geometry
+                self._goal_uniforms, len(reached), self.scenario, self._no_sources[0], 0.0, 0.0, "goal", self._geometry
             )
+
+    def _goal_uniforms(self, shape: tuple[int, int]) -> np.ndarray:
+        """The next ``shape = (C, 2)`` uniform draws of the goal-redraw stream: first what is left of the
+        pool the compiled step draws from, then the generator's next ones; an emptied pool is filled
+        again with the draws that follow, so the stream is the generator's, in order."""
+        counters, pool = self._counters, self._pool
+        cursor, fill = int(counters[POOL_CURSOR]), int(counters[POOL_FILL])
+        take = min(shape[0], fill - cursor)
+        u = np.empty(shape)
+        u[:take] = pool[cursor : cursor + take]
+        counters[POOL_CURSOR] = cursor + take
+        if take < shape[0]:
+            u[take:] = self._goal_rng.random((shape[0] - take, 2))
+            self._goal_rng.random(out=pool)
+            counters[POOL_CURSOR], counters[POOL_FILL] = 0, len(pool)
+        return u
+
+    def _rebuild(self) -> None:
+        """The compiled step's world vector from the state attributes (which then view it, except the
+        moving state, copied into a new block), after construction, a copy or an assignment."""
+        q = np.asarray(self.human_positions, float)
+        n = len(q)
+        for name, value, shape in (
+            ("human_positions", q, (n, 2)),
+            ("human_velocities", self.human_velocities, (n, 2)),
+            ("human_goals", self._human_goals, (n, 2)),
+            ("human_radii", self._human_radii, (n,)),
+            ("human_v_pref", self._human_v_pref, (n,)),
+            ("robot_position", self.robot_position, (2,)),
+            ("robot_goal", self._robot_goal, (2,)),
+        ):
+            if np.shape(value) != shape:
+                raise ValueError(f"CrowdSim.{name} must have shape {shape} for {n} humans, got {np.shape(value)}")
+        o, g = self._obstacles, self._geometry
+        parts = (self._robot_goal, self._human_radii, self._human_v_pref, self._human_goals, o.centers, o.radii)
+        world = crowd_world(self._header, *parts, g[2], g[3], self._counters, self._pool)
+        robot_goal, radii, v_pref, goals, *_, counters, reached, pool = world_parts(world, n)
+        self._robot_goal, self._human_radii, self._human_v_pref, self._human_goals = robot_goal, radii, v_pref, goals
+        self._counters, self._reached, self._pool, self._world = counters, reached, pool, world
+        self._kernel = compiled_crowd_step()  # the buffers are the types it is compiled for
+        self._slots = 0
+        self._next_block(np.concatenate([q, np.asarray(self.human_velocities, float), [self.robot_position]]))
+
+    def _prepare(self) -> int:
+        """Before a step that cannot write the next slot of the current block: a new block when it is
+        full, or the buffers rebuilt from the attributes after an assignment. Returns the slot to write."""
+        k = self._slot
+        if self._world is not None and k:
+            q, w, p = self._views[k - 1]
+            if q is self.human_positions and w is self.human_velocities and p is self.robot_position:
+                self._next_block(self._block[k - 1])
+                return 1
+        self._rebuild()
+        return 1
+
+    def _next_block(self, state: np.ndarray) -> None:
+        """A new block of state slots with ``state`` ``(2 N + 1, 2)`` (positions, velocities, the robot's
+        position) in its slot 0, and the views each step leaves in the state attributes; blocks double
+        in size up to ``_MAX_BLOCK`` slots."""
+        size = min(_MAX_BLOCK, 2 * self._slots) if self._slots else _FIRST_BLOCK
+        n = (len(state) - 1) // 2
+        block = np.empty((size, 2 * n + 1, 2))
+        block[0] = state
+        self._block, self._slot, self._slots = block, 1, size
+        self._views = list(zip(list(block[:, :n]), list(block[:, n : 2 * n]), list(block[:, 2 * n])))
 
     def step(self, velocity) -> StepResult:
         """Advance robot and crowd by ``dt`` with the commanded robot velocity ``(2,)`` m/s.
@@ -311,50 +431,45 @@ class CrowdSim:
         """
         if self.outcome is not None:
             raise SimulationError(f"episode already ended ({self.outcome}); create a new CrowdSim")
-        v = np.asarray(velocity, dtype=float)
-        if v.shape != (2,):
-            raise ValueError(f"robot action must be a velocity of shape (2,), got shape {v.shape}")
-        vx, vy = v.tolist()
-        if not (math.isfinite(vx) and math.isfinite(vy)):
-            raise ValueError(f"robot action must be finite, got {v.tolist()}")
-        v_max = self._robot_v_max
-        speed = math.hypot(vx, vy)
-        if speed > v_max:
-            v = v * (v_max / speed)
-        n = len(self.human_positions)
-        # one fresh array per step holds the new state (views below): the kernel writes it in place
-        out = np.empty((2 * n + 1, 2))
-        q1, human_vel, p1 = out[:n], out[n : 2 * n], out[2 * n]
-        if self._step_mode == 2:  # replay or ORCA: the crowd model moves the humans, the kernel checks contacts
-            q1[...], human_vel[...] = self._human_step()
-        if len(self._redraw_buf) < n:
-            self._redraw_buf = np.empty(n, np.int64)
-        min_h, hit_human, hit_obs, reached, m = crowd_step(
-            self.robot_position,
-            v,
-            self._step_params,
-            self.human_positions,
-            self.human_velocities,
-            self.human_radii,
-            self.human_goals,
-            self.human_v_pref,
-            self.obstacles.centers,
-            self.obstacles.radii,
-            self.robot_goal,
-            self._step_mode,
-            out,
-            self._redraw_buf,
-        )
-        self.robot_position, self.robot_velocity = p1, v
-        self.human_positions, self.human_velocities = q1, human_vel
-        if m:
-            self._redraw_goals(self._redraw_buf[:m])
-        self.steps += 1
-        self.time = self.steps * self.dt
-        if hit_human or hit_obs:
-            self.outcome, self.collision_kind = "collision", "human" if hit_human else "obstacle"
-        elif reached:
+        v = np.asarray(velocity, float)
+        try:  # any other shape fails to unpack or to give numbers
+            vx, vy = v.tolist()
+            speed = math.hypot(vx, vy)
+        except (TypeError, ValueError):
+            raise ValueError(f"robot action must be a velocity of shape (2,), got shape {v.shape}") from None
+        if not speed <= self._robot_v_max:  # beyond the limit, or not a number
+            if not (math.isfinite(vx) and math.isfinite(vy)):
+                raise ValueError(f"robot action must be finite, got {v.tolist()}")
+            v = v * (self._robot_v_max / speed)
+            vx, vy = v.tolist()
+        k = self._slot
+        if k >= self._slots:
+            k = self._prepare()
+        else:  # the moving state is still the arrays the last step left (assigned ones: rebuild)
+            q, w, p = self._views[k - 1]
+            if q is not self.human_positions or w is not self.human_velocities or p is not self.robot_position:
+                k = self._prepare()
+        if self._moved_by_model:  # replay or ORCA: the crowd model moves the humans, the kernel checks contacts
+            n = len(self.human_positions)
+            self._block[k, :n], self._block[k, n : 2 * n] = self._human_step()
+        min_h, status = self._kernel(self._block, k, vx, vy, self._world)
+        self.human_positions, self.human_velocities, self.robot_position = self._views[k]
+        self.robot_velocity = v
+        self._slot = k + 1
+        self.steps = steps = self.steps + 1
+        if status:
+            self._settle(status)
+        elif steps >= self._max_steps:
+            self.outcome = "timeout"
+        return _new_tuple(StepResult, (self.outcome, self.collision_kind, min_h))  # StepResult(...) without its wrapper
+
+    def _settle(self, status: int) -> None:
+        """What a step's ``status`` bits (:func:`crowd_step`) mean: goals left to redraw here, the outcome."""
+        if status & REDRAW_LEFT:
+            self._redraw_goals(self._reached[: int(self._counters[N_REACHED])].astype(np.int64))
+        if status & (HIT_HUMAN | HIT_OBSTACLE):
+            self.outcome, self.collision_kind = "collision", "human" if status & HIT_HUMAN else "obstacle"
+        elif status & REACHED:
             self.outcome = "success"
         elif self.steps >= self._max_steps:
             self.outcome = "timeout"
-        return _new_tuple(StepResult, (self.outcome, self.collision_kind, min_h))  # StepResult(...) without its wrapper

@@ -3,14 +3,14 @@
 It computes exactly the same accelerations as the readable numpy reference
 :func:`lrmpc.sim.humans.social_force.social_force_accelerations` (a test checks they agree to
 1e-12), then integrates the velocity, clips it to ``v_max`` and integrates the position, in O(N^2)
-compiled loops. :func:`crowd_step` is the simulator's whole step (robot, humans, contacts) in one
-call that writes into arrays the caller allocates: a compiled function that returns a new array
-pays for building a Python array object per result, which costs more than the arithmetic at a
-few humans.
+compiled loops. :func:`crowd_step` is the simulator's whole step (robot, humans, contacts, goal
+redraws) in one call over four arrays the caller keeps: the step's cost at a few humans is mostly
+the crossing into compiled code, which grows with every argument and every array built for a result.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
@@ -268,75 +268,156 @@ def step_contacts(
     return min_h, hit_human, hit_obstacle, reached, redraw[:m]
 
 
-# Layout of the ``params`` row of :func:`crowd_step` (see :func:`crowd_step_params`).
-N_PARAMS = 16
+# The ``world`` vector of :func:`crowd_step`: a header of scalars, then the episode's arrays.
+(W_V_MAX, W_DT, W_TAU, W_A, W_B, W_LAM, W_A_OBS, W_B_OBS, W_A_WALL, W_B_WALL, W_CUTOFF, W_HX, W_HY,
+ W_ROBOT_RADIUS, W_GOAL_TOL, W_HUMAN_TOL2, W_WALLS, W_MODE, W_REDRAW, W_LOW_X, W_LOW_Y, W_SPAN_X, W_SPAN_Y,
+ W_N_OBSTACLES, W_N_SAMPLING) = range(25)  # fmt: skip
+N_HEADER = 25
+# Status bits returned by :func:`crowd_step`.
+HIT_HUMAN, HIT_OBSTACLE, REACHED, REDRAW_LEFT = 1, 2, 4, 8
+# The counters in ``world`` (:func:`crowd_world`): the goal pool's cursor and fill (uniform pairs) and the
+# number of humans that reached their goals in the last step.
+POOL_CURSOR, POOL_FILL, N_REACHED = 0, 1, 2
 
 
-def crowd_step_params(scenario) -> np.ndarray:
-    """The scalars of :func:`crowd_step` for ``scenario`` as one ``(N_PARAMS,)`` float64 row:
-    ``[v_max, dt, tau, A, B, lam, A_obs, B_obs, A_wall, B_wall, cutoff, hx, hy, robot_radius,
-    goal_tolerance, human_tol2, walls]`` (the crowd's speed limit m/s, the step s, the social-force
-    parameters, the arena's half extents m, the robot's radius and goal tolerance m, the humans'
-    squared goal tolerance m^2, 1 when the arena has walls that repel the humans, else 0)."""
+def crowd_header(scenario, mode: int, sampling_count: int, low, span) -> np.ndarray:
+    """The header ``(N_HEADER,)`` of :func:`crowd_step`'s ``world`` for ``scenario``: the crowd's speed
+    limit m/s, the step s, the social-force parameters, the arena's half extents m, the robot's radius
+    and goal tolerance m, the humans' squared goal tolerance m^2, walls (1: the walls repel the humans),
+    ``mode`` (0: social force unaware of the robot, 1: aware, 2: another model moves the humans),
+    redraw (1: humans at their goals draw new ones), the goal-sampling box ``low + span * U[0, 1)^2``
+    m and the numbers of obstacles and of goal-sampling circles (filled in by :func:`crowd_world`)."""
     c, sf, r = scenario.crowd, scenario.crowd.social_force, scenario.robot
     row = [c.v_max, scenario.dt, sf.tau, sf.A, sf.B, sf.lam, sf.A_obs, sf.B_obs, sf.A_wall, sf.B_wall, sf.cutoff]
     row += [scenario.arena_size[0] / 2, scenario.arena_size[1] / 2, r.radius, r.goal_tolerance, c.goal_tolerance**2]
-    row += [1.0 if scenario.walls else 0.0]
+    row += [1.0 if scenario.walls else 0.0, float(mode), 1.0 if c.at_goal == "redraw" else 0.0]
+    row += [low[0], low[1], span[0], span[1], 0.0, float(sampling_count)]
     return np.array(row, float)
 
 
-@numba.njit(cache=True, fastmath=False)
-def crowd_step(p0, v, params, pos, vel, radii, goals, v_pref, obs_c, obs_r, robot_goal, mode, out, redraw):
-    """One whole simulator step in a single compiled call, writing into one preallocated array.
+def crowd_world(header, robot_goal, radii, v_pref, goals, obs_c, obs_r, sampling_c, sampling_thr, counters, pool):
+    """One float64 vector holding what :func:`crowd_step` reads and writes besides the moving state, in
+    this order: ``header`` (:func:`crowd_header`), the robot's goal ``(2,)``, the humans' radii and
+    preferred speeds ``(N,)`` and goals ``(N, 2)``, the obstacles ``(K, 2)``/``(K,)``, the goal-sampling
+    circles (centres ``(G, 2)`` and the distances ``(G,)`` a new goal keeps from them), the
+    ``counters`` ``(3,)`` (``POOL_CURSOR``, ``POOL_FILL``, ``N_REACHED``), room for the indices ``(N,)``
+    of the humans that reached their goals, and the pool of uniform pairs ``(P, 2)`` the goal redraws
+    draw from. :func:`world_parts` gives the parts back as views."""
+    head = np.array(header, float)
+    head[W_N_OBSTACLES] = len(obs_r)
+    parts = (head, robot_goal, radii, v_pref, goals, obs_c, obs_r, sampling_c, sampling_thr, counters)
+    parts += (np.zeros(len(radii)), pool)
+    return np.concatenate([np.asarray(a, float).reshape(-1) for a in parts])
 
-    ``out`` ``(2 N + 1, 2)``: rows ``0..N-1`` the humans' new positions, ``N..2N-1`` their new
-    velocities, ``2N`` the robot's new position ``p1 = p0 + dt v`` (``(2,)`` m, m/s; the single
-    integrator of :func:`lrmpc.sim.geometry.integrate_single_integrator`). ``mode`` 0: the humans
-    ``pos``/``vel`` ``(N, 2)`` take the step of :func:`social_force_step` (unaware of the robot);
-    1: the same with the robot at ``p0`` as an extra repelling agent (aware humans); 2: the first
-    ``2 N`` rows already hold the humans' next state (a replay or ORCA crowd) and are only read.
-    Then the checks of :func:`step_contacts`, with the redraw indices written into ``redraw``
-    ``(>= N,)``. ``params``: :func:`crowd_step_params`. Returns ``(min_h, hit_human, hit_obstacle,
-    reached, m)``, ``redraw[:m]`` the humans that draw a new goal."""
-    n = pos.shape[0]
-    new_pos, new_vel, p1 = out[:n], out[n : 2 * n], out[2 * n]
-    dt = params[1]
-    p1[0] = p0[0] + dt * v[0]
-    p1[1] = p0[1] + dt * v[1]
-    if mode != 2:
-        m_src = 1 if mode == 1 else 0  # the robot, or no extra agent (views, nothing allocated)
-        src_pos = p0.reshape(1, 2)[:m_src]
-        src_radii = params[13 : 13 + m_src]
-        social_force_into(
-            pos,
-            vel,
-            radii,
-            goals,
-            v_pref,
-            params[0],
-            dt,
-            params[2],
-            params[3],
-            params[4],
-            params[5],
-            params[6],
-            params[7],
-            params[8],
-            params[9],
-            params[10],
-            src_pos,
-            src_radii,
-            obs_c,
-            obs_r,
-            params[11],
-            params[12],
-            params[16] != 0.0,
-            new_pos,
-            new_vel,
+
+@numba.njit(cache=True)
+def world_parts(world, n):
+    """The views ``(robot_goal, radii, v_pref, goals, obs_c, obs_r, sampling_c, sampling_thr, counters,
+    reached, pool)`` of a :func:`crowd_world` vector for ``n`` humans."""
+    k, g = int(world[W_N_OBSTACLES]), int(world[W_N_SAMPLING])
+    o = N_HEADER
+    robot_goal, o = world[o : o + 2], o + 2
+    radii, v_pref, o = world[o : o + n], world[o + n : o + 2 * n], o + 2 * n
+    goals, o = world[o : o + 2 * n].reshape((n, 2)), o + 2 * n
+    obs_c, obs_r, o = world[o : o + 2 * k].reshape((k, 2)), world[o + 2 * k : o + 3 * k], o + 3 * k
+    sampling_c, sampling_thr, o = world[o : o + 2 * g].reshape((g, 2)), world[o + 2 * g : o + 3 * g], o + 3 * g
+    counters, reached, o = world[o : o + 3], world[o + 3 : o + 3 + n], o + 3 + n
+    pool = world[o:].reshape((-1, 2))
+    return robot_goal, radii, v_pref, goals, obs_c, obs_r, sampling_c, sampling_thr, counters, reached, pool
+
+
+@numba.njit(cache=True)
+def redraw_from_pool(world, goals, ids, m, counters, pool, sampling_c, sampling_thr):
+    """New goals for the ``m`` humans ``ids[:m]`` from the pool of uniform pairs ``pool[cursor:fill]``
+    (``counters``, :func:`crowd_world`), drawn as the simulator's sampler draws them from its generator:
+    batches of ``max(16, 4 (m - accepted))`` candidates ``low + span * u`` accepted in order when clear
+    of every goal-sampling circle, at most 200 batches. Returns False, changing nothing, when the pool
+    runs out first (or 200 batches do not suffice): the caller then draws from the generator itself."""
+    low = world[W_LOW_X : W_LOW_Y + 1]
+    span = world[W_SPAN_X : W_SPAN_Y + 1]
+    points = np.empty((m, 2))
+    cursor, fill, k = int(counters[POOL_CURSOR]), int(counters[POOL_FILL]), 0
+    for _ in range(200):
+        if k == m:
+            break
+        b = max(16, 4 * (m - k))
+        if fill - cursor < b:
+            return False
+        k = accept_points(
+            pool[cursor : cursor + b],
+            low,
+            span,
+            sampling_c,
+            sampling_thr,
+            sampling_c[:0],
+            0.0,
+            0.0,
+            False,
+            points,
+            k,
         )
-    return contacts_into(
-        p0, p1, pos, new_pos, radii, params[13], obs_c, obs_r, robot_goal, params[14], goals, params[15], redraw
+        cursor += b
+    if k < m:
+        return False
+    for j in range(m):
+        goals[int(ids[j]), 0] = points[j, 0]
+        goals[int(ids[j]), 1] = points[j, 1]
+    counters[POOL_CURSOR] = cursor
+    return True
+
+
+@numba.njit(cache=True, fastmath=False)
+def crowd_step(block, k, vx, vy, world):
+    """One whole simulator step in a single compiled call: slot ``k - 1`` of ``block`` to slot ``k``.
+
+    ``block`` ``(S, 2 N + 1, 2)``: in each slot rows ``0..N-1`` the humans' positions, ``N..2N-1``
+    their velocities, ``2N`` the robot's position. The robot moves by ``dt (vx, vy)`` (m/s; the single
+    integrator of :func:`lrmpc.sim.geometry.integrate_single_integrator`). By ``world``'s mode
+    (:func:`crowd_header`) the humans take the step of :func:`social_force_step` (0: unaware of the
+    robot; 1: with the robot at its old position as an extra repelling agent), or (2) slot ``k``
+    already holds their next state from another crowd model and is only read. Then the checks of
+    :func:`step_contacts` and, for the humans within their goal tolerance (their number and indices
+    written to ``world``, :func:`crowd_world`), new goals from ``world``'s uniform pool by
+    :func:`redraw_from_pool`. Returns ``(min_h, status)``: the smallest robot-human centre distance
+    during the step (inf without humans) and the bits ``HIT_HUMAN``, ``HIT_OBSTACLE``, ``REACHED``
+    (the robot's goal) and ``REDRAW_LEFT`` (the goals were not redrawn: the caller draws them)."""
+    n = (block.shape[1] - 1) // 2
+    pos, vel, p0 = block[k - 1, :n], block[k - 1, n : 2 * n], block[k - 1, 2 * n]
+    new_pos, new_vel, p1 = block[k, :n], block[k, n : 2 * n], block[k, 2 * n]
+    robot_goal, radii, v_pref, goals, obs_c, obs_r, sampling_c, sampling_thr, counters, ids, pool = world_parts(
+        world, n
     )
+    dt = world[W_DT]
+    p1[0] = p0[0] + dt * vx
+    p1[1] = p0[1] + dt * vy
+    mode = world[W_MODE]
+    if mode != 2.0:
+        m_src = 1 if mode == 1.0 else 0  # the robot, or no extra agent (views, nothing allocated)
+        src_pos, src_radii = p0.reshape((1, 2))[:m_src], world[W_ROBOT_RADIUS : W_ROBOT_RADIUS + m_src]
+        social_force_into(
+            pos, vel, radii, goals, v_pref, world[W_V_MAX], dt, world[W_TAU], world[W_A], world[W_B], world[W_LAM],
+            world[W_A_OBS], world[W_B_OBS], world[W_A_WALL], world[W_B_WALL], world[W_CUTOFF], src_pos, src_radii,
+            obs_c, obs_r, world[W_HX], world[W_HY], world[W_WALLS] != 0.0, new_pos, new_vel,
+        )  # fmt: skip
+    min_h, hit_human, hit_obs, reached, m = contacts_into(
+        p0, p1, pos, new_pos, radii, world[W_ROBOT_RADIUS], obs_c, obs_r, robot_goal, world[W_GOAL_TOL], goals,
+        world[W_HUMAN_TOL2], ids,
+    )  # fmt: skip
+    counters[N_REACHED] = m
+    status = HIT_HUMAN * hit_human + HIT_OBSTACLE * hit_obs + REACHED * reached
+    if m and world[W_REDRAW] != 0.0:
+        if not redraw_from_pool(world, goals, ids, m, counters, pool, sampling_c, sampling_thr):
+            status += REDRAW_LEFT
+    return min_h, status
+
+
+@functools.cache
+def compiled_crowd_step():
+    """:func:`crowd_step`'s machine code (compiled, or loaded from the cache, once) as a function that
+    skips numba's per-call dispatch on the argument types: call it only with a C-contiguous float64
+    ``block`` of ndim 3, an int ``k``, float ``vx``, ``vy`` and a C-contiguous float64 ``world``."""
+    f64 = numba.types.float64
+    return crowd_step.compile((f64[:, :, ::1], numba.types.int64, f64, f64, f64[::1]))
 
 
 @numba.njit(cache=True)
