@@ -83,7 +83,7 @@ def _integrate_into(i, ax, ay, pos, vel, dt, v_max, new_pos, new_vel):
     new_pos[i, 1] = pos[i, 1] + dt * vy
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, inline="always")
 def social_force_into(
     pos,
     vel,
@@ -310,7 +310,7 @@ def crowd_world(header, robot_goal, radii, v_pref, goals, obs_c, obs_r, sampling
     return np.concatenate([np.asarray(a, float).reshape(-1) for a in parts])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def world_parts(world, n):
     """The views ``(robot_goal, radii, v_pref, goals, obs_c, obs_r, sampling_c, sampling_thr, counters,
     reached, pool)`` of a :func:`crowd_world` vector for ``n`` humans."""
