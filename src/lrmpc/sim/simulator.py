@@ -55,6 +55,7 @@ class StepResult(NamedTuple):
 
 
 _new_tuple = tuple.__new__
+_asarray, _FLOAT = np.asarray, np.dtype(float)
 
 
 def episode_rngs(seed: int, episode: int) -> tuple[np.random.Generator, ...]:
@@ -431,7 +432,7 @@ class CrowdSim:
         """
         if self.outcome is not None:
             raise SimulationError(f"episode already ended ({self.outcome}); create a new CrowdSim")
-        v = np.asarray(velocity, float)
+        v = velocity if type(velocity) is np.ndarray and velocity.dtype is _FLOAT else _asarray(velocity, _FLOAT)
         try:  # any other shape fails to unpack or to give numbers
             vx, vy = v.tolist()
             speed = math.hypot(vx, vy)
