@@ -4,8 +4,9 @@ It computes exactly the same accelerations as the readable numpy reference
 :func:`lrmpc.sim.humans.social_force.social_force_accelerations` (a test checks they agree to
 1e-12), then integrates the velocity, clips it to ``v_max`` and integrates the position, in O(N^2)
 compiled loops. :func:`crowd_step` is the simulator's whole step (robot, humans, contacts, goal
-redraws) in one call over four arrays the caller keeps: the step's cost at a few humans is mostly
-the crossing into compiled code, which grows with every argument and every array built for a result.
+redraws) in one call over two arrays the caller keeps (:func:`compiled_crowd_step` calls it without
+numba's dispatch on types): at a few humans a step's cost is mostly the crossing into compiled code,
+which grows with every argument and every array built for a result.
 """
 
 from __future__ import annotations
