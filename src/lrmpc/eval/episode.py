@@ -5,10 +5,10 @@ Each step: ``obs = sim.observe()``; the observation faults of the run (``faults`
 (:mod:`lrmpc.planning.guard`, on by default: this is the one place the benchmark applies it) decides;
 the simulator steps with the true state.
 
-The privileged channel: ``oracle`` (a planner with ``observe_outcomes``, :mod:`lrmpc.planning.oracle`)
-is given, before each decision, a function that labels its candidates from the simulator's state
-(:func:`~lrmpc.planning.oracle.outcome_labeller`); a planner with ``observe_future`` (the research
-oracles ``oracle-hr-mpc`` and ``oracle-outcome``) is given the humans' true future
+The privileged channel (:mod:`lrmpc.planning.oracle`): before each decision, a planner with
+``observe_outcomes`` (``oracle``) is given a function that labels its candidates from the
+simulator's state (:func:`~lrmpc.planning.oracle.outcome_labeller`), and a planner with
+``observe_future`` (every oracle, unless its ``needs_future`` is False) the humans' true future
 (:meth:`~lrmpc.sim.simulator.CrowdSim.true_future` over its ``future_steps``). Nothing else ever
 is, and its trace and record say ``privileged``.
 """
