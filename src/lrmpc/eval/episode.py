@@ -121,7 +121,12 @@ def _privileged_feed(planner, sim: CrowdSim, seed: int, episode: int):
         feeds.append(future)
     if not feeds:
         return None
-    return lambda: [feed() for feed in feeds]
+
+    def feed_all():
+        for feed in feeds:
+            feed()
+
+    return feed_all
 
 
 def run_episode(

@@ -244,13 +244,20 @@ class LabelOraclePlanner(TrueFutureMPC, RiskMPCPlanner):
         """Why ``oracle`` with ``config`` (its resolved config as a mapping) cannot run in ``scenario`` (one line), or None: its
         rollouts copy the crowd, which a crowd of ORCA agents or a reactive recording does not allow
         (with ``label_future="constant-velocity"`` it rolls out against the sensed humans instead)."""
-        from lrmpc.sim.batch import unsupported_crowd
-
-        return None if config.get("label_future") == "constant-velocity" else unsupported_crowd(scenario)
+        return unlabelled_world(scenario, predicted=config.get("label_future") == "constant-velocity")
 
     def observe_outcomes(self, labeller: OutcomeLabeller) -> None:
         """PRIVILEGED channel: the outcome labeller of the next decision (the runner calls it)."""
         self.risk_model.labeller = labeller
+
+
+def unlabelled_world(scenario, predicted: bool) -> str | None:
+    """Why the outcome labels cannot be rolled out in ``scenario`` (one line), or None: they copy the
+    crowd (:func:`lrmpc.sim.batch.unsupported_crowd`) unless ``predicted`` (against the sensed
+    humans at constant velocity, which needs no copy)."""
+    from lrmpc.sim.batch import unsupported_crowd
+
+    return None if predicted else unsupported_crowd(scenario)
 
 
 def outcome_labeller(sim, seed: int, episode: int, predicted: bool = False) -> OutcomeLabeller:
@@ -262,7 +269,6 @@ def outcome_labeller(sim, seed: int, episode: int, predicted: bool = False) -> O
     instead of the crowd. ``predicted``: the planner will always give them; otherwise a crowd the
     rollouts cannot copy (ORCA, a reactive recording) raises :class:`ValueError` here."""
     from lrmpc.planning.mpc.controller import constant_velocity
-    from lrmpc.sim.batch import unsupported_crowd
 
     recorded = sim.scenario.crowd.model == "replay"
     rng = np.random.default_rng(np.random.SeedSequence([seed, episode, 2]))
@@ -281,7 +287,7 @@ def outcome_labeller(sim, seed: int, episode: int, predicted: bool = False) -> O
             sim, candidates, guide_point, cfg, RolloutScore(), COLLISION_LABEL, rng, mpc=mpc, future=future
         )
 
-    why = None if predicted else unsupported_crowd(sim.scenario)
+    why = unlabelled_world(sim.scenario, predicted)
     if why is not None:
         raise ValueError(f"oracle {why}")
 
