@@ -5,12 +5,12 @@
     .venv/bin/python benchmarks/obstacle_dawdling.py figure runs/obstacles/probe.json \\
         [--compare runs/obstacles/probe-new.json] --png docs/studies/obstacle-dawdling.png
 
-``probe`` drives ``lr-mpc-outcome`` (with ``--checkpoint``: that PENN instead of the shipped one)
+``probe`` drives ``lr-mpc`` (with ``--checkpoint``: that PENN instead of the shipped one)
 through the episodes. At every decision (PRIVILEGED, a study only: it reads the simulator's state)
 it records, for each of the planner's candidates: the PENN's mixture mean and worst-case CVaR; the
 same with the static obstacles left out of the features (the scene otherwise unchanged); and the
-true outcome labels of :mod:`lrmpc.planning.outcome_labels` (the collection's defaults: mean,
-spread, collision share) rolled out from the simulator's exact state. ``figure`` bins the decisions
+true outcome labels of :mod:`lrmpc.planning.outcome_labels` (the flagship recipe's: mean,
+spread, collision share; rollouts that keep off the obstacles) rolled out from the simulator's exact state. ``figure`` bins the decisions
 by the robot's surface distance to the nearest obstacle and plots, per bin, the share of the
 candidates that pass the aleatoric filter (worst-case CVaR at ``eps`` <= ``mu_bar``) by the PENN,
 by the PENN with the obstacles hidden and by the true labels (``label + k(eps) * spread``), the
@@ -36,8 +36,9 @@ BINS = ((0.0, 1.5), (1.5, 3.0), (3.0, 5.0), (5.0, np.inf))
 
 
 def probe(scenario: str, seed: int, episodes: list[int], checkpoint: str | None) -> list[dict]:
-    """One record per decision of ``lr-mpc-outcome`` in the episodes (module docstring)."""
+    """One record per decision of ``lr-mpc`` in the episodes (module docstring)."""
     from lrmpc.learning.features import candidate_features
+    from lrmpc.pipelines.flagship import FlagshipRecipe
     from lrmpc.planning.mpc.config import MPCConfig
     from lrmpc.planning.outcome_labels import COLLISION_LABEL, OutcomeConfig, RolloutScore, outcome_labels
     from lrmpc.planning.registry import make_planner
@@ -48,11 +49,12 @@ def probe(scenario: str, seed: int, episodes: list[int], checkpoint: str | None)
 
     out = []
     for ep in episodes:
-        planner = make_planner("lr-mpc-outcome", **({} if checkpoint is None else {"checkpoint": checkpoint}))
+        planner = make_planner("lr-mpc", **({} if checkpoint is None else {"checkpoint": checkpoint}))
         sim = CrowdSim(load_scenario(scenario), seed=seed, episode=ep)
         planner.reset(seed=int(np.random.SeedSequence([seed, ep, 1]).generate_state(1)[0]))
         rng = np.random.default_rng([seed, ep, 2])
         risk, mpc, empty = planner.risk_model, MPCConfig(), StaticObstacles()
+        labels = OutcomeConfig(avoid_obstacles=FlagshipRecipe.avoid_obstacles)  # the flagship's labels
         centres, radii = sim.obstacles.centers, sim.obstacles.radii
         while sim.outcome is None:
             obs = sim.observe()
@@ -62,7 +64,7 @@ def probe(scenario: str, seed: int, episodes: list[int], checkpoint: str | None)
                 sim.step(action.velocity)
                 continue
             cands, guide = e["candidates"], e["guide_waypoint"]
-            y, s, pc = outcome_labels(sim, cands, guide, OutcomeConfig(), RolloutScore(), COLLISION_LABEL, rng, mpc=mpc)
+            y, s, pc = outcome_labels(sim, cands, guide, labels, RolloutScore(), COLLISION_LABEL, rng, mpc=mpc)
             hidden = dataclasses.replace(obs, obstacles=empty)
             f0 = candidate_features(hidden, cands, guide, risk.k_humans, risk.trained_range, risk.feature_version)
             m0, v0 = risk.penn.predict(f0)
@@ -156,7 +158,7 @@ def figure(records: list[dict], png: str, compare: list[dict] | None = None, tit
     ax[1].set_ylim(0, 1)
     ax[1].set_xlabel("robot's surface distance to the nearest obstacle")
     ax[1].legend(fontsize=8)
-    fig.suptitle(title or "lr-mpc-outcome near a static obstacle: the PENN rejects what the labels accept")
+    fig.suptitle(title or "lr-mpc near a static obstacle: the PENN rejects what the labels accept")
     fig.tight_layout()
     fig.savefig(png, dpi=110)
 

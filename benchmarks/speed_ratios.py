@@ -369,13 +369,13 @@ def lr_rows(args):
     hr, lr = _sibling("hr_mpc_latency"), _sibling("lr_mpc_latency")
     driver = HRMPCPlanner()
     seqs = [[lr._near_goal(o, 15.0) for o in hr.record(30, args.steps, 3000 + i, driver)] for i in range(args.runs)]
-    # each shipped PENN as its registered method runs it (lr-mpc-outcome with its own fallback)
+    # each shipped PENN as its registered method runs it (lr-mpc-paper, lr-mpc with its own fallback)
     planners = {
         f"lr-mpc {SHIPPED_VARIANTS[v]}": make_planner(method, guide="goal", stall_window_s=0)
-        for v, method in (("heuristic", "lr-mpc"), ("outcome", "lr-mpc-outcome"))
+        for v, method in (("heuristic", "lr-mpc-paper"), ("outcome", "lr-mpc"))
     }
-    for path in args.checkpoint:  # other PENN files (e.g. a narrower network), as lr-mpc-outcome runs
-        planners[f"lr-mpc {path}"] = make_planner("lr-mpc-outcome", guide="goal", checkpoint=path, stall_window_s=0)
+    for path in args.checkpoint:  # other PENN files (e.g. a narrower network), as lr-mpc runs
+        planners[f"lr-mpc {path}"] = make_planner("lr-mpc", guide="goal", checkpoint=path, stall_window_s=0)
     planners["hr-mpc"] = HRMPCPlanner.from_overrides(stall_window_s=0)
     learned = [0.0]  # candidate_features + the PENN, timed where the planner calls them
     for p in planners.values():

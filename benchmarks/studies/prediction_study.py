@@ -1,7 +1,7 @@
 """Would a better prediction of the sensed humans help the MPC? Open-loop error and closed-loop success.
 
 Usage: python benchmarks/studies/prediction_study.py [--scenarios free-unaware,obstacle-unaware] [--seed 9]
-       [--episodes 6] [--near 2.5] [--closed-loop 0] [--methods hr-mpc,lr-mpc-outcome] [--workers 2]
+       [--episodes 6] [--near 2.5] [--closed-loop 0] [--methods hr-mpc,lr-mpc] [--workers 2]
 
 The MPC constrains the sensed humans at constant velocity over its horizon ``N dt`` (2.5 s):
 ``o_t = p + t dt v``. The privileged oracles show what the *true* future would add
@@ -145,7 +145,7 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=6)
     ap.add_argument("--near", type=float, default=2.5)
     ap.add_argument("--closed-loop", type=int, default=0)
-    ap.add_argument("--methods", default="hr-mpc,lr-mpc-outcome")
+    ap.add_argument("--methods", default="hr-mpc,lr-mpc")
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args(argv)
     if a.seed == 0:

@@ -43,9 +43,11 @@ def make_obs(
 def test_schema_is_plain_versioned_data():
     s = FEATURE_SCHEMA
     assert json.loads(json.dumps(s)) == s
-    assert s["version"] == 5 and s["dim"] == len(s["names"]) == 22 + 9 * s["k_humans"]
+    assert s["version"] == 6 and s["dim"] == len(s["names"]) == 24 + 9 * s["k_humans"]
     for k in (0, 1, 8):
-        assert [feature_dim(k, v) for v in (4, 5)] == [len(feature_names(k, v)) for v in (4, 5)]
+        assert [feature_dim(k, v) for v in (4, 5, 6)] == [len(feature_names(k, v)) for v in (4, 5, 6)]
+    v5 = feature_schema(version=5)
+    assert s["names"][: v5["dim"]] == v5["names"] and compatible_schema_mismatch(v5, s) is None
     assert len(set(s["names"])) == s["dim"]
     v4 = feature_schema(version=4)
     assert v4["dim"] == 20 + 8 * s["k_humans"] and s["names"][: v4["dim"]] == v4["names"]  # v4 is a prefix
@@ -309,9 +311,10 @@ def test_compiled_features_equal_the_numpy_reference():
         ref = reference_features(obs, cands, guide, k, view)
         assert got.shape == ref.shape == (len(cands), 20 + 8 * k) and got.dtype == np.float32
         np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-6)
-        v5 = candidate_features(obs, cands, guide, k, view)
-        assert v5.shape == (len(cands), 22 + 9 * k)
-        np.testing.assert_array_equal(v5[:, : 20 + 8 * k], got)
+        v6 = candidate_features(obs, cands, guide, k, view)
+        assert v6.shape == (len(cands), 24 + 9 * k)
+        np.testing.assert_array_equal(v6[:, : 20 + 8 * k], got)
+        np.testing.assert_array_equal(v6[:, : 22 + 9 * k], candidate_features(obs, cands, guide, k, view, version=5))
 
 
 def test_compiled_features_equal_the_reference_in_a_planner_decision():
@@ -326,7 +329,7 @@ def test_compiled_features_equal_the_reference_in_a_planner_decision():
     cands = np.vstack([ring_candidates(pos, [1.0, 2.0, 3.0, 4.0, 5.0], 16), guide[None]])
     f = candidate_features(obs, cands, guide)
     np.testing.assert_allclose(f[:, :84], reference_features(obs, cands, guide), atol=1e-6)
-    np.testing.assert_allclose(f[:, 84:], reference_cv_columns(obs, cands), atol=1e-3)
+    np.testing.assert_allclose(f[:, 84:94], reference_cv_columns(obs, cands), atol=1e-3)
 
 
 def test_constant_velocity_closest_approach_equals_brute_force():
@@ -339,6 +342,46 @@ def test_constant_velocity_closest_approach_equals_brute_force():
         cap = obs.sensing_range if view is None else view
         clear = got[:, 0] < cap - 1e-3  # the time of the closest approach, where it is within the range
         np.testing.assert_allclose(got[clear, 1], ref[clear, 1], atol=2e-3)
+
+
+def _sampled_leg_gap(obs, a, b, view):
+    """The smallest surface gap (capped at ``view``) between the robot disc at 20,001 points of the
+    segment ``a -> b`` (world frame) and every obstacle whose surface is within ``view`` of the robot."""
+    r = obs.robot
+    q = a + np.linspace(0.0, 1.0, 20001)[:, None] * (b - a)
+    best = view
+    for c, rad in zip(obs.obstacles.centers, obs.obstacles.radii):
+        if np.hypot(*(c - r.position)) - rad <= view:
+            best = min(best, float(np.min(np.hypot(*(q - c).T))) - rad - r.radius)
+    return best
+
+
+def test_obstacle_legs_equal_dense_sampling():
+    """Schema version 6's two columns against both legs (robot -> candidate -> guide waypoint) sampled
+    densely, with several obstacles of several sizes, some beyond the view range."""
+    rng = np.random.default_rng(5)
+    for trial in range(40):
+        pos = rng.uniform(-3, 3, 2)
+        centres = pos + rng.uniform(-7, 7, (int(rng.integers(0, 5)), 2))
+        obs = make_obs(pos=pos, goal=pos + (6.0, 1.0), obstacles=centres, oradii=rng.uniform(0.3, 1.5, len(centres)))
+        cands = pos + rng.uniform(-5, 5, (12, 2))
+        guide = pos + rng.uniform(-5, 5, 2)
+        view = float(rng.choice([3.0, 5.0]))
+        f = candidate_features(obs, cands, guide, view_range=view)
+        for m, c in enumerate(cands):
+            got = f[m, [COL["cand_obst_gap"], COL["cand_onward_obst_gap"]]]
+            want = [_sampled_leg_gap(obs, pos, c, view), _sampled_leg_gap(obs, c, guide, view)]
+            np.testing.assert_allclose(got, want, atol=2e-3)  # 20,001 samples of a <= 14 m leg: <= 0.5 mm
+
+
+def test_obstacle_legs_by_hand():
+    """An obstacle of radius 1 at (0, 3): the move to (2, 0) passes 3 - 1 - 0.3 = 1.7 m from its
+    surface; the onward leg (2, 0) -> (-2, 6) passes its centre (gap -1.3); none in view: ``R``."""
+    obs = make_obs(obstacles=[[0.0, 3.0]])
+    f = candidate_features(obs, [[2.0, 0.0]], (-2.0, 6.0))
+    np.testing.assert_allclose(f[0, [COL["cand_obst_gap"], COL["cand_onward_obst_gap"]]], [1.7, -1.3], atol=1e-6)
+    far = candidate_features(make_obs(obstacles=[[0.0, 9.0]]), [[2.0, 0.0]], (-2.0, 6.0))
+    np.testing.assert_allclose(far[0, [COL["cand_obst_gap"], COL["cand_onward_obst_gap"]]], [5.0, 5.0])
 
 
 def test_constant_velocity_closest_approach_by_hand():

@@ -33,6 +33,7 @@ def test_a_miniature_recipe_trains_an_outcome_checkpoint_the_flagship_loads(tmp_
         paper_scenarios=str(short),
         paper_episodes=1,
         rollouts=2,
+        obstacle_worlds=(str(scenario_file("obstacles", "time_limit: 20\nobstacles: [{center: [0, 0], radius: 1.0}]\n")),),
         recorded_scenes=(str(_recorded_scene(tmp_path)),),
         recorded_episodes=1,
         max_steps=3,
@@ -44,11 +45,14 @@ def test_a_miniature_recipe_trains_an_outcome_checkpoint_the_flagship_loads(tmp_
     assert trained.paths["checkpoint"] == out and out.is_file()
     header = trained.header
     assert header["data"]["label_kind"] == "outcome" and header["thresholds"]["jrd"] > 0
+    assert header["thresholds"]["cvar_eps"] == recipe.cvar_eps == 0.3
     paper = load_dataset(out.parent / "outcome-paper.npz")
     recorded = load_dataset(out.parent / "outcome-recorded.npz")
+    obstacles = load_dataset(out.parent / "outcome-obstacles.npz")
     # every candidate of every decision: 3 decisions x the candidates of one decision (81)
-    assert len(paper) == len(recorded) == 3 * 81
-    assert paper.meta["seeds"] == recorded.meta["seeds"] == [5]
+    assert len(paper) == len(recorded) == len(obstacles) == 3 * 81
+    assert paper.meta["seeds"] == recorded.meta["seeds"] == obstacles.meta["seeds"] == [5]
+    assert header["data"]["path"] == ["outcome-paper.npz", "outcome-obstacles.npz", "outcome-recorded.npz"]
     planner = make_planner("lr-mpc", checkpoint=str(out))
     planner.reset(seed=0)
     assert planner.risk_model.header["data"]["label_kind"] == "outcome"
@@ -59,8 +63,12 @@ def test_bad_recipes_are_one_line_errors(tmp_path):
         FlagshipRecipe(seed=0)
     with pytest.raises(ConfigError, match="paper_episodes must be an integer >= 1"):
         FlagshipRecipe(paper_episodes=0)
+    with pytest.raises(ConfigError, match="cvar_eps must be a tail level in"):
+        FlagshipRecipe(cvar_eps=1.0)
     with pytest.raises(FlagshipError, match="nope.yaml not found"):
         build_flagship(tmp_path / "x.pt", FlagshipRecipe(recorded_scenes=(str(tmp_path / "nope.yaml"),)))
+    with pytest.raises(FlagshipError, match="obstacle world .*gone.yaml not found"):
+        build_flagship(tmp_path / "x.pt", FlagshipRecipe(obstacle_worlds=(str(tmp_path / "gone.yaml"),)))
     assert not (tmp_path / "x.pt").exists()
 
 

@@ -21,7 +21,12 @@ Renderers (every number comes from the library's own aggregates, nothing is comp
   times ``scale``, ``D`` decimals; ``title`` uses ``_`` for spaces.
 * ``fields runs=... fields=F[:D[:S]],... [scenario=S] [titles=...] [methods=...]``: methods by
   summary fields in one scenario (e.g. CrowdNav's success, collision, timeout, time, discomfort).
-* ``paired a=DIR:M b=DIR:M``: the table of ``lrmpc compare`` (:mod:`lrmpc.eval.paired`).
+* ``paired a=DIR:M b=DIR:M``: the table of ``lrmpc compare`` (:mod:`lrmpc.eval.paired`); a side may
+  pool runs of several seeds, ``a=DIR1:M,DIR2:M`` (one method per side).
+* ``versus ref=DIR:M,... variants=LABEL@DIR:M,...|LABEL@DIR:M,... [scenarios=...]``: each variant
+  paired with the reference per scenario in one table: SR (episodes only one solved, McNemar p), the
+  time and path-efficiency ratios on the episodes both solved, and stall recoveries and fallbacks per
+  episode (the targets of a planner against its baseline).
 * ``headroom ref=DIR:M methods=DIR:M,DIR:M [scenarios=...]``: ``SR(ref) - SR(method)`` in points on
   the paired episodes, with the exact McNemar p-value (:func:`lrmpc.eval.paired.paired_rows`); with
   ``runs=DIR,DIR,...`` (runs of several seeds, pooled) ``ref`` and ``methods`` are method names.
@@ -162,12 +167,64 @@ def render_fields(records: Records, args: dict) -> list[str]:
     return _md_table([f"{scenario}: method"] + [t.replace("_", " ") for t in titles], body)
 
 
+def _method_of(specs: str) -> str:
+    """The one method that every ``DIR:M`` of the comma-separated ``specs`` names."""
+    methods = {spec.partition(":")[2] for spec in specs.split(",") if spec}
+    if len(methods) != 1 or "" in methods:
+        raise DocsError(f"{specs}: every run of a side must name the same one method as DIR:M")
+    return methods.pop()
+
+
 def render_paired(records: Records, args: dict) -> list[str]:
     from lrmpc.eval.paired import format_rows, paired_rows
 
     a, b = _need(args, "a"), _need(args, "b")
-    rows = paired_rows(records.side(a), a.partition(":")[2], records.side(b), b.partition(":")[2])
+    rows = paired_rows(records.pooled(a), _method_of(a), records.pooled(b), _method_of(b))
     return format_rows(rows, a, b).splitlines()
+
+
+def render_versus(records: Records, args: dict) -> list[str]:
+    from lrmpc.eval.paired import paired_rows
+    from lrmpc.eval.report import _fmt, _md_table
+
+    ref = _need(args, "ref")
+    ref_records, ref_method = records.pooled(ref), _method_of(ref)
+    variants = []
+    for item in _need(args, "variants").split("|"):
+        label, sep, specs = item.partition("@")
+        if not sep or not label:
+            raise DocsError(f"variant {item!r} must be LABEL@DIR:M[,DIR:M]")
+        variants.append((label.replace("_", " "), paired_rows(records.pooled(specs), _method_of(specs), ref_records, ref_method)))
+    scenarios = _list(args, "scenarios") or list(dict.fromkeys(r["scenario"] for _, rows in variants for r in rows))
+
+    def ratio(a, b):
+        return None if a is None or b is None or not b else a / b
+
+    body = []
+    for s in scenarios:
+        for label, rows in variants:
+            r = next((row for row in rows if row["scenario"] == s), None)
+            if r is None:
+                continue
+            p = r["mcnemar_p"]
+            eff = None if r["efficiency_both_a"] is None else r["efficiency_both_a"] - r["efficiency_both_b"]
+            body.append(
+                [
+                    s, label, str(r["n"]),
+                    f"{100 * r['sr_a']:.0f} / {100 * r['sr_b']:.0f} ({r['only_a']} / {r['only_b']}, p = {p:.2g})",
+                    f"{_fmt(ratio(r['time_both_a'], r['time_both_b']), 2)} ({r['n_both']})",
+                    _fmt(eff, 3),
+                    f"{_fmt(r['stalls_a'], 2)} / {_fmt(r['stalls_b'], 2)}",
+                    f"{_fmt(r['fallbacks_mpc_a'], 2)} / {_fmt(r['fallbacks_mpc_b'], 2)}",
+                    _fmt(r["fallbacks_filter_a"], 2),
+                ]
+            )  # fmt: skip
+    head = [
+        "scenario", "variant", "n", f"SR % variant / {ref_method} (only one solved, McNemar p)",
+        "T ratio (both solved)", "path eff. - ref (both)", "stall recoveries / ep. variant / ref",
+        "MPC fallbacks / ep. variant / ref", "filter fallbacks / ep.",
+    ]  # fmt: skip
+    return _md_table(head, body)
 
 
 def render_headroom(records: Records, args: dict) -> list[str]:
@@ -203,6 +260,7 @@ RENDERERS: dict[str, Callable[[Records, dict], list[str]]] = {
     "metric": render_metric,
     "fields": render_fields,
     "paired": render_paired,
+    "versus": render_versus,
     "headroom": render_headroom,
 }
 

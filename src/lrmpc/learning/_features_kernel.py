@@ -2,7 +2,8 @@
 
 Every function here is numba-compiled and works on plain float64 arrays in the world frame, turned
 into the guide frame inside; the column order is :data:`HEAD`, :data:`CAND`, one block of
-:data:`HUMAN_FIELDS` per human slot, :data:`OBST`, then (version 5) the constant-velocity columns.
+:data:`HUMAN_FIELDS` per human slot, :data:`OBST`, then (version 5) the constant-velocity columns and
+(version 6) the move's two legs against every obstacle.
 """
 
 from __future__ import annotations
@@ -240,10 +241,34 @@ def _cv_columns(row, c, cv_min, cv_share, cv_gaps, near, k_humans, view):
         row[c + 2 + j] = cv_gaps[near[j]] if j < near.shape[0] else view
 
 
+@numba.njit(cache=True, inline="always")
+def _min_gap(gaps, start, stop, view):
+    """The smallest of ``gaps[start:stop]`` (``view`` when empty): here the move's gap to every obstacle."""
+    best = view
+    for i in range(start, stop):
+        best = min(best, gaps[i])
+    return best
+
+
+@numba.njit(cache=True)
+def _onward_obstacle_gap(rx, ry, gx, gy, all_pos, all_reach, start, stop, view):
+    """``cand_onward_obst_gap``: the smallest surface gap, capped at ``view``, between the robot disc on the
+    segment candidate ``r`` -> guide waypoint ``g`` (guide frame, from the robot) and the obstacles
+    ``all_pos[start:stop]`` (centres; ``all_reach`` = radius + the robot's)."""
+    sx, sy = gx - rx, gy - ry
+    ss = sx * sx + sy * sy
+    best = view
+    for i in range(start, stop):
+        cx, cy = all_pos[i, 0] - rx, all_pos[i, 1] - ry
+        t = min(max((cx * sx + cy * sy) / ss, 0.0), 1.0) if ss > 1e-18 else 0.0
+        best = min(best, math.hypot(cx - t * sx, cy - t * sy) - all_reach[i])
+    return best
+
+
 @numba.njit(cache=True)
 def fill_features(
     pos, vel, radius, goal, guide, h_pos, h_vel, h_rad, o_cen, o_rad, cands, k_humans, view, seen, flow_samples,
-    v_max, cv_horizon, out,
+    v_max, cv_horizon, obstacle_paths, out,
 ):  # fmt: skip
     """Write the features of ``cands`` ``(M, 2)`` into ``out`` ``(M, D)`` (module docstring): world-frame
     robot position / velocity / goal and guide waypoint ``(2,)``, radius (m); humans ``h_pos``,
@@ -252,7 +277,8 @@ def fill_features(
     which obstacles are included; ``seen`` (m): the range within which humans are included;
     ``flow_samples`` points per move for ``cand_flow``; ``v_max`` (m/s) and ``cv_horizon`` (s) of the
     constant-velocity closest approach, whose columns (version 5) are written when
-    ``cv_horizon > 0`` (``D = 22 + 9 k_humans``, else ``20 + 8 k_humans``)."""
+    ``cv_horizon > 0`` (``D = 22 + 9 k_humans``, else ``20 + 8 k_humans``); ``obstacle_paths``
+    (with ``cv_horizon > 0``): version 6's two obstacle columns after them (``D = 24 + 9 k_humans``)."""
     ax, ay = _frame_axis(pos, goal, guide)
     vx, vy = _to_frame(ax, ay, vel[0], vel[1])
     gx, gy = _to_frame(ax, ay, guide[0] - pos[0], guide[1] - pos[1])
@@ -284,16 +310,12 @@ def fill_features(
         row[c_cand + 4], row[c_cand + 5] = csin, math.hypot(gx - rx, gy - ry)
         row[c_cand + 6], row[c_cand + 7] = min_gap, flow
         _human_slots(row, c_hum, k_humans, near, all_pos, hv, dist, all_reach, gaps, vdir, ux, uy, view)
-        if obst >= 0:
-            row[c_obst], row[c_obst + 1] = all_pos[obst, 0], all_pos[obst, 1]
-            row[c_obst + 2], row[c_obst + 3], row[c_obst + 4] = obst_radius, best, 1.0
-            row[c_obst + 5] = gaps[obst]
-        else:
-            row[c_obst : c_obst + 5] = 0.0
-            row[c_obst + 5] = view
+        _obstacle_block(row, c_obst, obst, all_pos, obst_radius, best, gaps, view)
         if cv_horizon > 0.0:  # version 5: the constant-velocity closest approach of the move
             c_cv = c_obst + len(OBST)
             cv_min, cv_when = _move_cv_gaps(all_pos, hv, all_reach, n_h, ux, uy, d, v_max, cv_horizon, view, cv_gaps)
-            row[c_cv], row[c_cv + 1] = cv_min, cv_when / cv_horizon
-            for j in range(k_humans):
-                row[c_cv + 2 + j] = cv_gaps[near[j]] if j < near.shape[0] else view
+            _cv_columns(row, c_cv, cv_min, cv_when / cv_horizon, cv_gaps, near, k_humans, view)
+            if obstacle_paths:  # version 6: both legs of the move against every obstacle in view
+                c_path = c_cv + 2 + k_humans
+                row[c_path] = _min_gap(gaps, n_h, n_all, view)
+                row[c_path + 1] = _onward_obstacle_gap(rx, ry, gx, gy, all_pos, all_reach, n_h, n_all, view)

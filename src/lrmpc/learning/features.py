@@ -65,8 +65,20 @@ human{k}_cv_gap                1  the same smallest gap for the k-th nearest hum
                                   padding)
 ==========================  ====  ==========================================================
 
+Version 6 appends the move's two legs against every obstacle in view (``D = 24 + 9 K`` = 96; version
+5's columns are its first ``22 + 9 K``). The outcome label's rollouts drive to the candidate and then
+on towards the guide waypoint (``docs/outcome-labels.md``), so an obstacle on either leg decides the
+label; version 5 saw only the first leg, and only to the nearest obstacle:
+
+==========================  ====  ==========================================================
+cand_obst_gap                  1  the smallest surface gap between the robot disc on the segment
+                                  robot -> candidate and any obstacle within ``R``, capped at ``R``
+cand_onward_obst_gap           1  the same for the segment candidate -> guide waypoint
+==========================  ====  ==========================================================
+
 Padding: a missing human's or obstacle's columns are all 0 except its ``seg_gap`` and ``cv_gap``,
-which are ``R`` ("nothing near the move"), as is ``cand_min_gap`` with nothing sensed.
+which are ``R`` ("nothing near the move"), as are ``cand_min_gap`` with nothing sensed and the
+version 6 gaps with no obstacle in view.
 
 The candidate-dependent geometry (``cand_guide_dist``, the segment gaps and cosines) is plain
 geometry of the observation and the candidate, the same quantities any risk of a move depends on
@@ -78,6 +90,9 @@ candidates of one decision; the rest is computed once per observation and broadc
 sees only sensed humans (the simulator filters by range), so "visible" here means "present in
 ``obs.humans``".
 
+Version 6 adds both legs of the move against every obstacle: near an obstacle the rollouts' outcome
+turns on whether the onward leg to the guide waypoint is blocked, which version 5 did not show, and
+the PENN read the obstacle as "everything near it is risky" (``docs/studies/obstacle-dawdling.md``).
 Version 5 adds the constant-velocity closest approach of each move to the sensed humans (when a
 moving human meets the move is hard to learn from relative positions and velocities; measured by
 ``benchmarks/decision_quality.py``).
@@ -101,9 +116,9 @@ from lrmpc.sim.geometry import swept_min_distance
 from lrmpc.sim.types import Observation
 
 FEATURE_NAME = "lrmpc-risk-features"
-FEATURE_VERSION = 5
-#: versions this code computes (a checkpoint or dataset of version 4 has the first 20 + 8 K columns)
-SUPPORTED_VERSIONS = (4, 5)
+FEATURE_VERSION = 6
+#: versions this code computes (each version's columns are the first of the next one's)
+SUPPORTED_VERSIONS = (4, 5, 6)
 DEFAULT_K_HUMANS = 8
 #: Points sampled on the move for ``cand_flow`` (the heuristic risk's ``n_samples``).
 FLOW_SAMPLES = 8
@@ -113,11 +128,14 @@ CV_HORIZON_S = 3.0
 
 
 def feature_dim(k_humans: int = DEFAULT_K_HUMANS, version: int = FEATURE_VERSION) -> int:
-    """``D``, the number of columns: ``20 + 8 k_humans`` (version 4), ``22 + 9 k_humans`` (version 5)."""
+    """``D``, the number of columns: ``20 + 8 k_humans`` (version 4), ``22 + 9 k_humans`` (version 5),
+    ``24 + 9 k_humans`` (version 6)."""
     if version not in SUPPORTED_VERSIONS:
         raise ValueError(f"feature schema version must be one of {SUPPORTED_VERSIONS}, got {version!r}")
     d = len(HEAD) + len(CAND) + k_humans * len(HUMAN_FIELDS) + len(OBST)
-    return d + 2 + k_humans if version >= 5 else d
+    if version >= 5:
+        d += 2 + k_humans
+    return d + 2 if version >= 6 else d
 
 
 def feature_names(k_humans: int = DEFAULT_K_HUMANS, version: int = FEATURE_VERSION) -> list[str]:
@@ -127,6 +145,8 @@ def feature_names(k_humans: int = DEFAULT_K_HUMANS, version: int = FEATURE_VERSI
     names = [*HEAD, *CAND, *humans, *OBST]
     if version >= 5:
         names += ["cand_cv_gap", "cand_cv_time", *(f"human{k}_cv_gap" for k in range(k_humans))]
+    if version >= 6:
+        names += ["cand_obst_gap", "cand_onward_obst_gap"]
     return names
 
 
@@ -187,7 +207,8 @@ def candidate_features(
     bounds every distance, the model's training sensing range (None: the observation's sensing
     range); obstacles are included within ``R``, humans within ``min(R, obs.sensing_range)``.
     Columns as :func:`feature_schema` of ``version`` (see the module docstring);
-    ``D = 22 + 9 * k_humans`` (version 4: ``20 + 8 * k_humans``, the same first columns). One
+    ``D = 24 + 9 * k_humans`` (version 5: ``22 + 9 * k_humans``, version 4: ``20 + 8 * k_humans``,
+    the same first columns). One
     compiled pass over all candidates (:func:`fill_features`).
     """
     if k_humans < 0:
@@ -201,7 +222,7 @@ def candidate_features(
         _f64(r.position), _f64(r.velocity), float(r.radius), _f64(r.goal), _f64(guide),
         _f64(h.positions, 2), _f64(h.velocities, 2), _f64(h.radii),
         _f64(o.centers, 2), _f64(o.radii), cands, int(k_humans), cap, seen, FLOW_SAMPLES,
-        float(r.v_max), CV_HORIZON_S if version >= 5 else 0.0, out,
+        float(r.v_max), CV_HORIZON_S if version >= 5 else 0.0, version >= 6, out,
     )  # fmt: skip
     return out
 

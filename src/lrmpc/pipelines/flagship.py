@@ -1,14 +1,18 @@
-"""The recipe of the flagship's PENN (``lr-mpc``'s ``penn_outcome.pt``): two outcome-label collections
-and one training, the three commands of ``src/lrmpc/models/penn_outcome.md`` as one function.
+"""The recipe of the flagship's PENN (``lr-mpc``'s ``penn_outcome.pt``): three outcome-label collections
+and one training, the four commands of ``src/lrmpc/models/penn_outcome.md`` as one function.
 
 1. the paper's four scenarios: HR-MPC driving on training seed ``seed``, every candidate of every
    decision, ``rollouts`` tracking-controller rollouts each (``lrmpc collect --labels outcome``),
    which keep off the static obstacles as the driver's DCBF-MPC does (``avoid_obstacles``,
    ``--rollout-avoid-obstacles``; ``docs/studies/obstacle-dawdling.md``);
-2. recorded crowds (``recorded_scenes``: scenario files of ``crowd.model: replay``): one
+2. the training obstacle worlds (``obstacle_worlds``: several obstacles of several sizes, off the
+   paper's central one), collected as step 1;
+3. recorded crowds (``recorded_scenes``: scenario files of ``crowd.model: replay``): one
    DCBF-filtered rollout per candidate (a recording has one future);
-3. ``lrmpc train-risk`` on both together (Adam ``lr``, ``batch_size``, early stopping after
-   ``patience`` epochs without a validation gain, at most ``max_epochs``).
+4. ``lrmpc train-risk`` on all three together (Adam ``lr``, ``batch_size``, early stopping after
+   ``patience`` epochs without a validation gain, at most ``max_epochs``), the aleatoric filter's
+   tail level ``cvar_eps`` in the checkpoint's thresholds (the others by the validation rule of
+   :mod:`lrmpc.learning.thresholds`).
 
 ``lrmpc reproduce --train-flagship`` runs it as the stage ``flagship`` (the artefact's ``produced_by``),
 so that the benchmark's ``lr-mpc`` row uses the PENN trained in that run.
@@ -28,6 +32,11 @@ RECORDED_SCENES = tuple(
 )
 
 
+#: the training obstacle worlds of the shipped model (collected like the paper's scenarios, never
+#: evaluated on), relative to the repository root
+OBSTACLE_WORLDS = tuple(f"docs/scenarios/train-obstacles-{name}.yaml" for name in ("diagonal", "antidiagonal"))
+
+
 class FlagshipError(ValueError):
     """The recipe cannot run (a recorded scene is missing, a collection failed): one line."""
 
@@ -37,15 +46,18 @@ class FlagshipRecipe:
     """The flagship PENN's data and training (module docstring). ``paper_episodes`` and
     ``recorded_episodes`` per scenario on training ``seed`` (never the evaluation seed 0);
     ``avoid_obstacles``: the rollouts keep off the static obstacles (False: the earlier labels);
-    ``recorded_scenes``: scenario files, relative to the working directory (empty: the paper's
-    scenarios only, a different model); ``paper_scenarios``: the simulated scenarios (``"all"``: the
+    ``recorded_scenes`` and ``obstacle_worlds``: scenario files, relative to the working directory
+    (empty: none, a different model); ``paper_scenarios``: the simulated scenarios (``"all"``: the
     paper's four); ``max_steps``: decisions per episode (None: whole episodes; for quick checks);
-    ``train_seed`` seeds the split, initialisation and noise."""
+    ``train_seed`` seeds the split, initialisation and noise; ``cvar_eps``: the aleatoric filter's
+    tail level (the paper's 0.1 rejects most moves near an obstacle, where this model's spread is
+    wide: ``docs/studies/obstacle-dawdling.md``)."""
 
     seed: int = 1
     paper_scenarios: str = "all"
     paper_episodes: int = 12
     rollouts: int = 4
+    obstacle_worlds: tuple[str, ...] = OBSTACLE_WORLDS
     recorded_scenes: tuple[str, ...] = RECORDED_SCENES
     recorded_episodes: int = 24
     lr: float = 1e-3
@@ -53,6 +65,7 @@ class FlagshipRecipe:
     max_epochs: int = 40
     patience: int = 4
     avoid_obstacles: bool = True
+    cvar_eps: float = 0.3
     max_steps: int | None = None
     train_seed: int = 0
 
@@ -60,24 +73,28 @@ class FlagshipRecipe:
         from lrmpc.checks import integer_at_least, positive, require
 
         object.__setattr__(self, "recorded_scenes", tuple(self.recorded_scenes))
+        object.__setattr__(self, "obstacle_worlds", tuple(self.obstacle_worlds))
         require(self, "seed", self.seed != 0, "a training seed, not the evaluation seed 0")
         integer_at_least(self, 1, "paper_episodes", "rollouts", "recorded_episodes", "batch_size", "max_epochs")
         integer_at_least(self, 1, "patience")
         integer_at_least(self, 1, "max_steps", optional=True)
         positive(self, "lr")
+        require(self, "cvar_eps", 0.0 < self.cvar_eps < 1.0, "a tail level in (0, 1)")
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["recorded_scenes"] = list(self.recorded_scenes)
+        d["obstacle_worlds"] = list(self.obstacle_worlds)
         return d
 
     def check_scenes(self) -> None:
-        """A missing recorded scene file is a :class:`FlagshipError` naming it."""
-        for scene in self.recorded_scenes:
-            if not Path(scene).is_file():
-                raise FlagshipError(
-                    f"recorded scene {scene} not found (run from the repository root, or give other scenes)"
-                )
+        """A missing scenario file (recorded scene or obstacle world) is a :class:`FlagshipError` naming it."""
+        for kind, files in (("recorded scene", self.recorded_scenes), ("obstacle world", self.obstacle_worlds)):
+            for scene in files:
+                if not Path(scene).is_file():
+                    raise FlagshipError(
+                        f"{kind} {scene} not found (run from the repository root, or give other scenario files)"
+                    )
 
 
 def _collect_config(controller: str, rollouts: int, max_steps: int | None, avoid_obstacles: bool):
@@ -116,6 +133,8 @@ def build_flagship(
     r = recipe
     paper = _collect_config("track", r.rollouts, r.max_steps, r.avoid_obstacles)
     parts = [("paper", r.paper_scenarios, r.paper_episodes, paper)]
+    if r.obstacle_worlds:
+        parts.append(("obstacles", ",".join(r.obstacle_worlds), r.paper_episodes, paper))
     if r.recorded_scenes:
         recorded = _collect_config("dcbf", 1, r.max_steps, r.avoid_obstacles)
         parts.append(("recorded", ",".join(r.recorded_scenes), r.recorded_episodes, recorded))
@@ -144,4 +163,6 @@ def build_flagship(
         patience=recipe.patience,
         seed=recipe.train_seed,
     )
-    return train_risk(data, out, config=config, threads=1, data_path=[p.name for p in paths], on_epoch=on_epoch)
+    return train_risk(
+        data, out, config=config, threads=1, cvar_eps=r.cvar_eps, data_path=[p.name for p in paths], on_epoch=on_epoch
+    )

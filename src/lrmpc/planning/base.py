@@ -56,7 +56,7 @@ class ConfiguredPlanner:
     """Base for planners configured by one frozen ``Config`` dataclass (defaults live there).
 
     ``name``: the class's method name, unless :meth:`from_overrides` is given another (the registry
-    gives its own: a variant such as ``lr-mpc-outcome`` is an ``LRMPCPlanner`` named after the variant)."""
+    gives its own: a variant such as ``lr-mpc-paper`` is an ``LRMPCPlanner`` named after the variant)."""
 
     Config: type
     name: str
