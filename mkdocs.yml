@@ -61,6 +61,7 @@ nav:
       - studies/real-crowds-as-recorded.md
       - studies/obstacle-dawdling.md
       - studies/outcome-rollout-speed.md
+      - studies/outcome-scale.md
       - studies/ray-overhead.md
       - studies/fault-sweep-and-soak.md
   - API reference: api.md

@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/obstacle_dawdling.py probe --scenario obstacle-unaware --seed 3 \\
         --episodes 6,7,8 --out runs/obstacles/probe.json [--checkpoint PENN.pt]
     .venv/bin/python benchmarks/obstacle_dawdling.py figure runs/obstacles/probe.json \\
-        [--compare runs/obstacles/probe-new.json] --png docs/studies/obstacle-dawdling.png
+        [--compare runs/obstacles/probe-new.json --label A --compare-label B] --png docs/studies/obstacle-dawdling.png
 
 ``probe`` drives ``lr-mpc`` (with ``--checkpoint``: that PENN instead of the shipped one)
 through the episodes. At every decision (PRIVILEGED, a study only: it reads the simulator's state)
@@ -123,8 +123,15 @@ def binned(records: list[dict]) -> list[dict]:
     return rows
 
 
-def figure(records: list[dict], png: str, compare: list[dict] | None = None, title: str = "") -> None:
-    """The figure of the module docstring, written to ``png``."""
+def figure(
+    records: list[dict],
+    png: str,
+    compare: list[dict] | None = None,
+    label: str = "PENN",
+    compare_label: str = "other PENN",
+) -> None:
+    """The figure of the module docstring, written to ``png``; ``label`` names the PENN of ``records``,
+    ``compare_label`` that of ``compare``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -134,31 +141,24 @@ def figure(records: list[dict], png: str, compare: list[dict] | None = None, tit
     x = np.arange(len(rows))
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     w = 0.2
-    ax[0].bar(x - 1.5 * w, [r["pass_penn"] for r in rows], w, label="PENN (shipped)")
-    ax[0].bar(x - 0.5 * w, [r["pass_hidden"] for r in rows], w, label="PENN, obstacle hidden from its features")
-    ax[0].bar(x + 0.5 * w, [r["pass_true"] for r in rows], w, label="true outcome labels")
+    ax[0].bar(x - 1.5 * w, [r["pass_penn"] for r in rows], w, label=label)
+    ax[0].bar(x - 0.5 * w, [r["pass_hidden"] for r in rows], w, label=f"{label}, obstacle hidden from its features")
+    ax[0].bar(x + 0.5 * w, [r["pass_true"] for r in rows], w, label=f"true outcome labels through {label}'s filter")
     if compare:
-        ax[0].bar(
-            x + 1.5 * w, [r["pass_penn"] for r in binned(compare)], w, label="PENN retrained, labels avoiding obstacles"
-        )
+        ax[0].bar(x + 1.5 * w, [r["pass_penn"] for r in binned(compare)], w, label=compare_label)
     ax[0].set_xticks(x, [f"{r['bin']}\n({r['decisions']} dec.)" for r in rows])
     ax[0].set_xlabel("robot's surface distance to the nearest obstacle")
     ax[0].set_ylabel("share of candidates passing the aleatoric filter")
     ax[0].legend(fontsize=8)
-    ax[1].plot(x, [r["filter_fallback"] for r in rows], "o-", label="decisions with a filter fallback")
+    ax[1].plot(x, [r["filter_fallback"] for r in rows], "o-", label=f"decisions with a filter fallback, {label}")
     ax[1].plot(x, [r["none_pass_true"] for r in rows], "s--", label="... with the true labels (none passes)")
     if compare:
-        ax[1].plot(
-            x,
-            [r["filter_fallback"] for r in binned(compare)],
-            "^-",
-            label="... retrained PENN (labels avoiding obstacles)",
-        )
+        ax[1].plot(x, [r["filter_fallback"] for r in binned(compare)], "^-", label=f"... {compare_label}")
     ax[1].set_xticks(x, [r["bin"] for r in rows])
     ax[1].set_ylim(0, 1)
     ax[1].set_xlabel("robot's surface distance to the nearest obstacle")
     ax[1].legend(fontsize=8)
-    fig.suptitle(title or "lr-mpc near a static obstacle: the PENN rejects what the labels accept")
+    fig.suptitle("lr-mpc near a static obstacle: candidates its aleatoric filter lets through")
     fig.tight_layout()
     fig.savefig(png, dpi=110)
 
@@ -176,6 +176,8 @@ def main(argv=None) -> None:
     f.add_argument("probe")
     f.add_argument("--compare", default=None)
     f.add_argument("--png", required=True)
+    f.add_argument("--label", default="PENN", help="names the probe's PENN in the legend")
+    f.add_argument("--compare-label", default="other PENN", help="names the --compare probe's PENN")
     a = ap.parse_args(argv)
     if a.cmd == "probe":
         if a.seed == 0:
@@ -187,8 +189,8 @@ def main(argv=None) -> None:
     else:
         recs = json.load(open(a.probe))
         compare = json.load(open(a.compare)) if a.compare else None
-        figure(recs, a.png, compare)
-        rows = binned(recs)
+        figure(recs, a.png, compare, a.label, a.compare_label)
+        rows = binned(recs) + (binned(compare) if compare else [])
     for r in rows:
         print(json.dumps({k: round(v, 3) if isinstance(v, float) else v for k, v in r.items()}))
 

@@ -115,11 +115,15 @@ def test_versus_block_by_hand(root):
     """Variant a against reference b on episodes 0-3: a solves 0-2, b only 0 (only a 2, only b 0,
     McNemar p = 0.5); both solved episode 0 alone, in 20 s and 50 s: T ratio 0.40; the path
     efficiencies there 0.9 and 0.8 (+0.100); stall recoveries 1 per episode of a, none of b."""
-    rows = [json.loads(line) for line in gzip.decompress((root / "results/run/episodes.jsonl.gz").read_bytes()).splitlines()]
+    rows = [
+        json.loads(line) for line in gzip.decompress((root / "results/run/episodes.jsonl.gz").read_bytes()).splitlines()
+    ]
     for r in rows:
         r["path_efficiency"] = 0.9 if r["method"] == "a" else 0.8
         r["stall_recoveries"] = 1 if r["method"] == "a" else 0
-    (root / "results/run/episodes.jsonl.gz").write_bytes(gzip.compress("".join(json.dumps(r) + "\n" for r in rows).encode()))
+    (root / "results/run/episodes.jsonl.gz").write_bytes(
+        gzip.compress("".join(json.dumps(r) + "\n" for r in rows).encode())
+    )
     text = render_text(_block("versus ref=results/run:b variants=flag_ship@results/run:a"), Records(root))
     assert "| s | flag ship | 4 | 75 / 25 (2 / 0, p = 0.5) | 0.40 (1) | 0.100 | 1.00 / 0.00 |" in text
     with pytest.raises(DocsError, match="LABEL@DIR:M"):

@@ -360,7 +360,7 @@ def test_obstacle_legs_equal_dense_sampling():
     """Schema version 6's two columns against both legs (robot -> candidate -> guide waypoint) sampled
     densely, with several obstacles of several sizes, some beyond the view range."""
     rng = np.random.default_rng(5)
-    for trial in range(40):
+    for _ in range(40):
         pos = rng.uniform(-3, 3, 2)
         centres = pos + rng.uniform(-7, 7, (int(rng.integers(0, 5)), 2))
         obs = make_obs(pos=pos, goal=pos + (6.0, 1.0), obstacles=centres, oradii=rng.uniform(0.3, 1.5, len(centres)))

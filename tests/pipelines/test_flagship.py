@@ -33,7 +33,9 @@ def test_a_miniature_recipe_trains_an_outcome_checkpoint_the_flagship_loads(tmp_
         paper_scenarios=str(short),
         paper_episodes=1,
         rollouts=2,
-        obstacle_worlds=(str(scenario_file("obstacles", "time_limit: 20\nobstacles: [{center: [0, 0], radius: 1.0}]\n")),),
+        obstacle_worlds=(
+            str(scenario_file("obstacles", "time_limit: 20\nobstacles: [{center: [0, 0], radius: 1.0}]\n")),
+        ),
         recorded_scenes=(str(_recorded_scene(tmp_path)),),
         recorded_episodes=1,
         max_steps=3,

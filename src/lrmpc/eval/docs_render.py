@@ -194,7 +194,9 @@ def render_versus(records: Records, args: dict) -> list[str]:
         label, sep, specs = item.partition("@")
         if not sep or not label:
             raise DocsError(f"variant {item!r} must be LABEL@DIR:M[,DIR:M]")
-        variants.append((label.replace("_", " "), paired_rows(records.pooled(specs), _method_of(specs), ref_records, ref_method)))
+        variants.append(
+            (label.replace("_", " "), paired_rows(records.pooled(specs), _method_of(specs), ref_records, ref_method))
+        )
     scenarios = _list(args, "scenarios") or list(dict.fromkeys(r["scenario"] for _, rows in variants for r in rows))
 
     def ratio(a, b):
