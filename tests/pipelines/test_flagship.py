@@ -67,6 +67,8 @@ def test_bad_recipes_are_one_line_errors(tmp_path):
         FlagshipRecipe(paper_episodes=0)
     with pytest.raises(ConfigError, match="cvar_eps must be a tail level in"):
         FlagshipRecipe(cvar_eps=1.0)
+    with pytest.raises(ConfigError, match=r"feature_version must be one of \(4, 5, 6\)"):
+        FlagshipRecipe(feature_version=3)
     with pytest.raises(FlagshipError, match="nope.yaml not found"):
         build_flagship(tmp_path / "x.pt", FlagshipRecipe(recorded_scenes=(str(tmp_path / "nope.yaml"),)))
     with pytest.raises(FlagshipError, match="obstacle world .*gone.yaml not found"):

@@ -5,8 +5,8 @@ and one training, the four commands of ``src/lrmpc/models/penn_outcome.md`` as o
    decision, ``rollouts`` tracking-controller rollouts each (``lrmpc collect --labels outcome``),
    which keep off the static obstacles as the driver's DCBF-MPC does (``avoid_obstacles``,
    ``--rollout-avoid-obstacles``; ``docs/studies/obstacle-dawdling.md``);
-2. the training obstacle worlds (``obstacle_worlds``: several obstacles of several sizes, off the
-   paper's central one), collected as step 1;
+2. optionally, training obstacle worlds (``obstacle_worlds``; none in the shipped recipe), collected
+   as step 1;
 3. recorded crowds (``recorded_scenes``: scenario files of ``crowd.model: replay``): one
    DCBF-filtered rollout per candidate (a recording has one future);
 4. ``lrmpc train-risk`` on all three together (Adam ``lr``, ``batch_size``, early stopping after
@@ -49,15 +49,18 @@ class FlagshipRecipe:
     ``recorded_scenes`` and ``obstacle_worlds``: scenario files, relative to the working directory
     (empty: none, a different model); ``paper_scenarios``: the simulated scenarios (``"all"``: the
     paper's four); ``max_steps``: decisions per episode (None: whole episodes; for quick checks);
-    ``train_seed`` seeds the split, initialisation and noise; ``cvar_eps``: the aleatoric filter's
-    tail level (the paper's 0.1 rejects most moves near an obstacle, where this model's spread is
-    wide: ``docs/studies/obstacle-dawdling.md``)."""
+    ``train_seed`` seeds the split, initialisation and noise; ``feature_version``: the feature schema
+    (:data:`lrmpc.learning.features.SUPPORTED_VERSIONS`); ``cvar_eps``: the aleatoric filter's tail
+    level (the paper's 0.1 rejects most moves near an obstacle, where this model's spread is wide).
+    ``obstacle_worlds`` (e.g. :data:`OBSTACLE_WORLDS`) and ``feature_version=6`` made a model that
+    moves better around obstacles but collides more among crossing crowds
+    (``docs/studies/obstacle-dawdling.md``), so the shipped recipe keeps neither."""
 
     seed: int = 1
     paper_scenarios: str = "all"
     paper_episodes: int = 12
     rollouts: int = 4
-    obstacle_worlds: tuple[str, ...] = OBSTACLE_WORLDS
+    obstacle_worlds: tuple[str, ...] = ()
     recorded_scenes: tuple[str, ...] = RECORDED_SCENES
     recorded_episodes: int = 24
     lr: float = 1e-3
@@ -65,6 +68,7 @@ class FlagshipRecipe:
     max_epochs: int = 40
     patience: int = 4
     avoid_obstacles: bool = True
+    feature_version: int = 5
     cvar_eps: float = 0.3
     max_steps: int | None = None
     train_seed: int = 0
@@ -80,6 +84,9 @@ class FlagshipRecipe:
         integer_at_least(self, 1, "max_steps", optional=True)
         positive(self, "lr")
         require(self, "cvar_eps", 0.0 < self.cvar_eps < 1.0, "a tail level in (0, 1)")
+        from lrmpc.learning.features import SUPPORTED_VERSIONS
+
+        require(self, "feature_version", self.feature_version in SUPPORTED_VERSIONS, f"one of {SUPPORTED_VERSIONS}")
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -97,7 +104,7 @@ class FlagshipRecipe:
                     )
 
 
-def _collect_config(controller: str, rollouts: int, max_steps: int | None, avoid_obstacles: bool):
+def _collect_config(controller: str, rollouts: int, max_steps: int | None, avoid_obstacles: bool, version: int):
     from lrmpc.pipelines.collect import CollectConfig
     from lrmpc.planning.outcome_labels import OutcomeConfig
 
@@ -105,6 +112,7 @@ def _collect_config(controller: str, rollouts: int, max_steps: int | None, avoid
         labels="outcome",
         candidates_per_step=0,
         max_steps=max_steps,
+        feature_version=version,
         outcome=OutcomeConfig(controller=controller, n_rollouts=rollouts, avoid_obstacles=avoid_obstacles),
     )
 
@@ -131,12 +139,12 @@ def build_flagship(
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     r = recipe
-    paper = _collect_config("track", r.rollouts, r.max_steps, r.avoid_obstacles)
+    paper = _collect_config("track", r.rollouts, r.max_steps, r.avoid_obstacles, r.feature_version)
     parts = [("paper", r.paper_scenarios, r.paper_episodes, paper)]
     if r.obstacle_worlds:
         parts.append(("obstacles", ",".join(r.obstacle_worlds), r.paper_episodes, paper))
     if r.recorded_scenes:
-        recorded = _collect_config("dcbf", 1, r.max_steps, r.avoid_obstacles)
+        recorded = _collect_config("dcbf", 1, r.max_steps, r.avoid_obstacles, r.feature_version)
         parts.append(("recorded", ",".join(r.recorded_scenes), r.recorded_episodes, recorded))
     paths = []
     for name, scenarios, episodes, config in parts:
