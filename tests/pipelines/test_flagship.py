@@ -65,9 +65,9 @@ def test_bad_recipes_are_one_line_errors(tmp_path):
         FlagshipRecipe(seed=0)
     with pytest.raises(ConfigError, match="paper_episodes must be an integer >= 1"):
         FlagshipRecipe(paper_episodes=0)
-    with pytest.raises(ConfigError, match="cvar_eps must be a tail level in"):
+    with pytest.raises(ConfigError, match=r"FlagshipRecipe.cvar_eps must be in \(0, 1\), got 1.0"):
         FlagshipRecipe(cvar_eps=1.0)
-    with pytest.raises(ConfigError, match=r"feature_version must be one of \(4, 5, 6\)"):
+    with pytest.raises(ConfigError, match="FlagshipRecipe.feature_version must be one of 4, 5, 6, got 3"):
         FlagshipRecipe(feature_version=3)
     with pytest.raises(FlagshipError, match="nope.yaml not found"):
         build_flagship(tmp_path / "x.pt", FlagshipRecipe(recorded_scenes=(str(tmp_path / "nope.yaml"),)))

@@ -1,5 +1,6 @@
-"""The recipe of the flagship's PENN (``lr-mpc``'s ``penn_outcome.pt``): three outcome-label collections
-and one training, the four commands of ``src/lrmpc/models/penn_outcome.md`` as one function.
+"""The recipe of the flagship's PENN (``lr-mpc``'s ``penn_outcome.pt``): two outcome-label collections
+(three with ``obstacle_worlds``) and one training, the three commands of
+``src/lrmpc/models/penn_outcome.md`` as one function.
 
 1. the paper's four scenarios: HR-MPC driving on training seed ``seed``, every candidate of every
    decision, ``rollouts`` tracking-controller rollouts each (``lrmpc collect --labels outcome``),
@@ -9,7 +10,7 @@ and one training, the four commands of ``src/lrmpc/models/penn_outcome.md`` as o
    as step 1;
 3. recorded crowds (``recorded_scenes``: scenario files of ``crowd.model: replay``): one
    DCBF-filtered rollout per candidate (a recording has one future);
-4. ``lrmpc train-risk`` on all three together (Adam ``lr``, ``batch_size``, early stopping after
+4. ``lrmpc train-risk`` on all of them together (Adam ``lr``, ``batch_size``, early stopping after
    ``patience`` epochs without a validation gain, at most ``max_epochs``), the aleatoric filter's
    tail level ``cvar_eps`` in the checkpoint's thresholds (the others by the validation rule of
    :mod:`lrmpc.learning.thresholds`).
@@ -32,8 +33,8 @@ RECORDED_SCENES = tuple(
 )
 
 
-#: the training obstacle worlds of the shipped model (collected like the paper's scenarios, never
-#: evaluated on), relative to the repository root
+#: training worlds with several obstacles of several sizes (never evaluated on), relative to the
+#: repository root: for ``FlagshipRecipe.obstacle_worlds``, which the shipped recipe leaves empty
 OBSTACLE_WORLDS = tuple(f"docs/scenarios/train-obstacles-{name}.yaml" for name in ("diagonal", "antidiagonal"))
 
 
@@ -74,7 +75,8 @@ class FlagshipRecipe:
     train_seed: int = 0
 
     def __post_init__(self):
-        from lrmpc.checks import integer_at_least, positive, require
+        from lrmpc.checks import in_interval, integer_at_least, one_of, positive, require
+        from lrmpc.learning.features import SUPPORTED_VERSIONS
 
         object.__setattr__(self, "recorded_scenes", tuple(self.recorded_scenes))
         object.__setattr__(self, "obstacle_worlds", tuple(self.obstacle_worlds))
@@ -83,10 +85,8 @@ class FlagshipRecipe:
         integer_at_least(self, 1, "patience")
         integer_at_least(self, 1, "max_steps", optional=True)
         positive(self, "lr")
-        require(self, "cvar_eps", 0.0 < self.cvar_eps < 1.0, "a tail level in (0, 1)")
-        from lrmpc.learning.features import SUPPORTED_VERSIONS
-
-        require(self, "feature_version", self.feature_version in SUPPORTED_VERSIONS, f"one of {SUPPORTED_VERSIONS}")
+        in_interval(self, "cvar_eps", 0.0, 1.0, open_low=True, open_high=True)
+        one_of(self, "feature_version", SUPPORTED_VERSIONS)
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
