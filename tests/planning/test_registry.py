@@ -170,11 +170,14 @@ def test_the_flagship_is_lr_mpc_defaults_and_the_paper_recipe_its_options():
     from lrmpc.planning.lr_mpc import LRMPCPlanner, shipped_checkpoint
 
     flagship, paper = make_planner("lr-mpc"), make_planner("lr-mpc-paper")
-    # the class's defaults, with its NLP solves started from the straight line
-    assert flagship.config == LRMPCPlanner.from_overrides(mpc={"warm_start": "straight"}).config
+    # the class's defaults, with its NLP solves started from the straight line and the evasive step
+    # as the MPC's last fallback
+    mpc = {"warm_start": "straight", "fallback_chain": ("shifted", "evade")}
+    assert flagship.config == LRMPCPlanner.from_overrides(mpc=mpc).config
     assert flagship.config.checkpoint is None and flagship.config.fallback == "evade"
     assert paper.config == LRMPCPlanner.from_overrides(checkpoint="heuristic", fallback="heuristic").config
     assert paper.config.mpc.warm_start == make_planner("hr-mpc").config.mpc.warm_start == "shifted"
+    assert "evade" not in paper.config.mpc.fallback_chain + make_planner("hr-mpc").config.mpc.fallback_chain
     assert make_planner("lr-mpc-paper", filters="none").config.checkpoint == "heuristic"
     assert spec("lr-mpc").artefacts[0].default_path() == shipped_checkpoint("outcome")
     assert spec("lr-mpc-paper").artefacts[0].default_path() == shipped_checkpoint("heuristic")

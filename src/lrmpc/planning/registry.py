@@ -134,9 +134,10 @@ def _module_path_spec(name: str) -> PlannerSpec | None:
 
 #: the flagship's MPC over the library's: every solve starts from the straight line to the chosen
 #: waypoint (``MPCConfig.warm_start``), since its learned risk's waypoint often turns between decisions
-#: (why and what it changes: ``docs/studies/warm-start.md``); the oracles that drive the flagship's MPC
-#: (``oracle``, ``oracle-outcome``) use it too
-FLAGSHIP_MPC = {"mpc": {"warm_start": "straight"}}
+#: (``docs/studies/warm-start.md``); a plan it cannot accept falls back on the previous plan, else on
+#: the evasive step (``"evade"``) instead of the relaxation's step or a brake (``docs/studies/evade.md``).
+#: The oracles that drive the flagship's MPC (``oracle``, ``oracle-outcome``) use it too
+FLAGSHIP_MPC = {"mpc": {"warm_start": "straight", "fallback_chain": ("shifted", "evade")}}
 #: the paper's DCBF-MPC cost, eq. (a): terminal cost and control effort only (no final-approach stage cost)
 PAPER_MPC = {"mpc": {"q_goal_stage": 0.0}}
 #: what ``lr-mpc-paper`` sets over LR-MPC's defaults: the paper's PENN (heuristic labels) and its fallback

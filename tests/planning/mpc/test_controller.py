@@ -268,3 +268,72 @@ def test_straight_warm_start_solves_from_the_straight_line_and_ranks_slots_along
 def test_warm_start_is_checked():
     with pytest.raises(ValueError, match="warm_start must be one of"):
         MPCConfig(warm_start="previous")
+
+
+def _evade_params(ctl, x, target, h, obstacles=None):
+    ids = np.asarray(h.ids)
+    slots = ctl.assign_slots(ids, ctl.slot_priority(x, h))
+    return ctl.parameters(x, target, 1.0, R, h, obstacles or StaticObstacles(), slots)
+
+
+@pytest.mark.parametrize("growth", [0.0, 0.2])
+def test_evade_clearance_matches_dense_sampling(growth):
+    # reference: the smallest gap on a fine grid of [tau_1, tau_j] (the look-ahead from its first
+    # sample: the gap now is the same for every move), humans walking at constant velocity (the MPC's
+    # prediction); the controller samples every half control period, so it may miss the true minimum
+    # by at most |v_rel| * (half period) / 2 between samples, and never undercuts it
+    cfg = MPCConfig(**SMALL, margin_growth=growth, evade_horizon_s=1.5)
+    ctl = DCBFController(cfg)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        pos, vel = rng.uniform(-2.5, 2.5, (4, 2)), rng.uniform(-1, 1, (4, 2))
+        h = humans(pos, vel)
+        x = rng.uniform(-0.5, 0.5, 2)
+        p = _evade_params(ctl, x, np.array([4.0, 0.0]), h)
+        u = rng.uniform(-0.7, 0.7, (6, 2))
+        got = ctl.evade_clearance(x, p, u)
+        n_sub = got.shape[1]
+        eta = R + 0.3 + cfg.margin
+        step = cfg.evade_horizon_s / n_sub
+        for j in range(n_sub):
+            tau = np.linspace(step, (j + 1) * step, 2000)
+            rob = x + tau[None, :, None] * u[:, None]  # (K, T, 2)
+            hum = pos[:, None] + tau[None, :, None] * vel[:, None]  # (H, T, 2)
+            gap = np.linalg.norm(rob[:, None] - hum[None], axis=-1) - (eta + growth * tau)
+            ref = gap.min(axis=(1, 2))
+            v_rel = np.linalg.norm(u[:, None] - vel[None], axis=-1).max(axis=1)
+            assert np.all(got[:, j] >= ref - 1e-6)
+            assert np.all(got[:, j] <= ref + v_rel * step / 2 + 1e-6)
+
+
+def test_evade_steps_aside_from_a_human_walking_at_the_robot():
+    # a human 1.6 m ahead walks straight at the robot at 1 m/s: braking or driving on meets them
+    # within the look-ahead; the evasive step leaves the line and keeps clear of their disc
+    ctl = DCBFController(MPCConfig(**SMALL, evade_horizon_s=1.0))
+    x, target = np.zeros(2), np.array([5.0, 0.0])
+    h = humans([[1.6, 0.0]], [[-1.0, 0.0]])
+    p = _evade_params(ctl, x, target, h)
+    v, clear = ctl.evade_velocity(x, p)
+    assert clear >= 0.0 and abs(v[1]) > 0.3
+    assert ctl.evade_clearance(x, p, np.zeros((1, 2)))[0, -1] < 0  # standing still would not be
+    for tau in np.linspace(0, 1.0, 101):
+        assert np.linalg.norm(x + tau * v - (np.array([1.6, 0.0]) + tau * np.array([-1.0, 0.0]))) >= 0.75 - 1e-9
+
+
+def test_boxed_in_robot_evades_with_the_largest_clearance():
+    # nothing keeps clear even for the shortest look-ahead: the step of largest clearance over it,
+    # checked against every candidate speed and heading of a finer grid
+    h, obstacle = boxed_in_scene()
+    ctl = DCBFController(MPCConfig(**SMALL, fallback_chain=("shifted", "evade")))
+    res = ctl.solve(np.zeros(2), np.array([5.0, 5.0]), 1.0, R, h, obstacle)
+    assert res.fallback == "evade" and np.linalg.norm(res.velocity) <= 1.0 + 1e-9
+    p = _evade_params(ctl, np.zeros(2), np.array([5.0, 5.0]), h, obstacle)
+    clear = ctl.evade_clearance(np.zeros(2), p, res.velocity[None])
+    n_sub = clear.shape[1]
+    j = max(1, round(0.25 * n_sub)) - 1
+    assert clear[0, j] < 0
+    ang = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+    grid = np.concatenate(
+        [np.zeros((1, 2))] + [s * np.stack([np.cos(ang), np.sin(ang)], 1) for s in (0.25, 0.5, 0.75, 1.0)]
+    )
+    assert clear[0, j] >= ctl.evade_clearance(np.zeros(2), p, grid)[:, j].max() - 1e-12

@@ -73,7 +73,10 @@ class MPCConfig:
 
     ``fallback_chain``: what runs, in order, when the plan is not accepted (see
     :mod:`lrmpc.planning.mpc.controller`): ``"shifted"`` previous plan, ``"relaxed"`` (this solve's
-    plan of the penalised relaxation), ``"brake"`` (always last, implied).
+    plan of the penalised relaxation), ``"evade"`` (the safest constant velocity, never fails),
+    ``"brake"`` (always last, implied). The evasive step looks ``evade_horizon_s`` s ahead at most,
+    over ``evade_directions`` headings and ``evade_speeds`` speeds up to ``v_max`` (and standing
+    still); why these values and what it changes: ``docs/studies/evade.md``.
 
     Why the defaults are what they are (horizon, ``xi``, ``margin``, the stage costs, slot count and
     priority, solver caps and tolerances), with the commands that measured it: ``docs/studies/tuning.md``.
@@ -108,6 +111,9 @@ class MPCConfig:
     rti_steps: int = 1
     rti_cold_steps: int = 10
     rti_retry_steps: int = 3
+    evade_horizon_s: float = 2.0
+    evade_directions: int = 16
+    evade_speeds: int = 4
 
     def __post_init__(self):
         if self.horizon < 1:
@@ -120,13 +126,18 @@ class MPCConfig:
             raise ValueError(f"solver must be 'fatrop', 'ipopt' or 'rti', got {self.solver!r}")
         if self.warm_start not in WARM_STARTS:
             raise ValueError(f"warm_start must be one of {WARM_STARTS}, got {self.warm_start!r}")
+        if not (self.evade_horizon_s > 0 and self.evade_directions >= 1 and self.evade_speeds >= 1):
+            raise ValueError(
+                "evade_horizon_s must be > 0 s and evade_directions, evade_speeds >= 1, got "
+                f"{self.evade_horizon_s}, {self.evade_directions}, {self.evade_speeds}"
+            )
         if self.rti_retry_steps < 0:
             raise ValueError(f"rti_retry_steps must be >= 0, got {self.rti_retry_steps}")
         if self.rti_steps < 1 or self.rti_cold_steps < 1:
             raise ValueError(f"rti_steps and rti_cold_steps must be >= 1, got {self.rti_steps}, {self.rti_cold_steps}")
-        bad = set(self.fallback_chain) - {"shifted", "relaxed", "brake"}
+        bad = set(self.fallback_chain) - {"shifted", "relaxed", "evade", "brake"}
         if bad:
-            raise ValueError(f"unknown fallback {sorted(bad)[0]!r}; known: shifted, relaxed, brake")
+            raise ValueError(f"unknown fallback {sorted(bad)[0]!r}; known: shifted, relaxed, evade, brake")
         object.__setattr__(self, "fallback_chain", tuple(self.fallback_chain))
         if self.time_limit_s is not None and not self.time_limit_s > 0:
             raise ValueError(f"time_limit_s must be positive or None, got {self.time_limit_s}")
