@@ -172,12 +172,13 @@ def test_the_flagship_is_lr_mpc_defaults_and_the_paper_recipe_its_options():
     flagship, paper = make_planner("lr-mpc"), make_planner("lr-mpc-paper")
     # the class's defaults, with its NLP solves started from the straight line and the evasive step
     # as the MPC's last fallback
-    mpc = {"warm_start": "straight", "fallback_chain": ("shifted", "evade")}
+    mpc = {"warm_start": "straight", "fallback_chain": ("shifted", "evade"), "q_stage": 0.5}
     assert flagship.config == LRMPCPlanner.from_overrides(mpc=mpc).config
     assert flagship.config.checkpoint is None and flagship.config.fallback == "evade"
     assert paper.config == LRMPCPlanner.from_overrides(checkpoint="heuristic", fallback="heuristic").config
     assert paper.config.mpc.warm_start == make_planner("hr-mpc").config.mpc.warm_start == "shifted"
     assert "evade" not in paper.config.mpc.fallback_chain + make_planner("hr-mpc").config.mpc.fallback_chain
+    assert paper.config.mpc.q_stage == make_planner("hr-mpc").config.mpc.q_stage == 0.0
     assert make_planner("lr-mpc-paper", filters="none").config.checkpoint == "heuristic"
     assert spec("lr-mpc").artefacts[0].default_path() == shipped_checkpoint("outcome")
     assert spec("lr-mpc-paper").artefacts[0].default_path() == shipped_checkpoint("heuristic")
@@ -225,7 +226,7 @@ def test_the_paper_mpc_cost_is_eq_a():
         paper = method_config(name, **spec(name).paper_options)["mpc"]
         assert paper["q_stage"] == paper["q_goal_stage"] == 0.0
         default = method_config(name)["mpc"]
-        assert default["q_goal_stage"] > 0 and {**default, "q_goal_stage": 0.0} == paper
+        assert default["q_goal_stage"] > 0 and {**default, "q_goal_stage": 0.0, "q_stage": 0.0} == paper
 
 
 def test_a_planner_is_built_under_its_registry_name(toy, monkeypatch):

@@ -135,11 +135,13 @@ def _module_path_spec(name: str) -> PlannerSpec | None:
 #: the flagship's MPC over the library's: every solve starts from the straight line to the chosen
 #: waypoint (``MPCConfig.warm_start``), since its learned risk's waypoint often turns between decisions
 #: (``docs/studies/warm-start.md``); a plan it cannot accept falls back on the previous plan, else on
-#: the evasive step (``"evade"``) instead of the relaxation's step or a brake (``docs/studies/evade.md``).
-#: The oracles that drive the flagship's MPC (``oracle``, ``oracle-outcome``) use it too
-FLAGSHIP_MPC = {"mpc": {"warm_start": "straight", "fallback_chain": ("shifted", "evade")}}
-#: the paper's DCBF-MPC cost, eq. (a): terminal cost and control effort only (no final-approach stage cost)
-PAPER_MPC = {"mpc": {"q_goal_stage": 0.0}}
+#: the evasive step (``"evade"``) instead of the relaxation's step or a brake (``docs/studies/evade.md``);
+#: a stage cost towards the waypoint (``q_stage``) makes it head there at once rather than by the
+#: horizon's end (``docs/studies/stage-cost.md``). The oracles that drive the flagship's MPC
+#: (``oracle``, ``oracle-outcome``) use it too
+FLAGSHIP_MPC = {"mpc": {"warm_start": "straight", "fallback_chain": ("shifted", "evade"), "q_stage": 0.5}}
+#: the paper's DCBF-MPC cost, eq. (a): terminal cost and control effort only (no stage costs)
+PAPER_MPC = {"mpc": {"q_goal_stage": 0.0, "q_stage": 0.0}}
 #: what ``lr-mpc-paper`` sets over LR-MPC's defaults: the paper's PENN (heuristic labels) and its fallback
 PAPER_RECIPE = {"checkpoint": "heuristic", "fallback": "heuristic"}
 FLAGSHIP_CHECKPOINT = Artefact(
