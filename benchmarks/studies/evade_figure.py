@@ -4,8 +4,9 @@ side at a few time points (the figure of docs/studies/evade.md).
     python benchmarks/studies/evade_figure.py --scenario docs/scenarios/eth-ucy-students001.yaml \
         --seed 7 --episode 11 --times 4,6,8 --out docs/studies/evade/students001-seed7-ep11.png
 
-Both rows are ``lr-mpc``; the first with ``mpc.fallback_chain = (shifted, relaxed, brake)`` (the
-library's default chain, the flagship's before the evasive step), the second as shipped.
+Both rows are ``lr-mpc`` without its MPC stage cost (``mpc.q_stage = 0``, the study's reference,
+chosen before it); the first with ``mpc.fallback_chain = (shifted, relaxed, brake)`` (the library's
+default chain, the flagship's before the evasive step), the second with the shipped chain.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from lrmpc.sim.scenario import load_scenario
 
 CHAINS = {
     "shifted, relaxed, brake": ("shifted", "relaxed", "brake"),
-    "shifted, evade (shipped)": ("shifted", "evade"),
+    "shifted, evade": ("shifted", "evade"),
 }
 
 
@@ -35,7 +36,10 @@ def main(argv=None) -> int:
     traces = {}
     for label, chain in CHAINS.items():
         tr = run_episode(
-            make_planner("lr-mpc", mpc={"fallback_chain": chain}), scenario, seed=args.seed, episode=args.episode
+            make_planner("lr-mpc", mpc={"fallback_chain": chain, "q_stage": 0.0}),
+            scenario,
+            seed=args.seed,
+            episode=args.episode,
         )
         print(f"{label}: {tr.outcome} after {tr.time_s:.2f} s")
         traces[label] = tr

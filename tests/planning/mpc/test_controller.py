@@ -337,3 +337,17 @@ def test_boxed_in_robot_evades_with_the_largest_clearance():
         [np.zeros((1, 2))] + [s * np.stack([np.cos(ang), np.sin(ang)], 1) for s in (0.25, 0.5, 0.75, 1.0)]
     )
     assert clear[0, j] >= ctl.evade_clearance(np.zeros(2), p, grid)[:, j].max() - 1e-12
+
+
+@pytest.mark.parametrize("distance", [0.5, 1.0, 1.5])
+def test_first_speed_is_the_hand_computed_optimum_of_the_terminal_cost(distance):
+    # no one near, no stage cost: the plan is the constant control u minimising
+    # N r |u|^2 + q |d - N dt u|^2, u = q dt d / (r + q N dt^2) (below v_max for these distances)
+    c = MPCConfig(dt=0.25, warm_start="straight")
+    ctl = DCBFController(c)
+    res = ctl.solve(np.zeros(2), np.array([distance, 0.0]), 1.0, R, HumanArrays.empty(), StaticObstacles())
+    u = c.q_terminal * c.dt * distance / (c.r_control + c.q_terminal * c.horizon * c.dt**2)
+    np.testing.assert_allclose(res.velocity, [u, 0.0], atol=1e-3)
+    staged = DCBFController(MPCConfig(dt=0.25, warm_start="straight", q_stage=0.5))
+    faster = staged.solve(np.zeros(2), np.array([distance, 0.0]), 1.0, R, HumanArrays.empty(), StaticObstacles())
+    assert faster.velocity[0] > u + 0.1  # a stage cost heads for the waypoint sooner
