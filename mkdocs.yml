@@ -61,6 +61,8 @@ nav:
       - studies/real-crowds-as-recorded.md
       - studies/obstacle-dawdling.md
       - studies/warm-start.md
+      - studies/evade.md
+      - studies/stage-cost.md
       - studies/crossing-data.md
       - studies/outcome-rollout-speed.md
       - studies/outcome-scale.md
