@@ -6,6 +6,7 @@ pytest.importorskip("casadi")
 from lrmpc.planning.mpc import MPCConfig  # noqa: E402
 from lrmpc.planning.mpc.barriers import CircleBarrier  # noqa: E402
 from lrmpc.planning.mpc.controller import DCBFController  # noqa: E402
+from lrmpc.planning.mpc.evade import evade_clearance, evade_velocity  # noqa: E402
 from lrmpc.sim.geometry import integrate_single_integrator  # noqa: E402
 from lrmpc.sim.types import HumanArrays, StaticObstacles  # noqa: E402
 
@@ -291,7 +292,7 @@ def test_evade_clearance_matches_dense_sampling(growth):
         x = rng.uniform(-0.5, 0.5, 2)
         p = _evade_params(ctl, x, np.array([4.0, 0.0]), h)
         u = rng.uniform(-0.7, 0.7, (6, 2))
-        got = ctl.evade_clearance(x, p, u)
+        got = evade_clearance(cfg, x, p, u)
         n_sub = got.shape[1]
         eta = R + 0.3 + cfg.margin
         step = cfg.evade_horizon_s / n_sub
@@ -313,9 +314,9 @@ def test_evade_steps_aside_from_a_human_walking_at_the_robot():
     x, target = np.zeros(2), np.array([5.0, 0.0])
     h = humans([[1.6, 0.0]], [[-1.0, 0.0]])
     p = _evade_params(ctl, x, target, h)
-    v, clear = ctl.evade_velocity(x, p)
+    v, clear = evade_velocity(ctl.config, x, p)
     assert clear >= 0.0 and abs(v[1]) > 0.3
-    assert ctl.evade_clearance(x, p, np.zeros((1, 2)))[0, -1] < 0  # standing still would not be
+    assert evade_clearance(ctl.config, x, p, np.zeros((1, 2)))[0, -1] < 0  # standing still would not be
     for tau in np.linspace(0, 1.0, 101):
         assert np.linalg.norm(x + tau * v - (np.array([1.6, 0.0]) + tau * np.array([-1.0, 0.0]))) >= 0.75 - 1e-9
 
@@ -328,7 +329,7 @@ def test_boxed_in_robot_evades_with_the_largest_clearance():
     res = ctl.solve(np.zeros(2), np.array([5.0, 5.0]), 1.0, R, h, obstacle)
     assert res.fallback == "evade" and np.linalg.norm(res.velocity) <= 1.0 + 1e-9
     p = _evade_params(ctl, np.zeros(2), np.array([5.0, 5.0]), h, obstacle)
-    clear = ctl.evade_clearance(np.zeros(2), p, res.velocity[None])
+    clear = evade_clearance(ctl.config, np.zeros(2), p, res.velocity[None])
     n_sub = clear.shape[1]
     j = max(1, round(0.25 * n_sub)) - 1
     assert clear[0, j] < 0
@@ -336,7 +337,7 @@ def test_boxed_in_robot_evades_with_the_largest_clearance():
     grid = np.concatenate(
         [np.zeros((1, 2))] + [s * np.stack([np.cos(ang), np.sin(ang)], 1) for s in (0.25, 0.5, 0.75, 1.0)]
     )
-    assert clear[0, j] >= ctl.evade_clearance(np.zeros(2), p, grid)[:, j].max() - 1e-12
+    assert clear[0, j] >= evade_clearance(ctl.config, np.zeros(2), p, grid)[:, j].max() - 1e-12
 
 
 @pytest.mark.parametrize("distance", [0.5, 1.0, 1.5])

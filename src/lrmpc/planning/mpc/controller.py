@@ -19,7 +19,7 @@ before the fallback chain. Otherwise the fallback chain of ``MPCConfig.fallback_
   control satisfies the hard DCBF step condition in the current scene;
 - ``"relaxed"``: this solve's plan, if it satisfies the *relaxed* constraints (a solution of the
   penalised relaxation: the least-violating step the MPC found; for RTI: :meth:`DCBFController.rti_step_feasible`);
-- ``"evade"``: the safest constant velocity over a short look-ahead (:meth:`DCBFController.evade_velocity`:
+- ``"evade"``: the safest constant velocity over a short look-ahead (:func:`~lrmpc.planning.mpc.evade.evade_velocity`:
   kept clear of every slot's predicted disc for as long as some move can be, the one closest to the
   relaxation's step among those). Always available, so nothing after it runs;
 - ``"brake"``: zero velocity (the single integrator stops at once). Always available.
@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lrmpc.planning.mpc.config import MPCConfig
+from lrmpc.planning.mpc.evade import evade_velocity
 from lrmpc.planning.mpc.problem import (
     HEAD_SIZE,
     build_problem,
@@ -357,94 +358,20 @@ class DCBFController:
                 return self._accept(sol, viol, "relaxed")
             elif kind == "evade":
                 u_ref = sol.w[pr.u_idx[0]] if feasible else None
-                return self._evade(position, p, u_ref, status, viol, solve_ms, iterations)
+                velocity, _ = evade_velocity(c, position, p, u_ref)
+                return self._held(position, velocity, "evade", status, viol, solve_ms, iterations)
+        return self._held(position, np.zeros(2), "brake", status, viol, solve_ms, iterations)
+
+    def _held(self, position, velocity, fallback, status, viol, solve_ms, iterations) -> MPCResult:
+        """A fallback that holds one ``velocity`` (2,) for the step (``"evade"``, ``"brake"``): the
+        previous plan ages by one step and is dropped once it has run out."""
         self._prev_age += 1
-        if self._prev_age >= c.horizon:
-            self._prev = None
-        return MPCResult(
-            velocity=np.zeros(2),
-            fallback="brake",
-            trajectory=np.array([position, position]),
-            controls=np.zeros((1, 2)),
-            status=status,
-            violation=viol,
-            solve_ms=solve_ms,
-            iterations=iterations,
-        )
-
-    def evade_velocity(self, position, p, u_ref=None) -> tuple[np.ndarray, float]:
-        """``(velocity (2,), clearance m)``: the ``"evade"`` fallback's step, a constant velocity kept
-        clear of every slot over the longest look-ahead that allows one.
-
-        Candidates: ``evade_directions`` headings at ``evade_speeds`` speeds up to ``v_max`` (``p``'s),
-        standing still, and ``u_ref`` (the relaxation's first control, when usable). A candidate's
-        clearance over a look-ahead ``T`` is :meth:`evade_clearance`'s. The look-ahead is the longest
-        of ``evade_horizon_s`` times 1, 3/4, 1/2 and 1/4 for which some candidate keeps a clearance of
-        at least 0; among those, the one closest to ``u_ref`` wins (else to the straight-line
-        velocity towards the target). When none does even at the shortest, the candidate of largest
-        clearance over the shortest look-ahead wins. A long look-ahead sees a crossing coming in a
-        sparse crowd; in a dense one no move stays clear that long, and the nearest threats decide."""
-        c = self.config
-        x = np.asarray(position, float)
-        v_max, target = float(p[4]), p[2:4]
-        ang = np.linspace(0.0, 2 * np.pi, c.evade_directions, endpoint=False)
-        speeds = v_max * np.arange(1, c.evade_speeds + 1) / c.evade_speeds
-        heads = np.stack([np.cos(ang), np.sin(ang)], 1)
-        u = np.concatenate([np.zeros((1, 2)), (speeds[:, None, None] * heads[None]).reshape(-1, 2)])
-        if u_ref is None:
-            d = target - x
-            dist = float(np.linalg.norm(d))
-            u_ref = d / max(dist, 1e-9) * min(v_max, dist / c.dt)
-        else:
-            u = np.concatenate([u, np.asarray(u_ref, float)[None]])
-        clear = self.evade_clearance(x, p, u)  # (K, J)
-        n_sub = clear.shape[1]
-        for frac in (1.0, 0.75, 0.5, 0.25):
-            j = max(1, int(round(frac * n_sub))) - 1
-            safe = clear[:, j] >= 0.0
-            if safe.any():
-                k = int(np.argmin(np.where(safe, np.linalg.norm(u - u_ref, axis=1), np.inf)))
-                return u[k].copy(), float(clear[k, j])
-        k = int(np.argmax(clear[:, j]))
-        return u[k].copy(), float(clear[k, j])
-
-    def evade_clearance(self, position, p, u) -> np.ndarray:
-        """``(K, J)`` m: the clearance of each constant velocity ``u`` ``(K, 2)`` m/s from ``position``
-        over the look-ahead up to ``tau_j = j evade_horizon_s / J`` (``j = 1..J``, ``J`` twice the
-        control periods in ``evade_horizon_s``): the smallest gap ``||x + tau u - o(tau)|| - eta(tau)``
-        over the samples ``tau_1 .. tau_j`` (not ``tau = 0``: the gap now is every move's, and a move
-        out of a disc the robot is already in must count as clearing), with ``o(tau)`` a slot's
-        predicted position of ``p`` interpolated between stages (held at the last one) and ``eta`` its
-        safety distance at that lead time (:func:`~lrmpc.planning.mpc.problem.human_eta`); obstacle
-        slots too (centre, ``eta``)."""
-        c = self.config
-        x = np.asarray(position, float)
-        n_sub = max(1, int(np.ceil(2 * c.evade_horizon_s / c.dt)))
-        tau = np.arange(1, n_sub + 1) * (c.evade_horizon_s / n_sub)  # (J,) s
-        hp, op = slot_parameters(p, c)
-        o = hp[:, :-1].reshape(len(hp), c.horizon + 1, 2)  # (S, N+1, 2)
-        stage = np.minimum(tau / c.dt, c.horizon)
-        lo = np.minimum(np.floor(stage).astype(int), c.horizon - 1)
-        w = (stage - lo)[None, :, None]
-        o_tau = (1 - w) * o[:, lo] + w * o[:, lo + 1]  # (S, J, 2)
-        eta = human_eta(hp[:, -1][:, None], stage[None, :], c)  # (S, J)
-        robot = x[None, None] + tau[None, :, None] * np.asarray(u, float)[:, None, :]  # (K, J, 2)
-        gap = (np.linalg.norm(robot[:, None] - o_tau[None], axis=-1) - eta[None]).min(axis=1)  # (K, J)
-        if len(op):
-            og = np.linalg.norm(robot[:, None] - op[None, :, None, 0:2], axis=-1) - op[None, :, None, 2]
-            gap = np.minimum(gap, og.min(axis=1))
-        return np.minimum.accumulate(gap, axis=1)
-
-    def _evade(self, position, p, u_ref, status, viol, solve_ms, iterations) -> MPCResult:
-        c = self.config
-        velocity, _ = self.evade_velocity(position, p, u_ref)
-        self._prev_age += 1
-        if self._prev_age >= c.horizon:
+        if self._prev_age >= self.config.horizon:
             self._prev = None
         return MPCResult(
             velocity=velocity,
-            fallback="evade",
-            trajectory=np.array([position, integrate_single_integrator(position, velocity, c.dt)]),
+            fallback=fallback,
+            trajectory=np.array([position, integrate_single_integrator(position, velocity, self.config.dt)]),
             controls=velocity[None],
             status=status,
             violation=viol,
