@@ -21,3 +21,16 @@ def test_points_that_cannot_fit_are_refused_by_name():
     s = builtin_scenario("free-unaware")
     with pytest.raises(ValueError, match="could not place 50 human goals; the arena is too full"):
         uniform_points(np.random.default_rng(0).random, 50, s, np.zeros((0, 2)), 0.0, 5.0, "goal")
+
+
+def test_a_layout_that_cannot_place_its_humans_fails_naming_the_scenario(monkeypatch):
+    # the scenario checks refuse crowds that cannot fit; a layout that still jams (rejection sampling
+    # out of draws) reaches the simulator as a ValueError, which it names the scenario in
+    import lrmpc.sim.simulator as simulator
+
+    def jammed(*args, **kwargs):
+        raise ValueError("could not place 5 human starts; the arena is too full")
+
+    monkeypatch.setattr(simulator, "uniform_points", jammed)
+    with pytest.raises(simulator.SimulationError, match="scenario 'free-unaware': could not place 5 human starts"):
+        simulator.CrowdSim(builtin_scenario("free-unaware"), seed=0, episode=0)

@@ -7,6 +7,7 @@ that what the robot does never changes which random numbers the crowd draws.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import sys
@@ -187,7 +188,7 @@ class CrowdSim:
     def _place_humans(self, n: int, layout_rng) -> tuple[np.ndarray, np.ndarray]:
         """Starts and goals ``(n, 2)`` of the scenario's layout (:mod:`lrmpc.sim.layouts`)."""
         s, c = self.scenario, self.scenario.crowd
-        try:
+        with self._layout_errors():
             if c.layout.kind != "uniform":
                 return crossing_layout(
                     c.layout, n, c.radius, self.robot_position, self.robot_goal, s.robot.radius, layout_rng
@@ -195,8 +196,15 @@ class CrowdSim:
             anchors = np.stack([self.robot_position, self.robot_goal])
             starts = uniform_points(layout_rng.random, n, s, anchors, c.clearance, 2 * c.radius + 0.1, "start")
             return starts, uniform_points(layout_rng.random, n, s, anchors, c.clearance, 2 * c.radius + 0.1, "goal")
+
+    @contextlib.contextmanager
+    def _layout_errors(self):
+        """A layout that cannot place its humans (``ValueError``) as a :class:`SimulationError` naming
+        the scenario."""
+        try:
+            yield
         except ValueError as exc:
-            raise SimulationError(f"scenario {s.name!r}: {exc}") from exc
+            raise SimulationError(f"scenario {self.scenario.name!r}: {exc}") from exc
 
     def _init_replay(self, scenario: ScenarioConfig, layout_rng) -> ScenarioConfig:
         """Draw the replay episode and make ``self.scenario`` the episode's own (its robot start,
@@ -345,7 +353,7 @@ class CrowdSim:
         """New uniform goals for the humans ``reached`` (indices) that came within the goal tolerance
         (none with ``crowd.at_goal: stay``: they keep their goals)."""
         if len(reached) and self.scenario.crowd.at_goal == "redraw":
-            try:
+            with self._layout_errors():
                 self.human_goals[reached] = uniform_points(
                     self._goal_uniforms,
                     len(reached),
@@ -356,8 +364,6 @@ class CrowdSim:
                     "goal",
                     self._geometry,
                 )
-            except ValueError as exc:
-                raise SimulationError(f"scenario {self.scenario.name!r}: {exc}") from exc
 
     def _goal_uniforms(self, shape: tuple[int, int]) -> np.ndarray:
         """The next ``shape = (C, 2)`` uniform draws of the goal-redraw stream: first what is left of the
